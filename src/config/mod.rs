@@ -1,0 +1,386 @@
+//! Pipeline files: what a run is made of, read from TOML with `deny_unknown_fields`.
+//!
+//! Units in the file are the ones a concrete modeller thinks in (mm, GPa, MPa, m/s); the
+//! `*_si()` accessors convert once, and everything downstream of this module is SI.
+//! `validate` checks every range and cross-field rule before any work is done, and every
+//! error names the file, the key, the value and what is allowed.
+
+mod itz;
+mod validate;
+
+pub use itz::ItzPreset;
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The embedded default pipeline (`pipelines/small.toml`).
+pub const SMALL_PIPELINE: &str = include_str!("../../pipelines/small.toml");
+/// The name used in messages for the embedded pipeline.
+pub const EMBEDDED_NAME: &str = "<embedded pipelines/small.toml>";
+
+/// A whole pipeline: specimen recipe, materials, loading and recording.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Pipeline {
+    /// Free-form name, used in reports.
+    #[serde(default = "default_name")]
+    pub name: String,
+    /// Master seed: the same pipeline and seed give the same specimen and run, bit for bit.
+    #[serde(default)]
+    pub seed: u64,
+    pub specimen: SpecimenConfig,
+    pub particles: ParticleConfig,
+    pub aggregates: AggregateConfig,
+    pub materials: Materials,
+    #[serde(default)]
+    pub itz: ItzConfig,
+    #[serde(default)]
+    pub loading: LoadingConfig,
+    #[serde(default)]
+    pub recording: RecordingConfig,
+}
+
+fn default_name() -> String {
+    "unnamed".into()
+}
+
+/// Specimen outline.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SpecimenConfig {
+    /// Width (mm), along x. Paper: 150.
+    pub width_mm: f64,
+    /// Height (mm), along y, the loading axis. Paper: 300.
+    pub height_mm: f64,
+}
+
+/// The disk assembly.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ParticleConfig {
+    /// Smallest disk radius (mm). Paper: 0.20.
+    pub radius_min_mm: f64,
+    /// Largest disk radius (mm). Paper: 0.25. Radii are uniform in [min, max] by number.
+    pub radius_max_mm: f64,
+    /// Target sum(pi r^2)/A after densification. The paper's counts imply 0.919
+    /// (overlapping disks); a non-overlapping dense packing gives about 0.84.
+    #[serde(default = "default_solid_fraction")]
+    pub target_solid_fraction: f64,
+    /// Pairs whose surface gap is at most this are bonded (mm); 0 bonds touching pairs only.
+    #[serde(default = "default_bond_gap")]
+    pub bond_gap_mm: f64,
+}
+
+fn default_solid_fraction() -> f64 {
+    0.90
+}
+fn default_bond_gap() -> f64 {
+    0.01
+}
+
+/// How aggregate sizes are split between classes.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Gradation {
+    /// The paper's stated split (`class_shares`, 4:3:3 by area) over the class radius ranges;
+    /// sizes inside a class follow the Walraven density.
+    Paper,
+    /// The class split that Walraven's Eq. 4 gives for the class limits.
+    Walraven,
+}
+
+/// Aggregate generation (paper Eqs. 1-4).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AggregateConfig {
+    /// Aggregate area fraction, counted on the polygons' own areas. Paper: 0.40.
+    pub area_fraction: f64,
+    /// `paper` (4:3:3 as stated) or `walraven` (Eq. 4's own class split).
+    #[serde(default = "default_gradation")]
+    pub gradation: Gradation,
+    /// Circumradius range per class, coarse to fine (mm). Paper means 12.5 / 8.75 / 5.
+    pub class_radius_mm: Vec<[f64; 2]>,
+    /// Area share per class (used by `paper` gradation); must sum to 1. Paper: 4:3:3.
+    pub class_shares: Vec<f64>,
+    /// Spacing coefficient k of Eq. 2: centre distance > k (r1 + r2). Paper: 1.1.
+    #[serde(default = "default_k")]
+    pub spacing_k: f64,
+    /// Shortest edge must exceed alpha_min r (Eq. 3). Paper: 0.333.
+    #[serde(default = "default_alpha_min")]
+    pub alpha_min: f64,
+    /// Longest edge must stay below alpha_max r (Eq. 3). Paper: 1.8.
+    #[serde(default = "default_alpha_max")]
+    pub alpha_max: f64,
+    /// Vertex count range [min, max] per polygon.
+    #[serde(default = "default_vertices")]
+    pub vertices: [u32; 2],
+    /// Minimum distance from a polygon's circumcircle to the specimen boundary (mm).
+    #[serde(default = "default_clearance")]
+    pub boundary_clearance_mm: f64,
+    /// Random centre trials per aggregate before placement of that aggregate gives up.
+    #[serde(default = "default_attempts")]
+    pub max_attempts: u32,
+}
+
+fn default_gradation() -> Gradation {
+    Gradation::Paper
+}
+fn default_k() -> f64 {
+    1.1
+}
+fn default_alpha_min() -> f64 {
+    0.333
+}
+fn default_alpha_max() -> f64 {
+    1.8
+}
+fn default_vertices() -> [u32; 2] {
+    [5, 10]
+}
+fn default_clearance() -> f64 {
+    1.0
+}
+fn default_attempts() -> u32 {
+    20_000
+}
+
+/// Contact and bond parameters of one material (paper Table 1).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Material {
+    /// Bond effective modulus E_c (GPa).
+    pub bond_modulus_gpa: f64,
+    /// Linear-component effective modulus E* (GPa); defaults to the bond modulus.
+    #[serde(default)]
+    pub linear_modulus_gpa: Option<f64>,
+    /// Normal-to-shear stiffness ratio kappa (bond and linear).
+    pub stiffness_ratio: f64,
+    /// Friction coefficient mu of the linear component.
+    pub friction: f64,
+    /// Bond radius multiplier lambda.
+    #[serde(default = "one")]
+    pub radius_multiplier: f64,
+    /// Bond tensile strength sigma_t (MPa).
+    pub tensile_strength_mpa: f64,
+    /// Bond cohesion c (MPa).
+    pub cohesion_mpa: f64,
+    /// Bond friction angle phi (degrees), in [0, 90).
+    pub friction_angle_deg: f64,
+    /// Moment contribution factor beta in [0, 1].
+    #[serde(default = "one")]
+    pub moment_factor: f64,
+    /// Particle density (kg/m^3).
+    pub density_kg_m3: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Aggregate and mortar materials; ITZ layers derive from mortar (see [`ItzConfig`]).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Materials {
+    pub aggregate: Material,
+    pub mortar: Material,
+}
+
+/// ITZ strength distribution over the five contact layers (paper Table 2).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ItzConfig {
+    /// `table2`, `linear`, `u-shape`, `uniform`, `none` or `explicit`.
+    #[serde(default)]
+    pub preset: ItzPreset,
+    /// Five ratios (layer 1 at the aggregate first), only with `preset = "explicit"`.
+    #[serde(default)]
+    pub ratios: Option<Vec<f64>>,
+}
+
+impl Default for ItzConfig {
+    fn default() -> Self {
+        ItzConfig {
+            preset: ItzPreset::Table2,
+            ratios: None,
+        }
+    }
+}
+
+/// Uniaxial compression between rigid platens.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LoadingConfig {
+    /// Velocity of each platen towards the other (m/s).
+    #[serde(default = "default_velocity")]
+    pub platen_velocity_m_s: f64,
+    /// Steps over which the platen velocity ramps up from zero.
+    #[serde(default = "default_ramp")]
+    pub ramp_steps: u64,
+    /// Free relaxation steps after bonding, before the platens are installed.
+    #[serde(default = "default_settle")]
+    pub settle_steps: u64,
+    /// Particle-platen friction coefficient (0 = frictionless, the usual PFC UCS choice).
+    #[serde(default)]
+    pub platen_friction: f64,
+    /// Local non-viscous damping coefficient alpha.
+    #[serde(default = "default_damping")]
+    pub damping: f64,
+    /// Safety factor on the critical time step.
+    #[serde(default = "default_safety")]
+    pub timestep_safety: f64,
+    /// Uniform density scaling factor (1 = off). Raises dt by sqrt(s); check quasi-staticity.
+    #[serde(default = "one")]
+    pub density_scaling: f64,
+    /// Stop when the post-peak stress falls below this fraction of the peak.
+    #[serde(default = "default_stop")]
+    pub stop_post_peak_fraction: f64,
+    /// Stop at this axial strain in any case.
+    #[serde(default = "default_max_strain")]
+    pub max_strain: f64,
+}
+
+fn default_velocity() -> f64 {
+    0.02
+}
+fn default_ramp() -> u64 {
+    2000
+}
+fn default_settle() -> u64 {
+    500
+}
+fn default_damping() -> f64 {
+    0.7
+}
+fn default_safety() -> f64 {
+    0.8
+}
+fn default_stop() -> f64 {
+    0.3
+}
+fn default_max_strain() -> f64 {
+    0.01
+}
+
+impl Default for LoadingConfig {
+    fn default() -> Self {
+        LoadingConfig {
+            platen_velocity_m_s: default_velocity(),
+            ramp_steps: default_ramp(),
+            settle_steps: default_settle(),
+            platen_friction: 0.0,
+            damping: default_damping(),
+            timestep_safety: default_safety(),
+            density_scaling: 1.0,
+            stop_post_peak_fraction: default_stop(),
+            max_strain: default_max_strain(),
+        }
+    }
+}
+
+/// What the MCAP log records, and how often.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RecordingConfig {
+    /// `/particles` every N steps.
+    #[serde(default = "default_particles_every")]
+    pub particles_every: u64,
+    /// `/bonds` every M steps.
+    #[serde(default = "default_bonds_every")]
+    pub bonds_every: u64,
+    /// `/stress` every K steps.
+    #[serde(default = "default_stress_every")]
+    pub stress_every: u64,
+    /// Write the Foxglove `/viz/*` channels.
+    #[serde(default = "yes")]
+    pub viz: bool,
+}
+
+fn default_particles_every() -> u64 {
+    5000
+}
+fn default_bonds_every() -> u64 {
+    20000
+}
+fn default_stress_every() -> u64 {
+    100
+}
+fn yes() -> bool {
+    true
+}
+
+impl Default for RecordingConfig {
+    fn default() -> Self {
+        RecordingConfig {
+            particles_every: default_particles_every(),
+            bonds_every: default_bonds_every(),
+            stress_every: default_stress_every(),
+            viz: true,
+        }
+    }
+}
+
+/// A pipeline together with where it came from and its verbatim text.
+#[derive(Debug, Clone)]
+pub struct LoadedPipeline {
+    pub pipeline: Pipeline,
+    /// Path or `<embedded ...>`, for messages.
+    pub source: String,
+    /// The TOML text as read (stored in logs and specimen files).
+    pub text: String,
+}
+
+impl Pipeline {
+    /// Parse and validate TOML text; `source` names it in errors.
+    pub fn from_toml(text: &str, source: &str) -> Result<Pipeline> {
+        let p: Pipeline = toml::from_str(text).map_err(|e| Error::ConfigParse {
+            file: source.to_string(),
+            message: one_line(&e.to_string()),
+        })?;
+        validate::validate(&p, source)?;
+        Ok(p)
+    }
+
+    /// The five ITZ strength ratios (layer 1 at the aggregate first).
+    pub fn itz_ratios(&self) -> [f64; 5] {
+        self.itz.preset.ratios(self.itz.ratios.as_deref())
+    }
+
+    /// Mean particle radius (m).
+    pub fn mean_radius_si(&self) -> f64 {
+        0.5e-3 * (self.particles.radius_min_mm + self.particles.radius_max_mm)
+    }
+}
+
+impl LoadedPipeline {
+    /// Load `path`, or the embedded small pipeline when `path` is `None`.
+    pub fn load(path: Option<&Path>) -> Result<LoadedPipeline> {
+        match path {
+            None => Self::from_text(SMALL_PIPELINE, EMBEDDED_NAME),
+            Some(p) => {
+                let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+                Self::from_text(&text, &p.display().to_string())
+            }
+        }
+    }
+
+    /// Parse and validate text.
+    pub fn from_text(text: &str, source: &str) -> Result<LoadedPipeline> {
+        Ok(LoadedPipeline {
+            pipeline: Pipeline::from_toml(text, source)?,
+            source: source.to_string(),
+            text: text.to_string(),
+        })
+    }
+}
+
+/// toml's messages span several lines with a source excerpt; keep the binaries' one-line rule.
+fn one_line(s: &str) -> String {
+    s.split('\n')
+        .map(str::trim)
+        .filter(|l| {
+            !l.is_empty() && !l.starts_with('|') && !l.chars().all(|c| c == '^' || c == ' ')
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}

@@ -1,0 +1,402 @@
+//! Range and consistency checks on a parsed pipeline. Each failure names the key, the value
+//! and the allowed range; nothing here allocates more than a message or loops unboundedly.
+use super::{ItzPreset, Material, Pipeline};
+use crate::error::{Error, Result};
+
+struct Checker<'a> {
+    file: &'a str,
+}
+
+impl Checker<'_> {
+    fn fail(&self, key: &str, got: impl std::fmt::Display, allowed: &str) -> Error {
+        Error::Config {
+            file: self.file.to_string(),
+            key: key.to_string(),
+            got: got.to_string(),
+            allowed: allowed.to_string(),
+        }
+    }
+
+    /// `lo < v <= hi` style check with inclusive/exclusive ends given in `allowed`.
+    fn range(
+        &self,
+        key: &str,
+        v: f64,
+        lo: f64,
+        hi: f64,
+        lo_incl: bool,
+        hi_incl: bool,
+    ) -> Result<()> {
+        let ok_lo = if lo_incl { v >= lo } else { v > lo };
+        let ok_hi = if hi_incl { v <= hi } else { v < hi };
+        if v.is_finite() && ok_lo && ok_hi {
+            return Ok(());
+        }
+        let allowed = format!(
+            "must be in {}{}, {}{}",
+            if lo_incl { "[" } else { "(" },
+            fmt_num(lo),
+            fmt_num(hi),
+            if hi_incl { "]" } else { ")" }
+        );
+        Err(self.fail(key, fmt_num(v), &allowed))
+    }
+
+    fn positive(&self, key: &str, v: f64) -> Result<()> {
+        self.range(key, v, 0.0, f64::INFINITY, false, false)
+    }
+}
+
+fn fmt_num(v: f64) -> String {
+    if v.is_infinite() {
+        if v > 0.0 { "inf".into() } else { "-inf".into() }
+    } else {
+        format!("{v}")
+    }
+}
+
+fn material(c: &Checker, prefix: &str, m: &Material) -> Result<()> {
+    c.range(
+        &format!("{prefix}.bond_modulus_gpa"),
+        m.bond_modulus_gpa,
+        0.0,
+        1e4,
+        false,
+        true,
+    )?;
+    if let Some(e) = m.linear_modulus_gpa {
+        c.range(
+            &format!("{prefix}.linear_modulus_gpa"),
+            e,
+            0.0,
+            1e4,
+            true,
+            true,
+        )?;
+    }
+    c.range(
+        &format!("{prefix}.stiffness_ratio"),
+        m.stiffness_ratio,
+        0.0,
+        100.0,
+        false,
+        true,
+    )?;
+    c.range(
+        &format!("{prefix}.friction"),
+        m.friction,
+        0.0,
+        10.0,
+        true,
+        true,
+    )?;
+    c.range(
+        &format!("{prefix}.radius_multiplier"),
+        m.radius_multiplier,
+        0.0,
+        1.0,
+        false,
+        true,
+    )?;
+    c.positive(
+        &format!("{prefix}.tensile_strength_mpa"),
+        m.tensile_strength_mpa,
+    )?;
+    c.positive(&format!("{prefix}.cohesion_mpa"), m.cohesion_mpa)?;
+    c.range(
+        &format!("{prefix}.friction_angle_deg"),
+        m.friction_angle_deg,
+        0.0,
+        90.0,
+        true,
+        false,
+    )?;
+    c.range(
+        &format!("{prefix}.moment_factor"),
+        m.moment_factor,
+        0.0,
+        1.0,
+        true,
+        true,
+    )?;
+    c.range(
+        &format!("{prefix}.density_kg_m3"),
+        m.density_kg_m3,
+        0.0,
+        1e6,
+        false,
+        true,
+    )?;
+    Ok(())
+}
+
+/// Check every field of `p`; `file` names the pipeline in messages.
+pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
+    let c = Checker { file };
+    let s = &p.specimen;
+    c.range("specimen.width_mm", s.width_mm, 0.0, 10_000.0, false, true)?;
+    c.range(
+        "specimen.height_mm",
+        s.height_mm,
+        0.0,
+        10_000.0,
+        false,
+        true,
+    )?;
+
+    let pt = &p.particles;
+    c.positive("particles.radius_min_mm", pt.radius_min_mm)?;
+    c.positive("particles.radius_max_mm", pt.radius_max_mm)?;
+    if pt.radius_max_mm < pt.radius_min_mm {
+        return Err(c.fail(
+            "particles.radius_max_mm",
+            pt.radius_max_mm,
+            &format!("must be >= particles.radius_min_mm ({})", pt.radius_min_mm),
+        ));
+    }
+    let short_side = s.width_mm.min(s.height_mm);
+    if pt.radius_max_mm * 20.0 > short_side {
+        return Err(c.fail(
+            "particles.radius_max_mm",
+            pt.radius_max_mm,
+            &format!("must be at most 1/20 of the specimen's short side ({short_side} mm)"),
+        ));
+    }
+    // Each particle in the 2D specimen costs memory and time; refuse what cannot fit a run.
+    let mean_r = 0.5 * (pt.radius_min_mm + pt.radius_max_mm);
+    let est_n = s.width_mm * s.height_mm / (std::f64::consts::PI * mean_r * mean_r);
+    if est_n > 2.0e7 {
+        return Err(c.fail(
+            "particles.radius_min_mm",
+            pt.radius_min_mm,
+            &format!("gives about {est_n:.0} particles; at most 20 million are supported"),
+        ));
+    }
+    c.range(
+        "particles.target_solid_fraction",
+        pt.target_solid_fraction,
+        0.5,
+        0.95,
+        true,
+        true,
+    )?;
+    c.range(
+        "particles.bond_gap_mm",
+        pt.bond_gap_mm,
+        0.0,
+        pt.radius_min_mm,
+        true,
+        true,
+    )?;
+
+    let a = &p.aggregates;
+    c.range(
+        "aggregates.area_fraction",
+        a.area_fraction,
+        0.0,
+        0.6,
+        true,
+        true,
+    )?;
+    if a.class_radius_mm.is_empty() || a.class_radius_mm.len() > 8 {
+        return Err(c.fail(
+            "aggregates.class_radius_mm",
+            format!("{} classes", a.class_radius_mm.len()),
+            "must list 1 to 8 classes as [min, max] radii",
+        ));
+    }
+    if a.class_shares.len() != a.class_radius_mm.len() {
+        return Err(c.fail(
+            "aggregates.class_shares",
+            format!("{:?}", a.class_shares),
+            &format!(
+                "must have one share per class ({})",
+                a.class_radius_mm.len()
+            ),
+        ));
+    }
+    for (k, share) in a.class_shares.iter().enumerate() {
+        c.range(
+            &format!("aggregates.class_shares[{k}]"),
+            *share,
+            0.0,
+            1.0,
+            true,
+            true,
+        )?;
+    }
+    let sum: f64 = a.class_shares.iter().sum();
+    if (sum - 1.0).abs() > 1e-6 {
+        return Err(c.fail(
+            "aggregates.class_shares",
+            format!("{:?} (sum {sum})", a.class_shares),
+            "must sum to 1",
+        ));
+    }
+    for (k, [lo, hi]) in a.class_radius_mm.iter().enumerate() {
+        let key = format!("aggregates.class_radius_mm[{k}]");
+        if !(lo.is_finite() && hi.is_finite() && *lo > 0.0 && hi >= lo) {
+            return Err(c.fail(
+                &key,
+                format!("[{lo}, {hi}]"),
+                "must be [min, max] with 0 < min <= max",
+            ));
+        }
+        if *lo <= 2.0 * pt.radius_max_mm {
+            return Err(c.fail(
+                &key,
+                format!("[{lo}, {hi}]"),
+                &format!(
+                    "the smallest aggregate radius must exceed 2 x particles.radius_max_mm ({} mm)",
+                    2.0 * pt.radius_max_mm
+                ),
+            ));
+        }
+        if 2.0 * (hi + a.boundary_clearance_mm) > short_side {
+            return Err(c.fail(
+                &key,
+                format!("[{lo}, {hi}]"),
+                &format!("the largest aggregate (with clearance) must fit the specimen's short side ({short_side} mm)"),
+            ));
+        }
+    }
+    c.range("aggregates.spacing_k", a.spacing_k, 1.0, 3.0, true, true)?;
+    c.range("aggregates.alpha_min", a.alpha_min, 0.0, 1.0, true, false)?;
+    c.range(
+        "aggregates.alpha_max",
+        a.alpha_max,
+        a.alpha_min.max(1.0),
+        2.0,
+        false,
+        true,
+    )?;
+    let [vmin, vmax] = a.vertices;
+    if vmin < 3 || vmax < vmin || vmax > 18 {
+        return Err(c.fail(
+            "aggregates.vertices",
+            format!("[{vmin}, {vmax}]"),
+            "must be [min, max] with 3 <= min <= max <= 18",
+        ));
+    }
+    c.range(
+        "aggregates.boundary_clearance_mm",
+        a.boundary_clearance_mm,
+        0.0,
+        short_side / 4.0,
+        true,
+        true,
+    )?;
+    if a.max_attempts == 0 || a.max_attempts > 10_000_000 {
+        return Err(c.fail(
+            "aggregates.max_attempts",
+            a.max_attempts,
+            "must be in [1, 10000000]",
+        ));
+    }
+
+    material(&c, "materials.aggregate", &p.materials.aggregate)?;
+    material(&c, "materials.mortar", &p.materials.mortar)?;
+
+    match (p.itz.preset, &p.itz.ratios) {
+        (ItzPreset::Explicit, None) => {
+            return Err(c.fail(
+                "itz.ratios",
+                "missing",
+                "preset = \"explicit\" needs five ratios in (0, 1.5]",
+            ));
+        }
+        (ItzPreset::Explicit, Some(r)) => {
+            if r.len() != 5 {
+                return Err(c.fail(
+                    "itz.ratios",
+                    format!("{r:?}"),
+                    "must list exactly five ratios (ITZ 1..5)",
+                ));
+            }
+            for (k, v) in r.iter().enumerate() {
+                c.range(&format!("itz.ratios[{k}]"), *v, 0.0, 1.5, false, true)?;
+            }
+        }
+        (preset, Some(_)) => {
+            return Err(c.fail(
+                "itz.ratios",
+                "given",
+                &format!(
+                    "only allowed with preset = \"explicit\" (preset is \"{}\")",
+                    preset.name()
+                ),
+            ));
+        }
+        _ => {}
+    }
+
+    let l = &p.loading;
+    c.range(
+        "loading.platen_velocity_m_s",
+        l.platen_velocity_m_s,
+        0.0,
+        10.0,
+        false,
+        true,
+    )?;
+    if l.ramp_steps > 100_000_000 {
+        return Err(c.fail(
+            "loading.ramp_steps",
+            l.ramp_steps,
+            "must be at most 100000000",
+        ));
+    }
+    if l.settle_steps > 100_000_000 {
+        return Err(c.fail(
+            "loading.settle_steps",
+            l.settle_steps,
+            "must be at most 100000000",
+        ));
+    }
+    c.range(
+        "loading.platen_friction",
+        l.platen_friction,
+        0.0,
+        10.0,
+        true,
+        true,
+    )?;
+    c.range("loading.damping", l.damping, 0.0, 1.0, true, false)?;
+    c.range(
+        "loading.timestep_safety",
+        l.timestep_safety,
+        0.0,
+        1.0,
+        false,
+        true,
+    )?;
+    c.range(
+        "loading.density_scaling",
+        l.density_scaling,
+        1.0,
+        1e8,
+        true,
+        true,
+    )?;
+    c.range(
+        "loading.stop_post_peak_fraction",
+        l.stop_post_peak_fraction,
+        0.0,
+        1.0,
+        true,
+        false,
+    )?;
+    c.range("loading.max_strain", l.max_strain, 0.0, 0.5, false, true)?;
+
+    let r = &p.recording;
+    for (key, v) in [
+        ("recording.particles_every", r.particles_every),
+        ("recording.bonds_every", r.bonds_every),
+        ("recording.stress_every", r.stress_every),
+    ] {
+        if v == 0 {
+            return Err(c.fail(key, v, "must be at least 1"));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,25 @@
+//! # itzdem
+//!
+//! A 2D discrete-element simulator of concrete at the meso-scale: random polygon aggregates,
+//! a dense disk assembly, a three-particle-layer / five-contact-layer interfacial transition
+//! zone (ITZ), the linear parallel-bond contact model, uniaxial compression between rigid
+//! platens, MCAP run logs and their analysis (Gao, Jia, Zhao, Wang 2024).
+//!
+//! Data flows one way:
+//!
+//! ```text
+//! pipelines/*.toml -> config::Pipeline -> specimen::Specimen -> engine (SoA state, step)
+//!     -> experiment (uniaxial run) -> record (run.mcap) -> analysis (report, figures)
+//! ```
+//!
+//! Lower modules never import higher ones: `material` and `config` know nothing of the
+//! solver; `contact` is the pure contact law; `analysis` reads logs through `record`'s
+//! message types only, never the engine.
+
+pub mod config;
+pub mod error;
+pub mod material;
+pub mod proto;
+pub mod specimen;
+
+pub use error::{Error, Result};
