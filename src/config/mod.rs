@@ -333,9 +333,20 @@ pub struct LoadedPipeline {
 impl Pipeline {
     /// Parse and validate TOML text; `source` names it in errors.
     pub fn from_toml(text: &str, source: &str) -> Result<Pipeline> {
-        let p: Pipeline = toml::from_str(text).map_err(|e| Error::ConfigParse {
+        let parse_err = |message: String| Error::ConfigParse {
             file: source.to_string(),
-            message: one_line(&e.to_string()),
+            message,
+        };
+        let de =
+            toml::Deserializer::parse(text).map_err(|e| parse_err(one_line(&e.to_string())))?;
+        let p: Pipeline = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = one_line(&e.into_inner().to_string());
+            parse_err(if path.is_empty() || path == "." {
+                inner
+            } else {
+                format!("`{path}`: {inner}")
+            })
         })?;
         validate::validate(&p, source)?;
         Ok(p)
@@ -376,11 +387,15 @@ impl LoadedPipeline {
 
 /// toml's messages span several lines with a source excerpt; keep the binaries' one-line rule.
 fn one_line(s: &str) -> String {
+    let is_excerpt = |l: &str| {
+        l.starts_with('|')
+            || l.chars().all(|c| c == '^' || c == ' ')
+            || l.split_once(" |")
+                .is_some_and(|(n, _)| n.trim().parse::<u32>().is_ok())
+    };
     s.split('\n')
         .map(str::trim)
-        .filter(|l| {
-            !l.is_empty() && !l.starts_with('|') && !l.chars().all(|c| c == '^' || c == ' ')
-        })
+        .filter(|l| !l.is_empty() && !is_excerpt(l))
         .collect::<Vec<_>>()
-        .join("; ")
+        .join(": ")
 }

@@ -1,0 +1,295 @@
+//! Every invalid pipeline value is rejected before any work, with a message that names the
+//! file, the key, the value and the allowed range. One row per case.
+use itzdem::config::{ItzPreset, LoadedPipeline, Pipeline, SMALL_PIPELINE};
+
+/// Replace the first line starting with `key =` (after trimming) inside `[section]`.
+fn with(section: &str, key: &str, value: &str) -> String {
+    let mut out = String::new();
+    let mut in_section = section.is_empty();
+    let mut done = false;
+    for line in SMALL_PIPELINE.lines() {
+        let t = line.trim_start();
+        if t.starts_with('[') {
+            in_section =
+                t.trim_end() == format!("[{section}]") || t.starts_with(&format!("[{section}]"));
+        }
+        if in_section && !done && t.starts_with(&format!("{key} =")) {
+            out.push_str(&format!("{key} = {value}\n"));
+            done = true;
+        } else {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    assert!(
+        done,
+        "test bug: key {section}.{key} not found in small.toml"
+    );
+    out
+}
+
+fn err_of(text: &str) -> String {
+    match Pipeline::from_toml(text, "case.toml") {
+        Ok(_) => panic!("pipeline was accepted but should not be:\n{text}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn embedded_and_paper_pipelines_are_valid() {
+    let small = LoadedPipeline::load(None).unwrap();
+    assert_eq!(small.pipeline.name, "small");
+    let paper = LoadedPipeline::load(Some(std::path::Path::new("pipelines/paper.toml"))).unwrap();
+    assert_eq!(paper.pipeline.specimen.width_mm, 150.0);
+    assert_eq!(paper.pipeline.specimen.height_mm, 300.0);
+    assert_eq!(paper.pipeline.itz_ratios(), [0.80, 0.86, 0.90, 0.94, 0.98]);
+}
+
+#[test]
+fn table_of_bad_values() {
+    // (section, key, bad value, fragments the message must contain)
+    let cases: &[(&str, &str, &str, &[&str])] = &[
+        (
+            "specimen",
+            "width_mm",
+            "-75.0",
+            &["specimen.width_mm", "-75", "(0, 10000]"],
+        ),
+        (
+            "specimen",
+            "height_mm",
+            "0.0",
+            &["specimen.height_mm", "(0, 10000]"],
+        ),
+        (
+            "particles",
+            "radius_min_mm",
+            "0.0",
+            &["particles.radius_min_mm", "(0, inf)"],
+        ),
+        (
+            "particles",
+            "radius_max_mm",
+            "0.3",
+            &["particles.radius_max_mm", ">= particles.radius_min_mm"],
+        ),
+        (
+            "particles",
+            "radius_max_mm",
+            "6.0",
+            &["particles.radius_max_mm", "1/20"],
+        ),
+        (
+            "particles",
+            "target_solid_fraction",
+            "0.99",
+            &["particles.target_solid_fraction", "[0.5, 0.95]"],
+        ),
+        (
+            "particles",
+            "bond_gap_mm",
+            "-0.1",
+            &["particles.bond_gap_mm"],
+        ),
+        (
+            "aggregates",
+            "area_fraction",
+            "0.7",
+            &["aggregates.area_fraction", "0.7", "[0, 0.6]"],
+        ),
+        (
+            "aggregates",
+            "class_shares",
+            "[0.5, 0.3, 0.3]",
+            &["aggregates.class_shares", "sum to 1"],
+        ),
+        (
+            "aggregates",
+            "class_shares",
+            "[0.5, 0.5]",
+            &["aggregates.class_shares", "one share per class"],
+        ),
+        (
+            "aggregates",
+            "class_radius_mm",
+            "[[10.0, 15.0], [7.5, 10.0], [0.6, 7.5]]",
+            &[
+                "aggregates.class_radius_mm[2]",
+                "2 x particles.radius_max_mm",
+            ],
+        ),
+        (
+            "aggregates",
+            "class_radius_mm",
+            "[[10.0, 45.0], [7.5, 10.0], [2.5, 7.5]]",
+            &["aggregates.class_radius_mm[0]", "short side"],
+        ),
+        (
+            "aggregates",
+            "class_radius_mm",
+            "[[15.0, 10.0], [7.5, 10.0], [2.5, 7.5]]",
+            &["aggregates.class_radius_mm[0]", "0 < min <= max"],
+        ),
+        (
+            "aggregates",
+            "spacing_k",
+            "0.9",
+            &["aggregates.spacing_k", "[1, 3]"],
+        ),
+        ("aggregates", "alpha_max", "2.5", &["aggregates.alpha_max"]),
+        (
+            "aggregates",
+            "vertices",
+            "[2, 10]",
+            &["aggregates.vertices", "3 <= min"],
+        ),
+        (
+            "aggregates",
+            "max_attempts",
+            "0",
+            &["aggregates.max_attempts"],
+        ),
+        (
+            "materials.mortar",
+            "bond_modulus_gpa",
+            "-10.0",
+            &["materials.mortar.bond_modulus_gpa"],
+        ),
+        (
+            "materials.mortar",
+            "friction_angle_deg",
+            "90.0",
+            &["materials.mortar.friction_angle_deg", "[0, 90)"],
+        ),
+        (
+            "materials.aggregate",
+            "moment_factor",
+            "1.5",
+            &["materials.aggregate.moment_factor", "[0, 1]"],
+        ),
+        (
+            "materials.mortar",
+            "density_kg_m3",
+            "0.0",
+            &["materials.mortar.density_kg_m3"],
+        ),
+        (
+            "loading",
+            "platen_velocity_m_s",
+            "-0.02",
+            &["loading.platen_velocity_m_s", "-0.02", "(0, 10]"],
+        ),
+        ("loading", "damping", "1.0", &["loading.damping", "[0, 1)"]),
+        (
+            "loading",
+            "timestep_safety",
+            "1.5",
+            &["loading.timestep_safety", "(0, 1]"],
+        ),
+        (
+            "loading",
+            "density_scaling",
+            "0.5",
+            &["loading.density_scaling"],
+        ),
+        ("loading", "max_strain", "0.0", &["loading.max_strain"]),
+        (
+            "recording",
+            "stress_every",
+            "0",
+            &["recording.stress_every", "at least 1"],
+        ),
+        (
+            "itz",
+            "preset",
+            "\"explicit\"",
+            &["itz.ratios", "five ratios"],
+        ),
+        (
+            "itz",
+            "preset",
+            "\"weird\"",
+            &["case.toml", "unknown variant"],
+        ),
+        (
+            "specimen",
+            "width_mm",
+            "\"wide\"",
+            &["case.toml", "invalid type"],
+        ),
+    ];
+    for (section, key, value, must) in cases {
+        let msg = err_of(&with(section, key, value));
+        assert!(!msg.contains('\n'), "message must be one line: {msg}");
+        assert!(
+            msg.starts_with("case.toml"),
+            "message must name the file: {msg}"
+        );
+        for m in *must {
+            assert!(
+                msg.contains(m),
+                "{section}.{key} = {value}: message `{msg}` lacks `{m}`"
+            );
+        }
+    }
+}
+
+#[test]
+fn explicit_itz_ratios_out_of_range() {
+    let text = with(
+        "itz",
+        "preset",
+        "\"explicit\"\nratios = [0.8, 0.9, 1.6, 0.9, 0.9]",
+    );
+    let msg = err_of(&text);
+    assert!(
+        msg.contains("itz.ratios[2]") && msg.contains("(0, 1.5]"),
+        "{msg}"
+    );
+    let text = with("itz", "preset", "\"explicit\"\nratios = [0.8, 0.9]");
+    assert!(err_of(&text).contains("exactly five"));
+    let text = with(
+        "itz",
+        "preset",
+        "\"table2\"\nratios = [0.8, 0.9, 0.9, 0.9, 0.9]",
+    );
+    assert!(err_of(&text).contains("only allowed with preset"));
+}
+
+#[test]
+fn unknown_key_is_rejected() {
+    let text = SMALL_PIPELINE.replace("[loading]", "[loading]\nplaten_speed = 3.0");
+    let msg = err_of(&text);
+    assert!(
+        msg.contains("platen_speed") && msg.contains("unknown field"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn missing_file_names_the_path() {
+    let e = LoadedPipeline::load(Some(std::path::Path::new("no/such/pipeline.toml"))).unwrap_err();
+    assert!(e.to_string().contains("no/such/pipeline.toml"), "{e}");
+}
+
+#[test]
+fn itz_presets_have_documented_values() {
+    assert_eq!(
+        ItzPreset::Table2.ratios(None),
+        [0.80, 0.86, 0.90, 0.94, 0.98]
+    );
+    let lin = ItzPreset::Linear.ratios(None);
+    assert!((lin[0] - 0.80).abs() < 1e-12 && (lin[4] - 0.98).abs() < 1e-12);
+    assert!(lin.windows(2).all(|w| w[1] > w[0]));
+    let u = ItzPreset::UShape.ratios(None);
+    assert!(u[2] < u[1] && u[1] < u[0] && u[2] < u[3] && u[3] < u[4]);
+    let mean = |r: [f64; 5]| r.iter().sum::<f64>() / 5.0;
+    assert!((mean(u) - mean(ItzPreset::Table2.ratios(None))).abs() < 1e-12);
+    assert!(
+        ItzPreset::Uniform
+            .ratios(None)
+            .iter()
+            .all(|&v| (v - 0.896).abs() < 1e-12)
+    );
+    assert_eq!(ItzPreset::None.ratios(None), [1.0; 5]);
+}
