@@ -19,6 +19,7 @@
 pub mod config;
 pub mod error;
 pub mod material;
+pub mod progress;
 pub mod proto;
 pub mod specimen;
 
