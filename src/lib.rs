@@ -20,6 +20,7 @@ pub mod config;
 pub mod error;
 pub mod material;
 pub mod proto;
+pub mod record;
 pub mod specimen;
 
 pub use error::{Error, Result};

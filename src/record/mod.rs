@@ -1,0 +1,408 @@
+//! The run log: an MCAP file of protobuf messages (schema encoding `protobuf`, one Schema record
+//! per message type holding the FileDescriptorSet with its imports, zstd-compressed chunks).
+//!
+//! [`Recorder`] is the only writer of the format; [`reader::LogReader`] reads it back, treating
+//! the file as untrusted. Topics and schema names live in [`channels`].
+//!
+//! Log time of every message = simulation time in ns, forced non-decreasing over the whole file
+//! so that a tiny dt (or a crack reported with the time of its step) never goes backwards;
+//! `step` is inside every message so readers never depend on time arithmetic.
+//!
+//! Crash safety: the recorder closes the current chunk and flushes the file after every
+//! particle, bond and point-cloud frame, so a killed process leaves every message up to the last
+//! large frame readable by a streaming reader ([`reader::LogReader`] falls back to one).
+
+pub mod channels;
+pub mod reader;
+
+use crate::proto::{self, foxglove};
+use crate::{Error, Result};
+use channels::ChannelSpec;
+use prost::Message;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+/// Options of a [`Recorder`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecorderOptions {
+    /// Write the `/viz/particles` and `/viz/cracks` channels (they roughly double the file).
+    /// When false the `write_viz_*` calls do nothing and the channels are not declared.
+    pub viz: bool,
+    /// Target uncompressed chunk size in bytes (a chunk is also closed after each large frame).
+    pub chunk_size: u64,
+    /// zstd level; 0 = library default (3). Higher levels gain almost nothing on float data.
+    pub zstd_level: u32,
+}
+
+impl Default for RecorderOptions {
+    fn default() -> Self {
+        RecorderOptions {
+            viz: true,
+            chunk_size: 8 * 1024 * 1024,
+            zstd_level: 0,
+        }
+    }
+}
+
+/// Per-channel state: MCAP channel id and the next sequence number.
+#[derive(Debug, Clone, Copy)]
+struct Chan {
+    id: u16,
+    sequence: u32,
+}
+
+/// Writes one run log. Create it with [`Recorder::create`], call the `write_*` methods in any
+/// order, then [`Recorder::finish`] (dropping it also finishes the file but hides errors).
+pub struct Recorder {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    chans: BTreeMap<&'static str, Chan>,
+    viz: bool,
+    last_log_time: u64,
+    /// Encoded message bytes, reused for every message so large frames do not reallocate.
+    buf: Vec<u8>,
+    /// The point cloud message; its `data` buffer is reused between frames.
+    cloud: foxglove::PointCloud,
+    crack_batches: u64,
+    messages: u64,
+}
+
+impl std::fmt::Debug for Recorder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder")
+            .field("path", &self.path)
+            .field("messages", &self.messages)
+            .finish_non_exhaustive()
+    }
+}
+
+/// `viz/particles` point layout: x, y, damage as FLOAT32 at 0, 4, 8 and phase as UINT8 at 12.
+/// The stride is padded to 16 so every f32 stays 4-byte aligned for typed-array readers; the
+/// padding compresses to nothing.
+const CLOUD_STRIDE: usize = 16;
+
+fn log_error(path: &Path, what: &str, e: mcap::McapError) -> Error {
+    match e {
+        mcap::McapError::Io(io) => Error::io(path, io),
+        other => Error::Log {
+            path: path.to_path_buf(),
+            message: format!("{what}: {other}"),
+        },
+    }
+}
+
+fn timestamp(ns: u64) -> prost_types::Timestamp {
+    prost_types::Timestamp {
+        seconds: (ns / 1_000_000_000) as i64,
+        nanos: (ns % 1_000_000_000) as i32,
+    }
+}
+
+impl Recorder {
+    /// Creates (truncates) the log at `path` and declares every channel. Fails at once, naming
+    /// the path, if the file cannot be created (missing or read-only folder).
+    pub fn create(path: &Path, opts: RecorderOptions) -> Result<Recorder> {
+        let file = File::create(path).map_err(|e| Error::io(path, e))?;
+        let write_opts = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(opts.zstd_level)
+            .chunk_size(Some(opts.chunk_size.max(1024)))
+            .profile("")
+            .library(concat!("itzdem ", env!("CARGO_PKG_VERSION")));
+        let mut writer = write_opts
+            .create(BufWriter::with_capacity(1 << 20, file))
+            .map_err(|e| log_error(path, "starting the log", e))?;
+        let mut chans = BTreeMap::new();
+        for spec in channels::ALL {
+            let is_viz = spec.schema.starts_with("foxglove.");
+            if is_viz && !opts.viz {
+                continue;
+            }
+            let data = if is_viz {
+                proto::FOXGLOVE_DESCRIPTOR_SET
+            } else {
+                proto::DESCRIPTOR_SET
+            };
+            let schema_id = writer
+                .add_schema(spec.schema, channels::ENCODING, data)
+                .map_err(|e| log_error(path, "adding a schema", e))?;
+            let id = writer
+                .add_channel(schema_id, spec.topic, channels::ENCODING, &BTreeMap::new())
+                .map_err(|e| log_error(path, "adding a channel", e))?;
+            chans.insert(spec.topic, Chan { id, sequence: 0 });
+        }
+        let cloud = foxglove::PointCloud {
+            timestamp: None,
+            frame_id: channels::VIZ_FRAME_ID.to_string(),
+            pose: Some(foxglove::Pose {
+                position: Some(foxglove::Vector3::default()),
+                orientation: Some(foxglove::Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 1.0,
+                }),
+            }),
+            point_stride: CLOUD_STRIDE as u32,
+            fields: cloud_fields(),
+            data: Vec::new(),
+        };
+        Ok(Recorder {
+            path: path.to_path_buf(),
+            writer,
+            chans,
+            viz: opts.viz,
+            last_log_time: 0,
+            buf: Vec::new(),
+            cloud,
+            crack_batches: 0,
+            messages: 0,
+        })
+    }
+
+    /// Path of the log being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Whether the `/viz/*` channels are written.
+    pub fn viz_enabled(&self) -> bool {
+        self.viz
+    }
+
+    /// Messages written so far, all channels.
+    pub fn messages(&self) -> u64 {
+        self.messages
+    }
+
+    /// Non-decreasing log time for a simulation time.
+    fn log_time(&mut self, time_s: f64) -> u64 {
+        self.last_log_time = self.last_log_time.max(channels::time_to_ns(time_s));
+        self.last_log_time
+    }
+
+    /// Writes the encoded message in `self.buf` to `spec`'s channel.
+    fn emit(&mut self, spec: ChannelSpec, log_time: u64) -> Result<()> {
+        let Some(chan) = self.chans.get_mut(spec.topic) else {
+            return Ok(());
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: chan.id,
+            sequence: chan.sequence,
+            log_time,
+            publish_time: log_time,
+        };
+        chan.sequence = chan.sequence.wrapping_add(1);
+        self.writer
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|e| log_error(&self.path, spec.topic, e))?;
+        self.messages += 1;
+        Ok(())
+    }
+
+    fn encode<M: Message>(&mut self, msg: &M) {
+        self.buf.clear();
+        self.buf.reserve(msg.encoded_len());
+        // Cannot fail: the buffer was just grown to the encoded length.
+        let _ = msg.encode(&mut self.buf);
+    }
+
+    /// Closes the current chunk and flushes it to disk (crash safety after large frames).
+    fn flush(&mut self) -> Result<()> {
+        self.writer
+            .flush()
+            .map_err(|e| log_error(&self.path, "flushing", e))
+    }
+
+    /// `/specimen`, at log time 0. Write it once, first.
+    pub fn write_specimen(&mut self, specimen: &proto::Specimen) -> Result<()> {
+        self.encode(specimen);
+        self.emit(channels::SPECIMEN, 0)?;
+        self.flush()
+    }
+
+    /// `/particles` at simulation time `time_s`; flushed.
+    pub fn write_particles(&mut self, frame: &proto::ParticleFrame, time_s: f64) -> Result<()> {
+        let t = self.log_time(time_s);
+        self.encode(frame);
+        self.emit(channels::PARTICLES, t)?;
+        self.flush()
+    }
+
+    /// `/bonds` at simulation time `time_s`; flushed.
+    pub fn write_bonds(&mut self, frame: &proto::BondFrame, time_s: f64) -> Result<()> {
+        let t = self.log_time(time_s);
+        self.encode(frame);
+        self.emit(channels::BONDS, t)?;
+        self.flush()
+    }
+
+    /// `/cracks`: one message per break, at `crack.time`.
+    pub fn write_crack(&mut self, crack: &proto::Crack) -> Result<()> {
+        let t = self.log_time(crack.time);
+        self.encode(crack);
+        self.emit(channels::CRACKS, t)
+    }
+
+    /// `/stress` at `sample.time`.
+    pub fn write_stress(&mut self, sample: &proto::StressSample) -> Result<()> {
+        let t = self.log_time(sample.time);
+        self.encode(sample);
+        self.emit(channels::STRESS, t)
+    }
+
+    /// `/run`, at the latest log time written. Write it once, at the end.
+    pub fn write_run_info(&mut self, info: &proto::RunInfo) -> Result<()> {
+        let t = self.last_log_time;
+        self.encode(info);
+        self.emit(channels::RUN, t)
+    }
+
+    /// `/viz/particles`: a `foxglove.PointCloud` with fields x, y, damage (FLOAT32) and phase
+    /// (UINT8) in frame "specimen"; flushed. No-op when viz is off. The four slices must have
+    /// the same length.
+    pub fn write_viz_particles(
+        &mut self,
+        x: &[f64],
+        y: &[f64],
+        phase: &[u8],
+        damage: &[f32],
+        time_s: f64,
+    ) -> Result<()> {
+        if !self.viz {
+            return Ok(());
+        }
+        let n = x.len();
+        if y.len() != n || phase.len() != n || damage.len() != n {
+            return Err(Error::Other(format!(
+                "write_viz_particles: lengths differ (x {n}, y {}, phase {}, damage {})",
+                y.len(),
+                phase.len(),
+                damage.len()
+            )));
+        }
+        let t = self.log_time(time_s);
+        let data = &mut self.cloud.data;
+        data.clear();
+        data.reserve(n * CLOUD_STRIDE);
+        for i in 0..n {
+            data.extend_from_slice(&(x[i] as f32).to_le_bytes());
+            data.extend_from_slice(&(y[i] as f32).to_le_bytes());
+            data.extend_from_slice(&damage[i].to_le_bytes());
+            data.extend_from_slice(&[phase[i], 0, 0, 0]);
+        }
+        self.cloud.timestamp = Some(timestamp(t));
+        self.buf.clear();
+        self.buf.reserve(self.cloud.encoded_len());
+        let _ = self.cloud.encode(&mut self.buf);
+        self.emit(channels::VIZ_PARTICLES, t)?;
+        self.flush()
+    }
+
+    /// `/viz/cracks`: a `foxglove.SceneUpdate` with one new entity (`cracks-<batch>`) holding the
+    /// given cracks as LINE_LIST segments of length `width` along the crack (perpendicular to
+    /// the contact normal), tensile red and shear blue. Earlier entities stay visible (zero
+    /// lifetime), so each crack is sent once. No-op when viz is off or `cracks` is empty.
+    pub fn write_viz_cracks(&mut self, cracks: &[proto::Crack], time_s: f64) -> Result<()> {
+        if !self.viz || cracks.is_empty() {
+            return Ok(());
+        }
+        let t = self.log_time(time_s);
+        let mut tensile = Vec::new();
+        let mut shear = Vec::new();
+        for c in cracks {
+            let (s, co) = c.normal_angle.sin_cos();
+            let h = 0.5 * c.width;
+            // Tangent of the contact plane = normal rotated by +90 degrees.
+            let (tx, ty) = (-s * h, co * h);
+            let seg = [
+                foxglove::Point3 {
+                    x: c.x - tx,
+                    y: c.y - ty,
+                    z: 0.0,
+                },
+                foxglove::Point3 {
+                    x: c.x + tx,
+                    y: c.y + ty,
+                    z: 0.0,
+                },
+            ];
+            if c.mode == proto::CrackMode::Shear as i32 {
+                shear.extend(seg);
+            } else {
+                tensile.extend(seg);
+            }
+        }
+        let line = |points: Vec<foxglove::Point3>, r: f64, b: f64| foxglove::LinePrimitive {
+            r#type: foxglove::line_primitive::Type::LineList as i32,
+            pose: None,
+            thickness: 2.0,
+            scale_invariant: true,
+            points,
+            color: Some(foxglove::Color {
+                r,
+                g: 0.1,
+                b,
+                a: 1.0,
+            }),
+            colors: Vec::new(),
+            indices: Vec::new(),
+        };
+        let mut lines = Vec::new();
+        if !tensile.is_empty() {
+            lines.push(line(tensile, 0.9, 0.1));
+        }
+        if !shear.is_empty() {
+            lines.push(line(shear, 0.1, 0.9));
+        }
+        let update = foxglove::SceneUpdate {
+            deletions: Vec::new(),
+            entities: vec![foxglove::SceneEntity {
+                timestamp: Some(timestamp(t)),
+                frame_id: channels::VIZ_FRAME_ID.to_string(),
+                id: format!("cracks-{}", self.crack_batches),
+                lifetime: None,
+                frame_locked: false,
+                metadata: Vec::new(),
+                lines,
+                ..Default::default()
+            }],
+        };
+        self.crack_batches += 1;
+        self.encode(&update);
+        self.emit(channels::VIZ_CRACKS, t)
+    }
+
+    /// Writes the summary (chunk indexes, statistics), footer and end magic, and returns the
+    /// file size in bytes.
+    pub fn finish(mut self) -> Result<u64> {
+        self.writer
+            .finish()
+            .map_err(|e| log_error(&self.path, "finishing the log", e))?;
+        let Recorder { path, writer, .. } = self;
+        let file = writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| Error::io(&path, e.into_error()))?;
+        file.sync_all().map_err(|e| Error::io(&path, e))?;
+        let len = file.metadata().map_err(|e| Error::io(&path, e))?.len();
+        Ok(len)
+    }
+}
+
+fn cloud_fields() -> Vec<foxglove::PackedElementField> {
+    use foxglove::packed_element_field::NumericType;
+    let f = |name: &str, offset: u32, t: NumericType| foxglove::PackedElementField {
+        name: name.to_string(),
+        offset,
+        r#type: t as i32,
+    };
+    vec![
+        f("x", 0, NumericType::Float32),
+        f("y", 4, NumericType::Float32),
+        f("damage", 8, NumericType::Float32),
+        f("phase", 12, NumericType::Uint8),
+    ]
+}

@@ -1,0 +1,322 @@
+//! Recorder -> LogReader: round trip, truncated and corrupted logs.
+mod common;
+
+use common::write_synthetic;
+use itzdem::Error;
+use itzdem::proto::{ParticleFrame, StressSample};
+use itzdem::record::reader::LogReader;
+use itzdem::record::{Recorder, RecorderOptions};
+use rand::{Rng, SeedableRng};
+use std::path::PathBuf;
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("itzdem-record-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn round_trip_every_channel() {
+    let path = tmp("round.mcap");
+    let w = write_synthetic(&path, 300, 100, RecorderOptions::default());
+    assert_eq!(std::fs::metadata(&path).unwrap().len(), w.bytes);
+    let r = LogReader::open(&path).unwrap();
+    assert!(r.is_indexed());
+    assert_eq!(r.truncated(), None);
+    let counts = r.message_counts();
+    assert_eq!(counts["/specimen"], 1);
+    assert_eq!(counts["/stress"], 100);
+    assert_eq!(counts["/cracks"], 33);
+    assert_eq!(counts["/particles"], 10);
+    assert_eq!(counts["/bonds"], 5);
+    assert_eq!(counts["/viz/particles"], 10);
+    assert_eq!(counts["/viz/cracks"] as usize, w.viz_crack_batches);
+    assert_eq!(counts["/run"], 1);
+
+    assert_eq!(r.specimen().unwrap(), w.specimen);
+    assert_eq!(r.stress().unwrap(), w.stress);
+    assert_eq!(r.cracks().unwrap(), w.cracks);
+    assert_eq!(r.run_info(), Some(w.run.clone()));
+
+    let idx = r.particle_frame_index();
+    assert_eq!(idx.len(), w.particles.len());
+    // Log times are non-decreasing and follow round(t * 1e9).
+    for (fr, f) in idx.iter().zip(&w.particles) {
+        assert_eq!(fr.step, f.step);
+        assert_eq!(fr.log_time, (f.time * 1e9).round() as u64);
+    }
+    assert!(idx.windows(2).all(|p| p[0].log_time <= p[1].log_time));
+    // Read in reverse so the indexed path cannot rely on file order.
+    for (fr, f) in idx.iter().zip(&w.particles).rev() {
+        assert_eq!(&r.particle_frame(fr).unwrap(), f);
+    }
+    let bidx = r.bond_frame_index();
+    assert_eq!(bidx.len(), w.bonds.len());
+    for (fr, f) in bidx.iter().zip(&w.bonds) {
+        assert_eq!(&r.bond_frame(fr).unwrap(), f);
+    }
+}
+
+#[test]
+fn viz_can_be_switched_off() {
+    let path = tmp("noviz.mcap");
+    let opts = RecorderOptions {
+        viz: false,
+        ..RecorderOptions::default()
+    };
+    write_synthetic(&path, 50, 40, opts);
+    let r = LogReader::open(&path).unwrap();
+    assert!(!r.message_counts().contains_key("/viz/particles"));
+    assert!(!r.message_counts().contains_key("/viz/cracks"));
+    assert_eq!(r.message_counts()["/particles"], 4);
+}
+
+#[test]
+fn truncated_log_reads_up_to_where_it_ends() {
+    let path = tmp("full.mcap");
+    let w = write_synthetic(&path, 2000, 100, RecorderOptions::default());
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = tmp("half.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let r = LogReader::open(&cut).unwrap();
+    assert!(!r.is_indexed());
+    let why = r.truncated().expect("must report truncation");
+    assert!(why.starts_with("file ends after "), "{why}");
+    assert!(r.run_info().is_none());
+    let stress = r.stress().unwrap();
+    assert!(!stress.is_empty() && stress.len() < w.stress.len());
+    assert_eq!(stress[..], w.stress[..stress.len()]);
+    let idx = r.particle_frame_index();
+    assert!(
+        !idx.is_empty() && idx.len() < w.particles.len(),
+        "{}",
+        idx.len()
+    );
+    for (fr, f) in idx.iter().zip(&w.particles) {
+        assert_eq!(&r.particle_frame(fr).unwrap(), f);
+    }
+    let cracks = r.cracks().unwrap();
+    assert_eq!(cracks[..], w.cracks[..cracks.len()]);
+}
+
+#[test]
+fn non_mcap_inputs_are_errors() {
+    let cases: Vec<(&str, Vec<u8>)> = vec![
+        ("empty", vec![]),
+        ("short", b"\x89MCAP0".to_vec()),
+        ("json", b"{\"not\": \"mcap\"}\n".to_vec()),
+        ("magic-then-garbage", {
+            let mut v = b"\x89MCAP0\r\n".to_vec();
+            v.extend((0..5000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8));
+            v
+        }),
+        (
+            "random",
+            (0..4096u32)
+                .map(|i| (i.wrapping_mul(40503) >> 7) as u8)
+                .collect(),
+        ),
+    ];
+    for (name, bytes) in cases {
+        let p = tmp(&format!("bad-{name}.mcap"));
+        std::fs::write(&p, &bytes).unwrap();
+        match LogReader::open(&p) {
+            Err(Error::Log { path, .. }) => assert_eq!(path, p, "{name}"),
+            other => panic!("{name}: expected Error::Log, got {other:?}"),
+        }
+    }
+    assert!(matches!(
+        LogReader::open(&tmp("does-not-exist.mcap")),
+        Err(Error::Io { .. })
+    ));
+}
+
+#[test]
+fn missing_required_channel_is_named() {
+    let path = tmp("nostress.mcap");
+    let mut rec = Recorder::create(&path, RecorderOptions::default()).unwrap();
+    rec.write_specimen(&itzdem::proto::Specimen::default())
+        .unwrap();
+    rec.finish().unwrap();
+    let e = LogReader::open(&path).unwrap_err().to_string();
+    assert!(e.contains("/stress"), "{e}");
+}
+
+#[test]
+fn wrong_schema_or_encoding_is_rejected() {
+    use std::collections::BTreeMap;
+    for (schema, enc) in [
+        ("itzdem.Crack", "protobuf"),
+        ("itzdem.StressSample", "json"),
+    ] {
+        let path = tmp(&format!("wrong-{schema}-{enc}.mcap"));
+        let f = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+        let mut w = mcap::Writer::new(f).unwrap();
+        let sid = w
+            .add_schema(schema, enc, itzdem::proto::DESCRIPTOR_SET)
+            .unwrap();
+        let cid = w
+            .add_channel(sid, "/stress", enc, &BTreeMap::new())
+            .unwrap();
+        let header = mcap::records::MessageHeader {
+            channel_id: cid,
+            sequence: 0,
+            log_time: 0,
+            publish_time: 0,
+        };
+        use prost::Message;
+        let data = StressSample::default().encode_to_vec();
+        w.write_to_known_channel(&header, &data).unwrap();
+        w.finish().unwrap();
+        drop(w);
+        let e = LogReader::open(&path).unwrap_err().to_string();
+        assert!(e.contains("/stress") && e.contains(schema), "{e}");
+    }
+}
+
+#[test]
+fn inconsistent_packed_arrays_are_rejected() {
+    let path = tmp("ragged.mcap");
+    let mut rec = Recorder::create(&path, RecorderOptions::default()).unwrap();
+    let specimen = itzdem::proto::Specimen {
+        x: vec![0.0; 4],
+        y: vec![0.0; 4],
+        radius: vec![1.0; 4],
+        phase: vec![0; 4],
+        itz_layer: vec![4; 4],
+        aggregate_id: vec![-1; 4],
+        ..Default::default()
+    };
+    rec.write_specimen(&specimen).unwrap();
+    rec.write_stress(&StressSample::default()).unwrap();
+    let frame = ParticleFrame {
+        step: 5,
+        ux: vec![0.0; 4],
+        uy: vec![0.0; 3],
+        rot: vec![0.0; 4],
+        ..Default::default()
+    };
+    rec.write_particles(&frame, 1e-3).unwrap();
+    rec.finish().unwrap();
+    let r = LogReader::open(&path).unwrap();
+    let fr = r.particle_frame_index()[0];
+    let e = r.particle_frame(&fr).unwrap_err().to_string();
+    assert!(e.contains("uy") && e.contains("3 entries"), "{e}");
+
+    let path = tmp("ragged-specimen.mcap");
+    let mut rec = Recorder::create(&path, RecorderOptions::default()).unwrap();
+    let bad = itzdem::proto::Specimen {
+        radius: vec![1.0; 3],
+        ..specimen
+    };
+    rec.write_specimen(&bad).unwrap();
+    rec.write_stress(&StressSample::default()).unwrap();
+    rec.finish().unwrap();
+    let e = LogReader::open(&path)
+        .unwrap()
+        .specimen()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("radius"), "{e}");
+}
+
+#[test]
+fn create_fails_early_naming_the_path() {
+    let path = tmp("no-such-dir").join("sub").join("run.mcap");
+    let e = Recorder::create(&path, RecorderOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("no-such-dir"), "{e}");
+}
+
+/// Absurd declared sizes: a chunk index claiming more bytes than the file holds.
+#[test]
+fn absurd_chunk_size_is_an_error() {
+    let path = tmp("absurd-src.mcap");
+    write_synthetic(&path, 50, 30, RecorderOptions::default());
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let ci = &summary.chunk_indexes[0];
+    // Chunk Index record layout: opcode, length, message_start_time, message_end_time,
+    // chunk_start_offset, ... Find it in the summary by its chunk_start_offset field.
+    let needle = ci.chunk_start_offset.to_le_bytes();
+    let footer = mcap::read::footer(&bytes).unwrap();
+    let start = footer.summary_start as usize;
+    let pos = (start..bytes.len() - 8)
+        .find(|&p| bytes[p] == 0x08 && bytes[p + 9 + 16..p + 9 + 24] == needle)
+        .expect("chunk index record");
+    // Layout after chunk_start_offset (+16): chunk_length u64 (+24), message index offsets map
+    // (u32 byte length at +32), message_index_length u64, compression string (u32 length),
+    // compressed_size u64, uncompressed_size u64.
+    let mut bad = bytes.clone();
+    let map_len = u32::from_le_bytes(bad[pos + 9 + 32..pos + 9 + 36].try_into().unwrap()) as usize;
+    let after_map = pos + 9 + 36 + map_len + 8;
+    let comp_len = u32::from_le_bytes(bad[after_map..after_map + 4].try_into().unwrap()) as usize;
+    assert_eq!(&bad[after_map + 4..after_map + 4 + comp_len], b"zstd");
+    let csize = after_map + 4 + comp_len;
+    bad[csize..csize + 8].copy_from_slice(&(1u64 << 40).to_le_bytes());
+    // Zero the footer's summary CRC (0 = not present) so the edit is not caught by the CRC.
+    let n = bad.len();
+    bad[n - 12..n - 8].copy_from_slice(&[0; 4]);
+    let p = tmp("absurd.mcap");
+    std::fs::write(&p, &bad).unwrap();
+    let e = LogReader::open(&p).unwrap_err().to_string();
+    assert!(e.contains("beyond the end of the file"), "{e}");
+
+    // Same chunk, sane compressed size but 2 GiB declared uncompressed.
+    let mut bad = bytes.clone();
+    bad[csize + 8..csize + 16].copy_from_slice(&(1u64 << 31).to_le_bytes());
+    bad[n - 12..n - 8].copy_from_slice(&[0; 4]);
+    std::fs::write(&p, &bad).unwrap();
+    let e = LogReader::open(&p).unwrap_err().to_string();
+    assert!(e.contains("uncompressed bytes (limit"), "{e}");
+}
+
+/// A few hundred deterministic mutations (byte flips, overwrites, truncations) of a small log:
+/// the reader must answer each with a value or an error, never a panic or a hang.
+#[test]
+fn mutated_logs_never_panic() {
+    let path = tmp("fuzz-src.mcap");
+    write_synthetic(&path, 40, 40, RecorderOptions::default());
+    let good = std::fs::read(&path).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2024);
+    let p = tmp("fuzz.mcap");
+    let (mut opened, mut failed) = (0, 0);
+    for round in 0..300 {
+        let mut b = good.clone();
+        match round % 4 {
+            0 => {
+                for _ in 0..rng.random_range(1..4) {
+                    let i = rng.random_range(0..b.len());
+                    b[i] ^= 1 << rng.random_range(0..8);
+                }
+            }
+            1 => {
+                let i = rng.random_range(0..b.len());
+                b[i] = rng.random();
+            }
+            2 => b.truncate(rng.random_range(0..b.len())),
+            _ => {
+                let i = rng.random_range(0..b.len().saturating_sub(8));
+                b[i..i + 8].copy_from_slice(&rng.random::<u64>().to_le_bytes());
+            }
+        }
+        std::fs::write(&p, &b).unwrap();
+        match LogReader::open(&p) {
+            Ok(r) => {
+                opened += 1;
+                let _ = r.specimen();
+                let _ = r.stress();
+                let _ = r.cracks();
+                let _ = r.run_info();
+                for fr in r.particle_frame_index() {
+                    let _ = r.particle_frame(&fr);
+                }
+                for fr in r.bond_frame_index() {
+                    let _ = r.bond_frame(&fr);
+                }
+            }
+            Err(_) => failed += 1,
+        }
+    }
+    // Both outcomes must occur, or the mutations are not exercising anything.
+    assert!(opened > 0 && failed > 0, "opened {opened}, failed {failed}");
+}
