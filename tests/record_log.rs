@@ -320,3 +320,54 @@ fn mutated_logs_never_panic() {
     // Both outcomes must occur, or the mutations are not exercising anything.
     assert!(opened > 0 && failed > 0, "opened {opened}, failed {failed}");
 }
+
+/// A crash (no `finish`, no `Drop`): every frame flushed before it is still readable.
+#[test]
+fn crashed_writer_leaves_flushed_frames_readable() {
+    let path = tmp("crash.mcap");
+    let mut rec = Recorder::create(&path, RecorderOptions::default()).unwrap();
+    let specimen = itzdem::proto::Specimen {
+        x: vec![0.0; 8],
+        y: vec![0.0; 8],
+        radius: vec![1.0; 8],
+        phase: vec![0; 8],
+        itz_layer: vec![4; 8],
+        aggregate_id: vec![-1; 8],
+        ..Default::default()
+    };
+    rec.write_specimen(&specimen).unwrap();
+    let mut frames = Vec::new();
+    for k in 1..=3u64 {
+        rec.write_stress(&StressSample {
+            step: k,
+            time: k as f64 * 1e-6,
+            ..Default::default()
+        })
+        .unwrap();
+        let f = ParticleFrame {
+            step: k,
+            time: k as f64 * 1e-6,
+            ux: vec![k as f32; 8],
+            uy: vec![0.5; 8],
+            rot: vec![0.0; 8],
+            ..Default::default()
+        };
+        rec.write_particles(&f, f.time).unwrap();
+        frames.push(f);
+    }
+    // Written after the last flush: may be lost, must not break what came before.
+    rec.write_stress(&StressSample {
+        step: 4,
+        ..Default::default()
+    })
+    .unwrap();
+    std::mem::forget(rec);
+    let r = LogReader::open(&path).unwrap();
+    assert!(r.truncated().is_some());
+    let idx = r.particle_frame_index();
+    assert_eq!(idx.len(), 3);
+    for (fr, f) in idx.iter().zip(&frames) {
+        assert_eq!(&r.particle_frame(fr).unwrap(), f);
+    }
+    assert!(r.stress().unwrap().len() >= 3);
+}
