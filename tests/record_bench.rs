@@ -92,7 +92,9 @@ fn bench_259k_particles() {
         let mut rec = Recorder::create(&path, opts).unwrap();
         rec.write_specimen(&specimen).unwrap();
         let base = std::fs::metadata(&path).unwrap().len();
-        let damage = vec![0f32; n];
+        let mut damage = vec![0f32; n];
+        let mut xs = specimen.x.clone();
+        let mut ys = specimen.y.clone();
         let mut raw = 0usize;
         let t0 = Instant::now();
         for f in &frames_data {
@@ -105,7 +107,15 @@ fn bench_259k_particles() {
             })
             .unwrap();
             if viz {
-                rec.write_viz_particles(&specimen.x, &specimen.y, &phase, &damage, f.time)
+                // Displaced positions and a growing damage field, as the engine would send.
+                for i in 0..n {
+                    xs[i] = specimen.x[i] + f64::from(f.ux[i]);
+                    ys[i] = specimen.y[i] + f64::from(f.uy[i]);
+                    if hash01(i as u64 + f.step) < 0.01 {
+                        damage[i] += 0.25;
+                    }
+                }
+                rec.write_viz_particles(&xs, &ys, &phase, &damage, f.time)
                     .unwrap();
                 raw += 16 * n + 120;
             }

@@ -8,12 +8,36 @@
 //! so that a tiny dt (or a crack reported with the time of its step) never goes backwards;
 //! `step` is inside every message so readers never depend on time arithmetic.
 //!
+//! Public API (everything a run or `analyze` needs):
+//!
+//! ```text
+//! Recorder::create(path: &Path, opts: RecorderOptions) -> Result<Recorder>
+//! rec.write_specimen(&proto::Specimen) -> Result<()>                        /specimen (t = 0)
+//! rec.write_particles(&proto::ParticleFrame, time_s: f64) -> Result<()>     /particles, flushed
+//! rec.write_bonds(&proto::BondFrame, time_s: f64) -> Result<()>             /bonds, flushed
+//! rec.write_crack(&proto::Crack) -> Result<()>                              /cracks (t = crack.time)
+//! rec.write_stress(&proto::StressSample) -> Result<()>                      /stress (t = sample.time)
+//! rec.write_viz_particles(x: &[f64], y: &[f64], phase: &[u8], damage: &[f32], time_s) -> Result<()>
+//! rec.write_viz_cracks(&[proto::Crack], time_s: f64) -> Result<()>          /viz/cracks
+//! rec.write_run_info(&proto::RunInfo) -> Result<()>                         /run
+//! rec.finish(self) -> Result<u64>                                           file size in bytes
+//!
+//! LogReader::open(path: &Path) -> Result<LogReader>
+//! r.truncated() -> Option<&str>;  r.is_indexed() -> bool;  r.message_counts() -> &BTreeMap<String, u64>
+//! r.specimen() -> Result<Specimen>;  r.stress() -> Result<Vec<StressSample>>;  r.cracks() -> Result<Vec<Crack>>
+//! r.run_info() -> Option<RunInfo>
+//! r.particle_frame_index() -> Vec<FrameRef>;  r.particle_frame(&FrameRef) -> Result<ParticleFrame>
+//! r.bond_frame_index() -> Vec<FrameRef>;      r.bond_frame(&FrameRef) -> Result<BondFrame>
+//! ```
+//!
 //! Crash safety: the recorder closes the current chunk and flushes the file after every
 //! particle, bond and point-cloud frame, so a killed process leaves every message up to the last
 //! large frame readable by a streaming reader ([`reader::LogReader`] falls back to one).
 
 pub mod channels;
 pub mod reader;
+
+pub use reader::{FrameRef, LogReader};
 
 use crate::proto::{self, foxglove};
 use crate::{Error, Result};
