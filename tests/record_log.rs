@@ -280,9 +280,15 @@ fn mutated_logs_never_panic() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2024);
     let p = tmp("fuzz.mcap");
     let (mut opened, mut failed) = (0, 0);
-    for round in 0..300 {
-        let mut b = good.clone();
-        match round % 4 {
+    // Half the rounds mutate a cut copy, which exercises the streaming (no summary) path.
+    let cut = good[..good.len() * 3 / 5].to_vec();
+    for round in 0..400 {
+        let mut b = if round % 2 == 0 {
+            good.clone()
+        } else {
+            cut.clone()
+        };
+        match (round / 2) % 4 {
             0 => {
                 for _ in 0..rng.random_range(1..4) {
                     let i = rng.random_range(0..b.len());
