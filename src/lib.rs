@@ -21,6 +21,7 @@ pub mod error;
 pub mod material;
 pub mod progress;
 pub mod proto;
+pub mod record;
 pub mod specimen;
 
 pub use error::{Error, Result};
