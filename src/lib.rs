@@ -16,6 +16,7 @@
 //! solver; `contact` is the pure contact law; `analysis` reads logs through `record`'s
 //! message types only, never the engine.
 
+pub mod analysis;
 pub mod config;
 pub mod error;
 pub mod material;

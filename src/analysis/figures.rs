@@ -1,0 +1,465 @@
+//! PNG figures (plotters, bitmap backend, DejaVu Sans registered as "sans-serif"):
+//!
+//! * `stress_strain.png`: stress and cumulative cracks vs strain, stage bands, A-E (paper Fig. 5);
+//! * `cracks_I.png` .. `cracks_V.png`: cumulative crack maps over the aggregate outlines,
+//!   coloured by phase and mode (Fig. 6);
+//! * `patterns_A.png` .. `patterns_E.png`: crack map with the two sides' mean displacement
+//!   arrows at the representative clusters, coloured by pattern (Figs. 7-8);
+//! * `angles.png`: histogram of the raw divergence angle per state.
+use super::curve::Curve;
+use super::patterns::Pattern;
+use super::{Report, RunData, STAGE_NAMES};
+use crate::error::{Error, Result};
+use crate::proto::{self, CrackMode};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::OnceLock;
+
+type DynResult<T = ()> = std::result::Result<T, Box<dyn std::error::Error>>;
+
+const FONT: &str = "sans-serif";
+
+/// Register the embedded font once; plotters' ab_glyph backend has no system fonts.
+fn ensure_font() -> Result<()> {
+    static OK: OnceLock<bool> = OnceLock::new();
+    let ok = *OK.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::Other(
+            "figures: could not register the DejaVu Sans font".into(),
+        ))
+    }
+}
+
+fn wrap(path: &Path, r: DynResult) -> Result<()> {
+    r.map_err(|e| Error::Other(format!("{}: {e}", path.display())))
+}
+
+const STAGE_COLOURS: [RGBColor; 5] = [
+    RGBColor(120, 200, 120),
+    RGBColor(120, 170, 230),
+    RGBColor(240, 200, 90),
+    RGBColor(240, 140, 90),
+    RGBColor(200, 120, 200),
+];
+
+/// Colour of a crack by phase group and mode.
+fn crack_colour(c: &proto::Crack) -> RGBColor {
+    let shear = CrackMode::try_from(c.mode) == Ok(CrackMode::Shear);
+    match (c.contact_class, shear) {
+        (1..=5, false) => RGBColor(220, 30, 30),
+        (1..=5, true) => RGBColor(255, 150, 0),
+        (6, false) => RGBColor(30, 80, 220),
+        (6, true) => RGBColor(0, 190, 220),
+        (0, false) => RGBColor(20, 140, 20),
+        (0, true) => RGBColor(150, 200, 0),
+        _ => RGBColor(0, 0, 0),
+    }
+}
+
+const CRACK_LEGEND: [(&str, RGBColor); 6] = [
+    ("ITZ tensile", RGBColor(220, 30, 30)),
+    ("ITZ shear", RGBColor(255, 150, 0)),
+    ("mortar tensile", RGBColor(30, 80, 220)),
+    ("mortar shear", RGBColor(0, 190, 220)),
+    ("aggregate tensile", RGBColor(20, 140, 20)),
+    ("aggregate shear", RGBColor(150, 200, 0)),
+];
+
+pub fn pattern_colour(p: Pattern) -> RGBColor {
+    match p {
+        Pattern::TensileCompliant => RGBColor(20, 160, 20),
+        Pattern::TensileOpposite => RGBColor(30, 80, 220),
+        Pattern::MixedTensileShear => RGBColor(240, 140, 0),
+        Pattern::ShearOpposite => RGBColor(210, 20, 20),
+    }
+}
+
+/// Write every figure into `dir`; returns the file names written.
+pub fn write_all(report: &Report, data: &RunData, dir: &Path) -> Result<Vec<String>> {
+    ensure_font()?;
+    let mut written = Vec::new();
+    let curve = Curve::new(data.stress, report.config.stages.peak_confirm_drop);
+    let mut cracks: Vec<&proto::Crack> = data.cracks.iter().collect();
+    cracks.sort_by_key(|c| c.step);
+    if let Some(curve) = &curve {
+        let p = dir.join("stress_strain.png");
+        wrap(&p, stress_strain(&p, report, curve, &cracks))?;
+        written.push("stress_strain.png".to_string());
+    }
+    for (k, st) in report.stages.iter().enumerate() {
+        let Some(end) = st.end_step else { continue };
+        let name = format!("cracks_{}.png", STAGE_NAMES[k]);
+        let p = dir.join(&name);
+        let title = format!(
+            "Stage {}: cracks up to strain {:.3} % ({} cracks)",
+            st.name,
+            st.end_strain.unwrap_or(0.0) * 100.0,
+            st.cracks.total
+        );
+        let upto: Vec<&proto::Crack> = cracks
+            .iter()
+            .copied()
+            .filter(|c| (c.step as f64) <= end)
+            .collect();
+        wrap(&p, crack_map(&p, report, data, &upto, &title, None))?;
+        written.push(name);
+    }
+    for st in &report.states {
+        let Some(fs) = st.frame_step else { continue };
+        let name = format!("patterns_{}.png", st.label);
+        let p = dir.join(&name);
+        let title = format!(
+            "State {} ({}): strain {:.3} %, {:.1} MPa, {} cracks",
+            st.label,
+            st.definition,
+            st.frame_strain.unwrap_or(0.0) * 100.0,
+            st.stress_mpa.unwrap_or(0.0),
+            st.cracks
+        );
+        let upto: Vec<&proto::Crack> = cracks.iter().copied().filter(|c| c.step <= fs).collect();
+        wrap(&p, crack_map(&p, report, data, &upto, &title, Some(st)))?;
+        written.push(name);
+    }
+    if report.states.iter().any(|s| s.reached) {
+        let p = dir.join("angles.png");
+        wrap(&p, angles(&p, report))?;
+        written.push("angles.png".to_string());
+    }
+    Ok(written)
+}
+
+fn stress_strain(path: &Path, r: &Report, c: &Curve, cracks: &[&proto::Crack]) -> DynResult {
+    let root = BitMapBackend::new(path, (1200, 800)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let xmax = c
+        .pts
+        .iter()
+        .map(|p| p.strain)
+        .fold(0.0f64, f64::max)
+        .max(1e-9)
+        * 100.0
+        * 1.02;
+    let xmin = c.pts.iter().map(|p| p.strain).fold(0.0f64, f64::min) * 100.0;
+    let ymax = c
+        .pts
+        .iter()
+        .map(|p| p.stress_mpa)
+        .fold(0.0f64, f64::max)
+        .max(1e-9)
+        * 1.1;
+    let ymin = c.pts.iter().map(|p| p.stress_mpa).fold(0.0f64, f64::min);
+    let cmax = (cracks.len() as f64).max(1.0) * 1.1;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Stress, cracks and stages vs axial strain", (FONT, 28))
+        .margin(15)
+        .x_label_area_size(55)
+        .y_label_area_size(75)
+        .right_y_label_area_size(90)
+        .build_cartesian_2d(xmin..xmax, ymin..ymax)?
+        .set_secondary_coord(xmin..xmax, 0.0..cmax);
+    chart
+        .configure_mesh()
+        .x_desc("axial strain (%)")
+        .y_desc("axial stress (MPa)")
+        .label_style((FONT, 18))
+        .axis_desc_style((FONT, 20))
+        .draw()?;
+    chart
+        .configure_secondary_axes()
+        .y_desc("cumulative cracks")
+        .label_style((FONT, 18))
+        .axis_desc_style((FONT, 20))
+        .draw()?;
+    // Stage bands.
+    let mut lo = xmin;
+    for (k, st) in r.stages.iter().enumerate() {
+        let Some(end) = st.end_strain else { break };
+        let hi = end * 100.0;
+        let col = STAGE_COLOURS[k];
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(lo, ymin), (hi, ymax)],
+            col.mix(0.18).filled(),
+        )))?;
+        chart.draw_series(std::iter::once(Text::new(
+            st.name.clone(),
+            (0.5 * (lo + hi), ymax * 0.97),
+            (FONT, 20).into_font().color(&BLACK),
+        )))?;
+        lo = hi;
+    }
+    chart
+        .draw_series(LineSeries::new(
+            c.pts.iter().map(|p| (p.strain * 100.0, p.stress_mpa)),
+            BLUE.stroke_width(2),
+        ))?
+        .label("axial stress")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+    // Cumulative cracks as a step curve on crack strains.
+    let mut cum = Vec::with_capacity(cracks.len() + 1);
+    cum.push((xmin, 0.0));
+    for (k, cr) in cracks.iter().enumerate() {
+        if cr.axial_strain.is_finite() {
+            let e = cr.axial_strain * 100.0;
+            cum.push((e, k as f64));
+            cum.push((e, (k + 1) as f64));
+        }
+    }
+    cum.push((xmax, cracks.len() as f64));
+    chart
+        .draw_secondary_series(LineSeries::new(cum, RED.stroke_width(2)))?
+        .label("cumulative cracks")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+    for st in r.states.iter().filter(|s| s.reached) {
+        let (Some(e), Some(s)) = (st.strain, st.stress_mpa) else {
+            continue;
+        };
+        chart.draw_series(std::iter::once(
+            EmptyElement::at((e * 100.0, s))
+                + Circle::new((0, 0), 6, BLACK.filled())
+                + Text::new(st.label.clone(), (8, -24), (FONT, 22).into_font()),
+        ))?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 18))
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
+fn draw_legend(
+    root: &DrawingArea<BitMapBackend, Shift>,
+    items: &[(&str, RGBColor)],
+    x: i32,
+    y: i32,
+) -> DynResult {
+    for (k, (name, col)) in items.iter().enumerate() {
+        let yy = y + 22 * k as i32;
+        root.draw(&Rectangle::new([(x, yy), (x + 16, yy + 14)], col.filled()))?;
+        root.draw(&Text::new(
+            name.to_string(),
+            (x + 22, yy - 1),
+            (FONT, 16).into_font(),
+        ))?;
+    }
+    Ok(())
+}
+
+fn crack_map(
+    path: &Path,
+    r: &Report,
+    data: &RunData,
+    cracks: &[&proto::Crack],
+    title: &str,
+    state: Option<&super::StateReport>,
+) -> DynResult {
+    let e = r.specimen.extent;
+    let (w, h) = (e.width() * 1e3, e.height() * 1e3);
+    let plot_h = 1100u32;
+    let plot_w = ((plot_h as f64 * w / h).round() as u32).clamp(200, 2400);
+    let legend_w = 230u32;
+    let root = BitMapBackend::new(path, (plot_w + legend_w + 90, plot_h + 110)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (left, right) = root.split_horizontally(plot_w + 90);
+    let mut chart = ChartBuilder::on(&left)
+        .caption(title, (FONT, 20))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(e.x0 * 1e3..e.x1 * 1e3, e.y0 * 1e3..e.y1 * 1e3)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x (mm)")
+        .y_desc("y (mm)")
+        .label_style((FONT, 14))
+        .draw()?;
+    let grey = RGBColor(225, 225, 225);
+    for a in &data.specimen.aggregates {
+        let n = a.vx.len().min(a.vy.len());
+        if n < 3 {
+            continue;
+        }
+        let pts: Vec<(f64, f64)> = (0..n).map(|i| (a.vx[i] * 1e3, a.vy[i] * 1e3)).collect();
+        chart.draw_series(std::iter::once(Polygon::new(pts.clone(), grey.filled())))?;
+        let mut closed = pts;
+        closed.push(closed[0]);
+        chart.draw_series(std::iter::once(PathElement::new(
+            closed,
+            RGBColor(150, 150, 150),
+        )))?;
+    }
+    // Crack segments: true length, at least ~3 px so single cracks stay visible.
+    let mm_per_px = h / plot_h as f64;
+    let dim = state.is_some();
+    chart.draw_series(
+        cracks
+            .iter()
+            .filter(|c| c.x.is_finite() && c.y.is_finite())
+            .map(|c| {
+                let len = (c.width * 1e3).max(3.0 * mm_per_px);
+                let t = super::cracks::tangent_angle(c.normal_angle);
+                let (dx, dy) = (0.5 * len * t.cos(), 0.5 * len * t.sin());
+                let (x, y) = (c.x * 1e3, c.y * 1e3);
+                let col = if dim {
+                    RGBColor(110, 110, 110)
+                } else {
+                    crack_colour(c)
+                };
+                PathElement::new(
+                    vec![(x - dx, y - dy), (x + dx, y + dy)],
+                    col.stroke_width(2),
+                )
+            }),
+    )?;
+    if let Some(st) = state {
+        // Arrow scale: the longest mean vector becomes 6 % of the height.
+        let umax = st
+            .representative
+            .iter()
+            .flat_map(|r| [r.measurement.mean_a, r.measurement.mean_b])
+            .map(|u| u[0].hypot(u[1]))
+            .fold(0.0f64, f64::max);
+        let scale = if umax > 0.0 {
+            0.06 * h / (umax * 1e3)
+        } else {
+            0.0
+        };
+        for rep in &st.representative {
+            let m = &rep.measurement;
+            let col = m.pattern.map_or(BLACK, pattern_colour);
+            for (c, u) in [(m.centroid_a, m.mean_a), (m.centroid_b, m.mean_b)] {
+                let (x0, y0) = (c[0] * 1e3, c[1] * 1e3);
+                let (x1, y1) = (x0 + u[0] * 1e3 * scale, y0 + u[1] * 1e3 * scale);
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(x0, y0), (x1, y1)],
+                    col.stroke_width(3),
+                )))?;
+                // Arrow head.
+                let (ax, ay) = (x1 - x0, y1 - y0);
+                let l = ax.hypot(ay);
+                if l > 0.0 {
+                    let hl = (0.3 * l).min(0.015 * h);
+                    let (ux, uy) = (ax / l, ay / l);
+                    for s in [-1.0, 1.0] {
+                        let (hx, hy) = (
+                            x1 - hl * (ux * 0.866 - s * uy * 0.5),
+                            y1 - hl * (uy * 0.866 + s * ux * 0.5),
+                        );
+                        chart.draw_series(std::iter::once(PathElement::new(
+                            vec![(x1, y1), (hx, hy)],
+                            col.stroke_width(3),
+                        )))?;
+                    }
+                }
+            }
+            chart.draw_series(std::iter::once(
+                EmptyElement::at((m.centre[0] * 1e3, m.centre[1] * 1e3))
+                    + Circle::new((0, 0), 5, col.filled())
+                    + Text::new(
+                        rep.number.to_string(),
+                        (7, -18),
+                        (FONT, 18).into_font().color(&col),
+                    ),
+            ))?;
+        }
+        let items: Vec<(&str, RGBColor)> = Pattern::ALL
+            .iter()
+            .map(|p| (p.name(), pattern_colour(*p)))
+            .collect();
+        draw_legend(&right, &items, 10, 60)?;
+        let mut y = 60 + 22 * 5;
+        right.draw(&Text::new(
+            "sites (cluster size, theta):",
+            (10, y),
+            (FONT, 15).into_font(),
+        ))?;
+        for rep in &st.representative {
+            y += 20;
+            let m = &rep.measurement;
+            let txt = format!(
+                "{}: n={} {:.0} deg",
+                rep.number,
+                rep.cluster_size,
+                m.theta_deg.unwrap_or(f64::NAN)
+            );
+            right.draw(&Text::new(txt, (10, y), (FONT, 15).into_font()))?;
+        }
+    } else {
+        draw_legend(&right, &CRACK_LEGEND, 10, 60)?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+fn angles(path: &Path, r: &Report) -> DynResult {
+    let root = BitMapBackend::new(path, (1500, 420)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let panels = root.split_evenly((1, r.states.len().max(1)));
+    let t = r.config.patterns.angle_thresholds_deg;
+    for (st, area) in r.states.iter().zip(panels.iter()) {
+        let mut bins = [0u32; 18];
+        for a in &st.angles_deg {
+            if a.is_finite() {
+                bins[((a / 10.0).floor() as usize).min(17)] += 1;
+            }
+        }
+        let ymax = bins.iter().copied().max().unwrap_or(0).max(1) as f64 * 1.1;
+        let cap = match st.mean_angle_deg {
+            Some(m) => format!("{}: n={}, mean {:.0} deg", st.label, st.angles_deg.len(), m),
+            None => format!("{}: no classified sites", st.label),
+        };
+        let mut chart = ChartBuilder::on(area)
+            .caption(cap, (FONT, 18))
+            .margin(8)
+            .x_label_area_size(40)
+            .y_label_area_size(45)
+            .build_cartesian_2d(0.0..180.0, 0.0..ymax)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_desc("theta (deg)")
+            .y_desc("clusters")
+            .x_labels(7)
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .label_style((FONT, 13))
+            .axis_desc_style((FONT, 14))
+            .draw()?;
+        chart.draw_series(bins.iter().enumerate().map(|(k, &n)| {
+            let mid = k as f64 * 10.0 + 5.0;
+            let col = if mid < t[0] {
+                pattern_colour(Pattern::TensileCompliant)
+            } else if mid < t[1] {
+                pattern_colour(Pattern::TensileOpposite)
+            } else if mid < t[2] {
+                pattern_colour(Pattern::MixedTensileShear)
+            } else {
+                pattern_colour(Pattern::ShearOpposite)
+            };
+            Rectangle::new(
+                [
+                    (k as f64 * 10.0 + 0.5, 0.0),
+                    (k as f64 * 10.0 + 9.5, n as f64),
+                ],
+                col.mix(0.8).filled(),
+            )
+        }))?;
+        for th in t {
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(th, 0.0), (th, ymax)],
+                BLACK.stroke_width(1),
+            )))?;
+        }
+    }
+    root.present()?;
+    Ok(())
+}

@@ -1,0 +1,760 @@
+//! Stage 5: a recorded run -> the paper's Section 4 results (report.json, report.md, figures).
+//!
+//! Input is in-memory protobuf messages ([`RunData`]) plus a [`FrameSource`] that loads one
+//! particle frame at a time, so memory stays at a few frames whatever the log size. The log
+//! reader (record) fills both; nothing here reads files except `write_outputs` writing them.
+//!
+//! Pipeline: [`curve`] (peak, secant E and nu, stage bounds, states A-E) -> [`cracks`] (counts
+//! by stage, class, mode, zone, orientation; clustering) -> [`patterns`] (displacement patterns
+//! at each state) -> [`report`] (JSON, Markdown) and [`figures`] (PNG).
+//!
+//! Inputs may come from foreign logs: array lengths are checked against the specimen, bad
+//! values are dropped with a warning in the report, and nothing indexes unchecked.
+
+pub mod config;
+pub mod cracks;
+pub mod curve;
+pub mod figures;
+pub mod grid;
+pub mod patterns;
+pub mod report;
+
+pub use config::{AnalysisConfig, DisplacementWindow};
+pub use report::write_outputs;
+
+use crate::error::{Error, Result};
+use crate::proto;
+use cracks::{CrackCounts, Extent, Orientation, ZoneCounts};
+use patterns::{Measurement, PatternSummary};
+use serde::{Deserialize, Serialize};
+
+/// Loads particle frames on demand.
+pub trait FrameSource {
+    /// `(step, axial strain)` of every recorded particle frame, in step order.
+    fn frame_steps(&self) -> Vec<(u64, f64)>;
+    /// The frame recorded at `step` (one of `frame_steps`).
+    fn load(&mut self, step: u64) -> Result<proto::ParticleFrame>;
+}
+
+/// A frame source with no frames (patterns are then skipped with a warning).
+pub struct NoFrames;
+
+impl FrameSource for NoFrames {
+    fn frame_steps(&self) -> Vec<(u64, f64)> {
+        Vec::new()
+    }
+    fn load(&mut self, step: u64) -> Result<proto::ParticleFrame> {
+        Err(Error::Other(format!(
+            "analysis: no particle frame at step {step}"
+        )))
+    }
+}
+
+/// Frames held in memory (tests, small logs).
+pub struct MemoryFrames(pub Vec<proto::ParticleFrame>);
+
+impl FrameSource for MemoryFrames {
+    fn frame_steps(&self) -> Vec<(u64, f64)> {
+        let mut v: Vec<(u64, f64)> = self.0.iter().map(|f| (f.step, f.axial_strain)).collect();
+        v.sort_by_key(|s| s.0);
+        v
+    }
+    fn load(&mut self, step: u64) -> Result<proto::ParticleFrame> {
+        self.0
+            .iter()
+            .find(|f| f.step == step)
+            .cloned()
+            .ok_or_else(|| Error::Other(format!("analysis: no particle frame at step {step}")))
+    }
+}
+
+/// Everything of a run except the particle frames.
+pub struct RunData<'a> {
+    pub specimen: &'a proto::Specimen,
+    /// /stress samples, any order.
+    pub stress: &'a [proto::StressSample],
+    /// /cracks, any order.
+    pub cracks: &'a [proto::Crack],
+    pub run: Option<&'a proto::RunInfo>,
+    /// Set by the reader when the log is incomplete (e.g. no summary, cut-off chunk).
+    pub truncated: Option<String>,
+}
+
+/// Report schema version (bump on incompatible change of report.json).
+pub const REPORT_VERSION: u32 = 1;
+
+/// Stage names in order.
+pub const STAGE_NAMES: [&str; 5] = ["I", "II", "III", "IV", "V"];
+/// State labels in order.
+pub const STATE_LABELS: [&str; 5] = ["A", "B", "C", "D", "E"];
+
+/// One loading stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StageReport {
+    pub name: String,
+    /// What bounds it, e.g. "0.50 -> 0.80 of peak, pre-peak".
+    pub definition: String,
+    /// The curve reaches the stage's start.
+    pub reached: bool,
+    /// The curve reaches the stage's end (stage V: the end of the record).
+    pub complete: bool,
+    pub start_strain: Option<f64>,
+    /// End of the stage, or the last sample for a stage the record leaves open.
+    pub end_strain: Option<f64>,
+    pub end_stress_mpa: Option<f64>,
+    pub end_step: Option<f64>,
+    /// Cumulative cracks up to the stage's end.
+    pub cracks: CrackCounts,
+    /// Cracks formed during the stage.
+    pub new_cracks: CrackCounts,
+    /// Where the new cracks are.
+    pub new_by_zone: ZoneCounts,
+    /// Orientation of the new cracks relative to the loading axis.
+    pub new_orientation: Orientation,
+}
+
+/// A representative site drawn in patterns_*.png.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Representative {
+    /// 1-based number shown on the figure.
+    pub number: u32,
+    /// Cracks in the cluster.
+    pub cluster_size: u32,
+    pub measurement: Measurement,
+}
+
+/// One state A-E.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StateReport {
+    pub label: String,
+    pub definition: String,
+    pub reached: bool,
+    /// Interpolated point on the stress curve.
+    pub strain: Option<f64>,
+    pub stress_mpa: Option<f64>,
+    pub step: Option<f64>,
+    /// The nearest recorded particle frame, where patterns are measured.
+    pub frame_step: Option<u64>,
+    pub frame_strain: Option<f64>,
+    /// Window start frame (`None` = start of loading).
+    pub window_start_step: Option<u64>,
+    /// Cracks formed up to the frame.
+    pub cracks: u64,
+    /// Clusters (macro-cracks and isolated cracks) at the frame.
+    pub clusters: u64,
+    pub largest_cluster: u64,
+    /// Pattern counts per cluster (raw angles, as in the paper).
+    pub patterns: patterns::PatternCounts,
+    /// Pattern counts per cluster after subtracting the affine field.
+    pub patterns_affine: patterns::PatternCounts,
+    /// Mean raw divergence angle over classified clusters (deg).
+    pub mean_angle_deg: Option<f64>,
+    pub mean_angle_affine_deg: Option<f64>,
+    pub mean_mode_angle_deg: Option<f64>,
+    /// The same measured at every single crack (`None` if disabled or not measured).
+    pub per_crack: Option<PatternSummary>,
+    /// Raw angles of classified clusters (deg), for the histogram.
+    pub angles_deg: Vec<f64>,
+    pub representative: Vec<Representative>,
+}
+
+/// RunInfo, if present.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub steps: u64,
+    pub wall_seconds: f64,
+    pub threads: u32,
+    pub levers: Vec<String>,
+    pub end_reason: String,
+    pub timestep: f64,
+    pub version: String,
+}
+
+/// Specimen facts the analysis used.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SpecimenSummary {
+    pub particles: u64,
+    pub bonds: u64,
+    pub aggregates: u64,
+    pub extent: Extent,
+    /// Mean particle diameter D (m); lengths in the config are multiples of it.
+    pub mean_diameter_m: Option<f64>,
+}
+
+/// The analysis result; `report.json` is this, serialised (schemas/report.schema.json).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub report_version: u32,
+    /// `null`, or why the record is incomplete (reader message and/or curve cut short).
+    pub truncated: Option<String>,
+    /// The maximum is confirmed by a later drop; if false, peak_* are the largest recorded.
+    pub peak_reached: bool,
+    pub peak_stress_mpa: f64,
+    pub peak_strain: f64,
+    pub peak_step: f64,
+    /// Secant modulus between the two configured fractions of peak (2D value, GPa).
+    pub youngs_modulus_gpa: Option<f64>,
+    /// Lateral over axial strain over the same range (2D value).
+    pub poisson_ratio: Option<f64>,
+    /// Strains bounding the secant.
+    pub modulus_strain_range: Option<[f64; 2]>,
+    pub final_strain: f64,
+    pub final_stress_mpa: f64,
+    pub stress_samples: u64,
+    pub particle_frames: u64,
+    /// Every crack in the log.
+    pub cracks: CrackCounts,
+    pub stages: Vec<StageReport>,
+    pub states: Vec<StateReport>,
+    pub run: Option<RunSummary>,
+    pub specimen: SpecimenSummary,
+    pub config: AnalysisConfig,
+    /// Things skipped or dropped, one line each.
+    pub warnings: Vec<String>,
+}
+
+fn extent_of(s: &proto::Specimen) -> Extent {
+    let n = s.x.len().min(s.y.len());
+    let (mut e, mut any) = (
+        Extent {
+            x0: f64::MAX,
+            y0: f64::MAX,
+            x1: f64::MIN,
+            y1: f64::MIN,
+        },
+        false,
+    );
+    for i in 0..n {
+        let r = s
+            .radius
+            .get(i)
+            .copied()
+            .filter(|r| r.is_finite())
+            .unwrap_or(0.0);
+        let (x, y) = (s.x[i], s.y[i]);
+        if x.is_finite() && y.is_finite() {
+            any = true;
+            e.x0 = e.x0.min(x - r);
+            e.y0 = e.y0.min(y - r);
+            e.x1 = e.x1.max(x + r);
+            e.y1 = e.y1.max(y + r);
+        }
+    }
+    if any && e.width() > 0.0 && e.height() > 0.0 {
+        return e;
+    }
+    let w = if s.width.is_finite() && s.width > 0.0 {
+        s.width
+    } else {
+        1.0
+    };
+    let h = if s.height.is_finite() && s.height > 0.0 {
+        s.height
+    } else {
+        1.0
+    };
+    Extent {
+        x0: 0.0,
+        y0: 0.0,
+        x1: w,
+        y1: h,
+    }
+}
+
+/// Reference position of a crack: midpoint of its two parent particles' initial positions (as
+/// `ck.fis` re-centres cracks on the ball mid-point), falling back to the recorded contact point.
+fn crack_position(c: &proto::Crack, x: &[f64], y: &[f64]) -> [f64; 2] {
+    let (i, j) = (c.particle_i as usize, c.particle_j as usize);
+    if let (Some(xi), Some(yi), Some(xj), Some(yj)) = (x.get(i), y.get(i), x.get(j), y.get(j)) {
+        let p = [0.5 * (xi + xj), 0.5 * (yi + yj)];
+        if p[0].is_finite() && p[1].is_finite() {
+            return p;
+        }
+    }
+    [c.x, c.y]
+}
+
+fn nearest_frame(frames: &[(u64, f64)], step: f64) -> Option<usize> {
+    (0..frames.len()).min_by(|&a, &b| {
+        let da = (frames[a].0 as f64 - step).abs();
+        let db = (frames[b].0 as f64 - step).abs();
+        da.total_cmp(&db)
+    })
+}
+
+/// Load a frame and check its arrays against the particle count.
+fn load_checked(frames: &mut dyn FrameSource, step: u64, n: usize) -> Result<proto::ParticleFrame> {
+    let f = frames.load(step)?;
+    if f.ux.len() != n || f.uy.len() != n {
+        return Err(Error::Other(format!(
+            "analysis: particle frame at step {step} has {}/{} displacements for {n} particles",
+            f.ux.len(),
+            f.uy.len()
+        )));
+    }
+    Ok(f)
+}
+
+/// Analyse a run. Fails only when there is no usable stress curve; every other defect of the
+/// input becomes a warning in the report.
+pub fn analyze(
+    data: &RunData,
+    frames: &mut dyn FrameSource,
+    cfg: &AnalysisConfig,
+) -> Result<Report> {
+    cfg.validate("analysis config")?;
+    let mut warnings = Vec::new();
+    let curve = curve::Curve::new(data.stress, cfg.stages.peak_confirm_drop).ok_or_else(|| {
+        Error::Other("analysis: the log has no stress samples with finite strain and stress".into())
+    })?;
+    if curve.dropped > 0 {
+        warnings.push(format!(
+            "{} stress samples with non-finite values dropped",
+            curve.dropped
+        ));
+    }
+    let peak = curve.peak_point();
+    let last = curve.last();
+    let elastic = curve::elastic(&curve, cfg);
+    let b = curve::bounds(&curve, cfg);
+
+    let mut truncated: Vec<String> = data.truncated.iter().cloned().collect();
+    if !curve.peak_reached {
+        truncated.push(format!(
+            "stress curve ends before a confirmed peak (largest {:.3} MPa at strain {:.3e}, last {:.3} MPa): \
+             stage bounds are taken against the largest recorded stress, stages III-V and states A-E are not located",
+            peak.stress_mpa, peak.strain, last.stress_mpa
+        ));
+    }
+
+    // Specimen.
+    let sp = data.specimen;
+    let n = sp.x.len();
+    let particles_ok = sp.y.len() == n && sp.radius.len() == n && n > 0;
+    if !particles_ok {
+        warnings.push(format!(
+            "specimen particle arrays disagree or are empty (x {}, y {}, radius {}): displacement patterns skipped",
+            sp.x.len(),
+            sp.y.len(),
+            sp.radius.len()
+        ));
+    }
+    let extent = extent_of(sp);
+    let mean_d = {
+        let (s, k) = sp
+            .radius
+            .iter()
+            .filter(|r| r.is_finite() && **r > 0.0)
+            .fold((0.0, 0u64), |(s, k), r| (s + r, k + 1));
+        (k > 0).then(|| 2.0 * s / k as f64)
+    };
+
+    // Cracks sorted by step (stable: log order within a step).
+    let mut cracks: Vec<&proto::Crack> = data.cracks.iter().collect();
+    cracks.sort_by_key(|c| c.step);
+    let bad_class = cracks.iter().filter(|c| c.contact_class > 6).count();
+    if bad_class > 0 {
+        warnings.push(format!(
+            "{bad_class} cracks with contact class > 6 counted in totals only"
+        ));
+    }
+    let bad_mode = cracks
+        .iter()
+        .filter(|c| {
+            !matches!(
+                proto::CrackMode::try_from(c.mode),
+                Ok(proto::CrackMode::Tensile | proto::CrackMode::Shear)
+            )
+        })
+        .count();
+    if bad_mode > 0 {
+        warnings.push(format!(
+            "{bad_mode} cracks with unspecified mode counted in totals only"
+        ));
+    }
+
+    let stages = stage_reports(&curve, &b, &cracks, &extent, cfg);
+
+    // States and patterns.
+    let frame_list = frames.frame_steps();
+    if frame_list.is_empty() {
+        warnings.push("no particle frames: displacement patterns skipped".into());
+    }
+    let mut states = Vec::new();
+    let mut prev_frame: Option<(u64, proto::ParticleFrame)> = None;
+    for (k, label) in STATE_LABELS.iter().enumerate() {
+        let definition = state_definition(k, cfg);
+        let mut st = StateReport {
+            label: label.to_string(),
+            definition,
+            reached: false,
+            strain: None,
+            stress_mpa: None,
+            step: None,
+            frame_step: None,
+            frame_strain: None,
+            window_start_step: None,
+            cracks: 0,
+            clusters: 0,
+            largest_cluster: 0,
+            patterns: Default::default(),
+            patterns_affine: Default::default(),
+            mean_angle_deg: None,
+            mean_angle_affine_deg: None,
+            mean_mode_angle_deg: None,
+            per_crack: None,
+            angles_deg: Vec::new(),
+            representative: Vec::new(),
+        };
+        if let Some(p) = b.states[k] {
+            st.reached = true;
+            st.strain = Some(p.strain);
+            st.stress_mpa = Some(p.stress_mpa);
+            st.step = Some(p.step);
+            st.cracks = cracks.iter().filter(|c| (c.step as f64) <= p.step).count() as u64;
+            if let Some(fi) = nearest_frame(&frame_list, p.step) {
+                let (fstep, fstrain) = frame_list[fi];
+                st.frame_step = Some(fstep);
+                st.frame_strain = Some(fstrain);
+                st.cracks = cracks.iter().filter(|c| c.step <= fstep).count() as u64;
+                if particles_ok && let Some(d) = mean_d {
+                    match state_patterns(
+                        data,
+                        frames,
+                        &frame_list,
+                        fi,
+                        &mut prev_frame,
+                        &curve,
+                        &cracks,
+                        d,
+                        cfg,
+                        &mut st,
+                    ) {
+                        Ok(()) => {}
+                        Err(e) => warnings.push(format!("state {label}: patterns skipped: {e}")),
+                    }
+                }
+            }
+        }
+        states.push(st);
+    }
+
+    let run = data.run.map(|r| RunSummary {
+        steps: r.steps,
+        wall_seconds: r.wall_seconds,
+        threads: r.threads,
+        levers: r.levers.clone(),
+        end_reason: r.end_reason.clone(),
+        timestep: r.timestep,
+        version: r.version.clone(),
+    });
+
+    Ok(Report {
+        report_version: REPORT_VERSION,
+        truncated: (!truncated.is_empty()).then(|| truncated.join("; ")),
+        peak_reached: curve.peak_reached,
+        peak_stress_mpa: peak.stress_mpa,
+        peak_strain: peak.strain,
+        peak_step: peak.step,
+        youngs_modulus_gpa: elastic.map(|e| e.youngs_modulus_gpa),
+        poisson_ratio: elastic.map(|e| e.poisson_ratio),
+        modulus_strain_range: elastic.map(|e| [e.lo.strain, e.hi.strain]),
+        final_strain: last.strain,
+        final_stress_mpa: last.stress_mpa,
+        stress_samples: curve.pts.len() as u64,
+        particle_frames: frame_list.len() as u64,
+        cracks: CrackCounts::of(cracks.iter().copied()),
+        stages,
+        states,
+        run,
+        specimen: SpecimenSummary {
+            particles: n as u64,
+            bonds: sp.bond_i.len() as u64,
+            aggregates: sp.aggregates.len() as u64,
+            extent,
+            mean_diameter_m: mean_d,
+        },
+        config: cfg.clone(),
+        warnings,
+    })
+}
+
+fn state_definition(k: usize, cfg: &AnalysisConfig) -> String {
+    match k {
+        0 => format!("{:.2} of peak, pre-peak", cfg.states.pre_peak),
+        1 => "peak".into(),
+        _ => format!("{:.2} of peak, post-peak", cfg.states.post_peak[k - 2]),
+    }
+}
+
+fn stage_reports(
+    curve: &curve::Curve,
+    b: &curve::Bounds,
+    cracks: &[&proto::Crack],
+    extent: &Extent,
+    cfg: &AnalysisConfig,
+) -> Vec<StageReport> {
+    let s = &cfg.stages;
+    let defs = [
+        format!("0 -> {:.2} of peak, pre-peak", s.stage1_end),
+        format!(
+            "{:.2} -> {:.2} of peak, pre-peak",
+            s.stage1_end, s.stage2_end
+        ),
+        format!("{:.2} of peak -> peak", s.stage2_end),
+        format!("peak -> {:.2} of peak, post-peak", s.post_peak_end),
+        format!("{:.2} of peak post-peak -> end of record", s.post_peak_end),
+    ];
+    let last = curve.last();
+    let first = curve.pts[0];
+    // Effective end step of each started stage: its end, or the last sample if left open.
+    let last_started = (0..5).rev().find(|&k| b.stage_started[k]).unwrap_or(0);
+    let mut out = Vec::new();
+    let mut prev_end: Option<curve::Point> = None;
+    for k in 0..5 {
+        let reached = b.stage_started[k];
+        let complete = b.stage_end[k].is_some();
+        let end = b.stage_end[k].or(if reached && k == last_started {
+            Some(last)
+        } else {
+            None
+        });
+        let start = if k == 0 { Some(first) } else { prev_end };
+        let lo = if k == 0 {
+            f64::NEG_INFINITY
+        } else {
+            prev_end.map_or(f64::INFINITY, |p| p.step)
+        };
+        // The open last stage collects every later crack too.
+        let hi = if k == last_started {
+            f64::INFINITY
+        } else {
+            end.map_or(f64::NEG_INFINITY, |p| p.step)
+        };
+        let in_stage: Vec<&proto::Crack> = if reached {
+            cracks
+                .iter()
+                .copied()
+                .filter(|c| (c.step as f64) > lo && (c.step as f64) <= hi)
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let cum_hi = if reached { hi } else { f64::NEG_INFINITY };
+        let cumulative =
+            CrackCounts::of(cracks.iter().copied().filter(|c| (c.step as f64) <= cum_hi));
+        let mut zones = ZoneCounts::default();
+        for c in &in_stage {
+            zones.add(cracks::zone(
+                extent,
+                c.x,
+                c.y,
+                cfg.zones.platen_band_fraction,
+                cfg.zones.centre_fraction,
+            ));
+        }
+        out.push(StageReport {
+            name: STAGE_NAMES[k].into(),
+            definition: defs[k].clone(),
+            reached,
+            complete: complete || (reached && k == 4),
+            start_strain: if reached {
+                start.map(|p| p.strain)
+            } else {
+                None
+            },
+            end_strain: end.map(|p| p.strain),
+            end_stress_mpa: end.map(|p| p.stress_mpa),
+            end_step: end.map(|p| p.step),
+            cracks: cumulative,
+            new_cracks: CrackCounts::of(in_stage.iter().copied()),
+            new_by_zone: zones,
+            new_orientation: cracks::orientation(in_stage.iter().copied()),
+        });
+        prev_end = end;
+    }
+    out
+}
+
+/// Measure the displacement patterns of one state into `st`.
+#[allow(clippy::too_many_arguments)]
+fn state_patterns(
+    data: &RunData,
+    frames: &mut dyn FrameSource,
+    frame_list: &[(u64, f64)],
+    fi: usize,
+    prev_frame: &mut Option<(u64, proto::ParticleFrame)>,
+    curve: &curve::Curve,
+    cracks: &[&proto::Crack],
+    d: f64,
+    cfg: &AnalysisConfig,
+    st: &mut StateReport,
+) -> Result<()> {
+    let sp = data.specimen;
+    let n = sp.x.len();
+    let (fstep, _) = frame_list[fi];
+    let frame = load_checked(frames, fstep, n)?;
+    // Window start.
+    let start_step: Option<u64> = match cfg.patterns.window {
+        DisplacementWindow::SinceStart => None,
+        DisplacementWindow::SincePreviousState => prev_frame.as_ref().map(|p| p.0),
+        DisplacementWindow::LastFrames(k) => fi.checked_sub(k as usize).map(|j| frame_list[j].0),
+    };
+    let start_frame = match start_step {
+        None => None,
+        Some(s) if prev_frame.as_ref().is_some_and(|p| p.0 == s) => prev_frame.take().map(|p| p.1),
+        Some(s) => Some(load_checked(frames, s, n)?),
+    };
+    st.window_start_step = start_step;
+    // Strain increments over the window (lateral from the stress samples, axial from frames).
+    let (eps_a0, lat0) = match (&start_frame, start_step) {
+        (Some(f), Some(s)) => (f.axial_strain, curve.lateral_at_step(s as f64)),
+        _ => (0.0, 0.0),
+    };
+    let eps_l = curve.lateral_at_step(fstep as f64) - lat0;
+    let eps_a = frame.axial_strain - eps_a0;
+    let field = patterns::Field::new(
+        &sp.x,
+        &sp.y,
+        (&frame.ux, &frame.uy),
+        start_frame
+            .as_ref()
+            .map(|f| (f.ux.as_slice(), f.uy.as_slice())),
+        (eps_l, eps_a),
+        2.0 * d,
+    );
+    let params = patterns::Params::new(&cfg.patterns, d);
+
+    // Cracks formed by the frame, at their reference positions.
+    let at: Vec<&proto::Crack> = cracks.iter().copied().filter(|c| c.step <= fstep).collect();
+    let pos: Vec<[f64; 2]> = at.iter().map(|c| crack_position(c, &sp.x, &sp.y)).collect();
+    let xs: Vec<f64> = pos.iter().map(|p| p[0]).collect();
+    let ys: Vec<f64> = pos.iter().map(|p| p[1]).collect();
+    let tang: Vec<f64> = at
+        .iter()
+        .map(|c| cracks::tangent_angle(c.normal_angle))
+        .collect();
+    let labels = cracks::cluster(
+        &xs,
+        &ys,
+        &tang,
+        cfg.clustering.distance_diameters * d,
+        cfg.clustering.angle_deg.to_radians(),
+    );
+    let n_clusters = labels.iter().map(|l| *l as usize + 1).max().unwrap_or(0);
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); n_clusters];
+    for (i, l) in labels.iter().enumerate() {
+        members[*l as usize].push(i);
+    }
+    let sites: Vec<patterns::Site> = members
+        .iter()
+        .map(|m| cluster_site(m, &xs, &ys, &tang, params.half_length))
+        .collect();
+    let ms = patterns::measure_all(&field, &sites, &params);
+    let sum = patterns::summarize(&ms);
+    st.clusters = n_clusters as u64;
+    st.largest_cluster = members.iter().map(|m| m.len()).max().unwrap_or(0) as u64;
+    st.patterns = sum.patterns;
+    st.patterns_affine = sum.patterns_affine;
+    st.mean_angle_deg = sum.mean_angle_deg;
+    st.mean_angle_affine_deg = sum.mean_angle_affine_deg;
+    st.mean_mode_angle_deg = sum.mean_mode_angle_deg;
+    st.angles_deg = ms
+        .iter()
+        .flatten()
+        .filter(|m| m.pattern.is_some())
+        .filter_map(|m| m.theta_deg)
+        .collect();
+    // Representatives: the largest classified clusters.
+    let mut order: Vec<usize> = (0..n_clusters)
+        .filter(|&c| ms[c].is_some_and(|m| m.pattern.is_some()))
+        .collect();
+    order.sort_by(|&a, &b| members[b].len().cmp(&members[a].len()).then(a.cmp(&b)));
+    st.representative = order
+        .iter()
+        .take(cfg.patterns.representative_per_state as usize)
+        .enumerate()
+        .filter_map(|(k, &c)| {
+            ms[c].map(|m| Representative {
+                number: k as u32 + 1,
+                cluster_size: members[c].len() as u32,
+                measurement: m,
+            })
+        })
+        .collect();
+    if cfg.patterns.per_crack {
+        let sites: Vec<patterns::Site> = (0..at.len())
+            .map(|i| patterns::Site {
+                centre: [xs[i], ys[i]],
+                tangent: tang[i],
+            })
+            .collect();
+        st.per_crack = Some(patterns::summarize(&patterns::measure_all(
+            &field, &sites, &params,
+        )));
+    }
+    *prev_frame = Some((fstep, frame));
+    Ok(())
+}
+
+/// A cluster's measuring site: the member nearest the centroid, with the line direction fitted
+/// to the members within `half_length` of it (PCA when elongated, else the mean crack line).
+fn cluster_site(
+    m: &[usize],
+    xs: &[f64],
+    ys: &[f64],
+    tang: &[f64],
+    half_length: f64,
+) -> patterns::Site {
+    let k = m.len().max(1) as f64;
+    let cx = m.iter().map(|&i| xs[i]).sum::<f64>() / k;
+    let cy = m.iter().map(|&i| ys[i]).sum::<f64>() / k;
+    let c = m
+        .iter()
+        .copied()
+        .min_by(|&a, &b| {
+            let da = (xs[a] - cx).hypot(ys[a] - cy);
+            let db = (xs[b] - cx).hypot(ys[b] - cy);
+            da.total_cmp(&db)
+        })
+        .unwrap_or(0);
+    let (x0, y0) = (
+        xs.get(c).copied().unwrap_or(cx),
+        ys.get(c).copied().unwrap_or(cy),
+    );
+    let near: Vec<usize> = m
+        .iter()
+        .copied()
+        .filter(|&i| (xs[i] - x0).hypot(ys[i] - y0) <= half_length)
+        .collect();
+    // Doubled-angle mean of crack lines (axial data).
+    let (s2, c2) = near.iter().fold((0.0, 0.0), |(s, cc), &i| {
+        (s + (2.0 * tang[i]).sin(), cc + (2.0 * tang[i]).cos())
+    });
+    let mut tangent = 0.5 * s2.atan2(c2);
+    if near.len() >= 3 {
+        let k = near.len() as f64;
+        let mx = near.iter().map(|&i| xs[i]).sum::<f64>() / k;
+        let my = near.iter().map(|&i| ys[i]).sum::<f64>() / k;
+        let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+        for &i in &near {
+            let (dx, dy) = (xs[i] - mx, ys[i] - my);
+            sxx += dx * dx;
+            sxy += dx * dy;
+            syy += dy * dy;
+        }
+        let tr = sxx + syy;
+        let disc = ((sxx - syy).powi(2) + 4.0 * sxy * sxy).sqrt();
+        let (l1, l2) = (0.5 * (tr + disc), 0.5 * (tr - disc));
+        if l1 > 4.0 * l2.max(0.0) && l1 > 0.0 {
+            tangent = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+        }
+    }
+    patterns::Site {
+        centre: [x0, y0],
+        tangent,
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,252 @@
+//! report.json (schema: `schemas/report.schema.json`) and report.md with tables and the
+//! figures embedded.
+use super::cracks::CrackCounts;
+use super::patterns::PatternCounts;
+use super::{RunData, figures};
+use crate::error::{Error, Result};
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::Report;
+
+/// Write `report.json`, the PNG figures and `report.md` into `out_dir` (created if missing).
+pub fn write_outputs(report: &Report, data: &RunData, out_dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
+    let json = serde_json::to_string_pretty(report)
+        .map_err(|e| Error::Other(format!("report.json: {e}")))?;
+    let p = out_dir.join("report.json");
+    std::fs::write(&p, json + "\n").map_err(|e| Error::io(&p, e))?;
+    let figs = figures::write_all(report, data, out_dir)?;
+    let p = out_dir.join("report.md");
+    std::fs::write(&p, markdown(report, &figs)).map_err(|e| Error::io(&p, e))?;
+    Ok(())
+}
+
+fn opt(v: Option<f64>, prec: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:.prec$}"),
+        _ => "-".into(),
+    }
+}
+
+fn pct(v: Option<f64>) -> String {
+    opt(v.map(|x| x * 100.0), 4)
+}
+
+fn counts_cells(c: &CrackCounts) -> String {
+    format!(
+        "{} | {} | {} | {} | {} | {} | {} | {} | {} | {}",
+        c.total, c.tensile, c.shear, c.aggregate, c.itz1, c.itz2, c.itz3, c.itz4, c.itz5, c.mortar
+    )
+}
+
+fn pattern_cells(p: &PatternCounts) -> String {
+    format!(
+        "{} | {} | {} | {} | {}",
+        p.tensile_compliant,
+        p.tensile_opposite,
+        p.mixed_tensile_shear,
+        p.shear_opposite,
+        p.unclassified
+    )
+}
+
+/// The Markdown report; `figures` are the PNG names written beside it.
+pub fn markdown(r: &Report, figures: &[String]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# itzdem run analysis\n");
+    if let Some(t) = &r.truncated {
+        let _ = writeln!(s, "> **Incomplete record:** {t}\n");
+    }
+    let _ = writeln!(s, "## Stress-strain curve\n");
+    let _ = writeln!(s, "| quantity | value |\n|---|---|");
+    let _ = writeln!(
+        s,
+        "| peak stress (MPa) | {:.3}{} |",
+        r.peak_stress_mpa,
+        if r.peak_reached {
+            ""
+        } else {
+            " (largest recorded; peak not reached)"
+        }
+    );
+    let _ = writeln!(s, "| peak strain (%) | {:.4} |", r.peak_strain * 100.0);
+    let m = &r.config.modulus;
+    let _ = writeln!(
+        s,
+        "| Young's modulus, 2D secant {:.0}-{:.0} % of peak (GPa) | {} |",
+        m.lower_fraction * 100.0,
+        m.upper_fraction * 100.0,
+        opt(r.youngs_modulus_gpa, 2)
+    );
+    let _ = writeln!(
+        s,
+        "| Poisson's ratio, 2D, same range | {} |",
+        opt(r.poisson_ratio, 3)
+    );
+    let _ = writeln!(
+        s,
+        "| final strain (%) / stress (MPa) | {:.4} / {:.3} |",
+        r.final_strain * 100.0,
+        r.final_stress_mpa
+    );
+    let _ = writeln!(
+        s,
+        "| stress samples / particle frames | {} / {} |",
+        r.stress_samples, r.particle_frames
+    );
+    let _ = writeln!(
+        s,
+        "| cracks: total / tensile / shear | {} / {} / {} |\n",
+        r.cracks.total, r.cracks.tensile, r.cracks.shear
+    );
+
+    let _ = writeln!(s, "## Stages (paper 4.1)\n");
+    let _ = writeln!(s, "Cumulative cracks at the end of each stage:\n");
+    let _ = writeln!(
+        s,
+        "| stage | bounds | end strain (%) | end stress (MPa) | total | tensile | shear | aggregate | itz1 | itz2 | itz3 | itz4 | itz5 | mortar |"
+    );
+    let _ = writeln!(
+        s,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for st in &r.stages {
+        let name = if !st.reached {
+            format!("{} (not reached)", st.name)
+        } else if !st.complete {
+            format!("{} (open)", st.name)
+        } else {
+            st.name.clone()
+        };
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {} | {} | {} |",
+            st.definition,
+            pct(st.end_strain),
+            opt(st.end_stress_mpa, 2),
+            counts_cells(&st.cracks)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nNew cracks per stage, their zone and orientation (angle of the crack line to the loading axis y; 0 = parallel, isotropic = 45):\n"
+    );
+    let _ = writeln!(
+        s,
+        "| stage | total | tensile | shear | aggregate | itz1 | itz2 | itz3 | itz4 | itz5 | mortar | centre | near platens | elsewhere | mean angle (deg) | within 30 deg |"
+    );
+    let _ = writeln!(
+        s,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for st in &r.stages {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            st.name,
+            counts_cells(&st.new_cracks),
+            st.new_by_zone.centre,
+            st.new_by_zone.near_platens,
+            st.new_by_zone.elsewhere,
+            opt(st.new_orientation.mean_angle_to_load_deg, 1),
+            opt(st.new_orientation.fraction_within_30deg_of_load, 2)
+        );
+    }
+
+    let _ = writeln!(s, "\n## States A-E and displacement patterns (paper 4.2)\n");
+    let p = &r.config.patterns;
+    let _ = writeln!(
+        s,
+        "Window: {:?}; side width {} D, segment {} D; thresholds {:?} deg; opposite vectors split at psi = {} deg. \
+         Counts per crack cluster (TC tensile compliant, TO tensile opposite, M mixed tensile-shear, SO shear opposite, U unclassified).\n",
+        p.window,
+        p.radius_diameters,
+        p.segment_length_diameters,
+        p.angle_thresholds_deg,
+        p.opening_sliding_split_deg
+    );
+    let _ = writeln!(
+        s,
+        "| state | definition | strain (%) | stress (MPa) | frame step | cracks | clusters | TC | TO | M | SO | U | mean theta (deg) | affine TC | affine TO | affine M | affine SO | affine U | mean affine theta | mean psi |"
+    );
+    let _ = writeln!(
+        s,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for st in &r.states {
+        let _ = writeln!(
+            s,
+            "| {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            st.label,
+            if st.reached { "" } else { " (not reached)" },
+            st.definition,
+            pct(st.strain),
+            opt(st.stress_mpa, 2),
+            st.frame_step.map_or("-".into(), |v| v.to_string()),
+            st.cracks,
+            st.clusters,
+            pattern_cells(&st.patterns),
+            opt(st.mean_angle_deg, 1),
+            pattern_cells(&st.patterns_affine),
+            opt(st.mean_angle_affine_deg, 1),
+            opt(st.mean_mode_angle_deg, 1),
+        );
+    }
+    if r.states.iter().any(|s| s.per_crack.is_some()) {
+        let _ = writeln!(s, "\nThe same at every single crack:\n");
+        let _ = writeln!(
+            s,
+            "| state | sites | TC | TO | M | SO | U | mean theta (deg) | mean psi (deg) |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+        for st in &r.states {
+            if let Some(pc) = &st.per_crack {
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {} | {} |",
+                    st.label,
+                    pc.sites,
+                    pattern_cells(&pc.patterns),
+                    opt(pc.mean_angle_deg, 1),
+                    opt(pc.mean_mode_angle_deg, 1)
+                );
+            }
+        }
+    }
+    if let Some(run) = &r.run {
+        let _ = writeln!(s, "\n## Run\n");
+        let _ = writeln!(
+            s,
+            "| steps | wall (s) | threads | levers | end | timestep (s) | version |\n|---|---|---|---|---|---|---|"
+        );
+        let _ = writeln!(
+            s,
+            "| {} | {:.1} | {} | {} | {} | {:.3e} | {} |",
+            run.steps,
+            run.wall_seconds,
+            run.threads,
+            if run.levers.is_empty() {
+                "-".into()
+            } else {
+                run.levers.join(", ")
+            },
+            run.end_reason,
+            run.timestep,
+            run.version
+        );
+    }
+    if !r.warnings.is_empty() {
+        let _ = writeln!(s, "\n## Warnings\n");
+        for w in &r.warnings {
+            let _ = writeln!(s, "- {w}");
+        }
+    }
+    if !figures.is_empty() {
+        let _ = writeln!(s, "\n## Figures\n");
+        for f in figures {
+            let _ = writeln!(s, "![{f}]({f})\n");
+        }
+    }
+    s
+}

@@ -1,0 +1,334 @@
+//! End-to-end checks of `analyze` on a synthetic run: a square lattice specimen, the piecewise
+//! linear curve of `curve::tests::synthetic`, a hand-made crack list and frames carrying
+//! homogeneous compression plus sliding on a vertical crack line.
+use super::*;
+use crate::proto::{Crack, CrackMode, ParticleFrame, Specimen, StressSample};
+
+const D: f64 = 1e-3;
+/// Columns and rows of the lattice; the crack line is at x = 20.5 D (between columns 20, 21).
+const NX: usize = 41;
+const NY: usize = 81;
+
+fn specimen() -> Specimen {
+    let mut s = Specimen {
+        width: NX as f64 * D,
+        height: NY as f64 * D,
+        thickness: 1.0,
+        ..Default::default()
+    };
+    for j in 0..NY {
+        for i in 0..NX {
+            s.x.push((i as f64 + 0.5) * D);
+            s.y.push((j as f64 + 0.5) * D);
+            s.radius.push(0.5 * D);
+            s.phase.push(0);
+            s.itz_layer.push(4);
+            s.aggregate_id.push(-1);
+        }
+    }
+    s.aggregates.push(proto::Polygon {
+        vx: vec![0.005, 0.012, 0.008],
+        vy: vec![0.010, 0.012, 0.020],
+        ..Default::default()
+    });
+    s
+}
+
+fn idx(i: usize, j: usize) -> u32 {
+    (j * NX + i) as u32
+}
+
+/// Cracks on the vertical line x = 21 D, rows `j`, at the given steps/classes/modes.
+fn cracks() -> Vec<Crack> {
+    let spec: [(u64, u32, CrackMode); 9] = [
+        (5000, 1, CrackMode::Tensile),
+        (12000, 2, CrackMode::Tensile),
+        (15000, 3, CrackMode::Shear),
+        (18000, 6, CrackMode::Tensile),
+        (20000, 0, CrackMode::Shear),
+        (25000, 6, CrackMode::Shear),
+        (30000, 5, CrackMode::Tensile),
+        (35000, 6, CrackMode::Tensile),
+        (45000, 4, CrackMode::Tensile),
+    ];
+    spec.iter()
+        .enumerate()
+        .map(|(k, &(step, class, mode))| {
+            let j = 36 + k;
+            Crack {
+                step,
+                axial_strain: step as f64 / 1e7,
+                x: 21.0 * D,
+                y: (j as f64 + 0.5) * D,
+                normal_angle: 0.0,
+                width: D,
+                mode: mode as i32,
+                contact_class: class,
+                particle_i: idx(20, j),
+                particle_j: idx(21, j),
+                ..Default::default()
+            }
+        })
+        .collect()
+}
+
+/// Frame at `step`: compression eps_a = step/1e7 about the bottom edge, lateral 0.2 eps_a about
+/// the left edge, and sliding +-s (s = 50 eps_a D) of the right/left halves along y.
+fn frame(step: u64) -> ParticleFrame {
+    let sp = specimen();
+    let ea = step as f64 / 1e7;
+    let s = 50.0 * ea * D;
+    let mut f = ParticleFrame {
+        step,
+        axial_strain: ea,
+        ..Default::default()
+    };
+    for i in 0..sp.x.len() {
+        let (x, y) = (sp.x[i], sp.y[i]);
+        let slide = if x > 21.0 * D { s } else { -s };
+        f.ux.push((0.2 * ea * x) as f32);
+        f.uy.push((-ea * y + slide) as f32);
+    }
+    f
+}
+
+fn frames() -> MemoryFrames {
+    MemoryFrames((0..=20).map(|k| frame(k * 2000)).collect())
+}
+
+fn run_with(stress: &[StressSample], frames: &mut dyn FrameSource) -> Report {
+    let sp = specimen();
+    let cr = cracks();
+    let data = RunData {
+        specimen: &sp,
+        stress,
+        cracks: &cr,
+        run: None,
+        truncated: None,
+    };
+    analyze(&data, frames, &AnalysisConfig::default()).unwrap()
+}
+
+#[test]
+fn hand_made_cracks_give_known_counts_per_stage() {
+    let r = run_with(&curve::tests::synthetic(200, 200), &mut NoFrames);
+    assert!(r.peak_reached);
+    assert!(r.truncated.is_none());
+    let cum: Vec<u64> = r.stages.iter().map(|s| s.cracks.total).collect();
+    assert_eq!(cum, vec![1, 3, 5, 7, 9]);
+    let new: Vec<u64> = r.stages.iter().map(|s| s.new_cracks.total).collect();
+    assert_eq!(new, vec![1, 2, 2, 2, 2]);
+    let s2 = &r.stages[1].new_cracks;
+    assert_eq!((s2.itz2, s2.itz3, s2.tensile, s2.shear), (1, 1, 1, 1));
+    let s3 = &r.stages[2].new_cracks;
+    assert_eq!(
+        (s3.mortar, s3.aggregate, s3.tensile, s3.shear),
+        (1, 1, 1, 1)
+    );
+    let s5 = &r.stages[4].cracks;
+    assert_eq!((s5.mortar, s5.itz(), s5.aggregate), (3, 5, 1));
+    // All cracks are vertical (parallel to the load) and in the centre zone.
+    assert_eq!(
+        r.stages[0].new_orientation.mean_angle_to_load_deg,
+        Some(0.0)
+    );
+    assert_eq!(r.stages[4].new_by_zone.centre, 2);
+    assert!(r.stages.iter().all(|s| s.reached && s.complete));
+    assert!((r.youngs_modulus_gpa.unwrap() - 20.0).abs() < 1e-9);
+    assert!((r.poisson_ratio.unwrap() - 0.2).abs() < 1e-9);
+    assert!(r.warnings.iter().any(|w| w.contains("no particle frames")));
+}
+
+#[test]
+fn curve_cut_short_before_peak_is_reported() {
+    let r = run_with(&curve::tests::synthetic(200, 0), &mut NoFrames);
+    assert!(!r.peak_reached);
+    let t = r.truncated.as_deref().unwrap();
+    assert!(t.contains("before a confirmed peak"), "{t}");
+    assert!(r.stages[0].complete && r.stages[1].complete);
+    assert!(r.stages[2].reached && !r.stages[2].complete);
+    assert!(!r.stages[3].reached && !r.stages[4].reached);
+    // The open stage III collects every later crack.
+    assert_eq!(r.stages[2].cracks.total, 9);
+    assert_eq!(r.stages[3].cracks.total, 0);
+    assert!(r.states.iter().all(|s| !s.reached));
+}
+
+#[test]
+fn sliding_crack_is_shear_opposite_at_every_state() {
+    let r = run_with(&curve::tests::synthetic(200, 200), &mut frames());
+    assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+    for st in &r.states {
+        assert!(st.reached, "{}", st.label);
+        // Frames every 2000 steps: the nearest one is within 1000 steps.
+        assert!((st.frame_step.unwrap() as f64 - st.step.unwrap()).abs() <= 1000.0);
+        assert!(st.clusters >= 1, "{}", st.label);
+        assert_eq!(
+            st.patterns.shear_opposite, st.clusters,
+            "{}: {:?}",
+            st.label, st.patterns
+        );
+        assert_eq!(st.patterns_affine.shear_opposite, st.clusters);
+        assert!(st.mean_mode_angle_deg.unwrap() > 89.0);
+        let pc = st.per_crack.unwrap();
+        assert_eq!(pc.patterns.shear_opposite, st.cracks);
+        assert_eq!(st.representative.len() as u64, st.clusters.min(8));
+    }
+    // State E (0.5 post-peak, step 33333, frame 34000) sees 7 cracks, in one vertical cluster.
+    let e = &r.states[4];
+    assert_eq!(e.frame_step, Some(34000));
+    assert_eq!(e.cracks, 7);
+    assert_eq!(e.clusters, 1);
+    let m = e.representative[0].measurement;
+    assert!((m.tangent_deg - 90.0).abs() < 1e-6);
+    // Jump = 2 s = 100 eps_a D along the crack.
+    let ea = e.frame_strain.unwrap();
+    assert!(
+        (m.sliding.abs() - 100.0 * ea * D).abs() < 1e-3 * 100.0 * ea * D,
+        "{m:?}"
+    );
+}
+
+#[test]
+fn mismatched_frame_lengths_are_a_warning_not_a_panic() {
+    let mut f = frames();
+    for fr in &mut f.0 {
+        fr.ux.pop();
+    }
+    let r = run_with(&curve::tests::synthetic(200, 200), &mut f);
+    assert!(
+        r.warnings.iter().any(|w| w.contains("displacements for")),
+        "{:?}",
+        r.warnings
+    );
+    assert!(r.states.iter().all(|s| s.patterns.classified() == 0));
+    // A crack pointing at particles that do not exist falls back to its recorded position.
+    let sp = specimen();
+    let mut cr = cracks();
+    cr[0].particle_i = u32::MAX;
+    cr[1].contact_class = 42;
+    let data = RunData {
+        specimen: &sp,
+        stress: &curve::tests::synthetic(200, 200),
+        cracks: &cr,
+        run: None,
+        truncated: Some("no summary section".into()),
+    };
+    let r = analyze(&data, &mut frames(), &AnalysisConfig::default()).unwrap();
+    assert!(r.truncated.as_deref().unwrap().contains("no summary"));
+    assert!(r.warnings.iter().any(|w| w.contains("class > 6")));
+    assert_eq!(r.cracks.total, 9);
+    // No stress at all is the one hard error.
+    let data = RunData {
+        specimen: &sp,
+        stress: &[],
+        cracks: &cr,
+        run: None,
+        truncated: None,
+    };
+    assert!(analyze(&data, &mut NoFrames, &AnalysisConfig::default()).is_err());
+}
+
+/// Every key the schema marks required is present in a serialised report.
+#[test]
+fn report_json_matches_schema_required_keys() {
+    let schema: serde_json::Value =
+        serde_json::from_str(include_str!("../../schemas/report.schema.json")).unwrap();
+    let r = run_with(&curve::tests::synthetic(200, 200), &mut frames());
+    let v = serde_json::to_value(&r).unwrap();
+    fn check(
+        schema: &serde_json::Value,
+        v: &serde_json::Value,
+        root: &serde_json::Value,
+        path: &str,
+    ) {
+        let schema = match schema.get("$ref").and_then(|r| r.as_str()) {
+            Some(rf) => {
+                let name = rf.trim_start_matches("#/$defs/");
+                &root["$defs"][name]
+            }
+            None => schema,
+        };
+        if let Some(req) = schema.get("required").and_then(|r| r.as_array()) {
+            for k in req {
+                let k = k.as_str().unwrap();
+                assert!(v.get(k).is_some(), "{path}: missing required `{k}`");
+            }
+        }
+        if let (Some(props), Some(obj)) = (
+            schema.get("properties").and_then(|p| p.as_object()),
+            v.as_object(),
+        ) {
+            for (k, sub) in props {
+                if let Some(val) = obj.get(k) {
+                    check(sub, val, root, &format!("{path}.{k}"));
+                }
+            }
+            if schema.get("additionalProperties") == Some(&serde_json::Value::Bool(false)) {
+                for k in obj.keys() {
+                    assert!(props.contains_key(k), "{path}: `{k}` not in schema");
+                }
+            }
+        }
+        if let (Some(items), Some(arr)) = (schema.get("items"), v.as_array()) {
+            for (i, val) in arr.iter().enumerate() {
+                check(items, val, root, &format!("{path}[{i}]"));
+            }
+        }
+    }
+    check(&schema, &v, &schema, "report");
+    // Round trip.
+    let back: Report = serde_json::from_value(v).unwrap();
+    assert_eq!(back, r);
+}
+
+#[test]
+fn write_outputs_writes_report_and_figures() {
+    let sp = specimen();
+    let cr = cracks();
+    let stress = curve::tests::synthetic(200, 200);
+    let data = RunData {
+        specimen: &sp,
+        stress: &stress,
+        cracks: &cr,
+        run: None,
+        truncated: None,
+    };
+    let r = analyze(&data, &mut frames(), &AnalysisConfig::default()).unwrap();
+    let dir = std::env::temp_dir().join(format!("itzdem-analysis-test-{}", std::process::id()));
+    write_outputs(&r, &data, &dir).unwrap();
+    let mut names = vec![
+        "report.json",
+        "report.md",
+        "stress_strain.png",
+        "angles.png",
+    ];
+    names.extend([
+        "cracks_I.png",
+        "cracks_II.png",
+        "cracks_III.png",
+        "cracks_IV.png",
+        "cracks_V.png",
+    ]);
+    names.extend([
+        "patterns_A.png",
+        "patterns_B.png",
+        "patterns_C.png",
+        "patterns_D.png",
+        "patterns_E.png",
+    ]);
+    for n in names {
+        let p = dir.join(n);
+        let len = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 100, "{n}: {len} bytes");
+    }
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(md.contains("![stress_strain.png](stress_strain.png)"));
+    assert!(md.contains("| III |"));
+    // Set ITZDEM_KEEP_FIGURES to look at the figures.
+    if std::env::var_os("ITZDEM_KEEP_FIGURES").is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    } else {
+        eprintln!("figures kept in {}", dir.display());
+    }
+}
