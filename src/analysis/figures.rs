@@ -378,7 +378,7 @@ fn crack_map(
         draw_legend(&right, &items, 10, 60)?;
         let mut y = 60 + 22 * 5;
         right.draw(&Text::new(
-            "sites (cluster size, theta):",
+            "sites (cluster/local cracks, theta):",
             (10, y),
             (FONT, 15).into_font(),
         ))?;
@@ -386,9 +386,10 @@ fn crack_map(
             y += 20;
             let m = &rep.measurement;
             let txt = format!(
-                "{}: n={} {:.0} deg",
+                "{}: {}/{} {:.0} deg",
                 rep.number,
                 rep.cluster_size,
+                rep.local_cracks,
                 m.theta_deg.unwrap_or(f64::NAN)
             );
             right.draw(&Text::new(txt, (10, y), (FONT, 15).into_font()))?;

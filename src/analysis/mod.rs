@@ -120,6 +120,8 @@ pub struct Representative {
     pub number: u32,
     /// Cracks in the cluster.
     pub cluster_size: u32,
+    /// Cluster cracks within half a window of the site.
+    pub local_cracks: u32,
     pub measurement: Measurement,
 }
 
@@ -142,18 +144,20 @@ pub struct StateReport {
     pub cracks: u64,
     /// Clusters (macro-cracks and isolated cracks) at the frame.
     pub clusters: u64,
+    /// Measured sites: each cluster cut into windows of the segment length.
+    pub segments: u64,
     pub largest_cluster: u64,
-    /// Pattern counts per cluster (raw angles, as in the paper).
+    /// Pattern counts per cluster segment (raw angles, as in the paper).
     pub patterns: patterns::PatternCounts,
-    /// Pattern counts per cluster after subtracting the affine field.
+    /// Pattern counts per cluster segment after subtracting the affine field.
     pub patterns_affine: patterns::PatternCounts,
-    /// Mean raw divergence angle over classified clusters (deg).
+    /// Mean raw divergence angle over classified segments (deg).
     pub mean_angle_deg: Option<f64>,
     pub mean_angle_affine_deg: Option<f64>,
     pub mean_mode_angle_deg: Option<f64>,
     /// The same measured at every single crack (`None` if disabled or not measured).
     pub per_crack: Option<PatternSummary>,
-    /// Raw angles of classified clusters (deg), for the histogram.
+    /// Raw angles of classified segments (deg), for the histogram.
     pub angles_deg: Vec<f64>,
     pub representative: Vec<Representative>,
 }
@@ -396,6 +400,7 @@ pub fn analyze(
             window_start_step: None,
             cracks: 0,
             clusters: 0,
+            segments: 0,
             largest_cluster: 0,
             patterns: Default::default(),
             patterns_affine: Default::default(),
@@ -646,13 +651,21 @@ fn state_patterns(
     for (i, l) in labels.iter().enumerate() {
         members[*l as usize].push(i);
     }
-    let sites: Vec<patterns::Site> = members
-        .iter()
-        .map(|m| cluster_site(m, &xs, &ys, &tang, params.half_length))
-        .collect();
+    // Each cluster is cut into segments of the window length; each segment is one site.
+    let mut sites: Vec<patterns::Site> = Vec::new();
+    let mut site_cluster: Vec<usize> = Vec::new();
+    let mut site_local: Vec<u32> = Vec::new();
+    for (c, m) in members.iter().enumerate() {
+        for (site, local) in cluster_sites(m, &xs, &ys, &tang, params.half_length) {
+            sites.push(site);
+            site_cluster.push(c);
+            site_local.push(local);
+        }
+    }
     let ms = patterns::measure_all(&field, &sites, &params);
     let sum = patterns::summarize(&ms);
     st.clusters = n_clusters as u64;
+    st.segments = sites.len() as u64;
     st.largest_cluster = members.iter().map(|m| m.len()).max().unwrap_or(0) as u64;
     st.patterns = sum.patterns;
     st.patterns_affine = sum.patterns_affine;
@@ -665,19 +678,43 @@ fn state_patterns(
         .filter(|m| m.pattern.is_some())
         .filter_map(|m| m.theta_deg)
         .collect();
-    // Representatives: the largest classified clusters.
-    let mut order: Vec<usize> = (0..n_clusters)
-        .filter(|&c| ms[c].is_some_and(|m| m.pattern.is_some()))
+    // Representatives: classified segments with the most cracks nearby, spread out by at
+    // least four window lengths so one macro-crack does not take every slot.
+    let mut order: Vec<usize> = (0..sites.len())
+        .filter(|&k| ms[k].is_some_and(|m| m.pattern.is_some()))
         .collect();
-    order.sort_by(|&a, &b| members[b].len().cmp(&members[a].len()).then(a.cmp(&b)));
-    st.representative = order
+    order.sort_by(|&a, &b| {
+        site_local[b]
+            .cmp(&site_local[a])
+            .then(
+                members[site_cluster[b]]
+                    .len()
+                    .cmp(&members[site_cluster[a]].len()),
+            )
+            .then(a.cmp(&b))
+    });
+    let min_sep = 8.0 * params.half_length;
+    let mut chosen: Vec<usize> = Vec::new();
+    for &k in &order {
+        if chosen.len() >= cfg.patterns.representative_per_state as usize {
+            break;
+        }
+        let [x, y] = sites[k].centre;
+        if chosen.iter().all(|&j| {
+            let [xj, yj] = sites[j].centre;
+            (x - xj).hypot(y - yj) >= min_sep
+        }) {
+            chosen.push(k);
+        }
+    }
+    st.representative = chosen
         .iter()
-        .take(cfg.patterns.representative_per_state as usize)
         .enumerate()
-        .filter_map(|(k, &c)| {
-            ms[c].map(|m| Representative {
-                number: k as u32 + 1,
-                cluster_size: members[c].len() as u32,
+        .filter_map(|(n, &k)| {
+            ms[k].map(|m| Representative {
+                number: n as u32 + 1,
+                cluster_size: members[site_cluster[k]].len() as u32,
+                local_cracks: site_local[k],
                 measurement: m,
             })
         })
@@ -697,37 +734,60 @@ fn state_patterns(
     Ok(())
 }
 
-/// A cluster's measuring site: the member nearest the centroid, with the line direction fitted
-/// to the members within `half_length` of it (PCA when elongated, else the mean crack line).
-fn cluster_site(
+/// A cluster's measuring sites: seeds picked greedily from the member nearest the centroid
+/// outwards, each at least one window length (`2 half_length`) from the others, so a small
+/// cluster gives one site and a macro-crack one per window along it. Each site's line is fitted
+/// to the members within `half_length` of its seed (PCA when elongated, else the mean crack
+/// line); the second value is that member count.
+fn cluster_sites(
     m: &[usize],
     xs: &[f64],
     ys: &[f64],
     tang: &[f64],
     half_length: f64,
-) -> patterns::Site {
+) -> Vec<(patterns::Site, u32)> {
     let k = m.len().max(1) as f64;
     let cx = m.iter().map(|&i| xs[i]).sum::<f64>() / k;
     let cy = m.iter().map(|&i| ys[i]).sum::<f64>() / k;
-    let c = m
+    let mut by_dist: Vec<usize> = m.to_vec();
+    by_dist.sort_by(|&a, &b| {
+        let da = (xs[a] - cx).hypot(ys[a] - cy);
+        let db = (xs[b] - cx).hypot(ys[b] - cy);
+        da.total_cmp(&db).then(a.cmp(&b))
+    });
+    let spacing = 2.0 * half_length;
+    let mut seeds: Vec<usize> = Vec::new();
+    for &i in &by_dist {
+        if seeds
+            .iter()
+            .all(|&s| (xs[i] - xs[s]).hypot(ys[i] - ys[s]) >= spacing)
+        {
+            seeds.push(i);
+        }
+    }
+    seeds
         .iter()
-        .copied()
-        .min_by(|&a, &b| {
-            let da = (xs[a] - cx).hypot(ys[a] - cy);
-            let db = (xs[b] - cx).hypot(ys[b] - cy);
-            da.total_cmp(&db)
+        .map(|&s| {
+            let (x0, y0) = (xs[s], ys[s]);
+            let near: Vec<usize> = m
+                .iter()
+                .copied()
+                .filter(|&i| (xs[i] - x0).hypot(ys[i] - y0) <= half_length)
+                .collect();
+            (
+                patterns::Site {
+                    centre: [x0, y0],
+                    tangent: line_direction(&near, xs, ys, tang),
+                },
+                near.len() as u32,
+            )
         })
-        .unwrap_or(0);
-    let (x0, y0) = (
-        xs.get(c).copied().unwrap_or(cx),
-        ys.get(c).copied().unwrap_or(cy),
-    );
-    let near: Vec<usize> = m
-        .iter()
-        .copied()
-        .filter(|&i| (xs[i] - x0).hypot(ys[i] - y0) <= half_length)
-        .collect();
-    // Doubled-angle mean of crack lines (axial data).
+        .collect()
+}
+
+/// Direction (rad) of the line through cracks `near`: the principal axis of their centres when
+/// clearly elongated (eigenvalue ratio > 4), else the doubled-angle mean of their crack lines.
+fn line_direction(near: &[usize], xs: &[f64], ys: &[f64], tang: &[f64]) -> f64 {
     let (s2, c2) = near.iter().fold((0.0, 0.0), |(s, cc), &i| {
         (s + (2.0 * tang[i]).sin(), cc + (2.0 * tang[i]).cos())
     });
@@ -737,7 +797,7 @@ fn cluster_site(
         let mx = near.iter().map(|&i| xs[i]).sum::<f64>() / k;
         let my = near.iter().map(|&i| ys[i]).sum::<f64>() / k;
         let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-        for &i in &near {
+        for &i in near {
             let (dx, dy) = (xs[i] - mx, ys[i] - my);
             sxx += dx * dx;
             sxy += dx * dy;
@@ -746,14 +806,11 @@ fn cluster_site(
         let tr = sxx + syy;
         let disc = ((sxx - syy).powi(2) + 4.0 * sxy * sxy).sqrt();
         let (l1, l2) = (0.5 * (tr + disc), 0.5 * (tr - disc));
-        if l1 > 4.0 * l2.max(0.0) && l1 > 0.0 {
+        if l1 > 0.0 && l1 > 4.0 * l2.max(0.0) {
             tangent = 0.5 * (2.0 * sxy).atan2(sxx - syy);
         }
     }
-    patterns::Site {
-        centre: [x0, y0],
-        tangent,
-    }
+    tangent
 }
 
 #[cfg(test)]

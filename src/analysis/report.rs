@@ -159,7 +159,7 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
     let _ = writeln!(
         s,
         "Window: {:?}; side width {} D, segment {} D; thresholds {:?} deg; opposite vectors split at psi = {} deg. \
-         Counts per crack cluster (TC tensile compliant, TO tensile opposite, M mixed tensile-shear, SO shear opposite, U unclassified).\n",
+         Clusters are cut into segments of the window length; counts are per segment (TC tensile compliant, TO tensile opposite, M mixed tensile-shear, SO shear opposite, U unclassified).\n",
         p.window,
         p.radius_diameters,
         p.segment_length_diameters,
@@ -168,7 +168,7 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
     );
     let _ = writeln!(
         s,
-        "| state | definition | strain (%) | stress (MPa) | frame step | cracks | clusters | TC | TO | M | SO | U | mean theta (deg) | affine TC | affine TO | affine M | affine SO | affine U | mean affine theta | mean psi |"
+        "| state | definition | strain (%) | stress (MPa) | frame step | cracks | clusters | segments | TC | TO | M | SO | U | mean theta (deg) | affine TC | affine TO | affine M | affine SO | affine U | mean affine theta | mean psi |"
     );
     let _ = writeln!(
         s,
@@ -177,7 +177,7 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
     for st in &r.states {
         let _ = writeln!(
             s,
-            "| {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             st.label,
             if st.reached { "" } else { " (not reached)" },
             st.definition,
@@ -186,6 +186,7 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
             st.frame_step.map_or("-".into(), |v| v.to_string()),
             st.cracks,
             st.clusters,
+            st.segments,
             pattern_cells(&st.patterns),
             opt(st.mean_angle_deg, 1),
             pattern_cells(&st.patterns_affine),

@@ -164,15 +164,17 @@ fn sliding_crack_is_shear_opposite_at_every_state() {
         assert!((st.frame_step.unwrap() as f64 - st.step.unwrap()).abs() <= 1000.0);
         assert!(st.clusters >= 1, "{}", st.label);
         assert_eq!(
-            st.patterns.shear_opposite, st.clusters,
+            st.patterns.shear_opposite, st.segments,
             "{}: {:?}",
             st.label, st.patterns
         );
-        assert_eq!(st.patterns_affine.shear_opposite, st.clusters);
+        assert_eq!(st.patterns_affine.shear_opposite, st.segments);
         assert!(st.mean_mode_angle_deg.unwrap() > 89.0);
         let pc = st.per_crack.unwrap();
         assert_eq!(pc.patterns.shear_opposite, st.cracks);
-        assert_eq!(st.representative.len() as u64, st.clusters.min(8));
+        // The cracks span at most 8 rows (one window): one cluster, one segment.
+        assert_eq!((st.clusters, st.segments), (1, 1));
+        assert_eq!(st.representative.len(), 1);
     }
     // State E (0.5 post-peak, step 33333, frame 34000) sees 7 cracks, in one vertical cluster.
     let e = &r.states[4];
@@ -227,6 +229,37 @@ fn mismatched_frame_lengths_are_a_warning_not_a_panic() {
         truncated: None,
     };
     assert!(analyze(&data, &mut NoFrames, &AnalysisConfig::default()).is_err());
+}
+
+#[test]
+fn long_cluster_is_cut_into_window_segments_along_its_line() {
+    // 41 cracks on a line at 30 deg, 1 mm apart, window 8 mm: seeds every >= 8 mm from the
+    // middle outwards -> the middle one and 2 on each side (at 8 and 16 mm; 20 mm ends are
+    // within 8 mm of the 16 mm seeds).
+    let phi = 30f64.to_radians();
+    let xs: Vec<f64> = (0..41)
+        .map(|k| (k as f64 - 20.0) * 1e-3 * phi.cos())
+        .collect();
+    let ys: Vec<f64> = (0..41)
+        .map(|k| (k as f64 - 20.0) * 1e-3 * phi.sin())
+        .collect();
+    // Crack lines scattered +-20 deg about the chain: PCA of the centres must win.
+    let tang: Vec<f64> = (0..41)
+        .map(|k| phi + if k % 2 == 0 { 0.35 } else { -0.2 })
+        .collect();
+    let m: Vec<usize> = (0..41).collect();
+    let sites = cluster_sites(&m, &xs, &ys, &tang, 4e-3);
+    assert_eq!(sites.len(), 5);
+    assert!(sites[0].0.centre[0].abs() < 1e-12 && sites[0].0.centre[1].abs() < 1e-12);
+    assert_eq!(sites[0].1, 9);
+    for (s, _) in &sites {
+        let d = (s.tangent - phi).rem_euclid(std::f64::consts::PI);
+        assert!(d.min(std::f64::consts::PI - d) < 1e-9, "{s:?}");
+    }
+    // A single crack is its own site with its own line.
+    let one = cluster_sites(&[3], &xs, &ys, &tang, 4e-3);
+    assert_eq!(one.len(), 1);
+    assert!((one[0].0.tangent - (phi - 0.2)).abs() < 1e-12);
 }
 
 /// Every key the schema marks required is present in a serialised report.
@@ -331,4 +364,181 @@ fn write_outputs_writes_report_and_figures() {
     } else {
         eprintln!("figures kept in {}", dir.display());
     }
+}
+
+/// Full-scale timing (run with `cargo test --release --lib full_scale -- --ignored --nocapture`):
+/// 255k particles, 10^5 cracks, 1000 stress samples, 40 frames. Cracks sit on aggregate
+/// rims (ITZ) before the peak and on two crossing diagonal bands after it; frames carry
+/// compression plus sliding across the first band.
+#[test]
+#[ignore]
+fn full_scale_synthetic_run_is_fast() {
+    use rand::{Rng, SeedableRng};
+    let t0 = std::time::Instant::now();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (w, h, a) = (0.150, 0.300, 0.42e-3);
+    let (nx, ny) = ((w / a) as usize, (h / a) as usize);
+    let mut sp = Specimen {
+        width: w,
+        height: h,
+        thickness: 1.0,
+        ..Default::default()
+    };
+    for j in 0..ny {
+        for i in 0..nx {
+            sp.x.push((i as f64 + 0.5 + 0.1 * rng.random::<f64>()) * a);
+            sp.y.push((j as f64 + 0.5 + 0.1 * rng.random::<f64>()) * a);
+            sp.radius.push(0.2e-3 + 0.05e-3 * rng.random::<f64>());
+        }
+    }
+    let mut aggs = Vec::new();
+    for _ in 0..120 {
+        let (cx, cy, r) = (
+            0.015 + 0.12 * rng.random::<f64>(),
+            0.015 + 0.27 * rng.random::<f64>(),
+            0.004 + 0.008 * rng.random::<f64>(),
+        );
+        let k = 6 + (rng.random::<u32>() % 4) as usize;
+        let mut p = proto::Polygon {
+            centre_x: cx,
+            centre_y: cy,
+            radius: r,
+            ..Default::default()
+        };
+        for v in 0..k {
+            let th = v as f64 / k as f64 * std::f64::consts::TAU;
+            p.vx.push(cx + r * th.cos());
+            p.vy.push(cy + r * th.sin());
+        }
+        aggs.push((cx, cy, r));
+        sp.aggregates.push(p);
+    }
+    let stress: Vec<StressSample> = (0..1000)
+        .map(|k| {
+            let e = k as f64 * 5e-6;
+            let s = if e <= 0.0025 {
+                40.0 * (1.0 - (1.0 - e / 0.0025).powi(2))
+            } else {
+                40.0 * (-(e - 0.0025) / 0.0012).exp().max(0.1)
+            };
+            StressSample {
+                step: k * 1000,
+                axial_strain: e,
+                axial_stress_mpa: s,
+                lateral_strain: 0.18 * e,
+                ..Default::default()
+            }
+        })
+        .collect();
+    let nearest = |x: f64, y: f64| -> u32 {
+        let i = ((x / a) as usize).min(nx - 1);
+        let j = ((y / a) as usize).min(ny - 1);
+        (j * nx + i) as u32
+    };
+    let mut cr = Vec::with_capacity(100_000);
+    for k in 0..100_000u64 {
+        // 3000 cracks before the peak (step 500k), the rest spread over the softening branch.
+        let step = if k < 3000 {
+            k * 166
+        } else {
+            500_000 + (k - 3000) * 499_000 / 97_000
+        };
+        let (x, y, na, class) = if k < 3000 || rng.random::<f64>() < 0.3 {
+            let (cx, cy, r) = aggs[(rng.random::<u32>() % aggs.len() as u32) as usize];
+            let th = rng.random::<f64>() * std::f64::consts::TAU;
+            (
+                cx + r * th.cos(),
+                cy + r * th.sin(),
+                th,
+                1 + rng.random::<u32>() % 5,
+            )
+        } else {
+            // Two diagonal bands, top-left to bottom-right and top-right to bottom-left.
+            let s = rng.random::<f64>();
+            let off = 0.004 * (rng.random::<f64>() - 0.5);
+            let (x, y) = if rng.random::<f64>() < 0.6 {
+                (s * w + off, h - s * h)
+            } else {
+                (s * w + off, s * h)
+            };
+            let na = (2.0f64).atan2(1.0) + 0.3 * (rng.random::<f64>() - 0.5);
+            (x, y, na, 6)
+        };
+        let mode = if rng.random::<f64>() < 0.8 {
+            CrackMode::Tensile
+        } else {
+            CrackMode::Shear
+        };
+        let p = nearest(x, y);
+        cr.push(Crack {
+            step,
+            axial_strain: step as f64 * 5e-9,
+            x,
+            y,
+            normal_angle: na,
+            width: 0.45e-3,
+            mode: mode as i32,
+            contact_class: class,
+            particle_i: p,
+            particle_j: p + 1,
+            ..Default::default()
+        });
+    }
+    let n_frames = 40u64;
+    let frames_v: Vec<ParticleFrame> = (0..n_frames)
+        .map(|k| {
+            let step = k * 25_000;
+            let ea = step as f64 * 5e-9;
+            let post = (ea - 0.0025).max(0.0);
+            let mut f = ParticleFrame {
+                step,
+                axial_strain: ea,
+                ..Default::default()
+            };
+            for i in 0..sp.x.len() {
+                let (x, y) = (sp.x[i], sp.y[i]);
+                // Signed side of the band y = h - x h / w.
+                let side = (y - (h - x * h / w)).signum();
+                let slide = 0.5 * side * post * h;
+                f.ux.push((0.18 * ea * (x - w / 2.0) + slide * 0.447) as f32);
+                f.uy.push((-ea * y - slide * 0.894) as f32);
+            }
+            f
+        })
+        .collect();
+    let mut frames = MemoryFrames(frames_v);
+    let t_build = t0.elapsed();
+    let data = RunData {
+        specimen: &sp,
+        stress: &stress,
+        cracks: &cr,
+        run: None,
+        truncated: None,
+    };
+    let t1 = std::time::Instant::now();
+    let r = analyze(&data, &mut frames, &AnalysisConfig::default()).unwrap();
+    let t_an = t1.elapsed();
+    let dir = std::env::temp_dir().join("itzdem-analysis-full-scale");
+    let t2 = std::time::Instant::now();
+    write_outputs(&r, &data, &dir).unwrap();
+    let t_out = t2.elapsed();
+    eprintln!(
+        "particles {}, cracks {}, samples {}, frames {}: build {:.2?}, analyze {:.2?}, outputs {:.2?} ({})",
+        sp.x.len(),
+        cr.len(),
+        stress.len(),
+        n_frames,
+        t_build,
+        t_an,
+        t_out,
+        dir.display()
+    );
+    for st in &r.states {
+        eprintln!(
+            "{} clusters {} patterns {:?}",
+            st.label, st.segments, st.patterns
+        );
+    }
+    assert!(r.states.iter().all(|s| s.reached));
+    assert!(t_an.as_secs_f64() < 30.0);
 }
