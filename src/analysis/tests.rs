@@ -456,12 +456,13 @@ fn full_scale_synthetic_run_is_fast() {
             // Two diagonal bands, top-left to bottom-right and top-right to bottom-left.
             let s = rng.random::<f64>();
             let off = 0.004 * (rng.random::<f64>() - 0.5);
-            let (x, y) = if rng.random::<f64>() < 0.6 {
-                (s * w + off, h - s * h)
+            // Crack lines follow their band (normal perpendicular to it), +-8.6 deg.
+            let jitter = 0.3 * (rng.random::<f64>() - 0.5);
+            let (x, y, na) = if rng.random::<f64>() < 0.6 {
+                (s * w + off, h - s * h, 1.0f64.atan2(2.0) + jitter)
             } else {
-                (s * w + off, s * h)
+                (s * w + off, s * h, (-1.0f64).atan2(2.0) + jitter)
             };
-            let na = (2.0f64).atan2(1.0) + 0.3 * (rng.random::<f64>() - 0.5);
             (x, y, na, 6)
         };
         let mode = if rng.random::<f64>() < 0.8 {
