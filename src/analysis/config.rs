@@ -451,6 +451,17 @@ mod tests {
     }
 
     #[test]
+    fn example_file_states_the_defaults() {
+        let c = AnalysisConfig::from_toml(
+            include_str!("../../pipelines/analysis.toml"),
+            "pipelines/analysis.toml",
+        )
+        .unwrap();
+        assert_eq!(c, AnalysisConfig::default());
+        assert_eq!(AnalysisConfig::load(None).unwrap(), c);
+    }
+
+    #[test]
     fn partial_file_and_window_forms() {
         let c = AnalysisConfig::from_toml(
             "[analysis.patterns]\nwindow = { last_frames = 4 }\n[analysis.stages]\nstage1_end = 0.4\n",

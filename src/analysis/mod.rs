@@ -380,7 +380,9 @@ pub fn analyze(
     let stages = stage_reports(&curve, &b, &cracks, &extent, cfg);
 
     // States and patterns.
-    let frame_list = frames.frame_steps();
+    let mut frame_list = frames.frame_steps();
+    frame_list.sort_by_key(|f| f.0);
+    frame_list.dedup_by_key(|f| f.0);
     if frame_list.is_empty() {
         warnings.push("no particle frames: displacement patterns skipped".into());
     }

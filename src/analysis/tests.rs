@@ -192,6 +192,45 @@ fn sliding_crack_is_shear_opposite_at_every_state() {
 }
 
 #[test]
+fn incremental_windows_start_where_configured() {
+    let sp = specimen();
+    let cr = cracks();
+    let stress = curve::tests::synthetic(200, 200);
+    let data = RunData {
+        specimen: &sp,
+        stress: &stress,
+        cracks: &cr,
+        run: None,
+        truncated: None,
+    };
+    let mut cfg = AnalysisConfig::default();
+    cfg.patterns.window = DisplacementWindow::SincePreviousState;
+    let r = analyze(&data, &mut frames(), &cfg).unwrap();
+    assert_eq!(r.states[0].window_start_step, None);
+    for k in 1..5 {
+        assert_eq!(r.states[k].window_start_step, r.states[k - 1].frame_step);
+    }
+    cfg.patterns.window = DisplacementWindow::LastFrames(2);
+    let r = analyze(&data, &mut frames(), &cfg).unwrap();
+    for st in &r.states {
+        // Frames every 2000 steps: two frames back is 4000 steps earlier.
+        assert_eq!(st.window_start_step, Some(st.frame_step.unwrap() - 4000));
+        // Sliding grows with strain, so every increment still slides: shear opposite after
+        // the affine correction, and the jump is 100 D x the strain increment.
+        assert_eq!(
+            st.patterns_affine.shear_opposite, st.segments,
+            "{}",
+            st.label
+        );
+        let m = st.representative[0].measurement;
+        assert!(
+            (m.sliding.abs() - 100.0 * 4000.0 / 1e7 * D).abs() < 1e-3 * 4e-5,
+            "{m:?}"
+        );
+    }
+}
+
+#[test]
 fn mismatched_frame_lengths_are_a_warning_not_a_panic() {
     let mut f = frames();
     for fr in &mut f.0 {
