@@ -97,14 +97,14 @@ impl Curve {
         Some(lerp_at_stress(post[k - 1], post[k], target))
     }
 
-    /// Lateral strain at a (fractional) step, clamped to the recorded range.
-    pub fn lateral_at_step(&self, step: f64) -> f64 {
+    /// The curve at a (fractional) step, interpolated, clamped to the recorded range.
+    pub fn at_step(&self, step: f64) -> Point {
         let k = self.pts.partition_point(|p| p.step < step);
         if k == 0 {
-            return self.pts[0].lateral;
+            return self.pts[0];
         }
         if k >= self.pts.len() {
-            return self.last().lateral;
+            return self.last();
         }
         let (a, b) = (self.pts[k - 1], self.pts[k]);
         let w = if b.step > a.step {
@@ -112,7 +112,22 @@ impl Curve {
         } else {
             1.0
         };
-        a.lateral + w * (b.lateral - a.lateral)
+        Point {
+            step,
+            strain: a.strain + w * (b.strain - a.strain),
+            stress_mpa: a.stress_mpa + w * (b.stress_mpa - a.stress_mpa),
+            lateral: a.lateral + w * (b.lateral - a.lateral),
+        }
+    }
+
+    /// Lateral strain at a (fractional) step.
+    pub fn lateral_at_step(&self, step: f64) -> f64 {
+        self.at_step(step).lateral
+    }
+
+    /// Axial strain at a (fractional) step.
+    pub fn strain_at_step(&self, step: f64) -> f64 {
+        self.at_step(step).strain
     }
 }
 
@@ -267,8 +282,11 @@ pub(crate) mod tests {
         assert!((st(2).stress_mpa - 36.0).abs() < 1e-9);
         assert!((st(4).stress_mpa - 20.0).abs() < 1e-9);
         assert!(st(2).strain < st(3).strain && st(3).strain < st(4).strain);
-        // Interpolated step follows the strain (step = strain x 1e7).
+        // Interpolated step follows the strain (step = strain x 1e7), and back.
         assert!((st(0).step - 18000.0).abs() < 1e-6);
+        assert!((c.strain_at_step(18050.0) - 0.001805).abs() < 1e-12);
+        assert!((c.lateral_at_step(-5.0)).abs() < 1e-15);
+        assert!((c.at_step(1e9).stress_mpa - 10.0).abs() < 1e-9);
     }
 
     #[test]

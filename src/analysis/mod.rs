@@ -30,8 +30,8 @@ use serde::{Deserialize, Serialize};
 
 /// Loads particle frames on demand.
 pub trait FrameSource {
-    /// `(step, axial strain)` of every recorded particle frame, in step order.
-    fn frame_steps(&self) -> Vec<(u64, f64)>;
+    /// Steps of every recorded particle frame (any order; duplicates are ignored).
+    fn frame_steps(&self) -> Vec<u64>;
     /// The frame recorded at `step` (one of `frame_steps`).
     fn load(&mut self, step: u64) -> Result<proto::ParticleFrame>;
 }
@@ -40,7 +40,7 @@ pub trait FrameSource {
 pub struct NoFrames;
 
 impl FrameSource for NoFrames {
-    fn frame_steps(&self) -> Vec<(u64, f64)> {
+    fn frame_steps(&self) -> Vec<u64> {
         Vec::new()
     }
     fn load(&mut self, step: u64) -> Result<proto::ParticleFrame> {
@@ -54,10 +54,8 @@ impl FrameSource for NoFrames {
 pub struct MemoryFrames(pub Vec<proto::ParticleFrame>);
 
 impl FrameSource for MemoryFrames {
-    fn frame_steps(&self) -> Vec<(u64, f64)> {
-        let mut v: Vec<(u64, f64)> = self.0.iter().map(|f| (f.step, f.axial_strain)).collect();
-        v.sort_by_key(|s| s.0);
-        v
+    fn frame_steps(&self) -> Vec<u64> {
+        self.0.iter().map(|f| f.step).collect()
     }
     fn load(&mut self, step: u64) -> Result<proto::ParticleFrame> {
         self.0
@@ -278,10 +276,10 @@ fn crack_position(c: &proto::Crack, x: &[f64], y: &[f64]) -> [f64; 2] {
     [c.x, c.y]
 }
 
-fn nearest_frame(frames: &[(u64, f64)], step: f64) -> Option<usize> {
+fn nearest_frame(frames: &[u64], step: f64) -> Option<usize> {
     (0..frames.len()).min_by(|&a, &b| {
-        let da = (frames[a].0 as f64 - step).abs();
-        let db = (frames[b].0 as f64 - step).abs();
+        let da = (frames[a] as f64 - step).abs();
+        let db = (frames[b] as f64 - step).abs();
         da.total_cmp(&db)
     })
 }
@@ -381,8 +379,8 @@ pub fn analyze(
 
     // States and patterns.
     let mut frame_list = frames.frame_steps();
-    frame_list.sort_by_key(|f| f.0);
-    frame_list.dedup_by_key(|f| f.0);
+    frame_list.sort_unstable();
+    frame_list.dedup();
     if frame_list.is_empty() {
         warnings.push("no particle frames: displacement patterns skipped".into());
     }
@@ -420,9 +418,10 @@ pub fn analyze(
             st.step = Some(p.step);
             st.cracks = cracks.iter().filter(|c| (c.step as f64) <= p.step).count() as u64;
             if let Some(fi) = nearest_frame(&frame_list, p.step) {
-                let (fstep, fstrain) = frame_list[fi];
+                let fstep = frame_list[fi];
                 st.frame_step = Some(fstep);
-                st.frame_strain = Some(fstrain);
+                // Replaced by the frame's own strain once it is loaded.
+                st.frame_strain = Some(curve.strain_at_step(fstep as f64));
                 st.cracks = cracks.iter().filter(|c| c.step <= fstep).count() as u64;
                 if particles_ok && let Some(d) = mean_d {
                     match state_patterns(
@@ -588,7 +587,7 @@ fn stage_reports(
 fn state_patterns(
     data: &RunData,
     frames: &mut dyn FrameSource,
-    frame_list: &[(u64, f64)],
+    frame_list: &[u64],
     fi: usize,
     prev_frame: &mut Option<(u64, proto::ParticleFrame)>,
     curve: &curve::Curve,
@@ -599,13 +598,16 @@ fn state_patterns(
 ) -> Result<()> {
     let sp = data.specimen;
     let n = sp.x.len();
-    let (fstep, _) = frame_list[fi];
+    let fstep = frame_list[fi];
     let frame = load_checked(frames, fstep, n)?;
+    if frame.axial_strain.is_finite() {
+        st.frame_strain = Some(frame.axial_strain);
+    }
     // Window start.
     let start_step: Option<u64> = match cfg.patterns.window {
         DisplacementWindow::SinceStart => None,
         DisplacementWindow::SincePreviousState => prev_frame.as_ref().map(|p| p.0),
-        DisplacementWindow::LastFrames(k) => fi.checked_sub(k as usize).map(|j| frame_list[j].0),
+        DisplacementWindow::LastFrames(k) => fi.checked_sub(k as usize).map(|j| frame_list[j]),
     };
     let start_frame = match start_step {
         None => None,
