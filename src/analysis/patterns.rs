@@ -58,22 +58,44 @@ pub struct PatternCounts {
     pub tensile_opposite: u64,
     pub mixed_tensile_shear: u64,
     pub shear_opposite: u64,
-    /// Too few particles on a side, no crack-line jump, or a closing crack with parallel vectors.
+    /// Too few particles on a side, no crack-line jump, or parallel vectors without a
+    /// mostly-opening jump.
     pub unclassified: u64,
+    /// Of `unclassified`: a side had too few particles.
+    pub too_few_particles: u64,
+    /// Of `unclassified`: the crack-line jump is below `min_jump` (rigid or homogeneous motion).
+    pub no_relative_motion: u64,
     /// Of `tensile_opposite`: opposite vectors whose jump is mostly opening.
     pub opposed_opening: u64,
 }
 
 impl PatternCounts {
-    pub fn add(&mut self, p: Option<Pattern>, opposed_opening: bool) {
+    /// Count one site (`None` = too few particles); `affine` picks the corrected pattern.
+    pub fn add(&mut self, m: Option<&Measurement>, affine: bool) {
+        let Some(m) = m else {
+            self.unclassified += 1;
+            self.too_few_particles += 1;
+            return;
+        };
+        let p = if affine { m.pattern_affine } else { m.pattern };
         match p {
             Some(Pattern::TensileCompliant) => self.tensile_compliant += 1,
             Some(Pattern::TensileOpposite) => self.tensile_opposite += 1,
             Some(Pattern::MixedTensileShear) => self.mixed_tensile_shear += 1,
             Some(Pattern::ShearOpposite) => self.shear_opposite += 1,
-            None => self.unclassified += 1,
+            None => {
+                self.unclassified += 1;
+                if !m.moving {
+                    self.no_relative_motion += 1;
+                }
+            }
         }
-        if opposed_opening && p == Some(Pattern::TensileOpposite) {
+        let opp = if affine {
+            m.opposed_opening_affine
+        } else {
+            m.opposed_opening
+        };
+        if opp && p == Some(Pattern::TensileOpposite) {
             self.opposed_opening += 1;
         }
     }
@@ -245,10 +267,13 @@ pub struct Measurement {
     pub sliding: f64,
     /// psi = atan2(|sliding|, opening) (deg): 0 pure opening, 90 pure sliding.
     pub mode_angle_deg: f64,
+    /// The jump reaches `min_jump` (otherwise both patterns are `None`).
+    pub moving: bool,
     pub pattern: Option<Pattern>,
     pub pattern_affine: Option<Pattern>,
-    /// Opposite vectors with mostly opening (reported as tensile opposite).
+    /// Opposite vectors with mostly opening (reported as tensile opposite), raw and affine.
     pub opposed_opening: bool,
+    pub opposed_opening_affine: bool,
 }
 
 #[derive(Default, Clone, Copy)]
@@ -343,7 +368,8 @@ pub fn classify(
     };
     let t = p.thresholds_deg;
     if theta < t[0] {
-        if opening > 0.0 {
+        // Parallel vectors are a tensile pattern only when the sides separate.
+        if opening > 0.0 && mode_angle_deg < p.split_deg {
             (Some(Pattern::TensileCompliant), false)
         } else {
             (None, false)
@@ -403,10 +429,10 @@ pub fn measure(f: &Field, site: Site, p: &Params) -> Option<Measurement> {
     } else {
         (None, false)
     };
-    let pattern_affine = if moving {
-        classify(theta_aff, opening, mode_angle_deg, p).0
+    let (pattern_affine, opp_aff) = if moving {
+        classify(theta_aff, opening, mode_angle_deg, p)
     } else {
-        None
+        (None, false)
     };
     let ca = sa.mean(sa.sr);
     let cb = sb.mean(sb.sr);
@@ -426,7 +452,9 @@ pub fn measure(f: &Field, site: Site, p: &Params) -> Option<Measurement> {
         mode_angle_deg,
         pattern,
         pattern_affine,
+        moving,
         opposed_opening: opp,
+        opposed_opening_affine: opp_aff,
     })
 }
 
@@ -459,11 +487,11 @@ pub fn summarize(ms: &[Option<Measurement>]) -> PatternSummary {
         match m {
             None => {
                 s.patterns.add(None, false);
-                s.patterns_affine.add(None, false);
+                s.patterns_affine.add(None, true);
             }
             Some(m) => {
-                s.patterns.add(m.pattern, m.opposed_opening);
-                s.patterns_affine.add(m.pattern_affine, false);
+                s.patterns.add(Some(m), false);
+                s.patterns_affine.add(Some(m), true);
                 if let (Some(_), Some(t)) = (m.pattern, m.theta_deg) {
                     a += t;
                     psi += m.mode_angle_deg;
@@ -575,6 +603,22 @@ mod tests {
     }
 
     #[test]
+    fn sliding_under_common_translation_is_not_tensile() {
+        let phi = 0.5;
+        let (t, _) = frame(phi);
+        let (d, big) = (1e-3, [0.03, 0.01]);
+        let m = run(
+            piecewise(phi, big, [big[0] + d * t[0], big[1] + d * t[1]]),
+            phi,
+            (0.0, 0.0),
+        );
+        assert!(m.theta_deg.unwrap() < 20.0);
+        assert!((m.mode_angle_deg - 90.0).abs() < 0.1, "{m:?}");
+        assert!(m.moving);
+        assert_eq!(m.pattern, None);
+    }
+
+    #[test]
     fn pure_sliding_is_shear_opposite() {
         let phi = -0.7;
         let (t, _) = frame(phi);
@@ -671,10 +715,14 @@ mod tests {
             phi,
             (0.0, 0.0),
         );
-        let s = summarize(&[None, Some(m), Some(m)]);
-        assert_eq!(s.sites, 3);
+        let still = run(|_, _| [1e-3, 0.0], 0.3, (0.0, 0.0));
+        let s = summarize(&[None, Some(m), Some(m), Some(still)]);
+        assert_eq!(s.sites, 4);
         assert_eq!(s.patterns.shear_opposite, 2);
-        assert_eq!(s.patterns.unclassified, 1);
+        assert_eq!(s.patterns.unclassified, 2);
+        assert_eq!(s.patterns.too_few_particles, 1);
+        assert_eq!(s.patterns.no_relative_motion, 1);
+        assert_eq!(s.patterns_affine.no_relative_motion, 1);
         assert!((s.mean_angle_deg.unwrap() - 180.0).abs() < 1e-3);
     }
 }

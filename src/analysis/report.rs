@@ -42,13 +42,20 @@ fn counts_cells(c: &CrackCounts) -> String {
 
 fn pattern_cells(p: &PatternCounts) -> String {
     format!(
-        "{} | {} | {} | {} | {}",
+        "{} | {} | {} | {} | {} | {}",
         p.tensile_compliant,
         p.tensile_opposite,
         p.mixed_tensile_shear,
         p.shear_opposite,
-        p.unclassified
+        p.unclassified,
+        p.no_relative_motion
     )
+}
+
+/// A table header row and its separator.
+fn header(s: &mut String, row: &str) {
+    let cols = row.matches('|').count().saturating_sub(1);
+    let _ = writeln!(s, "{row}\n|{}", "---|".repeat(cols));
 }
 
 /// The Markdown report; `figures` are the PNG names written beside it.
@@ -103,13 +110,9 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
 
     let _ = writeln!(s, "## Stages (paper 4.1)\n");
     let _ = writeln!(s, "Cumulative cracks at the end of each stage:\n");
-    let _ = writeln!(
-        s,
-        "| stage | bounds | end strain (%) | end stress (MPa) | total | tensile | shear | aggregate | itz1 | itz2 | itz3 | itz4 | itz5 | mortar |"
-    );
-    let _ = writeln!(
-        s,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    header(
+        &mut s,
+        "| stage | bounds | end strain (%) | end stress (MPa) | total | tensile | shear | aggregate | itz1 | itz2 | itz3 | itz4 | itz5 | mortar |",
     );
     for st in &r.stages {
         let name = if !st.reached {
@@ -132,13 +135,9 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
         s,
         "\nNew cracks per stage, their zone and orientation (angle of the crack line to the loading axis y; 0 = parallel, isotropic = 45):\n"
     );
-    let _ = writeln!(
-        s,
-        "| stage | total | tensile | shear | aggregate | itz1 | itz2 | itz3 | itz4 | itz5 | mortar | centre | near platens | elsewhere | mean angle (deg) | within 30 deg |"
-    );
-    let _ = writeln!(
-        s,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    header(
+        &mut s,
+        "| stage | total | tensile | shear | aggregate | itz1 | itz2 | itz3 | itz4 | itz5 | mortar | centre | near platens | elsewhere | mean angle (deg) | within 30 deg |",
     );
     for st in &r.stages {
         let _ = writeln!(
@@ -159,20 +158,16 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
     let _ = writeln!(
         s,
         "Window: {:?}; side width {} D, segment {} D; thresholds {:?} deg; opposite vectors split at psi = {} deg. \
-         Clusters are cut into segments of the window length; counts are per segment (TC tensile compliant, TO tensile opposite, M mixed tensile-shear, SO shear opposite, U unclassified).\n",
+         Clusters are cut into segments of the window length; counts are per segment (TC tensile compliant, TO tensile opposite, M mixed tensile-shear, SO shear opposite, U unclassified, of which R: no crack-line jump).\n",
         p.window,
         p.radius_diameters,
         p.segment_length_diameters,
         p.angle_thresholds_deg,
         p.opening_sliding_split_deg
     );
-    let _ = writeln!(
-        s,
-        "| state | definition | strain (%) | stress (MPa) | frame step | cracks | clusters | segments | TC | TO | M | SO | U | mean theta (deg) | affine TC | affine TO | affine M | affine SO | affine U | mean affine theta | mean psi |"
-    );
-    let _ = writeln!(
-        s,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    header(
+        &mut s,
+        "| state | definition | strain (%) | stress (MPa) | frame step | cracks | clusters | segments | TC | TO | M | SO | U | R | mean theta (deg) | affine TC | affine TO | affine M | affine SO | affine U | affine R | mean affine theta | mean psi |",
     );
     for st in &r.states {
         let _ = writeln!(
@@ -196,11 +191,10 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
     }
     if r.states.iter().any(|s| s.per_crack.is_some()) {
         let _ = writeln!(s, "\nThe same at every single crack:\n");
-        let _ = writeln!(
-            s,
-            "| state | sites | TC | TO | M | SO | U | mean theta (deg) | mean psi (deg) |"
+        header(
+            &mut s,
+            "| state | sites | TC | TO | M | SO | U | R | mean theta (deg) | mean psi (deg) |",
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
         for st in &r.states {
             if let Some(pc) = &st.per_crack {
                 let _ = writeln!(

@@ -397,6 +397,16 @@ fn write_outputs_writes_report_and_figures() {
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(md.contains("![stress_strain.png](stress_strain.png)"));
     assert!(md.contains("| III |"));
+    // Every table row has as many cells as its header.
+    let mut cols = None;
+    for line in md.lines() {
+        if line.starts_with('|') {
+            let n = line.matches('|').count();
+            assert_eq!(*cols.get_or_insert(n), n, "{line}");
+        } else {
+            cols = None;
+        }
+    }
     // Set ITZDEM_KEEP_FIGURES to look at the figures.
     if std::env::var_os("ITZDEM_KEEP_FIGURES").is_none() {
         let _ = std::fs::remove_dir_all(&dir);
