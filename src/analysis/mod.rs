@@ -350,6 +350,15 @@ pub fn analyze(
             .fold((0.0, 0u64), |(s, k), r| (s + r, k + 1));
         (k > 0).then(|| 2.0 * s / k as f64)
     };
+    // Windows and clustering scale with D; a D comparable to the specimen (a foreign or broken
+    // log) would make every neighbour query visit everything, so patterns are skipped then.
+    let d_sane = mean_d.filter(|d| *d <= 0.05 * extent.width().min(extent.height()));
+    if mean_d.is_some() && d_sane.is_none() {
+        warnings.push(format!(
+            "mean particle diameter {:.3e} m exceeds 5 % of the specimen size: displacement patterns skipped",
+            mean_d.unwrap_or(0.0)
+        ));
+    }
 
     // Cracks sorted by step (stable: log order within a step).
     let mut cracks: Vec<&proto::Crack> = data.cracks.iter().collect();
@@ -423,7 +432,7 @@ pub fn analyze(
                 // Replaced by the frame's own strain once it is loaded.
                 st.frame_strain = Some(curve.strain_at_step(fstep as f64));
                 st.cracks = cracks.iter().filter(|c| c.step <= fstep).count() as u64;
-                if particles_ok && let Some(d) = mean_d {
+                if particles_ok && let Some(d) = d_sane {
                     match state_patterns(
                         data,
                         frames,

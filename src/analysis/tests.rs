@@ -259,6 +259,23 @@ fn mismatched_frame_lengths_are_a_warning_not_a_panic() {
     assert!(r.truncated.as_deref().unwrap().contains("no summary"));
     assert!(r.warnings.iter().any(|w| w.contains("class > 6")));
     assert_eq!(r.cracks.total, 9);
+    // Absurd radii (D ~ specimen size) skip the patterns instead of crawling.
+    let mut big = specimen();
+    big.radius.iter_mut().for_each(|r| *r = 0.01);
+    let data = RunData {
+        specimen: &big,
+        stress: &curve::tests::synthetic(200, 200),
+        cracks: &cr,
+        run: None,
+        truncated: None,
+    };
+    let r = analyze(&data, &mut frames(), &AnalysisConfig::default()).unwrap();
+    assert!(
+        r.warnings.iter().any(|w| w.contains("exceeds 5 %")),
+        "{:?}",
+        r.warnings
+    );
+    assert!(r.states.iter().all(|s| s.segments == 0));
     // No stress at all is the one hard error.
     let data = RunData {
         specimen: &sp,
