@@ -16,10 +16,12 @@ pub mod cracks;
 pub mod curve;
 pub mod figures;
 pub mod grid;
+mod log;
 pub mod patterns;
 pub mod report;
 
 pub use config::{AnalysisConfig, DisplacementWindow};
+pub use log::{analyze_log, config_from_pipeline_text};
 pub use report::write_outputs;
 
 use crate::error::{Error, Result};

@@ -39,6 +39,11 @@ pub struct Pipeline {
     pub loading: LoadingConfig,
     #[serde(default)]
     pub recording: RecordingConfig,
+    /// Optional `[analysis.*]` settings (the format of `pipelines/analysis.toml`), used by
+    /// `analyze` when it reads a log of this pipeline; `analyze --config` overrides them.
+    /// Validated by the analysis module, which owns their meaning.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub analysis: Option<toml::Table>,
 }
 
 fn default_name() -> String {

@@ -1,7 +1,52 @@
-//! `analyze`: replay an itzdem MCAP log into a report and figures.
+//! `analyze`: replay an itzdem MCAP run log into the paper's Section 4 results: curve, crack
+//! stages I-V, states A-E and displacement patterns, as report.json, report.md and figures.
+//! It reads only the log, so any archived run can be re-analysed with new settings.
+use clap::Parser;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
+#[derive(Parser)]
+#[command(name = "analyze", version, about = "Analyse an itzdem run log (MCAP)")]
+struct Cli {
+    /// The run log (run.mcap).
+    log: PathBuf,
+    /// Analysis settings (format of pipelines/analysis.toml); overrides those stored in the log.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Output folder (default: the log's folder).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
 fn main() -> ExitCode {
-    eprintln!("analyze: not built yet");
-    ExitCode::FAILURE
+    let cli = Cli::parse();
+    let out = cli.out.clone().unwrap_or_else(|| {
+        cli.log
+            .parent()
+            .map(|p| p.to_path_buf())
+            .unwrap_or_else(|| PathBuf::from("."))
+    });
+    match itzdem::analysis::analyze_log(&cli.log, cli.config.as_deref(), &out) {
+        Ok(report) => {
+            if let Some(t) = &report.truncated {
+                eprintln!("analyze: warning: {t}");
+            }
+            let opt = |v: Option<f64>, digits: usize| {
+                v.map_or_else(|| "n/a".to_string(), |x| format!("{x:.digits$}"))
+            };
+            println!(
+                "peak {:.2} MPa at strain {:.3e}, E {} GPa, nu {}",
+                report.peak_stress_mpa,
+                report.peak_strain,
+                opt(report.youngs_modulus_gpa, 1),
+                opt(report.poisson_ratio, 3)
+            );
+            println!("report: {}", out.join("report.md").display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("analyze: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }

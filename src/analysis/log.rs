@@ -1,0 +1,81 @@
+//! Glue between the log reader and the analysis: open a run log, pick the settings (the
+//! `[analysis]` table of the pipeline stored in the log, or `--config`), analyse, write the
+//! report and figures. Frames are loaded one at a time through the log's index.
+use super::{AnalysisConfig, FrameSource, Report, RunData};
+use crate::error::{Error, Result};
+use crate::proto;
+use crate::record::{FrameRef, LogReader};
+use std::path::Path;
+
+/// Particle frames served from a log, one at a time.
+struct LogFrames<'a> {
+    reader: &'a LogReader,
+    index: Vec<FrameRef>,
+}
+
+impl FrameSource for LogFrames<'_> {
+    fn frame_steps(&self) -> Vec<u64> {
+        self.index.iter().map(|f| f.step).collect()
+    }
+
+    fn load(&mut self, step: u64) -> Result<proto::ParticleFrame> {
+        let frame = self
+            .index
+            .iter()
+            .find(|f| f.step == step)
+            .ok_or_else(|| Error::Log {
+                path: self.reader.path().to_path_buf(),
+                message: format!("no /particles frame at step {step}"),
+            })?;
+        self.reader.particle_frame(frame)
+    }
+}
+
+/// Settings from the `[analysis]` table of a pipeline's TOML text (defaults when absent).
+pub fn config_from_pipeline_text(text: &str, source: &str) -> Result<AnalysisConfig> {
+    let table: toml::Table = match text.parse() {
+        Ok(t) => t,
+        // A log whose stored pipeline does not parse still gets the default analysis.
+        Err(_) => return AnalysisConfig::load(None),
+    };
+    match table.get("analysis") {
+        None => AnalysisConfig::load(None),
+        Some(section) => {
+            let mut wrapper = toml::Table::new();
+            wrapper.insert("analysis".into(), section.clone());
+            AnalysisConfig::from_toml(&wrapper.to_string(), source)
+        }
+    }
+}
+
+/// Analyse the log at `path` into `out_dir` (report.json, report.md, figures).
+/// `config` overrides the settings stored with the log's pipeline.
+pub fn analyze_log(path: &Path, config: Option<&Path>, out_dir: &Path) -> Result<Report> {
+    let reader = LogReader::open(path)?;
+    let specimen = reader.specimen()?;
+    let cfg = match config {
+        Some(c) => AnalysisConfig::load(Some(c))?,
+        None => config_from_pipeline_text(
+            &specimen.pipeline_toml,
+            &format!("{} (stored pipeline)", path.display()),
+        )?,
+    };
+    let stress = reader.stress()?;
+    let cracks = reader.cracks()?;
+    let run = reader.run_info();
+    let data = RunData {
+        specimen: &specimen,
+        stress: &stress,
+        cracks: &cracks,
+        run: run.as_ref(),
+        truncated: reader.truncated().map(str::to_string),
+    };
+    let mut frames = LogFrames {
+        reader: &reader,
+        index: reader.particle_frame_index(),
+    };
+    let report = super::analyze(&data, &mut frames, &cfg)?;
+    std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
+    super::write_outputs(&report, &data, out_dir)?;
+    Ok(report)
+}
