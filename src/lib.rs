@@ -17,6 +17,8 @@
 //! message types only, never the engine.
 
 pub mod config;
+pub mod contact;
+pub mod engine;
 pub mod error;
 pub mod material;
 pub mod proto;

@@ -1,4 +1,6 @@
 //! `itzdem`: generate specimens, run experiments, benchmark the solver.
+mod cmd_bench;
+
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
@@ -20,6 +22,8 @@ enum Command {
         /// Pipeline TOML (default: the embedded small pipeline).
         pipeline: Option<std::path::PathBuf>,
     },
+    /// Time loaded solver steps on a synthetic bonded specimen.
+    Bench(cmd_bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -27,6 +31,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Check { pipeline } => itzdem::config::LoadedPipeline::load(pipeline.as_deref())
             .map(|p| println!("{}: ok ({})", p.source, p.pipeline.name)),
+        Command::Bench(a) => cmd_bench::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,185 @@
+//! Parallel bond of the linearpbond model in 2D (physics reference 1.4-1.5).
+//!
+//! Geometry: `R = lambda min(R1, R2)`, `A = 2 R t`, `I = 2/3 R^3 t`; stiffness
+//! `kb_n = E_c / (R1 + R2)`, `kb_s = kb_n / kappa`. Forces are incremental from zero at
+//! installation. Failure: peripheral `sigma = -F_n/A + beta |M| R / I >= sigma_c` is tensile,
+//! otherwise `tau = |F_s|/A >= c - min(-F_n/A, sigma_c) tan(phi)` is shear.
+use super::{FailureMode, Increments};
+use crate::material::ContactProps;
+
+/// Per-contact bond constants, derived from the class properties and the two radii.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BondGeometry {
+    /// Bond radius R (m).
+    pub radius: f64,
+    /// Cross-section A = 2 R t (m^2).
+    pub area: f64,
+    /// Second moment I = 2/3 R^3 t (m^4).
+    pub inertia: f64,
+    /// Normal stiffness kb_n A (N/m).
+    pub kn_a: f64,
+    /// Shear stiffness kb_s A (N/m).
+    pub ks_a: f64,
+    /// Rotational stiffness kb_n I (N m / rad).
+    pub kn_i: f64,
+}
+
+impl BondGeometry {
+    /// Bond constants of a particle pair with radii `r1`, `r2` and thickness `t`.
+    #[inline]
+    pub fn new(p: &ContactProps, t: f64, r1: f64, r2: f64) -> BondGeometry {
+        let radius = p.radius_multiplier * r1.min(r2);
+        let area = 2.0 * radius * t;
+        let inertia = 2.0 / 3.0 * radius * radius * radius * t;
+        let kn = p.bond_modulus / (r1 + r2);
+        let ks = if p.bond_stiffness_ratio > 0.0 {
+            kn / p.bond_stiffness_ratio
+        } else {
+            0.0
+        };
+        BondGeometry {
+            radius,
+            area,
+            inertia,
+            kn_a: kn * area,
+            ks_a: ks * area,
+            kn_i: kn * inertia,
+        }
+    }
+}
+
+/// The bond's force state (history): normal force (compression positive), shear force, moment.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BondForces {
+    pub fn_: f64,
+    pub fs: f64,
+    pub m: f64,
+}
+
+/// A failure found by [`update`]: the mode and the stresses that caused it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Failure {
+    pub mode: FailureMode,
+    /// Peripheral normal stress, tension positive (Pa).
+    pub sigma: f64,
+    /// Shear stress (Pa).
+    pub tau: f64,
+}
+
+/// Peripheral normal stress (tension positive) and shear stress of a bond (Pa).
+#[inline]
+pub fn stresses(g: &BondGeometry, beta: f64, f: &BondForces) -> (f64, f64) {
+    let sigma = -f.fn_ / g.area + beta * f.m.abs() * g.radius / g.inertia;
+    let tau = f.fs.abs() / g.area;
+    (sigma, tau)
+}
+
+/// Shear strength at average normal stress `sigma_avg` (tension positive), capped in tension.
+#[inline]
+pub fn shear_strength(p: &ContactProps, sigma_avg: f64) -> f64 {
+    p.cohesion - sigma_avg.min(p.tensile_strength) * p.tan_friction_angle
+}
+
+/// Applies one step's increments to an intact bond and tests it. On failure the forces are
+/// zeroed (the bond is gone) and the failure is returned; the caller marks the bond broken.
+#[inline]
+pub fn update(
+    p: &ContactProps,
+    g: &BondGeometry,
+    inc: &Increments,
+    f: &mut BondForces,
+) -> Option<Failure> {
+    f.fn_ -= g.kn_a * inc.dn;
+    f.fs -= g.ks_a * inc.ds;
+    f.m -= g.kn_i * inc.dtheta;
+    let (sigma, tau) = stresses(g, p.moment_factor, f);
+    let mode = if sigma >= p.tensile_strength {
+        FailureMode::Tensile
+    } else if tau >= shear_strength(p, -f.fn_ / g.area) {
+        FailureMode::Shear
+    } else {
+        return None;
+    };
+    *f = BondForces::default();
+    Some(Failure { mode, sigma, tau })
+}
+
+/// Strain energy of the bond springs.
+#[inline]
+pub fn energy(g: &BondGeometry, f: &BondForces) -> f64 {
+    let mut e = 0.0;
+    if g.kn_a > 0.0 {
+        e += 0.5 * f.fn_ * f.fn_ / g.kn_a + 0.5 * f.m * f.m / g.kn_i;
+    }
+    if g.ks_a > 0.0 {
+        e += 0.5 * f.fs * f.fs / g.ks_a;
+    }
+    e
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn props() -> ContactProps {
+        ContactProps {
+            linear_modulus: 10e9,
+            linear_stiffness_ratio: 1.5,
+            bond_modulus: 10e9,
+            bond_stiffness_ratio: 1.5,
+            friction: 0.3,
+            radius_multiplier: 1.0,
+            tensile_strength: 20e6,
+            cohesion: 20e6,
+            tan_friction_angle: 1.0,
+            moment_factor: 1.0,
+        }
+    }
+
+    #[test]
+    fn geometry_matches_formulas() {
+        let g = BondGeometry::new(&props(), 1.0, 2e-4, 3e-4);
+        assert!((g.radius - 2e-4).abs() < 1e-18);
+        assert!((g.area - 4e-4).abs() < 1e-18);
+        assert!((g.inertia - 2.0 / 3.0 * 8e-12).abs() < 1e-24);
+        assert!((g.kn_a - 10e9 / 5e-4 * 4e-4).abs() < 1e-3);
+        assert!((g.ks_a - g.kn_a / 1.5).abs() < 1e-3);
+    }
+
+    #[test]
+    fn tension_breaks_at_strength_and_compression_raises_shear_strength() {
+        let p = props();
+        let g = BondGeometry::new(&p, 1.0, 2e-4, 2e-4);
+        let mut f = BondForces::default();
+        // Just below sigma_c A: intact.
+        let dn = 0.999 * p.tensile_strength * g.area / g.kn_a;
+        assert!(
+            update(
+                &p,
+                &g,
+                &Increments {
+                    dn,
+                    ..Default::default()
+                },
+                &mut f
+            )
+            .is_none()
+        );
+        let more = 0.002 * p.tensile_strength * g.area / g.kn_a;
+        let br = update(
+            &p,
+            &g,
+            &Increments {
+                dn: more,
+                ..Default::default()
+            },
+            &mut f,
+        )
+        .unwrap();
+        assert_eq!(br.mode, FailureMode::Tensile);
+        assert_eq!(f, BondForces::default());
+        // 10 MPa compression: shear strength 30 MPa with tan(phi) = 1.
+        assert!((shear_strength(&p, -10e6) - 30e6).abs() < 1e-6);
+        assert!((shear_strength(&p, 50e6) - 0.0).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,262 @@
+//! Solver benchmark: a synthetic bonded specimen of about N particles and timed loaded steps.
+//!
+//! `bench_specimen` stands in for the real specimen builder: a jittered (not regular) dense
+//! disk assembly with radii in [0.20, 0.25] mm, bonds at the smallest gaps (about 2.2 per
+//! particle), circular aggregates over ~40 % of the area and the ITZ layer-sum classes around
+//! them, so the contact mix resembles the real model.
+use super::Engine;
+use crate::config::Pipeline;
+use crate::error::Result;
+use crate::material::ContactClass;
+use crate::specimen::{Aggregate, Bonds, Particles, Phase, Specimen};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::VecDeque;
+use std::time::Instant;
+
+/// Target bonds per particle (the paper's 578k / 259k).
+const BONDS_PER_PARTICLE: f64 = 2.23;
+
+/// A synthetic bonded specimen of about `n` particles (a fraction of a per cent fewer).
+pub fn bench_specimen(n: usize, seed: u64) -> Specimen {
+    let n = n.max(4);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (rmin, rmax) = (0.20e-3, 0.25e-3);
+    // Lattice spacing 2 R_max with a +-5 % jitter: overlaps stay rare and small.
+    let a = 2.0 * rmax;
+    let row = a * 3f64.sqrt() / 2.0;
+    let width = (n as f64 * a * row / 2.0).sqrt();
+    let cols = ((width / a).round() as usize).max(2);
+    let rows = n.div_ceil(cols);
+    let width = cols as f64 * a;
+    let height = rows as f64 * row + a;
+    let mut x = Vec::with_capacity(n);
+    let mut y = Vec::with_capacity(n);
+    'fill: for r in 0..rows {
+        for c in 0..cols {
+            if x.len() == n {
+                break 'fill;
+            }
+            let shift = if r % 2 == 1 { 0.5 * a } else { 0.0 };
+            x.push((c as f64 + 0.5) * a + shift + rng.random_range(-0.05..0.05) * a);
+            y.push((r as f64 + 0.5) * row + rng.random_range(-0.05..0.05) * a);
+        }
+    }
+    // Radii drawn in order, each capped so it does not overlap an earlier kept neighbour
+    // (lattice neighbours lie within cols + 3 indices); the rare site whose cap falls below
+    // R_min is dropped, so the assembly starts force-free.
+    let mut radius: Vec<f64> = Vec::with_capacity(n);
+    let mut kept = 0usize;
+    for k in 0..x.len() {
+        let mut r = rng.random_range(rmin..rmax);
+        for j in kept.saturating_sub(cols + 3)..kept {
+            let d = (x[k] - x[j]).hypot(y[k] - y[j]);
+            r = r.min(d - radius[j]);
+        }
+        if r >= rmin {
+            x[kept] = x[k];
+            y[kept] = y[k];
+            radius.push(r);
+            kept += 1;
+        }
+    }
+    x.truncate(kept);
+    y.truncate(kept);
+    let n = kept;
+    // Circular aggregates (non-overlapping, spacing 1.1) over about 40 % of the area.
+    let mut aggregates: Vec<Aggregate> = Vec::new();
+    let ra_max = (7.5e-3f64).min(width / 6.0);
+    let ra_min = (2.5e-3f64).min(ra_max);
+    let mut area = 0.0;
+    for _ in 0..20_000 {
+        if area > 0.4 * width * height {
+            break;
+        }
+        let ra = rng.random_range(ra_min..=ra_max);
+        let cx = rng.random_range(ra..(width - ra).max(ra + 1e-9));
+        let cy = rng.random_range(ra..(height - ra).max(ra + 1e-9));
+        let free = aggregates
+            .iter()
+            .all(|g| (g.centre[0] - cx).hypot(g.centre[1] - cy) > 1.1 * (g.radius + ra));
+        if free {
+            aggregates.push(Aggregate {
+                id: aggregates.len() as u32,
+                size_class: 0,
+                centre: [cx, cy],
+                radius: ra,
+                vertices: Vec::new(),
+            });
+            area += std::f64::consts::PI * ra * ra;
+        }
+    }
+    let mut aggregate_id = vec![-1i32; n];
+    for k in 0..n {
+        for g in &aggregates {
+            if (x[k] - g.centre[0]).hypot(y[k] - g.centre[1]) < g.radius {
+                aggregate_id[k] = g.id as i32;
+            }
+        }
+    }
+
+    // Bond the pairs with the smallest gaps among lattice neighbours (index distance <= cols+1).
+    let mut cand: Vec<(f64, u32, u32)> = Vec::new();
+    for i in 0..n {
+        for j in i + 1..(i + cols + 2).min(n) {
+            let d = (x[j] - x[i]).hypot(y[j] - y[i]);
+            let gap = d - radius[i] - radius[j];
+            if d < 1.3 * a {
+                cand.push((gap, i as u32, j as u32));
+            }
+        }
+    }
+    cand.sort_by(|p, q| p.0.total_cmp(&q.0).then((p.1, p.2).cmp(&(q.1, q.2))));
+    cand.truncate((BONDS_PER_PARTICLE * n as f64) as usize);
+    let mut pairs: Vec<(u32, u32)> = cand.iter().map(|c| (c.1, c.2)).collect();
+    pairs.sort_unstable();
+
+    // ITZ particle layers: BFS from aggregate particles through mortar along bonds.
+    let mut nbr: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for &(i, j) in &pairs {
+        nbr[i as usize].push(j);
+        nbr[j as usize].push(i);
+    }
+    let mut layer = vec![4u8; n];
+    let mut queue = VecDeque::new();
+    for k in 0..n {
+        if aggregate_id[k] >= 0 {
+            layer[k] = 0;
+            queue.push_back(k);
+        }
+    }
+    while let Some(k) = queue.pop_front() {
+        if layer[k] >= 3 {
+            continue;
+        }
+        for &q in &nbr[k] {
+            let q = q as usize;
+            if aggregate_id[q] < 0 && layer[q] > layer[k] + 1 {
+                layer[q] = layer[k] + 1;
+                queue.push_back(q);
+            }
+        }
+    }
+    let bonds = Bonds {
+        i: pairs.iter().map(|p| p.0).collect(),
+        j: pairs.iter().map(|p| p.1).collect(),
+        class: pairs
+            .iter()
+            .map(|&(i, j)| ContactClass::from_layer_sum(layer[i as usize], layer[j as usize]))
+            .collect(),
+    };
+    Specimen {
+        width,
+        height,
+        seed,
+        pipeline_toml: String::new(),
+        particles: Particles {
+            x,
+            y,
+            radius,
+            phase: aggregate_id
+                .iter()
+                .map(|&a| {
+                    if a >= 0 {
+                        Phase::Aggregate
+                    } else {
+                        Phase::Mortar
+                    }
+                })
+                .collect(),
+            itz_layer: layer,
+            aggregate_id,
+        },
+        bonds,
+        aggregates,
+    }
+}
+
+/// What `itzdem bench` reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchReport {
+    pub particles: usize,
+    pub contacts: usize,
+    pub steps: u64,
+    pub ms_per_step: f64,
+    /// Million contact updates per second.
+    pub mcups: f64,
+    pub threads: usize,
+    /// Peak resident memory (MB), from VmHWM; 0 where /proc is unavailable.
+    pub peak_rss_mb: f64,
+}
+
+/// Times `steps` loaded steps (platens moving at the pipeline's velocity) after `warmup`
+/// steps, on the current rayon pool.
+pub fn run_bench(
+    specimen: &Specimen,
+    p: &Pipeline,
+    warmup: u64,
+    steps: u64,
+) -> Result<BenchReport> {
+    let mut e = Engine::new(specimen, p)?;
+    e.install_platens();
+    e.set_platen_velocity(p.loading.platen_velocity_m_s);
+    for _ in 0..warmup {
+        e.step()?;
+    }
+    let mut contact_updates = 0u64;
+    let t0 = Instant::now();
+    for _ in 0..steps {
+        contact_updates += e.num_contacts() as u64;
+        e.step()?;
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    Ok(BenchReport {
+        particles: e.num_particles(),
+        contacts: e.num_contacts(),
+        steps,
+        ms_per_step: 1e3 * secs / steps.max(1) as f64,
+        mcups: contact_updates as f64 / secs.max(1e-12) / 1e6,
+        threads: rayon::current_num_threads(),
+        peak_rss_mb: peak_rss_mb(),
+    })
+}
+
+/// VmHWM of this process in MB (0 if unknown).
+pub fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse::<f64>().ok())
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bench_specimen_has_the_requested_mix() {
+        let s = bench_specimen(3000, 7);
+        let n = s.particles.len();
+        assert!(n > 2950 && n <= 3000, "{n} particles");
+        let per = s.bonds.len() as f64 / n as f64;
+        assert!(
+            (per - BONDS_PER_PARTICLE).abs() < 0.05,
+            "{per} bonds per particle"
+        );
+        let has = |c: ContactClass| s.bonds.class.contains(&c);
+        assert!(
+            has(ContactClass::Mortar) && has(ContactClass::Aggregate) && has(ContactClass::Itz1)
+        );
+        assert!(
+            s.particles
+                .radius
+                .iter()
+                .all(|&r| (0.2e-3..0.25e-3).contains(&r))
+        );
+    }
+}

@@ -1,0 +1,573 @@
+//! The solver: SoA particle and contact state and one deterministic explicit step.
+//!
+//! `Engine::step` is a flat list of stages: neighbour rebuild (only when some particle moved
+//! more than half the Verlet skin) -> contact forces (rayon over contacts, one output slot per
+//! contact) -> platen contacts (serial, few) -> bond-break bookkeeping -> gather, damping and
+//! integration (rayon over particles, each summing its own contacts over a CSR adjacency in a
+//! fixed order) -> guard -> platen motion. No floating-point sum depends on the thread count, so
+//! the state is bitwise identical for any number of threads.
+//!
+//! Time integration is the PFC centred-difference scheme (physics reference 3.1): contact
+//! increments use the half-step velocities, `v(t+dt/2) = v(t-dt/2) + dt (F + F_d)/m`,
+//! `x(t+dt) = x(t) + dt v(t+dt/2)`, with local non-viscous damping `F_d = -alpha |F| sign(v)`
+//! per component (3.2). Disks have thickness `t = 1`: `m = rho pi R^2 t`, `I = m R^2 / 2`.
+
+pub mod bench;
+mod forces;
+mod integrate;
+mod neighbors;
+mod timestep;
+
+use crate::config::Pipeline;
+use crate::contact::{self, BOND_INTACT, BondForces, BondGeometry};
+use crate::error::{Error, Result};
+use crate::material::{ContactClass, ContactProps, N_CLASSES, class_properties, densities};
+use crate::specimen::{Phase, Specimen};
+
+pub use crate::contact::FailureMode;
+
+/// Disk thickness (m): PFC2D's unit thickness.
+pub const THICKNESS: f64 = 1.0;
+/// Contacts per parallel work item; fixed so chunking never depends on the thread count.
+const CONTACT_CHUNK: usize = 4096;
+/// Particles per parallel work item.
+const PARTICLE_CHUNK: usize = 2048;
+/// A particle that moves more than this fraction of its radius in one step is unstable.
+const MAX_STEP_FRACTION: f64 = 0.05;
+
+/// Contact flag: the contact carries an intact parallel bond.
+const FLAG_BONDED: u8 = 1;
+/// Marker for "no bond" in `bond_of`.
+const NO_BOND: u32 = u32::MAX;
+
+/// One bond failure, with what the crack log needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BreakEvent {
+    pub step: u64,
+    pub time: f64,
+    /// Index into `specimen.bonds`.
+    pub bond: u32,
+    /// Particle ids (specimen order).
+    pub i: u32,
+    pub j: u32,
+    pub class: ContactClass,
+    pub mode: FailureMode,
+    /// Contact point (m).
+    pub x: f64,
+    pub y: f64,
+    /// Angle of the contact normal n from +x (rad).
+    pub normal_angle: f64,
+    /// Bond width 2 R_bar (m).
+    pub width: f64,
+    /// Peripheral normal stress (tension positive) and shear stress at the break (Pa).
+    pub sigma: f64,
+    pub tau: f64,
+}
+
+/// Contact history carried across neighbour rebuilds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct History {
+    /// Linear-part shear force.
+    fs: f64,
+    /// Bond forces (zero unless bonded).
+    bond: BondForces,
+}
+
+/// A particle-platen contact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct WallContact {
+    particle: u32,
+    /// 0 bottom, 1 top.
+    side: u8,
+    fs: f64,
+    fn_: f64,
+}
+
+/// A break found in the contact phase, resolved into a `BreakEvent` serially afterwards.
+#[derive(Debug, Clone, Copy)]
+struct RawBreak {
+    contact: u32,
+    failure: contact::Failure,
+}
+
+/// Rigid top and bottom walls.
+#[derive(Debug, Clone, Copy, Default)]
+struct Platens {
+    installed: bool,
+    bottom: f64,
+    top: f64,
+    velocity: f64,
+    /// Sum of normal forces on (bottom, top), compression positive.
+    force: (f64, f64),
+    /// Wall travel since the last neighbour rebuild.
+    travel: f64,
+}
+
+/// The solver state and its scratch buffers.
+pub struct Engine {
+    // Particles (specimen order).
+    x: Vec<f64>,
+    y: Vec<f64>,
+    theta: Vec<f64>,
+    vx: Vec<f64>,
+    vy: Vec<f64>,
+    omega: Vec<f64>,
+    fx: Vec<f64>,
+    fy: Vec<f64>,
+    torque: Vec<f64>,
+    mass: Vec<f64>,
+    inv_mass: Vec<f64>,
+    inv_inertia: Vec<f64>,
+    radius: Vec<f64>,
+    /// Contact class of the particle's own material (wall contacts): aggregate or mortar.
+    particle_class: Vec<u8>,
+    x_ref: Vec<f64>,
+    y_ref: Vec<f64>,
+
+    // Contacts, sorted by (i, j), i < j.
+    pairs: Vec<[u32; 2]>,
+    class: Vec<u8>,
+    flags: Vec<u8>,
+    bond_of: Vec<u32>,
+    hist: Vec<History>,
+    /// Per contact slot: force on j (x, y), torque on i, torque on j. Wall contacts follow
+    /// the particle contacts (force and torque on the particle in fields 0, 1, 3).
+    out: Vec<[f64; 4]>,
+    walls: Vec<WallContact>,
+    /// CSR particle -> contact slots: entry = slot * 2 + (1 if the particle is j or walled).
+    adj_start: Vec<u32>,
+    adj: Vec<u32>,
+
+    // Bonds in specimen order.
+    bond_pairs: Vec<[u32; 2]>,
+    bond_class: Vec<ContactClass>,
+    bond_state: Vec<u8>,
+    bond_contact: Vec<u32>,
+    /// Bond ids sorted by (i, j), for merging.
+    bond_sorted: Vec<u32>,
+
+    props: [ContactProps; N_CLASSES],
+    damping: f64,
+    platen_friction: f64,
+    dt: f64,
+    dt_critical: f64,
+    time: f64,
+    step: u64,
+    skin: f64,
+    max_radius: f64,
+    /// Bounding box a particle must stay in (xmin, xmax, ymin, ymax).
+    domain: [f64; 4],
+    platens: Platens,
+    /// Largest displacement since the last rebuild (from the last integration pass).
+    max_disp: f64,
+    rebuilds: u64,
+
+    // Scratch.
+    break_bufs: Vec<Vec<RawBreak>>,
+    partials: Vec<integrate::Partial>,
+    pending: Vec<BreakEvent>,
+    grid: neighbors::Grid,
+}
+
+impl Engine {
+    /// Builds the solver state from a specimen. Particle order = specimen order. Properties come
+    /// from `class_properties(p)`, `densities(p)` and `p.loading`.
+    pub fn new(specimen: &Specimen, p: &Pipeline) -> Result<Engine> {
+        let parts = &specimen.particles;
+        let n = parts.len();
+        if n == 0 {
+            return Err(Error::Specimen("no particles".into()));
+        }
+        if n >= (u32::MAX / 2) as usize {
+            return Err(Error::Specimen(format!("{n} particles is too many")));
+        }
+        for (k, field) in [
+            ("x", parts.x.len()),
+            ("y", parts.y.len()),
+            ("radius", parts.radius.len()),
+            ("phase", parts.phase.len()),
+        ] {
+            if field != n {
+                return Err(Error::Specimen(format!(
+                    "particle arrays differ in length: {k} has {field}, x has {n}"
+                )));
+            }
+        }
+        for k in 0..n {
+            let r = parts.radius[k];
+            if !(r > 0.0 && r.is_finite() && parts.x[k].is_finite() && parts.y[k].is_finite()) {
+                return Err(Error::Specimen(format!(
+                    "particle {k}: radius {r} at ({}, {}) is not a positive finite disk",
+                    parts.x[k], parts.y[k]
+                )));
+            }
+        }
+        let b = &specimen.bonds;
+        if b.j.len() != b.i.len() || b.class.len() != b.i.len() {
+            return Err(Error::Specimen("bond arrays differ in length".into()));
+        }
+        let mut bond_pairs = Vec::with_capacity(b.len());
+        for k in 0..b.len() {
+            let (i, j) = (b.i[k], b.j[k]);
+            if i == j || i as usize >= n || j as usize >= n {
+                return Err(Error::Specimen(format!(
+                    "bond {k} joins particles {i} and {j} of {n}"
+                )));
+            }
+            bond_pairs.push([i.min(j), i.max(j)]);
+        }
+        let mut bond_sorted: Vec<u32> = (0..b.len() as u32).collect();
+        bond_sorted.sort_by_key(|&k| bond_pairs[k as usize]);
+        for w in bond_sorted.windows(2) {
+            if bond_pairs[w[0] as usize] == bond_pairs[w[1] as usize] {
+                return Err(Error::Specimen(format!(
+                    "bonds {} and {} join the same pair {:?}",
+                    w[0], w[1], bond_pairs[w[0] as usize]
+                )));
+            }
+        }
+
+        let props = class_properties(p);
+        let (rho_mortar, rho_aggregate) = densities(p);
+        let mut mass = Vec::with_capacity(n);
+        let mut inv_mass = Vec::with_capacity(n);
+        let mut inv_inertia = Vec::with_capacity(n);
+        let mut particle_class = Vec::with_capacity(n);
+        for k in 0..n {
+            let r = parts.radius[k];
+            let (rho, cls) = match parts.phase[k] {
+                Phase::Mortar => (rho_mortar, ContactClass::Mortar),
+                Phase::Aggregate => (rho_aggregate, ContactClass::Aggregate),
+            };
+            let m = rho * std::f64::consts::PI * r * r * THICKNESS;
+            mass.push(m);
+            inv_mass.push(1.0 / m);
+            inv_inertia.push(2.0 / (m * r * r));
+            particle_class.push(cls as u8);
+        }
+        let max_radius = parts.radius.iter().fold(0.0f64, |a, &r| a.max(r));
+        let min_radius = parts.radius.iter().fold(f64::INFINITY, |a, &r| a.min(r));
+        let (mut xmin, mut xmax, mut ymin, mut ymax) = bbox(&parts.x, &parts.y, &parts.radius);
+        // A particle this far outside the specimen has certainly escaped.
+        let reach = (xmax - xmin).max(ymax - ymin).max(10.0 * max_radius);
+        xmin -= reach;
+        xmax += reach;
+        ymin -= reach;
+        ymax += reach;
+
+        let mut e = Engine {
+            x: parts.x.clone(),
+            y: parts.y.clone(),
+            theta: vec![0.0; n],
+            vx: vec![0.0; n],
+            vy: vec![0.0; n],
+            omega: vec![0.0; n],
+            fx: vec![0.0; n],
+            fy: vec![0.0; n],
+            torque: vec![0.0; n],
+            mass,
+            inv_mass,
+            inv_inertia,
+            radius: parts.radius.clone(),
+            particle_class,
+            x_ref: parts.x.clone(),
+            y_ref: parts.y.clone(),
+            pairs: Vec::new(),
+            class: Vec::new(),
+            flags: Vec::new(),
+            bond_of: Vec::new(),
+            hist: Vec::new(),
+            out: Vec::new(),
+            walls: Vec::new(),
+            adj_start: Vec::new(),
+            adj: Vec::new(),
+            bond_class: b.class.clone(),
+            bond_state: vec![BOND_INTACT; b.len()],
+            bond_contact: vec![0; b.len()],
+            bond_pairs,
+            bond_sorted,
+            props,
+            damping: p.loading.damping,
+            platen_friction: p.loading.platen_friction,
+            dt: 0.0,
+            dt_critical: 0.0,
+            time: 0.0,
+            step: 0,
+            // A tenth of the smallest radius: rebuilds stay rare and the contact list small.
+            skin: 0.1 * min_radius,
+            max_radius,
+            domain: [xmin, xmax, ymin, ymax],
+            platens: Platens::default(),
+            max_disp: 0.0,
+            rebuilds: 0,
+            break_bufs: Vec::new(),
+            partials: Vec::new(),
+            pending: Vec::new(),
+            grid: neighbors::Grid::default(),
+        };
+        e.rebuild();
+        e.dt_critical = e.critical_timestep();
+        e.dt = p.loading.timestep_safety * e.dt_critical;
+        if !(e.dt > 0.0 && e.dt.is_finite()) {
+            return Err(Error::Specimen(format!(
+                "critical time step {} is not positive: check the moduli and densities",
+                e.dt_critical
+            )));
+        }
+        Ok(e)
+    }
+
+    /// Time step (s).
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    /// Critical time step estimate before the safety factor (s).
+    pub fn critical_dt(&self) -> f64 {
+        self.dt_critical
+    }
+    /// Overrides the time step (s). For experiments and tests; the safety factor is bypassed.
+    pub fn set_dt(&mut self, dt: f64) {
+        self.dt = dt;
+    }
+    /// Sets particle `k`'s half-step velocities (m/s, rad/s). Used to drive particles
+    /// kinematically (tests, experiments): the next step's contact increments use exactly these.
+    pub fn set_velocity(&mut self, k: usize, vx: f64, vy: f64, omega: f64) {
+        self.vx[k] = vx;
+        self.vy[k] = vy;
+        self.omega[k] = omega;
+    }
+    /// Drives particle `k` kinematically at the given velocity (PFC `ball fix`): contact forces
+    /// no longer change its motion until [`Engine::release`]. Used by tests and experiments.
+    pub fn fix_velocity(&mut self, k: usize, vx: f64, vy: f64, omega: f64) {
+        self.set_velocity(k, vx, vy, omega);
+        self.inv_mass[k] = 0.0;
+        self.inv_inertia[k] = 0.0;
+    }
+    /// Makes a fixed particle free again (its velocity is kept).
+    pub fn release(&mut self, k: usize) {
+        let r = self.radius[k];
+        self.inv_mass[k] = 1.0 / self.mass[k];
+        self.inv_inertia[k] = 2.0 / (self.mass[k] * r * r);
+    }
+    /// Model time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    /// Steps taken.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+    /// Number of particles.
+    pub fn num_particles(&self) -> usize {
+        self.x.len()
+    }
+    /// Contacts in the current list (particle pairs within the skin, plus intact bonds).
+    pub fn num_contacts(&self) -> usize {
+        self.pairs.len()
+    }
+    /// Neighbour-list rebuilds so far (the first one at construction included).
+    pub fn rebuild_count(&self) -> u64 {
+        self.rebuilds
+    }
+
+    /// One explicit step: contacts -> forces -> gather -> damping -> integrate -> platens.
+    pub fn step(&mut self) -> Result<()> {
+        if self.max_disp + self.platens.travel > 0.5 * self.skin {
+            self.rebuild();
+        }
+        self.contact_forces();
+        self.wall_forces();
+        self.resolve_breaks();
+        self.gather_integrate()?;
+        if self.platens.installed {
+            let d = self.platens.velocity * self.dt;
+            self.platens.bottom += d;
+            self.platens.top -= d;
+            self.platens.travel += d.abs();
+        }
+        self.time += self.dt;
+        self.step += 1;
+        Ok(())
+    }
+
+    /// Installs rigid walls at `y = min(y - r)` and `y = max(y + r)` of the current particles.
+    pub fn install_platens(&mut self) {
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for k in 0..self.x.len() {
+            lo = lo.min(self.y[k] - self.radius[k]);
+            hi = hi.max(self.y[k] + self.radius[k]);
+        }
+        self.platens = Platens {
+            installed: true,
+            bottom: lo,
+            top: hi,
+            velocity: self.platens.velocity,
+            force: (0.0, 0.0),
+            travel: 0.0,
+        };
+        self.rebuild();
+    }
+
+    /// Each platen moves towards the other at `v` (m/s).
+    pub fn set_platen_velocity(&mut self, v: f64) {
+        self.platens.velocity = v;
+    }
+
+    /// (bottom y, top y) of the platens (m).
+    pub fn platen_positions(&self) -> (f64, f64) {
+        (self.platens.bottom, self.platens.top)
+    }
+
+    /// y-force the particles exert on (bottom, top) platen (N), compression positive.
+    pub fn platen_forces(&self) -> (f64, f64) {
+        self.platens.force
+    }
+
+    /// Moves the bond-break events since the last call into `out`, in (step, i, j) order.
+    pub fn drain_breaks(&mut self, out: &mut Vec<BreakEvent>) {
+        out.append(&mut self.pending);
+    }
+
+    pub fn x(&self) -> &[f64] {
+        &self.x
+    }
+    pub fn y(&self) -> &[f64] {
+        &self.y
+    }
+    pub fn rotation(&self) -> &[f64] {
+        &self.theta
+    }
+    /// Half-step velocities v(t - dt/2) of the last step.
+    pub fn vx(&self) -> &[f64] {
+        &self.vx
+    }
+    pub fn vy(&self) -> &[f64] {
+        &self.vy
+    }
+    pub fn omega(&self) -> &[f64] {
+        &self.omega
+    }
+    pub fn radius(&self) -> &[f64] {
+        &self.radius
+    }
+    pub fn mass(&self) -> &[f64] {
+        &self.mass
+    }
+    /// Unbalanced (undamped) force and moment on each particle in the last step.
+    pub fn forces(&self) -> (&[f64], &[f64], &[f64]) {
+        (&self.fx, &self.fy, &self.torque)
+    }
+
+    /// Per specimen bond: 3 intact, 1 broken in tension, 2 broken in shear.
+    pub fn bond_states(&self) -> &[u8] {
+        &self.bond_state
+    }
+
+    /// Per specimen bond: normal force (compression +), shear force, moment; zeros if broken.
+    /// Each slice must have one entry per bond (shorter slices are filled as far as they go).
+    pub fn bond_forces(&self, normal: &mut [f32], shear: &mut [f32], moment: &mut [f32]) {
+        for k in 0..self.bond_state.len() {
+            let f = self.bond_force(k);
+            if let Some(v) = normal.get_mut(k) {
+                *v = f.fn_ as f32;
+            }
+            if let Some(v) = shear.get_mut(k) {
+                *v = f.fs as f32;
+            }
+            if let Some(v) = moment.get_mut(k) {
+                *v = f.m as f32;
+            }
+        }
+    }
+
+    /// Bond `k`'s forces in f64 (zeros if broken).
+    pub fn bond_force(&self, k: usize) -> BondForces {
+        if self.bond_state[k] == BOND_INTACT {
+            self.hist[self.bond_contact[k] as usize].bond
+        } else {
+            BondForces::default()
+        }
+    }
+
+    /// Kinetic energy from the half-step velocities (J for thickness t).
+    pub fn kinetic_energy(&self) -> f64 {
+        let mut e = 0.0;
+        for k in 0..self.x.len() {
+            let r = self.radius[k];
+            let inertia = 0.5 * self.mass[k] * r * r;
+            e += 0.5 * self.mass[k] * (self.vx[k] * self.vx[k] + self.vy[k] * self.vy[k])
+                + 0.5 * inertia * self.omega[k] * self.omega[k];
+        }
+        e
+    }
+
+    /// Strain energy in all contact springs: linear parts, bonds and platen contacts (J).
+    pub fn strain_energy(&self) -> f64 {
+        let mut e = 0.0;
+        for c in 0..self.pairs.len() {
+            let [i, j] = self.pairs[c];
+            let (ri, rj) = (self.radius[i as usize], self.radius[j as usize]);
+            let p = &self.props[self.class[c] as usize];
+            let kn = contact::linear::normal_stiffness(p.linear_modulus, THICKNESS, ri, rj);
+            let ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
+            let gap = self.gap(i as usize, j as usize);
+            let fn_ = if gap < 0.0 { -kn * gap } else { 0.0 };
+            e += contact::linear::energy(kn, ks, fn_, self.hist[c].fs);
+            if self.flags[c] & FLAG_BONDED != 0 {
+                let g = BondGeometry::new(p, THICKNESS, ri, rj);
+                e += contact::parallel_bond::energy(&g, &self.hist[c].bond);
+            }
+        }
+        for w in &self.walls {
+            let p = &self.props[self.particle_class[w.particle as usize] as usize];
+            let kn = contact::wall::normal_stiffness(p.linear_modulus, THICKNESS);
+            let ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
+            e += contact::linear::energy(kn, ks, w.fn_, w.fs);
+        }
+        e
+    }
+
+    /// Mean |unbalanced force| over particles / mean |contact force| over loaded contacts
+    /// (PFC's mechanical ratio); 0 when no contact carries force.
+    pub fn unbalanced_force_ratio(&self) -> f64 {
+        let n = self.x.len();
+        let unbalanced: f64 = (0..n).map(|k| self.fx[k].hypot(self.fy[k])).sum::<f64>() / n as f64;
+        let mut sum = 0.0;
+        let mut count = 0usize;
+        for o in &self.out {
+            let f = o[0].hypot(o[1]);
+            if f > 0.0 {
+                sum += f;
+                count += 1;
+            }
+        }
+        if count == 0 || sum == 0.0 {
+            0.0
+        } else {
+            unbalanced / (sum / count as f64)
+        }
+    }
+
+    /// Surface gap of particles i and j (m).
+    fn gap(&self, i: usize, j: usize) -> f64 {
+        (self.x[j] - self.x[i]).hypot(self.y[j] - self.y[i]) - self.radius[i] - self.radius[j]
+    }
+}
+
+/// Bounding box of the disks (xmin, xmax, ymin, ymax).
+fn bbox(x: &[f64], y: &[f64], r: &[f64]) -> (f64, f64, f64, f64) {
+    let mut b = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for k in 0..x.len() {
+        b.0 = b.0.min(x[k] - r[k]);
+        b.1 = b.1.max(x[k] + r[k]);
+        b.2 = b.2.min(y[k] - r[k]);
+        b.3 = b.3.max(y[k] + r[k]);
+    }
+    b
+}

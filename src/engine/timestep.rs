@@ -1,0 +1,71 @@
+//! Critical time step (physics reference 3.3): per particle `min(sqrt(m/K_t), sqrt(I/K_r))`
+//! with `K_t = sum (k_n + kb_n A) + (k_s + kb_s A)` and `K_r = sum (k_s + kb_s A) d_c^2 +
+//! kb_n I` over its bonded and touching contacts; particles near the top or bottom also count
+//! one platen contact (`2 E* t`, its shear stiffness, lever arm R) so seating cannot go unstable.
+use super::{Engine, FLAG_BONDED, THICKNESS};
+use crate::contact::{self, BondGeometry};
+
+impl Engine {
+    /// The smallest per-particle critical time step (s), before the safety factor.
+    pub(super) fn critical_timestep(&self) -> f64 {
+        let n = self.x.len();
+        let mut kt = vec![0.0f64; n];
+        let mut kr = vec![0.0f64; n];
+        for c in 0..self.pairs.len() {
+            let [i, j] = self.pairs[c];
+            let (i, j) = (i as usize, j as usize);
+            let gap = self.gap(i, j);
+            let bonded = self.flags[c] & FLAG_BONDED != 0;
+            if !bonded && gap >= 0.0 {
+                continue;
+            }
+            let (ri, rj) = (self.radius[i], self.radius[j]);
+            let p = &self.props[self.class[c] as usize];
+            // Bonded contacts may close later, so their linear springs always count.
+            let mut kn = contact::linear::normal_stiffness(p.linear_modulus, THICKNESS, ri, rj);
+            let mut ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
+            let mut krot = 0.0;
+            if bonded {
+                let g = BondGeometry::new(p, THICKNESS, ri, rj);
+                kn += g.kn_a;
+                ks += g.ks_a;
+                krot = g.kn_i;
+            }
+            for (k, r) in [(i, ri + 0.5 * gap), (j, rj + 0.5 * gap)] {
+                kt[k] += kn + ks;
+                kr[k] += ks * r * r + krot;
+            }
+        }
+        let (_, _, ymin, ymax) = super::bbox(&self.x, &self.y, &self.radius);
+        let mut dt = f64::INFINITY;
+        for k in 0..n {
+            let r = self.radius[k];
+            if self.y[k] - r < ymin + self.skin || self.y[k] + r > ymax - self.skin {
+                let p = &self.props[self.particle_class[k] as usize];
+                let kn = contact::wall::normal_stiffness(p.linear_modulus, THICKNESS);
+                let ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
+                kt[k] += kn + ks;
+                kr[k] += ks * r * r;
+            }
+            if kt[k] > 0.0 {
+                dt = dt.min((self.mass[k] / kt[k]).sqrt());
+            }
+            if kr[k] > 0.0 {
+                let r = self.radius[k];
+                dt = dt.min((0.5 * self.mass[k] * r * r / kr[k]).sqrt());
+            }
+        }
+        if dt.is_finite() {
+            dt
+        } else {
+            // No contact anywhere: a lone particle against a platen is the stiffest case.
+            (0..n)
+                .map(|k| {
+                    let p = &self.props[self.particle_class[k] as usize];
+                    let kn = contact::wall::normal_stiffness(p.linear_modulus, THICKNESS);
+                    (self.mass[k] / kn).sqrt()
+                })
+                .fold(f64::INFINITY, f64::min)
+        }
+    }
+}

@@ -1,0 +1,88 @@
+//! Undamped dynamics.
+//!
+//! * Energy: a hexagonal bonded patch with random initial velocities and no damping conserves
+//!   the leapfrog energy `sum 1/2 m v(t-dt/2).v(t+dt/2) + 1/2 I w(t-dt/2) w(t+dt/2) + U(t)`
+//!   (exactly conserved by the centred-difference scheme for linear springs); drift < 1 %
+//!   over 1e4 steps.
+//! * Waves: a bonded chain (spacing a, bond stiffness `k = E_c t` for equal disks, linear part
+//!   open) driven at one end at constant velocity carries a front at the long-wave speed
+//!   `c = a sqrt(k/m)`; the half-velocity arrival times at particles 100 and 300 differ by
+//!   `200 / sqrt(k/m)` within 2 %.
+use crate::common::{chain, hex_patch, mortar, pipeline, rel};
+use itzdem::engine::Engine;
+
+const R: f64 = 0.2e-3;
+
+#[test]
+fn undamped_oscillation_conserves_energy() {
+    let p = pipeline();
+    let s = hex_patch(6, 6, R, 2.0 * R * (1.0 + 1e-3));
+    let mut e = Engine::new(&s, &p).unwrap();
+    let n = e.num_particles();
+    let mut seed = 12345u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    for k in 0..n {
+        e.set_velocity(k, 1e-3 * rnd(), 1e-3 * rnd(), 5.0 * rnd());
+    }
+    let inertia: Vec<f64> = (0..n).map(|k| 0.5 * e.mass()[k] * R * R).collect();
+    let energy = |e: &mut Engine| {
+        let (vx, vy, w) = (e.vx().to_vec(), e.vy().to_vec(), e.omega().to_vec());
+        e.step().unwrap();
+        let mut ke = 0.0;
+        for k in 0..n {
+            ke += 0.5 * e.mass()[k] * (vx[k] * e.vx()[k] + vy[k] * e.vy()[k])
+                + 0.5 * inertia[k] * w[k] * e.omega()[k];
+        }
+        ke + e.strain_energy()
+    };
+    let e0 = energy(&mut e);
+    let mut worst = 0.0f64;
+    let mut max_strain = 0.0f64;
+    for _ in 0..10_000 {
+        let en = energy(&mut e);
+        worst = worst.max(rel(en, e0));
+        max_strain = max_strain.max(e.strain_energy());
+    }
+    assert!(
+        max_strain > 0.1 * e0,
+        "the springs must take part ({max_strain} vs {e0})"
+    );
+    assert!(worst < 0.01, "energy drift {worst}");
+    assert!(e.bond_states().iter().all(|&b| b == 3));
+}
+
+#[test]
+fn wave_front_travels_at_long_wave_speed() {
+    let p = pipeline();
+    let m = mortar(&p);
+    let n = 420;
+    let mut e = Engine::new(&chain(n, R, 1e-3 * R), &p).unwrap();
+    let mass = e.mass()[0];
+    let omega0 = (m.bond_modulus / mass).sqrt();
+    let v0 = 1e-4;
+    let probes = [100usize, 300];
+    let mut arrival = [f64::NAN; 2];
+    e.fix_velocity(0, v0, 0.0, 0.0);
+    for step in 0..20_000 {
+        e.step().unwrap();
+        for (a, &k) in arrival.iter_mut().zip(&probes) {
+            if a.is_nan() && e.vx()[k] >= 0.5 * v0 {
+                *a = (step + 1) as f64 * e.dt();
+            }
+        }
+        if arrival.iter().all(|a| !a.is_nan()) {
+            break;
+        }
+    }
+    let measured = arrival[1] - arrival[0];
+    let expected = (probes[1] - probes[0]) as f64 / omega0;
+    assert!(
+        rel(measured, expected) < 0.02,
+        "{measured:.4e} s vs {expected:.4e} s"
+    );
+}

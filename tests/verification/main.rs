@@ -1,0 +1,12 @@
+//! Verification of the contact law and the solver against closed forms. Each module states its
+//! formula and tolerance at the top. Numeric tests are small (a few hundred particles at most)
+//! so the suite stays fast; run them with `cargo test --release --test verification`.
+#[path = "../common/mod.rs"]
+mod common;
+
+mod bond_failure;
+mod determinism;
+mod divergence;
+mod dynamics;
+mod lattice;
+mod stiffness;
