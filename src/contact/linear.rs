@@ -8,6 +8,17 @@ pub fn normal_stiffness(modulus: f64, thickness: f64, r1: f64, r2: f64) -> f64 {
     2.0 * modulus * thickness * r1.min(r2) / (r1 + r2)
 }
 
+/// The same from `R_min` and `1/(R1 + R2)` (no division, for the hot loop).
+#[inline]
+pub fn normal_stiffness_with_reciprocal(
+    modulus: f64,
+    thickness: f64,
+    r_min: f64,
+    inv_sum: f64,
+) -> f64 {
+    2.0 * modulus * thickness * r_min * inv_sum
+}
+
 /// Shear stiffness from the normal one; a zero ratio means no shear stiffness (PFC rule).
 #[inline]
 pub fn shear_stiffness(kn: f64, ratio: f64) -> f64 {

@@ -28,15 +28,29 @@ impl BondGeometry {
     /// Bond constants of a particle pair with radii `r1`, `r2` and thickness `t`.
     #[inline]
     pub fn new(p: &ContactProps, t: f64, r1: f64, r2: f64) -> BondGeometry {
-        let radius = p.radius_multiplier * r1.min(r2);
-        let area = 2.0 * radius * t;
-        let inertia = 2.0 / 3.0 * radius * radius * radius * t;
-        let kn = p.bond_modulus / (r1 + r2);
-        let ks = if p.bond_stiffness_ratio > 0.0 {
-            kn / p.bond_stiffness_ratio
+        let inv_kappa = if p.bond_stiffness_ratio > 0.0 {
+            1.0 / p.bond_stiffness_ratio
         } else {
             0.0
         };
+        Self::with_reciprocals(p, t, r1.min(r2), 1.0 / (r1 + r2), inv_kappa)
+    }
+
+    /// The same from `R_min`, `1/(R1+R2)` and `1/kappa` (0 for no shear stiffness), without
+    /// divisions, for the hot loop.
+    #[inline]
+    pub fn with_reciprocals(
+        p: &ContactProps,
+        t: f64,
+        r_min: f64,
+        inv_sum: f64,
+        inv_kappa: f64,
+    ) -> BondGeometry {
+        let radius = p.radius_multiplier * r_min;
+        let area = 2.0 * radius * t;
+        let inertia = 2.0 / 3.0 * radius * radius * radius * t;
+        let kn = p.bond_modulus * inv_sum;
+        let ks = kn * inv_kappa;
         BondGeometry {
             radius,
             area,
@@ -92,13 +106,20 @@ pub fn update(
     f.fn_ -= g.kn_a * inc.dn;
     f.fs -= g.ks_a * inc.ds;
     f.m -= g.kn_i * inc.dtheta;
-    let (sigma, tau) = stresses(g, p.moment_factor, f);
-    let mode = if sigma >= p.tensile_strength {
-        FailureMode::Tensile
-    } else if tau >= shear_strength(p, -f.fn_ / g.area) {
-        FailureMode::Shear
-    } else {
+    // The two tests multiplied through by A (and R) so the common, intact case divides
+    // nothing: R A / I = 3 / R, so sigma >= sigma_c  <=>  -F_n R + 3 beta |M| >= sigma_c A R.
+    let tension = -f.fn_ * g.radius + 3.0 * p.moment_factor * f.m.abs()
+        >= p.tensile_strength * g.area * g.radius;
+    let shear = f.fs.abs()
+        >= p.cohesion * g.area - (-f.fn_).min(p.tensile_strength * g.area) * p.tan_friction_angle;
+    if !(tension || shear) {
         return None;
+    }
+    let (sigma, tau) = stresses(g, p.moment_factor, f);
+    let mode = if tension {
+        FailureMode::Tensile
+    } else {
+        FailureMode::Shear
     };
     *f = BondForces::default();
     Some(Failure { mode, sigma, tau })

@@ -92,7 +92,8 @@ pub fn bench_specimen(n: usize, seed: u64) -> Specimen {
     let mut aggregate_id = vec![-1i32; n];
     for k in 0..n {
         for g in &aggregates {
-            if (x[k] - g.centre[0]).hypot(y[k] - g.centre[1]) < g.radius {
+            let (dx, dy) = (x[k] - g.centre[0], y[k] - g.centre[1]);
+            if dx * dx + dy * dy < g.radius * g.radius {
                 aggregate_id[k] = g.id as i32;
             }
         }

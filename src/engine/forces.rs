@@ -22,6 +22,7 @@ impl Engine {
         let pairs = &self.pairs[..];
         let classes = &self.class[..];
         let props = &self.props;
+        let inv_kappa = &self.inv_kappa;
         (
             self.out[..nc].par_chunks_mut(CONTACT_CHUNK),
             self.hist.par_chunks_mut(CONTACT_CHUNK),
@@ -62,15 +63,29 @@ impl Engine {
                         ds: (-dvx * ny + dvy * nx - w[j] * aj - w[i] * ai) * dt,
                         dtheta: (w[j] - w[i]) * dt,
                     };
-                    let p = &props[classes[c] as usize];
-                    let kn = contact::linear::normal_stiffness(p.linear_modulus, THICKNESS, ri, rj);
-                    let ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
+                    let cls = classes[c] as usize;
+                    let p = &props[cls];
+                    let r_min = ri.min(rj);
+                    let inv_sum = 1.0 / (ri + rj);
+                    let kn = contact::linear::normal_stiffness_with_reciprocal(
+                        p.linear_modulus,
+                        THICKNESS,
+                        r_min,
+                        inv_sum,
+                    );
+                    let ks = kn * inv_kappa[cls][0];
                     let mut fn_ =
                         contact::linear::update(kn, ks, p.friction, gap, inc.ds, &mut h.fs);
                     let mut fs = h.fs;
                     let mut m = 0.0;
                     if bonded {
-                        let g = BondGeometry::new(p, THICKNESS, ri, rj);
+                        let g = BondGeometry::with_reciprocals(
+                            p,
+                            THICKNESS,
+                            r_min,
+                            inv_sum,
+                            inv_kappa[cls][1],
+                        );
                         if let Some(failure) =
                             contact::parallel_bond::update(p, &g, &inc, &mut h.bond)
                         {

@@ -10,8 +10,8 @@ use rayon::prelude::*;
 pub(super) struct Partial {
     /// Largest squared displacement since the last rebuild.
     max_disp2: f64,
-    /// Largest (step displacement / radius)^2.
-    max_step2: f64,
+    /// Some particle moved more than `MAX_STEP_FRACTION` of its radius in one step.
+    too_fast: bool,
     /// A non-finite value or a particle outside the domain was seen.
     bad: bool,
 }
@@ -41,6 +41,7 @@ impl Engine {
         let x_ref = &self.x_ref[..];
         let y_ref = &self.y_ref[..];
         const C: usize = PARTICLE_CHUNK;
+        let lim2 = MAX_STEP_FRACTION * MAX_STEP_FRACTION;
         (
             (
                 self.x.par_chunks_mut(C),
@@ -88,8 +89,9 @@ impl Engine {
                     let ddx = x[k] - x_ref[p];
                     let ddy = y[k] - y_ref[p];
                     acc.max_disp2 = acc.max_disp2.max(ddx * ddx + ddy * ddy);
-                    let v2 = (vx[k] * vx[k] + vy[k] * vy[k]) * (dt * dt) / (r[p] * r[p]);
-                    acc.max_step2 = acc.max_step2.max(v2);
+                    let v2 = (vx[k] * vx[k] + vy[k] * vy[k]) * (dt * dt);
+                    // Multiplied out (no division per particle): step^2 > limit^2 r^2.
+                    acc.too_fast |= v2 > lim2 * (r[p] * r[p]);
                     // Written so that NaN fails every comparison and counts as bad.
                     let inside = x[k] > dom[0]
                         && x[k] < dom[1]
@@ -101,15 +103,13 @@ impl Engine {
                 *part = acc;
             });
         let mut max_disp2 = 0.0f64;
-        let mut max_step2 = 0.0f64;
         let mut bad = false;
         for p in &self.partials {
             max_disp2 = max_disp2.max(p.max_disp2);
-            max_step2 = max_step2.max(p.max_step2);
-            bad |= p.bad;
+            bad |= p.bad || p.too_fast;
         }
         self.max_disp = max_disp2.sqrt();
-        if bad || max_step2 > MAX_STEP_FRACTION * MAX_STEP_FRACTION {
+        if bad {
             return Err(self.diagnose());
         }
         Ok(())

@@ -147,6 +147,8 @@ pub struct Engine {
     bond_sorted: Vec<u32>,
 
     props: [ContactProps; N_CLASSES],
+    /// Per class 1/kappa* and 1/kappa_bar (0 where a ratio is 0: no shear stiffness).
+    inv_kappa: [[f64; 2]; N_CLASSES],
     damping: f64,
     platen_friction: f64,
     dt: f64,
@@ -286,6 +288,12 @@ impl Engine {
             bond_contact: vec![0; b.len()],
             bond_pairs,
             bond_sorted,
+            inv_kappa: props.map(|p| {
+                [
+                    contact::linear::shear_stiffness(1.0, p.linear_stiffness_ratio),
+                    contact::linear::shear_stiffness(1.0, p.bond_stiffness_ratio),
+                ]
+            }),
             props,
             damping: p.loading.damping,
             platen_friction: p.loading.platen_friction,
