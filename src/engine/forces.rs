@@ -1,113 +1,224 @@
-//! Contact phase: every contact's force and torques into its own output slot, in parallel over
-//! fixed-size chunks of the contact list (no atomics, no shared accumulators). Bonds that fail
-//! are recorded per chunk; all of them are evaluated from the same particle state.
-use super::{BreakEvent, CONTACT_CHUNK, Engine, FLAG_BONDED, NO_BOND, RawBreak, THICKNESS};
+//! Contact phase: every contact's force and torques, in parallel over fixed-size chunks of
+//! particles. Contacts are sorted by their first particle i, so a chunk owns the contiguous
+//! run of contacts whose i lies in it: it accumulates the i-side reactions straight into its
+//! own particles' force arrays (contact order) and writes the j-side force and torque into the
+//! contact's slot, which the gather adds later in a fixed order. No atomics, no shared
+//! accumulators, and the split never depends on the thread count. Bonds that fail are recorded
+//! per chunk; all of them are evaluated from the same particle state.
+use super::{
+    BreakEvent, Engine, FLAG_BONDED, History, NO_BOND, PARTICLE_CHUNK, RawBreak, THICKNESS,
+};
 use crate::contact::{self, BondGeometry, Increments};
-use crate::material::ContactClass;
-use rayon::prelude::*;
+use crate::material::{ContactClass, ContactProps, N_CLASSES};
+
+/// Read-only inputs of the contact phase.
+struct Inputs<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    vx: &'a [f64],
+    vy: &'a [f64],
+    w: &'a [f64],
+    r: &'a [f64],
+    pairs: &'a [[u32; 2]],
+    classes: &'a [u8],
+    contact_start: &'a [u32],
+    props: &'a [ContactProps; N_CLASSES],
+    inv_kappa: &'a [[f64; 2]; N_CLASSES],
+    dt: f64,
+    n: usize,
+}
+
+/// The mutable state of a run of particle chunks `[q0, q1)`: their particles' force arrays and
+/// their contacts' history, flags and j-side slots.
+struct Outputs<'a> {
+    fx: &'a mut [f64],
+    fy: &'a mut [f64],
+    tq: &'a mut [f64],
+    hist: &'a mut [History],
+    flags: &'a mut [u8],
+    out: &'a mut [[f64; 3]],
+    breaks: &'a mut [Vec<RawBreak>],
+}
+
+/// Splits the run at chunk `mid` and processes both halves with `rayon::join`.
+fn run(inp: &Inputs, q0: usize, q1: usize, o: Outputs) {
+    if q1 - q0 == 1 {
+        chunk(inp, q0, o);
+        return;
+    }
+    let mid = (q0 + q1) / 2;
+    let p0 = q0 * PARTICLE_CHUNK;
+    let pm = mid * PARTICLE_CHUNK;
+    let c0 = inp.contact_start[p0] as usize;
+    let cm = inp.contact_start[pm] as usize - c0;
+    let (fx_a, fx_b) = o.fx.split_at_mut(pm - p0);
+    let (fy_a, fy_b) = o.fy.split_at_mut(pm - p0);
+    let (tq_a, tq_b) = o.tq.split_at_mut(pm - p0);
+    let (h_a, h_b) = o.hist.split_at_mut(cm);
+    let (f_a, f_b) = o.flags.split_at_mut(cm);
+    let (o_a, o_b) = o.out.split_at_mut(cm);
+    let (b_a, b_b) = o.breaks.split_at_mut(mid - q0);
+    rayon::join(
+        || {
+            run(
+                inp,
+                q0,
+                mid,
+                Outputs {
+                    fx: fx_a,
+                    fy: fy_a,
+                    tq: tq_a,
+                    hist: h_a,
+                    flags: f_a,
+                    out: o_a,
+                    breaks: b_a,
+                },
+            )
+        },
+        || {
+            run(
+                inp,
+                mid,
+                q1,
+                Outputs {
+                    fx: fx_b,
+                    fy: fy_b,
+                    tq: tq_b,
+                    hist: h_b,
+                    flags: f_b,
+                    out: o_b,
+                    breaks: b_b,
+                },
+            )
+        },
+    );
+}
+
+/// One particle chunk: all contacts whose i lies in it.
+fn chunk(inp: &Inputs, q: usize, o: Outputs) {
+    let breaks = &mut o.breaks[0];
+    breaks.clear();
+    let p0 = q * PARTICLE_CHUNK;
+    let p1 = (p0 + PARTICLE_CHUNK).min(inp.n);
+    let c0 = inp.contact_start[p0] as usize;
+    let (x, y, vx, vy, w, r) = (inp.x, inp.y, inp.vx, inp.vy, inp.w, inp.r);
+    let dt = inp.dt;
+    for i in p0..p1 {
+        let mut fi = [0.0f64; 2];
+        let mut ti = 0.0f64;
+        let (xi, yi, vxi, vyi, wi, ri) = (x[i], y[i], vx[i], vy[i], w[i], r[i]);
+        for c in inp.contact_start[i] as usize..inp.contact_start[i + 1] as usize {
+            let k = c - c0;
+            let j = inp.pairs[c][1] as usize;
+            let rj = r[j];
+            let dx = x[j] - xi;
+            let dy = y[j] - yi;
+            let d = (dx * dx + dy * dy).sqrt();
+            let gap = d - ri - rj;
+            let bonded = o.flags[k] & FLAG_BONDED != 0;
+            let h = &mut o.hist[k];
+            if !bonded && gap >= 0.0 {
+                // Open unbonded contact: no force, no shear history.
+                h.fs = 0.0;
+                o.out[k] = [0.0; 3];
+                continue;
+            }
+            let inv = 1.0 / d;
+            let nx = dx * inv;
+            let ny = dy * inv;
+            let ai = ri + 0.5 * gap;
+            let aj = rj + 0.5 * gap;
+            let dvx = vx[j] - vxi;
+            let dvy = vy[j] - vyi;
+            let inc = Increments {
+                dn: (dvx * nx + dvy * ny) * dt,
+                ds: (-dvx * ny + dvy * nx - w[j] * aj - wi * ai) * dt,
+                dtheta: (w[j] - wi) * dt,
+            };
+            let cls = inp.classes[c] as usize;
+            let p = &inp.props[cls];
+            let r_min = ri.min(rj);
+            let inv_sum = 1.0 / (ri + rj);
+            let kn = contact::linear::normal_stiffness_with_reciprocal(
+                p.linear_modulus,
+                THICKNESS,
+                r_min,
+                inv_sum,
+            );
+            let ks = kn * inp.inv_kappa[cls][0];
+            let mut fn_ = contact::linear::update(kn, ks, p.friction, gap, inc.ds, &mut h.fs);
+            let mut fs = h.fs;
+            let mut m = 0.0;
+            if bonded {
+                let g = BondGeometry::with_reciprocals(
+                    p,
+                    THICKNESS,
+                    r_min,
+                    inv_sum,
+                    inp.inv_kappa[cls][1],
+                );
+                if let Some(failure) = contact::parallel_bond::update(p, &g, &inc, &mut h.bond) {
+                    o.flags[k] &= !FLAG_BONDED;
+                    breaks.push(RawBreak {
+                        contact: c as u32,
+                        failure,
+                    });
+                }
+                fn_ += h.bond.fn_;
+                fs += h.bond.fs;
+                m = h.bond.m;
+            }
+            // Force on j: fn n + fs t with t = (-ny, nx); i gets the reaction. Torques per
+            // physics reference 1.2.
+            let fxj = fn_ * nx - fs * ny;
+            let fyj = fn_ * ny + fs * nx;
+            fi[0] -= fxj;
+            fi[1] -= fyj;
+            ti += -ai * fs - m;
+            o.out[k] = [fxj, fyj, -aj * fs + m];
+        }
+        o.fx[i - p0] = fi[0];
+        o.fy[i - p0] = fi[1];
+        o.tq[i - p0] = ti;
+    }
+}
 
 impl Engine {
-    /// Computes all particle-particle contact forces for the current state.
+    /// Computes all particle-particle contact forces for the current state: i-side sums into
+    /// `fx, fy, torque`, j-side force and torque into each contact's slot.
     pub(super) fn contact_forces(&mut self) {
+        let n = self.x.len();
         let nc = self.pairs.len();
-        let dt = self.dt;
-        let (x, y, vx, vy, w, r) = (
-            &self.x[..],
-            &self.y[..],
-            &self.vx[..],
-            &self.vy[..],
-            &self.omega[..],
-            &self.radius[..],
+        let inp = Inputs {
+            x: &self.x,
+            y: &self.y,
+            vx: &self.vx,
+            vy: &self.vy,
+            w: &self.omega,
+            r: &self.radius,
+            pairs: &self.pairs,
+            classes: &self.class,
+            contact_start: &self.contact_start,
+            props: &self.props,
+            inv_kappa: &self.inv_kappa,
+            dt: self.dt,
+            n,
+        };
+        let chunks = n.div_ceil(PARTICLE_CHUNK);
+        run(
+            &inp,
+            0,
+            chunks,
+            Outputs {
+                fx: &mut self.fx,
+                fy: &mut self.fy,
+                tq: &mut self.torque,
+                hist: &mut self.hist,
+                flags: &mut self.flags,
+                out: &mut self.out[..nc],
+                breaks: &mut self.break_bufs,
+            },
         );
-        let pairs = &self.pairs[..];
-        let classes = &self.class[..];
-        let props = &self.props;
-        let inv_kappa = &self.inv_kappa;
-        (
-            self.out[..nc].par_chunks_mut(CONTACT_CHUNK),
-            self.hist.par_chunks_mut(CONTACT_CHUNK),
-            self.flags.par_chunks_mut(CONTACT_CHUNK),
-            self.break_bufs.par_iter_mut(),
-        )
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(chunk, (out, hist, flags, breaks))| {
-                breaks.clear();
-                let base = chunk * CONTACT_CHUNK;
-                for k in 0..out.len() {
-                    let c = base + k;
-                    let [i, j] = pairs[c];
-                    let (i, j) = (i as usize, j as usize);
-                    let (ri, rj) = (r[i], r[j]);
-                    let dx = x[j] - x[i];
-                    let dy = y[j] - y[i];
-                    let d = (dx * dx + dy * dy).sqrt();
-                    let gap = d - ri - rj;
-                    let bonded = flags[k] & FLAG_BONDED != 0;
-                    let h = &mut hist[k];
-                    if !bonded && gap >= 0.0 {
-                        // Open unbonded contact: no force, no shear history.
-                        h.fs = 0.0;
-                        out[k] = [0.0; 4];
-                        continue;
-                    }
-                    let inv = 1.0 / d;
-                    let nx = dx * inv;
-                    let ny = dy * inv;
-                    let ai = ri + 0.5 * gap;
-                    let aj = rj + 0.5 * gap;
-                    let dvx = vx[j] - vx[i];
-                    let dvy = vy[j] - vy[i];
-                    let inc = Increments {
-                        dn: (dvx * nx + dvy * ny) * dt,
-                        ds: (-dvx * ny + dvy * nx - w[j] * aj - w[i] * ai) * dt,
-                        dtheta: (w[j] - w[i]) * dt,
-                    };
-                    let cls = classes[c] as usize;
-                    let p = &props[cls];
-                    let r_min = ri.min(rj);
-                    let inv_sum = 1.0 / (ri + rj);
-                    let kn = contact::linear::normal_stiffness_with_reciprocal(
-                        p.linear_modulus,
-                        THICKNESS,
-                        r_min,
-                        inv_sum,
-                    );
-                    let ks = kn * inv_kappa[cls][0];
-                    let mut fn_ =
-                        contact::linear::update(kn, ks, p.friction, gap, inc.ds, &mut h.fs);
-                    let mut fs = h.fs;
-                    let mut m = 0.0;
-                    if bonded {
-                        let g = BondGeometry::with_reciprocals(
-                            p,
-                            THICKNESS,
-                            r_min,
-                            inv_sum,
-                            inv_kappa[cls][1],
-                        );
-                        if let Some(failure) =
-                            contact::parallel_bond::update(p, &g, &inc, &mut h.bond)
-                        {
-                            flags[k] &= !FLAG_BONDED;
-                            breaks.push(RawBreak {
-                                contact: c as u32,
-                                failure,
-                            });
-                        }
-                        fn_ += h.bond.fn_;
-                        fs += h.bond.fs;
-                        m = h.bond.m;
-                    }
-                    // Force on j: fn n + fs t with t = (-ny, nx); torques per physics 1.2.
-                    out[k] = [
-                        fn_ * nx - fs * ny,
-                        fn_ * ny + fs * nx,
-                        -ai * fs - m,
-                        -aj * fs + m,
-                    ];
-                }
-            });
     }
 
     /// Particle-platen contacts (serial: a few per cent of the particles at most).
@@ -135,7 +246,7 @@ impl Engine {
             let fn_ = contact::wall::update(kn, ks, self.platen_friction, gap, ds, &mut wc.fs);
             wc.fn_ = fn_;
             let fs = wc.fs;
-            self.out[nc + k] = [-fs * ny, fn_ * ny, 0.0, -dist * fs];
+            self.out[nc + k] = [-fs * ny, fn_ * ny, -dist * fs];
             if wc.side == 0 {
                 fb += fn_;
             } else {

@@ -1,6 +1,6 @@
 //! Gather, damping, integration and the divergence guard, in parallel over fixed-size particle
-//! chunks. Each particle sums its own contact slots over the CSR adjacency in slot order, so
-//! the sums are the same whatever the number of threads.
+//! chunks. Each particle adds the slots it receives as j (and its platen slots) to its i-side
+//! sum in slot order, so the sums are the same whatever the number of threads.
 use super::{Engine, MAX_STEP_FRACTION, PARTICLE_CHUNK};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
@@ -65,17 +65,15 @@ impl Engine {
                 let mut acc = Partial::default();
                 for k in 0..x.len() {
                     let p = base + k;
-                    let mut f = [0.0f64; 2];
-                    let mut tq = 0.0;
+                    // The i-side sums came from the contact phase; add the j-side and
+                    // platen slots in adjacency order.
+                    let mut f = [fxs[k], fys[k]];
+                    let mut tq = tqs[k];
                     for &e in &adj[adj_start[p] as usize..adj_start[p + 1] as usize] {
-                        let o = &out[(e >> 1) as usize];
-                        let side = (e & 1) as usize;
-                        // Slot forces act on j; i gets the reaction. Multiplying by +-1 is
-                        // exact, so this is the same sum as an explicit branch.
-                        let s = 2.0 * side as f64 - 1.0;
-                        f[0] += s * o[0];
-                        f[1] += s * o[1];
-                        tq += o[2 + side];
+                        let o = &out[e as usize];
+                        f[0] += o[0];
+                        f[1] += o[1];
+                        tq += o[2];
                     }
                     fxs[k] = f[0];
                     fys[k] = f[1];

@@ -28,9 +28,8 @@ pub use crate::contact::FailureMode;
 
 /// Disk thickness (m): PFC2D's unit thickness.
 pub const THICKNESS: f64 = 1.0;
-/// Contacts per parallel work item; fixed so chunking never depends on the thread count.
-const CONTACT_CHUNK: usize = 4096;
-/// Particles per parallel work item.
+/// Particles per parallel work item (and the contacts whose first particle is among them);
+/// fixed so chunking never depends on the thread count.
 const PARTICLE_CHUNK: usize = 2048;
 /// A particle that moves more than this fraction of its radius in one step is unstable.
 const MAX_STEP_FRACTION: f64 = 0.05;
@@ -130,11 +129,13 @@ pub struct Engine {
     flags: Vec<u8>,
     bond_of: Vec<u32>,
     hist: Vec<History>,
-    /// Per contact slot: force on j (x, y), torque on i, torque on j. Wall contacts follow
-    /// the particle contacts (force and torque on the particle in fields 0, 1, 3).
-    out: Vec<[f64; 4]>,
+    /// Contacts whose first particle is p: `contact_start[p]..contact_start[p + 1]`.
+    contact_start: Vec<u32>,
+    /// Per contact slot: force (x, y) and torque on j. Wall contacts follow the particle
+    /// contacts (force and torque on the particle).
+    out: Vec<[f64; 3]>,
     walls: Vec<WallContact>,
-    /// CSR particle -> contact slots: entry = slot * 2 + (1 if the particle is j or walled).
+    /// CSR particle -> the slots it receives as j (and its wall slots), increasing order.
     adj_start: Vec<u32>,
     adj: Vec<u32>,
 
@@ -279,6 +280,7 @@ impl Engine {
             flags: Vec::new(),
             bond_of: Vec::new(),
             hist: Vec::new(),
+            contact_start: Vec::new(),
             out: Vec::new(),
             walls: Vec::new(),
             adj_start: Vec::new(),

@@ -4,8 +4,7 @@
 //! half the skin, so no pair can come into contact unseen. History (linear shear force, bond
 //! state and forces, platen shear force) is carried over by merging the old and new sorted lists.
 use super::{
-    CONTACT_CHUNK, Engine, FLAG_BONDED, History, NO_BOND, PARTICLE_CHUNK, WallContact,
-    integrate::Partial,
+    Engine, FLAG_BONDED, History, NO_BOND, PARTICLE_CHUNK, WallContact, integrate::Partial,
 };
 use crate::contact::BOND_INTACT;
 
@@ -208,12 +207,19 @@ impl Engine {
         }
         std::mem::swap(&mut self.walls, &mut g.walls);
 
-        // CSR adjacency over contact slots, increasing slot order per particle.
+        // Contact runs per first particle, and the CSR adjacency of the j-side slots.
         let nc = self.pairs.len();
+        self.contact_start.clear();
+        self.contact_start.resize(n + 1, 0);
+        for p in &self.pairs {
+            self.contact_start[p[0] as usize + 1] += 1;
+        }
+        for k in 0..n {
+            self.contact_start[k + 1] += self.contact_start[k];
+        }
         self.adj_start.clear();
         self.adj_start.resize(n + 1, 0);
         for p in &self.pairs {
-            self.adj_start[p[0] as usize + 1] += 1;
             self.adj_start[p[1] as usize + 1] += 1;
         }
         for w in &self.walls {
@@ -226,20 +232,19 @@ impl Engine {
         self.adj.resize(self.adj_start[n] as usize, 0);
         let mut fill: Vec<u32> = self.adj_start[..n].to_vec();
         for (c, p) in self.pairs.iter().enumerate() {
-            for (side, &k) in p.iter().enumerate() {
-                self.adj[fill[k as usize] as usize] = (c as u32) * 2 + side as u32;
-                fill[k as usize] += 1;
-            }
+            let k = p[1] as usize;
+            self.adj[fill[k] as usize] = c as u32;
+            fill[k] += 1;
         }
         for (w, wc) in self.walls.iter().enumerate() {
             let k = wc.particle as usize;
-            self.adj[fill[k] as usize] = ((nc + w) as u32) * 2 + 1;
+            self.adj[fill[k] as usize] = (nc + w) as u32;
             fill[k] += 1;
         }
         self.out.clear();
-        self.out.resize(nc + self.walls.len(), [0.0; 4]);
+        self.out.resize(nc + self.walls.len(), [0.0; 3]);
 
-        let chunks = nc.div_ceil(CONTACT_CHUNK);
+        let chunks = n.div_ceil(PARTICLE_CHUNK);
         self.break_bufs.resize_with(chunks, Vec::new);
         self.partials
             .resize(n.div_ceil(PARTICLE_CHUNK), Partial::default());
