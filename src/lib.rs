@@ -18,6 +18,8 @@
 
 pub mod analysis;
 pub mod config;
+pub mod contact;
+pub mod engine;
 pub mod error;
 pub mod material;
 pub mod progress;
