@@ -21,6 +21,7 @@ pub mod config;
 pub mod contact;
 pub mod engine;
 pub mod error;
+pub mod experiment;
 pub mod material;
 pub mod progress;
 pub mod proto;
