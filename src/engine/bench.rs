@@ -188,6 +188,9 @@ pub struct BenchReport {
     pub threads: usize,
     /// Peak resident memory (MB), from VmHWM; 0 where /proc is unavailable.
     pub peak_rss_mb: f64,
+    /// Process CPU time (all threads) per step (ms), from /proc/self/stat; on a busy machine
+    /// this, divided by the threads, is closer to the uncontended wall time. 0 if unknown.
+    pub cpu_ms_per_step: f64,
 }
 
 /// Times `steps` loaded steps (platens moving at the pipeline's velocity) after `warmup`
@@ -205,12 +208,14 @@ pub fn run_bench(
         e.step()?;
     }
     let mut contact_updates = 0u64;
+    let cpu0 = cpu_seconds();
     let t0 = Instant::now();
     for _ in 0..steps {
         contact_updates += e.num_contacts() as u64;
         e.step()?;
     }
     let secs = t0.elapsed().as_secs_f64();
+    let cpu = cpu_seconds() - cpu0;
     Ok(BenchReport {
         particles: e.num_particles(),
         contacts: e.num_contacts(),
@@ -219,7 +224,23 @@ pub fn run_bench(
         mcups: contact_updates as f64 / secs.max(1e-12) / 1e6,
         threads: rayon::current_num_threads(),
         peak_rss_mb: peak_rss_mb(),
+        cpu_ms_per_step: 1e3 * cpu / steps.max(1) as f64,
     })
+}
+
+/// User + system CPU time of this process (s), from /proc/self/stat (0 if unavailable).
+fn cpu_seconds() -> f64 {
+    let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let Some(rest) = s.rfind(')').map(|k| &s[k + 1..]) else {
+        return 0.0;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |k: usize| f.get(k).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    // Linux reports these in USER_HZ, 100 on every mainstream configuration.
+    (ticks(11) + ticks(12)) / 100.0
 }
 
 /// VmHWM of this process in MB (0 if unknown).

@@ -37,13 +37,21 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             "mcups": r.mcups,
             "threads": r.threads,
             "peak_rss_mb": r.peak_rss_mb,
+            "cpu_ms_per_step": r.cpu_ms_per_step,
         });
         println!("{v}");
     } else {
         println!(
             "particles {}  contacts {}  steps {}  {:.3} ms/step  {:.1} M contact-updates/s  \
-             threads {}  peak RSS {:.1} MB",
-            r.particles, r.contacts, r.steps, r.ms_per_step, r.mcups, r.threads, r.peak_rss_mb
+             threads {}  peak RSS {:.1} MB  CPU {:.3} ms/step",
+            r.particles,
+            r.contacts,
+            r.steps,
+            r.ms_per_step,
+            r.mcups,
+            r.threads,
+            r.peak_rss_mb,
+            r.cpu_ms_per_step
         );
     }
     Ok(())
