@@ -191,6 +191,8 @@ pub struct BenchReport {
     /// Process CPU time (all threads) per step (ms), from /proc/self/stat; on a busy machine
     /// this, divided by the threads, is closer to the uncontended wall time. 0 if unknown.
     pub cpu_ms_per_step: f64,
+    /// Wall ms per step in (rebuild, contact forces, platens + breaks, gather + integrate).
+    pub stage_ms: [f64; 4],
 }
 
 /// Times `steps` loaded steps (platens moving at the pipeline's velocity) after `warmup`
@@ -208,6 +210,7 @@ pub fn run_bench(
         e.step()?;
     }
     let mut contact_updates = 0u64;
+    let stages0 = e.stage_seconds();
     let cpu0 = cpu_seconds();
     let t0 = Instant::now();
     for _ in 0..steps {
@@ -216,6 +219,8 @@ pub fn run_bench(
     }
     let secs = t0.elapsed().as_secs_f64();
     let cpu = cpu_seconds() - cpu0;
+    let stages = e.stage_seconds();
+    let per = |k: usize| 1e3 * (stages[k] - stages0[k]) / steps.max(1) as f64;
     Ok(BenchReport {
         particles: e.num_particles(),
         contacts: e.num_contacts(),
@@ -225,6 +230,7 @@ pub fn run_bench(
         threads: rayon::current_num_threads(),
         peak_rss_mb: peak_rss_mb(),
         cpu_ms_per_step: 1e3 * cpu / steps.max(1) as f64,
+        stage_ms: [per(0), per(1), per(2), per(3)],
     })
 }
 

@@ -23,6 +23,7 @@ use crate::contact::{self, BOND_INTACT, BondForces, BondGeometry};
 use crate::error::{Error, Result};
 use crate::material::{ContactClass, ContactProps, N_CLASSES, class_properties, densities};
 use crate::specimen::{Phase, Specimen};
+use std::time::Instant;
 
 pub use crate::contact::FailureMode;
 
@@ -164,6 +165,7 @@ pub struct Engine {
     /// Largest displacement since the last rebuild (from the last integration pass).
     max_disp: f64,
     rebuilds: u64,
+    stage_seconds: [f64; 4],
 
     // Scratch.
     break_bufs: Vec<Vec<RawBreak>>,
@@ -310,6 +312,7 @@ impl Engine {
             platens: Platens::default(),
             max_disp: 0.0,
             rebuilds: 0,
+            stage_seconds: [0.0; 4],
             break_bufs: Vec::new(),
             partials: Vec::new(),
             pending: Vec::new(),
@@ -375,6 +378,11 @@ impl Engine {
     pub fn num_contacts(&self) -> usize {
         self.pairs.len()
     }
+    /// Wall-clock seconds spent so far in (neighbour rebuilds, contact forces, platen contacts
+    /// and break bookkeeping, gather and integration).
+    pub fn stage_seconds(&self) -> [f64; 4] {
+        self.stage_seconds
+    }
     /// Neighbour-list rebuilds so far (the first one at construction included).
     pub fn rebuild_count(&self) -> u64 {
         self.rebuilds
@@ -382,13 +390,25 @@ impl Engine {
 
     /// One explicit step: contacts -> forces -> gather -> damping -> integrate -> platens.
     pub fn step(&mut self) -> Result<()> {
+        let t0 = Instant::now();
         if self.max_disp + self.platens.travel > 0.5 * self.skin {
             self.rebuild();
         }
+        let t1 = Instant::now();
         self.contact_forces();
+        let t2 = Instant::now();
         self.wall_forces();
         self.resolve_breaks();
+        let t3 = Instant::now();
         self.gather_integrate()?;
+        let t4 = Instant::now();
+        for (acc, (a, b)) in
+            self.stage_seconds
+                .iter_mut()
+                .zip([(t0, t1), (t1, t2), (t2, t3), (t3, t4)])
+        {
+            *acc += (b - a).as_secs_f64();
+        }
         if self.platens.installed {
             let d = self.platens.velocity * self.dt;
             self.platens.bottom += d;

@@ -13,6 +13,7 @@ use crate::contact::BOND_INTACT;
 pub(super) struct Grid {
     cell_start: Vec<u32>,
     items: Vec<u32>,
+    fill: Vec<u32>,
     cell_of: Vec<u32>,
     near: Vec<u32>,
     new_pairs: Vec<[u32; 2]>,
@@ -67,11 +68,12 @@ impl Engine {
         g.items.resize(n, 0);
         {
             // Counting sort; particles inside a cell stay in index order.
-            let mut fill: Vec<u32> = g.cell_start[..nx * ny].to_vec();
+            g.fill.clear();
+            g.fill.extend_from_slice(&g.cell_start[..nx * ny]);
             for k in 0..n {
                 let c = g.cell_of[k] as usize;
-                g.items[fill[c] as usize] = k as u32;
-                fill[c] += 1;
+                g.items[g.fill[c] as usize] = k as u32;
+                g.fill[c] += 1;
             }
         }
 
@@ -230,7 +232,9 @@ impl Engine {
         }
         self.adj.clear();
         self.adj.resize(self.adj_start[n] as usize, 0);
-        let mut fill: Vec<u32> = self.adj_start[..n].to_vec();
+        let fill = &mut self.grid.fill;
+        fill.clear();
+        fill.extend_from_slice(&self.adj_start[..n]);
         for (c, p) in self.pairs.iter().enumerate() {
             let k = p[1] as usize;
             self.adj[fill[k] as usize] = c as u32;

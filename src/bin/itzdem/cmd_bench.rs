@@ -38,6 +38,7 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             "threads": r.threads,
             "peak_rss_mb": r.peak_rss_mb,
             "cpu_ms_per_step": r.cpu_ms_per_step,
+            "stage_ms": r.stage_ms,
         });
         println!("{v}");
     } else {
@@ -52,6 +53,10 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             r.threads,
             r.peak_rss_mb,
             r.cpu_ms_per_step
+        );
+        println!(
+            "stages (ms/step): rebuild {:.3}  contacts {:.3}  platens+breaks {:.3}  gather+integrate {:.3}",
+            r.stage_ms[0], r.stage_ms[1], r.stage_ms[2], r.stage_ms[3]
         );
     }
     Ok(())
