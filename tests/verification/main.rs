@@ -5,6 +5,7 @@
 mod common;
 
 mod bond_failure;
+mod contacts;
 mod determinism;
 mod divergence;
 mod dynamics;
