@@ -1,11 +1,14 @@
 //! The solver: SoA particle and contact state and one deterministic explicit step.
 //!
-//! `Engine::step` is a flat list of stages: neighbour rebuild (only when some particle moved
-//! more than half the Verlet skin) -> contact forces (rayon over contacts, one output slot per
-//! contact) -> platen contacts (serial, few) -> bond-break bookkeeping -> gather, damping and
-//! integration (rayon over particles, each summing its own contacts over a CSR adjacency in a
-//! fixed order) -> guard -> platen motion. No floating-point sum depends on the thread count, so
-//! the state is bitwise identical for any number of threads.
+//! `Engine::step` is a flat list of stages: neighbour rebuild (only when particle motion plus
+//! platen travel since the last rebuild exceeds half the Verlet skin) -> contact forces (rayon
+//! over fixed particle chunks; each chunk owns the contacts whose first particle it holds, sums
+//! their reactions on those particles in contact order and writes the force on the second
+//! particle into the contact's slot) -> platen contacts (serial, few) -> bond-break bookkeeping
+//! -> gather, damping and integration (rayon over the same chunks; each particle adds the slots
+//! it receives over a CSR adjacency in a fixed order) -> guard -> platen motion. No
+//! floating-point sum depends on the thread count, so the state is bitwise identical for any
+//! number of threads.
 //!
 //! Time integration is the PFC centred-difference scheme (physics reference 3.1): contact
 //! increments use the half-step velocities, `v(t+dt/2) = v(t-dt/2) + dt (F + F_d)/m`,
