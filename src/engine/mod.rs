@@ -1,11 +1,14 @@
 //! The solver: SoA particle and contact state and one deterministic explicit step.
 //!
-//! `Engine::step` is a flat list of stages: neighbour rebuild (only when some particle moved
-//! more than half the Verlet skin) -> contact forces (rayon over contacts, one output slot per
-//! contact) -> platen contacts (serial, few) -> bond-break bookkeeping -> gather, damping and
-//! integration (rayon over particles, each summing its own contacts over a CSR adjacency in a
-//! fixed order) -> guard -> platen motion. No floating-point sum depends on the thread count, so
-//! the state is bitwise identical for any number of threads.
+//! `Engine::step` is a flat list of stages: neighbour rebuild (only when particle motion plus
+//! platen travel since the last rebuild exceeds half the Verlet skin) -> contact forces (rayon
+//! over fixed particle chunks; each chunk owns the contacts whose first particle it holds, sums
+//! their reactions on those particles in contact order and writes the force on the second
+//! particle into the contact's slot) -> platen contacts (serial, few) -> bond-break bookkeeping
+//! -> gather, damping and integration (rayon over the same chunks; each particle adds the slots
+//! it receives over a CSR adjacency in a fixed order) -> guard -> platen motion. No
+//! floating-point sum depends on the thread count, so the state is bitwise identical for any
+//! number of threads.
 //!
 //! Time integration is the PFC centred-difference scheme (physics reference 3.1): contact
 //! increments use the half-step velocities, `v(t+dt/2) = v(t-dt/2) + dt (F + F_d)/m`,
@@ -23,6 +26,7 @@ use crate::contact::{self, BOND_INTACT, BondForces, BondGeometry};
 use crate::error::{Error, Result};
 use crate::material::{ContactClass, ContactProps, N_CLASSES, class_properties, densities};
 use crate::specimen::{Phase, Specimen};
+use std::time::Instant;
 
 pub use crate::contact::FailureMode;
 
@@ -164,6 +168,7 @@ pub struct Engine {
     /// Largest displacement since the last rebuild (from the last integration pass).
     max_disp: f64,
     rebuilds: u64,
+    stage_seconds: [f64; 4],
 
     // Scratch.
     break_bufs: Vec<Vec<RawBreak>>,
@@ -310,6 +315,7 @@ impl Engine {
             platens: Platens::default(),
             max_disp: 0.0,
             rebuilds: 0,
+            stage_seconds: [0.0; 4],
             break_bufs: Vec::new(),
             partials: Vec::new(),
             pending: Vec::new(),
@@ -375,6 +381,11 @@ impl Engine {
     pub fn num_contacts(&self) -> usize {
         self.pairs.len()
     }
+    /// Wall-clock seconds spent so far in (neighbour rebuilds, contact forces, platen contacts
+    /// and break bookkeeping, gather and integration).
+    pub fn stage_seconds(&self) -> [f64; 4] {
+        self.stage_seconds
+    }
     /// Neighbour-list rebuilds so far (the first one at construction included).
     pub fn rebuild_count(&self) -> u64 {
         self.rebuilds
@@ -382,13 +393,25 @@ impl Engine {
 
     /// One explicit step: contacts -> forces -> gather -> damping -> integrate -> platens.
     pub fn step(&mut self) -> Result<()> {
+        let t0 = Instant::now();
         if self.max_disp + self.platens.travel > 0.5 * self.skin {
             self.rebuild();
         }
+        let t1 = Instant::now();
         self.contact_forces();
+        let t2 = Instant::now();
         self.wall_forces();
         self.resolve_breaks();
+        let t3 = Instant::now();
         self.gather_integrate()?;
+        let t4 = Instant::now();
+        for (acc, (a, b)) in
+            self.stage_seconds
+                .iter_mut()
+                .zip([(t0, t1), (t1, t2), (t2, t3), (t3, t4)])
+        {
+            *acc += (b - a).as_secs_f64();
+        }
         if self.platens.installed {
             let d = self.platens.velocity * self.dt;
             self.platens.bottom += d;

@@ -37,13 +37,26 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             "mcups": r.mcups,
             "threads": r.threads,
             "peak_rss_mb": r.peak_rss_mb,
+            "cpu_ms_per_step": r.cpu_ms_per_step,
+            "stage_ms": r.stage_ms,
         });
         println!("{v}");
     } else {
         println!(
             "particles {}  contacts {}  steps {}  {:.3} ms/step  {:.1} M contact-updates/s  \
-             threads {}  peak RSS {:.1} MB",
-            r.particles, r.contacts, r.steps, r.ms_per_step, r.mcups, r.threads, r.peak_rss_mb
+             threads {}  peak RSS {:.1} MB  CPU {:.3} ms/step",
+            r.particles,
+            r.contacts,
+            r.steps,
+            r.ms_per_step,
+            r.mcups,
+            r.threads,
+            r.peak_rss_mb,
+            r.cpu_ms_per_step
+        );
+        println!(
+            "stages (ms/step): rebuild {:.3}  contacts {:.3}  platens+breaks {:.3}  gather+integrate {:.3}",
+            r.stage_ms[0], r.stage_ms[1], r.stage_ms[2], r.stage_ms[3]
         );
     }
     Ok(())
