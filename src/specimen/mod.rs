@@ -1,11 +1,30 @@
 //! Stage 1: pipeline -> specimen. Aggregates (paper Eqs. 1-4), a dense random disk assembly,
 //! phases, ITZ particle layers and the bonded contacts with their classes.
 //!
+//! [`build`] runs the stages in order: `aggregates` (grading from `grading`), `packing`
+//! (closed advancing front + void insertion), Hilbert ordering, phases, bonds and ITZ layers
+//! (`phases`), then the `summary` (`specimen.json`). `io` saves and reloads the specimen as a
+//! zstd-compressed `itzdem.Specimen` protobuf; `render` draws `specimen.png`.
+//!
 //! `Specimen` is the single hand-off to the run stage; it is saved and reloaded so a run never
 //! has to regenerate it. Everything here is seeded and single-valued: the same pipeline and
 //! seed give the same specimen bit for bit.
 
+pub mod aggregates;
+pub mod grading;
+pub mod io;
+pub mod packing;
+pub mod phases;
+pub mod render;
+mod summary;
+
+pub use summary::{BondsByPhase, SpecimenSummary};
+
+use crate::config::LoadedPipeline;
+use crate::error::Result;
 use crate::material::ContactClass;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 
 /// Particle phase.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -84,4 +103,72 @@ pub struct Specimen {
     pub particles: Particles,
     pub bonds: Bonds,
     pub aggregates: Vec<Aggregate>,
+}
+
+/// Independent random streams of the master seed, one per stage, so changing one stage's
+/// draws never shifts another's.
+const STREAM_AGGREGATES: u64 = 1;
+const STREAM_PACKING: u64 = 2;
+
+fn stream(seed: u64, k: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(k);
+    rng
+}
+
+/// Builds the specimen a pipeline describes, and its summary (`specimen.json`).
+pub fn build(lp: &LoadedPipeline) -> Result<(Specimen, SpecimenSummary)> {
+    let t0 = std::time::Instant::now();
+    let p = &lp.pipeline;
+    let width = p.specimen.width_mm * 1e-3;
+    let height = p.specimen.height_mm * 1e-3;
+    let (aggs, class_report) = aggregates::generate(
+        &p.aggregates,
+        width,
+        height,
+        &mut stream(p.seed, STREAM_AGGREGATES),
+    )?;
+    let disks = packing::pack(
+        &packing::PackingSpec {
+            width,
+            height,
+            r_min: p.particles.radius_min_mm * 1e-3,
+            r_max: p.particles.radius_max_mm * 1e-3,
+            target_solid_fraction: p.particles.target_solid_fraction,
+        },
+        &mut stream(p.seed, STREAM_PACKING),
+    )?;
+    let order = phases::hilbert_order(&disks.x, &disks.y, width, height);
+    let x: Vec<f64> = order.iter().map(|&k| disks.x[k]).collect();
+    let y: Vec<f64> = order.iter().map(|&k| disks.y[k]).collect();
+    let radius: Vec<f64> = order.iter().map(|&k| disks.r[k]).collect();
+    let (phase, aggregate_id) = phases::assign_phases(&x, &y, &aggs, width, height)?;
+    let (bi, bj) = phases::bond_pairs(
+        &x,
+        &y,
+        &radius,
+        p.particles.bond_gap_mm * 1e-3,
+        width,
+        height,
+    )?;
+    let itz_layer = phases::itz_layers(x.len(), &bi, &bj, &phase);
+    let bonds = phases::classify(bi, bj, &itz_layer, &aggregate_id);
+    let specimen = Specimen {
+        width,
+        height,
+        seed: p.seed,
+        pipeline_toml: lp.text.clone(),
+        particles: Particles {
+            x,
+            y,
+            radius,
+            phase,
+            itz_layer,
+            aggregate_id,
+        },
+        bonds,
+        aggregates: aggs,
+    };
+    let summary = SpecimenSummary::new(&specimen, p, class_report, t0.elapsed().as_secs_f64());
+    Ok((specimen, summary))
 }

@@ -1,4 +1,6 @@
 //! `itzdem`: generate specimens, run experiments, benchmark the solver.
+mod cmd_specimen;
+
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
@@ -20,6 +22,14 @@ enum Command {
         /// Pipeline TOML (default: the embedded small pipeline).
         pipeline: Option<std::path::PathBuf>,
     },
+    /// Build a specimen: DIR/specimen.json, specimen.png and specimen.pb.zst.
+    Specimen {
+        /// Pipeline TOML (default: the embedded small pipeline).
+        pipeline: Option<std::path::PathBuf>,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: std::path::PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -27,6 +37,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Check { pipeline } => itzdem::config::LoadedPipeline::load(pipeline.as_deref())
             .map(|p| println!("{}: ok ({})", p.source, p.pipeline.name)),
+        Command::Specimen { pipeline, out } => cmd_specimen::run(pipeline.as_deref(), &out),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

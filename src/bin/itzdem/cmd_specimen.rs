@@ -1,0 +1,51 @@
+//! `itzdem specimen [PIPELINE] --out DIR`: build the specimen, write `specimen.json`,
+//! `specimen.png` and the reloadable `specimen.pb.zst`, print a short summary.
+use itzdem::config::LoadedPipeline;
+use itzdem::{Error, Result, specimen};
+use std::path::Path;
+
+pub fn run(pipeline: Option<&Path>, out: &Path) -> Result<()> {
+    let lp = LoadedPipeline::load(pipeline)?;
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let (spec, summary) = specimen::build(&lp)?;
+    let json = serde_json::to_string_pretty(&summary)
+        .map_err(|e| Error::Other(format!("specimen.json: {e}")))?;
+    let path = out.join("specimen.json");
+    std::fs::write(&path, json + "\n").map_err(|e| Error::io(&path, e))?;
+    let t = std::time::Instant::now();
+    specimen::render::render_png(&spec, &out.join("specimen.png"))?;
+    let render_s = t.elapsed().as_secs_f64();
+    specimen::io::save(&spec, &out.join("specimen.pb.zst"))?;
+    let b = &summary.bonds_by_phase;
+    println!(
+        "{}: {} particles, {} bonds (aggregate {}, itz1..5 {} {} {} {} {}, mortar {}), {} aggregates",
+        lp.source,
+        summary.particles,
+        summary.contacts,
+        b.aggregate,
+        b.itz1,
+        b.itz2,
+        b.itz3,
+        b.itz4,
+        b.itz5,
+        b.mortar,
+        summary.aggregates
+    );
+    println!(
+        "solid fraction {:.4} (target {}), aggregate area fraction {:.4}, coordination {:.3}, \
+         mean overlap/R {:.2e}, locked-in stress {:.2e} of mortar strength",
+        summary.solid_fraction,
+        summary.target_solid_fraction,
+        summary.aggregate_area_fraction,
+        summary.mean_coordination,
+        summary.mean_overlap_ratio,
+        summary.locked_in_stress_ratio
+    );
+    println!(
+        "built in {:.2} s, rendered in {:.2} s; wrote {}/specimen.{{json,png,pb.zst}}",
+        summary.seconds,
+        render_s,
+        out.display()
+    );
+    Ok(())
+}

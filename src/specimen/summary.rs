@@ -1,0 +1,156 @@
+//! `specimen.json`: counts, fractions, coordination, overlap and locked-in stress.
+
+use super::aggregates::ClassReport;
+use super::{Phase, Specimen};
+use crate::config::Pipeline;
+use crate::material::{ContactClass, N_CLASSES, class_properties};
+use serde::Serialize;
+
+/// Bond counts per contact class.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct BondsByPhase {
+    pub aggregate: usize,
+    pub itz1: usize,
+    pub itz2: usize,
+    pub itz3: usize,
+    pub itz4: usize,
+    pub itz5: usize,
+    pub mortar: usize,
+}
+
+impl BondsByPhase {
+    /// Count of one class.
+    pub fn get(&self, c: ContactClass) -> usize {
+        [
+            self.aggregate,
+            self.itz1,
+            self.itz2,
+            self.itz3,
+            self.itz4,
+            self.itz5,
+            self.mortar,
+        ][c as usize]
+    }
+}
+
+/// What `specimen.json` holds.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SpecimenSummary {
+    pub name: String,
+    pub seed: u64,
+    pub width_mm: f64,
+    pub height_mm: f64,
+    pub particles: usize,
+    /// Bonded contacts (= contacts at installation).
+    pub contacts: usize,
+    pub bonds_by_phase: BondsByPhase,
+    /// Particles per ITZ layer: [aggregate, ITZ 1, ITZ 2, ITZ 3, bulk mortar].
+    pub particles_by_layer: [usize; 5],
+    pub aggregates: usize,
+    pub aggregates_by_class: Vec<ClassReport>,
+    /// Polygon area over specimen area.
+    pub aggregate_area_fraction: f64,
+    /// Aggregate particles over all particles.
+    pub aggregate_particle_fraction: f64,
+    /// sum(pi r^2) / A.
+    pub solid_fraction: f64,
+    pub target_solid_fraction: f64,
+    /// 2 bonds / particles.
+    pub mean_coordination: f64,
+    /// Mean over bonds of max(0, overlap) / min(R1, R2).
+    pub mean_overlap_ratio: f64,
+    pub max_overlap_ratio: f64,
+    /// Mean over bonds of k_n overlap / (2 R_bar t), in Pa.
+    pub locked_in_stress_pa: f64,
+    /// `locked_in_stress_pa` over the mortar bond tensile strength.
+    pub locked_in_stress_ratio: f64,
+    pub radius_min_mm: f64,
+    pub radius_max_mm: f64,
+    pub bond_gap_mm: f64,
+    /// Wall time of the build (not part of the deterministic output).
+    pub seconds: f64,
+}
+
+impl SpecimenSummary {
+    /// Summarises a built specimen.
+    pub fn new(
+        s: &Specimen,
+        p: &Pipeline,
+        aggregates_by_class: Vec<ClassReport>,
+        seconds: f64,
+    ) -> SpecimenSummary {
+        let pt = &s.particles;
+        let n = pt.len();
+        let props = class_properties(p);
+        let mut by = [0usize; N_CLASSES];
+        let (mut ov_sum, mut ov_max, mut stress_sum) = (0.0, 0.0f64, 0.0);
+        for k in 0..s.bonds.len() {
+            let (i, j) = (s.bonds.i[k] as usize, s.bonds.j[k] as usize);
+            let c = s.bonds.class[k];
+            by[c as usize] += 1;
+            let (ri, rj) = (pt.radius[i], pt.radius[j]);
+            let dist = (pt.x[i] - pt.x[j]).hypot(pt.y[i] - pt.y[j]);
+            let ov = (ri + rj - dist).max(0.0);
+            let rmin = ri.min(rj);
+            ov_sum += ov / rmin;
+            ov_max = ov_max.max(ov / rmin);
+            // Linear part k_n = 2 E* t r_min / (R1 + R2), bond area 2 R_bar t, t = 1.
+            let pr = &props[c as usize];
+            let kn = 2.0 * pr.linear_modulus * rmin / (ri + rj);
+            let r_bar = pr.radius_multiplier * rmin;
+            stress_sum += kn * ov / (2.0 * r_bar);
+        }
+        let nb = s.bonds.len().max(1) as f64;
+        let mut layers = [0usize; 5];
+        for &l in &pt.itz_layer {
+            layers[(l as usize).min(4)] += 1;
+        }
+        let area = s.width * s.height;
+        let agg_area: f64 = s
+            .aggregates
+            .iter()
+            .map(|a| super::aggregates::polygon_area(&a.vertices))
+            .sum();
+        let locked = stress_sum / nb;
+        SpecimenSummary {
+            name: p.name.clone(),
+            seed: s.seed,
+            width_mm: s.width * 1e3,
+            height_mm: s.height * 1e3,
+            particles: n,
+            contacts: s.bonds.len(),
+            bonds_by_phase: BondsByPhase {
+                aggregate: by[0],
+                itz1: by[1],
+                itz2: by[2],
+                itz3: by[3],
+                itz4: by[4],
+                itz5: by[5],
+                mortar: by[6],
+            },
+            particles_by_layer: layers,
+            aggregates: s.aggregates.len(),
+            aggregates_by_class,
+            aggregate_area_fraction: agg_area / area,
+            aggregate_particle_fraction: pt.phase.iter().filter(|&&f| f == Phase::Aggregate).count()
+                as f64
+                / n.max(1) as f64,
+            solid_fraction: pt
+                .radius
+                .iter()
+                .map(|r| std::f64::consts::PI * r * r)
+                .sum::<f64>()
+                / area,
+            target_solid_fraction: p.particles.target_solid_fraction,
+            mean_coordination: 2.0 * s.bonds.len() as f64 / n.max(1) as f64,
+            mean_overlap_ratio: ov_sum / nb,
+            max_overlap_ratio: ov_max,
+            locked_in_stress_pa: locked,
+            locked_in_stress_ratio: locked / props[ContactClass::Mortar as usize].tensile_strength,
+            radius_min_mm: p.particles.radius_min_mm,
+            radius_max_mm: p.particles.radius_max_mm,
+            bond_gap_mm: p.particles.bond_gap_mm,
+            seconds,
+        }
+    }
+}
