@@ -157,7 +157,9 @@ pub fn from_proto(m: &proto::Specimen) -> Result<Specimen> {
         .bond_class
         .iter()
         .enumerate()
-        .map(|(k, &c)| ContactClass::from_index(c).ok_or_else(|| bad(format!("bond_class[{k}] = {c}"))))
+        .map(|(k, &c)| {
+            ContactClass::from_index(c).ok_or_else(|| bad(format!("bond_class[{k}] = {c}")))
+        })
         .collect::<Result<Vec<_>>>()?;
     let aggregates = m
         .aggregates
@@ -173,7 +175,10 @@ pub fn from_proto(m: &proto::Specimen) -> Result<Specimen> {
             }
             finite("aggregate vertex x", &a.vx)?;
             finite("aggregate vertex y", &a.vy)?;
-            if !(a.radius.is_finite() && a.radius > 0.0 && a.centre_x.is_finite() && a.centre_y.is_finite())
+            if !(a.radius.is_finite()
+                && a.radius > 0.0
+                && a.centre_x.is_finite()
+                && a.centre_y.is_finite())
             {
                 return Err(bad(format!("aggregate {k} circle")));
             }
@@ -221,9 +226,11 @@ pub fn save(s: &Specimen, path: &Path) -> Result<()> {
 pub fn load(path: &Path) -> Result<Specimen> {
     let z = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let bytes = zstd::decode_all(&z[..]).map_err(|e| Error::io(path, e))?;
-    let m = proto::Specimen::decode(&bytes[..]).map_err(|e| Error::Specimen(format!(
-        "{}: not an itzdem.Specimen message: {e}",
-        path.display()
-    )))?;
+    let m = proto::Specimen::decode(&bytes[..]).map_err(|e| {
+        Error::Specimen(format!(
+            "{}: not an itzdem.Specimen message: {e}",
+            path.display()
+        ))
+    })?;
     from_proto(&m)
 }

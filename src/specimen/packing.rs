@@ -1,16 +1,18 @@
 //! Dense random disk assembly: a closed advancing front (Feng, Han & Owen 2003) followed by
 //! void insertion (physics reference, section 7).
 //!
-//! The front is a closed counter-clockwise chain of disks that grows outward from three
-//! mutually tangent seed disks at the box centre. Each new disk is placed tangent to the front
-//! disk nearest the centre (`A`) and its successor (`B`); a front disk it would overlap moves
-//! `A` or `B` along the front and the disks in between leave the front (they are enclosed).
-//! Every disk is therefore born touching two earlier ones, with no overlap and no locked-in
-//! force. Disks that would cross the box boundary are kept as "ghosts" on the front so growth
-//! stops there, and are dropped at the end; the boundary gaps they leave, and any defects
-//! where the front closed on itself, are then filled by inserting disks tangent to two
-//! neighbours (or a neighbour and a wall) wherever one fits. Everything is sequential and
-//! seeded, so the result is bit-identical for a given seed.
+//! The front starts as a chain of disks lining the four walls (each touching its wall and its
+//! predecessor) and advances inward, always from the front disk nearest the boundary (`A`):
+//! a new disk is placed tangent to `A` and its successor `B`; a front disk it would overlap
+//! moves `A` or `B` along the front and the disks in between leave the front (they are
+//! enclosed). Every disk is therefore born touching two earlier ones (or a wall), with no
+//! overlap and no locked-in force. Of a small pool of radii drawn ahead, each placement uses
+//! the one that fits its pocket most snugly, which raises the fraction from 0.818 to 0.826
+//! without changing the radius distribution. Defects where the front closes on itself are
+//! then filled by inserting disks tangent to two neighbours (or a neighbour and a wall)
+//! wherever one fits. Targets above what this reaches (about 0.83) are not forced with
+//! overlaps: the locked-in stress would exceed what a bonded specimen tolerates.
+//! Everything is sequential and seeded, so the result is bit-identical for a given seed.
 
 use crate::error::{Error, Result};
 use rand::Rng;
@@ -126,13 +128,17 @@ pub struct PackingSpec {
     pub target_solid_fraction: f64,
 }
 
+/// A placement: the front edge (a, b) the new disk closes, and its centre.
+type Placement = (u32, u32, [f64; 2]);
+
 struct Front {
     disks: Disks,
-    ghost: Vec<bool>,
     next: Vec<u32>,
     prev: Vec<u32>,
     on_front: Vec<bool>,
     grid: Grid,
+    w: f64,
+    h: f64,
 }
 
 impl Front {
@@ -151,10 +157,26 @@ impl Front {
         });
     }
 
+    /// Smallest surface gap between a disk (c, r) and any disk other than `skip`, relative
+    /// to r (capped at 1): 0 means it touches a third disk and fills a pocket exactly.
+    fn snug(&self, c: [f64; 2], r: f64, skip: [u32; 2]) -> f64 {
+        let d = &self.disks;
+        let mut g = r;
+        self.grid.for_near(c[0], c[1], |j| {
+            if j == skip[0] || j == skip[1] {
+                return;
+            }
+            let ju = j as usize;
+            let gap = (d.x[ju] - c[0]).hypot(d.y[ju] - c[1]) - r - d.r[ju];
+            g = g.min(gap.max(0.0));
+        });
+        g / r
+    }
+
     /// Where a disk of radius `r` goes when placed tangent to front edge a -> b, and the
     /// front edge it then closes (a, b move along the front past overlapped front disks).
     /// `None` when the placement has to be abandoned. Does not change the front.
-    fn resolve(&self, a0: u32, b0: u32, r: f64, hits: &mut Vec<u32>) -> Option<(u32, u32, [f64; 2])> {
+    fn resolve(&self, a0: u32, b0: u32, r: f64, hits: &mut Vec<u32>) -> Option<Placement> {
         let (mut a, mut b) = (a0, b0);
         loop {
             if a == b || self.next[b as usize] == a {
@@ -163,6 +185,14 @@ impl Front {
             let d = &self.disks;
             let (ai, bi) = (a as usize, b as usize);
             let c = tangent_right(d.x[ai], d.y[ai], d.r[ai], d.x[bi], d.y[bi], d.r[bi], r)?;
+            let eps = TOUCH_TOL * r;
+            if c[0] - r < -eps
+                || c[0] + r > self.w + eps
+                || c[1] - r < -eps
+                || c[1] + r > self.h + eps
+            {
+                return None;
+            }
             self.overlaps(c, r, [a, b], hits);
             if hits.is_empty() {
                 return Some((a, b, c));
@@ -209,7 +239,60 @@ impl Front {
     }
 }
 
-/// The closed-front packing with radii uniform in [rmin, rmax], ghosts dropped.
+/// Radii drawn ahead; each placement uses the one of them that fits its pocket most snugly
+/// and replaces it with a fresh draw, so every drawn radius is eventually placed and the
+/// radius distribution stays the drawn (uniform) one. Measured at full scale: 1 -> solid
+/// fraction 0.818, 4 -> 0.824, 16 -> 0.825, 64 -> 0.825.
+const RADIUS_POOL: usize = 16;
+
+/// The boundary chain: disks touching the walls and their predecessor, counter-clockwise
+/// from the bottom-left corner, with a corner disk in each corner.
+fn boundary_chain(w: f64, h: f64, draw: &mut impl FnMut() -> f64) -> Vec<[f64; 3]> {
+    let mut chain: Vec<[f64; 3]> = Vec::new();
+    let r0 = draw();
+    chain.push([r0, r0, r0]);
+    for side in 0..4 {
+        let rc = if side == 3 { r0 } else { draw() };
+        // Corner disk centre at the end of this side.
+        let pc = match side {
+            0 => [w - rc, rc],
+            1 => [w - rc, h - rc],
+            2 => [rc, h - rc],
+            _ => [rc, rc],
+        };
+        loop {
+            let last = *chain.last().expect("chain starts with a corner disk");
+            let r = draw();
+            // Both touch the same wall: their centres are 2 sqrt(r1 r2) apart along it.
+            let step = 2.0 * (last[2] * r).sqrt();
+            // The offset from the wall is the new disk's own radius.
+            let (nx, ny) = match side {
+                0 => (last[0] + step, r),
+                1 => (w - r, last[1] + step),
+                2 => (last[0] - step, h - r),
+                _ => (r, last[1] - step),
+            };
+            let clear = (nx - pc[0]).hypot(ny - pc[1]) >= r + rc;
+            let before = match side {
+                0 => nx < pc[0],
+                1 => ny < pc[1],
+                2 => nx > pc[0],
+                _ => ny > pc[1],
+            };
+            if !(clear && before) {
+                break;
+            }
+            chain.push([nx, ny, r]);
+        }
+        if side < 3 {
+            chain.push([pc[0], pc[1], rc]);
+        }
+    }
+    chain
+}
+
+/// The closed-front packing (radii uniform in [rmin, rmax]): the front starts as the
+/// boundary chain and advances inward, nearest-to-the-boundary disk first.
 fn front_pack(w: f64, h: f64, rmin: f64, rmax: f64, rng: &mut ChaCha8Rng) -> Result<Disks> {
     let draw = |rng: &mut ChaCha8Rng| {
         if rmax > rmin {
@@ -218,8 +301,7 @@ fn front_pack(w: f64, h: f64, rmin: f64, rmax: f64, rng: &mut ChaCha8Rng) -> Res
             rmin
         }
     };
-    let margin = 6.0 * rmax;
-    let grid = Grid::new(-margin, -margin, w + 2.0 * margin, h + 2.0 * margin, 2.0 * rmax)?;
+    let grid = Grid::new(0.0, 0.0, w, h, 2.0 * rmax)?;
     let est = (w * h / (std::f64::consts::PI * rmin * rmin)) as usize + 1024;
     let mut f = Front {
         disks: Disks {
@@ -227,95 +309,75 @@ fn front_pack(w: f64, h: f64, rmin: f64, rmax: f64, rng: &mut ChaCha8Rng) -> Res
             y: Vec::with_capacity(est),
             r: Vec::with_capacity(est),
         },
-        ghost: Vec::with_capacity(est),
         next: Vec::with_capacity(est),
         prev: Vec::with_capacity(est),
         on_front: Vec::with_capacity(est),
         grid,
+        w,
+        h,
     };
-    let (cx, cy) = (0.5 * w, 0.5 * h);
-    // Growth follows the box's aspect, so the front reaches all four sides together.
-    let key = |x: f64, y: f64| {
-        let (u, v) = ((x - cx) / w, (y - cy) / h);
-        (u * u + v * v).to_bits()
-    };
+    // Growth goes inward in layers parallel to the walls.
+    let key = |x: f64, y: f64| x.min(w - x).min(y).min(h - y).max(0.0).to_bits();
     let mut heap: BinaryHeap<Reverse<(u64, u32)>> = BinaryHeap::new();
     let mut active: Vec<bool> = Vec::with_capacity(est);
 
-    // Seed: three mutually tangent disks, front 0 -> 2 -> 1 counter-clockwise with the
-    // outside on the right of each directed front edge.
-    let r0 = draw(rng);
-    let r1 = draw(rng);
-    let r2 = draw(rng);
-    let p0 = [cx - 0.5 * (r0 + r1), cy];
-    let p1 = [cx + 0.5 * (r0 + r1), cy];
-    let p2 = tangent_right(p1[0], p1[1], r1, p0[0], p0[1], r0, r2)
-        .ok_or_else(|| Error::Specimen("seed disks do not touch".into()))?;
-    for (p, r) in [(p0, r0), (p1, r1), (p2, r2)] {
-        let id = f.disks.push(p[0], p[1], r);
-        f.ghost.push(false);
-        f.on_front.push(true);
-        f.next.push(0);
-        f.prev.push(0);
-        active.push(true);
-        f.grid.insert(id, p[0], p[1]);
-        heap.push(Reverse((key(p[0], p[1]), id)));
+    let chain = boundary_chain(w, h, &mut || draw(rng));
+    let n0 = chain.len();
+    if n0 < 4 {
+        return Err(Error::Specimen("box too small for a boundary chain".into()));
     }
-    // 0 -> 1 -> 2 -> 0 with 2 above the 0-1 line: counter-clockwise, outside to the right.
-    f.next[0] = 1;
-    f.next[1] = 2;
-    f.next[2] = 0;
-    f.prev[0] = 2;
-    f.prev[1] = 0;
-    f.prev[2] = 1;
+    for (k, c) in chain.iter().enumerate() {
+        let id = f.disks.push(c[0], c[1], c[2]);
+        // The chain runs counter-clockwise; the front runs clockwise so that the open side
+        // (the box interior) is on the right of each front edge, where disks are placed.
+        f.next.push(((k + n0 - 1) % n0) as u32);
+        f.prev.push(((k + 1) % n0) as u32);
+        f.on_front.push(true);
+        active.push(true);
+        f.grid.insert(id, c[0], c[1]);
+        heap.push(Reverse((key(c[0], c[1]), id)));
+    }
 
-    let mut r = draw(rng);
+    let mut pool: Vec<f64> = (0..RADIUS_POOL).map(|_| draw(rng)).collect();
     let mut hits = Vec::new();
     while let Some(&Reverse((_, a0))) = heap.peek() {
         if !f.on_front[a0 as usize] || !active[a0 as usize] {
             heap.pop();
             continue;
         }
-        let fwd = f.resolve(a0, f.next[a0 as usize], r, &mut hits);
-        // Only the forward edge, as in Feng, Han & Owen: trying the backward edge too was
-        // measured to lower the fraction (0.813 against 0.817 at full scale).
-        let placed = fwd;
-        let Some((a, b, c)) = placed else {
+        let mut best: Option<(f64, usize, Placement)> = None;
+        for (k, &rk) in pool.iter().enumerate() {
+            if let Some(cand) = f.resolve(a0, f.next[a0 as usize], rk, &mut hits) {
+                let sn = f.snug(cand.2, rk, [cand.0, cand.1]);
+                if best.as_ref().is_none_or(|(bs, _, _)| sn < *bs) {
+                    best = Some((sn, k, cand));
+                }
+            }
+        }
+        let Some((_, k, (a, b, c))) = best else {
             active[a0 as usize] = false;
             heap.pop();
             continue;
         };
+        let r = pool[k];
+        pool[k] = draw(rng);
         // Commit: disks strictly between a and b leave the front.
         let mut e = f.next[a as usize];
         while e != b {
             f.on_front[e as usize] = false;
             e = f.next[e as usize];
         }
-        let ghost = c[0] - r < 0.0 || c[0] + r > w || c[1] - r < 0.0 || c[1] + r > h;
         let id = f.disks.push(c[0], c[1], r);
-        f.ghost.push(ghost);
         f.on_front.push(true);
         f.next.push(b);
         f.prev.push(a);
-        active.push(!ghost);
+        active.push(true);
         f.next[a as usize] = id;
         f.prev[b as usize] = id;
         f.grid.insert(id, c[0], c[1]);
-        if !ghost {
-            heap.push(Reverse((key(c[0], c[1]), id)));
-        }
-        r = draw(rng);
+        heap.push(Reverse((key(c[0], c[1]), id)));
     }
-
-    // Drop ghosts.
-    let Front { disks, ghost, .. } = f;
-    let mut out = Disks::default();
-    for (i, g) in ghost.iter().enumerate() {
-        if !g {
-            out.push(disks.x[i], disks.y[i], disks.r[i]);
-        }
-    }
-    Ok(out)
+    Ok(f.disks)
 }
 
 /// Generates the assembly: closed-front packing, then void insertion. Errors only on

@@ -93,7 +93,13 @@ pub fn assign_phases(
     }
     let phase = agg_id
         .iter()
-        .map(|&a| if a >= 0 { Phase::Aggregate } else { Phase::Mortar })
+        .map(|&a| {
+            if a >= 0 {
+                Phase::Aggregate
+            } else {
+                Phase::Mortar
+            }
+        })
         .collect();
     Ok((phase, agg_id))
 }

@@ -125,7 +125,10 @@ pub fn render_png(s: &Specimen, path: &Path) -> Result<()> {
     .map_err(err)?;
     let frame = [
         (MARGIN as i32, (MARGIN + TITLE) as i32),
-        ((MARGIN + main_w) as i32, (MARGIN + TITLE + MAIN_HEIGHT) as i32),
+        (
+            (MARGIN + main_w) as i32,
+            (MARGIN + TITLE + MAIN_HEIGHT) as i32,
+        ),
     ];
     root.draw(&Rectangle::new(frame, BLACK.stroke_width(1)))
         .map_err(err)?;
@@ -133,7 +136,11 @@ pub fn render_png(s: &Specimen, path: &Path) -> Result<()> {
     // Inset around the largest aggregate.
     let sx = (2 * MARGIN + main_w) as i32;
     let sy = (MARGIN + TITLE) as i32;
-    if let Some(a) = s.aggregates.iter().max_by(|a, b| a.radius.total_cmp(&b.radius)) {
+    if let Some(a) = s
+        .aggregates
+        .iter()
+        .max_by(|a, b| a.radius.total_cmp(&b.radius))
+    {
         let half = 1.3 * a.radius;
         let (wx0, wy0) = (a.centre[0] - half, a.centre[1] - half);
         let iscale = f64::from(INSET) / (2.0 * half);
@@ -143,19 +150,15 @@ pub fn render_png(s: &Specimen, path: &Path) -> Result<()> {
                 sy + ((wy0 + 2.0 * half - y) * iscale) as i32,
             )
         };
-        let inside = |x: f64, y: f64| {
-            x >= wx0 && x <= wx0 + 2.0 * half && y >= wy0 && y <= wy0 + 2.0 * half
-        };
+        let inside =
+            |x: f64, y: f64| x >= wx0 && x <= wx0 + 2.0 * half && y >= wy0 && y <= wy0 + 2.0 * half;
         let (m0, m1) = (to_px(wx0, wy0 + 2.0 * half), to_px(wx0 + 2.0 * half, wy0));
         root.draw(&Rectangle::new(
             [(m0.0 as i32, m0.1 as i32), (m1.0 as i32, m1.1 as i32)],
             BLACK.stroke_width(2),
         ))
         .map_err(err)?;
-        let inset = root.clone().shrink(
-            (sx as u32, sy as u32),
-            (INSET, INSET),
-        );
+        let inset = root.clone().shrink((sx as u32, sy as u32), (INSET, INSET));
         inset.fill(&WHITE).map_err(err)?;
         for i in 0..p.len() {
             if inside(p.x[i], p.y[i]) {
@@ -208,8 +211,12 @@ pub fn render_png(s: &Specimen, path: &Path) -> Result<()> {
 
     // Legend.
     let mut ly = sy + INSET as i32 + 36;
-    root.draw(&Text::new("particles (both panels)", (sx, ly), font.clone()))
-        .map_err(err)?;
+    root.draw(&Text::new(
+        "particles (both panels)",
+        (sx, ly),
+        font.clone(),
+    ))
+    .map_err(err)?;
     ly += 24;
     for (c, name) in LAYER_COLOURS.iter().zip(LAYER_NAMES) {
         root.draw(&Circle::new((sx + 8, ly + 8), 7, rgb(*c).filled()))

@@ -2,6 +2,7 @@
 //! `specimen.png` and the reloadable `specimen.pb.zst`, print a short summary.
 use itzdem::config::LoadedPipeline;
 use itzdem::{Error, Result, specimen};
+use std::io::Write;
 use std::path::Path;
 
 pub fn run(pipeline: Option<&Path>, out: &Path) -> Result<()> {
@@ -17,7 +18,10 @@ pub fn run(pipeline: Option<&Path>, out: &Path) -> Result<()> {
     let render_s = t.elapsed().as_secs_f64();
     specimen::io::save(&spec, &out.join("specimen.pb.zst"))?;
     let b = &summary.bonds_by_phase;
-    println!(
+    // A closed stdout (e.g. piped into `head`) must not turn a finished build into a panic.
+    let mut out_txt = std::io::stdout().lock();
+    let _ = writeln!(
+        out_txt,
         "{}: {} particles, {} bonds (aggregate {}, itz1..5 {} {} {} {} {}, mortar {}), {} aggregates",
         lp.source,
         summary.particles,
@@ -31,7 +35,8 @@ pub fn run(pipeline: Option<&Path>, out: &Path) -> Result<()> {
         b.mortar,
         summary.aggregates
     );
-    println!(
+    let _ = writeln!(
+        out_txt,
         "solid fraction {:.4} (target {}), aggregate area fraction {:.4}, coordination {:.3}, \
          mean overlap/R {:.2e}, locked-in stress {:.2e} of mortar strength",
         summary.solid_fraction,
@@ -41,7 +46,8 @@ pub fn run(pipeline: Option<&Path>, out: &Path) -> Result<()> {
         summary.mean_overlap_ratio,
         summary.locked_in_stress_ratio
     );
-    println!(
+    let _ = writeln!(
+        out_txt,
         "built in {:.2} s, rendered in {:.2} s; wrote {}/specimen.{{json,png,pb.zst}}",
         summary.seconds,
         render_s,
