@@ -1,17 +1,19 @@
 //! Dense random disk assembly: a closed advancing front (Feng, Han & Owen 2003) followed by
 //! void insertion (physics reference, section 7).
 //!
-//! The front starts as a chain of disks lining the four walls (each touching its wall and its
-//! predecessor) and advances inward, always from the front disk nearest the boundary (`A`):
-//! a new disk is placed tangent to `A` and its successor `B`; a front disk it would overlap
-//! moves `A` or `B` along the front and the disks in between leave the front (they are
-//! enclosed). Every disk is therefore born touching two earlier ones (or a wall), with no
+//! The front is a closed counter-clockwise chain of disks that grows outward from three
+//! mutually tangent seed disks at the box centre, always from the front disk nearest the
+//! centre (`A`): a new disk is placed tangent to `A` and its successor `B`; a front disk it
+//! would overlap moves `A` or `B` along the front and the disks in between leave the front
+//! (they are enclosed). Every disk is therefore born touching two earlier ones, with no
 //! overlap and no locked-in force. Of a small pool of radii drawn ahead, each placement uses
-//! the one that fits its pocket most snugly, which raises the fraction from 0.818 to 0.826
-//! without changing the radius distribution. Defects where the front closes on itself are
-//! then filled by inserting disks tangent to two neighbours (or a neighbour and a wall)
-//! wherever one fits. Targets above what this reaches (about 0.83) are not forced with
-//! overlaps: the locked-in stress would exceed what a bonded specimen tolerates.
+//! the one that fits its pocket most snugly, which raises the fraction from 0.818 to 0.825
+//! without changing the radius distribution. Disks that would cross the box boundary are
+//! kept as "ghosts" on the front so growth stops there, and are dropped at the end; the
+//! boundary gaps they leave are then partly filled by inserting disks tangent to two
+//! neighbours (or a neighbour and a wall) wherever one fits. Targets above what this reaches
+//! (about 0.825) are not forced with overlaps: the locked-in stress would exceed what a
+//! bonded specimen tolerates.
 //! Everything is sequential and seeded, so the result is bit-identical for a given seed.
 
 use crate::error::{Error, Result};
@@ -137,8 +139,6 @@ struct Front {
     prev: Vec<u32>,
     on_front: Vec<bool>,
     grid: Grid,
-    w: f64,
-    h: f64,
 }
 
 impl Front {
@@ -185,14 +185,6 @@ impl Front {
             let d = &self.disks;
             let (ai, bi) = (a as usize, b as usize);
             let c = tangent_right(d.x[ai], d.y[ai], d.r[ai], d.x[bi], d.y[bi], d.r[bi], r)?;
-            let eps = TOUCH_TOL * r;
-            if c[0] - r < -eps
-                || c[0] + r > self.w + eps
-                || c[1] - r < -eps
-                || c[1] + r > self.h + eps
-            {
-                return None;
-            }
             self.overlaps(c, r, [a, b], hits);
             if hits.is_empty() {
                 return Some((a, b, c));
@@ -245,54 +237,15 @@ impl Front {
 /// fraction 0.818, 4 -> 0.824, 16 -> 0.825, 64 -> 0.825.
 const RADIUS_POOL: usize = 16;
 
-/// The boundary chain: disks touching the walls and their predecessor, counter-clockwise
-/// from the bottom-left corner, with a corner disk in each corner.
-fn boundary_chain(w: f64, h: f64, draw: &mut impl FnMut() -> f64) -> Vec<[f64; 3]> {
-    let mut chain: Vec<[f64; 3]> = Vec::new();
-    let r0 = draw();
-    chain.push([r0, r0, r0]);
-    for side in 0..4 {
-        let rc = if side == 3 { r0 } else { draw() };
-        // Corner disk centre at the end of this side.
-        let pc = match side {
-            0 => [w - rc, rc],
-            1 => [w - rc, h - rc],
-            2 => [rc, h - rc],
-            _ => [rc, rc],
-        };
-        loop {
-            let last = *chain.last().expect("chain starts with a corner disk");
-            let r = draw();
-            // Both touch the same wall: their centres are 2 sqrt(r1 r2) apart along it.
-            let step = 2.0 * (last[2] * r).sqrt();
-            // The offset from the wall is the new disk's own radius.
-            let (nx, ny) = match side {
-                0 => (last[0] + step, r),
-                1 => (w - r, last[1] + step),
-                2 => (last[0] - step, h - r),
-                _ => (r, last[1] - step),
-            };
-            let clear = (nx - pc[0]).hypot(ny - pc[1]) >= r + rc;
-            let before = match side {
-                0 => nx < pc[0],
-                1 => ny < pc[1],
-                2 => nx > pc[0],
-                _ => ny > pc[1],
-            };
-            if !(clear && before) {
-                break;
-            }
-            chain.push([nx, ny, r]);
-        }
-        if side < 3 {
-            chain.push([pc[0], pc[1], rc]);
-        }
-    }
-    chain
-}
-
-/// The closed-front packing (radii uniform in [rmin, rmax]): the front starts as the
-/// boundary chain and advances inward, nearest-to-the-boundary disk first.
+/// The closed-front packing (radii uniform in [rmin, rmax]). The front grows outward from
+/// three seed disks at the centre, nearest-to-the-centre disk first (distance scaled by the
+/// box's aspect, so all four walls are reached together). A disk that would cross a wall is
+/// kept as a ghost on the front, so growth stops there, and dropped at the end.
+///
+/// An inward front started from a chain of wall-touching disks was tried too: it packs the
+/// boundary layer better (0.8267 against 0.8250 at full scale) but leaves a low-density,
+/// low-coordination seam where the fronts meet (a 150 mm vertical line down the middle,
+/// Z = 3.9 against 4.5), a weak plane along the loading axis, so it is not used.
 fn front_pack(w: f64, h: f64, rmin: f64, rmax: f64, rng: &mut ChaCha8Rng) -> Result<Disks> {
     let draw = |rng: &mut ChaCha8Rng| {
         if rmax > rmin {
@@ -301,7 +254,14 @@ fn front_pack(w: f64, h: f64, rmin: f64, rmax: f64, rng: &mut ChaCha8Rng) -> Res
             rmin
         }
     };
-    let grid = Grid::new(0.0, 0.0, w, h, 2.0 * rmax)?;
+    let margin = 6.0 * rmax;
+    let grid = Grid::new(
+        -margin,
+        -margin,
+        w + 2.0 * margin,
+        h + 2.0 * margin,
+        2.0 * rmax,
+    )?;
     let est = (w * h / (std::f64::consts::PI * rmin * rmin)) as usize + 1024;
     let mut f = Front {
         disks: Disks {
@@ -313,30 +273,34 @@ fn front_pack(w: f64, h: f64, rmin: f64, rmax: f64, rng: &mut ChaCha8Rng) -> Res
         prev: Vec::with_capacity(est),
         on_front: Vec::with_capacity(est),
         grid,
-        w,
-        h,
     };
-    // Growth goes inward in layers parallel to the walls.
-    let key = |x: f64, y: f64| x.min(w - x).min(y).min(h - y).max(0.0).to_bits();
+    let mut ghost: Vec<bool> = Vec::with_capacity(est);
+    let (cx, cy) = (0.5 * w, 0.5 * h);
+    let key = |x: f64, y: f64| {
+        let (u, v) = ((x - cx) / w, (y - cy) / h);
+        (u * u + v * v).to_bits()
+    };
     let mut heap: BinaryHeap<Reverse<(u64, u32)>> = BinaryHeap::new();
     let mut active: Vec<bool> = Vec::with_capacity(est);
 
-    let chain = boundary_chain(w, h, &mut || draw(rng));
-    let n0 = chain.len();
-    if n0 < 4 {
-        return Err(Error::Specimen("box too small for a boundary chain".into()));
-    }
-    for (k, c) in chain.iter().enumerate() {
-        let id = f.disks.push(c[0], c[1], c[2]);
-        // The chain runs counter-clockwise; the front runs clockwise so that the open side
-        // (the box interior) is on the right of each front edge, where disks are placed.
-        f.next.push(((k + n0 - 1) % n0) as u32);
-        f.prev.push(((k + 1) % n0) as u32);
+    // Seed: three mutually tangent disks, 0 and 1 side by side, 2 on top.
+    let (r0, r1, r2) = (draw(rng), draw(rng), draw(rng));
+    let p0 = [cx - 0.5 * (r0 + r1), cy];
+    let p1 = [cx + 0.5 * (r0 + r1), cy];
+    let p2 = tangent_right(p1[0], p1[1], r1, p0[0], p0[1], r0, r2)
+        .ok_or_else(|| Error::Specimen("seed disks do not touch".into()))?;
+    for (p, r) in [(p0, r0), (p1, r1), (p2, r2)] {
+        let id = f.disks.push(p[0], p[1], r);
+        ghost.push(false);
         f.on_front.push(true);
         active.push(true);
-        f.grid.insert(id, c[0], c[1]);
-        heap.push(Reverse((key(c[0], c[1]), id)));
+        f.grid.insert(id, p[0], p[1]);
+        heap.push(Reverse((key(p[0], p[1]), id)));
     }
+    // 0 -> 1 -> 2 -> 0 runs counter-clockwise: the outside is on the right of each edge,
+    // where new disks are placed.
+    f.next.extend([1, 2, 0]);
+    f.prev.extend([2, 0, 1]);
 
     let mut pool: Vec<f64> = (0..RADIUS_POOL).map(|_| draw(rng)).collect();
     let mut hits = Vec::new();
@@ -367,17 +331,27 @@ fn front_pack(w: f64, h: f64, rmin: f64, rmax: f64, rng: &mut ChaCha8Rng) -> Res
             f.on_front[e as usize] = false;
             e = f.next[e as usize];
         }
+        let is_ghost = c[0] - r < 0.0 || c[0] + r > w || c[1] - r < 0.0 || c[1] + r > h;
         let id = f.disks.push(c[0], c[1], r);
+        ghost.push(is_ghost);
         f.on_front.push(true);
         f.next.push(b);
         f.prev.push(a);
-        active.push(true);
+        active.push(!is_ghost);
         f.next[a as usize] = id;
         f.prev[b as usize] = id;
         f.grid.insert(id, c[0], c[1]);
-        heap.push(Reverse((key(c[0], c[1]), id)));
+        if !is_ghost {
+            heap.push(Reverse((key(c[0], c[1]), id)));
+        }
     }
-    Ok(f.disks)
+    let mut out = Disks::default();
+    for (i, g) in ghost.iter().enumerate() {
+        if !g {
+            out.push(f.disks.x[i], f.disks.y[i], f.disks.r[i]);
+        }
+    }
+    Ok(out)
 }
 
 /// Generates the assembly: closed-front packing, then void insertion. Errors only on
