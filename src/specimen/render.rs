@@ -87,6 +87,37 @@ fn fill_disk(buf: &mut [u8], w: u32, h: u32, cx: f64, cy: f64, r: f64, c: (u8, u
     }
 }
 
+/// Liang-Barsky: the part of segment p0-p1 inside the square [o, o + side]^2.
+fn clip(o: [f64; 2], side: f64, p0: [f64; 2], p1: [f64; 2]) -> Option<([f64; 2], [f64; 2])> {
+    let d = [p1[0] - p0[0], p1[1] - p0[1]];
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (pk, qk) in [
+        (-d[0], p0[0] - o[0]),
+        (d[0], o[0] + side - p0[0]),
+        (-d[1], p0[1] - o[1]),
+        (d[1], o[1] + side - p0[1]),
+    ] {
+        if pk == 0.0 {
+            if qk < 0.0 {
+                return None;
+            }
+        } else {
+            let t = qk / pk;
+            if pk < 0.0 {
+                t0 = t0.max(t);
+            } else {
+                t1 = t1.min(t);
+            }
+        }
+    }
+    (t0 <= t1).then(|| {
+        (
+            [p0[0] + t0 * d[0], p0[1] + t0 * d[1]],
+            [p0[0] + t1 * d[0], p0[1] + t1 * d[1]],
+        )
+    })
+}
+
 /// Draws `s` into a PNG at `path`.
 pub fn render_png(s: &Specimen, path: &Path) -> Result<()> {
     register_fonts();
@@ -133,7 +164,8 @@ pub fn render_png(s: &Specimen, path: &Path) -> Result<()> {
     root.draw(&Rectangle::new(frame, BLACK.stroke_width(1)))
         .map_err(err)?;
 
-    // Inset around the largest aggregate.
+    // Inset: a window about 24 particle diameters wide on the boundary of the largest
+    // aggregate, so the single-particle ITZ layers are visible at any specimen size.
     let sx = (2 * MARGIN + main_w) as i32;
     let sy = (MARGIN + TITLE) as i32;
     if let Some(a) = s
@@ -141,8 +173,15 @@ pub fn render_png(s: &Specimen, path: &Path) -> Result<()> {
         .iter()
         .max_by(|a, b| a.radius.total_cmp(&b.radius))
     {
-        let half = 1.3 * a.radius;
-        let (wx0, wy0) = (a.centre[0] - half, a.centre[1] - half);
+        let d_mean = 2.0 * p.radius.iter().sum::<f64>() / p.len().max(1) as f64;
+        let half = (12.0 * d_mean).min(1.3 * a.radius);
+        let focus = if half < 1.3 * a.radius && a.vertices.len() >= 2 {
+            let (v0, v1) = (a.vertices[0], a.vertices[1]);
+            [0.5 * (v0[0] + v1[0]), 0.5 * (v0[1] + v1[1])]
+        } else {
+            a.centre
+        };
+        let (wx0, wy0) = (focus[0] - half, focus[1] - half);
         let iscale = f64::from(INSET) / (2.0 * half);
         let ipx = |x: f64, y: f64| {
             (
@@ -150,8 +189,10 @@ pub fn render_png(s: &Specimen, path: &Path) -> Result<()> {
                 sy + ((wy0 + 2.0 * half - y) * iscale) as i32,
             )
         };
-        let inside =
-            |x: f64, y: f64| x >= wx0 && x <= wx0 + 2.0 * half && y >= wy0 && y <= wy0 + 2.0 * half;
+        let inside_r = |x: f64, y: f64, r: f64| {
+            x - r >= wx0 && x + r <= wx0 + 2.0 * half && y - r >= wy0 && y + r <= wy0 + 2.0 * half
+        };
+        let inside = |x: f64, y: f64| inside_r(x, y, 0.0);
         let (m0, m1) = (to_px(wx0, wy0 + 2.0 * half), to_px(wx0 + 2.0 * half, wy0));
         root.draw(&Rectangle::new(
             [(m0.0 as i32, m0.1 as i32), (m1.0 as i32, m1.1 as i32)],
@@ -161,7 +202,7 @@ pub fn render_png(s: &Specimen, path: &Path) -> Result<()> {
         let inset = root.clone().shrink((sx as u32, sy as u32), (INSET, INSET));
         inset.fill(&WHITE).map_err(err)?;
         for i in 0..p.len() {
-            if inside(p.x[i], p.y[i]) {
+            if inside_r(p.x[i], p.y[i], p.radius[i]) {
                 let c = LAYER_COLOURS[(p.itz_layer[i] as usize).min(4)];
                 let light = (
                     (u16::from(c.0) + 2 * 255) as f64 / 3.0,
@@ -187,10 +228,17 @@ pub fn render_png(s: &Specimen, path: &Path) -> Result<()> {
                 .map_err(err)?;
             }
         }
-        let mut outline: Vec<(i32, i32)> = a.vertices.iter().map(|v| ipx(v[0], v[1])).collect();
-        outline.push(outline[0]);
-        root.draw(&PathElement::new(outline, BLACK.stroke_width(1)))
-            .map_err(err)?;
+        let n = a.vertices.len();
+        for k in 0..n {
+            let (v0, v1) = (a.vertices[k], a.vertices[(k + 1) % n]);
+            if let Some((q0, q1)) = clip([wx0, wy0], 2.0 * half, v0, v1) {
+                root.draw(&PathElement::new(
+                    vec![ipx(q0[0], q0[1]), ipx(q1[0], q1[1])],
+                    BLACK.stroke_width(1),
+                ))
+                .map_err(err)?;
+            }
+        }
         root.draw(&Rectangle::new(
             [(sx, sy), (sx + INSET as i32, sy + INSET as i32)],
             BLACK.stroke_width(1),
