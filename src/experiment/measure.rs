@@ -24,14 +24,15 @@ pub struct LateralGauge {
 impl LateralGauge {
     /// Pick gauge particles from the current configuration and record the initial width.
     pub fn new(x: &[f64], y: &[f64], r: &[f64], bands: usize, per_band: usize) -> LateralGauge {
-        let n = x.len();
         let (ymin, ymax) = y
             .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
         let h = ymax - ymin;
         let mut band_members: Vec<Vec<u32>> = vec![Vec::new(); bands.max(1)];
-        for k in 0..n {
-            let rel = (y[k] - ymin) / h;
+        for (k, &yk) in y.iter().enumerate() {
+            let rel = (yk - ymin) / h;
             if !(0.1..0.9).contains(&rel) {
                 continue;
             }
@@ -55,7 +56,11 @@ impl LateralGauge {
             });
             right.extend(members.iter().take(per_band));
         }
-        let mut g = LateralGauge { left, right, w0: 0.0 };
+        let mut g = LateralGauge {
+            left,
+            right,
+            w0: 0.0,
+        };
         g.w0 = g.width(x);
         g
     }
@@ -106,7 +111,11 @@ mod tests {
         let g = LateralGauge::new(&x, &y, &r, 5, 3);
         assert!(g.strain(&x).abs() < 1e-15);
         let stretched: Vec<f64> = x.iter().map(|v| v * 1.01).collect();
-        assert!((g.strain(&stretched) - 0.01).abs() < 1e-3, "{}", g.strain(&stretched));
+        assert!(
+            (g.strain(&stretched) - 0.01).abs() < 1e-3,
+            "{}",
+            g.strain(&stretched)
+        );
         // Only the sides count: moving an interior particle changes nothing.
         let mut moved = x.clone();
         moved[20 * 20 + 10] += 5.0;

@@ -148,7 +148,12 @@ pub fn run(
         bonds_per_particle[i as usize] += 1;
         bonds_per_particle[j as usize] += 1;
     }
-    let phase_u8: Vec<u8> = specimen.particles.phase.iter().map(|&ph| ph as u8).collect();
+    let phase_u8: Vec<u8> = specimen
+        .particles
+        .phase
+        .iter()
+        .map(|&ph| ph as u8)
+        .collect();
     let mut crack_batch: Vec<proto::Crack> = Vec::new();
     let mut peak = 0.0f64;
     let mut last_rate_t = Instant::now();
@@ -250,7 +255,9 @@ pub fn run(
             });
         }
         if k % recording.particles_every == 0 {
-            fill_particle_frame(&mut frame, &engine, &x_ref, &y_ref, &rot_ref, step, time, strain);
+            fill_particle_frame(
+                &mut frame, &engine, &x_ref, &y_ref, &rot_ref, step, time, strain,
+            );
             rec.write_particles(&frame, time)?;
             outcome.particle_frames += 1;
             if recording.viz {
@@ -293,7 +300,9 @@ pub fn run(
         };
         if let Some(end) = end {
             // The last state is always in the log, whatever the periods are.
-            fill_particle_frame(&mut frame, &engine, &x_ref, &y_ref, &rot_ref, step, time, strain);
+            fill_particle_frame(
+                &mut frame, &engine, &x_ref, &y_ref, &rot_ref, step, time, strain,
+            );
             rec.write_particles(&frame, time)?;
             outcome.particle_frames += 1;
             outcome.end = end;

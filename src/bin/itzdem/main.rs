@@ -1,8 +1,15 @@
-//! `itzdem`: generate specimens, run experiments, benchmark the solver.
+//! `itzdem`: generate specimens, run uniaxial compression experiments recorded as MCAP logs,
+//! benchmark the solver. Each subcommand lives in its own file; this file parses, dispatches
+//! and decides the exit code.
 mod cmd_bench;
+mod cmd_run;
+mod cmd_specimen;
 
 use clap::{Parser, Subcommand};
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 #[derive(Parser)]
 #[command(
@@ -17,20 +24,55 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Validate a pipeline file and print it resolved.
+    /// Validate a pipeline file.
     Check {
         /// Pipeline TOML (default: the embedded small pipeline).
-        pipeline: Option<std::path::PathBuf>,
+        pipeline: Option<PathBuf>,
     },
-    /// Time loaded solver steps on a synthetic bonded specimen.
+    /// Generate the specimen: specimen.json, specimen.png and the reloadable specimen.pb.zst.
+    Specimen {
+        /// Pipeline TOML (default: the embedded small pipeline).
+        pipeline: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, default_value = "out/specimen")]
+        out: PathBuf,
+    },
+    /// Run the uniaxial compression test to failure, record run.mcap, analyse it.
+    Run(cmd_run::RunArgs),
+    /// Time loaded solver steps on a bonded specimen.
     Bench(cmd_bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let interrupt = Arc::new(AtomicBool::new(false));
+    {
+        let flag = interrupt.clone();
+        // A second signal while the run is closing its log exits at once.
+        let _ = ctrlc::set_handler(move || {
+            if flag.swap(true, Ordering::SeqCst) {
+                std::process::exit(130);
+            }
+        });
+    }
     let result = match cli.command {
         Command::Check { pipeline } => itzdem::config::LoadedPipeline::load(pipeline.as_deref())
             .map(|p| println!("{}: ok ({})", p.source, p.pipeline.name)),
+        Command::Specimen { pipeline, out } => cmd_specimen::run(pipeline.as_deref(), &out),
+        Command::Run(a) => match cmd_run::run(a, interrupt.clone()) {
+            Ok(true) => Ok(()),
+            Ok(false) => {
+                eprintln!(
+                    "itzdem: run ended early (see the end reason above); the log is complete up to there"
+                );
+                return ExitCode::from(if interrupt.load(Ordering::SeqCst) {
+                    130
+                } else {
+                    2
+                });
+            }
+            Err(e) => Err(e),
+        },
         Command::Bench(a) => cmd_bench::run(&a),
     };
     match result {
