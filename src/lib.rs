@@ -23,5 +23,6 @@ pub mod progress;
 pub mod proto;
 pub mod record;
 pub mod specimen;
+pub mod sweep;
 
 pub use error::{Error, Result};

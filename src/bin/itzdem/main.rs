@@ -1,4 +1,6 @@
 //! `itzdem`: generate specimens, run experiments, benchmark the solver.
+mod cmd_sweep;
+
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
@@ -20,6 +22,8 @@ enum Command {
         /// Pipeline TOML (default: the embedded small pipeline).
         pipeline: Option<std::path::PathBuf>,
     },
+    /// Run a parameter sweep locally or as a Slurm job array.
+    Sweep(cmd_sweep::SweepArgs),
 }
 
 fn main() -> ExitCode {
@@ -27,6 +31,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Check { pipeline } => itzdem::config::LoadedPipeline::load(pipeline.as_deref())
             .map(|p| println!("{}: ok ({})", p.source, p.pipeline.name)),
+        Command::Sweep(args) => cmd_sweep::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,536 @@
+//! Collecting a sweep: one row per finished run (swept values + headline numbers from its
+//! report.json), means and sample standard deviations per group over seeds (a group is all
+//! swept values except the seed), and the missing or failed runs with their logs.
+//!
+//! Writes OUT/sweep.csv (one row per run), OUT/sweep-results.json (rows, groups, missing) and
+//! OUT/sweep.png (mean peak stress per group, error bars one standard deviation).
+
+use super::spec::{SEED_AXIS, SweepIndex};
+use crate::error::{Error, Result};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// The headline numbers read from each report.json, in column order.
+pub const METRICS: [&str; 4] = [
+    "peak_stress_mpa",
+    "peak_strain",
+    "youngs_modulus_gpa",
+    "poisson_ratio",
+];
+
+/// One finished run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunRow {
+    pub index: usize,
+    pub id: String,
+    /// Swept values in axis order, as text.
+    pub values: Vec<String>,
+    /// Values of [`SweepTable::columns`]; None where the report has no number.
+    pub metrics: Vec<Option<f64>>,
+}
+
+/// Mean and sample standard deviation (n - 1; None below two values) of each column.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GroupStats {
+    /// (axis, value) of the non-seed axes.
+    pub key: Vec<(String, String)>,
+    pub ids: Vec<String>,
+    pub mean: Vec<Option<f64>>,
+    pub std: Vec<Option<f64>>,
+}
+
+impl GroupStats {
+    /// `itz.preset=none, loading.x=0.01`, or `all` when only seeds are swept.
+    pub fn label(&self) -> String {
+        if self.key.is_empty() {
+            "all".into()
+        } else {
+            self.key
+                .iter()
+                .map(|(k, v)| format!("{k}={v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    }
+}
+
+/// A run without a finished result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MissingRun {
+    pub id: String,
+    pub dir: PathBuf,
+    /// run.log, else the newest slurm-*.out, if any.
+    pub log: Option<PathBuf>,
+    pub reason: String,
+}
+
+/// Everything [`collect`] found.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SweepTable {
+    pub axes: Vec<String>,
+    /// [`METRICS`] then `cracks_total@<stage>` for each stage name seen, in order.
+    pub columns: Vec<String>,
+    pub rows: Vec<RunRow>,
+    pub groups: Vec<GroupStats>,
+    pub missing: Vec<MissingRun>,
+    /// Files written.
+    pub csv: PathBuf,
+    pub json: PathBuf,
+    pub png: Option<PathBuf>,
+}
+
+impl SweepTable {
+    /// Human summary: counts, one line per group (peak stress mean +- std), missing runs.
+    pub fn summary(&self) -> String {
+        let mut s = format!(
+            "{} runs finished, {} missing; wrote {} and {}\n",
+            self.rows.len(),
+            self.missing.len(),
+            self.csv.display(),
+            self.json.display()
+        );
+        let fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
+        for g in &self.groups {
+            s.push_str(&format!(
+                "  {} (n = {}): peak stress {} +- {} MPa\n",
+                g.label(),
+                g.ids.len(),
+                fmt(g.mean[0]),
+                fmt(g.std[0])
+            ));
+        }
+        for m in &self.missing {
+            s.push_str(&format!(
+                "  missing {}: {}{}\n",
+                m.id,
+                m.reason,
+                m.log
+                    .as_ref()
+                    .map_or(String::new(), |l| format!("; log {}", l.display()))
+            ));
+        }
+        s
+    }
+}
+
+struct Report {
+    metrics: [Option<f64>; 4],
+    stage_cracks: Vec<(String, Option<f64>)>,
+}
+
+fn read_report(path: &Path) -> std::result::Result<Report, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_slice(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    let metrics = METRICS.map(|k| v.get(k).and_then(serde_json::Value::as_f64));
+    let stage_cracks = v
+        .get("stages")
+        .and_then(|s| s.as_array())
+        .map(|stages| {
+            stages
+                .iter()
+                .enumerate()
+                .map(|(i, st)| {
+                    let name = st
+                        .get("name")
+                        .and_then(|n| n.as_str())
+                        .map_or_else(|| format!("stage{i}"), str::to_string);
+                    let total = st
+                        .get("cracks")
+                        .and_then(|c| c.get("total"))
+                        .and_then(serde_json::Value::as_f64);
+                    (name, total)
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    Ok(Report {
+        metrics,
+        stage_cracks,
+    })
+}
+
+fn log_of(dir: &Path) -> Option<PathBuf> {
+    let run_log = dir.join(super::RUN_LOG);
+    if run_log.is_file() {
+        return Some(run_log);
+    }
+    let mut slurm: Vec<(std::time::SystemTime, PathBuf)> = std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("slurm-") && n.ends_with(".out"))
+        })
+        .filter_map(|p| Some((p.metadata().ok()?.modified().ok()?, p)))
+        .collect();
+    slurm.sort();
+    slurm.pop().map(|(_, p)| p)
+}
+
+/// Mean and sample standard deviation of the present values.
+pub fn mean_std(values: &[Option<f64>]) -> (Option<f64>, Option<f64>) {
+    let v: Vec<f64> = values.iter().flatten().copied().collect();
+    if v.is_empty() {
+        return (None, None);
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let std = (v.len() >= 2)
+        .then(|| (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt());
+    (Some(mean), std)
+}
+
+/// Read OUT/sweep.json and every OUT/<id>/report.json; write OUT/sweep.csv,
+/// OUT/sweep-results.json and OUT/sweep.png (when at least one run finished).
+pub fn collect(out: &Path) -> Result<SweepTable> {
+    let index = SweepIndex::load(out)?;
+    let mut found = Vec::new();
+    let mut missing = Vec::new();
+    for r in &index.runs {
+        let dir = out.join(&r.id);
+        if !super::is_finished(&dir) {
+            let reason = if !dir.join(super::RUN_MCAP).is_file() {
+                "no run.mcap"
+            } else {
+                "report.json missing or unreadable"
+            };
+            missing.push(MissingRun {
+                id: r.id.clone(),
+                log: log_of(&dir),
+                dir,
+                reason: reason.into(),
+            });
+            continue;
+        }
+        match read_report(&dir.join(super::REPORT_JSON)) {
+            Ok(rep) => found.push((r, rep)),
+            Err(reason) => missing.push(MissingRun {
+                id: r.id.clone(),
+                log: log_of(&dir),
+                dir,
+                reason,
+            }),
+        }
+    }
+    let mut stages: Vec<String> = Vec::new();
+    for (_, rep) in &found {
+        for (name, _) in &rep.stage_cracks {
+            if !stages.contains(name) {
+                stages.push(name.clone());
+            }
+        }
+    }
+    let mut columns: Vec<String> = METRICS.iter().map(|s| s.to_string()).collect();
+    columns.extend(stages.iter().map(|s| format!("cracks_total@{s}")));
+    let value_text = |v: &serde_json::Value| match v {
+        serde_json::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    };
+    let rows: Vec<RunRow> = found
+        .iter()
+        .map(|(r, rep)| {
+            let mut metrics = rep.metrics.to_vec();
+            metrics.extend(stages.iter().map(|s| {
+                rep.stage_cracks
+                    .iter()
+                    .find(|(n, _)| n == s)
+                    .and_then(|(_, t)| *t)
+            }));
+            RunRow {
+                index: r.index,
+                id: r.id.clone(),
+                values: index
+                    .axes
+                    .iter()
+                    .map(|a| r.values.get(a).map_or(String::new(), value_text))
+                    .collect(),
+                metrics,
+            }
+        })
+        .collect();
+    let groups = group(&index.axes, &rows, columns.len());
+    let csv = out.join("sweep.csv");
+    let json = out.join("sweep-results.json");
+    let png = if groups.is_empty() {
+        None
+    } else {
+        let p = out.join("sweep.png");
+        plot(&p, &groups)?;
+        Some(p)
+    };
+    let table = SweepTable {
+        axes: index.axes.clone(),
+        columns,
+        rows,
+        groups,
+        missing,
+        csv,
+        json,
+        png,
+    };
+    std::fs::write(&table.csv, to_csv(&table)).map_err(|e| Error::io(&table.csv, e))?;
+    let text = serde_json::to_string_pretty(&table).map_err(|e| Error::Other(e.to_string()))?;
+    std::fs::write(&table.json, text + "\n").map_err(|e| Error::io(&table.json, e))?;
+    Ok(table)
+}
+
+fn group(axes: &[String], rows: &[RunRow], ncols: usize) -> Vec<GroupStats> {
+    type Key = Vec<(String, String)>;
+    let mut groups: Vec<(Key, Vec<&RunRow>)> = Vec::new();
+    for r in rows {
+        let key: Vec<(String, String)> = axes
+            .iter()
+            .zip(&r.values)
+            .filter(|(a, _)| a.as_str() != SEED_AXIS)
+            .map(|(a, v)| (a.clone(), v.clone()))
+            .collect();
+        match groups.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, members)) => members.push(r),
+            None => groups.push((key, vec![r])),
+        }
+    }
+    groups
+        .into_iter()
+        .map(|(key, members)| {
+            let (mean, std) = (0..ncols)
+                .map(|c| mean_std(&members.iter().map(|r| r.metrics[c]).collect::<Vec<_>>()))
+                .unzip();
+            GroupStats {
+                key,
+                ids: members.iter().map(|r| r.id.clone()).collect(),
+                mean,
+                std,
+            }
+        })
+        .collect()
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+fn to_csv(t: &SweepTable) -> String {
+    let mut head = vec!["index".to_string(), "id".to_string()];
+    head.extend(t.axes.iter().cloned());
+    head.extend(t.columns.iter().cloned());
+    let mut s = head
+        .iter()
+        .map(|h| csv_field(h))
+        .collect::<Vec<_>>()
+        .join(",")
+        + "\n";
+    for r in &t.rows {
+        let mut f = vec![r.index.to_string(), csv_field(&r.id)];
+        f.extend(r.values.iter().map(|v| csv_field(v)));
+        // `{:?}` is Rust's shortest round-trip form: the CSV keeps every bit.
+        f.extend(
+            r.metrics
+                .iter()
+                .map(|m| m.map_or(String::new(), |v| format!("{v:?}"))),
+        );
+        s.push_str(&f.join(","));
+        s.push('\n');
+    }
+    s
+}
+
+fn plot(path: &Path, groups: &[GroupStats]) -> Result<()> {
+    use plotters::prelude::*;
+    static FONT: std::sync::Once = std::sync::Once::new();
+    FONT.call_once(|| {
+        // DejaVu Sans is a valid font; a failure here would only lose the labels.
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            plotters::style::FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+    });
+    let err = |e: String| Error::Other(format!("{}: plot: {e}", path.display()));
+    let pts: Vec<(f64, f64, f64)> = groups
+        .iter()
+        .enumerate()
+        .filter_map(|(i, g)| Some((i as f64, g.mean[0]?, g.std[0].unwrap_or(0.0))))
+        .collect();
+    let (lo, hi) = pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.1 - p.2), hi.max(p.1 + p.2))
+        });
+    let (lo, hi) = if lo.is_finite() && hi > lo {
+        let pad = 0.1 * (hi - lo);
+        ((lo - pad).min(0.0), hi + pad)
+    } else if lo.is_finite() {
+        ((lo - 1.0).min(0.0), hi + 1.0)
+    } else {
+        (0.0, 1.0)
+    };
+    let width = (200 + 120 * groups.len() as u32).clamp(640, 2400);
+    let root = BitMapBackend::new(path, (width, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let n = groups.len() as f64;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Peak stress per group (mean +- 1 std over seeds)",
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(60)
+        .y_label_area_size(60)
+        .build_cartesian_2d(-0.5..n - 0.5, lo..hi)
+        .map_err(|e| err(e.to_string()))?;
+    let labels: Vec<String> = groups.iter().map(GroupStats::label).collect();
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(groups.len().max(1))
+        .x_label_formatter(&|x| {
+            let i = x.round();
+            if (x - i).abs() < 1e-6 && i >= 0.0 {
+                labels.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .y_desc("peak stress (MPa)")
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .draw_series(pts.iter().map(|&(x, m, s)| {
+            PathElement::new(vec![(x, m - s), (x, m + s)], BLACK.stroke_width(2))
+        }))
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .draw_series(
+            pts.iter()
+                .map(|&(x, m, _)| Circle::new((x, m), 5, BLUE.filled())),
+        )
+        .map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::spec::IndexedRun;
+    use crate::sweep::tempdir;
+
+    fn fake_run(out: &Path, id: &str, peak: f64, e: f64, cracks: &[(&str, u64)]) {
+        let dir = out.join(id);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("run.mcap"), b"mcap").unwrap();
+        let stages: Vec<_> = cracks
+            .iter()
+            .map(|(n, t)| serde_json::json!({"name": n, "cracks": {"total": t}}))
+            .collect();
+        let rep = serde_json::json!({
+            "peak_stress_mpa": peak, "peak_strain": 0.002, "youngs_modulus_gpa": e,
+            "poisson_ratio": null, "stages": stages,
+        });
+        std::fs::write(dir.join("report.json"), rep.to_string()).unwrap();
+    }
+
+    #[test]
+    fn rows_groups_and_missing_by_hand() {
+        let out = tempdir("collect");
+        let run = |index: usize, id: &str, seed: u64, preset: &str| IndexedRun {
+            index,
+            id: id.into(),
+            values: [
+                ("seed".to_string(), serde_json::json!(seed)),
+                ("itz.preset".to_string(), serde_json::json!(preset)),
+            ]
+            .into_iter()
+            .collect(),
+        };
+        let idx = SweepIndex {
+            sweep: "s.toml".into(),
+            base: "b.toml".into(),
+            axes: vec!["seed".into(), "itz.preset".into()],
+            runs: vec![
+                run(0, "a1", 1, "table2"),
+                run(1, "b1", 1, "none"),
+                run(2, "a2", 2, "table2"),
+                run(3, "b2", 2, "none"),
+                run(4, "a3", 3, "table2"),
+            ],
+        };
+        std::fs::write(out.join("sweep.json"), serde_json::to_string(&idx).unwrap()).unwrap();
+        fake_run(&out, "a1", 30.0, 20.0, &[("peak", 10), ("end", 40)]);
+        fake_run(&out, "a2", 32.0, 22.0, &[("peak", 14), ("end", 50)]);
+        fake_run(&out, "a3", 37.0, 21.0, &[("peak", 12), ("end", 60)]);
+        fake_run(&out, "b1", 40.0, 25.0, &[("peak", 5)]);
+        // b2 failed: a log, no report.
+        std::fs::create_dir_all(out.join("b2")).unwrap();
+        std::fs::write(out.join("b2/run.log"), "boom").unwrap();
+
+        let t = collect(&out).unwrap();
+        assert_eq!(
+            t.columns,
+            [
+                "peak_stress_mpa",
+                "peak_strain",
+                "youngs_modulus_gpa",
+                "poisson_ratio",
+                "cracks_total@peak",
+                "cracks_total@end"
+            ]
+        );
+        assert_eq!(t.rows.len(), 4);
+        assert_eq!(t.rows[1].id, "b1");
+        assert_eq!(t.rows[1].values, ["1", "none"]);
+        assert_eq!(t.rows[1].metrics[5], None); // b1 has no "end" stage
+        assert_eq!(t.groups.len(), 2);
+        let a = &t.groups[0];
+        assert_eq!(a.key, [("itz.preset".to_string(), "table2".to_string())]);
+        assert_eq!(a.ids, ["a1", "a2", "a3"]);
+        // Peak stress 30, 32, 37: mean 33, squared deviations 9 + 1 + 16 = 26, std sqrt(13).
+        assert_eq!(a.mean[0], Some(33.0));
+        assert!((a.std[0].unwrap() - 13f64.sqrt()).abs() < 1e-12);
+        // E 20, 22, 21: mean 21, std 1. Cracks at end 40, 50, 60: mean 50, std 10.
+        assert!((a.mean[2].unwrap() - 21.0).abs() < 1e-12);
+        assert!((a.std[2].unwrap() - 1.0).abs() < 1e-12);
+        assert_eq!(a.mean[5], Some(50.0));
+        assert!((a.std[5].unwrap() - 10.0).abs() < 1e-12);
+        // poisson_ratio null everywhere: no mean.
+        assert_eq!(a.mean[3], None);
+        // One run in group b: mean, no std.
+        assert_eq!(t.groups[1].mean[0], Some(40.0));
+        assert_eq!(t.groups[1].std[0], None);
+        assert_eq!(t.missing.len(), 1);
+        assert_eq!(t.missing[0].id, "b2");
+        assert_eq!(t.missing[0].log, Some(out.join("b2/run.log")));
+
+        let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 5);
+        assert!(lines[0].starts_with("index,id,seed,itz.preset,peak_stress_mpa,"));
+        assert_eq!(lines[1], "0,a1,1,table2,30.0,0.002,20.0,,10.0,40.0");
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("sweep-results.json")).unwrap())
+                .unwrap();
+        assert_eq!(json["missing"][0]["id"], "b2");
+        let png = std::fs::read(out.join("sweep.png")).unwrap();
+        assert_eq!(&png[..4], b"\x89PNG");
+        assert!(t.summary().contains("missing b2"));
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn mean_std_closed_forms() {
+        assert_eq!(mean_std(&[]), (None, None));
+        assert_eq!(mean_std(&[Some(2.0), None]), (Some(2.0), None));
+        let (m, s) = mean_std(&[Some(1.0), Some(2.0), Some(3.0), Some(4.0)]);
+        assert_eq!(m, Some(2.5));
+        // Sample variance: (2.25 + 0.25 + 0.25 + 2.25) / 3 = 5/3.
+        assert!((s.unwrap() - (5.0f64 / 3.0).sqrt()).abs() < 1e-12);
+    }
+}

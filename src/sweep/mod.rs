@@ -1,0 +1,51 @@
+//! Parameter sweeps: a sweep file names a base pipeline and axes (seeds, ITZ presets, any
+//! pipeline key); their product is a list of runs, each with a stable id and its own folder.
+//!
+//! ```text
+//! sweep.toml --spec::Sweep::load--> runs (id, values, resolved pipeline text)
+//!   --Sweep::write_layout--> OUT/sweep.json, OUT/runs.txt, OUT/<id>/pipeline.toml
+//!   --local::run_local | slurm::write_sbatch + slurm::submit--> OUT/<id>/{run.mcap, report.json, run.log}
+//!   --collect::collect--> OUT/sweep.csv, OUT/sweep-results.json, OUT/sweep.png
+//! ```
+//!
+//! Every run, local or on Slurm, is the same command, `itzdem run OUT/<id>/pipeline.toml --out
+//! OUT/<id> --quiet`, so the folders a finished array leaves are the same as a local sweep's.
+//! A run is finished when `run.mcap` is a file and `report.json` parses; finished runs are
+//! never started again.
+
+pub mod collect;
+pub mod local;
+pub mod slurm;
+pub mod spec;
+
+pub use collect::{GroupStats, MissingRun, RunRow, SweepTable, collect};
+pub use local::{LocalOptions, LocalSummary, Outcome, run_local};
+pub use slurm::{SlurmScript, sbatch_script, submit, write_sbatch};
+pub use spec::{LocalConfig, RunSpec, SlurmConfig, Sweep, SweepIndex};
+
+use std::path::Path;
+
+/// File names inside a sweep's output folder.
+pub const SWEEP_JSON: &str = "sweep.json";
+pub const RUNS_TXT: &str = "runs.txt";
+pub const PIPELINE_TOML: &str = "pipeline.toml";
+pub const RUN_LOG: &str = "run.log";
+pub const REPORT_JSON: &str = "report.json";
+pub const RUN_MCAP: &str = "run.mcap";
+
+/// True when `dir` holds a finished run: `run.mcap` is a file and `report.json` parses.
+pub fn is_finished(dir: &Path) -> bool {
+    dir.join(RUN_MCAP).is_file()
+        && std::fs::read(dir.join(REPORT_JSON))
+            .ok()
+            .is_some_and(|b| serde_json::from_slice::<serde_json::Value>(&b).is_ok())
+}
+
+/// A fresh, empty temporary folder for a unit test.
+#[cfg(test)]
+pub(crate) fn tempdir(tag: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("itzdem-sweep-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}

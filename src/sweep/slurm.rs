@@ -1,0 +1,241 @@
+//! Slurm job arrays: OUT/sweep.sbatch with one array task per unfinished run. Task i reads
+//! line i+1 of OUT/runs.txt (the run ids in sweep.json order), `cd`s into OUT/<id>, sends its
+//! own output to OUT/<id>/slurm-%A_%a.out and runs the same command as the local runner,
+//! with the run's output also in OUT/<id>/run.log.
+
+use super::spec::Sweep;
+use crate::error::{Error, Result};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The sbatch file name inside OUT.
+pub const SBATCH_FILE: &str = "sweep.sbatch";
+
+/// A written job script.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SlurmScript {
+    pub path: PathBuf,
+    /// Array indices (positions in sweep.json) it covers.
+    pub indices: Vec<usize>,
+}
+
+/// Compress sorted indices to Slurm's array syntax: `0-3,5,7-9`.
+pub fn array_spec(indices: &[usize]) -> String {
+    let mut parts = Vec::new();
+    let mut i = 0;
+    while i < indices.len() {
+        let start = indices[i];
+        let mut end = start;
+        while i + 1 < indices.len() && indices[i + 1] == end + 1 {
+            i += 1;
+            end = indices[i];
+        }
+        parts.push(if start == end {
+            start.to_string()
+        } else {
+            format!("{start}-{end}")
+        });
+        i += 1;
+    }
+    parts.join(",")
+}
+
+/// Single-quote for bash.
+fn sh_quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+/// The job script text. `out` must be absolute (tasks start in the submit directory, which
+/// may differ); `exe` is an absolute path or a name looked up on PATH.
+pub fn sbatch_script(sweep: &Sweep, out: &Path, indices: &[usize], exe: &str) -> String {
+    let c = &sweep.slurm;
+    let mut s = String::from("#!/bin/bash\n");
+    let _ = writeln!(
+        s,
+        "# Written by `itzdem sweep --slurm` from {}.",
+        sweep.source.display()
+    );
+    let _ = writeln!(
+        s,
+        "# Submit with: sbatch {}",
+        out.join(SBATCH_FILE).display()
+    );
+    let _ = writeln!(s, "#SBATCH --job-name=itzdem-sweep");
+    let _ = writeln!(s, "#SBATCH --array={}", array_spec(indices));
+    let _ = writeln!(
+        s,
+        "#SBATCH --cpus-per-task={}",
+        c.cpus_per_task.unwrap_or(1)
+    );
+    let _ = writeln!(s, "#SBATCH --ntasks=1");
+    if let Some(t) = &c.time {
+        let _ = writeln!(s, "#SBATCH --time={t}");
+    }
+    if let Some(p) = &c.partition {
+        let _ = writeln!(s, "#SBATCH --partition={p}");
+    }
+    if let Some(a) = &c.account {
+        let _ = writeln!(s, "#SBATCH --account={a}");
+    }
+    for e in &c.extra_sbatch {
+        let _ = writeln!(s, "#SBATCH {e}");
+    }
+    // Until the task knows its id, its output goes next to sweep.json.
+    let _ = writeln!(
+        s,
+        "#SBATCH --output={}",
+        out.join("slurm-%A_%a.out").display()
+    );
+    s.push_str("set -euo pipefail\n");
+    for m in &c.modules {
+        let _ = writeln!(s, "module load {m}");
+    }
+    let _ = writeln!(s, "OUT={}", sh_quote(&out.display().to_string()));
+    let _ = writeln!(s, "EXE={}", sh_quote(exe));
+    s.push_str(
+        r#"ID="$(sed -n "$((SLURM_ARRAY_TASK_ID + 1))p" "$OUT/runs.txt")"
+if [ -z "$ID" ]; then
+  echo "itzdem sweep: no run at index $SLURM_ARRAY_TASK_ID in $OUT/runs.txt" >&2
+  exit 2
+fi
+cd "$OUT/$ID"
+exec >"slurm-${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}.out" 2>&1
+early="$OUT/slurm-${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}.out"
+[ -s "$early" ] || rm -f "$early"
+export RAYON_NUM_THREADS="${SLURM_CPUS_PER_TASK:-1}"
+echo "itzdem sweep: run $ID (task $SLURM_ARRAY_TASK_ID of job $SLURM_ARRAY_JOB_ID) on $(hostname)"
+start=$(date +%s)
+set +e
+"$EXE" run "$OUT/$ID/pipeline.toml" --out "$OUT/$ID" --quiet 2>&1 | tee run.log
+code=${PIPESTATUS[0]}
+set -e
+echo "itzdem sweep: run $ID exit code $code after $(( $(date +%s) - start )) s"
+exit "$code"
+"#,
+    );
+    s
+}
+
+/// Write OUT/sweep.sbatch for the unfinished runs; None when every run is finished.
+pub fn write_sbatch(sweep: &Sweep, out: &Path, exe: &str) -> Result<Option<SlurmScript>> {
+    let out = std::path::absolute(out).map_err(|e| Error::io(out, e))?;
+    let indices = sweep.pending(&out);
+    let path = out.join(SBATCH_FILE);
+    if indices.is_empty() {
+        let _ = std::fs::remove_file(&path);
+        return Ok(None);
+    }
+    let text = sbatch_script(sweep, &out, &indices, exe);
+    std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;
+    Ok(Some(SlurmScript { path, indices }))
+}
+
+/// `sbatch --parsable SCRIPT`; returns the job id.
+pub fn submit(script: &Path) -> Result<String> {
+    let out = Command::new("sbatch")
+        .arg("--parsable")
+        .arg(script)
+        .output()
+        .map_err(|e| Error::Other(format!("sbatch: cannot start ({e}); is Slurm installed?")))?;
+    if !out.status.success() {
+        return Err(Error::Other(format!(
+            "sbatch {}: {}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        )));
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    // --parsable prints "jobid" or "jobid;cluster".
+    let id = text.trim().split(';').next().unwrap_or("").to_string();
+    if id.is_empty() || !id.chars().all(|c| c.is_ascii_digit()) {
+        return Err(Error::Other(format!("sbatch printed no job id: {text:?}")));
+    }
+    Ok(id)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn array_ranges() {
+        assert_eq!(array_spec(&[0, 1, 2, 3]), "0-3");
+        assert_eq!(array_spec(&[0, 1, 2, 3, 5, 7, 8, 9]), "0-3,5,7-9");
+        assert_eq!(array_spec(&[4]), "4");
+        assert_eq!(array_spec(&[]), "");
+    }
+
+    #[test]
+    fn quoting() {
+        assert_eq!(sh_quote("a b"), "'a b'");
+        assert_eq!(sh_quote("it's"), r"'it'\''s'");
+    }
+
+    #[test]
+    fn script_has_options_and_only_pending_runs() {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("pipelines");
+        let sweep = Sweep::from_toml(
+            r#"
+            base = "small.toml"
+            [axes]
+            seeds = [1, 2, 3]
+            [slurm]
+            cpus_per_task = 4
+            time = "02:00:00"
+            partition = "short"
+            account = "proj42"
+            extra_sbatch = ["--mem=4G", "--qos=low"]
+            modules = ["gcc/13"]
+            "#,
+            "s.toml",
+            &dir,
+        )
+        .unwrap();
+        let out = crate::sweep::tempdir("sbatch");
+        sweep.write_layout(&out).unwrap();
+        let d0 = out.join(&sweep.runs[0].id);
+        std::fs::write(d0.join("run.mcap"), b"x").unwrap();
+        std::fs::write(d0.join("report.json"), b"{}").unwrap();
+        let s = write_sbatch(&sweep, &out, "/opt/bin/itzdem")
+            .unwrap()
+            .unwrap();
+        assert_eq!(s.indices, [1, 2]);
+        let text = std::fs::read_to_string(&s.path).unwrap();
+        for line in [
+            "#SBATCH --array=1-2",
+            "#SBATCH --cpus-per-task=4",
+            "#SBATCH --time=02:00:00",
+            "#SBATCH --partition=short",
+            "#SBATCH --account=proj42",
+            "#SBATCH --mem=4G",
+            "#SBATCH --qos=low",
+            "module load gcc/13",
+            "EXE='/opt/bin/itzdem'",
+            "\"$EXE\" run \"$OUT/$ID/pipeline.toml\" --out \"$OUT/$ID\" --quiet 2>&1 | tee run.log",
+        ] {
+            assert!(
+                text.lines().any(|l| l == line),
+                "missing {line:?} in\n{text}"
+            );
+        }
+        assert!(text.contains(&format!("OUT='{}'", out.display())));
+        // #SBATCH lines must precede the first command or sbatch ignores them.
+        let lines: Vec<&str> = text.lines().collect();
+        let first_cmd = lines.iter().position(|l| l.starts_with("set ")).unwrap();
+        let last_sbatch = lines
+            .iter()
+            .rposition(|l| l.starts_with("#SBATCH"))
+            .unwrap();
+        assert!(last_sbatch < first_cmd);
+        // All finished: no script.
+        for r in &sweep.runs[1..] {
+            let d = out.join(&r.id);
+            std::fs::write(d.join("run.mcap"), b"x").unwrap();
+            std::fs::write(d.join("report.json"), b"{}").unwrap();
+        }
+        assert_eq!(write_sbatch(&sweep, &out, "itzdem").unwrap(), None);
+        assert!(!out.join(SBATCH_FILE).exists());
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+}
