@@ -77,8 +77,20 @@ fn check_array_output(out: &Path, job: &str) {
     }
 }
 
+/// The real tests need the simulator's `run` subcommand.
+fn require_run_subcommand() {
+    let ok = Command::new(itzdem())
+        .args(["run", "--help"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(ok, "`itzdem run` is not available in this build");
+}
+
 fn array_matches_local(tag: &str, fake: bool) {
     require_slurm();
+    if !fake {
+        require_run_subcommand();
+    }
     let tmp = tempdir(tag);
     let exe = fake.then(|| fake_run_exe(&tmp));
     let spec = tiny_sweep(&tmp);
@@ -114,6 +126,9 @@ fn array_matches_local(tag: &str, fake: bool) {
 
 fn failed_task_reported_then_rerun(tag: &str, fake: bool) {
     require_slurm();
+    if !fake {
+        require_run_subcommand();
+    }
     let tmp = tempdir(tag);
     let exe = fake.then(|| fake_run_exe(&tmp));
     let spec = tiny_sweep(&tmp);

@@ -251,7 +251,18 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
             }
         })
         .collect();
-    let groups = group(&index.axes, &rows, columns.len());
+    let all_values: Vec<Vec<String>> = index
+        .runs
+        .iter()
+        .map(|r| {
+            index
+                .axes
+                .iter()
+                .map(|a| r.values.get(a).map_or(String::new(), value_text))
+                .collect()
+        })
+        .collect();
+    let groups = group(&index.axes, &all_values, &rows, columns.len());
     let csv = out.join("sweep.csv");
     let json = out.join("sweep-results.json");
     let png = if groups.is_empty() {
@@ -277,21 +288,37 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
     Ok(table)
 }
 
-fn group(axes: &[String], rows: &[RunRow], ncols: usize) -> Vec<GroupStats> {
+/// Groups in order of first appearance in the sweep (not among finished runs only, so the
+/// order does not depend on which runs failed); groups with no finished run are left out.
+fn group(
+    axes: &[String],
+    all_values: &[Vec<String>],
+    rows: &[RunRow],
+    ncols: usize,
+) -> Vec<GroupStats> {
     type Key = Vec<(String, String)>;
-    let mut groups: Vec<(Key, Vec<&RunRow>)> = Vec::new();
-    for r in rows {
-        let key: Vec<(String, String)> = axes
-            .iter()
-            .zip(&r.values)
+    let key_of = |values: &[String]| -> Key {
+        axes.iter()
+            .zip(values)
             .filter(|(a, _)| a.as_str() != SEED_AXIS)
             .map(|(a, v)| (a.clone(), v.clone()))
-            .collect();
+            .collect()
+    };
+    let mut groups: Vec<(Key, Vec<&RunRow>)> = Vec::new();
+    for values in all_values {
+        let key = key_of(values);
+        if !groups.iter().any(|(k, _)| *k == key) {
+            groups.push((key, Vec::new()));
+        }
+    }
+    for r in rows {
+        let key = key_of(&r.values);
         match groups.iter_mut().find(|(k, _)| *k == key) {
             Some((_, members)) => members.push(r),
             None => groups.push((key, vec![r])),
         }
     }
+    groups.retain(|(_, members)| !members.is_empty());
     groups
         .into_iter()
         .map(|(key, members)| {
@@ -363,11 +390,11 @@ fn plot(path: &Path, groups: &[GroupStats]) -> Result<()> {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
             (lo.min(p.1 - p.2), hi.max(p.1 + p.2))
         });
-    let (lo, hi) = if lo.is_finite() && hi > lo {
-        let pad = 0.1 * (hi - lo);
-        ((lo - pad).min(0.0), hi + pad)
-    } else if lo.is_finite() {
-        ((lo - 1.0).min(0.0), hi + 1.0)
+    // From zero (or below, for negative values) to the top of the highest error bar.
+    let (lo, hi) = if lo.is_finite() {
+        let lo = lo.min(0.0);
+        let span = (hi - lo).max(1e-9);
+        (lo - 0.02 * span, hi + 0.08 * span)
     } else {
         (0.0, 1.0)
     };
@@ -385,7 +412,21 @@ fn plot(path: &Path, groups: &[GroupStats]) -> Result<()> {
         .y_label_area_size(60)
         .build_cartesian_2d(-0.5..n - 0.5, lo..hi)
         .map_err(|e| err(e.to_string()))?;
-    let labels: Vec<String> = groups.iter().map(GroupStats::label).collect();
+    // One swept axis besides the seed: label by its value and name the axis below.
+    let single_axis = groups
+        .first()
+        .filter(|g| g.key.len() == 1)
+        .map(|g| g.key[0].0.clone());
+    let labels: Vec<String> = groups
+        .iter()
+        .map(|g| {
+            let name = match &single_axis {
+                Some(_) => g.key[0].1.clone(),
+                None => g.label(),
+            };
+            format!("{name} (n={})", g.ids.len())
+        })
+        .collect();
     chart
         .configure_mesh()
         .disable_x_mesh()
@@ -399,6 +440,7 @@ fn plot(path: &Path, groups: &[GroupStats]) -> Result<()> {
             }
         })
         .y_desc("peak stress (MPa)")
+        .x_desc(single_axis.as_deref().unwrap_or(""))
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(|e| err(e.to_string()))?;
@@ -522,6 +564,28 @@ mod tests {
         assert_eq!(&png[..4], b"\x89PNG");
         assert!(t.summary().contains("missing b2"));
         std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn group_order_follows_the_sweep_not_the_finished_runs() {
+        let axes = ["seed".to_string(), "itz.preset".to_string()];
+        let v = |s: &str, p: &str| vec![s.to_string(), p.to_string()];
+        let all = [v("1", "x"), v("1", "y"), v("2", "x"), v("2", "y")];
+        let row = |index: usize, id: &str, values: Vec<String>, peak: f64| RunRow {
+            index,
+            id: id.into(),
+            values,
+            metrics: vec![Some(peak)],
+        };
+        // Run 0 (seed 1, x) failed: x still comes first.
+        let rows = [
+            row(1, "y1", v("1", "y"), 1.0),
+            row(2, "x2", v("2", "x"), 2.0),
+        ];
+        let g = group(&axes, &all, &rows, 1);
+        let labels: Vec<String> = g.iter().map(GroupStats::label).collect();
+        assert_eq!(labels, ["itz.preset=x", "itz.preset=y"]);
+        assert_eq!(g[0].ids, ["x2"]);
     }
 
     #[test]
