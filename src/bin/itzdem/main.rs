@@ -4,6 +4,7 @@
 mod cmd_bench;
 mod cmd_run;
 mod cmd_specimen;
+mod cmd_sweep;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -41,6 +42,8 @@ enum Command {
     Run(cmd_run::RunArgs),
     /// Time loaded solver steps on a bonded specimen.
     Bench(cmd_bench::BenchArgs),
+    /// Run a parameter sweep locally or as a Slurm job array.
+    Sweep(cmd_sweep::SweepArgs),
 }
 
 fn main() -> ExitCode {
@@ -74,6 +77,7 @@ fn main() -> ExitCode {
             Err(e) => Err(e),
         },
         Command::Bench(a) => cmd_bench::run(&a),
+        Command::Sweep(a) => cmd_sweep::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
