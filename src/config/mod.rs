@@ -237,6 +237,11 @@ pub struct LoadingConfig {
     /// Uniform density scaling factor (1 = off). Raises dt by sqrt(s); check quasi-staticity.
     #[serde(default = "one")]
     pub density_scaling: f64,
+    /// Selective mass scaling of aggregate particles only (1 = off). The 100 GPa aggregate
+    /// bonds set a time step about 3x smaller than the mortar's; a factor of about
+    /// E_aggregate / E_mortar makes both stable at the mortar's dt. Changes inertia only.
+    #[serde(default = "one")]
+    pub aggregate_mass_scaling: f64,
     /// Stop when the post-peak stress falls below this fraction of the peak.
     #[serde(default = "default_stop")]
     pub stop_post_peak_fraction: f64,
@@ -277,6 +282,7 @@ impl Default for LoadingConfig {
             damping: default_damping(),
             timestep_safety: default_safety(),
             density_scaling: 1.0,
+            aggregate_mass_scaling: 1.0,
             stop_post_peak_fraction: default_stop(),
             max_strain: default_max_strain(),
         }

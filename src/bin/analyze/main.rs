@@ -9,7 +9,12 @@ use std::process::ExitCode;
 #[command(name = "analyze", version, about = "Analyse an itzdem run log (MCAP)")]
 struct Cli {
     /// The run log (run.mcap).
-    log: PathBuf,
+    #[arg(required_unless_present = "sweep")]
+    log: Option<PathBuf>,
+    /// Collect every run of a sweep output folder into sweep.csv, sweep-results.json and
+    /// sweep.png instead of analysing one log.
+    #[arg(long, conflicts_with_all = ["log", "config", "out"])]
+    sweep: Option<PathBuf>,
     /// Analysis settings (format of pipelines/analysis.toml); overrides those stored in the log.
     #[arg(long)]
     config: Option<PathBuf>,
@@ -20,13 +25,32 @@ struct Cli {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Some(dir) = &cli.sweep {
+        return match itzdem::sweep::collect(dir) {
+            Ok(table) => {
+                print!("{}", table.summary());
+                if table.missing.is_empty() {
+                    ExitCode::SUCCESS
+                } else {
+                    ExitCode::from(2)
+                }
+            }
+            Err(e) => {
+                eprintln!("analyze: error: {e}");
+                ExitCode::FAILURE
+            }
+        };
+    }
+    let Some(log) = cli.log.clone() else {
+        eprintln!("analyze: error: give a run log or --sweep DIR");
+        return ExitCode::FAILURE;
+    };
     let out = cli.out.clone().unwrap_or_else(|| {
-        cli.log
-            .parent()
+        log.parent()
             .map(|p| p.to_path_buf())
             .unwrap_or_else(|| PathBuf::from("."))
     });
-    match itzdem::analysis::analyze_log(&cli.log, cli.config.as_deref(), &out) {
+    match itzdem::analysis::analyze_log(&log, cli.config.as_deref(), &out) {
         Ok(report) => {
             if let Some(t) = &report.truncated {
                 eprintln!("analyze: warning: {t}");

@@ -1,0 +1,170 @@
+//! Golden tests on the committed sample run (`data-samples/tiny/`, made by the command in
+//! `data-samples/README.md`). They catch a change in how logs are read or analysed, and a
+//! change in the physics: re-running the sample's pipeline and seed must reproduce its
+//! crack stream and curve exactly.
+use itzdem::analysis::analyze_log;
+use itzdem::config::LoadedPipeline;
+use itzdem::experiment::uniaxial::{self, RunOptions};
+use itzdem::record::{LogReader, Recorder, RecorderOptions};
+use itzdem::specimen;
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+const SAMPLE: &str = "data-samples/tiny/run.mcap";
+
+fn golden() -> serde_json::Value {
+    let text = std::fs::read_to_string("data-samples/tiny/report.json").unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+#[test]
+fn sample_log_reads_with_every_channel() {
+    let r = LogReader::open(Path::new(SAMPLE)).unwrap();
+    assert!(r.truncated().is_none(), "sample log must be complete");
+    assert!(r.is_indexed());
+    let counts = r.message_counts();
+    for topic in [
+        "/specimen",
+        "/particles",
+        "/bonds",
+        "/cracks",
+        "/stress",
+        "/run",
+        "/viz/particles",
+        "/viz/cracks",
+    ] {
+        assert!(
+            counts.get(topic).copied().unwrap_or(0) > 0,
+            "no {topic} in the sample: {counts:?}"
+        );
+    }
+    let spec = r.specimen().unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string("data-samples/tiny/specimen.json").unwrap())
+            .unwrap();
+    assert_eq!(spec.x.len() as u64, summary["particles"].as_u64().unwrap());
+    assert_eq!(
+        spec.bond_i.len() as u64,
+        summary["contacts"].as_u64().unwrap()
+    );
+    let cracks = r.cracks().unwrap();
+    assert_eq!(counts["/cracks"], cracks.len() as u64);
+    let last = r.stress().unwrap().pop().unwrap();
+    assert!(last.cracks_total <= cracks.len() as u64);
+    // Frames decode with one entry per particle.
+    let idx = r.particle_frame_index();
+    let f = r.particle_frame(idx.last().unwrap()).unwrap();
+    assert_eq!(f.ux.len(), spec.x.len());
+}
+
+#[test]
+fn sample_report_is_reproduced_by_analyze() {
+    let out = tempdir("golden-analyze");
+    let report = analyze_log(Path::new(SAMPLE), None, &out).unwrap();
+    let g = golden();
+    let close = |a: f64, b: f64, what: &str| {
+        assert!(
+            (a - b).abs() <= 1e-9 * b.abs().max(1e-12),
+            "{what}: {a} vs golden {b}"
+        );
+    };
+    close(
+        report.peak_stress_mpa,
+        g["peak_stress_mpa"].as_f64().unwrap(),
+        "peak stress",
+    );
+    close(
+        report.peak_strain,
+        g["peak_strain"].as_f64().unwrap(),
+        "peak strain",
+    );
+    close(
+        report.youngs_modulus_gpa.unwrap(),
+        g["youngs_modulus_gpa"].as_f64().unwrap(),
+        "E",
+    );
+    close(
+        report.poisson_ratio.unwrap(),
+        g["poisson_ratio"].as_f64().unwrap(),
+        "nu",
+    );
+    let gs = g["stages"].as_array().unwrap();
+    assert_eq!(report.stages.len(), gs.len());
+    for (s, gs) in report.stages.iter().zip(gs) {
+        assert_eq!(s.name, gs["name"].as_str().unwrap());
+        assert_eq!(
+            s.cracks.total,
+            gs["cracks"]["total"].as_u64().unwrap(),
+            "stage {}",
+            s.name
+        );
+        assert_eq!(
+            s.cracks.itz1,
+            gs["cracks"]["itz1"].as_u64().unwrap(),
+            "stage {}",
+            s.name
+        );
+        assert_eq!(
+            s.cracks.mortar,
+            gs["cracks"]["mortar"].as_u64().unwrap(),
+            "stage {}",
+            s.name
+        );
+    }
+    let gst = g["states"].as_array().unwrap();
+    assert_eq!(report.states.len(), gst.len());
+    for name in [
+        "report.json",
+        "report.md",
+        "stress_strain.png",
+        "cracks_V.png",
+        "patterns_E.png",
+    ] {
+        assert!(out.join(name).is_file(), "{name} not written");
+    }
+}
+
+#[test]
+fn rerunning_the_sample_pipeline_reproduces_its_cracks_bit_for_bit() {
+    let sample = LogReader::open(Path::new(SAMPLE)).unwrap();
+    let stored = sample.specimen().unwrap();
+    let lp = LoadedPipeline::from_text(&stored.pipeline_toml, "sample pipeline").unwrap();
+    let (spec, _) = specimen::build(&lp).unwrap();
+    let out = tempdir("golden-rerun");
+    let path = out.join("run.mcap");
+    let mut rec = Recorder::create(
+        &path,
+        RecorderOptions {
+            viz: false,
+            ..RecorderOptions::default()
+        },
+    )
+    .unwrap();
+    let mut msg = specimen::io::to_proto(&spec, &itzdem::material::class_properties(&lp.pipeline));
+    msg.pipeline_toml.clone_from(&lp.text);
+    rec.write_specimen(&msg).unwrap();
+    let opts = RunOptions {
+        quiet: true,
+        interrupt: Arc::new(AtomicBool::new(false)),
+    };
+    let outcome = uniaxial::run(&spec, &lp, &mut rec, &opts).unwrap();
+    rec.finish().unwrap();
+    let fresh = LogReader::open(&path).unwrap();
+    let (a, b) = (sample.cracks().unwrap(), fresh.cracks().unwrap());
+    assert_eq!(a.len(), b.len(), "crack count differs from the sample");
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!((x.step, x.bond, x.mode), (y.step, y.bond, y.mode));
+        assert_eq!(x.x.to_bits(), y.x.to_bits());
+        assert_eq!(x.axial_stress.to_bits(), y.axial_stress.to_bits());
+    }
+    let run = sample.run_info().unwrap();
+    assert_eq!(run.steps, outcome.steps);
+}
+
+fn tempdir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("itzdem-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
