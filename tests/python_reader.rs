@@ -153,3 +153,81 @@ fn python_decodes_every_channel() {
     let rust_half = LogReader::open(&cut).unwrap();
     assert!(hs <= rust_half.message_counts()["/stress"]);
 }
+
+/// A real run (the tiny pipeline, all channels including the viewer ones) decoded by the
+/// Python readers: counts and values agree with what the run itself reported.
+#[test]
+fn python_decodes_a_fresh_real_run() {
+    use itzdem::config::LoadedPipeline;
+    use itzdem::experiment::uniaxial::{self, RunOptions};
+    use itzdem::record::Recorder;
+    use std::sync::Arc;
+    use std::sync::atomic::AtomicBool;
+
+    let dir = std::env::temp_dir().join(format!("itzdem-pyreal-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("run.mcap");
+    let lp = LoadedPipeline::load(Some(Path::new("pipelines/tiny.toml"))).unwrap();
+    let (spec, _) = itzdem::specimen::build(&lp).unwrap();
+    let mut rec = Recorder::create(&log, RecorderOptions::default()).unwrap();
+    let props = itzdem::material::class_properties(&lp.pipeline);
+    rec.write_specimen(&itzdem::specimen::io::to_proto(&spec, &props))
+        .unwrap();
+    let opts = RunOptions {
+        quiet: true,
+        interrupt: Arc::new(AtomicBool::new(false)),
+    };
+    let o = uniaxial::run(&spec, &lp, &mut rec, &opts).unwrap();
+    rec.write_run_info(&itzdem::proto::RunInfo {
+        steps: o.steps,
+        end_reason: o.end.label(),
+        threads: 2,
+        ..Default::default()
+    })
+    .unwrap();
+    rec.finish().unwrap();
+
+    let j = read_with_python(&log);
+    let c = &j["counts"];
+    assert_eq!(c["/specimen"].as_u64(), Some(1));
+    assert_eq!(c["/cracks"].as_u64(), Some(o.cracks), "{j}");
+    assert_eq!(c["/stress"].as_u64(), Some(o.stress_samples));
+    assert_eq!(c["/particles"].as_u64(), Some(o.particle_frames));
+    assert_eq!(c["/bonds"].as_u64(), Some(o.bond_frames));
+    assert!(c["/viz/particles"].as_u64().unwrap() > 0);
+    assert!(c["/viz/cracks"].as_u64().unwrap() > 0);
+    assert_eq!(
+        j["specimen"]["particles"].as_u64(),
+        Some(spec.particles.len() as u64)
+    );
+    assert_eq!(
+        j["specimen"]["bonds"].as_u64(),
+        Some(spec.bonds.len() as u64)
+    );
+    assert_eq!(j["run"]["steps"].as_u64(), Some(o.steps));
+    assert_eq!(j["run"]["end_reason"], "completed");
+    assert_eq!(
+        j["particles"]["first"]["n"].as_u64(),
+        Some(spec.particles.len() as u64)
+    );
+    // The last stress sample's crack count never exceeds the crack stream (the run may end
+    // between two samples); the sampled peak is at most the run's every-step peak, and close.
+    let last = &j["stress"]["last"];
+    assert!(last["cracks_total"].as_u64().unwrap() <= o.cracks);
+    let rust = LogReader::open(&log).unwrap();
+    let peak = rust
+        .stress()
+        .unwrap()
+        .iter()
+        .map(|s| s.axial_stress_mpa)
+        .fold(0.0, f64::max);
+    assert!(
+        peak <= o.peak_stress_mpa && peak >= 0.97 * o.peak_stress_mpa,
+        "{peak} vs {}",
+        o.peak_stress_mpa
+    );
+    let py_last = last["axial_stress_mpa"].as_f64().unwrap();
+    let rust_last = rust.stress().unwrap().last().unwrap().axial_stress_mpa;
+    assert_eq!(py_last.to_bits(), rust_last.to_bits());
+    let _ = std::fs::remove_dir_all(&dir);
+}
