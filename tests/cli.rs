@@ -1,0 +1,172 @@
+//! The process boundary: exit codes, one-line errors naming the file/key/value, an interrupted
+//! run that still leaves a complete, analysable log.
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn itzdem() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_itzdem"))
+}
+fn analyze() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_analyze"))
+}
+
+fn tempdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("itzdem-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stderr_of(cmd: &mut Command) -> (i32, String) {
+    let out = cmd.output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn bad_pipeline_value_is_one_line_naming_file_and_key() {
+    let dir = tempdir("badval");
+    let text = std::fs::read_to_string("pipelines/tiny.toml")
+        .unwrap()
+        .replace("platen_velocity_m_s = 0.02", "platen_velocity_m_s = -1.0");
+    let p = dir.join("bad.toml");
+    std::fs::write(&p, text).unwrap();
+    let (code, err) = stderr_of(itzdem().arg("run").arg(&p).arg("--out").arg(dir.join("o")));
+    assert_eq!(code, 1, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("bad.toml")
+            && err.contains("loading.platen_velocity_m_s")
+            && err.contains("-1"),
+        "{err}"
+    );
+    assert!(
+        !dir.join("o").join("run.mcap").exists(),
+        "no work before validation"
+    );
+}
+
+#[test]
+fn missing_pipeline_file_is_reported() {
+    let (code, err) = stderr_of(itzdem().args(["check", "no/such.toml"]));
+    assert_eq!(code, 1);
+    assert!(err.contains("no/such.toml"), "{err}");
+}
+
+#[test]
+fn unwritable_output_is_reported_before_work() {
+    let dir = tempdir("unwritable");
+    // A regular file where the output folder should be: not writable as a folder, even as root.
+    let blocker = dir.join("file");
+    std::fs::write(&blocker, b"x").unwrap();
+    let t = Instant::now();
+    let (code, err) = stderr_of(
+        itzdem()
+            .args(["run", "pipelines/tiny.toml", "--quiet", "--out"])
+            .arg(blocker.join("out")),
+    );
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("file/out") || err.contains("file"), "{err}");
+    assert!(
+        t.elapsed() < Duration::from_secs(5),
+        "error must come before the run"
+    );
+}
+
+#[test]
+fn analyze_rejects_non_mcap_and_missing_files_in_one_line() {
+    let dir = tempdir("notmcap");
+    let p = dir.join("x.mcap");
+    std::fs::write(&p, b"this is not an mcap file at all").unwrap();
+    let (code, err) = stderr_of(analyze().arg(&p).arg("--out").arg(&dir));
+    assert_eq!(code, 1, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("x.mcap"), "{err}");
+    let (code, err) = stderr_of(analyze().arg(dir.join("none.mcap")));
+    assert_eq!(code, 1);
+    assert!(err.contains("none.mcap"), "{err}");
+}
+
+#[test]
+fn analyze_reads_a_log_cut_short_and_says_so() {
+    let dir = tempdir("cut");
+    let full = std::fs::read("data-samples/tiny/run.mcap").unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &full[..full.len() * 6 / 10]).unwrap();
+    let out = analyze().arg(&cut).arg("--out").arg(&dir).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("warning"), "{err}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    assert!(
+        report["truncated"].is_string(),
+        "report must say the log is truncated"
+    );
+}
+
+fn wait_for(p: &Path, timeout: Duration) -> bool {
+    let t = Instant::now();
+    while t.elapsed() < timeout {
+        if p.exists() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    false
+}
+
+#[test]
+fn interrupted_run_closes_its_log_and_exits_non_zero() {
+    let dir = tempdir("interrupt");
+    let out = dir.join("run");
+    let child = itzdem()
+        .args([
+            "run",
+            "pipelines/small.toml",
+            "--quiet",
+            "--no-analyze",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The log exists once the specimen is built and the run has started.
+    assert!(wait_for(&out.join("run.mcap"), Duration::from_secs(60)));
+    std::thread::sleep(Duration::from_millis(1500));
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let t = Instant::now();
+    let output = child.wait_with_output().unwrap();
+    assert!(
+        t.elapsed() < Duration::from_secs(20),
+        "must stop after the current step"
+    );
+    assert_eq!(
+        output.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let r = itzdem::record::LogReader::open(&out.join("run.mcap")).unwrap();
+    assert!(
+        r.is_indexed() && r.truncated().is_none(),
+        "summary must be written"
+    );
+    assert_eq!(r.run_info().unwrap().end_reason, "interrupted");
+    let a = analyze()
+        .arg(out.join("run.mcap"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+}
