@@ -242,6 +242,9 @@ pub struct LoadingConfig {
     /// E_aggregate / E_mortar makes both stable at the mortar's dt. Changes inertia only.
     #[serde(default = "one")]
     pub aggregate_mass_scaling: f64,
+    /// Adaptive loading rate (off by default); see [`AdaptiveLoading`].
+    #[serde(default)]
+    pub adaptive: AdaptiveLoading,
     /// Stop when the post-peak stress falls below this fraction of the peak.
     #[serde(default = "default_stop")]
     pub stop_post_peak_fraction: f64,
@@ -283,8 +286,59 @@ impl Default for LoadingConfig {
             timestep_safety: default_safety(),
             density_scaling: 1.0,
             aggregate_mass_scaling: 1.0,
+            adaptive: AdaptiveLoading::default(),
             stop_post_peak_fraction: default_stop(),
             max_strain: default_max_strain(),
+        }
+    }
+}
+
+/// Adaptive loading rate. Every `window_steps` steps (after the ramp): if no bond broke in
+/// the window and the unbalanced-force ratio is below `unbalanced_max`, the platen velocity
+/// grows by the factor `growth`, up to `max_factor` x the base velocity; as soon as a window
+/// has a break, it returns to the base velocity. Stage I (elastic, no cracks) then runs fast
+/// and every stage with cracking runs at the base, verified-quasi-static, velocity.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveLoading {
+    /// Switch.
+    #[serde(default)]
+    pub enabled: bool,
+    /// Largest velocity as a multiple of `platen_velocity_m_s`, [1, 100].
+    #[serde(default = "default_adaptive_max")]
+    pub max_factor: f64,
+    /// Velocity growth per quiet window, (1, 2].
+    #[serde(default = "default_adaptive_growth")]
+    pub growth: f64,
+    /// Window length in steps, >= 1.
+    #[serde(default = "default_adaptive_window")]
+    pub window_steps: u64,
+    /// Largest unbalanced-force ratio for which the velocity may grow, (0, 1].
+    #[serde(default = "default_adaptive_unbalanced")]
+    pub unbalanced_max: f64,
+}
+
+fn default_adaptive_max() -> f64 {
+    4.0
+}
+fn default_adaptive_growth() -> f64 {
+    1.05
+}
+fn default_adaptive_window() -> u64 {
+    500
+}
+fn default_adaptive_unbalanced() -> f64 {
+    0.01
+}
+
+impl Default for AdaptiveLoading {
+    fn default() -> Self {
+        AdaptiveLoading {
+            enabled: false,
+            max_factor: default_adaptive_max(),
+            growth: default_adaptive_growth(),
+            window_steps: default_adaptive_window(),
+            unbalanced_max: default_adaptive_unbalanced(),
         }
     }
 }
@@ -366,6 +420,29 @@ impl Pipeline {
     /// The five ITZ strength ratios (layer 1 at the aggregate first).
     pub fn itz_ratios(&self) -> [f64; 5] {
         self.itz.preset.ratios(self.itz.ratios.as_deref())
+    }
+
+    /// The speed levers this pipeline switches on, as stored in the run log's `/run` record
+    /// and reported by `analyze` (empty for the faithful model).
+    pub fn levers(&self) -> Vec<String> {
+        let l = &self.loading;
+        let mut v = Vec::new();
+        if l.density_scaling != 1.0 {
+            v.push(format!("density_scaling={}", l.density_scaling));
+        }
+        if l.aggregate_mass_scaling != 1.0 {
+            v.push(format!(
+                "aggregate_mass_scaling={}",
+                l.aggregate_mass_scaling
+            ));
+        }
+        if l.adaptive.enabled {
+            v.push(format!(
+                "adaptive_loading(max_factor={})",
+                l.adaptive.max_factor
+            ));
+        }
+        v
     }
 
     /// Mean particle radius (m).

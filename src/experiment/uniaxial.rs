@@ -160,6 +160,9 @@ pub fn run(
     let mut last_rate_step = 0u64;
     let mut steps_per_second = 0.0;
 
+    let adaptive = &load.adaptive;
+    let mut rate_factor = 1.0f64;
+    let mut cracks_at_window_start = 0u64;
     loop {
         let k = engine.step_count() - start_step;
         let ramp = if load.ramp_steps == 0 {
@@ -167,7 +170,19 @@ pub fn run(
         } else {
             ((k + 1) as f64 / load.ramp_steps as f64).min(1.0)
         };
-        engine.set_platen_velocity(load.platen_velocity_m_s * ramp);
+        if adaptive.enabled && k > load.ramp_steps && k % adaptive.window_steps == 0 {
+            let quiet = counters.total == cracks_at_window_start;
+            rate_factor = if !quiet {
+                1.0
+            } else if engine.unbalanced_force_ratio() < adaptive.unbalanced_max {
+                (rate_factor * adaptive.growth).min(adaptive.max_factor)
+            } else {
+                rate_factor
+            };
+            cracks_at_window_start = counters.total;
+        }
+        let velocity = load.platen_velocity_m_s * ramp * rate_factor;
+        engine.set_platen_velocity(velocity);
         if let Err(e) = engine.step() {
             outcome.steps = engine.step_count();
             return finish_diverged(outcome, e, started, &progress);
@@ -236,7 +251,7 @@ pub fn run(
                 cracks_by_class: counters.by_class.to_vec(),
                 kinetic_energy: engine.kinetic_energy(),
                 unbalanced_force_ratio: engine.unbalanced_force_ratio(),
-                platen_velocity: load.platen_velocity_m_s * ramp,
+                platen_velocity: velocity,
             })?;
             outcome.stress_samples += 1;
             let dt_wall = last_rate_t.elapsed().as_secs_f64();

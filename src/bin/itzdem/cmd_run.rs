@@ -101,7 +101,7 @@ pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
             steps: o.steps,
             wall_seconds: o.wall_seconds,
             threads: rayon::current_num_threads() as u32,
-            levers: Vec::new(),
+            levers: lp.pipeline.levers(),
             end_reason: o.end.label(),
             timestep: o.timestep,
             version: env!("CARGO_PKG_VERSION").into(),
