@@ -1,8 +1,9 @@
 //! The adaptive loading rate (loading.adaptive): faster while nothing breaks, back to the base
 //! velocity while cracks grow, never above max_factor x base.
 use itzdem::config::LoadedPipeline;
-use itzdem::experiment::uniaxial::{self, RunOptions};
-use itzdem::record::{LogReader, Recorder, RecorderOptions};
+use itzdem::experiment::run_to_log;
+use itzdem::experiment::uniaxial::RunOptions;
+use itzdem::record::{LogReader, RecorderOptions};
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -18,23 +19,21 @@ fn adaptive_rate_speeds_up_quiet_loading_and_falls_back_when_cracking() {
     let dir = std::env::temp_dir().join(format!("itzdem-adaptive-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("run.mcap");
-    let mut rec = Recorder::create(
+    let opts = RunOptions {
+        quiet: true,
+        interrupt: Arc::new(AtomicBool::new(false)),
+    };
+    let (o, _) = run_to_log(
+        &spec,
+        &lp,
         &path,
         RecorderOptions {
             viz: false,
             ..Default::default()
         },
+        &opts,
     )
     .unwrap();
-    let props = itzdem::material::class_properties(&lp.pipeline);
-    rec.write_specimen(&itzdem::specimen::io::to_proto(&spec, &props))
-        .unwrap();
-    let opts = RunOptions {
-        quiet: true,
-        interrupt: Arc::new(AtomicBool::new(false)),
-    };
-    let o = uniaxial::run(&spec, &lp, &mut rec, &opts).unwrap();
-    rec.finish().unwrap();
 
     let stress = LogReader::open(&path).unwrap().stress().unwrap();
     let vmax = stress.iter().map(|s| s.platen_velocity).fold(0.0, f64::max);

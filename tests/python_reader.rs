@@ -159,8 +159,8 @@ fn python_decodes_every_channel() {
 #[test]
 fn python_decodes_a_fresh_real_run() {
     use itzdem::config::LoadedPipeline;
-    use itzdem::experiment::uniaxial::{self, RunOptions};
-    use itzdem::record::Recorder;
+    use itzdem::experiment::run_to_log;
+    use itzdem::experiment::uniaxial::RunOptions;
     use std::sync::Arc;
     use std::sync::atomic::AtomicBool;
 
@@ -169,23 +169,11 @@ fn python_decodes_a_fresh_real_run() {
     let log = dir.join("run.mcap");
     let lp = LoadedPipeline::load(Some(Path::new("pipelines/tiny.toml"))).unwrap();
     let (spec, _) = itzdem::specimen::build(&lp).unwrap();
-    let mut rec = Recorder::create(&log, RecorderOptions::default()).unwrap();
-    let props = itzdem::material::class_properties(&lp.pipeline);
-    rec.write_specimen(&itzdem::specimen::io::to_proto(&spec, &props))
-        .unwrap();
     let opts = RunOptions {
         quiet: true,
         interrupt: Arc::new(AtomicBool::new(false)),
     };
-    let o = uniaxial::run(&spec, &lp, &mut rec, &opts).unwrap();
-    rec.write_run_info(&itzdem::proto::RunInfo {
-        steps: o.steps,
-        end_reason: o.end.label(),
-        threads: 2,
-        ..Default::default()
-    })
-    .unwrap();
-    rec.finish().unwrap();
+    let (o, _) = run_to_log(&spec, &lp, &log, RecorderOptions::default(), &opts).unwrap();
 
     let j = read_with_python(&log);
     let c = &j["counts"];

@@ -4,8 +4,9 @@
 //! crack stream and curve exactly.
 use itzdem::analysis::analyze_log;
 use itzdem::config::LoadedPipeline;
-use itzdem::experiment::uniaxial::{self, RunOptions};
-use itzdem::record::{LogReader, Recorder, RecorderOptions};
+use itzdem::experiment::run_to_log;
+use itzdem::experiment::uniaxial::RunOptions;
+use itzdem::record::{LogReader, RecorderOptions};
 use itzdem::specimen;
 use std::path::Path;
 use std::sync::Arc;
@@ -133,23 +134,21 @@ fn rerunning_the_sample_pipeline_reproduces_its_cracks_bit_for_bit() {
     let (spec, _) = specimen::build(&lp).unwrap();
     let out = tempdir("golden-rerun");
     let path = out.join("run.mcap");
-    let mut rec = Recorder::create(
-        &path,
-        RecorderOptions {
-            viz: false,
-            ..RecorderOptions::default()
-        },
-    )
-    .unwrap();
-    let mut msg = specimen::io::to_proto(&spec, &itzdem::material::class_properties(&lp.pipeline));
-    msg.pipeline_toml.clone_from(&lp.text);
-    rec.write_specimen(&msg).unwrap();
     let opts = RunOptions {
         quiet: true,
         interrupt: Arc::new(AtomicBool::new(false)),
     };
-    let outcome = uniaxial::run(&spec, &lp, &mut rec, &opts).unwrap();
-    rec.finish().unwrap();
+    let (outcome, _) = run_to_log(
+        &spec,
+        &lp,
+        &path,
+        RecorderOptions {
+            viz: false,
+            ..Default::default()
+        },
+        &opts,
+    )
+    .unwrap();
     let fresh = LogReader::open(&path).unwrap();
     let (a, b) = (sample.cracks().unwrap(), fresh.cracks().unwrap());
     assert_eq!(a.len(), b.len(), "crack count differs from the sample");

@@ -2,3 +2,42 @@
 //! recorder; the engine knows nothing of logging, the recorder nothing of physics.
 pub mod measure;
 pub mod uniaxial;
+
+use crate::config::LoadedPipeline;
+use crate::error::Result;
+use crate::record::{Recorder, RecorderOptions};
+use crate::specimen::Specimen;
+use std::path::Path;
+
+/// A whole recorded test: create the log at `path`, write `/specimen` (with the pipeline text
+/// and seed), run, write `/run` and finish the file, also when the run ends early or
+/// diverges. Returns the outcome and the log's size in bytes.
+pub fn run_to_log(
+    specimen: &Specimen,
+    lp: &LoadedPipeline,
+    path: &Path,
+    rec_opts: RecorderOptions,
+    opts: &uniaxial::RunOptions,
+) -> Result<(uniaxial::RunOutcome, u64)> {
+    let mut rec = Recorder::create(path, rec_opts)?;
+    let props = crate::material::class_properties(&lp.pipeline);
+    let mut msg = crate::specimen::io::to_proto(specimen, &props);
+    msg.pipeline_toml.clone_from(&lp.text);
+    msg.seed = lp.pipeline.seed;
+    rec.write_specimen(&msg)?;
+    let outcome = uniaxial::run(specimen, lp, &mut rec, opts);
+    if let Ok(o) = &outcome {
+        rec.write_run_info(&crate::proto::RunInfo {
+            steps: o.steps,
+            wall_seconds: o.wall_seconds,
+            threads: rayon::current_num_threads() as u32,
+            levers: lp.pipeline.levers(),
+            end_reason: o.end.label(),
+            timestep: o.timestep,
+            version: env!("CARGO_PKG_VERSION").into(),
+        })?;
+    }
+    // The log is closed whatever happened, so everything up to the last step stays readable.
+    let bytes = rec.finish()?;
+    Ok((outcome?, bytes))
+}

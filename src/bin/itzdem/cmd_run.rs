@@ -1,9 +1,9 @@
 //! `itzdem run [PIPELINE] --out DIR`: build (or reload) the specimen, run the uniaxial test,
 //! record `DIR/run.mcap`, then analyse it into `DIR/report.{json,md}` and figures.
 use itzdem::config::LoadedPipeline;
-use itzdem::experiment::uniaxial::{self, EndReason, RunOptions};
-use itzdem::record::{Recorder, RecorderOptions};
-use itzdem::{Error, Result, proto, specimen};
+use itzdem::experiment::{self, uniaxial::EndReason, uniaxial::RunOptions};
+use itzdem::record::RecorderOptions;
+use itzdem::{Error, Result, specimen};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -77,41 +77,12 @@ pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
     };
 
     let log_path = args.out.join("run.mcap");
-    let mut rec = Recorder::create(
-        &log_path,
-        RecorderOptions {
-            viz: lp.pipeline.recording.viz,
-            ..RecorderOptions::default()
-        },
-    )?;
-    let props = itzdem::material::class_properties(&lp.pipeline);
-    let mut spec_msg = specimen::io::to_proto(&spec, &props);
-    spec_msg.pipeline_toml.clone_from(&lp.text);
-    spec_msg.seed = lp.pipeline.seed;
-    rec.write_specimen(&spec_msg)?;
-
-    let opts = RunOptions { quiet, interrupt };
-    let outcome = uniaxial::run(&spec, &lp, &mut rec, &opts);
-    let (outcome, run_err) = match outcome {
-        Ok(o) => (Some(o), None),
-        Err(e) => (None, Some(e)),
+    let rec_opts = RecorderOptions {
+        viz: lp.pipeline.recording.viz,
+        ..RecorderOptions::default()
     };
-    if let Some(o) = &outcome {
-        rec.write_run_info(&proto::RunInfo {
-            steps: o.steps,
-            wall_seconds: o.wall_seconds,
-            threads: rayon::current_num_threads() as u32,
-            levers: lp.pipeline.levers(),
-            end_reason: o.end.label(),
-            timestep: o.timestep,
-            version: env!("CARGO_PKG_VERSION").into(),
-        })?;
-    }
-    let bytes = rec.finish()?;
-    if let Some(e) = run_err {
-        return Err(e);
-    }
-    let o = outcome.expect("outcome is Some when there is no error");
+    let opts = RunOptions { quiet, interrupt };
+    let (o, bytes) = experiment::run_to_log(&spec, &lp, &log_path, rec_opts, &opts)?;
     say(&format!(
         "run: {} steps in {:.1} s (dt {:.3e} s), peak {:.2} MPa at strain {:.3e}, {} cracks, end: {}",
         o.steps,
