@@ -1,26 +1,28 @@
-//! `cargo bench --bench step`: loaded solver steps on synthetic bonded specimens of three
-//! sizes (the same kernel as `itzdem bench`), to show the cost per contact stays flat.
-use itzdem::config::LoadedPipeline;
-use itzdem::engine::bench::{bench_specimen, run_bench};
+//! `cargo bench --bench step`: loaded solver steps on the real (paper pipeline) specimen at
+//! three sizes (the same kernel as `itzdem bench`), to show the cost per contact stays flat.
+use itzdem::engine::bench::{paper_specimen, run_bench};
 
 fn main() {
     // `cargo test --benches` passes no arguments worth honouring; keep that run short.
     let quick = std::env::args().any(|a| a == "--test");
-    let p = LoadedPipeline::load(None)
-        .expect("embedded pipeline")
-        .pipeline;
-    let sizes: &[usize] = if quick {
-        &[2_000]
+    let sizes: &[Option<usize>] = if quick {
+        &[Some(2_000)]
     } else {
-        &[25_000, 100_000, 259_000]
+        &[Some(25_000), Some(100_000), None]
     };
     for &n in sizes {
-        let s = bench_specimen(n, 1);
+        let (s, lp) = paper_specimen(n).expect("bench specimen");
         let steps = if quick { 5 } else { 100 };
-        let r = run_bench(&s, &p, 10, steps).expect("bench run");
+        let r = run_bench(&s, &lp.pipeline, 10, steps).expect("bench run");
         println!(
-            "particles {:>7}  contacts {:>7}  {:8.3} ms/step  {:6.1} MCUPS  threads {}  peak RSS {:.0} MB",
-            r.particles, r.contacts, r.ms_per_step, r.mcups, r.threads, r.peak_rss_mb
+            "particles {:>7}  contacts {:>7}  {:8.3} ms/step  CPU {:8.3} ms/step  {:6.1} MCUPS  threads {}  peak RSS {:.0} MB",
+            r.particles,
+            r.contacts,
+            r.ms_per_step,
+            r.cpu_ms_per_step,
+            r.mcups,
+            r.threads,
+            r.peak_rss_mb
         );
     }
 }

@@ -1,12 +1,17 @@
-//! Solver benchmark: a synthetic bonded specimen of about N particles and timed loaded steps.
+//! Solver benchmark: the real specimen at about N particles and timed loaded steps.
 //!
-//! `bench_specimen` stands in for the real specimen builder: a jittered (not regular) dense
+//! [`paper_specimen`] builds the paper's specimen (pipelines/paper.toml, embedded) with the
+//! real builder, radii and bond gap scaled by one factor so that about N particles result:
+//! same box, aggregates, grading, Hilbert particle order and coordination, so the bench times
+//! the contact mix and memory layout of a real run.
+//!
+//! `bench_specimen` is the older synthetic stand-in (quick to build): a jittered (not regular) dense
 //! disk assembly with radii in [0.20, 0.25] mm, bonds at the smallest gaps (about 2.2 per
 //! particle), circular aggregates over ~40 % of the area and the ITZ layer-sum classes around
 //! them, so the contact mix resembles the real model.
 use super::Engine;
-use crate::config::Pipeline;
-use crate::error::Result;
+use crate::config::{LoadedPipeline, Pipeline};
+use crate::error::{Error, Result};
 use crate::material::ContactClass;
 use crate::specimen::{Aggregate, Bonds, Particles, Phase, Specimen};
 use rand::{Rng, SeedableRng};
@@ -16,6 +21,37 @@ use std::time::Instant;
 
 /// Target bonds per particle (the paper's 578k / 259k).
 const BONDS_PER_PARTICLE: f64 = 2.23;
+
+/// The paper's pipeline, the bench's default material and specimen recipe.
+pub const PAPER_PIPELINE: &str = include_str!("../../pipelines/paper.toml");
+
+/// Solid fraction the non-overlapping packing reaches (pipelines/paper.toml), for the count.
+const PACKED_FRACTION: f64 = 0.825;
+
+/// The paper pipeline with radii and bond gap scaled so the builder gives about `n` particles
+/// (see [`scale_pipeline`]); `None` keeps the paper's own radii (~232k particles).
+pub fn paper_pipeline(n: Option<usize>) -> Result<LoadedPipeline> {
+    let base = LoadedPipeline::from_text(PAPER_PIPELINE, "<embedded paper.toml>")?;
+    match n {
+        None => Ok(base),
+        Some(n) => scale_pipeline(&base, n),
+    }
+}
+
+/// `base` with radii and bond gap scaled by one factor so that its specimen has about `n`
+/// particles: `n ~ area * 0.825 / (pi r_mean^2)`. Box, aggregates and materials are kept.
+pub fn scale_pipeline(base: &LoadedPipeline, n: usize) -> Result<LoadedPipeline> {
+    let mut p = base.pipeline.clone();
+    let area = p.specimen.width_mm * p.specimen.height_mm;
+    let r_mean = 0.5 * (p.particles.radius_min_mm + p.particles.radius_max_mm);
+    let target = (area * PACKED_FRACTION / (std::f64::consts::PI * n.max(1) as f64)).sqrt();
+    let s = target / r_mean;
+    p.particles.radius_min_mm *= s;
+    p.particles.radius_max_mm *= s;
+    p.particles.bond_gap_mm *= s;
+    let text = toml::to_string(&p).map_err(|e| Error::Other(format!("bench pipeline: {e}")))?;
+    LoadedPipeline::from_text(&text, &format!("{} scaled to ~{n} particles", base.source))
+}
 
 /// A synthetic bonded specimen of about `n` particles (a fraction of a per cent fewer).
 pub fn bench_specimen(n: usize, seed: u64) -> Specimen {
@@ -265,6 +301,22 @@ pub fn peak_rss_mb() -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn paper_pipeline_scales_to_the_requested_count() {
+        let lp = paper_pipeline(Some(20_000)).unwrap();
+        let pt = &lp.pipeline.particles;
+        let r = 0.5 * (pt.radius_min_mm + pt.radius_max_mm);
+        let n = 150.0 * 300.0 * PACKED_FRACTION / (std::f64::consts::PI * r * r);
+        assert!((n - 20_000.0).abs() < 1.0, "{n}");
+        // Shape of the distribution and relative bond gap kept.
+        assert!((pt.radius_max_mm / pt.radius_min_mm - 1.25).abs() < 1e-12);
+        assert!((pt.bond_gap_mm / pt.radius_min_mm - 0.175).abs() < 1e-12);
+        assert_eq!(paper_pipeline(None).unwrap().pipeline.particles.radius_min_mm, 0.20);
+        let (s, _) = paper_specimen(Some(3_000)).unwrap();
+        let n = s.particles.len() as f64;
+        assert!((n / 3_000.0 - 1.0).abs() < 0.1, "{n} particles");
+    }
 
     #[test]
     fn bench_specimen_has_the_requested_mix() {

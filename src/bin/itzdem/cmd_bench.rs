@@ -1,21 +1,23 @@
-//! `itzdem bench`: time loaded solver steps on a synthetic bonded specimen.
+//! `itzdem bench`: time loaded solver steps on the real specimen (the builder's output for the
+//! paper pipeline, radii scaled to the requested particle count).
 use itzdem::config::LoadedPipeline;
-use itzdem::engine::bench::{bench_specimen, run_bench};
+use itzdem::engine::bench::{paper_pipeline, run_bench, scale_pipeline};
 use std::path::PathBuf;
 
 /// Arguments of `itzdem bench`.
 #[derive(clap::Args)]
 pub struct BenchArgs {
-    /// Number of particles in the synthetic specimen (the paper: ~259,000).
-    #[arg(long, default_value_t = 259_000)]
-    pub particles: usize,
+    /// About this many particles: radii and bond gap are scaled by one factor (default: the
+    /// pipeline's own radii; the paper pipeline gives ~232,000).
+    #[arg(long)]
+    pub particles: Option<usize>,
     /// Timed steps (after 20 warm-up steps).
     #[arg(long, default_value_t = 200)]
     pub steps: u64,
-    /// Seed of the synthetic specimen.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Pipeline for materials and loading (default: the embedded small pipeline).
+    /// Specimen seed (default: the pipeline's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Pipeline for specimen, materials and loading (default: the embedded paper pipeline).
     #[arg(long)]
     pub pipeline: Option<PathBuf>,
     /// Print one JSON object instead of text.
@@ -25,9 +27,28 @@ pub struct BenchArgs {
 
 /// Runs the benchmark and prints the report.
 pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
-    let p = LoadedPipeline::load(a.pipeline.as_deref())?.pipeline;
-    let specimen = bench_specimen(a.particles, a.seed);
-    let r = run_bench(&specimen, &p, 20, a.steps)?;
+    let mut lp = match &a.pipeline {
+        None => paper_pipeline(None)?,
+        Some(path) => LoadedPipeline::load(Some(path))?,
+    };
+    if let Some(seed) = a.seed {
+        lp.pipeline.seed = seed;
+    }
+    if let Some(n) = a.particles {
+        lp = scale_pipeline(&lp, n)?;
+    }
+    let t = std::time::Instant::now();
+    let (specimen, _) = itzdem::specimen::build(&lp)?;
+    if !a.json {
+        println!(
+            "specimen: {} particles, {} bonds, built in {:.1} s ({})",
+            specimen.particles.len(),
+            specimen.bonds.len(),
+            t.elapsed().as_secs_f64(),
+            lp.source
+        );
+    }
+    let r = run_bench(&specimen, &lp.pipeline, 20, a.steps)?;
     if a.json {
         let v = serde_json::json!({
             "particles": r.particles,
