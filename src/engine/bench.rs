@@ -53,6 +53,13 @@ pub fn scale_pipeline(base: &LoadedPipeline, n: usize) -> Result<LoadedPipeline>
     LoadedPipeline::from_text(&text, &format!("{} scaled to ~{n} particles", base.source))
 }
 
+/// The real specimen of [`paper_pipeline`]`(n)` and that pipeline.
+pub fn paper_specimen(n: Option<usize>) -> Result<(Specimen, LoadedPipeline)> {
+    let lp = paper_pipeline(n)?;
+    let (s, _) = crate::specimen::build(&lp)?;
+    Ok((s, lp))
+}
+
 /// A synthetic bonded specimen of about `n` particles (a fraction of a per cent fewer).
 pub fn bench_specimen(n: usize, seed: u64) -> Specimen {
     let n = n.max(4);
@@ -312,7 +319,14 @@ mod tests {
         // Shape of the distribution and relative bond gap kept.
         assert!((pt.radius_max_mm / pt.radius_min_mm - 1.25).abs() < 1e-12);
         assert!((pt.bond_gap_mm / pt.radius_min_mm - 0.175).abs() < 1e-12);
-        assert_eq!(paper_pipeline(None).unwrap().pipeline.particles.radius_min_mm, 0.20);
+        assert_eq!(
+            paper_pipeline(None)
+                .unwrap()
+                .pipeline
+                .particles
+                .radius_min_mm,
+            0.20
+        );
         let (s, _) = paper_specimen(Some(3_000)).unwrap();
         let n = s.particles.len() as f64;
         assert!((n / 3_000.0 - 1.0).abs() < 0.1, "{n} particles");

@@ -1,13 +1,14 @@
 //! Contact phase: every contact's force and torques, in parallel over fixed-size chunks of
 //! particles. Contacts are sorted by their first particle i, so a chunk owns the contiguous
-//! run of contacts whose i lies in it: it accumulates the i-side reactions straight into its
-//! own particles' force arrays (contact order) and writes the j-side force and torque into the
-//! contact's slot, which the gather adds later in a fixed order. No atomics, no shared
-//! accumulators, and the split never depends on the thread count. Bonds that fail are recorded
-//! per chunk; all of them are evaluated from the same particle state.
-use super::{
-    BreakEvent, Engine, FLAG_BONDED, History, NO_BOND, PARTICLE_CHUNK, RawBreak, THICKNESS,
-};
+//! run of contacts whose i lies in it. Because j > i, the chunk sums both reactions of a
+//! contact whose j lies in the same chunk straight into its own particles' force arrays (in
+//! contact order; most contacts, as particles are Hilbert-ordered); only a contact whose j lies
+//! in a later chunk writes its j-side force and torque into a "cross" slot, which the gather
+//! adds later in a fixed order. No atomics, no shared accumulators, and the split never
+//! depends on the thread count. Bonds that fail are recorded per chunk; all of them are
+//! evaluated from the same particle state.
+use super::{BreakEvent, Engine, History, J_BONDED, J_INDEX, NO_BOND, PARTICLE_CHUNK, RawBreak};
+use super::{FLAG_BONDED, J_CLASS_SHIFT, THICKNESS};
 use crate::contact::{self, BondGeometry, Increments};
 use crate::material::{ContactClass, ContactProps, N_CLASSES};
 
@@ -19,23 +20,23 @@ struct Inputs<'a> {
     vy: &'a [f64],
     w: &'a [f64],
     r: &'a [f64],
-    pairs: &'a [[u32; 2]],
-    classes: &'a [u8],
     contact_start: &'a [u32],
+    /// First cross slot of each chunk.
+    cross_start: &'a [u32],
     props: &'a [ContactProps; N_CLASSES],
     inv_kappa: &'a [[f64; 2]; N_CLASSES],
     dt: f64,
     n: usize,
 }
 
-/// The mutable state of a run of particle chunks `[q0, q1)`: their particles' force arrays and
-/// their contacts' history, flags and j-side slots.
+/// The mutable state of a run of particle chunks `[q0, q1)`: their particles' force arrays,
+/// their contacts' packed j words and history, and their cross slots.
 struct Outputs<'a> {
     fx: &'a mut [f64],
     fy: &'a mut [f64],
     tq: &'a mut [f64],
     hist: &'a mut [History],
-    flags: &'a mut [u8],
+    cj: &'a mut [u32],
     out: &'a mut [[f64; 3]],
     breaks: &'a mut [Vec<RawBreak>],
 }
@@ -51,12 +52,13 @@ fn run(inp: &Inputs, q0: usize, q1: usize, o: Outputs) {
     let pm = mid * PARTICLE_CHUNK;
     let c0 = inp.contact_start[p0] as usize;
     let cm = inp.contact_start[pm] as usize - c0;
+    let sm = (inp.cross_start[mid] - inp.cross_start[q0]) as usize;
     let (fx_a, fx_b) = o.fx.split_at_mut(pm - p0);
     let (fy_a, fy_b) = o.fy.split_at_mut(pm - p0);
     let (tq_a, tq_b) = o.tq.split_at_mut(pm - p0);
     let (h_a, h_b) = o.hist.split_at_mut(cm);
-    let (f_a, f_b) = o.flags.split_at_mut(cm);
-    let (o_a, o_b) = o.out.split_at_mut(cm);
+    let (j_a, j_b) = o.cj.split_at_mut(cm);
+    let (o_a, o_b) = o.out.split_at_mut(sm);
     let (b_a, b_b) = o.breaks.split_at_mut(mid - q0);
     rayon::join(
         || {
@@ -69,7 +71,7 @@ fn run(inp: &Inputs, q0: usize, q1: usize, o: Outputs) {
                     fy: fy_a,
                     tq: tq_a,
                     hist: h_a,
-                    flags: f_a,
+                    cj: j_a,
                     out: o_a,
                     breaks: b_a,
                 },
@@ -85,7 +87,7 @@ fn run(inp: &Inputs, q0: usize, q1: usize, o: Outputs) {
                     fy: fy_b,
                     tq: tq_b,
                     hist: h_b,
-                    flags: f_b,
+                    cj: j_b,
                     out: o_b,
                     breaks: b_b,
                 },
@@ -103,92 +105,107 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
     let c0 = inp.contact_start[p0] as usize;
     let (x, y, vx, vy, w, r) = (inp.x, inp.y, inp.vx, inp.vy, inp.w, inp.r);
     let dt = inp.dt;
+    // j-side sums of in-chunk contacts arrive before their particle's own i-side contacts.
+    o.fx.fill(0.0);
+    o.fy.fill(0.0);
+    o.tq.fill(0.0);
+    let mut slots = o.out.iter_mut();
     for i in p0..p1 {
-        let mut fi = [0.0f64; 2];
-        let mut ti = 0.0f64;
+        let li = i - p0;
+        let mut fi = [o.fx[li], o.fy[li]];
+        let mut ti = o.tq[li];
         let (xi, yi, vxi, vyi, wi, ri) = (x[i], y[i], vx[i], vy[i], w[i], r[i]);
-        for c in inp.contact_start[i] as usize..inp.contact_start[i + 1] as usize {
-            let k = c - c0;
-            let j = inp.pairs[c][1] as usize;
+        let a = inp.contact_start[i] as usize - c0;
+        let b = inp.contact_start[i + 1] as usize - c0;
+        for (k, (word, h)) in o.cj[a..b].iter_mut().zip(&mut o.hist[a..b]).enumerate() {
+            let j = (*word & J_INDEX) as usize;
             let rj = r[j];
             let dx = x[j] - xi;
             let dy = y[j] - yi;
             let d = (dx * dx + dy * dy).sqrt();
             let gap = d - ri - rj;
-            let bonded = o.flags[k] & FLAG_BONDED != 0;
-            let h = &mut o.hist[k];
-            if !bonded && gap >= 0.0 {
+            let bonded = *word & J_BONDED != 0;
+            let (fxj, fyj, tj) = if !bonded && gap >= 0.0 {
                 // Open unbonded contact: no force, no shear history.
                 h.fs = 0.0;
-                o.out[k] = [0.0; 3];
-                continue;
-            }
-            let inv = 1.0 / d;
-            let nx = dx * inv;
-            let ny = dy * inv;
-            let ai = ri + 0.5 * gap;
-            let aj = rj + 0.5 * gap;
-            let dvx = vx[j] - vxi;
-            let dvy = vy[j] - vyi;
-            let inc = Increments {
-                dn: (dvx * nx + dvy * ny) * dt,
-                ds: (-dvx * ny + dvy * nx - w[j] * aj - wi * ai) * dt,
-                dtheta: (w[j] - wi) * dt,
-            };
-            let cls = inp.classes[c] as usize;
-            let p = &inp.props[cls];
-            let r_min = ri.min(rj);
-            let inv_sum = 1.0 / (ri + rj);
-            let kn = contact::linear::normal_stiffness_with_reciprocal(
-                p.linear_modulus,
-                THICKNESS,
-                r_min,
-                inv_sum,
-            );
-            let ks = kn * inp.inv_kappa[cls][0];
-            let mut fn_ = contact::linear::update(kn, ks, p.friction, gap, inc.ds, &mut h.fs);
-            let mut fs = h.fs;
-            let mut m = 0.0;
-            if bonded {
-                let g = BondGeometry::with_reciprocals(
-                    p,
+                (0.0, 0.0, 0.0)
+            } else {
+                let inv = 1.0 / d;
+                let nx = dx * inv;
+                let ny = dy * inv;
+                let ai = ri + 0.5 * gap;
+                let aj = rj + 0.5 * gap;
+                let dvx = vx[j] - vxi;
+                let dvy = vy[j] - vyi;
+                let inc = Increments {
+                    dn: (dvx * nx + dvy * ny) * dt,
+                    ds: (-dvx * ny + dvy * nx - w[j] * aj - wi * ai) * dt,
+                    dtheta: (w[j] - wi) * dt,
+                };
+                let cls = ((*word >> J_CLASS_SHIFT) & 7) as usize;
+                let p = &inp.props[cls];
+                let r_min = ri.min(rj);
+                let inv_sum = 1.0 / (ri + rj);
+                let kn = contact::linear::normal_stiffness_with_reciprocal(
+                    p.linear_modulus,
                     THICKNESS,
                     r_min,
                     inv_sum,
-                    inp.inv_kappa[cls][1],
                 );
-                if let Some(failure) = contact::parallel_bond::update(p, &g, &inc, &mut h.bond) {
-                    o.flags[k] &= !FLAG_BONDED;
-                    breaks.push(RawBreak {
-                        contact: c as u32,
-                        failure,
-                    });
+                let ks = kn * inp.inv_kappa[cls][0];
+                let mut fn_ = contact::linear::update(kn, ks, p.friction, gap, inc.ds, &mut h.fs);
+                let mut fs = h.fs;
+                let mut m = 0.0;
+                if bonded {
+                    let g = BondGeometry::with_reciprocals(
+                        p,
+                        THICKNESS,
+                        r_min,
+                        inv_sum,
+                        inp.inv_kappa[cls][1],
+                    );
+                    if let Some(failure) = contact::parallel_bond::update(p, &g, &inc, &mut h.bond)
+                    {
+                        *word &= !J_BONDED;
+                        breaks.push(RawBreak {
+                            contact: (c0 + a + k) as u32,
+                            failure,
+                        });
+                    }
+                    fn_ += h.bond.fn_;
+                    fs += h.bond.fs;
+                    m = h.bond.m;
                 }
-                fn_ += h.bond.fn_;
-                fs += h.bond.fs;
-                m = h.bond.m;
+                // Force on j: fn n + fs t with t = (-ny, nx); i gets the reaction. Torques per
+                // physics reference 1.2.
+                let fxj = fn_ * nx - fs * ny;
+                let fyj = fn_ * ny + fs * nx;
+                fi[0] -= fxj;
+                fi[1] -= fyj;
+                ti += -ai * fs - m;
+                (fxj, fyj, -aj * fs + m)
+            };
+            if j < p1 {
+                let lj = j - p0;
+                o.fx[lj] += fxj;
+                o.fy[lj] += fyj;
+                o.tq[lj] += tj;
+            } else if let Some(slot) = slots.next() {
+                *slot = [fxj, fyj, tj];
             }
-            // Force on j: fn n + fs t with t = (-ny, nx); i gets the reaction. Torques per
-            // physics reference 1.2.
-            let fxj = fn_ * nx - fs * ny;
-            let fyj = fn_ * ny + fs * nx;
-            fi[0] -= fxj;
-            fi[1] -= fyj;
-            ti += -ai * fs - m;
-            o.out[k] = [fxj, fyj, -aj * fs + m];
         }
-        o.fx[i - p0] = fi[0];
-        o.fy[i - p0] = fi[1];
-        o.tq[i - p0] = ti;
+        o.fx[li] = fi[0];
+        o.fy[li] = fi[1];
+        o.tq[li] = ti;
     }
 }
 
 impl Engine {
-    /// Computes all particle-particle contact forces for the current state: i-side sums into
-    /// `fx, fy, torque`, j-side force and torque into each contact's slot.
+    /// Computes all particle-particle contact forces for the current state: sums within a
+    /// chunk into `fx, fy, torque`, j-side force and torque of cross-chunk contacts into their
+    /// slots.
     pub(super) fn contact_forces(&mut self) {
         let n = self.x.len();
-        let nc = self.pairs.len();
         let inp = Inputs {
             x: &self.x,
             y: &self.y,
@@ -196,9 +213,8 @@ impl Engine {
             vy: &self.vy,
             w: &self.omega,
             r: &self.radius,
-            pairs: &self.pairs,
-            classes: &self.class,
             contact_start: &self.contact_start,
+            cross_start: &self.cross_start,
             props: &self.props,
             inv_kappa: &self.inv_kappa,
             dt: self.dt,
@@ -214,8 +230,8 @@ impl Engine {
                 fy: &mut self.fy,
                 tq: &mut self.torque,
                 hist: &mut self.hist,
-                flags: &mut self.flags,
-                out: &mut self.out[..nc],
+                cj: &mut self.cj,
+                out: &mut self.out[..self.n_cross],
                 breaks: &mut self.break_bufs,
             },
         );
@@ -223,7 +239,7 @@ impl Engine {
 
     /// Particle-platen contacts (serial: a few per cent of the particles at most).
     pub(super) fn wall_forces(&mut self) {
-        let nc = self.pairs.len();
+        let nc = self.n_cross;
         let mut fb = 0.0;
         let mut ft = 0.0;
         let dt = self.dt;
@@ -264,6 +280,7 @@ impl Engine {
                 let c = raw.contact as usize;
                 let bond = self.bond_of[c];
                 debug_assert_ne!(bond, NO_BOND);
+                self.flags[c] &= !FLAG_BONDED;
                 self.bond_state[bond as usize] = raw.failure.mode.state_code();
                 let [i, j] = self.pairs[c];
                 let (iu, ju) = (i as usize, j as usize);

@@ -40,6 +40,11 @@ const MAX_STEP_FRACTION: f64 = 0.05;
 
 /// Contact flag: the contact carries an intact parallel bond.
 const FLAG_BONDED: u8 = 1;
+/// Packed per-contact word of the hot loop: j in the low 28 bits, the contact class in the
+/// next 3, the intact-bond flag in the top bit (one 4-byte stream instead of pair, class, flags).
+const J_INDEX: u32 = (1 << 28) - 1;
+const J_CLASS_SHIFT: u32 = 28;
+const J_BONDED: u32 = 1 << 31;
 /// Marker for "no bond" in `bond_of`.
 const NO_BOND: u32 = u32::MAX;
 
@@ -133,13 +138,19 @@ pub struct Engine {
     flags: Vec<u8>,
     bond_of: Vec<u32>,
     hist: Vec<History>,
+    /// Per contact: j, class and the bond flag packed (see `J_INDEX`); the hot loop's copy.
+    cj: Vec<u32>,
     /// Contacts whose first particle is p: `contact_start[p]..contact_start[p + 1]`.
     contact_start: Vec<u32>,
-    /// Per contact slot: force (x, y) and torque on j. Wall contacts follow the particle
-    /// contacts (force and torque on the particle).
+    /// Cross slots (contacts whose j lies in a later chunk than i) of chunk q:
+    /// `cross_start[q]..cross_start[q + 1]`, in contact order.
+    cross_start: Vec<u32>,
+    n_cross: usize,
+    /// Per slot: force (x, y) and torque on j of a cross contact. Wall contacts follow the
+    /// cross slots (force and torque on the particle).
     out: Vec<[f64; 3]>,
     walls: Vec<WallContact>,
-    /// CSR particle -> the slots it receives as j (and its wall slots), increasing order.
+    /// CSR particle -> the cross slots it receives as j (and its wall slots), increasing order.
     adj_start: Vec<u32>,
     adj: Vec<u32>,
 
@@ -186,7 +197,7 @@ impl Engine {
         if n == 0 {
             return Err(Error::Specimen("no particles".into()));
         }
-        if n >= (u32::MAX / 2) as usize {
+        if n > J_INDEX as usize {
             return Err(Error::Specimen(format!("{n} particles is too many")));
         }
         for (k, field) in [
@@ -285,7 +296,10 @@ impl Engine {
             flags: Vec::new(),
             bond_of: Vec::new(),
             hist: Vec::new(),
+            cj: Vec::new(),
             contact_start: Vec::new(),
+            cross_start: Vec::new(),
+            n_cross: 0,
             out: Vec::new(),
             walls: Vec::new(),
             adj_start: Vec::new(),
@@ -562,18 +576,44 @@ impl Engine {
     }
 
     /// Mean |unbalanced force| over particles / mean |contact force| over loaded contacts
-    /// (PFC's mechanical ratio); 0 when no contact carries force.
+    /// (PFC's mechanical ratio); 0 when no contact carries force. Contact forces are the
+    /// stored bond and shear forces with the linear normal force at the current gap.
     pub fn unbalanced_force_ratio(&self) -> f64 {
         let n = self.x.len();
         let unbalanced: f64 = (0..n).map(|k| self.fx[k].hypot(self.fy[k])).sum::<f64>() / n as f64;
         let mut sum = 0.0;
         let mut count = 0usize;
-        for o in &self.out {
-            let f = o[0].hypot(o[1]);
+        let mut add = |f: f64| {
             if f > 0.0 {
                 sum += f;
                 count += 1;
             }
+        };
+        for c in 0..self.pairs.len() {
+            let [i, j] = self.pairs[c];
+            let (iu, ju) = (i as usize, j as usize);
+            let gap = self.gap(iu, ju);
+            let h = &self.hist[c];
+            let (mut fn_, mut fs) = (0.0, 0.0);
+            if gap < 0.0 {
+                let p = &self.props[self.class[c] as usize];
+                let kn = contact::linear::normal_stiffness(
+                    p.linear_modulus,
+                    THICKNESS,
+                    self.radius[iu],
+                    self.radius[ju],
+                );
+                fn_ = -kn * gap;
+                fs = h.fs;
+            }
+            if self.flags[c] & FLAG_BONDED != 0 {
+                fn_ += h.bond.fn_;
+                fs += h.bond.fs;
+            }
+            add(fn_.hypot(fs));
+        }
+        for w in &self.walls {
+            add(w.fn_.hypot(w.fs));
         }
         if count == 0 || sum == 0.0 {
             0.0

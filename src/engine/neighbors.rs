@@ -4,7 +4,8 @@
 //! half the skin, so no pair can come into contact unseen. History (linear shear force, bond
 //! state and forces, platen shear force) is carried over by merging the old and new sorted lists.
 use super::{
-    Engine, FLAG_BONDED, History, NO_BOND, PARTICLE_CHUNK, WallContact, integrate::Partial,
+    Engine, FLAG_BONDED, History, J_BONDED, J_CLASS_SHIFT, NO_BOND, PARTICLE_CHUNK, WallContact,
+    integrate::Partial,
 };
 use crate::contact::BOND_INTACT;
 
@@ -219,10 +220,39 @@ impl Engine {
         for k in 0..n {
             self.contact_start[k + 1] += self.contact_start[k];
         }
+        // Packed hot words, and the cross slots: contacts whose j lies beyond i's chunk.
+        self.cj.clear();
+        self.cj.extend((0..nc).map(|c| {
+            let bonded = if self.flags[c] & FLAG_BONDED != 0 {
+                J_BONDED
+            } else {
+                0
+            };
+            self.pairs[c][1] | ((self.class[c] as u32) << J_CLASS_SHIFT) | bonded
+        }));
+        let chunks = n.div_ceil(PARTICLE_CHUNK);
+        self.cross_start.clear();
+        let slot_j = &mut self.grid.near;
+        slot_j.clear();
+        for q in 0..chunks {
+            self.cross_start.push(slot_j.len() as u32);
+            let p0 = q * PARTICLE_CHUNK;
+            let p1 = (p0 + PARTICLE_CHUNK).min(n);
+            let (c0, c1) = (self.contact_start[p0], self.contact_start[p1]);
+            for c in c0 as usize..c1 as usize {
+                let j = self.pairs[c][1];
+                if j as usize >= p1 {
+                    slot_j.push(j);
+                }
+            }
+        }
+        self.cross_start.push(slot_j.len() as u32);
+        let ns = slot_j.len();
+        self.n_cross = ns;
         self.adj_start.clear();
         self.adj_start.resize(n + 1, 0);
-        for p in &self.pairs {
-            self.adj_start[p[1] as usize + 1] += 1;
+        for &j in slot_j.iter() {
+            self.adj_start[j as usize + 1] += 1;
         }
         for w in &self.walls {
             self.adj_start[w.particle as usize + 1] += 1;
@@ -235,20 +265,19 @@ impl Engine {
         let fill = &mut self.grid.fill;
         fill.clear();
         fill.extend_from_slice(&self.adj_start[..n]);
-        for (c, p) in self.pairs.iter().enumerate() {
-            let k = p[1] as usize;
-            self.adj[fill[k] as usize] = c as u32;
+        for (s, &j) in slot_j.iter().enumerate() {
+            let k = j as usize;
+            self.adj[fill[k] as usize] = s as u32;
             fill[k] += 1;
         }
         for (w, wc) in self.walls.iter().enumerate() {
             let k = wc.particle as usize;
-            self.adj[fill[k] as usize] = (nc + w) as u32;
+            self.adj[fill[k] as usize] = (ns + w) as u32;
             fill[k] += 1;
         }
         self.out.clear();
-        self.out.resize(nc + self.walls.len(), [0.0; 3]);
+        self.out.resize(ns + self.walls.len(), [0.0; 3]);
 
-        let chunks = n.div_ceil(PARTICLE_CHUNK);
         self.break_bufs.resize_with(chunks, Vec::new);
         self.partials
             .resize(n.div_ceil(PARTICLE_CHUNK), Partial::default());
