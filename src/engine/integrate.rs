@@ -19,11 +19,10 @@ pub(super) struct Partial {
 /// Local non-viscous damping of one component: `F - alpha |F| sign(v)`.
 #[inline]
 fn damp(f: f64, v: f64, alpha: f64) -> f64 {
-    if v == 0.0 {
-        f
-    } else {
-        f - alpha * f.abs() * v.signum()
-    }
+    // sign(v) |F| as one sign copy: the same value as `f.abs() * v.signum()` for v != 0
+    // (and v NaN, caught by the guard), without signum's branches.
+    let d = alpha * f.abs();
+    if v == 0.0 { f } else { f - d.copysign(v) }
 }
 
 impl Engine {
@@ -61,41 +60,52 @@ impl Engine {
             .into_par_iter()
             .enumerate()
             .for_each(|(chunk, ((x, y, th, vx, vy, w), (fxs, fys, tqs, part)))| {
-                let base = chunk * C;
+                let p0 = chunk * C;
+                let p1 = p0 + x.len();
                 let mut acc = Partial::default();
-                for k in 0..x.len() {
-                    let p = base + k;
-                    // The i-side sums came from the contact phase; add the j-side and
-                    // platen slots in adjacency order.
-                    let mut f = [fxs[k], fys[k]];
-                    let mut tq = tqs[k];
-                    for &e in &adj[adj_start[p] as usize..adj_start[p + 1] as usize] {
+                // Every array cut to the chunk first, so the loop carries no bounds checks.
+                let particles = x
+                    .iter_mut()
+                    .zip(y.iter_mut())
+                    .zip(th.iter_mut())
+                    .zip(vx.iter_mut().zip(vy.iter_mut()).zip(w.iter_mut()))
+                    .zip(fxs.iter_mut().zip(fys.iter_mut()).zip(tqs.iter_mut()))
+                    .zip(inv_m[p0..p1].iter().zip(&inv_i[p0..p1]).zip(&r[p0..p1]))
+                    .zip(x_ref[p0..p1].iter().zip(&y_ref[p0..p1]))
+                    .zip(adj_start[p0..p1].iter().zip(&adj_start[p0 + 1..p1 + 1]));
+                for (
+                    ((((((x, y), th), ((vx, vy), w)), ((fx, fy), tq)), ((im, ii), r)), (xr, yr)),
+                    (a, b),
+                ) in particles
+                {
+                    // The in-chunk sums came from the contact phase; add the cross and platen
+                    // slots in adjacency order.
+                    let mut f = [*fx, *fy];
+                    let mut t = *tq;
+                    for &e in &adj[*a as usize..*b as usize] {
                         let o = &out[e as usize];
                         f[0] += o[0];
                         f[1] += o[1];
-                        tq += o[2];
+                        t += o[2];
                     }
-                    fxs[k] = f[0];
-                    fys[k] = f[1];
-                    tqs[k] = tq;
-                    vx[k] += dt * damp(f[0], vx[k], alpha) * inv_m[p];
-                    vy[k] += dt * damp(f[1], vy[k], alpha) * inv_m[p];
-                    w[k] += dt * damp(tq, w[k], alpha) * inv_i[p];
-                    x[k] += dt * vx[k];
-                    y[k] += dt * vy[k];
-                    th[k] += dt * w[k];
-                    let ddx = x[k] - x_ref[p];
-                    let ddy = y[k] - y_ref[p];
+                    *fx = f[0];
+                    *fy = f[1];
+                    *tq = t;
+                    *vx += dt * damp(f[0], *vx, alpha) * im;
+                    *vy += dt * damp(f[1], *vy, alpha) * im;
+                    *w += dt * damp(t, *w, alpha) * ii;
+                    *x += dt * *vx;
+                    *y += dt * *vy;
+                    *th += dt * *w;
+                    let ddx = *x - xr;
+                    let ddy = *y - yr;
                     acc.max_disp2 = acc.max_disp2.max(ddx * ddx + ddy * ddy);
-                    let v2 = (vx[k] * vx[k] + vy[k] * vy[k]) * (dt * dt);
+                    let v2 = (*vx * *vx + *vy * *vy) * (dt * dt);
                     // Multiplied out (no division per particle): step^2 > limit^2 r^2.
-                    acc.too_fast |= v2 > lim2 * (r[p] * r[p]);
+                    acc.too_fast |= v2 > lim2 * (r * r);
                     // Written so that NaN fails every comparison and counts as bad.
-                    let inside = x[k] > dom[0]
-                        && x[k] < dom[1]
-                        && y[k] > dom[2]
-                        && y[k] < dom[3]
-                        && w[k].is_finite();
+                    let inside =
+                        *x > dom[0] && *x < dom[1] && *y > dom[2] && *y < dom[3] && w.is_finite();
                     acc.bad |= !inside || v2.is_nan();
                 }
                 *part = acc;
