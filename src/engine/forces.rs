@@ -41,6 +41,8 @@ struct Outputs<'a> {
     breaks: &'a mut [Vec<RawBreak>],
 }
 
+const _: () = assert!(PARTICLE_CHUNK.is_power_of_two());
+
 /// Splits the run at chunk `mid` and processes both halves with `rayon::join`.
 fn run(inp: &Inputs, q0: usize, q1: usize, o: Outputs) {
     if q1 - q0 == 1 {
@@ -106,14 +108,16 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
     let (x, y, vx, vy, w, r) = (inp.x, inp.y, inp.vx, inp.vy, inp.w, inp.r);
     let dt = inp.dt;
     // j-side sums of in-chunk contacts arrive before their particle's own i-side contacts.
-    o.fx.fill(0.0);
-    o.fy.fill(0.0);
-    o.tq.fill(0.0);
+    // One interleaved local array (a power-of-two length, so the masked index needs no bounds
+    // check) keeps each particle's three sums in one cache line.
+    let mut acc = [[0.0f64; 3]; PARTICLE_CHUNK];
+    const MASK: usize = PARTICLE_CHUNK - 1;
     let mut slots = o.out.iter_mut();
     for i in p0..p1 {
         let li = i - p0;
-        let mut fi = [o.fx[li], o.fy[li]];
-        let mut ti = o.tq[li];
+        let [fx0, fy0, tq0] = acc[li & MASK];
+        let mut fi = [fx0, fy0];
+        let mut ti = tq0;
         let (xi, yi, vxi, vyi, wi, ri) = (x[i], y[i], vx[i], vy[i], w[i], r[i]);
         let a = inp.contact_start[i] as usize - c0;
         let b = inp.contact_start[i + 1] as usize - c0;
@@ -186,10 +190,10 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
                 (fxj, fyj, -aj * fs + m)
             };
             if j < p1 {
-                let lj = j - p0;
-                o.fx[lj] += fxj;
-                o.fy[lj] += fyj;
-                o.tq[lj] += tj;
+                let sum = &mut acc[(j - p0) & MASK];
+                sum[0] += fxj;
+                sum[1] += fyj;
+                sum[2] += tj;
             } else if let Some(slot) = slots.next() {
                 *slot = [fxj, fyj, tj];
             }
