@@ -327,9 +327,10 @@ mod tests {
                 .radius_min_mm,
             0.20
         );
-        let (s, _) = paper_specimen(Some(3_000)).unwrap();
+        // The smallest count the paper box allows: 2 R_max must stay below the 2.5 mm aggregates.
+        let (s, _) = paper_specimen(Some(12_000)).unwrap();
         let n = s.particles.len() as f64;
-        assert!((n / 3_000.0 - 1.0).abs() < 0.1, "{n} particles");
+        assert!((n / 12_000.0 - 1.0).abs() < 0.1, "{n} particles");
     }
 
     #[test]
