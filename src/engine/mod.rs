@@ -2,13 +2,14 @@
 //!
 //! `Engine::step` is a flat list of stages: neighbour rebuild (only when particle motion plus
 //! platen travel since the last rebuild exceeds half the Verlet skin) -> contact forces (rayon
-//! over fixed particle chunks; each chunk owns the contacts whose first particle it holds, sums
-//! their reactions on those particles in contact order and writes the force on the second
-//! particle into the contact's slot) -> platen contacts (serial, few) -> bond-break bookkeeping
-//! -> gather, damping and integration (rayon over the same chunks; each particle adds the slots
-//! it receives over a CSR adjacency in a fixed order) -> guard -> platen motion. No
-//! floating-point sum depends on the thread count, so the state is bitwise identical for any
-//! number of threads.
+//! over fixed particle chunks; each chunk owns the contacts whose first particle it holds and
+//! sums both reactions of a contact whose second particle is in the same chunk into a local
+//! array, in contact order; a contact reaching into a later chunk writes the force on its
+//! second particle into a "cross" slot) -> platen contacts (serial, few) -> bond-break
+//! bookkeeping -> gather, damping and integration (rayon over the same chunks; each particle
+//! adds the cross and platen slots it receives over a CSR adjacency in a fixed order) -> guard
+//! -> platen motion. No floating-point sum depends on the thread count, so the state is
+//! bitwise identical for any number of threads.
 //!
 //! Time integration is the PFC centred-difference scheme (physics reference 3.1): contact
 //! increments use the half-step velocities, `v(t+dt/2) = v(t-dt/2) + dt (F + F_d)/m`,
