@@ -2,7 +2,7 @@
 //! report.json), means and sample standard deviations per group over seeds (a group is all
 //! swept values except the seed), and the missing or failed runs with their logs.
 //!
-//! Writes OUT/sweep.csv (one row per run), OUT/sweep-results.json (rows, groups, missing) and
+//! Writes OUT/sweep.csv (one row per run), OUT/sweep.json (rows, groups, missing) and
 //! OUT/sweep.png (mean peak stress per group, error bars one standard deviation).
 
 use super::spec::{SEED_AXIS, SweepIndex};
@@ -183,8 +183,8 @@ pub fn mean_std(values: &[Option<f64>]) -> (Option<f64>, Option<f64>) {
     (Some(mean), std)
 }
 
-/// Read OUT/sweep.json and every OUT/<id>/report.json; write OUT/sweep.csv,
-/// OUT/sweep-results.json and OUT/sweep.png (when at least one run finished).
+/// Read OUT/runs.json and every OUT/<id>/report.json; write OUT/sweep.csv,
+/// OUT/sweep.json and OUT/sweep.png (when at least one run finished).
 pub fn collect(out: &Path) -> Result<SweepTable> {
     let index = SweepIndex::load(out)?;
     let mut found = Vec::new();
@@ -264,7 +264,7 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
         .collect();
     let groups = group(&index.axes, &all_values, &rows, columns.len());
     let csv = out.join("sweep.csv");
-    let json = out.join("sweep-results.json");
+    let json = out.join("sweep.json");
     let png = if groups.is_empty() {
         None
     } else {
@@ -505,7 +505,7 @@ mod tests {
                 run(4, "a3", 3, "table2"),
             ],
         };
-        std::fs::write(out.join("sweep.json"), serde_json::to_string(&idx).unwrap()).unwrap();
+        std::fs::write(out.join("runs.json"), serde_json::to_string(&idx).unwrap()).unwrap();
         fake_run(&out, "a1", 30.0, 20.0, &[("peak", 10), ("end", 40)]);
         fake_run(&out, "a2", 32.0, 22.0, &[("peak", 14), ("end", 50)]);
         fake_run(&out, "a3", 37.0, 21.0, &[("peak", 12), ("end", 60)]);
@@ -557,8 +557,7 @@ mod tests {
         assert!(lines[0].starts_with("index,id,seed,itz.preset,peak_stress_mpa,"));
         assert_eq!(lines[1], "0,a1,1,table2,30.0,0.002,20.0,,10.0,40.0");
         let json: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(out.join("sweep-results.json")).unwrap())
-                .unwrap();
+            serde_json::from_slice(&std::fs::read(out.join("sweep.json")).unwrap()).unwrap();
         assert_eq!(json["missing"][0]["id"], "b2");
         let png = std::fs::read(out.join("sweep.png")).unwrap();
         assert_eq!(&png[..4], b"\x89PNG");

@@ -3,9 +3,9 @@
 //!
 //! ```text
 //! sweep.toml --spec::Sweep::load--> runs (id, values, resolved pipeline text)
-//!   --Sweep::write_layout--> OUT/sweep.json, OUT/runs.txt, OUT/<id>/pipeline.toml
+//!   --Sweep::write_layout--> OUT/runs.json, OUT/runs.txt, OUT/<id>/pipeline.toml
 //!   --local::run_local | slurm::write_sbatch + slurm::submit--> OUT/<id>/{run.mcap, report.json, run.log}
-//!   --collect::collect--> OUT/sweep.csv, OUT/sweep-results.json, OUT/sweep.png
+//!   --collect::collect--> OUT/sweep.csv, OUT/sweep.json, OUT/sweep.png
 //! ```
 //!
 //! Every run, local or on Slurm, is the same command, `itzdem run OUT/<id>/pipeline.toml --out
@@ -26,7 +26,7 @@ pub use spec::{LocalConfig, RunSpec, SlurmConfig, Sweep, SweepIndex};
 use std::path::Path;
 
 /// File names inside a sweep's output folder.
-pub const SWEEP_JSON: &str = "sweep.json";
+pub const SWEEP_JSON: &str = "runs.json";
 pub const RUNS_TXT: &str = "runs.txt";
 pub const PIPELINE_TOML: &str = "pipeline.toml";
 pub const RUN_LOG: &str = "run.log";

@@ -1,5 +1,5 @@
 //! Slurm job arrays: OUT/sweep.sbatch with one array task per unfinished run. Task i reads
-//! line i+1 of OUT/runs.txt (the run ids in sweep.json order), `cd`s into OUT/<id>, sends its
+//! line i+1 of OUT/runs.txt (the run ids in runs.json order), `cd`s into OUT/<id>, sends its
 //! own output to OUT/<id>/slurm-%A_%a.out and runs the same command as the local runner,
 //! with the run's output also in OUT/<id>/run.log.
 
@@ -16,7 +16,7 @@ pub const SBATCH_FILE: &str = "sweep.sbatch";
 #[derive(Debug, Clone, PartialEq)]
 pub struct SlurmScript {
     pub path: PathBuf,
-    /// Array indices (positions in sweep.json) it covers.
+    /// Array indices (positions in runs.json) it covers.
     pub indices: Vec<usize>,
 }
 
@@ -81,7 +81,7 @@ pub fn sbatch_script(sweep: &Sweep, out: &Path, indices: &[usize], exe: &str) ->
     for e in &c.extra_sbatch {
         let _ = writeln!(s, "#SBATCH {e}");
     }
-    // Until the task knows its id, its output goes next to sweep.json.
+    // Until the task knows its id, its output goes next to runs.json.
     let _ = writeln!(
         s,
         "#SBATCH --output={}",

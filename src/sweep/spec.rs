@@ -134,7 +134,7 @@ pub struct Sweep {
     pub local: LocalConfig,
 }
 
-/// OUT/sweep.json: what [`collect`](super::collect) and the Slurm tasks read back.
+/// OUT/runs.json: what [`collect`](super::collect) and the Slurm tasks read back.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SweepIndex {
     pub sweep: String,
@@ -152,7 +152,7 @@ pub struct IndexedRun {
 }
 
 impl SweepIndex {
-    /// Read OUT/sweep.json.
+    /// Read OUT/runs.json.
     pub fn load(out: &Path) -> Result<SweepIndex> {
         let path = out.join(super::SWEEP_JSON);
         let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
@@ -242,7 +242,7 @@ impl Sweep {
         })
     }
 
-    /// The run list as written to OUT/sweep.json.
+    /// The run list as written to OUT/runs.json.
     pub fn index(&self) -> SweepIndex {
         SweepIndex {
             sweep: self.source.display().to_string(),
@@ -264,7 +264,7 @@ impl Sweep {
         }
     }
 
-    /// Write OUT/sweep.json, OUT/runs.txt and every OUT/<id>/pipeline.toml. Refuses a folder
+    /// Write OUT/runs.json, OUT/runs.txt and every OUT/<id>/pipeline.toml. Refuses a folder
     /// whose finished run came from a different pipeline text (a stale result under a
     /// reused id), since skipping it would silently mix two studies.
     pub fn write_layout(&self, out: &Path) -> Result<()> {

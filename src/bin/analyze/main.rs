@@ -11,7 +11,7 @@ struct Cli {
     /// The run log (run.mcap).
     #[arg(required_unless_present = "sweep")]
     log: Option<PathBuf>,
-    /// Collect every run of a sweep output folder into sweep.csv, sweep-results.json and
+    /// Collect every run of a sweep output folder into sweep.csv, sweep.json and
     /// sweep.png instead of analysing one log.
     #[arg(long, conflicts_with_all = ["log", "config", "out"])]
     sweep: Option<PathBuf>,

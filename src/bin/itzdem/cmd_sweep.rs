@@ -9,7 +9,7 @@ use std::path::PathBuf;
 pub struct SweepArgs {
     /// Sweep TOML (see pipelines/sweep-tiny.toml).
     pub sweep: PathBuf,
-    /// Output folder: OUT/sweep.json, OUT/<id>/ per run.
+    /// Output folder: OUT/runs.json, OUT/<id>/ per run.
     #[arg(long)]
     pub out: PathBuf,
     /// Run the missing runs here, as child processes.
