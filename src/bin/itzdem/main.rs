@@ -2,6 +2,7 @@
 //! benchmark the solver. Each subcommand lives in its own file; this file parses, dispatches
 //! and decides the exit code.
 mod cmd_bench;
+mod cmd_calibrate;
 mod cmd_run;
 mod cmd_specimen;
 mod cmd_sweep;
@@ -44,6 +45,8 @@ enum Command {
     Bench(cmd_bench::BenchArgs),
     /// Run a parameter sweep locally or as a Slurm job array.
     Sweep(cmd_sweep::SweepArgs),
+    /// Calibrate the mortar moduli and bond strengths to target E, peak (and Poisson's ratio).
+    Calibrate(cmd_calibrate::CalibrateArgs),
 }
 
 fn main() -> ExitCode {
@@ -78,6 +81,7 @@ fn main() -> ExitCode {
         },
         Command::Bench(a) => cmd_bench::run(&a),
         Command::Sweep(a) => cmd_sweep::run(a),
+        Command::Calibrate(a) => cmd_calibrate::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

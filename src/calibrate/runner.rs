@@ -1,0 +1,100 @@
+//! Trial runs as child processes: `EXE run DIR/pipeline.toml --out DIR --quiet [--specimen F]`
+//! with stdout/stderr in DIR/run.log and RAYON_NUM_THREADS = cores / jobs, like the sweep's
+//! local runner; the response is read back from DIR/report.json.
+use super::solver::Response;
+use crate::analysis::Report;
+use crate::error::{Error, Result};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Instant;
+
+/// One trial to run.
+#[derive(Debug, Clone)]
+pub struct TrialRun {
+    pub dir: PathBuf,
+    /// The complete pipeline text written to DIR/pipeline.toml.
+    pub pipeline_toml: String,
+    /// A saved specimen every trial shares, so trials differ only by parameters.
+    pub specimen: Option<PathBuf>,
+}
+
+/// Run `runs`, `jobs` at a time, each with `threads` rayon threads; results in input order.
+pub fn run_batch(
+    exe: &Path,
+    runs: &[TrialRun],
+    jobs: usize,
+    threads: usize,
+) -> Vec<Result<(Response, f64)>> {
+    let jobs = jobs.max(1);
+    let mut out: Vec<Result<(Response, f64)>> = Vec::with_capacity(runs.len());
+    for chunk in runs.chunks(jobs) {
+        let results: Vec<Result<(Response, f64)>> = std::thread::scope(|s| {
+            let handles: Vec<_> = chunk
+                .iter()
+                .map(|r| s.spawn(move || run_one(exe, r, threads)))
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join()
+                        .unwrap_or_else(|_| Err(Error::Other("a trial thread panicked".into())))
+                })
+                .collect()
+        });
+        out.extend(results);
+    }
+    out
+}
+
+/// Run one trial and read its E, peak and nu.
+pub fn run_one(exe: &Path, run: &TrialRun, threads: usize) -> Result<(Response, f64)> {
+    let dir = &run.dir;
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let toml_path = dir.join("pipeline.toml");
+    std::fs::write(&toml_path, &run.pipeline_toml).map_err(|e| Error::io(&toml_path, e))?;
+    let log = dir.join("run.log");
+    let file = std::fs::File::create(&log).map_err(|e| Error::io(&log, e))?;
+    let file2 = file.try_clone().map_err(|e| Error::io(&log, e))?;
+    let t0 = Instant::now();
+    let mut cmd = Command::new(exe);
+    cmd.arg("run")
+        .arg(&toml_path)
+        .arg("--out")
+        .arg(dir)
+        .arg("--quiet");
+    if let Some(s) = &run.specimen {
+        cmd.arg("--specimen").arg(s);
+    }
+    let status = cmd
+        .env("RAYON_NUM_THREADS", threads.max(1).to_string())
+        .stdin(Stdio::null())
+        .stdout(Stdio::from(file))
+        .stderr(Stdio::from(file2))
+        .status()
+        .map_err(|e| Error::Other(format!("cannot start {}: {e}", exe.display())))?;
+    let seconds = t0.elapsed().as_secs_f64();
+    if !status.success() {
+        let why = status.code().map_or("killed by a signal".to_string(), |c| {
+            format!("exit code {c}")
+        });
+        return Err(Error::Other(format!("{why}, see {}", log.display())));
+    }
+    let report_path = dir.join("report.json");
+    let bytes = std::fs::read(&report_path).map_err(|e| Error::io(&report_path, e))?;
+    let report: Report = serde_json::from_slice(&bytes)
+        .map_err(|e| Error::Other(format!("{}: {e}", report_path.display())))?;
+    let e = report.youngs_modulus_gpa.ok_or_else(|| {
+        Error::Other(format!(
+            "no Young's modulus in {} (the curve never crossed the modulus range)",
+            report_path.display()
+        ))
+    })?;
+    Ok((
+        Response {
+            youngs_modulus_gpa: e,
+            peak_stress_mpa: report.peak_stress_mpa,
+            poisson_ratio: report.poisson_ratio,
+        },
+        seconds,
+    ))
+}

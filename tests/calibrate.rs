@@ -1,0 +1,129 @@
+//! `itzdem calibrate` end to end on pipelines/tiny.toml (E 7.61 GPa, peak 10.59 MPa at its
+//! defaults): targets 1.3x those reached within 10 %, the outputs, the transfer run, and a
+//! target out of reach stopping with the reachable range.
+use itzdem::config::Pipeline;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+fn tempdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("itzdem-cal-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn tiny() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/tiny.toml")
+}
+
+#[test]
+fn tiny_reaches_1_3x_its_defaults_and_transfers_to_another_seed() {
+    let out = tempdir("tiny");
+    // The transfer specimen: tiny with another seed (a different packing and aggregates).
+    let other = out.join("tiny-seed2.toml");
+    let text = std::fs::read_to_string(tiny())
+        .unwrap()
+        .replace("seed = 1\n", "seed = 2\n");
+    assert!(text.contains("seed = 2\n"));
+    std::fs::write(&other, text).unwrap();
+    let (e_t, p_t) = (9.9, 13.8);
+    let t0 = Instant::now();
+    let o = Command::new(env!("CARGO_BIN_EXE_itzdem"))
+        .arg("calibrate")
+        .arg(tiny())
+        .args([
+            "--target-e",
+            "9.9",
+            "--target-peak",
+            "13.8",
+            "--tolerance",
+            "0.1",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .arg("--transfer")
+        .arg(&other)
+        .output()
+        .unwrap();
+    let secs = t0.elapsed().as_secs_f64();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    eprintln!("{stderr}calibrate on tiny: {secs:.1} s");
+
+    let toml = std::fs::read_to_string(out.join("calibrated.toml")).unwrap();
+    let p = Pipeline::from_toml(&toml, "calibrated.toml").unwrap();
+    assert_eq!(p.name, "tiny");
+    assert!(
+        p.recording.viz,
+        "calibrated.toml keeps the user's recording settings"
+    );
+
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("calibration.json")).unwrap()).unwrap();
+    assert_eq!(j["converged"], true);
+    assert_eq!(j["tolerance"], 0.1);
+    assert_eq!(j["targets"]["youngs_modulus_gpa"], e_t);
+    let trials = j["trials"].as_array().unwrap();
+    assert!(!trials.is_empty() && trials.len() <= 8);
+    // The first trial is the pipeline's own parameters.
+    let first = &trials[0]["parameters"];
+    assert_eq!(first["mortar_bond_modulus_gpa"], 10.0);
+    assert_eq!(first["tensile_strength_mpa"], 20.0);
+    let best = &trials[j["best_trial"].as_u64().unwrap() as usize - 1];
+    let e = best["youngs_modulus_gpa"].as_f64().unwrap();
+    let pk = best["peak_stress_mpa"].as_f64().unwrap();
+    assert!((e / e_t - 1.0).abs() <= 0.1, "E {e}");
+    assert!((pk / p_t - 1.0).abs() <= 0.1, "peak {pk}");
+    assert!(best["seconds"].as_f64().unwrap() > 0.0);
+    assert!(best["poisson_ratio"].as_f64().is_some());
+    // calibrated.toml holds the best trial's values, the ratios kept.
+    let bp = &best["parameters"];
+    let m = &p.materials.mortar;
+    assert!((m.bond_modulus_gpa - bp["mortar_bond_modulus_gpa"].as_f64().unwrap()).abs() < 1e-9);
+    assert!((m.tensile_strength_mpa / m.cohesion_mpa - 1.0).abs() < 1e-12);
+    assert!(
+        (p.materials.aggregate.bond_modulus_gpa / m.bond_modulus_gpa - 10.0).abs() < 1e-9,
+        "aggregate moduli keep their ratio to mortar"
+    );
+    let tr = &j["transfer"];
+    assert!(tr["youngs_modulus_gpa"].as_f64().unwrap() > 0.0);
+    let de = tr["youngs_modulus_change"].as_f64().unwrap();
+    assert!(de.abs() < 0.5, "another seed of the same recipe: {de}");
+    assert!(out.join("convergence.png").is_file());
+    assert!(out.join("trial-1/report.json").is_file());
+    assert!(out.join("transfer/report.json").is_file());
+}
+
+#[test]
+fn an_unreachable_target_stops_with_the_reachable_range() {
+    let out = tempdir("unreachable");
+    // 20x tiny's modulus needs a modulus factor beyond the allowed 10.
+    let o = Command::new(env!("CARGO_BIN_EXE_itzdem"))
+        .arg("calibrate")
+        .arg(tiny())
+        .args(["--target-e", "150", "--target-peak", "10.6"])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let last = stderr.lines().last().unwrap_or_default();
+    assert!(
+        last.starts_with(
+            "itzdem: error: calibrate: target Young's modulus 150 GPa is out of reach"
+        ),
+        "{stderr}"
+    );
+    assert!(
+        last.contains("reachable so far: E 7.61-7.61 GPa, peak 10.59-10.59 MPa"),
+        "{last}"
+    );
+    // The record of what was tried is still written.
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("calibration.json")).unwrap()).unwrap();
+    assert_eq!(j["converged"], false);
+    assert_eq!(j["trials"].as_array().unwrap().len(), 1);
+    assert!(j["stopped"].as_str().unwrap().contains("out of reach"));
+}
