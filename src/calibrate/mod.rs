@@ -201,14 +201,20 @@ pub fn calibrate(opts: &CalibrateOptions, progress: &mut dyn FnMut(&str)) -> Res
     let cores = opts
         .cores
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let (jobs, threads) = crate::sweep::local::share_cores(opts.jobs, cores);
     let n_unknowns = if opts.targets.poisson_ratio.is_some() {
         3
     } else {
         2
     };
     let mut cfg = opts.solver;
-    cfg.probes = cfg.probes || jobs > n_unknowns;
+    // Parallel trials exist only in the first round (start + probes); without probes every
+    // trial waits for the previous one, so it gets all the cores instead.
+    cfg.probes = cfg.probes || opts.jobs.min(cores) > n_unknowns;
+    let (jobs, threads) = if cfg.probes {
+        crate::sweep::local::share_cores(opts.jobs, cores)
+    } else {
+        (1, cores.max(1))
+    };
     progress(&format!(
         "calibrate: {jobs} trial(s) at a time x {threads} thread(s){}",
         if cfg.probes {
