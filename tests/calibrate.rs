@@ -116,8 +116,9 @@ fn an_unreachable_target_stops_with_the_reachable_range() {
         ),
         "{stderr}"
     );
+    // E is the first-branch secant (7.22 GPa on tiny; `analyze` says 7.61).
     assert!(
-        last.contains("reachable so far: E 7.61-7.61 GPa, peak 10.59-10.59 MPa"),
+        last.contains("reachable so far: E 7.22-7.22 GPa, peak 10.59-10.59 MPa"),
         "{last}"
     );
     // The record of what was tried is still written.
@@ -126,4 +127,45 @@ fn an_unreachable_target_stops_with_the_reachable_range() {
     assert_eq!(j["converged"], false);
     assert_eq!(j["trials"].as_array().unwrap().len(), 1);
     assert!(j["stopped"].as_str().unwrap().contains("out of reach"));
+}
+
+/// The parallel first round (start + one probe per unknown) with a Poisson's ratio target,
+/// through the library API with three cores assumed (oversubscribed on a 2-core machine,
+/// hence ignored): `cargo test --release --test calibrate -- --ignored --nocapture`.
+#[test]
+#[ignore = "runs 4+ trials of tiny, 3 at a time"]
+fn poisson_target_with_parallel_probes_on_tiny() {
+    use itzdem::calibrate::{CalibrateOptions, SolverConfig, Targets, TrialKind, calibrate};
+    use itzdem::config::LoadedPipeline;
+    let out = tempdir("probes");
+    let opts = CalibrateOptions {
+        pipeline: LoadedPipeline::load(Some(&tiny())).unwrap(),
+        specimen_pipeline: None,
+        targets: Targets {
+            youngs_modulus_gpa: 9.9,
+            peak_stress_mpa: 13.8,
+            poisson_ratio: Some(0.1),
+        },
+        solver: SolverConfig {
+            tolerance: 0.05,
+            ..SolverConfig::default()
+        },
+        jobs: 4,
+        cores: Some(4),
+        exe: PathBuf::from(env!("CARGO_BIN_EXE_itzdem")),
+        out: out.clone(),
+        transfer: None,
+    };
+    let t0 = Instant::now();
+    let cal = calibrate(&opts, &mut |s| eprintln!("{s}")).unwrap();
+    eprintln!(
+        "{:.1} s, {} trials",
+        t0.elapsed().as_secs_f64(),
+        cal.trials.len()
+    );
+    assert_eq!(cal.trials[0].kind, TrialKind::Start);
+    assert!(cal.trials[1..4].iter().all(|t| t.kind == TrialKind::Probe));
+    assert!(cal.converged, "{:?}", cal.stopped);
+    let best = &cal.trials[cal.best_trial - 1];
+    assert!(best.parameters.stiffness_ratio > 1.5, "nu rises with kappa");
 }

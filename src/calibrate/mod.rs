@@ -18,6 +18,7 @@
 //! Every trial runs the same saved specimen (built once from the calibration recipe and
 //! seed), as a child `itzdem run` process in OUT/trial-N/; see [`solver`] for the update rule
 //! and why only the first round runs in parallel.
+pub mod measure;
 pub mod plot;
 pub mod runner;
 pub mod solver;

@@ -1,6 +1,7 @@
 //! Trial runs as child processes: `EXE run DIR/pipeline.toml --out DIR --quiet [--specimen F]`
 //! with stdout/stderr in DIR/run.log and RAYON_NUM_THREADS = cores / jobs, like the sweep's
-//! local runner; the response is read back from DIR/report.json.
+//! local runner; the peak is read back from DIR/report.json, E and nu from the log's stress
+//! curve over its first loading branch ([`super::measure`]).
 use super::solver::Response;
 use crate::analysis::Report;
 use crate::error::{Error, Result};
@@ -83,18 +84,33 @@ pub fn run_one(exe: &Path, run: &TrialRun, threads: usize) -> Result<(Response, 
     let bytes = std::fs::read(&report_path).map_err(|e| Error::io(&report_path, e))?;
     let report: Report = serde_json::from_slice(&bytes)
         .map_err(|e| Error::Other(format!("{}: {e}", report_path.display())))?;
-    let e = report.youngs_modulus_gpa.ok_or_else(|| {
+    let log_path = dir.join("run.mcap");
+    let samples = crate::record::LogReader::open(&log_path)?.stress()?;
+    let curve = crate::analysis::curve::Curve::new(&samples, 0.1)
+        .ok_or_else(|| Error::Other(format!("{}: no stress samples", log_path.display())))?;
+    let m = &report.config.modulus;
+    let (e, nu, _) = super::measure::first_branch_elastic(
+        &curve.pts,
+        m.lower_fraction,
+        m.upper_fraction,
+        FIRST_BRANCH_DROP,
+    )
+    .ok_or_else(|| {
         Error::Other(format!(
             "no Young's modulus in {} (the curve never crossed the modulus range)",
-            report_path.display()
+            log_path.display()
         ))
     })?;
     Ok((
         Response {
             youngs_modulus_gpa: e,
             peak_stress_mpa: report.peak_stress_mpa,
-            poisson_ratio: report.poisson_ratio,
+            poisson_ratio: Some(nu),
         },
         seconds,
     ))
 }
+
+/// A stress drop of more than this fraction of the running maximum ends the first loading
+/// branch (smaller dips are dynamic noise).
+pub const FIRST_BRANCH_DROP: f64 = 0.1;

@@ -366,10 +366,10 @@ pub fn solve(
     let mut j = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     if cfg.probes && trials.len() == n + 1 {
         let h = cfg.probe_factor.ln();
-        for c in 0..n {
-            for r in 0..n {
-                j[r][c] = (rs[c + 1][r] - rs[0][r]) / h;
-            }
+        // Only the diagonal: on a small specimen the cross terms of one probe are mostly
+        // crack-sequence noise (tiny: moduli x1.25 moved the peak by +35 %).
+        for (c, row) in j.iter_mut().enumerate().take(n) {
+            row[c] = ((rs[c + 1][c] - rs[0][c]) / h).clamp(cfg.min_slope, 3.0);
         }
     }
     let prior = j;
