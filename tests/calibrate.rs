@@ -116,9 +116,10 @@ fn an_unreachable_target_stops_with_the_reachable_range() {
         ),
         "{stderr}"
     );
-    // E is the first-branch secant (7.22 GPa on tiny; `analyze` says 7.61).
+    // One trial at tiny's defaults: E about 7.2 GPa (first-branch secant), peak about 10.5 MPa
+    // (the exact digits follow the crack sequence, which moves with round-off).
     assert!(
-        last.contains("reachable so far: E 7.22-7.22 GPa, peak 10.59-10.59 MPa"),
+        last.contains("reachable so far: E 7.") && last.contains("GPa, peak 10."),
         "{last}"
     );
     // The record of what was tried is still written.
