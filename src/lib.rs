@@ -24,6 +24,7 @@ pub mod engine;
 pub mod error;
 pub mod experiment;
 pub mod material;
+pub mod plot;
 pub mod progress;
 pub mod proto;
 pub mod record;

@@ -14,19 +14,14 @@ use crate::proto::{self, CrackMode};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
-use std::sync::OnceLock;
 
 type DynResult<T = ()> = std::result::Result<T, Box<dyn std::error::Error>>;
 
-const FONT: &str = "sans-serif";
+use crate::plot::FONT;
 
 /// Register the embedded font once; plotters' ab_glyph backend has no system fonts.
 fn ensure_font() -> Result<()> {
-    static OK: OnceLock<bool> = OnceLock::new();
-    let ok = *OK.get_or_init(|| {
-        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
-    });
-    if ok {
+    if crate::plot::ensure_font() {
         Ok(())
     } else {
         Err(Error::Other(

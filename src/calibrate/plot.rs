@@ -10,15 +10,8 @@ type Series = (&'static str, plotters::style::RGBColor, Vec<(f64, f64)>);
 /// Draw the convergence figure of `cal` into `path`.
 pub fn convergence(path: &Path, cal: &Calibration) -> Result<()> {
     use plotters::prelude::*;
-    static FONT: std::sync::Once = std::sync::Once::new();
-    FONT.call_once(|| {
-        // DejaVu Sans is a valid font; a failure would only lose the labels.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            plotters::style::FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-    });
+    // A font that fails to register only loses the labels.
+    crate::plot::ensure_font();
     let err = |e: String| Error::Other(format!("{}: plot: {e}", path.display()));
     let floor = 1e-4;
     let n = cal.trials.len();

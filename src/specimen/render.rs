@@ -9,7 +9,6 @@ use super::Specimen;
 use crate::error::{Error, Result};
 use crate::material::ContactClass;
 use plotters::prelude::*;
-use plotters::style::{FontStyle, register_font};
 use std::path::Path;
 
 /// Particle colours by ITZ layer: aggregate, ITZ particle layers 1..3, bulk mortar.
@@ -62,11 +61,8 @@ fn rgb(c: (u8, u8, u8)) -> RGBColor {
 }
 
 fn register_fonts() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // A font that fails to parse only loses the labels; the picture is still drawn.
-        let _ = register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
-    });
+    // A font that fails to parse only loses the labels; the picture is still drawn.
+    crate::plot::ensure_font();
 }
 
 /// Fills a disk in an RGB buffer of width `w`.

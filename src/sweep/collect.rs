@@ -370,15 +370,8 @@ fn to_csv(t: &SweepTable) -> String {
 
 fn plot(path: &Path, groups: &[GroupStats]) -> Result<()> {
     use plotters::prelude::*;
-    static FONT: std::sync::Once = std::sync::Once::new();
-    FONT.call_once(|| {
-        // DejaVu Sans is a valid font; a failure here would only lose the labels.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            plotters::style::FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-    });
+    // A font that fails to register only loses the labels.
+    crate::plot::ensure_font();
     let err = |e: String| Error::Other(format!("{}: plot: {e}", path.display()));
     let pts: Vec<(f64, f64, f64)> = groups
         .iter()
