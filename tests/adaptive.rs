@@ -5,8 +5,6 @@ use itzdem::experiment::run_to_log;
 use itzdem::experiment::uniaxial::RunOptions;
 use itzdem::record::{LogReader, RecorderOptions};
 use std::path::Path;
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 
 #[test]
 fn adaptive_rate_speeds_up_quiet_loading_and_falls_back_when_cracking() {
@@ -19,10 +17,7 @@ fn adaptive_rate_speeds_up_quiet_loading_and_falls_back_when_cracking() {
     let dir = std::env::temp_dir().join(format!("itzdem-adaptive-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("run.mcap");
-    let opts = RunOptions {
-        quiet: true,
-        interrupt: Arc::new(AtomicBool::new(false)),
-    };
+    let opts = RunOptions::quiet();
     let (o, _) = run_to_log(
         &spec,
         &lp,

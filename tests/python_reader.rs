@@ -161,18 +161,13 @@ fn python_decodes_a_fresh_real_run() {
     use itzdem::config::LoadedPipeline;
     use itzdem::experiment::run_to_log;
     use itzdem::experiment::uniaxial::RunOptions;
-    use std::sync::Arc;
-    use std::sync::atomic::AtomicBool;
 
     let dir = std::env::temp_dir().join(format!("itzdem-pyreal-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let log = dir.join("run.mcap");
     let lp = LoadedPipeline::load(Some(Path::new("pipelines/tiny.toml"))).unwrap();
     let (spec, _) = itzdem::specimen::build(&lp).unwrap();
-    let opts = RunOptions {
-        quiet: true,
-        interrupt: Arc::new(AtomicBool::new(false)),
-    };
+    let opts = RunOptions::quiet();
     let (o, _) = run_to_log(&spec, &lp, &log, RecorderOptions::default(), &opts).unwrap();
 
     let j = read_with_python(&log);

@@ -9,8 +9,6 @@ use itzdem::experiment::uniaxial::RunOptions;
 use itzdem::record::{LogReader, RecorderOptions};
 use itzdem::specimen;
 use std::path::Path;
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 
 const SAMPLE: &str = "data-samples/tiny/run.mcap";
 
@@ -134,10 +132,7 @@ fn rerunning_the_sample_pipeline_reproduces_its_cracks_bit_for_bit() {
     let (spec, _) = specimen::build(&lp).unwrap();
     let out = tempdir("golden-rerun");
     let path = out.join("run.mcap");
-    let opts = RunOptions {
-        quiet: true,
-        interrupt: Arc::new(AtomicBool::new(false)),
-    };
+    let opts = RunOptions::quiet();
     let (outcome, _) = run_to_log(
         &spec,
         &lp,

@@ -63,6 +63,16 @@ pub struct RunOptions {
     pub interrupt: Arc<AtomicBool>,
 }
 
+impl RunOptions {
+    /// No progress output and no interrupt source: for tests and embedded use.
+    pub fn quiet() -> RunOptions {
+        RunOptions {
+            quiet: true,
+            interrupt: Arc::new(AtomicBool::new(false)),
+        }
+    }
+}
+
 struct Counters {
     total: u64,
     tensile: u64,
