@@ -456,6 +456,16 @@ pub fn analyze(
         states.push(st);
     }
 
+    if data
+        .run
+        .is_some_and(|r| r.levers.iter().any(|l| l == "rigid_aggregates"))
+    {
+        warnings.push(
+            "rigid aggregates (loading.rigid_aggregates): bonds inside aggregates were not \
+             computed, so aggregate cracks cannot occur in this run"
+                .into(),
+        );
+    }
     let run = data.run.map(|r| RunSummary {
         steps: r.steps,
         wall_seconds: r.wall_seconds,

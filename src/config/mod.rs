@@ -242,6 +242,11 @@ pub struct LoadingConfig {
     /// E_aggregate / E_mortar makes both stable at the mortar's dt. Changes inertia only.
     #[serde(default = "one")]
     pub aggregate_mass_scaling: f64,
+    /// Rigid aggregates (PFC clumps): each aggregate moves as one rigid body, the bonds
+    /// inside it are not computed (so aggregate cracks cannot occur) and the time step comes
+    /// from the mortar and ITZ contacts. Off by default.
+    #[serde(default)]
+    pub rigid_aggregates: bool,
     /// Adaptive loading rate (off by default); see [`AdaptiveLoading`].
     #[serde(default)]
     pub adaptive: AdaptiveLoading,
@@ -286,6 +291,7 @@ impl Default for LoadingConfig {
             timestep_safety: default_safety(),
             density_scaling: 1.0,
             aggregate_mass_scaling: 1.0,
+            rigid_aggregates: false,
             adaptive: AdaptiveLoading::default(),
             stop_post_peak_fraction: default_stop(),
             max_strain: default_max_strain(),
@@ -435,6 +441,9 @@ impl Pipeline {
                 "aggregate_mass_scaling={}",
                 l.aggregate_mass_scaling
             ));
+        }
+        if l.rigid_aggregates {
+            v.push("rigid_aggregates".to_string());
         }
         if l.adaptive.enabled {
             v.push(format!(

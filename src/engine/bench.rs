@@ -236,6 +236,10 @@ pub struct BenchReport {
     pub cpu_ms_per_step: f64,
     /// Wall ms per step in (rebuild, contact forces, platens + breaks, gather + integrate).
     pub stage_ms: [f64; 4],
+    /// The run's time step (s): with ms/step it sets the simulated time per wall second.
+    pub timestep: f64,
+    /// Rigid aggregates (0 unless `loading.rigid_aggregates`).
+    pub rigid_bodies: usize,
 }
 
 /// Times `steps` loaded steps (platens moving at the pipeline's velocity) after `warmup`
@@ -274,6 +278,8 @@ pub fn run_bench(
         peak_rss_mb: peak_rss_mb(),
         cpu_ms_per_step: 1e3 * cpu / steps.max(1) as f64,
         stage_ms: [per(0), per(1), per(2), per(3)],
+        timestep: e.dt(),
+        rigid_bodies: e.num_rigid_bodies(),
     })
 }
 

@@ -18,7 +18,7 @@ pub(super) struct Partial {
 
 /// Local non-viscous damping of one component: `F - alpha |F| sign(v)`.
 #[inline]
-fn damp(f: f64, v: f64, alpha: f64) -> f64 {
+pub(super) fn damp(f: f64, v: f64, alpha: f64) -> f64 {
     // sign(v) |F| as one sign copy: the same value as `f.abs() * v.signum()` for v != 0
     // (and v NaN, caught by the guard), without signum's branches.
     let d = alpha * f.abs();

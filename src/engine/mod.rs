@@ -20,6 +20,7 @@ pub mod bench;
 mod forces;
 mod integrate;
 mod neighbors;
+mod rigid;
 mod timestep;
 
 use crate::config::Pipeline;
@@ -162,6 +163,10 @@ pub struct Engine {
     bond_contact: Vec<u32>,
     /// Bond ids sorted by (i, j), for merging.
     bond_sorted: Vec<u32>,
+    /// Per bond: inside one rigid aggregate, so never a contact (empty when none are rigid).
+    bond_rigid: Vec<bool>,
+    /// Rigid aggregates (`loading.rigid_aggregates`).
+    bodies: Option<rigid::Bodies>,
 
     props: [ContactProps; N_CLASSES],
     /// Per class 1/kappa* and 1/kappa_bar (0 where a ratio is 0: no shear stiffness).
@@ -265,6 +270,24 @@ impl Engine {
             inv_inertia.push(2.0 / (m * r * r));
             particle_class.push(cls as u8);
         }
+        let bodies = p
+            .loading
+            .rigid_aggregates
+            .then(|| rigid::Bodies::new(specimen, &mass));
+        let mut bond_rigid = Vec::new();
+        if let Some(bd) = &bodies {
+            for k in 0..n {
+                if bd.body_of[k] != rigid::NO_BODY {
+                    // Moved by their body, not by their own forces.
+                    inv_mass[k] = 0.0;
+                    inv_inertia[k] = 0.0;
+                }
+            }
+            bond_rigid = bond_pairs
+                .iter()
+                .map(|&[i, j]| bd.same(i as usize, j as usize))
+                .collect();
+        }
         let max_radius = parts.radius.iter().fold(0.0f64, |a, &r| a.max(r));
         let min_radius = parts.radius.iter().fold(f64::INFINITY, |a, &r| a.min(r));
         let (mut xmin, mut xmax, mut ymin, mut ymax) = bbox(&parts.x, &parts.y, &parts.radius);
@@ -310,6 +333,8 @@ impl Engine {
             bond_contact: vec![0; b.len()],
             bond_pairs,
             bond_sorted,
+            bond_rigid,
+            bodies,
             inv_kappa: props.map(|p| {
                 [
                     contact::linear::shear_stiffness(1.0, p.linear_stiffness_ratio),
@@ -374,8 +399,16 @@ impl Engine {
         self.inv_mass[k] = 0.0;
         self.inv_inertia[k] = 0.0;
     }
-    /// Makes a fixed particle free again (its velocity is kept).
+    /// Makes a fixed particle free again (its velocity is kept). A member of a rigid
+    /// aggregate stays driven by its body.
     pub fn release(&mut self, k: usize) {
+        if self
+            .bodies
+            .as_ref()
+            .is_some_and(|b| b.body_of[k] != rigid::NO_BODY)
+        {
+            return;
+        }
         let r = self.radius[k];
         self.inv_mass[k] = 1.0 / self.mass[k];
         self.inv_inertia[k] = 2.0 / (self.mass[k] * r * r);
@@ -401,6 +434,10 @@ impl Engine {
     pub fn stage_seconds(&self) -> [f64; 4] {
         self.stage_seconds
     }
+    /// Number of rigid aggregates (0 when `loading.rigid_aggregates` is off).
+    pub fn num_rigid_bodies(&self) -> usize {
+        self.bodies.as_ref().map_or(0, |b| b.len())
+    }
     /// Neighbour-list rebuilds so far (the first one at construction included).
     pub fn rebuild_count(&self) -> u64 {
         self.rebuilds
@@ -419,6 +456,10 @@ impl Engine {
         self.resolve_breaks();
         let t3 = Instant::now();
         self.gather_integrate()?;
+        if self.bodies.is_some() {
+            let members_max2 = self.integrate_bodies();
+            self.max_disp = self.max_disp.max(members_max2.sqrt());
+        }
         let t4 = Instant::now();
         for (acc, (a, b)) in
             self.stage_seconds
@@ -531,7 +572,7 @@ impl Engine {
 
     /// Bond `k`'s forces in f64 (zeros if broken).
     pub fn bond_force(&self, k: usize) -> BondForces {
-        if self.bond_state[k] == BOND_INTACT {
+        if self.bond_state[k] == BOND_INTACT && !self.bond_rigid.get(k).copied().unwrap_or(false) {
             self.hist[self.bond_contact[k] as usize].bond
         } else {
             BondForces::default()
@@ -581,7 +622,20 @@ impl Engine {
     /// stored bond and shear forces with the linear normal force at the current gap.
     pub fn unbalanced_force_ratio(&self) -> f64 {
         let n = self.x.len();
-        let unbalanced: f64 = (0..n).map(|k| self.fx[k].hypot(self.fy[k])).sum::<f64>() / n as f64;
+        // A rigid aggregate counts once, with its net force; its members' own (external
+        // contact) forces are not out of balance.
+        let unbalanced: f64 = match &self.bodies {
+            None => (0..n).map(|k| self.fx[k].hypot(self.fy[k])).sum::<f64>() / n as f64,
+            Some(bd) => {
+                let free: f64 = (0..n)
+                    .filter(|&k| bd.body_of[k] == rigid::NO_BODY)
+                    .map(|k| self.fx[k].hypot(self.fy[k]))
+                    .sum();
+                let bodies: f64 = (0..bd.len()).map(|b| bd.fx[b].hypot(bd.fy[b])).sum();
+                let n_free = bd.body_of.iter().filter(|&&b| b == rigid::NO_BODY).count();
+                (free + bodies) / (n_free + bd.len()).max(1) as f64
+            }
+        };
         let mut sum = 0.0;
         let mut count = 0usize;
         let mut add = |f: f64| {

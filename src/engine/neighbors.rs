@@ -91,6 +91,9 @@ impl Engine {
                             continue;
                         }
                         let j_ = j as usize;
+                        if self.bodies.as_ref().is_some_and(|b| b.same(i, j_)) {
+                            continue;
+                        }
                         let reach = self.radius[i] + self.radius[j_] + self.skin;
                         let dx = self.x[j_] - self.x[i];
                         let dy = self.y[j_] - self.y[i];
@@ -117,7 +120,14 @@ impl Engine {
         let mut old = 0;
         let nb = self.bond_sorted.len();
         loop {
-            while b < nb && self.bond_state[self.bond_sorted[b] as usize] != BOND_INTACT {
+            while b < nb
+                && (self.bond_state[self.bond_sorted[b] as usize] != BOND_INTACT
+                    || self
+                        .bond_rigid
+                        .get(self.bond_sorted[b] as usize)
+                        .copied()
+                        .unwrap_or(false))
+            {
                 b += 1;
             }
             let pa = g.new_pairs.get(a).copied();

@@ -47,12 +47,38 @@ impl Engine {
                 kt[k] += kn + ks;
                 kr[k] += ks * r * r;
             }
+            if self
+                .bodies
+                .as_ref()
+                .is_some_and(|b| b.body_of[k] != super::rigid::NO_BODY)
+            {
+                continue; // counted with its body below
+            }
             if kt[k] > 0.0 {
                 dt = dt.min((self.mass[k] / kt[k]).sqrt());
             }
             if kr[k] > 0.0 {
                 let r = self.radius[k];
                 dt = dt.min((0.5 * self.mass[k] * r * r / kr[k]).sqrt());
+            }
+        }
+        if let Some(bd) = &self.bodies {
+            // A rigid body: its mass against all its members' springs, its moment of inertia
+            // against those springs' stiffness times the squared arm from the centroid.
+            for b in 0..bd.len() {
+                let (mut kt_b, mut kr_b) = (0.0, 0.0);
+                for &k in bd.members(b) {
+                    let k = k as usize;
+                    let (ax, ay) = bd.arm(k);
+                    kt_b += kt[k];
+                    kr_b += kr[k] + kt[k] * (ax * ax + ay * ay);
+                }
+                if kt_b > 0.0 {
+                    dt = dt.min((bd.mass[b] / kt_b).sqrt());
+                }
+                if kr_b > 0.0 {
+                    dt = dt.min((bd.inertia[b] / kr_b).sqrt());
+                }
             }
         }
         if dt.is_finite() {

@@ -1,10 +1,39 @@
 //! Thread-count independence: 1,000 loaded steps of a synthetic specimen in which bonds break
-//! give bitwise-identical particle state, bond states and break events on 1 and 2 threads.
+//! give bitwise-identical particle state, bond states and break events on 1 and 2 threads,
+//! with deformable and with rigid aggregates.
 use crate::common::pipeline;
 use itzdem::config::ItzPreset;
 use itzdem::engine::{BreakEvent, Engine, bench::bench_specimen};
+use itzdem::material::ContactClass;
+use itzdem::specimen::{Phase, Specimen};
 
-fn run(threads: usize) -> (Vec<u64>, Vec<u8>, Vec<BreakEvent>) {
+/// Marks the particles within 2.5 mm of a few centres as aggregates (one id each), with
+/// aggregate bonds inside and ITZ-1 bonds across their boundary.
+fn with_aggregates(s: &mut Specimen) {
+    let (w, h) = (s.width, s.height);
+    let centres = [(0.3 * w, 0.3 * h), (0.7 * w, 0.5 * h), (0.4 * w, 0.75 * h)];
+    let p = &mut s.particles;
+    for k in 0..p.len() {
+        for (id, &(cx, cy)) in centres.iter().enumerate() {
+            if (p.x[k] - cx).hypot(p.y[k] - cy) < 2.5e-3 {
+                p.phase[k] = Phase::Aggregate;
+                p.aggregate_id[k] = id as i32;
+                p.itz_layer[k] = 0;
+            }
+        }
+    }
+    for b in 0..s.bonds.len() {
+        let (i, j) = (s.bonds.i[b] as usize, s.bonds.j[b] as usize);
+        let agg = [i, j].map(|k| p.phase[k] == Phase::Aggregate);
+        s.bonds.class[b] = match agg {
+            [true, true] => ContactClass::Aggregate,
+            [false, false] => ContactClass::Mortar,
+            _ => ContactClass::Itz1,
+        };
+    }
+}
+
+fn run(threads: usize, rigid: bool) -> (Vec<u64>, Vec<u8>, Vec<BreakEvent>) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -15,7 +44,11 @@ fn run(threads: usize) -> (Vec<u64>, Vec<u8>, Vec<BreakEvent>) {
         p.loading.damping = 0.7;
         p.materials.mortar.tensile_strength_mpa = 0.5;
         p.materials.mortar.cohesion_mpa = 0.5;
-        let s = bench_specimen(9000, 3);
+        let mut s = bench_specimen(9000, 3);
+        if rigid {
+            with_aggregates(&mut s);
+            p.loading.rigid_aggregates = true;
+        }
         let mut e = Engine::new(&s, &p).unwrap();
         e.install_platens();
         e.set_platen_velocity(2.0);
@@ -36,8 +69,18 @@ fn run(threads: usize) -> (Vec<u64>, Vec<u8>, Vec<BreakEvent>) {
 
 #[test]
 fn one_and_two_threads_are_bitwise_identical() {
-    let a = run(1);
-    let b = run(2);
+    let a = run(1, false);
+    let b = run(2, false);
+    assert!(a.2.len() > 10, "bonds must break: {} breaks", a.2.len());
+    assert!(a.0 == b.0, "particle state differs");
+    assert_eq!(a.1, b.1);
+    assert_eq!(a.2, b.2);
+}
+
+#[test]
+fn one_and_two_threads_are_bitwise_identical_with_rigid_aggregates() {
+    let a = run(1, true);
+    let b = run(2, true);
     assert!(a.2.len() > 10, "bonds must break: {} breaks", a.2.len());
     assert!(a.0 == b.0, "particle state differs");
     assert_eq!(a.1, b.1);

@@ -10,4 +10,5 @@ mod determinism;
 mod divergence;
 mod dynamics;
 mod lattice;
+mod rigid;
 mod stiffness;

@@ -60,6 +60,8 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             "peak_rss_mb": r.peak_rss_mb,
             "cpu_ms_per_step": r.cpu_ms_per_step,
             "stage_ms": r.stage_ms,
+            "timestep_s": r.timestep,
+            "rigid_bodies": r.rigid_bodies,
         });
         println!("{v}");
     } else {
@@ -78,6 +80,12 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
         println!(
             "stages (ms/step): rebuild {:.3}  contacts {:.3}  platens+breaks {:.3}  gather+integrate {:.3}",
             r.stage_ms[0], r.stage_ms[1], r.stage_ms[2], r.stage_ms[3]
+        );
+        println!(
+            "timestep {:.4e} s  rigid bodies {}  simulated {:.3} us per wall second",
+            r.timestep,
+            r.rigid_bodies,
+            1e6 * r.timestep / (1e-3 * r.ms_per_step)
         );
     }
     Ok(())
