@@ -5,7 +5,7 @@
 //! Writes OUT/sweep.csv (one row per run), OUT/sweep.json (rows, groups, missing) and
 //! OUT/sweep.png (mean peak stress per group, error bars one standard deviation).
 
-use super::spec::{SEED_AXIS, SweepIndex};
+use super::spec::{MODE_AXIS, SEED_AXIS, SweepIndex};
 use crate::error::{Error, Result};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -116,6 +116,8 @@ impl SweepTable {
 struct Report {
     metrics: [Option<f64>; 4],
     stage_cracks: Vec<(String, Option<f64>)>,
+    /// `run.wall_seconds`: the run's own wall time, from its log.
+    wall_seconds: Option<f64>,
 }
 
 fn read_report(path: &Path) -> std::result::Result<Report, String> {
@@ -144,9 +146,14 @@ fn read_report(path: &Path) -> std::result::Result<Report, String> {
                 .collect()
         })
         .unwrap_or_default();
+    let wall_seconds = v
+        .get("run")
+        .and_then(|r| r.get("wall_seconds"))
+        .and_then(serde_json::Value::as_f64);
     Ok(Report {
         metrics,
         stage_cracks,
+        wall_seconds,
     })
 }
 
@@ -225,6 +232,7 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
     }
     let mut columns: Vec<String> = METRICS.iter().map(|s| s.to_string()).collect();
     columns.extend(stages.iter().map(|s| format!("cracks_total@{s}")));
+    columns.push("wall_seconds".into());
     let value_text = |v: &serde_json::Value| match v {
         serde_json::Value::String(s) => s.clone(),
         other => other.to_string(),
@@ -239,6 +247,7 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
                     .find(|(n, _)| n == s)
                     .and_then(|(_, t)| *t)
             }));
+            metrics.push(rep.wall_seconds);
             RunRow {
                 index: r.index,
                 id: r.id.clone(),
@@ -282,10 +291,44 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
         json,
         png,
     };
+    if index.axes.iter().any(|a| a == MODE_AXIS) {
+        let path = out.join(COMPARISON_JSON);
+        let text = serde_json::to_string_pretty(&comparison(&found))
+            .map_err(|e| Error::Other(e.to_string()))?;
+        std::fs::write(&path, text + "\n").map_err(|e| Error::io(&path, e))?;
+    }
     std::fs::write(&table.csv, to_csv(&table)).map_err(|e| Error::io(&table.csv, e))?;
     let text = serde_json::to_string_pretty(&table).map_err(|e| Error::Other(e.to_string()))?;
     std::fs::write(&table.json, text + "\n").map_err(|e| Error::io(&table.json, e))?;
     Ok(table)
+}
+
+/// OUT/comparison.json, written when the sweep has a `mode` axis (a lever study): one object
+/// per finished run with its mode, seed, headline numbers, cumulative cracks at the end of
+/// each stage and wall time.
+pub const COMPARISON_JSON: &str = "comparison.json";
+
+fn comparison(found: &[(&super::spec::IndexedRun, Report)]) -> Vec<serde_json::Value> {
+    found
+        .iter()
+        .map(|(r, rep)| {
+            let cracks: serde_json::Map<String, serde_json::Value> = rep
+                .stage_cracks
+                .iter()
+                .map(|(n, t)| (n.clone(), serde_json::json!(t)))
+                .collect();
+            serde_json::json!({
+                "id": r.id,
+                "mode": r.values.get(MODE_AXIS),
+                "seed": r.values.get(SEED_AXIS),
+                "peak_stress_mpa": rep.metrics[0],
+                "youngs_modulus_gpa": rep.metrics[2],
+                "poisson_ratio": rep.metrics[3],
+                "cracks_at_stage_end": cracks,
+                "wall_seconds": rep.wall_seconds,
+            })
+        })
+        .collect()
 }
 
 /// Groups in order of first appearance in the sweep (not among finished runs only, so the

@@ -8,6 +8,12 @@
 //! [[axes.param]]                          # any pipeline key, as a dotted path
 //! key = "loading.platen_velocity_m_s"
 //! values = [0.02, 0.01]
+//! [[axes.mode]]                           # named bundles of settings: one axis `mode`
+//! name = "faithful"
+//! set = {}
+//! [[axes.mode]]
+//! name = "rigid"
+//! set = { "loading.rigid_aggregates" = true }
 //! [slurm]                                 # all optional
 //! cpus_per_task = 2
 //! time = "01:00:00"
@@ -34,6 +40,8 @@ use std::path::{Path, PathBuf};
 pub const SEED_AXIS: &str = "seed";
 /// Axis name of the ITZ preset axis.
 pub const ITZ_AXIS: &str = "itz.preset";
+/// Axis name of the named-mode axis (`[[axes.mode]]`).
+pub const MODE_AXIS: &str = "mode";
 /// Longest readable part of a run id before the hash.
 const MAX_READABLE: usize = 80;
 
@@ -56,6 +64,17 @@ struct AxesFile {
     itz_presets: Option<Vec<String>>,
     #[serde(default)]
     param: Vec<ParamAxis>,
+    #[serde(default)]
+    mode: Vec<ModeAxis>,
+}
+
+/// One value of the `mode` axis: a name and the dotted pipeline keys it sets.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModeAxis {
+    name: String,
+    #[serde(default)]
+    set: toml::Table,
 }
 
 #[derive(Debug, Deserialize)]
@@ -192,12 +211,23 @@ impl Sweep {
             let id = run_id(&values);
             let mut table = base_value.clone();
             for (key, value) in &values {
-                set_dotted(&mut table, key, value.clone()).map_err(|allowed| Error::Config {
-                    file: source.to_string(),
-                    key: key.clone(),
-                    got: display_value(value),
-                    allowed,
-                })?;
+                let sets: Vec<(String, toml::Value)> = if key == MODE_AXIS {
+                    let name = display_value(value);
+                    let mode = file.axes.mode.iter().find(|m| m.name == name);
+                    mode.map(|m| flatten(&m.set)).unwrap_or_default()
+                } else {
+                    vec![(key.clone(), value.clone())]
+                };
+                for (key, value) in sets {
+                    set_dotted(&mut table, &key, value.clone()).map_err(|allowed| {
+                        Error::Config {
+                            file: source.to_string(),
+                            key: key.clone(),
+                            got: display_value(&value),
+                            allowed,
+                        }
+                    })?;
+                }
             }
             let merged = toml::to_string(&table).map_err(|e| parse_err(e.to_string()))?;
             let run_source = format!("{source} (run {id})");
@@ -358,6 +388,32 @@ fn axis_list(a: &AxesFile, source: &str) -> Result<Vec<Axis>> {
     for p in &a.param {
         axes.push((p.key.clone(), p.values.clone()));
     }
+    if !a.mode.is_empty() {
+        for (i, m) in a.mode.iter().enumerate() {
+            if m.name.is_empty() || a.mode[..i].iter().any(|o| o.name == m.name) {
+                return Err(err(format!(
+                    "`axes.mode` name `{}` is empty or repeated",
+                    m.name
+                )));
+            }
+            if let Some((k, _)) = flatten(&m.set)
+                .into_iter()
+                .find(|(k, _)| k.is_empty() || k.split('.').any(str::is_empty))
+            {
+                return Err(err(format!(
+                    "`axes.mode` `{}`: `{k}` is not a dotted pipeline key",
+                    m.name
+                )));
+            }
+        }
+        axes.push((
+            MODE_AXIS.into(),
+            a.mode
+                .iter()
+                .map(|m| toml::Value::String(m.name.clone()))
+                .collect(),
+        ));
+    }
     for (i, (key, values)) in axes.iter().enumerate() {
         if values.is_empty() {
             return Err(err(format!("axis `{key}` has no values")));
@@ -374,6 +430,28 @@ fn axis_list(a: &AxesFile, source: &str) -> Result<Vec<Axis>> {
         }
     }
     Ok(axes)
+}
+
+/// A mode's settings as (dotted key, value), whether written `"a.b" = v` or `a.b = v` (which
+/// TOML reads as nested tables); sorted by key, so the order of application is fixed.
+fn flatten(t: &toml::Table) -> Vec<(String, toml::Value)> {
+    fn walk(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
+        for (k, v) in t {
+            let key = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            match v {
+                toml::Value::Table(inner) => walk(&key, inner, out),
+                _ => out.push((key, v.clone())),
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk("", t, &mut out);
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
 }
 
 /// Cartesian product, first axis slowest, so runs differing only in the last axis are adjacent.
@@ -547,6 +625,48 @@ mod tests {
 
     fn load(text: &str) -> Result<Sweep> {
         Sweep::from_toml(text, "test-sweep.toml", &small_dir())
+    }
+
+    #[test]
+    fn modes_set_several_keys_and_nested_forms_agree() {
+        let s = load(
+            r#"
+            base = "small.toml"
+            [axes]
+            seeds = [1, 2]
+            [[axes.mode]]
+            name = "faithful"
+            [[axes.mode]]
+            name = "fast"
+            set = { "loading.rigid_aggregates" = true, loading.adaptive.enabled = true }
+            "#,
+        )
+        .unwrap();
+        assert_eq!(s.axes, ["seed", "mode"]);
+        assert_eq!(s.runs.len(), 4);
+        let p = |k: usize| Pipeline::from_toml(&s.runs[k].pipeline_text, "run").unwrap();
+        assert!(!p(0).loading.rigid_aggregates && !p(0).loading.adaptive.enabled);
+        assert!(p(1).loading.rigid_aggregates && p(1).loading.adaptive.enabled);
+        assert_eq!(s.runs[1].values[1].1, toml::Value::String("fast".into()));
+        let bad = load(
+            r#"
+            base = "small.toml"
+            [[axes.mode]]
+            name = "x"
+            set = { "loading.no_such_key" = 1 }
+            "#,
+        );
+        assert!(bad.unwrap_err().to_string().contains("no_such_key"));
+        let twice = load(
+            r#"
+            base = "small.toml"
+            [[axes.mode]]
+            name = "x"
+            [[axes.mode]]
+            name = "x"
+            "#,
+        );
+        assert!(twice.unwrap_err().to_string().contains("repeated"));
     }
 
     #[test]
