@@ -201,6 +201,10 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
         if !super::is_finished(&dir) {
             let reason = if !dir.join(super::RUN_MCAP).is_file() {
                 "no run.mcap"
+            } else if std::fs::read_to_string(dir.join(super::REPORT_JSON))
+                .is_ok_and(|t| t.contains("\"interrupted\""))
+            {
+                "interrupted: its report covers only part of the test"
             } else {
                 "report.json missing or unreadable"
             };
@@ -512,6 +516,7 @@ mod tests {
         let rep = serde_json::json!({
             "peak_stress_mpa": peak, "peak_strain": 0.002, "youngs_modulus_gpa": e,
             "poisson_ratio": null, "stages": stages,
+            "run": {"wall_seconds": 100.0, "end_reason": "completed"},
         });
         std::fs::write(dir.join("report.json"), rep.to_string()).unwrap();
     }
@@ -559,7 +564,8 @@ mod tests {
                 "youngs_modulus_gpa",
                 "poisson_ratio",
                 "cracks_total@peak",
-                "cracks_total@end"
+                "cracks_total@end",
+                "wall_seconds"
             ]
         );
         assert_eq!(t.rows.len(), 4);
@@ -591,13 +597,25 @@ mod tests {
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(lines.len(), 5);
         assert!(lines[0].starts_with("index,id,seed,itz.preset,peak_stress_mpa,"));
-        assert_eq!(lines[1], "0,a1,1,table2,30.0,0.002,20.0,,10.0,40.0");
+        assert_eq!(lines[1], "0,a1,1,table2,30.0,0.002,20.0,,10.0,40.0,100.0");
         let json: serde_json::Value =
             serde_json::from_slice(&std::fs::read(out.join("sweep.json")).unwrap()).unwrap();
         assert_eq!(json["missing"][0]["id"], "b2");
         let png = std::fs::read(out.join("sweep.png")).unwrap();
         assert_eq!(&png[..4], b"\x89PNG");
         assert!(t.summary().contains("missing b2"));
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn an_interrupted_run_is_not_finished() {
+        let out = tempdir("interrupted");
+        fake_run(&out, "r", 30.0, 20.0, &[("peak", 10)]);
+        assert!(super::super::is_finished(&out.join("r")));
+        let rep =
+            serde_json::json!({"peak_stress_mpa": 30.0, "run": {"end_reason": "interrupted"}});
+        std::fs::write(out.join("r/report.json"), rep.to_string()).unwrap();
+        assert!(!super::super::is_finished(&out.join("r")));
         std::fs::remove_dir_all(&out).unwrap();
     }
 

@@ -33,12 +33,21 @@ pub const RUN_LOG: &str = "run.log";
 pub const REPORT_JSON: &str = "report.json";
 pub const RUN_MCAP: &str = "run.mcap";
 
-/// True when `dir` holds a finished run: `run.mcap` is a file and `report.json` parses.
+/// True when `dir` holds a finished run: `run.mcap` is a file and `report.json` parses and
+/// does not say the run was interrupted.
 pub fn is_finished(dir: &Path) -> bool {
+    // An interrupted run (Ctrl-C, SIGTERM, a Slurm time limit) is analysed too, but its
+    // report covers only part of the test: it must run again, not count.
     dir.join(RUN_MCAP).is_file()
         && std::fs::read(dir.join(REPORT_JSON))
             .ok()
-            .is_some_and(|b| serde_json::from_slice::<serde_json::Value>(&b).is_ok())
+            .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+            .is_some_and(|v| {
+                v.get("run")
+                    .and_then(|r| r.get("end_reason"))
+                    .and_then(|e| e.as_str())
+                    != Some("interrupted")
+            })
 }
 
 /// A fresh, empty temporary folder for a unit test.
