@@ -32,6 +32,9 @@ pub enum Error {
     /// A log that is not a readable itzdem MCAP file.
     #[error("{path}: {message}")]
     Log { path: PathBuf, message: String },
+    /// A checkpoint that cannot be written, read, or used for this run (`run --resume`).
+    #[error("{path}: {message}")]
+    Checkpoint { path: PathBuf, message: String },
     /// Anything else, with context.
     #[error("{0}")]
     Other(String),

@@ -4,30 +4,30 @@
 use super::{AnalysisConfig, FrameSource, Report, RunData};
 use crate::error::{Error, Result};
 use crate::proto;
-use crate::record::{FrameRef, LogReader};
-use std::path::Path;
+use crate::record::{FrameRef, LogChain};
+use std::path::{Path, PathBuf};
 
-/// Particle frames served from a log, one at a time.
+/// Particle frames served from a chain of log segments, one at a time.
 struct LogFrames<'a> {
-    reader: &'a LogReader,
-    index: Vec<FrameRef>,
+    chain: &'a LogChain,
+    index: Vec<(usize, FrameRef)>,
 }
 
 impl FrameSource for LogFrames<'_> {
     fn frame_steps(&self) -> Vec<u64> {
-        self.index.iter().map(|f| f.step).collect()
+        self.index.iter().map(|f| f.1.step).collect()
     }
 
     fn load(&mut self, step: u64) -> Result<proto::ParticleFrame> {
-        let frame = self
+        let (segment, frame) = self
             .index
             .iter()
-            .find(|f| f.step == step)
+            .find(|f| f.1.step == step)
             .ok_or_else(|| Error::Log {
-                path: self.reader.path().to_path_buf(),
+                path: self.chain.segments()[0].path().to_path_buf(),
                 message: format!("no /particles frame at step {step}"),
             })?;
-        self.reader.particle_frame(frame)
+        self.chain.particle_frame(*segment, frame)
     }
 }
 
@@ -48,31 +48,46 @@ pub fn config_from_pipeline_text(text: &str, source: &str) -> Result<AnalysisCon
     }
 }
 
-/// Analyse the log at `path` into `out_dir` (report.json, report.md, figures).
-/// `config` overrides the settings stored with the log's pipeline.
+/// Analyse the log at `path` into `out_dir` (report.json, report.md, figures). `path` is a
+/// log file, or a run folder whose segments (`run.mcap`, `run.1.mcap`, ...) are read as one
+/// chain. `config` overrides the settings stored with the log's pipeline.
 pub fn analyze_log(path: &Path, config: Option<&Path>, out_dir: &Path) -> Result<Report> {
-    let reader = LogReader::open(path)?;
-    let specimen = reader.specimen()?;
+    let chain = if path.is_dir() {
+        LogChain::open_dir(path)?
+    } else {
+        LogChain::open(&[path.to_path_buf()])?
+    };
+    analyze_chain(&chain, config, out_dir)
+}
+
+/// Analyse the log segments `paths` (in order, see [`LogChain`]) as one run.
+pub fn analyze_logs(paths: &[PathBuf], config: Option<&Path>, out_dir: &Path) -> Result<Report> {
+    analyze_chain(&LogChain::open(paths)?, config, out_dir)
+}
+
+fn analyze_chain(chain: &LogChain, config: Option<&Path>, out_dir: &Path) -> Result<Report> {
+    let specimen = chain.specimen()?;
+    let first = chain.segments()[0].path();
     let cfg = match config {
         Some(c) => AnalysisConfig::load(Some(c))?,
         None => config_from_pipeline_text(
             &specimen.pipeline_toml,
-            &format!("{} (stored pipeline)", path.display()),
+            &format!("{} (stored pipeline)", first.display()),
         )?,
     };
-    let stress = reader.stress()?;
-    let cracks = reader.cracks()?;
-    let run = reader.run_info();
+    let stress = chain.stress()?;
+    let cracks = chain.cracks()?;
+    let run = chain.run_info();
     let data = RunData {
         specimen: &specimen,
         stress: &stress,
         cracks: &cracks,
         run: run.as_ref(),
-        truncated: reader.truncated().map(str::to_string),
+        truncated: chain.truncated().map(str::to_string),
     };
     let mut frames = LogFrames {
-        reader: &reader,
-        index: reader.particle_frame_index(),
+        chain,
+        index: chain.particle_frame_index(),
     };
     let report = super::analyze(&data, &mut frames, &cfg)?;
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;

@@ -21,7 +21,7 @@ pub mod patterns;
 pub mod report;
 
 pub use config::{AnalysisConfig, DisplacementWindow};
-pub use log::{analyze_log, config_from_pipeline_text};
+pub use log::{analyze_log, analyze_logs, config_from_pipeline_text};
 pub use report::write_outputs;
 
 use crate::error::{Error, Result};

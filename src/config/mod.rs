@@ -359,6 +359,13 @@ pub struct RecordingConfig {
     /// Write the Foxglove `/viz/*` channels.
     #[serde(default = "yes")]
     pub viz: bool,
+    /// Write `checkpoint.pb.zst` (for `itzdem run --resume`) every this many wall-clock
+    /// seconds of the loading phase; 0 = off.
+    #[serde(default = "default_checkpoint_seconds")]
+    pub checkpoint_every_seconds: f64,
+    /// Also write it every this many loading steps (reproducible; for tests); 0 = off.
+    #[serde(default)]
+    pub checkpoint_every_steps: u64,
 }
 
 fn default_particles_every() -> u64 {
@@ -373,6 +380,9 @@ fn default_stress_every() -> u64 {
 fn yes() -> bool {
     true
 }
+fn default_checkpoint_seconds() -> f64 {
+    300.0
+}
 
 impl Default for RecordingConfig {
     fn default() -> Self {
@@ -381,6 +391,8 @@ impl Default for RecordingConfig {
             bonds_every: default_bonds_every(),
             stress_every: default_stress_every(),
             viz: true,
+            checkpoint_every_seconds: default_checkpoint_seconds(),
+            checkpoint_every_steps: 0,
         }
     }
 }

@@ -398,5 +398,14 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
             return Err(c.fail(key, v, "must be at least 1"));
         }
     }
+    // A week at most: a longer period is surely a unit mistake (minutes or ms for seconds).
+    c.range(
+        "recording.checkpoint_every_seconds",
+        r.checkpoint_every_seconds,
+        0.0,
+        604800.0,
+        true,
+        true,
+    )?;
     Ok(())
 }

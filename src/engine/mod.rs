@@ -17,6 +17,7 @@
 //! per component (3.2). Disks have thickness `t = 1`: `m = rho pi R^2 t`, `I = m R^2 / 2`.
 
 pub mod bench;
+mod checkpoint;
 mod forces;
 mod integrate;
 mod neighbors;

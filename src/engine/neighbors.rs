@@ -209,7 +209,18 @@ impl Engine {
             }
         }
         std::mem::swap(&mut self.walls, &mut g.walls);
+        self.index_contacts();
+        self.x_ref.copy_from_slice(&self.x);
+        self.y_ref.copy_from_slice(&self.y);
+        self.max_disp = 0.0;
+        self.platens.travel = 0.0;
+        self.rebuilds += 1;
+    }
 
+    /// Derives everything the step reads from the contact and platen lists (contact runs,
+    /// packed words, cross slots, CSR adjacency, buffer sizes); also used after a restore.
+    pub(super) fn index_contacts(&mut self) {
+        let n = self.x.len();
         // Contact runs per first particle, and the CSR adjacency of the j-side slots.
         let nc = self.pairs.len();
         self.contact_start.clear();
@@ -281,11 +292,6 @@ impl Engine {
         self.break_bufs.resize_with(chunks, Vec::new);
         self.partials
             .resize(n.div_ceil(PARTICLE_CHUNK), Partial::default());
-        self.x_ref.copy_from_slice(&self.x);
-        self.y_ref.copy_from_slice(&self.y);
-        self.max_disp = 0.0;
-        self.platens.travel = 0.0;
-        self.rebuilds += 1;
     }
 }
 

@@ -1,5 +1,6 @@
 //! Stage 3, the scenario: what is done to a specimen. Plain functions over the engine and the
 //! recorder; the engine knows nothing of logging, the recorder nothing of physics.
+pub mod checkpoint;
 pub mod measure;
 pub mod uniaxial;
 
@@ -20,12 +21,47 @@ pub fn run_to_log(
     opts: &uniaxial::RunOptions,
 ) -> Result<(uniaxial::RunOutcome, u64)> {
     let mut rec = Recorder::create(path, rec_opts)?;
+    rec.write_specimen(&specimen_message(specimen, lp))?;
+    let outcome = uniaxial::run(specimen, lp, &mut rec, opts);
+    close(rec, lp, outcome)
+}
+
+/// The `/specimen` message of a run: the specimen with the run's pipeline text and seed.
+pub fn specimen_message(specimen: &Specimen, lp: &LoadedPipeline) -> crate::proto::Specimen {
     let props = crate::material::class_properties(&lp.pipeline);
     let mut msg = crate::specimen::io::to_proto(specimen, &props);
     msg.pipeline_toml.clone_from(&lp.text);
     msg.seed = lp.pipeline.seed;
-    rec.write_specimen(&msg)?;
-    let outcome = uniaxial::run(specimen, lp, &mut rec, opts);
+    msg
+}
+
+/// `itzdem run --resume`: continue the run of `r` (from [`checkpoint::prepare_resume`]) into
+/// the new log segment `r.segment_path`, which starts with `/specimen` and `/segment` and is
+/// closed like a first segment. Checkpoints go where `opts.checkpoint` says.
+pub fn resume_to_log(
+    r: &checkpoint::Resume,
+    rec_opts: RecorderOptions,
+    opts: &uniaxial::RunOptions,
+) -> Result<(uniaxial::RunOutcome, u64)> {
+    let mut rec = Recorder::create(&r.segment_path, rec_opts)?;
+    rec.write_specimen(&specimen_message(&r.specimen, &r.pipeline))?;
+    let outcome = uniaxial::resume(
+        &r.specimen,
+        &r.pipeline,
+        &mut rec,
+        opts,
+        &r.checkpoint,
+        r.segment,
+    );
+    close(rec, &r.pipeline, outcome)
+}
+
+/// Writes `/run` when the run got to an end, and finishes the log in any case.
+fn close(
+    mut rec: Recorder,
+    lp: &LoadedPipeline,
+    outcome: Result<uniaxial::RunOutcome>,
+) -> Result<(uniaxial::RunOutcome, u64)> {
     if let Ok(o) = &outcome {
         rec.write_run_info(&crate::proto::RunInfo {
             steps: o.steps,

@@ -3,18 +3,25 @@
 //! post-peak stress has fallen below a fraction of the peak, at the maximum strain, or when
 //! interrupted. The recorder is always left finishable: every error path returns after the
 //! last complete step so the caller can close the log.
+//!
+//! Checkpoints (`recording.checkpoint_every_*`, and on interrupt) are taken in the loading
+//! phase only (settling is short), after a complete step and its messages: the solver state
+//! plus the loop state below ([`Loading`], outcome counts, recorder counters). [`resume`]
+//! rebuilds both and enters the same loop, so the continuation is bitwise the same run.
+use super::checkpoint;
 use super::measure::{LateralGauge, axial_strain, axial_stress};
 use crate::config::LoadedPipeline;
 use crate::engine::{BreakEvent, Engine, FailureMode};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::material::N_CLASSES;
 use crate::progress::{Progress, Status};
 use crate::proto;
 use crate::record::Recorder;
 use crate::specimen::Specimen;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Why a run ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,6 +52,7 @@ impl EndReason {
 #[derive(Debug, Clone)]
 pub struct RunOutcome {
     pub steps: u64,
+    /// Wall-clock seconds of the whole run, earlier segments of a resumed run included.
     pub wall_seconds: f64,
     pub timestep: f64,
     pub peak_stress_mpa: f64,
@@ -54,6 +62,31 @@ pub struct RunOutcome {
     pub stress_samples: u64,
     pub particle_frames: u64,
     pub bond_frames: u64,
+    /// Checkpoints written by this process, the size of the last one (bytes on disk) and the
+    /// seconds spent writing them.
+    pub checkpoints: u64,
+    pub checkpoint_bytes: u64,
+    pub checkpoint_seconds: f64,
+}
+
+impl RunOutcome {
+    fn new(timestep: f64) -> RunOutcome {
+        RunOutcome {
+            steps: 0,
+            wall_seconds: 0.0,
+            timestep,
+            peak_stress_mpa: 0.0,
+            peak_strain: 0.0,
+            cracks: 0,
+            end: EndReason::MaxStrain,
+            stress_samples: 0,
+            particle_frames: 0,
+            bond_frames: 0,
+            checkpoints: 0,
+            checkpoint_bytes: 0,
+            checkpoint_seconds: 0.0,
+        }
+    }
 }
 
 /// Run options that are not part of the pipeline.
@@ -61,14 +94,18 @@ pub struct RunOptions {
     pub quiet: bool,
     /// Set by the signal handler; checked after every step.
     pub interrupt: Arc<AtomicBool>,
+    /// Where to write the checkpoint (`recording.checkpoint_every_*` say when, and on
+    /// interrupt); `None` writes none whatever the pipeline says.
+    pub checkpoint: Option<PathBuf>,
 }
 
 impl RunOptions {
-    /// No progress output and no interrupt source: for tests and embedded use.
+    /// No progress output, no interrupt source, no checkpoints: for tests and embedded use.
     pub fn quiet() -> RunOptions {
         RunOptions {
             quiet: true,
             interrupt: Arc::new(AtomicBool::new(false)),
+            checkpoint: None,
         }
     }
 }
@@ -78,6 +115,184 @@ struct Counters {
     tensile: u64,
     shear: u64,
     by_class: [u64; N_CLASSES],
+}
+
+/// The loading loop's state carried from one step to the next (what a checkpoint saves
+/// besides the solver).
+struct Loading {
+    start_step: u64,
+    h0: f64,
+    /// Positions and rotations at the start of loading (frames store displacements).
+    x_ref: Vec<f64>,
+    y_ref: Vec<f64>,
+    rot_ref: Vec<f64>,
+    /// Derived from `x_ref`, `y_ref` and the radii, so not saved.
+    gauge: LateralGauge,
+    counters: Counters,
+    /// Broken bonds per particle, for the viz damage field.
+    damage: Vec<f32>,
+    /// Cracks since the last `/viz/cracks` batch.
+    crack_batch: Vec<proto::Crack>,
+    peak: f64,
+    rate_factor: f64,
+    cracks_at_window_start: u64,
+}
+
+impl Loading {
+    /// The state at the first loading step: references from the settled specimen.
+    fn start(engine: &Engine, specimen: &Specimen) -> Loading {
+        let (b0, t0) = engine.platen_positions();
+        let x_ref = engine.x().to_vec();
+        let y_ref = engine.y().to_vec();
+        let gauge = LateralGauge::new(&x_ref, &y_ref, &specimen.particles.radius, 5, 3);
+        Loading {
+            start_step: engine.step_count(),
+            h0: t0 - b0,
+            rot_ref: engine.rotation().to_vec(),
+            x_ref,
+            y_ref,
+            gauge,
+            counters: Counters {
+                total: 0,
+                tensile: 0,
+                shear: 0,
+                by_class: [0; N_CLASSES],
+            },
+            damage: vec![0f32; specimen.particles.len()],
+            crack_batch: Vec::new(),
+            peak: 0.0,
+            rate_factor: 1.0,
+            cracks_at_window_start: 0,
+        }
+    }
+
+    fn save(&self, o: &RunOutcome, wall_seconds: f64, rec: &Recorder) -> proto::LoopState {
+        proto::LoopState {
+            start_step: self.start_step,
+            h0: self.h0,
+            x_ref: self.x_ref.clone(),
+            y_ref: self.y_ref.clone(),
+            rot_ref: self.rot_ref.clone(),
+            cracks_total: self.counters.total,
+            cracks_tensile: self.counters.tensile,
+            cracks_shear: self.counters.shear,
+            cracks_by_class: self.counters.by_class.to_vec(),
+            damage: self.damage.clone(),
+            crack_batch: self.crack_batch.clone(),
+            peak_stress_mpa: self.peak,
+            peak_strain: o.peak_strain,
+            rate_factor: self.rate_factor,
+            cracks_at_window_start: self.cracks_at_window_start,
+            stress_samples: o.stress_samples,
+            particle_frames: o.particle_frames,
+            bond_frames: o.bond_frames,
+            wall_seconds,
+            recorder: Some(rec.state()),
+        }
+    }
+
+    /// The saved state, checked against the specimen; fills the outcome's running counts.
+    fn restore(s: &proto::LoopState, specimen: &Specimen, o: &mut RunOutcome) -> Result<Loading> {
+        let n = specimen.particles.len();
+        for (name, len) in [
+            ("x_ref", s.x_ref.len()),
+            ("y_ref", s.y_ref.len()),
+            ("rot_ref", s.rot_ref.len()),
+            ("damage", s.damage.len()),
+        ] {
+            if len != n {
+                return Err(Error::Other(format!(
+                    "saved loop state does not fit the specimen: `{name}` has {len} entries, \
+                     the specimen {n} particles"
+                )));
+            }
+        }
+        let by_class: [u64; N_CLASSES] = s.cracks_by_class.as_slice().try_into().map_err(|_| {
+            Error::Other(format!(
+                "saved loop state: {} crack classes, expected {N_CLASSES}",
+                s.cracks_by_class.len()
+            ))
+        })?;
+        o.peak_stress_mpa = s.peak_stress_mpa;
+        o.peak_strain = s.peak_strain;
+        o.cracks = s.cracks_total;
+        o.stress_samples = s.stress_samples;
+        o.particle_frames = s.particle_frames;
+        o.bond_frames = s.bond_frames;
+        Ok(Loading {
+            start_step: s.start_step,
+            h0: s.h0,
+            gauge: LateralGauge::new(&s.x_ref, &s.y_ref, &specimen.particles.radius, 5, 3),
+            x_ref: s.x_ref.clone(),
+            y_ref: s.y_ref.clone(),
+            rot_ref: s.rot_ref.clone(),
+            counters: Counters {
+                total: s.cracks_total,
+                tensile: s.cracks_tensile,
+                shear: s.cracks_shear,
+                by_class,
+            },
+            damage: s.damage.clone(),
+            crack_batch: s.crack_batch.clone(),
+            peak: s.peak_stress_mpa,
+            rate_factor: s.rate_factor,
+            cracks_at_window_start: s.cracks_at_window_start,
+        })
+    }
+}
+
+/// When and where checkpoints go, and what identifies the run.
+struct Checkpointer {
+    path: PathBuf,
+    identity: u64,
+    segment: u32,
+    every_steps: u64,
+    every: Option<Duration>,
+    last: Instant,
+}
+
+impl Checkpointer {
+    fn new(opts: &RunOptions, lp: &LoadedPipeline, identity: u64, segment: u32) -> Option<Self> {
+        let r = &lp.pipeline.recording;
+        let path = opts.checkpoint.clone()?;
+        Some(Checkpointer {
+            path,
+            identity,
+            segment,
+            every_steps: r.checkpoint_every_steps,
+            every: (r.checkpoint_every_seconds > 0.0)
+                .then(|| Duration::from_secs_f64(r.checkpoint_every_seconds)),
+            last: Instant::now(),
+        })
+    }
+
+    /// Whether a checkpoint is due after `done` loading steps.
+    fn due(&self, done: u64) -> bool {
+        (self.every_steps > 0 && done % self.every_steps == 0)
+            || self.every.is_some_and(|d| self.last.elapsed() >= d)
+    }
+}
+
+/// The parts of a run that do not change from step to step.
+struct Ctx<'a> {
+    specimen: &'a Specimen,
+    lp: &'a LoadedPipeline,
+    opts: &'a RunOptions,
+    started: Instant,
+    /// Wall-clock seconds of earlier segments.
+    prior_wall: f64,
+}
+
+impl Ctx<'_> {
+    fn wall_seconds(&self) -> f64 {
+        self.prior_wall + self.started.elapsed().as_secs_f64()
+    }
+}
+
+/// The identity of the run a checkpoint belongs to: the hash of its `/specimen` message.
+fn run_identity(specimen: &Specimen, lp: &LoadedPipeline) -> u64 {
+    use prost::Message;
+    crate::record::chain::identity(&super::specimen_message(specimen, lp).encode_to_vec())
 }
 
 /// Run the test on `specimen`, writing every channel into `rec` (the caller writes
@@ -90,22 +305,15 @@ pub fn run(
 ) -> Result<RunOutcome> {
     let p = &lp.pipeline;
     let load = &p.loading;
-    let recording = &p.recording;
     let started = Instant::now();
     let mut engine = Engine::new(specimen, p)?;
-    let n = specimen.particles.len();
-    let thickness = 1.0;
-    let mut outcome = RunOutcome {
-        steps: 0,
-        wall_seconds: 0.0,
-        timestep: engine.dt(),
-        peak_stress_mpa: 0.0,
-        peak_strain: 0.0,
-        cracks: 0,
-        end: EndReason::MaxStrain,
-        stress_samples: 0,
-        particle_frames: 0,
-        bond_frames: 0,
+    let mut outcome = RunOutcome::new(engine.dt());
+    let ctx = Ctx {
+        specimen,
+        lp,
+        opts,
+        started,
+        prior_wall: 0.0,
     };
 
     let mut breaks: Vec<BreakEvent> = Vec::new();
@@ -114,11 +322,11 @@ pub fn run(
     // Settle: the locked-in contact forces relax against the new bonds.
     for _ in 0..load.settle_steps {
         if let Err(e) = engine.step() {
-            return finish_diverged(outcome, e, started, &progress);
+            return finish_diverged(outcome, e, &ctx, &progress, None);
         }
         if opts.interrupt.load(Ordering::Relaxed) {
             outcome.end = EndReason::Interrupted;
-            return Ok(finish(outcome, &engine, started, &progress));
+            return Ok(finish(outcome, &engine, &ctx, &progress));
         }
     }
     // Bonds that break while settling are part of the specimen, not of the test; drop them
@@ -131,27 +339,129 @@ pub fn run(
     }
 
     engine.install_platens();
-    let (b0, t0) = engine.platen_positions();
-    let h0 = t0 - b0;
-    let x_ref = engine.x().to_vec();
-    let y_ref = engine.y().to_vec();
-    let rot_ref = engine.rotation().to_vec();
-    let gauge = LateralGauge::new(&x_ref, &y_ref, &specimen.particles.radius, 5, 3);
-    let start_step = engine.step_count();
-
-    let mut counters = Counters {
-        total: 0,
-        tensile: 0,
-        shear: 0,
-        by_class: [0; N_CLASSES],
+    let mut st = Loading::start(&engine, specimen);
+    let identity = if opts.checkpoint.is_some() {
+        run_identity(specimen, lp)
+    } else {
+        0
     };
+    let ck = Checkpointer::new(opts, lp, identity, 0);
+    loading(&mut engine, &mut st, outcome, &ctx, rec, &mut progress, ck)
+}
+
+/// Continue the run saved in `ck` (from `checkpoint::prepare_resume`) in the recorder `rec`
+/// of segment `segment`, whose `/specimen` the caller has written. The continuation's states,
+/// cracks and samples are bitwise those of the run that was not interrupted.
+pub fn resume(
+    specimen: &Specimen,
+    lp: &LoadedPipeline,
+    rec: &mut Recorder,
+    opts: &RunOptions,
+    ck: &proto::Checkpoint,
+    segment: u32,
+) -> Result<RunOutcome> {
+    let started = Instant::now();
+    let p = &lp.pipeline;
+    let (Some(saved_engine), Some(saved_loop)) = (&ck.engine, &ck.run) else {
+        return Err(Error::Other(
+            "checkpoint without solver or loop state".into(),
+        ));
+    };
+    let mut engine = Engine::restore(specimen, p, saved_engine)?;
+    let mut outcome = RunOutcome::new(engine.dt());
+    let mut st = Loading::restore(saved_loop, specimen, &mut outcome)?;
+    let step = engine.step_count();
+    if step <= st.start_step {
+        return Err(Error::Other(format!(
+            "checkpoint at step {step} is not in the loading phase (which starts after step {})",
+            st.start_step
+        )));
+    }
+    if let Some(r) = &saved_loop.recorder {
+        rec.continue_from(r);
+    }
+    // The frame the checkpointed step wrote periodically (its k is the loading step index
+    // before that step); any other frame of that step in the earlier segment is its end frame.
+    let k = step - 1 - st.start_step;
+    rec.write_segment(&proto::Segment {
+        index: segment,
+        checkpoint_step: step,
+        particle_frames_at_checkpoint: u32::from(k % p.recording.particles_every == 0),
+        identity: ck.identity,
+    })?;
+    let ctx = Ctx {
+        specimen,
+        lp,
+        opts,
+        started,
+        prior_wall: saved_loop.wall_seconds,
+    };
+    let mut progress = Progress::new(opts.quiet, p.loading.max_strain);
+    progress.println(&format!("resuming at step {step} (segment {segment})"));
+    let ckp = Checkpointer::new(opts, lp, ck.identity, segment);
+    loading(&mut engine, &mut st, outcome, &ctx, rec, &mut progress, ckp)
+}
+
+/// Saves the solver and loop state after the current step (the log flushed first, so that
+/// everything up to this step survives a kill).
+fn write_checkpoint(
+    c: &mut Checkpointer,
+    engine: &Engine,
+    st: &Loading,
+    outcome: &mut RunOutcome,
+    ctx: &Ctx,
+    rec: &mut Recorder,
+    progress: &Progress,
+) -> Result<()> {
+    rec.flush_to_disk()?;
+    let ck = proto::Checkpoint {
+        version: checkpoint::FORMAT_VERSION,
+        itzdem_version: env!("CARGO_PKG_VERSION").into(),
+        identity: c.identity,
+        pipeline_toml: ctx.lp.text.clone(),
+        seed: ctx.lp.pipeline.seed,
+        segment: c.segment,
+        engine: Some(engine.save_state()),
+        run: Some(st.save(outcome, ctx.wall_seconds(), rec)),
+    };
+    let w = checkpoint::write(&c.path, &ck)?;
+    c.last = Instant::now();
+    outcome.checkpoints += 1;
+    outcome.checkpoint_bytes = w.bytes;
+    outcome.checkpoint_seconds += w.seconds;
+    progress.println(&format!(
+        "checkpoint at step {}: {:.1} MB in {:.2} s",
+        engine.step_count(),
+        w.bytes as f64 / 1e6,
+        w.seconds
+    ));
+    Ok(())
+}
+
+/// The loading loop, from the state `st` to the end of the run.
+fn loading(
+    engine: &mut Engine,
+    st: &mut Loading,
+    mut outcome: RunOutcome,
+    ctx: &Ctx,
+    rec: &mut Recorder,
+    progress: &mut Progress,
+    mut ck: Option<Checkpointer>,
+) -> Result<RunOutcome> {
+    let specimen = ctx.specimen;
+    let p = &ctx.lp.pipeline;
+    let load = &p.loading;
+    let recording = &p.recording;
+    let opts = ctx.opts;
+    let n = specimen.particles.len();
+    let thickness = 1.0;
+    let mut breaks: Vec<BreakEvent> = Vec::new();
     let mut frame = proto::ParticleFrame::default();
     let mut bond_frame = proto::BondFrame::default();
     let n_bonds = specimen.bonds.len();
     let mut bf_normal = vec![0f32; n_bonds];
     let mut bf_shear = vec![0f32; n_bonds];
     let mut bf_moment = vec![0f32; n_bonds];
-    let mut damage = vec![0f32; n];
     let mut dmg: Vec<f32> = Vec::with_capacity(n);
     let mut bonds_per_particle = vec![0u32; n];
     for (&i, &j) in specimen.bonds.i.iter().zip(&specimen.bonds.j) {
@@ -164,15 +474,13 @@ pub fn run(
         .iter()
         .map(|&ph| ph as u8)
         .collect();
-    let mut crack_batch: Vec<proto::Crack> = Vec::new();
-    let mut peak = 0.0f64;
     let mut last_rate_t = Instant::now();
-    let mut last_rate_step = 0u64;
+    let mut last_rate_step = engine.step_count();
     let mut steps_per_second = 0.0;
 
     let adaptive = &load.adaptive;
-    let mut rate_factor = 1.0f64;
-    let mut cracks_at_window_start = 0u64;
+    let start_step = st.start_step;
+    let h0 = st.h0;
     loop {
         let k = engine.step_count() - start_step;
         let ramp = if load.ramp_steps == 0 {
@@ -181,21 +489,21 @@ pub fn run(
             ((k + 1) as f64 / load.ramp_steps as f64).min(1.0)
         };
         if adaptive.enabled && k > load.ramp_steps && k % adaptive.window_steps == 0 {
-            let quiet = counters.total == cracks_at_window_start;
-            rate_factor = if !quiet {
+            let quiet = st.counters.total == st.cracks_at_window_start;
+            st.rate_factor = if !quiet {
                 1.0
             } else if engine.unbalanced_force_ratio() < adaptive.unbalanced_max {
-                (rate_factor * adaptive.growth).min(adaptive.max_factor)
+                (st.rate_factor * adaptive.growth).min(adaptive.max_factor)
             } else {
-                rate_factor
+                st.rate_factor
             };
-            cracks_at_window_start = counters.total;
+            st.cracks_at_window_start = st.counters.total;
         }
-        let velocity = load.platen_velocity_m_s * ramp * rate_factor;
+        let velocity = load.platen_velocity_m_s * ramp * st.rate_factor;
         engine.set_platen_velocity(velocity);
         if let Err(e) = engine.step() {
             outcome.steps = engine.step_count();
-            return finish_diverged(outcome, e, started, &progress);
+            return finish_diverged(outcome, e, ctx, progress, ck.as_ref());
         }
         let step = engine.step_count();
         let (bot, top) = engine.platen_positions();
@@ -203,14 +511,15 @@ pub fn run(
         let (fb, ft) = engine.platen_forces();
         let stress = axial_stress(fb, ft, specimen.width, thickness);
         let stress_mpa = stress * 1e-6;
-        if stress_mpa > peak {
-            peak = stress_mpa;
-            outcome.peak_stress_mpa = peak;
+        if stress_mpa > st.peak {
+            st.peak = stress_mpa;
+            outcome.peak_stress_mpa = st.peak;
             outcome.peak_strain = strain;
         }
 
         engine.drain_breaks(&mut breaks);
         for b in breaks.drain(..) {
+            let counters = &mut st.counters;
             counters.total += 1;
             match b.mode {
                 FailureMode::Tensile => counters.tensile += 1,
@@ -238,14 +547,15 @@ pub fn run(
                 tau: b.tau,
             };
             rec.write_crack(&crack)?;
-            damage[b.i as usize] += 1.0;
-            damage[b.j as usize] += 1.0;
+            st.damage[b.i as usize] += 1.0;
+            st.damage[b.j as usize] += 1.0;
             if recording.viz {
-                crack_batch.push(crack);
+                st.crack_batch.push(crack);
             }
         }
 
         let time = engine.time();
+        let counters = &st.counters;
         if k % recording.stress_every == 0 {
             rec.write_stress(&proto::StressSample {
                 step,
@@ -254,7 +564,7 @@ pub fn run(
                 axial_stress_mpa: stress_mpa,
                 top_force: ft,
                 bottom_force: fb,
-                lateral_strain: gauge.strain(engine.x()),
+                lateral_strain: st.gauge.strain(engine.x()),
                 cracks_total: counters.total,
                 cracks_tensile: counters.tensile,
                 cracks_shear: counters.shear,
@@ -274,28 +584,26 @@ pub fn run(
                 step,
                 strain,
                 stress_mpa,
-                peak_mpa: peak,
+                peak_mpa: st.peak,
                 cracks: counters.total,
                 steps_per_second,
             });
         }
         if k % recording.particles_every == 0 {
-            fill_particle_frame(
-                &mut frame, &engine, &x_ref, &y_ref, &rot_ref, step, time, strain,
-            );
+            fill_particle_frame(&mut frame, engine, st, step, time, strain);
             rec.write_particles(&frame, time)?;
             outcome.particle_frames += 1;
             if recording.viz {
                 dmg.clear();
                 dmg.extend(
-                    damage
+                    st.damage
                         .iter()
                         .zip(&bonds_per_particle)
                         .map(|(&b, &t)| if t == 0 { 0.0 } else { b / t as f32 }),
                 );
                 rec.write_viz_particles(engine.x(), engine.y(), &phase_u8, &dmg, time)?;
-                rec.write_viz_cracks(&crack_batch, time)?;
-                crack_batch.clear();
+                rec.write_viz_cracks(&st.crack_batch, time)?;
+                st.crack_batch.clear();
             }
         }
         if k % recording.bonds_every == 0 {
@@ -311,9 +619,9 @@ pub fn run(
             outcome.bond_frames += 1;
         }
 
-        let post_peak_failed = counters.total > 0
+        let post_peak_failed = st.counters.total > 0
             && strain > outcome.peak_strain
-            && stress_mpa < load.stop_post_peak_fraction * peak;
+            && stress_mpa < load.stop_post_peak_fraction * st.peak;
         let end = if post_peak_failed {
             Some(EndReason::Failed)
         } else if strain >= load.max_strain {
@@ -324,26 +632,35 @@ pub fn run(
             None
         };
         if let Some(end) = end {
+            if let Some(c) = &mut ck {
+                if end == EndReason::Interrupted {
+                    // Saved before the end frame below, which the continuation does not have.
+                    write_checkpoint(c, engine, st, &mut outcome, ctx, rec, progress)?;
+                } else {
+                    // A finished run has nothing to resume.
+                    checkpoint::remove(&c.path)?;
+                }
+            }
             // The last state is always in the log, whatever the periods are.
-            fill_particle_frame(
-                &mut frame, &engine, &x_ref, &y_ref, &rot_ref, step, time, strain,
-            );
+            fill_particle_frame(&mut frame, engine, st, step, time, strain);
             rec.write_particles(&frame, time)?;
             outcome.particle_frames += 1;
             outcome.end = end;
-            outcome.cracks = counters.total;
-            return Ok(finish(outcome, &engine, started, &progress));
+            outcome.cracks = st.counters.total;
+            return Ok(finish(outcome, engine, ctx, progress));
+        }
+        if let Some(c) = &mut ck {
+            if c.due(k + 1) {
+                write_checkpoint(c, engine, st, &mut outcome, ctx, rec, progress)?;
+            }
         }
     }
 }
 
-#[allow(clippy::too_many_arguments)]
 fn fill_particle_frame(
     frame: &mut proto::ParticleFrame,
     engine: &Engine,
-    x_ref: &[f64],
-    y_ref: &[f64],
-    rot_ref: &[f64],
+    st: &Loading,
     step: u64,
     time: f64,
     strain: f64,
@@ -358,30 +675,35 @@ fn fill_particle_frame(
             None => dst.extend(cur.iter().map(|&c| c as f32)),
         }
     };
-    fill(&mut frame.ux, engine.x(), Some(x_ref));
-    fill(&mut frame.uy, engine.y(), Some(y_ref));
-    fill(&mut frame.rot, engine.rotation(), Some(rot_ref));
+    fill(&mut frame.ux, engine.x(), Some(&st.x_ref));
+    fill(&mut frame.uy, engine.y(), Some(&st.y_ref));
+    fill(&mut frame.rot, engine.rotation(), Some(&st.rot_ref));
     fill(&mut frame.vx, engine.vx(), None);
     fill(&mut frame.vy, engine.vy(), None);
 }
 
-fn finish(mut o: RunOutcome, engine: &Engine, started: Instant, progress: &Progress) -> RunOutcome {
+fn finish(mut o: RunOutcome, engine: &Engine, ctx: &Ctx, progress: &Progress) -> RunOutcome {
     progress.finish();
     o.steps = engine.step_count();
-    o.wall_seconds = started.elapsed().as_secs_f64();
+    o.wall_seconds = ctx.wall_seconds();
     o
 }
 
 fn finish_diverged(
     mut o: RunOutcome,
     e: crate::Error,
-    started: Instant,
+    ctx: &Ctx,
     progress: &Progress,
+    ck: Option<&Checkpointer>,
 ) -> Result<RunOutcome> {
     progress.finish();
-    o.wall_seconds = started.elapsed().as_secs_f64();
+    o.wall_seconds = ctx.wall_seconds();
     match e {
         crate::Error::Diverged { step, message } => {
+            // Resuming would diverge again at the same step.
+            if let Some(c) = ck {
+                checkpoint::remove(&c.path)?;
+            }
             o.steps = step;
             o.end = EndReason::Diverged(format!("step {step}: {message}"));
             Ok(o)

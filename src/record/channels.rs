@@ -65,8 +65,16 @@ pub const VIZ_CRACKS: ChannelSpec = ChannelSpec {
     required: false,
 };
 
-/// Every channel, in the order the recorder registers them.
-pub const ALL: [ChannelSpec; 8] = [
+/// `itzdem.Segment`, once after `/specimen` in a resumed log segment only (declared by the
+/// recorder when written, so a fresh run's log does not have the channel).
+pub const SEGMENT: ChannelSpec = ChannelSpec {
+    topic: "/segment",
+    schema: "itzdem.Segment",
+    required: false,
+};
+
+/// Every channel, in the order the recorder registers them (`/segment` on demand).
+pub const ALL: [ChannelSpec; 9] = [
     SPECIMEN,
     PARTICLES,
     BONDS,
@@ -75,6 +83,7 @@ pub const ALL: [ChannelSpec; 8] = [
     RUN,
     VIZ_PARTICLES,
     VIZ_CRACKS,
+    SEGMENT,
 ];
 
 /// Frame of reference of the `/viz/*` channels.

@@ -20,6 +20,8 @@
 //! rec.write_viz_particles(x: &[f64], y: &[f64], phase: &[u8], damage: &[f32], time_s) -> Result<()>
 //! rec.write_viz_cracks(&[proto::Crack], time_s: f64) -> Result<()>          /viz/cracks
 //! rec.write_run_info(&proto::RunInfo) -> Result<()>                         /run
+//! rec.write_segment(&proto::Segment) -> Result<()>                          /segment (resumed segments)
+//! rec.state() -> proto::RecorderState;  rec.continue_from(&proto::RecorderState);  rec.flush_to_disk()
 //! rec.finish(self) -> Result<u64>                                           file size in bytes
 //!
 //! LogReader::open(path: &Path) -> Result<LogReader>
@@ -34,9 +36,11 @@
 //! particle, bond and point-cloud frame, so a killed process leaves every message up to the last
 //! large frame readable by a streaming reader ([`reader::LogReader`] falls back to one).
 
+pub mod chain;
 pub mod channels;
 pub mod reader;
 
+pub use chain::LogChain;
 pub use reader::{FrameRef, LogReader};
 
 use crate::proto::{self, foxglove};
@@ -140,6 +144,9 @@ impl Recorder {
             .map_err(|e| log_error(path, "starting the log", e))?;
         let mut chans = BTreeMap::new();
         for spec in channels::ALL {
+            if spec == channels::SEGMENT {
+                continue;
+            }
             let is_viz = spec.schema.starts_with("foxglove.");
             if is_viz && !opts.viz {
                 continue;
@@ -238,6 +245,54 @@ impl Recorder {
         self.writer
             .flush()
             .map_err(|e| log_error(&self.path, "flushing", e))
+    }
+
+    /// The counters a resumed segment continues from (log time, sequence numbers, crack
+    /// batch ids), so a chain of segments reads as one stream.
+    pub fn state(&self) -> proto::RecorderState {
+        proto::RecorderState {
+            last_log_time: self.last_log_time,
+            crack_batches: self.crack_batches,
+            topics: self.chans.keys().map(|t| t.to_string()).collect(),
+            sequences: self.chans.values().map(|c| c.sequence).collect(),
+        }
+    }
+
+    /// Continues the counters of [`Recorder::state`] (unknown topics are ignored).
+    pub fn continue_from(&mut self, s: &proto::RecorderState) {
+        self.last_log_time = s.last_log_time;
+        self.crack_batches = s.crack_batches;
+        for (topic, &seq) in s.topics.iter().zip(&s.sequences) {
+            if let Some(c) = self.chans.get_mut(topic.as_str()) {
+                c.sequence = seq;
+            }
+        }
+    }
+
+    /// Closes the current chunk and hands everything written so far to the operating system,
+    /// so that a killed process loses nothing before this point (called at each checkpoint).
+    pub fn flush_to_disk(&mut self) -> Result<()> {
+        self.flush()
+    }
+
+    /// `/segment` (declared on first use), at log time 0: marks a resumed log segment.
+    /// Write it once, right after `/specimen`.
+    pub fn write_segment(&mut self, segment: &proto::Segment) -> Result<()> {
+        let spec = channels::SEGMENT;
+        if !self.chans.contains_key(spec.topic) {
+            let schema_id = self
+                .writer
+                .add_schema(spec.schema, channels::ENCODING, proto::DESCRIPTOR_SET)
+                .map_err(|e| log_error(&self.path, "adding a schema", e))?;
+            let id = self
+                .writer
+                .add_channel(schema_id, spec.topic, channels::ENCODING, &BTreeMap::new())
+                .map_err(|e| log_error(&self.path, "adding a channel", e))?;
+            self.chans.insert(spec.topic, Chan { id, sequence: 0 });
+        }
+        self.encode(segment);
+        self.emit(spec, 0)?;
+        self.flush()
     }
 
     /// `/specimen`, at log time 0. Write it once, first.

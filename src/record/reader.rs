@@ -13,7 +13,7 @@
 //! file size and [`MAX_RECORD`]; nothing here panics on arbitrary bytes.
 
 use super::channels::{self, ChannelSpec};
-use crate::proto::{BondFrame, Crack, ParticleFrame, RunInfo, Specimen, StressSample};
+use crate::proto::{BondFrame, Crack, ParticleFrame, RunInfo, Segment, Specimen, StressSample};
 use crate::{Error, Result};
 use mcap::sans_io::{
     IndexedReadEvent, IndexedReader, IndexedReaderOptions, LinearReaderOptions, SummaryReadEvent,
@@ -56,6 +56,7 @@ pub struct LogReader {
     stress: Vec<Vec<u8>>,
     cracks: Vec<Vec<u8>>,
     run: Option<Vec<u8>>,
+    segment: Option<Vec<u8>>,
     particle_frames: Vec<FrameRef>,
     bond_frames: Vec<FrameRef>,
     /// Particle and bond counts of the specimen, if it decoded.
@@ -97,6 +98,7 @@ impl LogReader {
             stress: Vec::new(),
             cracks: Vec::new(),
             run: None,
+            segment: None,
             particle_frames: Vec::new(),
             bond_frames: Vec::new(),
             sizes: None,
@@ -194,6 +196,9 @@ impl LogReader {
             t if t == channels::STRESS.topic => self.stress.push(m.data.to_vec()),
             t if t == channels::CRACKS.topic => self.cracks.push(m.data.to_vec()),
             t if t == channels::RUN.topic => self.run = Some(m.data.to_vec()),
+            t if t == channels::SEGMENT.topic && self.segment.is_none() => {
+                self.segment = Some(m.data.to_vec());
+            }
             t if t == channels::PARTICLES.topic => {
                 let r = frame_ref(m.data)?;
                 self.particle_frames.push(r);
@@ -319,6 +324,19 @@ impl LogReader {
     /// The `/run` message, if the run got to write one (and it decodes).
     pub fn run_info(&self) -> Option<RunInfo> {
         self.run.as_deref().and_then(|b| RunInfo::decode(b).ok())
+    }
+
+    /// The `/segment` marker of a resumed log segment (`None` for a first segment).
+    pub fn segment(&self) -> Result<Option<Segment>> {
+        self.segment
+            .as_deref()
+            .map(|b| Segment::decode(b).map_err(|e| self.err(format!("/segment: {e}"))))
+            .transpose()
+    }
+
+    /// The raw bytes of the `/specimen` message (what a checkpoint's identity hashes).
+    pub fn specimen_bytes(&self) -> Option<&[u8]> {
+        self.specimen.as_deref()
     }
 
     /// The `/particles` frames in file order.
@@ -462,6 +480,38 @@ impl LogReader {
         }
         Ok(())
     }
+}
+
+/// The raw `/specimen` message of the log at `path`, reading only up to it (it is the first
+/// message, so this is cheap even for a huge or truncated log).
+pub fn first_specimen_bytes(path: &Path) -> Result<Vec<u8>> {
+    let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut magic = [0u8; 8];
+    if file.read_exact(&mut magic).is_err() || magic != *mcap::MAGIC {
+        return Err(log_err(
+            path,
+            "not an MCAP file (no MCAP magic at the start)",
+        ));
+    }
+    let mut found = None;
+    let mut on = |m: Seen<'_>| -> Result<bool> {
+        if m.topic == channels::SPECIMEN.topic {
+            found = Some(m.data.to_vec());
+            return Ok(false);
+        }
+        Ok(true)
+    };
+    let cut = scan(path, &mut on)?;
+    found.ok_or_else(|| {
+        log_err(
+            path,
+            format!(
+                "no /specimen message{}",
+                cut.map(|e| format!(" (file ends: {e})"))
+                    .unwrap_or_default()
+            ),
+        )
+    })
 }
 
 fn log_err(path: &Path, message: impl Into<String>) -> Error {

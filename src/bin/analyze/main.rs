@@ -8,9 +8,10 @@ use std::process::ExitCode;
 #[derive(Parser)]
 #[command(name = "analyze", version, about = "Analyse an itzdem run log (MCAP)")]
 struct Cli {
-    /// The run log (run.mcap).
+    /// The run log (run.mcap); several segments of a resumed run in order (run.mcap
+    /// run.1.mcap ...); or a run folder, whose segments are found and read as one run.
     #[arg(required_unless_present = "sweep")]
-    log: Option<PathBuf>,
+    log: Vec<PathBuf>,
     /// Collect every run of a sweep output folder into sweep.csv, sweep.json and
     /// sweep.png instead of analysing one log.
     #[arg(long, conflicts_with_all = ["log", "config", "out"])]
@@ -41,16 +42,24 @@ fn main() -> ExitCode {
             }
         };
     }
-    let Some(log) = cli.log.clone() else {
+    let Some(log) = cli.log.first().cloned() else {
         eprintln!("analyze: error: give a run log or --sweep DIR");
         return ExitCode::FAILURE;
     };
     let out = cli.out.clone().unwrap_or_else(|| {
+        if log.is_dir() {
+            return log.clone();
+        }
         log.parent()
             .map(|p| p.to_path_buf())
             .unwrap_or_else(|| PathBuf::from("."))
     });
-    match itzdem::analysis::analyze_log(&log, cli.config.as_deref(), &out) {
+    let result = if cli.log.len() == 1 {
+        itzdem::analysis::analyze_log(&log, cli.config.as_deref(), &out)
+    } else {
+        itzdem::analysis::analyze_logs(&cli.log, cli.config.as_deref(), &out)
+    };
+    match result {
         Ok(report) => {
             if let Some(t) = &report.truncated {
                 eprintln!("analyze: warning: {t}");

@@ -1,8 +1,11 @@
 //! `itzdem run [PIPELINE] --out DIR`: build (or reload) the specimen, run the uniaxial test,
 //! record `DIR/run.mcap`, then analyse it into `DIR/report.{json,md}` and figures.
+//! `itzdem run --resume DIR` continues such a run from `DIR/checkpoint.pb.zst` into the next
+//! log segment `DIR/run.K.mcap` and analyses the whole chain of segments.
 use itzdem::config::LoadedPipeline;
+use itzdem::experiment::checkpoint;
 use itzdem::experiment::{self, uniaxial::EndReason, uniaxial::RunOptions};
-use itzdem::record::RecorderOptions;
+use itzdem::record::{RecorderOptions, chain};
 use itzdem::{Error, Result, specimen};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -11,16 +14,21 @@ use std::sync::atomic::AtomicBool;
 #[derive(clap::Args)]
 pub struct RunArgs {
     /// Pipeline TOML (default: the embedded pipelines/small.toml).
+    #[arg(conflicts_with = "resume")]
     pub pipeline: Option<PathBuf>,
     /// Output folder for run.mcap, the report and figures.
     #[arg(long, default_value = "out/run")]
     pub out: PathBuf,
     /// Reuse a saved specimen (specimen.pb.zst from `itzdem specimen`) instead of generating.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub specimen: Option<PathBuf>,
     /// Override the pipeline's seed.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub seed: Option<u64>,
+    /// Continue the interrupted run in DIR from DIR/checkpoint.pb.zst (its pipeline, seed and
+    /// specimen come from the checkpoint and DIR/run.mcap) into a new segment DIR/run.K.mcap.
+    #[arg(long, value_name = "DIR", conflicts_with = "out")]
+    pub resume: Option<PathBuf>,
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
@@ -38,12 +46,90 @@ pub fn prepare_out_dir(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Removes what a previous run left in `dir` that would be taken for part of the new run:
+/// its checkpoint and its resumed log segments (`run.K.mcap`).
+fn remove_stale_run_files(dir: &Path) -> Result<()> {
+    checkpoint::remove(&dir.join(checkpoint::FILE_NAME))?;
+    for p in chain::segment_paths(dir)? {
+        if p.file_name().and_then(|n| n.to_str()) != Some(chain::FIRST_SEGMENT) {
+            std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+        }
+    }
+    Ok(())
+}
+
+fn report_run(o: &experiment::uniaxial::RunOutcome, quiet: bool) {
+    if quiet {
+        return;
+    }
+    eprintln!(
+        "run: {} steps in {:.1} s (dt {:.3e} s), peak {:.2} MPa at strain {:.3e}, {} cracks, end: {}",
+        o.steps,
+        o.wall_seconds,
+        o.timestep,
+        o.peak_stress_mpa,
+        o.peak_strain,
+        o.cracks,
+        o.end.label()
+    );
+    if o.checkpoints > 0 {
+        eprintln!(
+            "checkpoints: {} written, last {:.2} MB, {:.2} s in all",
+            o.checkpoints,
+            o.checkpoint_bytes as f64 / 1e6,
+            o.checkpoint_seconds
+        );
+    }
+}
+
+/// `itzdem run --resume DIR`.
+fn resume(dir: &Path, args: &RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
+    let r = checkpoint::prepare_resume(dir)?;
+    prepare_out_dir(dir)?;
+    if !args.quiet {
+        eprintln!(
+            "resume: {} from step {} into {}",
+            dir.display(),
+            r.checkpoint.engine.as_ref().map_or(0, |e| e.step),
+            r.segment_path.display()
+        );
+    }
+    let rec_opts = RecorderOptions {
+        viz: r.pipeline.pipeline.recording.viz,
+        ..RecorderOptions::default()
+    };
+    let opts = RunOptions {
+        quiet: args.quiet,
+        interrupt,
+        checkpoint: Some(dir.join(checkpoint::FILE_NAME)),
+    };
+    let (o, bytes) = experiment::resume_to_log(&r, rec_opts, &opts)?;
+    report_run(&o, args.quiet);
+    println!(
+        "log: {} ({:.1} MB), segment {} of {}",
+        r.segment_path.display(),
+        bytes as f64 / 1e6,
+        r.chain.len(),
+        dir.display()
+    );
+    if !args.no_analyze {
+        itzdem::analysis::analyze_logs(&r.chain, None, dir)?;
+        println!("report: {}", dir.join("report.md").display());
+        println!("figures: {}", dir.display());
+    }
+    Ok(matches!(o.end, EndReason::Failed | EndReason::MaxStrain))
+}
+
 pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
+    if let Some(dir) = args.resume.clone() {
+        return resume(&dir, &args, interrupt);
+    }
     let mut lp = LoadedPipeline::load(args.pipeline.as_deref())?;
     if let Some(seed) = args.seed {
         lp.pipeline.seed = seed;
     }
     prepare_out_dir(&args.out)?;
+    remove_stale_run_files(&args.out)?;
     let quiet = args.quiet;
     let say = |s: &str| {
         if !quiet {
@@ -81,18 +167,13 @@ pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
         viz: lp.pipeline.recording.viz,
         ..RecorderOptions::default()
     };
-    let opts = RunOptions { quiet, interrupt };
+    let opts = RunOptions {
+        quiet,
+        interrupt,
+        checkpoint: Some(args.out.join(checkpoint::FILE_NAME)),
+    };
     let (o, bytes) = experiment::run_to_log(&spec, &lp, &log_path, rec_opts, &opts)?;
-    say(&format!(
-        "run: {} steps in {:.1} s (dt {:.3e} s), peak {:.2} MPa at strain {:.3e}, {} cracks, end: {}",
-        o.steps,
-        o.wall_seconds,
-        o.timestep,
-        o.peak_stress_mpa,
-        o.peak_strain,
-        o.cracks,
-        o.end.label()
-    ));
+    report_run(&o, quiet);
     println!("log: {} ({:.1} MB)", log_path.display(), bytes as f64 / 1e6);
 
     if !args.no_analyze {

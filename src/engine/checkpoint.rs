@@ -1,0 +1,325 @@
+//! Saving and restoring the solver state bit for bit (`proto::EngineState`).
+//!
+//! Saved: every array a step reads from the previous one (positions, rotations, half-step
+//! velocities, last unbalanced forces, inverse masses, Verlet reference positions, the sorted
+//! contact list with classes, flags, bond links and shear / bond force history, the platen
+//! contacts, bond states, platens, step, time, dt). Not saved: what is derived from those
+//! (packed contact words, contact runs, cross slots, CSR adjacency; rebuilt by
+//! `index_contacts`) or rewritten before it is read (cross and platen slots, scratch), and
+//! what comes from the specimen and pipeline (masses, radii, properties, domain). A restored
+//! engine therefore takes exactly the steps the saved one would have taken.
+use super::{Engine, FLAG_BONDED, History, NO_BOND, Platens, WallContact};
+use crate::config::Pipeline;
+use crate::contact::BondForces;
+use crate::error::{Error, Result};
+use crate::material::N_CLASSES;
+use crate::proto;
+use crate::specimen::Specimen;
+
+fn bad(message: impl Into<String>) -> Error {
+    Error::Other(format!(
+        "saved solver state does not fit the specimen: {}",
+        message.into()
+    ))
+}
+
+impl Engine {
+    /// The state a later [`Engine::restore`] continues from. Call between steps.
+    pub fn save_state(&self) -> proto::EngineState {
+        let hist = |f: fn(&History) -> f64| self.hist.iter().map(f).collect::<Vec<f64>>();
+        proto::EngineState {
+            step: self.step,
+            time: self.time,
+            dt: self.dt,
+            dt_critical: self.dt_critical,
+            max_disp: self.max_disp,
+            rebuilds: self.rebuilds,
+            x: self.x.clone(),
+            y: self.y.clone(),
+            theta: self.theta.clone(),
+            vx: self.vx.clone(),
+            vy: self.vy.clone(),
+            omega: self.omega.clone(),
+            fx: self.fx.clone(),
+            fy: self.fy.clone(),
+            torque: self.torque.clone(),
+            inv_mass: self.inv_mass.clone(),
+            inv_inertia: self.inv_inertia.clone(),
+            x_ref: self.x_ref.clone(),
+            y_ref: self.y_ref.clone(),
+            pair_i: self.pairs.iter().map(|p| p[0]).collect(),
+            pair_j: self.pairs.iter().map(|p| p[1]).collect(),
+            contact_class: self.class.clone(),
+            contact_flags: self.flags.clone(),
+            bond_of: self.bond_of.clone(),
+            shear_force: hist(|h| h.fs),
+            bond_normal: hist(|h| h.bond.fn_),
+            bond_shear: hist(|h| h.bond.fs),
+            bond_moment: hist(|h| h.bond.m),
+            wall_particle: self.walls.iter().map(|w| w.particle).collect(),
+            wall_side: self.walls.iter().map(|w| w.side).collect(),
+            wall_shear: self.walls.iter().map(|w| w.fs).collect(),
+            wall_normal: self.walls.iter().map(|w| w.fn_).collect(),
+            bond_state: self.bond_state.clone(),
+            platens_installed: self.platens.installed,
+            platen_bottom: self.platens.bottom,
+            platen_top: self.platens.top,
+            platen_velocity: self.platens.velocity,
+            platen_force_bottom: self.platens.force.0,
+            platen_force_top: self.platens.force.1,
+            platen_travel: self.platens.travel,
+        }
+    }
+
+    /// An engine for `specimen` and `p` in the saved state `s`. Errors (never panics) when `s`
+    /// does not fit the specimen: array lengths, indices, order.
+    pub fn restore(specimen: &Specimen, p: &Pipeline, s: &proto::EngineState) -> Result<Engine> {
+        let mut e = Engine::new(specimen, p)?;
+        let n = e.x.len();
+        let nb = e.bond_state.len();
+        let per_particle = [
+            ("x", s.x.len()),
+            ("y", s.y.len()),
+            ("theta", s.theta.len()),
+            ("vx", s.vx.len()),
+            ("vy", s.vy.len()),
+            ("omega", s.omega.len()),
+            ("fx", s.fx.len()),
+            ("fy", s.fy.len()),
+            ("torque", s.torque.len()),
+            ("inv_mass", s.inv_mass.len()),
+            ("inv_inertia", s.inv_inertia.len()),
+            ("x_ref", s.x_ref.len()),
+            ("y_ref", s.y_ref.len()),
+        ];
+        for (name, len) in per_particle {
+            if len != n {
+                return Err(bad(format!(
+                    "`{name}` has {len} entries, the specimen {n} particles"
+                )));
+            }
+        }
+        if s.bond_state.len() != nb {
+            return Err(bad(format!(
+                "{} bond states, the specimen has {nb} bonds",
+                s.bond_state.len()
+            )));
+        }
+        let nc = s.pair_i.len();
+        for (name, len) in [
+            ("pair_j", s.pair_j.len()),
+            ("contact_class", s.contact_class.len()),
+            ("contact_flags", s.contact_flags.len()),
+            ("bond_of", s.bond_of.len()),
+            ("shear_force", s.shear_force.len()),
+            ("bond_normal", s.bond_normal.len()),
+            ("bond_shear", s.bond_shear.len()),
+            ("bond_moment", s.bond_moment.len()),
+        ] {
+            if len != nc {
+                return Err(bad(format!("`{name}` has {len} entries, pair_i {nc}")));
+            }
+        }
+        let mut pairs = Vec::with_capacity(nc);
+        for c in 0..nc {
+            let pair = [s.pair_i[c], s.pair_j[c]];
+            let sorted = pairs.last().is_none_or(|last: &[u32; 2]| *last < pair);
+            if pair[0] >= pair[1] || pair[1] as usize >= n || !sorted {
+                return Err(bad(format!(
+                    "contact {c} joins {} and {} ({n} particles, sorted pairs required)",
+                    pair[0], pair[1]
+                )));
+            }
+            let bond = s.bond_of[c];
+            if s.contact_class[c] as usize >= N_CLASSES
+                || (bond != NO_BOND && bond as usize >= nb)
+                || (s.contact_flags[c] & FLAG_BONDED != 0 && bond == NO_BOND)
+            {
+                return Err(bad(format!(
+                    "contact {c}: class, flags or bond out of range"
+                )));
+            }
+            pairs.push(pair);
+        }
+        let nw = s.wall_particle.len();
+        if s.wall_side.len() != nw || s.wall_shear.len() != nw || s.wall_normal.len() != nw {
+            return Err(bad("platen contact arrays differ in length"));
+        }
+        let mut walls: Vec<WallContact> = Vec::with_capacity(nw);
+        for w in 0..nw {
+            let wc = WallContact {
+                particle: s.wall_particle[w],
+                side: s.wall_side[w],
+                fs: s.wall_shear[w],
+                fn_: s.wall_normal[w],
+            };
+            let sorted = walls
+                .last()
+                .is_none_or(|l| (l.side, l.particle) < (wc.side, wc.particle));
+            if wc.particle as usize >= n || wc.side > 1 || !sorted {
+                return Err(bad(format!("platen contact {w} out of range or order")));
+            }
+            walls.push(wc);
+        }
+        if !(s.dt > 0.0 && s.dt.is_finite()) {
+            return Err(bad(format!("time step {}", s.dt)));
+        }
+
+        e.x.clone_from(&s.x);
+        e.y.clone_from(&s.y);
+        e.theta.clone_from(&s.theta);
+        e.vx.clone_from(&s.vx);
+        e.vy.clone_from(&s.vy);
+        e.omega.clone_from(&s.omega);
+        e.fx.clone_from(&s.fx);
+        e.fy.clone_from(&s.fy);
+        e.torque.clone_from(&s.torque);
+        e.inv_mass.clone_from(&s.inv_mass);
+        e.inv_inertia.clone_from(&s.inv_inertia);
+        e.x_ref.clone_from(&s.x_ref);
+        e.y_ref.clone_from(&s.y_ref);
+        e.pairs = pairs;
+        e.class.clone_from(&s.contact_class);
+        e.flags.clone_from(&s.contact_flags);
+        e.bond_of.clone_from(&s.bond_of);
+        e.hist = (0..nc)
+            .map(|c| History {
+                fs: s.shear_force[c],
+                bond: BondForces {
+                    fn_: s.bond_normal[c],
+                    fs: s.bond_shear[c],
+                    m: s.bond_moment[c],
+                },
+            })
+            .collect();
+        e.walls = walls;
+        e.bond_state.clone_from(&s.bond_state);
+        for c in 0..nc {
+            if e.bond_of[c] != NO_BOND {
+                e.bond_contact[e.bond_of[c] as usize] = c as u32;
+            }
+        }
+        e.platens = Platens {
+            installed: s.platens_installed,
+            bottom: s.platen_bottom,
+            top: s.platen_top,
+            velocity: s.platen_velocity,
+            force: (s.platen_force_bottom, s.platen_force_top),
+            travel: s.platen_travel,
+        };
+        e.dt = s.dt;
+        e.dt_critical = s.dt_critical;
+        e.time = s.time;
+        e.step = s.step;
+        e.max_disp = s.max_disp;
+        e.rebuilds = s.rebuilds;
+        e.index_contacts();
+        Ok(e)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::config::LoadedPipeline;
+    use crate::engine::Engine;
+    use crate::specimen::{Bonds, Particles, Phase, Specimen};
+
+    /// A bonded 12 x 24 lattice of two materials, small enough for a unit test.
+    fn lattice() -> (Specimen, LoadedPipeline) {
+        let lp = LoadedPipeline::load(Some(std::path::Path::new("pipelines/tiny.toml"))).unwrap();
+        let r = 0.5e-3;
+        let mut p = Particles::default();
+        let (nx, ny) = (12usize, 24usize);
+        for j in 0..ny {
+            for i in 0..nx {
+                p.x.push((2 * i + j % 2) as f64 * r);
+                p.y.push(j as f64 * r * 3f64.sqrt());
+                p.radius
+                    .push(r * (1.0 - 0.02 * ((i * 7 + j * 3) % 5) as f64));
+                p.phase.push(if (i + j) % 4 == 0 {
+                    Phase::Aggregate
+                } else {
+                    Phase::Mortar
+                });
+                p.itz_layer.push(4);
+                p.aggregate_id.push(-1);
+            }
+        }
+        let mut b = Bonds::default();
+        let n = p.x.len();
+        for a in 0..n {
+            for c in a + 1..n {
+                let d = (p.x[c] - p.x[a]).hypot(p.y[c] - p.y[a]);
+                if d < p.radius[a] + p.radius[c] + 1e-5 {
+                    b.i.push(a as u32);
+                    b.j.push(c as u32);
+                    b.class.push(crate::material::ContactClass::Mortar);
+                }
+            }
+        }
+        let s = Specimen {
+            width: nx as f64 * 2.0 * r,
+            height: ny as f64 * r * 3f64.sqrt(),
+            seed: 0,
+            pipeline_toml: lp.text.clone(),
+            particles: p,
+            bonds: b,
+            aggregates: Vec::new(),
+        };
+        (s, lp)
+    }
+
+    fn run(e: &mut Engine, steps: usize) {
+        for _ in 0..steps {
+            e.step().unwrap();
+        }
+    }
+
+    /// A restored engine continues exactly like the original, through neighbour rebuilds and
+    /// bond breaks, and the state survives the protobuf round trip.
+    #[test]
+    fn restored_engine_continues_bit_for_bit() {
+        use prost::Message;
+        let (s, lp) = lattice();
+        let p = &lp.pipeline;
+        let mut a = Engine::new(&s, p).unwrap();
+        run(&mut a, 50);
+        a.install_platens();
+        // Fast enough to break bonds and move past the skin within the test.
+        a.set_platen_velocity(2.0);
+        run(&mut a, 300);
+        a.drain_breaks(&mut Vec::new());
+        let saved = a.save_state().encode_to_vec();
+        let rebuilds = a.rebuild_count();
+        let state = crate::proto::EngineState::decode(&saved[..]).unwrap();
+        let mut b = Engine::restore(&s, p, &state).unwrap();
+        run(&mut a, 1500);
+        run(&mut b, 1500);
+        assert!(
+            a.rebuild_count() > rebuilds,
+            "the test must cross a rebuild"
+        );
+        let broken = a.bond_states().iter().filter(|&&st| st != 3).count();
+        assert!(broken > 0, "the test must break bonds");
+        assert_eq!(a.save_state(), b.save_state());
+        let mut ea = Vec::new();
+        let mut eb = Vec::new();
+        a.drain_breaks(&mut ea);
+        b.drain_breaks(&mut eb);
+        assert_eq!(ea, eb);
+    }
+
+    #[test]
+    fn restore_rejects_a_state_of_another_specimen() {
+        let (s, lp) = lattice();
+        let a = Engine::new(&s, &lp.pipeline).unwrap();
+        let mut state = a.save_state();
+        state.x.pop();
+        let err = Engine::restore(&s, &lp.pipeline, &state).err().unwrap();
+        assert!(err.to_string().contains("`x`"), "{err}");
+        let mut state = a.save_state();
+        state.pair_j[0] = u32::MAX;
+        let err = Engine::restore(&s, &lp.pipeline, &state).err().unwrap();
+        assert!(err.to_string().contains("contact 0"), "{err}");
+    }
+}
