@@ -200,6 +200,18 @@ fn table_of_bad_values() {
             &["recording.stress_every", "at least 1"],
         ),
         (
+            "recording",
+            "checkpoint_every_seconds",
+            "-5.0",
+            &["recording.checkpoint_every_seconds", "-5", "[0, 604800]"],
+        ),
+        (
+            "recording",
+            "checkpoint_every_steps",
+            "-1",
+            &["case.toml", "recording.checkpoint_every_steps"],
+        ),
+        (
             "itz",
             "preset",
             "\"explicit\"",

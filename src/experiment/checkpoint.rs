@@ -58,10 +58,12 @@ pub fn write(path: &Path, ck: &proto::Checkpoint) -> Result<Written> {
     drop(file);
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
     // Make the rename itself durable; not every platform can open a folder, hence best effort.
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        if let Ok(d) = std::fs::File::open(dir) {
-            let _ = d.sync_all();
-        }
+    if let Some(Ok(d)) = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .map(std::fs::File::open)
+    {
+        let _ = d.sync_all();
     }
     Ok(Written {
         bytes,

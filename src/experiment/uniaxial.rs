@@ -268,7 +268,7 @@ impl Checkpointer {
 
     /// Whether a checkpoint is due after `done` loading steps.
     fn due(&self, done: u64) -> bool {
-        (self.every_steps > 0 && done % self.every_steps == 0)
+        (self.every_steps > 0 && done.is_multiple_of(self.every_steps))
             || self.every.is_some_and(|d| self.last.elapsed() >= d)
     }
 }
@@ -386,7 +386,7 @@ pub fn resume(
     rec.write_segment(&proto::Segment {
         index: segment,
         checkpoint_step: step,
-        particle_frames_at_checkpoint: u32::from(k % p.recording.particles_every == 0),
+        particle_frames_at_checkpoint: u32::from(k.is_multiple_of(p.recording.particles_every)),
         identity: ck.identity,
     })?;
     let ctx = Ctx {
@@ -488,7 +488,7 @@ fn loading(
         } else {
             ((k + 1) as f64 / load.ramp_steps as f64).min(1.0)
         };
-        if adaptive.enabled && k > load.ramp_steps && k % adaptive.window_steps == 0 {
+        if adaptive.enabled && k > load.ramp_steps && k.is_multiple_of(adaptive.window_steps) {
             let quiet = st.counters.total == st.cracks_at_window_start;
             st.rate_factor = if !quiet {
                 1.0
@@ -556,7 +556,7 @@ fn loading(
 
         let time = engine.time();
         let counters = &st.counters;
-        if k % recording.stress_every == 0 {
+        if k.is_multiple_of(recording.stress_every) {
             rec.write_stress(&proto::StressSample {
                 step,
                 time,
@@ -589,7 +589,7 @@ fn loading(
                 steps_per_second,
             });
         }
-        if k % recording.particles_every == 0 {
+        if k.is_multiple_of(recording.particles_every) {
             fill_particle_frame(&mut frame, engine, st, step, time, strain);
             rec.write_particles(&frame, time)?;
             outcome.particle_frames += 1;
@@ -606,7 +606,7 @@ fn loading(
                 st.crack_batch.clear();
             }
         }
-        if k % recording.bonds_every == 0 {
+        if k.is_multiple_of(recording.bonds_every) {
             engine.bond_forces(&mut bf_normal, &mut bf_shear, &mut bf_moment);
             bond_frame.step = step;
             bond_frame.time = time;
@@ -649,10 +649,8 @@ fn loading(
             outcome.cracks = st.counters.total;
             return Ok(finish(outcome, engine, ctx, progress));
         }
-        if let Some(c) = &mut ck {
-            if c.due(k + 1) {
-                write_checkpoint(c, engine, st, &mut outcome, ctx, rec, progress)?;
-            }
+        if let Some(c) = ck.as_mut().filter(|c| c.due(k + 1)) {
+            write_checkpoint(c, engine, st, &mut outcome, ctx, rec, progress)?;
         }
     }
 }
