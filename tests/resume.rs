@@ -212,6 +212,20 @@ fn run_killed_with_sigkill_resumes_bitwise() {
     let chain = LogChain::open_dir(&out).unwrap();
     assert_eq!(chain.segments().len(), 2);
     assert_same(uninterrupted(), &recorded(&chain, &out));
+    // `analyze DIR` finds the segments and gives the same report.
+    let again = dir.join("again");
+    let a = Command::new(env!("CARGO_BIN_EXE_analyze"))
+        .arg(&out)
+        .arg("--out")
+        .arg(&again)
+        .output()
+        .unwrap();
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+    assert_eq!(
+        uninterrupted().report,
+        recorded(&chain, &again).report,
+        "analyze DIR"
+    );
 }
 
 #[test]

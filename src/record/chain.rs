@@ -253,6 +253,144 @@ mod tests {
         }
     }
 
+    /// Writes a segment with /stress and /cracks at `steps` and a frame at each step in
+    /// `frames` (repeats allowed), after /segment when `seg` is given.
+    fn segment(
+        path: &Path,
+        spec: &crate::proto::Specimen,
+        seg: Option<crate::proto::Segment>,
+        steps: std::ops::RangeInclusive<u64>,
+        frames: &[u64],
+    ) {
+        use crate::proto;
+        let opts = crate::record::RecorderOptions {
+            viz: false,
+            ..Default::default()
+        };
+        let mut rec = crate::record::Recorder::create(path, opts).unwrap();
+        rec.write_specimen(spec).unwrap();
+        if let Some(s) = seg {
+            rec.write_segment(&s).unwrap();
+        }
+        for step in steps {
+            let time = step as f64 * 1e-6;
+            rec.write_stress(&proto::StressSample {
+                step,
+                time,
+                ..Default::default()
+            })
+            .unwrap();
+            rec.write_crack(&proto::Crack {
+                step,
+                time,
+                ..Default::default()
+            })
+            .unwrap();
+            for _ in frames.iter().filter(|&&f| f == step) {
+                let frame = proto::ParticleFrame {
+                    step,
+                    time,
+                    ux: vec![0.0],
+                    uy: vec![0.0],
+                    rot: vec![0.0],
+                    ..Default::default()
+                };
+                rec.write_particles(&frame, time).unwrap();
+            }
+        }
+        rec.finish().unwrap();
+    }
+
+    #[test]
+    fn chain_keeps_each_step_once_and_drops_superseded_segments() {
+        use prost::Message;
+        let dir = std::env::temp_dir().join(format!("itzdem-chain-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let spec = crate::proto::Specimen {
+            version: 1,
+            x: vec![0.0],
+            y: vec![0.0],
+            radius: vec![1.0],
+            phase: vec![0],
+            itz_layer: vec![4],
+            aggregate_id: vec![-1],
+            ..Default::default()
+        };
+        let id = identity(&spec.encode_to_vec());
+        let marker = |index, checkpoint_step, frames_at| crate::proto::Segment {
+            index,
+            checkpoint_step,
+            particle_frames_at_checkpoint: frames_at,
+            identity: id,
+        };
+        // Segment 0 ran to step 10 (interrupted at 10: an extra end frame there); segment 1
+        // resumed from the checkpoint at 6 and got to 9; segment 2 resumed from an older
+        // checkpoint, at 4 (the one at 6 lost), so it supersedes all of segment 1.
+        segment(
+            &segment_path(&dir, 0),
+            &spec,
+            None,
+            1..=10,
+            &[2, 4, 6, 8, 10, 10],
+        );
+        segment(
+            &segment_path(&dir, 1),
+            &spec,
+            Some(marker(1, 6, 0)),
+            7..=9,
+            &[8],
+        );
+        segment(
+            &segment_path(&dir, 2),
+            &spec,
+            Some(marker(2, 4, 1)),
+            5..=12,
+            &[6, 8, 10, 12],
+        );
+        let chain = LogChain::open_dir(&dir).unwrap();
+        let steps: Vec<u64> = chain.stress().unwrap().iter().map(|s| s.step).collect();
+        assert_eq!(steps, (1..=12).collect::<Vec<_>>());
+        let cracks: Vec<u64> = chain.cracks().unwrap().iter().map(|c| c.step).collect();
+        assert_eq!(cracks, steps);
+        let frames: Vec<(usize, u64)> = chain
+            .particle_frame_index()
+            .iter()
+            .map(|(k, f)| (*k, f.step))
+            .collect();
+        assert_eq!(frames, [(0, 2), (0, 4), (2, 6), (2, 8), (2, 10), (2, 12)]);
+        let (k, f) = chain.particle_frame_index()[2];
+        assert_eq!(chain.particle_frame(k, &f).unwrap().step, 6);
+
+        // Out of order, or a segment of another run, is refused.
+        let e = LogChain::open(&[
+            segment_path(&dir, 0),
+            segment_path(&dir, 2),
+            segment_path(&dir, 1),
+        ])
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("segment 1 given after segment 2"), "{e}");
+        segment(
+            &dir.join("other.mcap"),
+            &spec,
+            Some(crate::proto::Segment {
+                identity: id ^ 1,
+                ..marker(3, 4, 0)
+            }),
+            5..=6,
+            &[],
+        );
+        let e = LogChain::open(&[segment_path(&dir, 0), dir.join("other.mcap")])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("another run"), "{e}");
+        let e = LogChain::open(&[segment_path(&dir, 0), segment_path(&dir, 0)])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a resumed segment"), "{e}");
+    }
+
     #[test]
     fn identity_is_fnv1a() {
         // Published FNV-1a 64 test vectors.
