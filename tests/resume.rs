@@ -1,7 +1,7 @@
 //! Checkpoint and resume at the process boundary: a run killed mid-way (SIGKILL, so only the
 //! periodic checkpoint and a log without summary are left) or interrupted (SIGINT) and then
-//! continued with `itzdem run --resume DIR` gives bitwise the cracks, stress samples and
-//! particle frames of the same run left alone, and the same report; a resume with a missing,
+//! continued with `itzdem run --resume DIR` gives bitwise the cracks, stress samples,
+//! particle and bond frames of the same run left alone, and the same report; a resume with a missing,
 //! damaged or foreign checkpoint is a one-line error, never a panic.
 use itzdem::config::LoadedPipeline;
 use itzdem::experiment::{checkpoint, run_to_log, uniaxial::RunOptions};
@@ -24,17 +24,23 @@ fn tempdir(name: &str) -> PathBuf {
 }
 
 /// pipelines/tiny.toml loaded faster (fewer steps to failure) with a checkpoint every 3000
-/// loading steps; particle frames every 2000 steps, so frames and checkpoints interleave.
+/// loading steps; particle frames every 2000 and bond frames every 2500 steps, so frames and
+/// checkpoints interleave.
 fn pipeline_text() -> String {
     let text = std::fs::read_to_string("pipelines/tiny.toml").unwrap();
     let out = text
         .replace("platen_velocity_m_s = 0.02", "platen_velocity_m_s = 0.05")
         .replace("ramp_steps = 2000", "ramp_steps = 1000")
+        .replace("bonds_every = 10000", "bonds_every = 2500")
         .replace(
             "viz = true ",
             "checkpoint_every_steps = 3000\ncheckpoint_every_seconds = 0.0\nviz = true ",
         );
-    assert!(out.contains("checkpoint_every_steps") && out.contains("= 0.05"));
+    assert!(
+        out.contains("checkpoint_every_steps")
+            && out.contains("= 0.05")
+            && out.contains("bonds_every = 2500")
+    );
     out
 }
 
@@ -56,6 +62,7 @@ struct Recorded {
     cracks: Vec<Vec<u8>>,
     stress: Vec<Vec<u8>>,
     frames: Vec<Vec<u8>>,
+    bond_frames: Vec<Vec<u8>>,
     steps: u64,
     end: String,
     report: serde_json::Value,
@@ -67,6 +74,11 @@ fn recorded(chain: &LogChain, report_dir: &Path) -> Recorded {
         .particle_frame_index()
         .iter()
         .map(|(seg, f)| chain.particle_frame(*seg, f).unwrap().encode_to_vec())
+        .collect();
+    let bond_frames = chain
+        .bond_frame_index()
+        .iter()
+        .map(|(seg, f)| chain.bond_frame(*seg, f).unwrap().encode_to_vec())
         .collect();
     let mut report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(report_dir.join("report.json")).unwrap())
@@ -86,6 +98,7 @@ fn recorded(chain: &LogChain, report_dir: &Path) -> Recorded {
             .map(|s| s.encode_to_vec())
             .collect(),
         frames,
+        bond_frames,
         steps: run.steps,
         end: run.end_reason,
         report,
@@ -126,6 +139,7 @@ fn uninterrupted() -> &'static Recorded {
         let r = recorded(&LogChain::open_dir(&out).unwrap(), &out);
         assert_eq!(r.end, "completed");
         assert!(r.cracks.len() > 20, "the test run must crack");
+        assert!(r.bond_frames.len() > 5 && r.frames.len() > 5, "frames");
         r
     })
 }
@@ -177,6 +191,10 @@ fn assert_same(a: &Recorded, b: &Recorded) {
     assert_eq!(a.frames.len(), b.frames.len(), "particle frame count");
     for (k, (x, y)) in a.frames.iter().zip(&b.frames).enumerate() {
         assert!(x == y, "particle frame {k} differs");
+    }
+    assert_eq!(a.bond_frames.len(), b.bond_frames.len(), "bond frame count");
+    for (k, (x, y)) in a.bond_frames.iter().zip(&b.bond_frames).enumerate() {
+        assert!(x == y, "bond frame {k} differs");
     }
     assert_eq!(a.report, b.report, "report.json (wall_seconds aside)");
 }

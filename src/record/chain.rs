@@ -7,7 +7,7 @@
 //! segments in order and drops from each one every message of a step at or after the point
 //! where a later segment takes over, so the chain reads like one uninterrupted log.
 use super::reader::LogReader;
-use crate::proto::{Crack, ParticleFrame, RunInfo, Specimen, StressSample};
+use crate::proto::{BondFrame, Crack, ParticleFrame, RunInfo, Specimen, StressSample};
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -220,13 +220,34 @@ impl LogChain {
         out
     }
 
+    /// The `/bonds` frames of the run as (segment, frame), in step order.
+    pub fn bond_frame_index(&self) -> Vec<(usize, FrameRef)> {
+        let mut out = Vec::new();
+        for (k, r) in self.segments.iter().enumerate() {
+            out.extend(
+                r.bond_frame_index()
+                    .into_iter()
+                    .filter(|f| self.keeps(k, f.step))
+                    .map(|f| (k, f)),
+            );
+        }
+        out
+    }
+
+    /// Loads `/bonds` frame `r` of segment `segment`.
+    pub fn bond_frame(&self, segment: usize, r: &FrameRef) -> Result<BondFrame> {
+        self.reader(segment)?.bond_frame(r)
+    }
+
+    fn reader(&self, segment: usize) -> Result<&LogReader> {
+        self.segments
+            .get(segment)
+            .ok_or_else(|| Error::Other(format!("no log segment {segment}")))
+    }
+
     /// Loads frame `r` of segment `segment`.
     pub fn particle_frame(&self, segment: usize, r: &FrameRef) -> Result<ParticleFrame> {
-        let reader = self
-            .segments
-            .get(segment)
-            .ok_or_else(|| Error::Other(format!("no log segment {segment}")))?;
-        reader.particle_frame(r)
+        self.reader(segment)?.particle_frame(r)
     }
 }
 
