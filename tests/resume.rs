@@ -354,3 +354,42 @@ fn resume_without_a_usable_checkpoint_is_a_one_line_error() {
     // Nothing was written into the refused folders.
     assert!(!foreign.join("run.1.mcap").exists() && !damaged.join("run.1.mcap").exists());
 }
+
+#[test]
+fn wall_clock_checkpoints_are_taken_and_removed_when_the_run_ends() {
+    let dir = tempdir("wall");
+    let text = pipeline_text()
+        .replace("settle_steps = 500", "settle_steps = 0")
+        .replace("max_strain = 0.01", "max_strain = 0.0005")
+        .replace(
+            "checkpoint_every_steps = 3000\ncheckpoint_every_seconds = 0.0",
+            "checkpoint_every_steps = 0\ncheckpoint_every_seconds = 0.05",
+        );
+    assert!(text.contains("checkpoint_every_seconds = 0.05") && text.contains("0.0005"));
+    let lp = LoadedPipeline::from_text(&text, "wall.toml").unwrap();
+    let (spec, _) = itzdem::specimen::build(&lp).unwrap();
+    let ck = dir.join(checkpoint::FILE_NAME);
+    let opts = RunOptions {
+        checkpoint: Some(ck.clone()),
+        ..RunOptions::quiet()
+    };
+    let t = Instant::now();
+    let (o, _) = run_to_log(
+        &spec,
+        &lp,
+        &dir.join("run.mcap"),
+        RecorderOptions::default(),
+        &opts,
+    )
+    .unwrap();
+    let seconds = t.elapsed().as_secs_f64();
+    assert_eq!(o.end.label(), "max_strain");
+    // One per 0.05 s of loading at least, give or take the specimen build and the last step.
+    assert!(
+        o.checkpoints >= 2 && (o.checkpoints as f64) <= seconds / 0.05 + 1.0,
+        "{} checkpoints in {seconds:.2} s",
+        o.checkpoints
+    );
+    assert!(o.checkpoint_bytes > 0 && o.checkpoint_seconds > 0.0);
+    assert!(!ck.exists(), "a finished run removes its checkpoint");
+}

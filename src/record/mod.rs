@@ -35,6 +35,8 @@
 //! Crash safety: the recorder closes the current chunk and flushes the file after every
 //! particle, bond and point-cloud frame, so a killed process leaves every message up to the last
 //! large frame readable by a streaming reader ([`reader::LogReader`] falls back to one).
+//! A run that checkpoints also flushes at every checkpoint, so a resumed run's segments
+//! ([`chain::LogChain`]) lose nothing up to the step the next segment continues from.
 
 pub mod chain;
 pub mod channels;
