@@ -363,9 +363,9 @@ fn wall_clock_checkpoints_are_taken_and_removed_when_the_run_ends() {
         .replace("max_strain = 0.01", "max_strain = 0.0005")
         .replace(
             "checkpoint_every_steps = 3000\ncheckpoint_every_seconds = 0.0",
-            "checkpoint_every_steps = 0\ncheckpoint_every_seconds = 0.05",
+            "checkpoint_every_steps = 0\ncheckpoint_every_seconds = 0.02",
         );
-    assert!(text.contains("checkpoint_every_seconds = 0.05") && text.contains("0.0005"));
+    assert!(text.contains("checkpoint_every_seconds = 0.02") && text.contains("0.0005"));
     let lp = LoadedPipeline::from_text(&text, "wall.toml").unwrap();
     let (spec, _) = itzdem::specimen::build(&lp).unwrap();
     let ck = dir.join(checkpoint::FILE_NAME);
@@ -384,9 +384,9 @@ fn wall_clock_checkpoints_are_taken_and_removed_when_the_run_ends() {
     .unwrap();
     let seconds = t.elapsed().as_secs_f64();
     assert_eq!(o.end.label(), "max_strain");
-    // One per 0.05 s of loading at least, give or take the specimen build and the last step.
+    // About one per 0.02 s of the run, never more.
     assert!(
-        o.checkpoints >= 2 && (o.checkpoints as f64) <= seconds / 0.05 + 1.0,
+        o.checkpoints >= 2 && (o.checkpoints as f64) <= seconds / 0.02 + 1.0,
         "{} checkpoints in {seconds:.2} s",
         o.checkpoints
     );
