@@ -271,10 +271,16 @@ impl Recorder {
         }
     }
 
-    /// Closes the current chunk and hands everything written so far to the operating system,
-    /// so that a killed process loses nothing before this point (called at each checkpoint).
+    /// Closes the current chunk, hands everything written so far to the operating system (a
+    /// killed process loses nothing before this point) and asks it to put the file on disk
+    /// (called at each checkpoint). The writer owns the file, so the sync goes through a
+    /// second handle; it is best effort, as not every platform syncs a read-only handle.
     pub fn flush_to_disk(&mut self) -> Result<()> {
-        self.flush()
+        self.flush()?;
+        if let Ok(f) = File::open(&self.path) {
+            let _ = f.sync_data();
+        }
+        Ok(())
     }
 
     /// `/segment` (declared on first use), at log time 0: marks a resumed log segment.
