@@ -24,7 +24,8 @@ fn bad(message: impl Into<String>) -> Error {
 }
 
 impl Engine {
-    /// The state a later [`Engine::restore`] continues from. Call between steps.
+    /// The state a later [`Engine::restore`] continues from. Call between steps, after
+    /// [`Engine::drain_breaks`] (undrained break events are not part of the state).
     pub fn save_state(&self) -> proto::EngineState {
         let hist = |f: fn(&History) -> f64| self.hist.iter().map(f).collect::<Vec<f64>>();
         proto::EngineState {
