@@ -108,6 +108,41 @@ fn analyze_reads_a_log_cut_short_and_says_so() {
     );
 }
 
+/// A disk that fills up mid-run (here: a file-size limit, with SIGXFSZ ignored so the write
+/// fails with EFBIG as it would with ENOSPC) stops the run with a one-line error naming the
+/// log and the cause, non-zero, and what was written reads back as a cut log.
+#[cfg(target_os = "linux")]
+#[test]
+fn full_disk_mid_run_is_reported_and_leaves_a_readable_log() {
+    let dir = tempdir("full");
+    let out = dir.join("run");
+    // The tiny log is 2.4 MB; the specimen files written before it are under 0.6 MB each.
+    let limit = 1_500_000;
+    let cmd = format!(
+        "trap '' XFSZ; exec prlimit --fsize={limit} '{}' run pipelines/tiny.toml --quiet \
+         --no-analyze --out '{}'",
+        env!("CARGO_BIN_EXE_itzdem"),
+        out.display()
+    );
+    let (code, err) = stderr_of(Command::new("sh").arg("-c").arg(&cmd));
+    assert_ne!(code, 0, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    assert!(err.contains("run.mcap"), "names the log: {err}");
+    assert!(err.contains("too large"), "says why: {err}");
+    let log = out.join("run.mcap");
+    let len = std::fs::metadata(&log).unwrap().len();
+    assert!(len > 100_000 && len <= limit, "cut at the limit: {len}");
+    let a = analyze().arg(&log).arg("--out").arg(&out).output().unwrap();
+    let aerr = String::from_utf8_lossy(&a.stderr);
+    assert!(a.status.success(), "{aerr}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert!(
+        report["truncated"].is_string(),
+        "report says the log is cut"
+    );
+}
+
 fn wait_for(p: &Path, timeout: Duration) -> bool {
     let t = Instant::now();
     while t.elapsed() < timeout {
@@ -123,14 +158,17 @@ fn wait_for(p: &Path, timeout: Duration) -> bool {
 fn interrupted_run_closes_its_log_and_exits_non_zero() {
     let dir = tempdir("interrupt");
     let out = dir.join("run");
+    // Settling cut to 10 steps, so a signal 1.5 s after the log appears lands in loading even
+    // on a busy machine (a run stopped while settling has no /stress sample yet).
+    let small = std::fs::read_to_string("pipelines/small.toml").unwrap();
+    let text = small.replacen("settle_steps = 500 ", "settle_steps = 10  ", 1);
+    assert_ne!(text, small, "test bug: settle_steps line not found");
+    let pipeline = dir.join("small-quick-settle.toml");
+    std::fs::write(&pipeline, text).unwrap();
     let child = itzdem()
-        .args([
-            "run",
-            "pipelines/small.toml",
-            "--quiet",
-            "--no-analyze",
-            "--out",
-        ])
+        .arg("run")
+        .arg(&pipeline)
+        .args(["--quiet", "--no-analyze", "--out"])
         .arg(&out)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

@@ -194,6 +194,36 @@ fn table_of_bad_values() {
         ),
         ("loading", "max_strain", "0.0", &["loading.max_strain"]),
         (
+            "loading",
+            "aggregate_mass_scaling",
+            "0.5",
+            &["loading.aggregate_mass_scaling", "[1, 10000]"],
+        ),
+        (
+            "loading.adaptive",
+            "window_steps",
+            "0",
+            &["loading.adaptive.window_steps", "at least 1"],
+        ),
+        (
+            "loading.adaptive",
+            "growth",
+            "1.0",
+            &["loading.adaptive.growth", "(1, 2]"],
+        ),
+        (
+            "loading.adaptive",
+            "max_factor",
+            "0.5",
+            &["loading.adaptive.max_factor", "[1, 100]"],
+        ),
+        (
+            "loading.adaptive",
+            "unbalanced_max",
+            "0.0",
+            &["loading.adaptive.unbalanced_max", "(0, 1]"],
+        ),
+        (
             "recording",
             "stress_every",
             "0",

@@ -387,6 +387,35 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
         false,
     )?;
     c.range("loading.max_strain", l.max_strain, 0.0, 0.5, false, true)?;
+    c.range(
+        "loading.aggregate_mass_scaling",
+        l.aggregate_mass_scaling,
+        1.0,
+        1e4,
+        true,
+        true,
+    )?;
+    let a = &l.adaptive;
+    c.range(
+        "loading.adaptive.max_factor",
+        a.max_factor,
+        1.0,
+        100.0,
+        true,
+        true,
+    )?;
+    c.range("loading.adaptive.growth", a.growth, 1.0, 2.0, false, true)?;
+    if a.window_steps == 0 {
+        return Err(c.fail("loading.adaptive.window_steps", 0, "must be at least 1"));
+    }
+    c.range(
+        "loading.adaptive.unbalanced_max",
+        a.unbalanced_max,
+        0.0,
+        1.0,
+        false,
+        true,
+    )?;
 
     let r = &p.recording;
     for (key, v) in [

@@ -69,6 +69,26 @@ impl Engine {
             platen_force_bottom: self.platens.force.0,
             platen_force_top: self.platens.force.1,
             platen_travel: self.platens.travel,
+            ..self.body_state()
+        }
+    }
+
+    /// The rigid aggregates' part of the state (all empty when they are off).
+    fn body_state(&self) -> proto::EngineState {
+        let Some(bd) = &self.bodies else {
+            return proto::EngineState::default();
+        };
+        let [x, y, theta, vx, vy, omega, fx, fy] = bd.state().map(|v| v.clone());
+        proto::EngineState {
+            body_x: x,
+            body_y: y,
+            body_theta: theta,
+            body_vx: vx,
+            body_vy: vy,
+            body_omega: omega,
+            body_fx: fx,
+            body_fy: fy,
+            ..proto::EngineState::default()
         }
     }
 
@@ -214,6 +234,25 @@ impl Engine {
         e.step = s.step;
         e.max_disp = s.max_disp;
         e.rebuilds = s.rebuilds;
+        let body = [
+            &s.body_x[..],
+            &s.body_y[..],
+            &s.body_theta[..],
+            &s.body_vx[..],
+            &s.body_vy[..],
+            &s.body_omega[..],
+            &s.body_fx[..],
+            &s.body_fy[..],
+        ];
+        match &mut e.bodies {
+            Some(bd) => bd.set_state(body).map_err(bad)?,
+            None if body.iter().any(|v| !v.is_empty()) => {
+                return Err(bad(
+                    "the state has rigid aggregates, the pipeline has loading.rigid_aggregates off",
+                ));
+            }
+            None => {}
+        }
         e.index_contacts();
         Ok(e)
     }
@@ -308,6 +347,53 @@ mod tests {
         a.drain_breaks(&mut ea);
         b.drain_breaks(&mut eb);
         assert_eq!(ea, eb);
+    }
+
+    /// The same with rigid aggregates: the bodies' state is saved and restored too.
+    #[test]
+    fn restored_engine_with_rigid_aggregates_continues_bit_for_bit() {
+        use prost::Message;
+        let (mut s, mut lp) = lattice();
+        let p = &mut s.particles;
+        for k in 0..p.len() {
+            let (i, j) = (k % 12, k / 12);
+            let id = match (i, j) {
+                (0..4, 2..8) => 0,
+                (6..11, 12..18) => 1,
+                _ => -1,
+            };
+            p.aggregate_id[k] = id;
+            p.phase[k] = if id >= 0 {
+                Phase::Aggregate
+            } else {
+                Phase::Mortar
+            };
+        }
+        lp.pipeline.loading.rigid_aggregates = true;
+        let p = &lp.pipeline;
+        let mut a = Engine::new(&s, p).unwrap();
+        assert_eq!(a.num_rigid_bodies(), 2);
+        run(&mut a, 50);
+        a.install_platens();
+        a.set_platen_velocity(2.0);
+        run(&mut a, 300);
+        a.drain_breaks(&mut Vec::new());
+        let saved = a.save_state().encode_to_vec();
+        let state = crate::proto::EngineState::decode(&saved[..]).unwrap();
+        assert_eq!(state.body_x.len(), 2);
+        let mut b = Engine::restore(&s, p, &state).unwrap();
+        run(&mut a, 1500);
+        run(&mut b, 1500);
+        assert!(
+            a.bond_states().iter().any(|&st| st != 3),
+            "bonds must break"
+        );
+        assert_eq!(a.save_state(), b.save_state());
+        // A rigid state does not restore into a pipeline without rigid aggregates.
+        let mut off = lp.pipeline.clone();
+        off.loading.rigid_aggregates = false;
+        let err = Engine::restore(&s, &off, &state).err().unwrap();
+        assert!(err.to_string().contains("rigid"), "{err}");
     }
 
     #[test]

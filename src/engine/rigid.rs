@@ -130,6 +130,54 @@ impl Bodies {
         self.x.len()
     }
 
+    /// The per-body state a step carries to the next: position, angle, velocities and the
+    /// last net force, in that order (mass, inertia and offsets come from the specimen).
+    pub(super) fn state(&self) -> [&Vec<f64>; 8] {
+        [
+            &self.x,
+            &self.y,
+            &self.theta,
+            &self.vx,
+            &self.vy,
+            &self.omega,
+            &self.fx,
+            &self.fy,
+        ]
+    }
+
+    /// Sets the state [`Bodies::state`] gave; the orientation's sin and cos are recomputed
+    /// exactly as the integration computes them. Err(name) when a length does not fit.
+    pub(super) fn set_state(&mut self, s: [&[f64]; 8]) -> Result<(), String> {
+        let nb = self.len();
+        let names = ["x", "y", "theta", "vx", "vy", "omega", "fx", "fy"];
+        if let Some(k) = (0..8).find(|&k| s[k].len() != nb) {
+            return Err(format!(
+                "`body_{}` has {} entries, the specimen {nb} rigid aggregates",
+                names[k],
+                s[k].len()
+            ));
+        }
+        for (dst, src) in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.theta,
+            &mut self.vx,
+            &mut self.vy,
+            &mut self.omega,
+            &mut self.fx,
+            &mut self.fy,
+        ]
+        .into_iter()
+        .zip(s)
+        {
+            dst.copy_from_slice(src);
+        }
+        for b in 0..nb {
+            (self.sin[b], self.cos[b]) = self.theta[b].sin_cos();
+        }
+        Ok(())
+    }
+
     /// Members of body `b`.
     pub(super) fn members(&self, b: usize) -> &[u32] {
         &self.members[self.start[b] as usize..self.start[b + 1] as usize]

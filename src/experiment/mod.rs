@@ -62,8 +62,8 @@ fn close(
     lp: &LoadedPipeline,
     outcome: Result<uniaxial::RunOutcome>,
 ) -> Result<(uniaxial::RunOutcome, u64)> {
-    if let Ok(o) = &outcome {
-        rec.write_run_info(&crate::proto::RunInfo {
+    let info = match &outcome {
+        Ok(o) => rec.write_run_info(&crate::proto::RunInfo {
             steps: o.steps,
             wall_seconds: o.wall_seconds,
             threads: rayon::current_num_threads() as u32,
@@ -71,9 +71,14 @@ fn close(
             end_reason: o.end.label(),
             timestep: o.timestep,
             version: env!("CARGO_PKG_VERSION").into(),
-        })?;
-    }
+        }),
+        Err(_) => Ok(()),
+    };
     // The log is closed whatever happened, so everything up to the last step stays readable.
-    let bytes = rec.finish()?;
-    Ok((outcome?, bytes))
+    // When the run itself failed (a full disk, say), finishing usually fails for the same
+    // reason: the first error is the one to report.
+    let finished = rec.finish();
+    let outcome = outcome?;
+    info?;
+    Ok((outcome, finished?))
 }
