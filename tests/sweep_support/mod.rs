@@ -108,13 +108,26 @@ pub fn calls(out: &Path) -> Vec<String> {
     v
 }
 
-/// Rows of two collected sweeps are equal: ids, values, and every metric's f64 bits.
+/// Rows of two collected sweeps are equal: ids, values, and the f64 bits of every result
+/// metric (all columns but `wall_seconds`, which is how long a run took, not what it found).
 pub fn assert_same_bits(a: &SweepTable, b: &SweepTable) {
     assert_eq!(a.columns, b.columns);
     assert_eq!(a.rows.len(), b.rows.len());
+    let results: Vec<usize> = (0..a.columns.len())
+        .filter(|&c| a.columns[c] != "wall_seconds")
+        .collect();
+    assert!(
+        results.len() + 1 == a.columns.len(),
+        "a wall_seconds column"
+    );
     for (x, y) in a.rows.iter().zip(&b.rows) {
         assert_eq!((x.index, &x.id, &x.values), (y.index, &y.id, &y.values));
-        let bits = |m: &[Option<f64>]| m.iter().map(|v| v.map(f64::to_bits)).collect::<Vec<_>>();
+        let bits = |m: &[Option<f64>]| {
+            results
+                .iter()
+                .map(|&c| m[c].map(f64::to_bits))
+                .collect::<Vec<_>>()
+        };
         assert_eq!(bits(&x.metrics), bits(&y.metrics), "run {}", x.id);
     }
 }
