@@ -377,3 +377,64 @@ fn crashed_writer_leaves_flushed_frames_readable() {
     }
     assert!(r.stress().unwrap().len() >= 3);
 }
+
+/// The bounded fuzz pass over the real sample log (`data-samples/tiny/run.mcap`, a finished
+/// run): 300 mutated copies (bit flips, random bytes, zeroed and duplicated spans, cuts) go
+/// through the whole `analyze` path (reader, curve, stages, patterns, report, figures). Each
+/// must end in a report or an error, never a panic, within a few seconds.
+#[test]
+fn mutated_sample_logs_analyse_or_fail_cleanly() {
+    let good = std::fs::read("data-samples/tiny/run.mcap").unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(77);
+    let p = tmp("sample-fuzz.mcap");
+    let out = tmp("sample-fuzz-out");
+    let (mut reports, mut errors) = (0, 0);
+    for round in 0..300 {
+        let mut b = good.clone();
+        let n = b.len();
+        match round % 5 {
+            0 => {
+                for _ in 0..rng.random_range(1..8) {
+                    let i = rng.random_range(0..n);
+                    b[i] ^= 1 << rng.random_range(0..8);
+                }
+            }
+            1 => {
+                let i = rng.random_range(0..n - 64);
+                for v in &mut b[i..i + 64] {
+                    *v = rng.random();
+                }
+            }
+            2 => {
+                let i = rng.random_range(0..n - 4096);
+                b[i..i + 4096].fill(0);
+            }
+            3 => {
+                let i = rng.random_range(0..n / 2);
+                let len = rng.random_range(1..4096);
+                let span = b[i..i + len].to_vec();
+                let at = rng.random_range(0..n - len);
+                b[at..at + len].copy_from_slice(&span);
+            }
+            _ => b.truncate(rng.random_range(0..n)),
+        }
+        std::fs::write(&p, &b).unwrap();
+        let t = std::time::Instant::now();
+        match itzdem::analysis::analyze_log(&p, None, &out) {
+            Ok(_) => reports += 1,
+            Err(e) => {
+                assert!(!e.to_string().is_empty());
+                errors += 1;
+            }
+        }
+        assert!(
+            t.elapsed().as_secs() < 20,
+            "round {round} took {:?}",
+            t.elapsed()
+        );
+    }
+    assert!(
+        reports > 10 && errors > 10,
+        "both outcomes must occur: {reports} reports, {errors} errors"
+    );
+}

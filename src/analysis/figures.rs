@@ -30,6 +30,18 @@ fn ensure_font() -> Result<()> {
     }
 }
 
+/// An axis range plotters can draw. Its tick search steps from `lo` to `hi` and never ends
+/// when the step is below the rounding of the values (a 1e-5 span at 1e20) or the values are
+/// not finite, which corrupt logs produce; such a figure is refused instead.
+fn axis(lo: f64, hi: f64, what: &str) -> DynResult<std::ops::Range<f64>> {
+    let mag = lo.abs().max(hi.abs());
+    if lo.is_finite() && hi.is_finite() && hi > lo && mag < 1e12 && hi - lo > 1e-9 * mag {
+        Ok(lo..hi)
+    } else {
+        Err(format!("{what} range [{lo:e}, {hi:e}] cannot be drawn (corrupt values?)").into())
+    }
+}
+
 fn wrap(path: &Path, r: DynResult) -> Result<()> {
     r.map_err(|e| Error::Other(format!("{}: {e}", path.display())))
 }
@@ -155,8 +167,11 @@ fn stress_strain(path: &Path, r: &Report, c: &Curve, cracks: &[&proto::Crack]) -
         .x_label_area_size(55)
         .y_label_area_size(75)
         .right_y_label_area_size(90)
-        .build_cartesian_2d(xmin..xmax, ymin..ymax)?
-        .set_secondary_coord(xmin..xmax, 0.0..cmax);
+        .build_cartesian_2d(
+            axis(xmin, xmax, "strain axis")?,
+            axis(ymin, ymax, "stress axis")?,
+        )?
+        .set_secondary_coord(axis(xmin, xmax, "strain axis")?, 0.0..cmax);
     chart
         .configure_mesh()
         .x_desc("axial strain (%)")
@@ -269,7 +284,10 @@ fn crack_map(
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(50)
-        .build_cartesian_2d(e.x0 * 1e3..e.x1 * 1e3, e.y0 * 1e3..e.y1 * 1e3)?;
+        .build_cartesian_2d(
+            axis(e.x0 * 1e3, e.x1 * 1e3, "specimen x")?,
+            axis(e.y0 * 1e3, e.y1 * 1e3, "specimen y")?,
+        )?;
     chart
         .configure_mesh()
         .disable_mesh()
