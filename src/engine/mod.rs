@@ -573,7 +573,7 @@ impl Engine {
 
     /// Bond `k`'s forces in f64 (zeros if broken).
     pub fn bond_force(&self, k: usize) -> BondForces {
-        if self.bond_state[k] == BOND_INTACT && !self.bond_rigid.get(k).copied().unwrap_or(false) {
+        if self.bond_state[k] == BOND_INTACT && !is_rigid_bond(&self.bond_rigid, k) {
             self.hist[self.bond_contact[k] as usize].bond
         } else {
             BondForces::default()
@@ -682,6 +682,12 @@ impl Engine {
     fn gap(&self, i: usize, j: usize) -> f64 {
         (self.x[j] - self.x[i]).hypot(self.y[j] - self.y[i]) - self.radius[i] - self.radius[j]
     }
+}
+
+/// Bond `k` lies inside one rigid aggregate, so it is never a contact (`bond_rigid` is empty
+/// when aggregates are deformable).
+fn is_rigid_bond(bond_rigid: &[bool], k: usize) -> bool {
+    bond_rigid.get(k).copied().unwrap_or(false)
 }
 
 /// Bounding box of the disks (xmin, xmax, ymin, ymax).

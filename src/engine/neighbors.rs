@@ -122,11 +122,7 @@ impl Engine {
         loop {
             while b < nb
                 && (self.bond_state[self.bond_sorted[b] as usize] != BOND_INTACT
-                    || self
-                        .bond_rigid
-                        .get(self.bond_sorted[b] as usize)
-                        .copied()
-                        .unwrap_or(false))
+                    || super::is_rigid_bond(&self.bond_rigid, self.bond_sorted[b] as usize))
             {
                 b += 1;
             }

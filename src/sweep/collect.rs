@@ -198,15 +198,14 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
     let mut missing = Vec::new();
     for r in &index.runs {
         let dir = out.join(&r.id);
-        if !super::is_finished(&dir) {
-            let reason = if !dir.join(super::RUN_MCAP).is_file() {
-                "no run.mcap"
-            } else if std::fs::read_to_string(dir.join(super::REPORT_JSON))
-                .is_ok_and(|t| t.contains("\"interrupted\""))
-            {
-                "interrupted: its report covers only part of the test"
-            } else {
-                "report.json missing or unreadable"
+        let state = super::run_state(&dir);
+        if state != super::RunState::Finished {
+            let reason = match state {
+                super::RunState::NoLog => "no run.mcap",
+                super::RunState::Interrupted => {
+                    "interrupted: its report covers only part of the test"
+                }
+                _ => "report.json missing or unreadable",
             };
             missing.push(MissingRun {
                 id: r.id.clone(),

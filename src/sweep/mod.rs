@@ -33,21 +33,44 @@ pub const RUN_LOG: &str = "run.log";
 pub const REPORT_JSON: &str = "report.json";
 pub const RUN_MCAP: &str = "run.mcap";
 
-/// True when `dir` holds a finished run: `run.mcap` is a file and `report.json` parses and
-/// does not say the run was interrupted.
+/// What a run folder holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunState {
+    /// `run.mcap` and a readable `report.json` of a run that got to its end.
+    Finished,
+    /// Analysed, but the run was interrupted (Ctrl-C, SIGTERM, a Slurm time limit): its
+    /// report covers only part of the test, so it must run again, not count.
+    Interrupted,
+    NoLog,
+    /// `report.json` missing or unreadable.
+    NoReport,
+}
+
+/// The state of the run in `dir`.
+pub fn run_state(dir: &Path) -> RunState {
+    if !dir.join(RUN_MCAP).is_file() {
+        return RunState::NoLog;
+    }
+    let Some(report) = std::fs::read(dir.join(REPORT_JSON))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+    else {
+        return RunState::NoReport;
+    };
+    let end = report
+        .get("run")
+        .and_then(|r| r.get("end_reason"))
+        .and_then(|e| e.as_str());
+    if end == Some("interrupted") {
+        RunState::Interrupted
+    } else {
+        RunState::Finished
+    }
+}
+
+/// True when `dir` holds a finished run ([`RunState::Finished`]).
 pub fn is_finished(dir: &Path) -> bool {
-    // An interrupted run (Ctrl-C, SIGTERM, a Slurm time limit) is analysed too, but its
-    // report covers only part of the test: it must run again, not count.
-    dir.join(RUN_MCAP).is_file()
-        && std::fs::read(dir.join(REPORT_JSON))
-            .ok()
-            .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-            .is_some_and(|v| {
-                v.get("run")
-                    .and_then(|r| r.get("end_reason"))
-                    .and_then(|e| e.as_str())
-                    != Some("interrupted")
-            })
+    run_state(dir) == RunState::Finished
 }
 
 /// A fresh, empty temporary folder for a unit test.
