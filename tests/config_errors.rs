@@ -195,6 +195,12 @@ fn table_of_bad_values() {
         ("loading", "max_strain", "0.0", &["loading.max_strain"]),
         (
             "loading",
+            "platen_cap_mm",
+            "1.5",
+            &["loading.platen_cap_mm", "1.5", "[0, 1]"],
+        ),
+        (
+            "loading",
             "aggregate_mass_scaling",
             "0.5",
             &["loading.aggregate_mass_scaling", "[1, 10000]"],

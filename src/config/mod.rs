@@ -228,6 +228,13 @@ pub struct LoadingConfig {
     /// Particle-platen friction coefficient (0 = frictionless, the usual PFC UCS choice).
     #[serde(default)]
     pub platen_friction: f64,
+    /// Platen cap depth (mm, 0 = bare platens): particles whose gap to a platen is below this
+    /// when the platens are installed touch it from the start, force-free (the contact's
+    /// reference gap is their initial gap), as a capped or ground lab specimen end carries
+    /// the load on all its end grains. With bare platens the few lowest particles carry it
+    /// alone at first and crack there.
+    #[serde(default)]
+    pub platen_cap_mm: f64,
     /// Local non-viscous damping coefficient alpha.
     #[serde(default = "default_damping")]
     pub damping: f64,
@@ -287,6 +294,7 @@ impl Default for LoadingConfig {
             ramp_steps: default_ramp(),
             settle_steps: default_settle(),
             platen_friction: 0.0,
+            platen_cap_mm: 0.0,
             damping: default_damping(),
             timestep_safety: default_safety(),
             density_scaling: 1.0,

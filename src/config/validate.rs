@@ -361,6 +361,14 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
         true,
         true,
     )?;
+    c.range(
+        "loading.platen_cap_mm",
+        l.platen_cap_mm,
+        0.0,
+        2.0 * p.particles.radius_max_mm,
+        true,
+        true,
+    )?;
     c.range("loading.damping", l.damping, 0.0, 1.0, true, false)?;
     c.range(
         "loading.timestep_safety",

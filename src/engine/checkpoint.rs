@@ -8,7 +8,7 @@
 //! `index_contacts`) or rewritten before it is read (cross and platen slots, scratch), and
 //! what comes from the specimen and pipeline (masses, radii, properties, domain). A restored
 //! engine therefore takes exactly the steps the saved one would have taken.
-use super::{Engine, FLAG_BONDED, History, NO_BOND, Platens, WallContact};
+use super::{Engine, FLAG_BONDED, History, NO_BOND, PlatenCap, Platens, WallContact};
 use crate::config::Pipeline;
 use crate::contact::BondForces;
 use crate::error::{Error, Result};
@@ -69,6 +69,9 @@ impl Engine {
             platen_force_bottom: self.platens.force.0,
             platen_force_top: self.platens.force.1,
             platen_travel: self.platens.travel,
+            cap_particle: self.caps.iter().map(|c| c.particle).collect(),
+            cap_side: self.caps.iter().map(|c| c.side as u32).collect(),
+            cap_gap: self.caps.iter().map(|c| c.gap).collect(),
             ..self.body_state()
         }
     }
@@ -166,6 +169,26 @@ impl Engine {
         if s.wall_side.len() != nw || s.wall_shear.len() != nw || s.wall_normal.len() != nw {
             return Err(bad("platen contact arrays differ in length"));
         }
+        let ncap = s.cap_particle.len();
+        if s.cap_side.len() != ncap || s.cap_gap.len() != ncap {
+            return Err(bad("platen cap arrays differ in length"));
+        }
+        let mut caps: Vec<PlatenCap> = Vec::with_capacity(ncap);
+        for k in 0..ncap {
+            let cap = PlatenCap {
+                side: s.cap_side[k].min(255) as u8,
+                particle: s.cap_particle[k],
+                gap: s.cap_gap[k],
+            };
+            let sorted = caps
+                .last()
+                .is_none_or(|l| (l.side, l.particle) < (cap.side, cap.particle));
+            if cap.particle as usize >= n || cap.side > 1 || !sorted || !cap.gap.is_finite() {
+                return Err(bad(format!("platen cap {k} out of range or order")));
+            }
+            caps.push(cap);
+        }
+        e.caps = caps;
         let mut walls: Vec<WallContact> = Vec::with_capacity(nw);
         for w in 0..nw {
             let wc = WallContact {
@@ -173,6 +196,7 @@ impl Engine {
                 side: s.wall_side[w],
                 fs: s.wall_shear[w],
                 fn_: s.wall_normal[w],
+                cap: e.cap_gap(s.wall_side[w], s.wall_particle[w]),
             };
             let sorted = walls
                 .last()
@@ -319,8 +343,19 @@ mod tests {
     /// bond breaks, and the state survives the protobuf round trip.
     #[test]
     fn restored_engine_continues_bit_for_bit() {
+        round_trip(0.0);
+    }
+
+    /// The same with a platen cap: the capped particles and their reference gaps survive.
+    #[test]
+    fn restored_engine_with_platen_cap_continues_bit_for_bit() {
+        round_trip(0.05);
+    }
+
+    fn round_trip(cap_mm: f64) {
         use prost::Message;
-        let (s, lp) = lattice();
+        let (s, mut lp) = lattice();
+        lp.pipeline.loading.platen_cap_mm = cap_mm;
         let p = &lp.pipeline;
         let mut a = Engine::new(&s, p).unwrap();
         run(&mut a, 50);
@@ -332,6 +367,12 @@ mod tests {
         let saved = a.save_state().encode_to_vec();
         let rebuilds = a.rebuild_count();
         let state = crate::proto::EngineState::decode(&saved[..]).unwrap();
+        // Lowest-row radii differ by up to 8 %, so a cap of a fraction of r takes several.
+        assert_eq!(
+            state.cap_particle.len() > 1,
+            cap_mm > 0.0,
+            "capped particles"
+        );
         let mut b = Engine::restore(&s, p, &state).unwrap();
         run(&mut a, 1500);
         run(&mut b, 1500);

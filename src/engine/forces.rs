@@ -258,7 +258,8 @@ impl Engine {
             } else {
                 (-1.0, self.platens.top - self.y[p])
             };
-            let gap = dist - self.radius[p];
+            // A capped particle's contact closes at its initial gap (the cap fills it).
+            let gap = dist - self.radius[p] - wc.cap;
             // t = (-ny, 0); the particle's contact point lies at -dist n from its centre. The
             // walls move along n only, so only the particle adds to the slip.
             let vt = -self.vx[p] * ny;

@@ -92,6 +92,17 @@ struct WallContact {
     side: u8,
     fs: f64,
     fn_: f64,
+    /// Reference gap: the contact closes at this surface gap (0 unless the particle is capped).
+    cap: f64,
+}
+
+/// A particle the platen cap touches from the start: its gap to that platen at installation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PlatenCap {
+    /// 0 bottom, 1 top.
+    side: u8,
+    particle: u32,
+    gap: f64,
 }
 
 /// A break found in the contact phase, resolved into a `BreakEvent` serially afterwards.
@@ -99,6 +110,21 @@ struct WallContact {
 struct RawBreak {
     contact: u32,
     failure: contact::Failure,
+}
+
+/// Surface gap between a particle at height `y` with radius `r` and platen `side`.
+fn platen_gap(p: &Platens, side: u8, y: f64, r: f64) -> f64 {
+    if side == 0 {
+        y - r - p.bottom
+    } else {
+        p.top - y - r
+    }
+}
+
+/// The reference gap of particle `k`'s contact with platen `side` in `caps` (0 if absent).
+fn cap_gap(caps: &[PlatenCap], side: u8, k: u32) -> f64 {
+    caps.binary_search_by_key(&(side, k), |c| (c.side, c.particle))
+        .map_or(0.0, |i| caps[i].gap)
 }
 
 /// Rigid top and bottom walls.
@@ -174,6 +200,10 @@ pub struct Engine {
     inv_kappa: [[f64; 2]; N_CLASSES],
     damping: f64,
     platen_friction: f64,
+    /// Platen cap depth (m, 0 = bare platens) and the capped particles, sorted by (side,
+    /// particle); set when the platens are installed.
+    platen_cap: f64,
+    caps: Vec<PlatenCap>,
     dt: f64,
     dt_critical: f64,
     time: f64,
@@ -345,6 +375,8 @@ impl Engine {
             props,
             damping: p.loading.damping,
             platen_friction: p.loading.platen_friction,
+            platen_cap: p.loading.platen_cap_mm * 1e-3,
+            caps: Vec::new(),
             dt: 0.0,
             dt_critical: 0.0,
             time: 0.0,
@@ -496,7 +528,37 @@ impl Engine {
             force: (0.0, 0.0),
             travel: 0.0,
         };
+        self.caps.clear();
+        if self.platen_cap > 0.0 {
+            for side in 0..2u8 {
+                for k in 0..self.x.len() {
+                    let gap = self.platen_gap(side, k);
+                    if gap < self.platen_cap {
+                        self.caps.push(PlatenCap {
+                            side,
+                            particle: k as u32,
+                            gap,
+                        });
+                    }
+                }
+            }
+        }
         self.rebuild();
+    }
+
+    /// Surface gap between particle `k` and the bottom (side 0) or top (side 1) platen.
+    fn platen_gap(&self, side: u8, k: usize) -> f64 {
+        platen_gap(&self.platens, side, self.y[k], self.radius[k])
+    }
+
+    /// The reference gap of particle `k`'s contact with platen `side` (0 if it is not capped).
+    fn cap_gap(&self, side: u8, k: u32) -> f64 {
+        cap_gap(&self.caps, side, k)
+    }
+
+    /// Particles the platen cap touches from the start (0 with bare platens).
+    pub fn capped_particles(&self) -> usize {
+        self.caps.len()
     }
 
     /// Each platen moves towards the other at `v` (m/s).

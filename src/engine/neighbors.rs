@@ -194,12 +194,12 @@ impl Engine {
         if self.platens.installed {
             for side in 0..2u8 {
                 for k in 0..n {
-                    let gap = if side == 0 {
-                        self.y[k] - self.radius[k] - self.platens.bottom
-                    } else {
-                        self.platens.top - self.y[k] - self.radius[k]
-                    };
-                    if gap < self.skin {
+                    let gap = super::platen_gap(&self.platens, side, self.y[k], self.radius[k]);
+                    if gap >= self.skin + self.platen_cap {
+                        continue;
+                    }
+                    let cap = super::cap_gap(&self.caps, side, k as u32);
+                    if gap - cap < self.skin {
                         let fs = self
                             .walls
                             .binary_search_by_key(&(side, k as u32), |w| (w.side, w.particle))
@@ -209,6 +209,7 @@ impl Engine {
                             side,
                             fs,
                             fn_: 0.0,
+                            cap,
                         });
                     }
                 }

@@ -4,11 +4,13 @@ use itzdem::config::{ItzPreset, LoadedPipeline, Pipeline};
 use itzdem::material::{ContactClass, ContactProps, class_properties};
 use itzdem::specimen::{Bonds, Particles, Phase, Specimen};
 
-/// The embedded pipeline with mortar-only contacts (ITZ preset `none`), no damping.
+/// The embedded pipeline with mortar-only contacts (ITZ preset `none`), no damping, bare
+/// platens (a test that wants the cap sets it).
 pub fn pipeline() -> Pipeline {
     let mut p = LoadedPipeline::load(None).unwrap().pipeline;
     p.itz.preset = ItzPreset::None;
     p.loading.damping = 0.0;
+    p.loading.platen_cap_mm = 0.0;
     p
 }
 

@@ -10,5 +10,6 @@ mod determinism;
 mod divergence;
 mod dynamics;
 mod lattice;
+mod platen_cap;
 mod rigid;
 mod stiffness;
