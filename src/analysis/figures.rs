@@ -283,7 +283,7 @@ fn crack_map(
         .caption(title, (FONT, 20))
         .margin(10)
         .x_label_area_size(35)
-        .y_label_area_size(50)
+        .y_label_area_size(65)
         .build_cartesian_2d(
             axis(e.x0 * 1e3, e.x1 * 1e3, "specimen x")?,
             axis(e.y0 * 1e3, e.y1 * 1e3, "specimen y")?,
