@@ -3,10 +3,11 @@
 //! Saved: every array a step reads from the previous one (positions, rotations, half-step
 //! velocities, last unbalanced forces, inverse masses, Verlet reference positions, the sorted
 //! contact list with classes, flags, bond links and shear / bond force history, the platen
-//! contacts, bond states, platens, step, time, dt). Not saved: what is derived from those
-//! (packed contact words, contact runs, cross slots, CSR adjacency; rebuilt by
-//! `index_contacts`) or rewritten before it is read (cross and platen slots, scratch), and
-//! what comes from the specimen and pipeline (masses, radii, properties, domain). A restored
+//! contacts and the capped particles' reference gaps, bond states, platens, step, time, dt).
+//! Not saved: what is derived from those (packed contact words, contact runs, cross slots,
+//! CSR adjacency; rebuilt by `index_contacts`) or rewritten before it is read (cross and
+//! platen slots, scratch), and what comes from the specimen and pipeline (masses, radii,
+//! properties, domain). A restored
 //! engine therefore takes exactly the steps the saved one would have taken.
 use super::{Engine, FLAG_BONDED, History, NO_BOND, PlatenCap, Platens, WallContact};
 use crate::config::Pipeline;
