@@ -353,12 +353,15 @@ mod tests {
         round_trip(0.05);
     }
 
-    fn round_trip(cap_mm: f64) {
+    /// Loads `s` under `p` past a neighbour rebuild and bond breaks, saves the state through
+    /// the protobuf round trip, restores it, and steps both engines on. Returns the original,
+    /// the restored engine, the decoded state and the rebuild count at the save.
+    fn save_restore_continue(
+        s: &Specimen,
+        p: &crate::config::Pipeline,
+    ) -> (Engine, Engine, crate::proto::EngineState, u64) {
         use prost::Message;
-        let (s, mut lp) = lattice();
-        lp.pipeline.loading.platen_cap_mm = cap_mm;
-        let p = &lp.pipeline;
-        let mut a = Engine::new(&s, p).unwrap();
+        let mut a = Engine::new(s, p).unwrap();
         run(&mut a, 50);
         a.install_platens();
         // Fast enough to break bonds and move past the skin within the test.
@@ -368,15 +371,22 @@ mod tests {
         let saved = a.save_state().encode_to_vec();
         let rebuilds = a.rebuild_count();
         let state = crate::proto::EngineState::decode(&saved[..]).unwrap();
+        let mut b = Engine::restore(s, p, &state).unwrap();
+        run(&mut a, 1500);
+        run(&mut b, 1500);
+        (a, b, state, rebuilds)
+    }
+
+    fn round_trip(cap_mm: f64) {
+        let (s, mut lp) = lattice();
+        lp.pipeline.loading.platen_cap_mm = cap_mm;
+        let (mut a, mut b, state, rebuilds) = save_restore_continue(&s, &lp.pipeline);
         // Lowest-row radii differ by up to 8 %, so a cap of a fraction of r takes several.
         assert_eq!(
             state.cap_particle.len() > 1,
             cap_mm > 0.0,
             "capped particles"
         );
-        let mut b = Engine::restore(&s, p, &state).unwrap();
-        run(&mut a, 1500);
-        run(&mut b, 1500);
         assert!(
             a.rebuild_count() > rebuilds,
             "the test must cross a rebuild"
@@ -394,7 +404,6 @@ mod tests {
     /// The same with rigid aggregates: the bodies' state is saved and restored too.
     #[test]
     fn restored_engine_with_rigid_aggregates_continues_bit_for_bit() {
-        use prost::Message;
         let (mut s, mut lp) = lattice();
         let p = &mut s.particles;
         for k in 0..p.len() {
@@ -412,20 +421,9 @@ mod tests {
             };
         }
         lp.pipeline.loading.rigid_aggregates = true;
-        let p = &lp.pipeline;
-        let mut a = Engine::new(&s, p).unwrap();
-        assert_eq!(a.num_rigid_bodies(), 2);
-        run(&mut a, 50);
-        a.install_platens();
-        a.set_platen_velocity(2.0);
-        run(&mut a, 300);
-        a.drain_breaks(&mut Vec::new());
-        let saved = a.save_state().encode_to_vec();
-        let state = crate::proto::EngineState::decode(&saved[..]).unwrap();
+        assert_eq!(Engine::new(&s, &lp.pipeline).unwrap().num_rigid_bodies(), 2);
+        let (a, b, state, _) = save_restore_continue(&s, &lp.pipeline);
         assert_eq!(state.body_x.len(), 2);
-        let mut b = Engine::restore(&s, p, &state).unwrap();
-        run(&mut a, 1500);
-        run(&mut b, 1500);
         assert!(
             a.bond_states().iter().any(|&st| st != 3),
             "bonds must break"
