@@ -92,6 +92,12 @@ fn table_of_bad_values() {
             &["particles.bond_gap_mm"],
         ),
         (
+            "particles",
+            "overlap",
+            "0.2",
+            &["particles.overlap", "0.2", "[0, 0.1)"],
+        ),
+        (
             "aggregates",
             "area_fraction",
             "0.7",

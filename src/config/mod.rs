@@ -75,6 +75,13 @@ pub struct ParticleConfig {
     /// Pairs whose surface gap is at most this are bonded (mm); 0 bonds touching pairs only.
     #[serde(default = "default_bond_gap")]
     pub bond_gap_mm: f64,
+    /// Densification by overlap, [0, 0.1): disks are packed at (1 - overlap) times their
+    /// radii and grown back in place, so there are 1/(1 - overlap)^2 times as many and
+    /// touching pairs overlap by about overlap x (r1 + r2). Bonded pairs take their installed
+    /// overlap as the force-free state of the linear part (PFC's reference gap), so nothing
+    /// is locked in. 0 (the default) packs without overlap.
+    #[serde(default)]
+    pub overlap: f64,
 }
 
 fn default_solid_fraction() -> f64 {

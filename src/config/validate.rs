@@ -188,6 +188,7 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
         true,
         true,
     )?;
+    c.range("particles.overlap", pt.overlap, 0.0, 0.1, true, false)?;
 
     let a = &p.aggregates;
     c.range(

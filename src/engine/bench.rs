@@ -39,12 +39,14 @@ pub fn paper_pipeline(n: Option<usize>) -> Result<LoadedPipeline> {
 }
 
 /// `base` with radii and bond gap scaled by one factor so that its specimen has about `n`
-/// particles: `n ~ area * 0.825 / (pi r_mean^2)`. Box, aggregates and materials are kept.
+/// particles: `n ~ area * 0.825 / ((1 - overlap)^2 pi r_mean^2)`. Box, aggregates, materials
+/// and the overlap are kept.
 pub fn scale_pipeline(base: &LoadedPipeline, n: usize) -> Result<LoadedPipeline> {
     let mut p = base.pipeline.clone();
     let area = p.specimen.width_mm * p.specimen.height_mm;
     let r_mean = 0.5 * (p.particles.radius_min_mm + p.particles.radius_max_mm);
-    let target = (area * PACKED_FRACTION / (std::f64::consts::PI * n.max(1) as f64)).sqrt();
+    let fraction = PACKED_FRACTION / (1.0 - p.particles.overlap).powi(2);
+    let target = (area * fraction / (std::f64::consts::PI * n.max(1) as f64)).sqrt();
     let s = target / r_mean;
     p.particles.radius_min_mm *= s;
     p.particles.radius_max_mm *= s;
@@ -320,11 +322,13 @@ mod tests {
         let lp = paper_pipeline(Some(20_000)).unwrap();
         let pt = &lp.pipeline.particles;
         let r = 0.5 * (pt.radius_min_mm + pt.radius_max_mm);
-        let n = 150.0 * 300.0 * PACKED_FRACTION / (std::f64::consts::PI * r * r);
+        let fraction = PACKED_FRACTION / (1.0 - pt.overlap).powi(2);
+        let n = 150.0 * 300.0 * fraction / (std::f64::consts::PI * r * r);
         assert!((n - 20_000.0).abs() < 1.0, "{n}");
         // Shape of the distribution and relative bond gap kept.
         assert!((pt.radius_max_mm / pt.radius_min_mm - 1.25).abs() < 1e-12);
-        assert!((pt.bond_gap_mm / pt.radius_min_mm - 0.175).abs() < 1e-12);
+        assert!((pt.bond_gap_mm / pt.radius_min_mm - 0.05).abs() < 1e-12);
+        assert_eq!(pt.overlap, 0.0524);
         assert_eq!(
             paper_pipeline(None)
                 .unwrap()

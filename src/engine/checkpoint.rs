@@ -58,6 +58,12 @@ impl Engine {
             bond_normal: hist(|h| h.bond.fn_),
             bond_shear: hist(|h| h.bond.fs),
             bond_moment: hist(|h| h.bond.m),
+            // Empty when no contact has a reference gap (the common case, and old files).
+            reference_gap: if self.hist.iter().any(|h| h.g0 != 0.0) {
+                hist(|h| h.g0)
+            } else {
+                Vec::new()
+            },
             wall_particle: self.walls.iter().map(|w| w.particle).collect(),
             wall_side: self.walls.iter().map(|w| w.side).collect(),
             wall_shear: self.walls.iter().map(|w| w.fs).collect(),
@@ -144,6 +150,12 @@ impl Engine {
             if len != nc {
                 return Err(bad(format!("`{name}` has {len} entries, pair_i {nc}")));
             }
+        }
+        if !s.reference_gap.is_empty() && s.reference_gap.len() != nc {
+            return Err(bad(format!(
+                "`reference_gap` has {} entries, pair_i {nc}",
+                s.reference_gap.len()
+            )));
         }
         let mut pairs = Vec::with_capacity(nc);
         for c in 0..nc {
@@ -236,6 +248,7 @@ impl Engine {
                     fs: s.bond_shear[c],
                     m: s.bond_moment[c],
                 },
+                g0: s.reference_gap.get(c).copied().unwrap_or(0.0),
             })
             .collect();
         e.walls = walls;
@@ -351,6 +364,44 @@ mod tests {
     #[test]
     fn restored_engine_with_platen_cap_continues_bit_for_bit() {
         round_trip(0.05);
+    }
+
+    /// The same with bonds installed across overlaps (`particles.overlap`): their reference
+    /// gaps survive, including those of contacts whose bond has broken.
+    #[test]
+    fn restored_engine_with_installed_overlaps_continues_bit_for_bit() {
+        let (mut s, mut lp) = lattice();
+        // Squeezed by 3 % (radii are 0.92-1 of the half spacing) and bonded again, so that
+        // most bonds are installed across an overlap.
+        for v in s.particles.x.iter_mut().chain(s.particles.y.iter_mut()) {
+            *v *= 0.97;
+        }
+        let p = &s.particles;
+        let mut b = Bonds::default();
+        for i in 0..p.len() {
+            for j in i + 1..p.len() {
+                let d = (p.x[j] - p.x[i]).hypot(p.y[j] - p.y[i]);
+                if d < p.radius[i] + p.radius[j] + 1e-5 {
+                    b.i.push(i as u32);
+                    b.j.push(j as u32);
+                    b.class.push(crate::material::ContactClass::Mortar);
+                }
+            }
+        }
+        s.bonds = b;
+        lp.pipeline.particles.overlap = 0.02;
+        let (mut a, mut b, state, _) = save_restore_continue(&s, &lp.pipeline);
+        let referenced = state.reference_gap.iter().filter(|&&g| g < 0.0).count();
+        assert!(
+            referenced > 100,
+            "{referenced} contacts with a reference gap"
+        );
+        assert!(a.bond_states().iter().any(|&st| st != 3), "bonds broke");
+        assert_eq!(a.save_state(), b.save_state());
+        let (mut ea, mut eb) = (Vec::new(), Vec::new());
+        a.drain_breaks(&mut ea);
+        b.drain_breaks(&mut eb);
+        assert_eq!(ea, eb);
     }
 
     /// Loads `s` under `p` past a neighbour rebuild and bond breaks, saves the state through

@@ -128,8 +128,10 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
             let dy = y[j] - yi;
             let d = (dx * dx + dy * dy).sqrt();
             let gap = d - ri - rj;
+            // The linear part's own gap, from its reference (0 unless installed overlapped).
+            let lgap = gap - h.g0;
             let bonded = *word & J_BONDED != 0;
-            let (fxj, fyj, tj) = if !bonded && gap >= 0.0 {
+            let (fxj, fyj, tj) = if !bonded && lgap >= 0.0 {
                 // Open unbonded contact: no force, no shear history.
                 h.fs = 0.0;
                 (0.0, 0.0, 0.0)
@@ -157,7 +159,7 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
                     inv_sum,
                 );
                 let ks = kn * inp.inv_kappa[cls][0];
-                let mut fn_ = contact::linear::update(kn, ks, p.friction, gap, inc.ds, &mut h.fs);
+                let mut fn_ = contact::linear::update(kn, ks, p.friction, lgap, inc.ds, &mut h.fs);
                 let mut fs = h.fs;
                 let mut m = 0.0;
                 if bonded {

@@ -82,6 +82,10 @@ struct History {
     fs: f64,
     /// Bond forces (zero unless bonded).
     bond: BondForces,
+    /// Reference gap of the linear part (m, <= 0): the surface gap at which it is
+    /// force-free. A bond installed across an overlap (`particles.overlap`) takes that
+    /// overlap as its reference (PFC's `rgap`), so nothing is locked in; 0 otherwise.
+    g0: f64,
 }
 
 /// A particle-platen contact.
@@ -395,6 +399,14 @@ impl Engine {
             grid: neighbors::Grid::default(),
         };
         e.rebuild();
+        if p.particles.overlap > 0.0 {
+            for c in 0..e.pairs.len() {
+                if e.bond_of[c] != NO_BOND {
+                    let [i, j] = e.pairs[c];
+                    e.hist[c].g0 = e.gap(i as usize, j as usize).min(0.0);
+                }
+            }
+        }
         e.dt_critical = e.critical_timestep();
         e.dt = p.loading.timestep_safety * e.dt_critical;
         if !(e.dt > 0.0 && e.dt.is_finite()) {
@@ -663,7 +675,7 @@ impl Engine {
             let p = &self.props[self.class[c] as usize];
             let kn = contact::linear::normal_stiffness(p.linear_modulus, THICKNESS, ri, rj);
             let ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
-            let gap = self.gap(i as usize, j as usize);
+            let gap = self.gap(i as usize, j as usize) - self.hist[c].g0;
             let fn_ = if gap < 0.0 { -kn * gap } else { 0.0 };
             e += contact::linear::energy(kn, ks, fn_, self.hist[c].fs);
             if self.flags[c] & FLAG_BONDED != 0 {
@@ -710,8 +722,8 @@ impl Engine {
         for c in 0..self.pairs.len() {
             let [i, j] = self.pairs[c];
             let (iu, ju) = (i as usize, j as usize);
-            let gap = self.gap(iu, ju);
             let h = &self.hist[c];
+            let gap = self.gap(iu, ju) - h.g0;
             let (mut fn_, mut fs) = (0.0, 0.0);
             if gap < 0.0 {
                 let p = &self.props[self.class[c] as usize];

@@ -135,6 +135,7 @@ pub fn build(lp: &LoadedPipeline) -> Result<(Specimen, SpecimenSummary)> {
             r_min: p.particles.radius_min_mm * 1e-3,
             r_max: p.particles.radius_max_mm * 1e-3,
             target_solid_fraction: p.particles.target_solid_fraction,
+            overlap: p.particles.overlap,
         },
         &mut stream(p.seed, STREAM_PACKING),
     )?;

@@ -11,9 +11,12 @@
 //! without changing the radius distribution. Disks that would cross the box boundary are
 //! kept as "ghosts" on the front so growth stops there, and are dropped at the end; the
 //! boundary gaps they leave are then partly filled by inserting disks tangent to two
-//! neighbours (or a neighbour and a wall) wherever one fits. Targets above what this reaches
-//! (about 0.825) are not forced with overlaps: the locked-in stress would exceed what a
-//! bonded specimen tolerates.
+//! neighbours (or a neighbour and a wall) wherever one fits. This reaches about 0.825 without
+//! overlap. Denser assemblies (the paper's counts imply 0.919) come from `overlap`: the
+//! disks are packed shrunk and grown back in place, and the engine installs each bond with its
+//! overlap as the linear part's force-free reference, so nothing is locked in. Squeezing a
+//! packed box and relaxing the overlaps away by projection was tried instead: at 0.5 % area
+//! compaction it had not relaxed after 20,000 sweeps (the front's packing is nearly rigid).
 //! Everything is sequential and seeded, so the result is bit-identical for a given seed.
 
 use crate::error::{Error, Result};
@@ -121,6 +124,7 @@ fn tangent_right(ax: f64, ay: f64, ra: f64, bx: f64, by: f64, rb: f64, r: f64) -
 }
 
 /// Box, radius range and the seeded stream for one packing.
+#[derive(Debug, Clone, Copy)]
 pub struct PackingSpec {
     pub width: f64,
     pub height: f64,
@@ -128,6 +132,10 @@ pub struct PackingSpec {
     pub r_max: f64,
     /// Void insertion stops once this solid fraction is reached.
     pub target_solid_fraction: f64,
+    /// Densification by overlap `eps` in [0, 0.1): the disks are packed at `(1 - eps)` times
+    /// their radii and then grown back, so the assembly holds `1/(1 - eps)^2` as many disks
+    /// and touching pairs overlap by about `eps (r1 + r2)`. 0 packs without overlap.
+    pub overlap: f64,
 }
 
 /// A placement: the front edge (a, b) the new disk closes, and its centre.
@@ -364,6 +372,26 @@ pub fn pack(spec: &PackingSpec, rng: &mut ChaCha8Rng) -> Result<Disks> {
             "box {w} x {h} m is too small for disks of radius {rmin}..{rmax} m"
         )));
     }
+    if spec.overlap > 0.0 {
+        // The overlap-free packing of the shrunk disks, grown back in place. Growing pushes a
+        // disk at a side up to eps r across it; it is moved back inside.
+        let f = 1.0 - spec.overlap;
+        let shrunk = PackingSpec {
+            r_min: rmin * f,
+            r_max: rmax * f,
+            target_solid_fraction: spec.target_solid_fraction * f * f,
+            overlap: 0.0,
+            ..*spec
+        };
+        let mut d = pack(&shrunk, rng)?;
+        for i in 0..d.r.len() {
+            let r = (d.r[i] / f).clamp(rmin, rmax);
+            d.r[i] = r;
+            d.x[i] = d.x[i].clamp(r, w - r);
+            d.y[i] = d.y[i].clamp(r, h - r);
+        }
+        return Ok(d);
+    }
     let mut d = front_pack(w, h, rmin, rmax, rng)?;
     let cs = 2.0 * rmax * (1.0 + 1e-9);
     let mut grid = Grid::new(0.0, 0.0, w, h, cs)?;
@@ -480,6 +508,55 @@ mod tests {
     }
 
     #[test]
+    fn overlap_densifies_by_the_area_factor_with_bounded_overlaps() {
+        let base = PackingSpec {
+            width: 0.03,
+            height: 0.03,
+            r_min: 4e-4,
+            r_max: 5e-4,
+            target_solid_fraction: 0.95,
+            overlap: 0.0,
+        };
+        let eps = 0.05;
+        let dense = PackingSpec {
+            overlap: eps,
+            ..base
+        };
+        let n0 = pack(&base, &mut ChaCha8Rng::seed_from_u64(5))
+            .unwrap()
+            .x
+            .len() as f64;
+        let d = pack(&dense, &mut ChaCha8Rng::seed_from_u64(5)).unwrap();
+        let ratio = d.x.len() as f64 / n0;
+        let expect = 1.0 / ((1.0 - eps) * (1.0 - eps));
+        assert!(
+            (ratio / expect - 1.0).abs() < 0.03,
+            "count ratio {ratio}, expected {expect}"
+        );
+        let mut worst = 0.0f64;
+        for i in 0..d.x.len() {
+            assert!(
+                (base.r_min..=base.r_max).contains(&d.r[i]),
+                "radius {}",
+                d.r[i]
+            );
+            assert!(d.x[i] - d.r[i] >= 0.0 && d.x[i] + d.r[i] <= base.width);
+            assert!(d.y[i] - d.r[i] >= 0.0 && d.y[i] + d.r[i] <= base.height);
+            for j in i + 1..d.x.len() {
+                let ov = d.r[i] + d.r[j] - (d.x[i] - d.x[j]).hypot(d.y[i] - d.y[j]);
+                worst = worst.max(ov / (d.r[i] + d.r[j]));
+            }
+        }
+        // Grown by 1/(1 - eps): touching pairs overlap by eps/(1 - eps) of the radius sum;
+        // a disk pushed back inside a side adds at most eps r more.
+        let bound = eps / (1.0 - eps) + eps;
+        assert!(
+            worst > 0.5 * eps && worst <= bound,
+            "largest overlap {worst} of r1 + r2"
+        );
+    }
+
+    #[test]
     fn small_box_packs_dense_without_overlap() {
         let spec = PackingSpec {
             width: 0.02,
@@ -487,6 +564,7 @@ mod tests {
             r_min: 4e-4,
             r_max: 5e-4,
             target_solid_fraction: 0.95,
+            overlap: 0.0,
         };
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let d = pack(&spec, &mut rng).unwrap();

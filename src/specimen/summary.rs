@@ -60,13 +60,17 @@ pub struct SpecimenSummary {
     /// Mean over bonds of max(0, overlap) / min(R1, R2).
     pub mean_overlap_ratio: f64,
     pub max_overlap_ratio: f64,
-    /// Mean over bonds of k_n overlap / (2 R_bar t), in Pa.
+    /// Mean over bonds of k_n overlap / (2 R_bar t), in Pa: the linear parts' force at
+    /// installation. With `particles.overlap` the bonds take their overlap as the force-free
+    /// reference, so this is 0 by construction and the overlap shows in `mean_overlap_ratio`.
     pub locked_in_stress_pa: f64,
     /// `locked_in_stress_pa` over the mortar bond tensile strength.
     pub locked_in_stress_ratio: f64,
     pub radius_min_mm: f64,
     pub radius_max_mm: f64,
     pub bond_gap_mm: f64,
+    /// `particles.overlap` (0: packed without overlap).
+    pub overlap: f64,
     /// Wall time of the build (not part of the deterministic output).
     pub seconds: f64,
 }
@@ -98,7 +102,9 @@ impl SpecimenSummary {
             let pr = &props[c as usize];
             let kn = 2.0 * pr.linear_modulus * rmin / (ri + rj);
             let r_bar = pr.radius_multiplier * rmin;
-            stress_sum += kn * ov / (2.0 * r_bar);
+            // The linear part's reference gap (engine: `History::g0`) absorbs the overlap.
+            let loaded = if p.particles.overlap > 0.0 { 0.0 } else { ov };
+            stress_sum += kn * loaded / (2.0 * r_bar);
         }
         let nb = s.bonds.len().max(1) as f64;
         let mut layers = [0usize; 5];
@@ -150,6 +156,7 @@ impl SpecimenSummary {
             radius_min_mm: p.particles.radius_min_mm,
             radius_max_mm: p.particles.radius_max_mm,
             bond_gap_mm: p.particles.bond_gap_mm,
+            overlap: p.particles.overlap,
             seconds,
         }
     }

@@ -9,6 +9,7 @@ mod contacts;
 mod determinism;
 mod divergence;
 mod dynamics;
+mod installed_overlap;
 mod lattice;
 mod platen_cap;
 mod rigid;
