@@ -675,7 +675,7 @@ impl Engine {
             let p = &self.props[self.class[c] as usize];
             let kn = contact::linear::normal_stiffness(p.linear_modulus, THICKNESS, ri, rj);
             let ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
-            let gap = self.gap(i as usize, j as usize) - self.hist[c].g0;
+            let gap = self.linear_gap(c);
             let fn_ = if gap < 0.0 { -kn * gap } else { 0.0 };
             e += contact::linear::energy(kn, ks, fn_, self.hist[c].fs);
             if self.flags[c] & FLAG_BONDED != 0 {
@@ -723,7 +723,7 @@ impl Engine {
             let [i, j] = self.pairs[c];
             let (iu, ju) = (i as usize, j as usize);
             let h = &self.hist[c];
-            let gap = self.gap(iu, ju) - h.g0;
+            let gap = self.linear_gap(c);
             let (mut fn_, mut fs) = (0.0, 0.0);
             if gap < 0.0 {
                 let p = &self.props[self.class[c] as usize];
@@ -755,6 +755,13 @@ impl Engine {
     /// Surface gap of particles i and j (m).
     fn gap(&self, i: usize, j: usize) -> f64 {
         (self.x[j] - self.x[i]).hypot(self.y[j] - self.y[i]) - self.radius[i] - self.radius[j]
+    }
+
+    /// Gap of contact `c`'s linear part: the surface gap from its reference (m; the hot loop
+    /// in `forces.rs` computes the same inline).
+    fn linear_gap(&self, c: usize) -> f64 {
+        let [i, j] = self.pairs[c];
+        self.gap(i as usize, j as usize) - self.hist[c].g0
     }
 }
 

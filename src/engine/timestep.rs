@@ -16,7 +16,7 @@ impl Engine {
             let (i, j) = (i as usize, j as usize);
             let gap = self.gap(i, j);
             let bonded = self.flags[c] & FLAG_BONDED != 0;
-            if !bonded && gap - self.hist[c].g0 >= 0.0 {
+            if !bonded && self.linear_gap(c) >= 0.0 {
                 continue;
             }
             let (ri, rj) = (self.radius[i], self.radius[j]);
