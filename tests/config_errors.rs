@@ -1,6 +1,7 @@
 //! Every invalid pipeline value is rejected before any work, with a message that names the
 //! file, the key, the value and the allowed range. One row per case.
 use itzdem::config::{ItzPreset, LoadedPipeline, Pipeline, SMALL_PIPELINE};
+use std::path::Path;
 
 /// Replace the first line starting with `key =` (after trimming) inside `[section]`.
 fn with(section: &str, key: &str, value: &str) -> String {
@@ -190,7 +191,7 @@ fn table_of_bad_values() {
             "loading",
             "timestep_safety",
             "1.5",
-            &["loading.timestep_safety", "(0, 1]"],
+            &["loading.timestep_safety", "(0, 1.2]"],
         ),
         (
             "loading",
@@ -346,4 +347,20 @@ fn itz_presets_have_documented_values() {
             .all(|&v| (v - 0.896).abs() < 1e-12)
     );
     assert_eq!(ItzPreset::None.ratios(None), [1.0; 5]);
+}
+
+/// The run metadata names every speed lever that is on, and only those: the faithful paper
+/// pipeline has none; a time-step safety factor above PFC's 0.8 counts as one.
+#[test]
+fn levers_name_what_is_on() {
+    let paper = LoadedPipeline::load(Some(Path::new("pipelines/paper.toml"))).unwrap();
+    assert!(
+        paper.pipeline.levers().is_empty(),
+        "{:?}",
+        paper.pipeline.levers()
+    );
+    let mut p = LoadedPipeline::load(None).unwrap().pipeline;
+    assert_eq!(p.levers(), vec!["aggregate_mass_scaling=10".to_string()]);
+    p.loading.timestep_safety = 1.2;
+    assert_eq!(p.levers()[0], "timestep_safety=1.2");
 }

@@ -245,7 +245,7 @@ pub struct LoadingConfig {
     /// Local non-viscous damping coefficient alpha.
     #[serde(default = "default_damping")]
     pub damping: f64,
-    /// Safety factor on the critical time step.
+    /// Safety factor on the estimated critical time step, (0, `MAX_TIMESTEP_SAFETY`].
     #[serde(default = "default_safety")]
     pub timestep_safety: f64,
     /// Uniform density scaling factor (1 = off). Raises dt by sqrt(s); check quasi-staticity.
@@ -460,6 +460,10 @@ impl Pipeline {
     pub fn levers(&self) -> Vec<String> {
         let l = &self.loading;
         let mut v = Vec::new();
+        // A larger time step than PFC's default margin (a verified lever, README).
+        if l.timestep_safety > default_safety() {
+            v.push(format!("timestep_safety={}", l.timestep_safety));
+        }
         if l.density_scaling != 1.0 {
             v.push(format!("density_scaling={}", l.density_scaling));
         }

@@ -3,7 +3,8 @@
 //! * Energy: a hexagonal bonded patch with random initial velocities and no damping conserves
 //!   the leapfrog energy `sum 1/2 m v(t-dt/2).v(t+dt/2) + 1/2 I w(t-dt/2) w(t+dt/2) + U(t)`
 //!   (exactly conserved by the centred-difference scheme for linear springs); drift < 1 %
-//!   over 1e4 steps.
+//!   over 1e4 steps. The same patch shows the margin of the time-step estimate: stable up to
+//!   2.2 times it, unstable at 2.4.
 //! * Waves: a bonded chain (spacing a, bond stiffness `k = E_c t` for equal disks, linear part
 //!   open) driven at one end at constant velocity carries a front at the long-wave speed
 //!   `c = a sqrt(k/m)`; the half-velocity arrival times at particles 100 and 300 differ by
@@ -13,9 +14,12 @@ use itzdem::engine::Engine;
 
 const R: f64 = 0.2e-3;
 
-#[test]
-fn undamped_oscillation_conserves_energy() {
-    let p = pipeline();
+/// Largest relative drift of the leapfrog energy of a randomly excited, undamped hexagonal
+/// bonded patch over `steps` steps at time-step safety factor `safety`, and the largest
+/// strain energy seen (so the springs are known to take part).
+fn patch_energy_drift(safety: f64, steps: usize) -> (f64, f64, f64) {
+    let mut p = pipeline();
+    p.loading.timestep_safety = safety;
     let s = hex_patch(6, 6, R, 2.0 * R * (1.0 + 1e-3));
     let mut e = Engine::new(&s, &p).unwrap();
     let n = e.num_particles();
@@ -32,28 +36,55 @@ fn undamped_oscillation_conserves_energy() {
     let inertia: Vec<f64> = (0..n).map(|k| 0.5 * e.mass()[k] * R * R).collect();
     let energy = |e: &mut Engine| {
         let (vx, vy, w) = (e.vx().to_vec(), e.vy().to_vec(), e.omega().to_vec());
-        e.step().unwrap();
+        e.step().ok()?;
         let mut ke = 0.0;
         for k in 0..n {
             ke += 0.5 * e.mass()[k] * (vx[k] * e.vx()[k] + vy[k] * e.vy()[k])
                 + 0.5 * inertia[k] * w[k] * e.omega()[k];
         }
-        ke + e.strain_energy()
+        Some(ke + e.strain_energy())
     };
-    let e0 = energy(&mut e);
+    let e0 = energy(&mut e).unwrap();
     let mut worst = 0.0f64;
     let mut max_strain = 0.0f64;
-    for _ in 0..10_000 {
-        let en = energy(&mut e);
+    for _ in 0..steps {
+        // A diverging step (the solver's guard) counts as unbounded drift.
+        let Some(en) = energy(&mut e) else {
+            return (f64::INFINITY, max_strain, e0);
+        };
         worst = worst.max(rel(en, e0));
         max_strain = max_strain.max(e.strain_energy());
     }
+    assert!(e.bond_states().iter().all(|&b| b == 3));
+    (worst, max_strain, e0)
+}
+
+#[test]
+fn undamped_oscillation_conserves_energy() {
+    let (worst, max_strain, e0) = patch_energy_drift(0.8, 10_000);
     assert!(
         max_strain > 0.1 * e0,
         "the springs must take part ({max_strain} vs {e0})"
     );
     assert!(worst < 0.01, "energy drift {worst}");
-    assert!(e.bond_states().iter().all(|&b| b == 3));
+}
+
+/// The time-step estimate `min sqrt(m / K_t)` is conservative: for central differences on a
+/// lattice, Gershgorin's bound puts the highest frequency at most `sqrt(2 K_t / m)`, so the
+/// scheme is stable beyond the estimate. On the undamped hexagonal patch the energy is
+/// conserved up to 2.2 times the estimate and blows up at 2.4; the largest allowed safety
+/// factor, 1.2, conserves it within 1 %. (Loaded specimens have a smaller margin: see
+/// `MAX_TIMESTEP_SAFETY`.)
+#[test]
+fn timestep_estimate_is_conservative_with_a_sharp_stability_limit() {
+    for (safety, stable) in [(1.2, true), (2.2, true), (2.4, false)] {
+        let (drift, _, _) = patch_energy_drift(safety, 10_000);
+        if stable {
+            assert!(drift < 0.01, "energy drift {drift} at safety {safety}");
+        } else {
+            assert!(drift > 1.0, "energy drift only {drift} at safety {safety}");
+        }
+    }
 }
 
 #[test]
