@@ -4,7 +4,7 @@ use super::{ItzPreset, Material, Pipeline};
 use crate::error::{Error, Result};
 
 /// Largest `loading.timestep_safety`. The per-particle estimate `sqrt(m / K)` sits below the
-/// stability limit of central differences (Gershgorin: `sqrt(2)` for a lattice; an undamped
+/// stability limit of central differences (Gershgorin guarantees `sqrt(2)` times it; an undamped
 /// hexagonal patch holds up to 2.2, `tests/verification/dynamics.rs`), but a loaded specimen
 /// is not a lattice: on `small.toml`, 1.2 matched 0.4 and 0.8 (peak within 1.7 %, E within
 /// 0.1 %, same kinetic energy), while 1.6 ran with 100 times the kinetic energy and a 28 %

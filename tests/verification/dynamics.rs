@@ -52,7 +52,13 @@ fn patch_energy_drift(safety: f64, steps: usize) -> (f64, f64, f64) {
         let Some(en) = energy(&mut e) else {
             return (f64::INFINITY, max_strain, e0);
         };
-        worst = worst.max(rel(en, e0));
+        // NaN (a blow-up the guard did not catch) must not vanish in `max`.
+        let d = rel(en, e0);
+        worst = if d.is_nan() {
+            f64::INFINITY
+        } else {
+            worst.max(d)
+        };
         max_strain = max_strain.max(e.strain_energy());
     }
     assert!(e.bond_states().iter().all(|&b| b == 3));
