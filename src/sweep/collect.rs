@@ -2,8 +2,10 @@
 //! report.json), means and sample standard deviations per group over seeds (a group is all
 //! swept values except the seed), and the missing or failed runs with their logs.
 //!
-//! Writes OUT/sweep.csv (one row per run), OUT/sweep.json (rows, groups, missing) and
-//! OUT/sweep.png (mean peak stress per group, error bars one standard deviation).
+//! Writes OUT/sweep.csv (one row per run), OUT/sweep.json (rows, groups, missing),
+//! OUT/sweep.md (group means and standard deviations) and OUT/sweep.png (one panel each for
+//! peak stress, Young's modulus and the cracks at each stage end: group means, error bars
+//! one standard deviation).
 
 use super::spec::{MODE_AXIS, SEED_AXIS, SweepIndex};
 use crate::error::{Error, Result};
@@ -76,6 +78,8 @@ pub struct SweepTable {
     /// Files written.
     pub csv: PathBuf,
     pub json: PathBuf,
+    /// Group means and standard deviations as a Markdown table.
+    pub md: PathBuf,
     pub png: Option<PathBuf>,
 }
 
@@ -83,11 +87,12 @@ impl SweepTable {
     /// Human summary: counts, one line per group (peak stress mean +- std), missing runs.
     pub fn summary(&self) -> String {
         let mut s = format!(
-            "{} runs finished, {} missing; wrote {} and {}\n",
+            "{} runs finished, {} missing; wrote {}, {} and {}\n",
             self.rows.len(),
             self.missing.len(),
             self.csv.display(),
-            self.json.display()
+            self.json.display(),
+            self.md.display()
         );
         let fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
         for g in &self.groups {
@@ -277,11 +282,12 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
     let groups = group(&index.axes, &all_values, &rows, columns.len());
     let csv = out.join("sweep.csv");
     let json = out.join("sweep.json");
+    let md = out.join("sweep.md");
     let png = if groups.is_empty() {
         None
     } else {
         let p = out.join("sweep.png");
-        plot(&p, &groups)?;
+        plot(&p, &columns, &groups)?;
         Some(p)
     };
     let table = SweepTable {
@@ -292,6 +298,7 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
         missing,
         csv,
         json,
+        md,
         png,
     };
     if index.axes.iter().any(|a| a == MODE_AXIS) {
@@ -301,6 +308,7 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
         std::fs::write(&path, text + "\n").map_err(|e| Error::io(&path, e))?;
     }
     std::fs::write(&table.csv, to_csv(&table)).map_err(|e| Error::io(&table.csv, e))?;
+    std::fs::write(&table.md, to_markdown(&table)).map_err(|e| Error::io(&table.md, e))?;
     let text = serde_json::to_string_pretty(&table).map_err(|e| Error::Other(e.to_string()))?;
     std::fs::write(&table.json, text + "\n").map_err(|e| Error::io(&table.json, e))?;
     Ok(table)
@@ -414,86 +422,174 @@ fn to_csv(t: &SweepTable) -> String {
     s
 }
 
-fn plot(path: &Path, groups: &[GroupStats]) -> Result<()> {
-    use plotters::prelude::*;
-    // A font that fails to register only loses the labels.
-    crate::plot::ensure_font();
-    let err = |e: String| Error::Other(format!("{}: plot: {e}", path.display()));
-    let pts: Vec<(f64, f64, f64)> = groups
-        .iter()
-        .enumerate()
-        .filter_map(|(i, g)| Some((i as f64, g.mean[0]?, g.std[0].unwrap_or(0.0))))
+/// Group labels for tables and figures: the values of the axes that differ between groups
+/// (an axis with one value, such as a single `mode`, says nothing), and those axes' names.
+fn group_labels(groups: &[GroupStats]) -> (Vec<String>, String) {
+    let first = groups.first().map_or(&[][..], |g| &g.key[..]);
+    let varying: Vec<usize> = (0..first.len())
+        .filter(|&k| groups.iter().any(|g| g.key.get(k) != first.get(k)))
         .collect();
-    let (lo, hi) = pts
+    let axes = varying
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p.1 - p.2), hi.max(p.1 + p.2))
-        });
-    // From zero (or below, for negative values) to the top of the highest error bar.
-    let (lo, hi) = if lo.is_finite() {
-        let lo = lo.min(0.0);
-        let span = (hi - lo).max(1e-9);
-        (lo - 0.02 * span, hi + 0.08 * span)
-    } else {
-        (0.0, 1.0)
-    };
-    let width = (200 + 120 * groups.len() as u32).clamp(640, 2400);
-    let root = BitMapBackend::new(path, (width, 480)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let n = groups.len() as f64;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "Peak stress per group (mean +- 1 std over seeds)",
-            ("sans-serif", 20),
-        )
-        .margin(12)
-        .x_label_area_size(60)
-        .y_label_area_size(60)
-        .build_cartesian_2d(-0.5..n - 0.5, lo..hi)
-        .map_err(|e| err(e.to_string()))?;
-    // One swept axis besides the seed: label by its value and name the axis below.
-    let single_axis = groups
-        .first()
-        .filter(|g| g.key.len() == 1)
-        .map(|g| g.key[0].0.clone());
-    let labels: Vec<String> = groups
+        .map(|&k| first[k].0.clone())
+        .collect::<Vec<_>>()
+        .join(", ");
+    let labels = groups
         .iter()
         .map(|g| {
-            let name = match &single_axis {
-                Some(_) => g.key[0].1.clone(),
-                None => g.label(),
+            let name = if varying.is_empty() {
+                g.label()
+            } else {
+                varying
+                    .iter()
+                    .filter_map(|&k| g.key.get(k).map(|(_, v)| v.clone()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             };
             format!("{name} (n={})", g.ids.len())
         })
         .collect();
-    chart
-        .configure_mesh()
-        .disable_x_mesh()
-        .x_labels(groups.len().max(1))
-        .x_label_formatter(&|x| {
-            let i = x.round();
-            if (x - i).abs() < 1e-6 && i >= 0.0 {
-                labels.get(i as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
+    (labels, axes)
+}
+
+/// The columns drawn in sweep.png, one panel each, and in sweep.md: (column, title).
+fn summary_columns(columns: &[String]) -> Vec<(usize, String)> {
+    columns
+        .iter()
+        .enumerate()
+        .filter_map(|(c, name)| {
+            let title = match name.as_str() {
+                "peak_stress_mpa" => "peak stress (MPa)".to_string(),
+                "youngs_modulus_gpa" => "Young's modulus (GPa)".to_string(),
+                "poisson_ratio" => "Poisson's ratio".to_string(),
+                "wall_seconds" => "wall time (s)".to_string(),
+                other => format!(
+                    "cracks at the end of stage {}",
+                    other.strip_prefix("cracks_total@")?
+                ),
+            };
+            Some((c, title))
         })
-        .y_desc("peak stress (MPa)")
-        .x_desc(single_axis.as_deref().unwrap_or(""))
-        .label_style(("sans-serif", 13))
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
-    chart
-        .draw_series(pts.iter().map(|&(x, m, s)| {
-            PathElement::new(vec![(x, m - s), (x, m + s)], BLACK.stroke_width(2))
-        }))
-        .map_err(|e| err(e.to_string()))?;
-    chart
-        .draw_series(
-            pts.iter()
-                .map(|&(x, m, _)| Circle::new((x, m), 5, BLUE.filled())),
+        .collect()
+}
+
+/// OUT/sweep.md: one row per group, mean +- sample standard deviation of every column.
+fn to_markdown(t: &SweepTable) -> String {
+    let cols = summary_columns(&t.columns);
+    let (labels, axes) = group_labels(&t.groups);
+    let first = if axes.is_empty() { "group" } else { &axes };
+    let mut s = format!(
+        "Mean +- sample standard deviation over the seeds of each group ({} runs).\n\n| {first} |",
+        t.rows.len()
+    );
+    for (_, title) in &cols {
+        s.push_str(&format!(" {title} |"));
+    }
+    s.push_str("\n|---|");
+    s.push_str(&"---|".repeat(cols.len()));
+    s.push('\n');
+    for (g, label) in t.groups.iter().zip(&labels) {
+        s.push_str(&format!("| {label} |"));
+        for &(c, _) in &cols {
+            let digits = match t.columns[c].as_str() {
+                "poisson_ratio" => 3,
+                "wall_seconds" => 0,
+                name if name.starts_with("cracks_total@") => 1,
+                _ => 2,
+            };
+            let cell = match (g.mean[c], g.std[c]) {
+                (Some(m), Some(sd)) => format!("{m:.digits$} +- {sd:.digits$}"),
+                (Some(m), None) => format!("{m:.digits$}"),
+                _ => "-".into(),
+            };
+            s.push_str(&format!(" {cell} |"));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// sweep.png: one panel per column of [`summary_columns`] but the wall time and Poisson's
+/// ratio, each the group means with one-standard-deviation bars.
+fn plot(path: &Path, columns: &[String], groups: &[GroupStats]) -> Result<()> {
+    use plotters::prelude::*;
+    // A font that fails to register only loses the labels.
+    crate::plot::ensure_font();
+    let err = |e: String| Error::Other(format!("{}: plot: {e}", path.display()));
+    let panels: Vec<(usize, String)> = summary_columns(columns)
+        .into_iter()
+        .filter(|(c, _)| columns[*c] != "wall_seconds" && columns[*c] != "poisson_ratio")
+        .collect();
+    let (labels, axes) = group_labels(groups);
+    let ncols = panels.len().clamp(1, 4);
+    let nrows = panels.len().div_ceil(ncols).max(1);
+    let panel_w = (80 + 100 * groups.len() as u32).clamp(380, 1200);
+    let root = BitMapBackend::new(path, (panel_w * ncols as u32, 40 + 340 * nrows as u32))
+        .into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let root = root
+        .titled(
+            "Sweep: mean +- 1 standard deviation over seeds, per group",
+            ("sans-serif", 20),
         )
         .map_err(|e| err(e.to_string()))?;
+    let areas = root.split_evenly((nrows, ncols));
+    let n = groups.len() as f64;
+    for ((c, title), area) in panels.iter().zip(areas.iter()) {
+        let pts: Vec<(f64, f64, f64)> = groups
+            .iter()
+            .enumerate()
+            .filter_map(|(i, g)| Some((i as f64, g.mean[*c]?, g.std[*c].unwrap_or(0.0))))
+            .collect();
+        let (lo, hi) = pts
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p.1 - p.2), hi.max(p.1 + p.2))
+            });
+        // From zero (or below, for negative values) to the top of the highest error bar.
+        // All zero (no cracks yet at the end of stage I, say): a unit range, not a 1e-9 one.
+        let (lo, hi) = if lo.is_finite() {
+            let lo = lo.min(0.0);
+            let span = if hi - lo > 1e-9 { hi - lo } else { 1.0 };
+            (lo - 0.02 * span, lo.max(hi) + 0.08 * span)
+        } else {
+            (0.0, 1.0)
+        };
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(if axes.is_empty() { 40 } else { 55 })
+            .y_label_area_size(60)
+            .build_cartesian_2d(-0.5..n - 0.5, lo..hi)
+            .map_err(|e| err(e.to_string()))?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(groups.len().max(1))
+            .x_label_formatter(&|x| {
+                let i = x.round();
+                if (x - i).abs() < 1e-6 && i >= 0.0 {
+                    labels.get(i as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            })
+            .x_desc(axes.as_str())
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+        chart
+            .draw_series(pts.iter().map(|&(x, m, s)| {
+                PathElement::new(vec![(x, m - s), (x, m + s)], BLACK.stroke_width(2))
+            }))
+            .map_err(|e| err(e.to_string()))?;
+        chart
+            .draw_series(
+                pts.iter()
+                    .map(|&(x, m, _)| Circle::new((x, m), 5, BLUE.filled())),
+            )
+            .map_err(|e| err(e.to_string()))?;
+    }
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
 }
@@ -602,8 +698,41 @@ mod tests {
         assert_eq!(json["missing"][0]["id"], "b2");
         let png = std::fs::read(out.join("sweep.png")).unwrap();
         assert_eq!(&png[..4], b"\x89PNG");
+        let md = std::fs::read_to_string(out.join("sweep.md")).unwrap();
+        let md: Vec<&str> = md.lines().collect();
+        assert_eq!(
+            md[2],
+            "| itz.preset | peak stress (MPa) | Young's modulus (GPa) | Poisson's ratio | \
+             cracks at the end of stage peak | cracks at the end of stage end | wall time (s) |"
+        );
+        assert_eq!(
+            md[4],
+            "| table2 (n=3) | 33.00 +- 3.61 | 21.00 +- 1.00 | - | 12.0 +- 2.0 | 50.0 +- 10.0 | \
+             100 +- 0 |"
+        );
+        assert_eq!(md[5], "| none (n=1) | 40.00 | 25.00 | - | 5.0 | - | 100 |");
         assert!(t.summary().contains("missing b2"));
         std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn labels_name_only_the_axes_that_vary() {
+        let g = |preset: &str, n: usize| GroupStats {
+            key: vec![
+                ("itz.preset".into(), preset.into()),
+                ("mode".into(), "fast".into()),
+            ],
+            ids: (0..n).map(|i| i.to_string()).collect(),
+            mean: vec![],
+            std: vec![],
+        };
+        let (labels, axes) = group_labels(&[g("table2", 5), g("none", 4)]);
+        assert_eq!(labels, ["table2 (n=5)", "none (n=4)"]);
+        assert_eq!(axes, "itz.preset");
+        // One group: nothing varies, so the label is the whole key.
+        let (labels, axes) = group_labels(&[g("table2", 2)]);
+        assert_eq!(labels, ["itz.preset=table2, mode=fast (n=2)"]);
+        assert_eq!(axes, "");
     }
 
     #[test]

@@ -12,7 +12,7 @@ struct Cli {
     /// run.1.mcap ...); or a run folder, whose segments are found and read as one run.
     #[arg(required_unless_present = "sweep")]
     log: Vec<PathBuf>,
-    /// Collect every run of a sweep output folder into sweep.csv, sweep.json and
+    /// Collect every run of a sweep output folder into sweep.csv, sweep.json, sweep.md and
     /// sweep.png instead of analysing one log.
     #[arg(long, conflicts_with_all = ["log", "config", "out"])]
     sweep: Option<PathBuf>,
