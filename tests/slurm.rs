@@ -52,14 +52,21 @@ fn wait_for(job: &str) {
             .args(["-h", "-j", job, "-o", "%i %T"])
             .output()
             .expect("squeue");
-        // squeue fails with "Invalid job id" once the job is purged: gone as well.
-        if !q.status.success() || q.stdout.iter().all(u8::is_ascii_whitespace) {
+        // squeue fails with "Invalid job id" once the job is purged: gone as well. Any other
+        // failure (a controller too busy to answer, on a loaded machine) says nothing about
+        // the job, so ask again.
+        if !q.status.success() {
+            if String::from_utf8_lossy(&q.stderr).contains("Invalid job id") {
+                return;
+            }
+        } else if q.stdout.iter().all(u8::is_ascii_whitespace) {
             return;
         }
         assert!(
             t0.elapsed() < ARRAY_TIMEOUT,
-            "job {job} still queued after {ARRAY_TIMEOUT:?}: {}",
-            String::from_utf8_lossy(&q.stdout)
+            "job {job} still queued after {ARRAY_TIMEOUT:?}: {}{}",
+            String::from_utf8_lossy(&q.stdout),
+            String::from_utf8_lossy(&q.stderr)
         );
         std::thread::sleep(Duration::from_millis(500));
     }
