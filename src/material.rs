@@ -134,3 +134,91 @@ pub fn densities(p: &Pipeline) -> (f64, f64) {
         p.materials.aggregate.density_kg_m3 * s * p.loading.aggregate_mass_scaling,
     )
 }
+
+/// Random stream of the master seed for the bond-strength factors; the specimen stages use
+/// streams 1 and 2 (`specimen::build`), so scatter never shifts the geometry.
+const STREAM_STRENGTH: u64 = 3;
+/// Factors below this are redrawn: a bond with no strength is not a bond.
+const MIN_STRENGTH_FACTOR: f64 = 0.1;
+
+/// Per-bond strength factors (bond order) for the materials' `strength_cov`: one Gaussian
+/// draw of mean 1 per bond, multiplying its class's tensile strength and cohesion. The ITZ
+/// and mortar classes take the mortar's scatter. Every bond draws from one seeded stream
+/// whatever its class, so the factors depend only on the seed and the bond order. Empty when
+/// neither material has scatter: every factor would be exactly 1.
+pub fn bond_strength_factors(p: &Pipeline, classes: &[ContactClass]) -> Vec<f64> {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    let cov_aggregate = p.materials.aggregate.strength_cov;
+    let cov_mortar = p.materials.mortar.strength_cov;
+    if cov_aggregate == 0.0 && cov_mortar == 0.0 {
+        return Vec::new();
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(p.seed);
+    rng.set_stream(STREAM_STRENGTH);
+    classes
+        .iter()
+        .map(|&c| {
+            let cov = if c == ContactClass::Aggregate {
+                cov_aggregate
+            } else {
+                cov_mortar
+            };
+            loop {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                let f = 1.0 + cov * z;
+                if f >= MIN_STRENGTH_FACTOR {
+                    break f;
+                }
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pipeline(cov_mortar: f64, cov_aggregate: f64) -> Pipeline {
+        let mut p = crate::config::LoadedPipeline::load(None).unwrap().pipeline;
+        p.materials.mortar.strength_cov = cov_mortar;
+        p.materials.aggregate.strength_cov = cov_aggregate;
+        p
+    }
+
+    #[test]
+    fn no_scatter_gives_no_factors() {
+        let classes = vec![ContactClass::Mortar; 10];
+        assert!(bond_strength_factors(&pipeline(0.0, 0.0), &classes).is_empty());
+    }
+
+    #[test]
+    fn factors_have_the_set_mean_and_spread_per_material() {
+        let n = 200_000;
+        let classes: Vec<ContactClass> = (0..n)
+            .map(|k| {
+                if k % 2 == 0 {
+                    ContactClass::Mortar
+                } else {
+                    ContactClass::Itz1
+                }
+            })
+            .chain(std::iter::once(ContactClass::Aggregate))
+            .collect();
+        let f = bond_strength_factors(&pipeline(0.25, 0.0), &classes);
+        assert_eq!(f.len(), n + 1);
+        // Aggregate bonds keep their strength exactly.
+        assert_eq!(f[n], 1.0);
+        let m = f[..n].iter().sum::<f64>() / n as f64;
+        let sd = (f[..n].iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n as f64).sqrt();
+        // Standard error of the mean 0.25 / sqrt(2e5) = 5.6e-4; of the sd about 4e-4.
+        assert!((m - 1.0).abs() < 3e-3, "mean {m}");
+        assert!((sd - 0.25).abs() < 3e-3, "sd {sd}");
+        assert!(f.iter().all(|&x| x >= MIN_STRENGTH_FACTOR));
+        // Same seed, same factors; another seed, others.
+        assert_eq!(f, bond_strength_factors(&pipeline(0.25, 0.0), &classes));
+        let mut q = pipeline(0.25, 0.0);
+        q.seed += 1;
+        assert_ne!(f, bond_strength_factors(&q, &classes));
+    }
+}

@@ -364,3 +364,26 @@ fn levers_name_what_is_on() {
     p.loading.timestep_safety = 1.2;
     assert_eq!(p.levers()[0], "timestep_safety=1.2");
 }
+
+#[test]
+fn strength_scatter_is_range_checked_and_written_only_when_set() {
+    let set = |v: &str| {
+        SMALL_PIPELINE.replace(
+            "[materials.mortar]\n",
+            &format!("[materials.mortar]\nstrength_cov = {v}\n"),
+        )
+    };
+    let msg = err_of(&set("0.7"));
+    assert!(
+        msg.contains("materials.mortar.strength_cov") && msg.contains("[0, 0.5]"),
+        "{msg}"
+    );
+    let p = Pipeline::from_toml(&set("0.25"), "case.toml").unwrap();
+    assert_eq!(p.materials.mortar.strength_cov, 0.25);
+    assert_eq!(p.materials.aggregate.strength_cov, 0.0);
+    // Pipelines written by sweeps and calibrate keep their old text without scatter.
+    let text = toml::to_string(&p).unwrap();
+    assert_eq!(text.matches("strength_cov").count(), 1, "{text}");
+    let plain = toml::to_string(&LoadedPipeline::load(None).unwrap().pipeline).unwrap();
+    assert!(!plain.contains("strength_cov"), "{plain}");
+}

@@ -179,6 +179,14 @@ pub struct Material {
     pub cohesion_mpa: f64,
     /// Bond friction angle phi (degrees), in [0, 90).
     pub friction_angle_deg: f64,
+    /// Scatter of the bond strengths, [0, 0.5]: each bond's tensile strength and cohesion
+    /// are multiplied by one factor drawn from a Gaussian of mean 1 and this standard
+    /// deviation (redrawn below 0.1), as in Potyondy & Cundall 2004 (175 +- 40 MPa, 0.23).
+    /// ITZ bonds take the mortar's. 0 (the default, and the paper): every bond of a class
+    /// has the class strength. Not written when 0, so the pipelines that sweeps and
+    /// `calibrate` write stay as they were before the key existed.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub strength_cov: f64,
     /// Moment contribution factor beta in [0, 1].
     #[serde(default = "one")]
     pub moment_factor: f64,
@@ -188,6 +196,9 @@ pub struct Material {
 
 fn one() -> f64 {
     1.0
+}
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// Aggregate and mortar materials; ITZ layers derive from mortar (see [`ItzConfig`]).

@@ -112,6 +112,14 @@ fn material(c: &Checker, prefix: &str, m: &Material) -> Result<()> {
     )?;
     c.positive(&format!("{prefix}.cohesion_mpa"), m.cohesion_mpa)?;
     c.range(
+        &format!("{prefix}.strength_cov"),
+        m.strength_cov,
+        0.0,
+        0.5,
+        true,
+        true,
+    )?;
+    c.range(
         &format!("{prefix}.friction_angle_deg"),
         m.friction_angle_deg,
         0.0,

@@ -94,13 +94,16 @@ pub fn shear_strength(p: &ContactProps, sigma_avg: f64) -> f64 {
     p.cohesion - sigma_avg.min(p.tensile_strength) * p.tan_friction_angle
 }
 
-/// Applies one step's increments to an intact bond and tests it. On failure the forces are
-/// zeroed (the bond is gone) and the failure is returned; the caller marks the bond broken.
+/// Applies one step's increments to an intact bond and tests it against the class strengths
+/// times the bond's `strength` factor (1 without strength scatter; `x * 1.0 == x`, so the
+/// factor changes nothing then). On failure the forces are zeroed (the bond is gone) and the
+/// failure is returned; the caller marks the bond broken.
 #[inline]
 pub fn update(
     p: &ContactProps,
     g: &BondGeometry,
     inc: &Increments,
+    strength: f64,
     f: &mut BondForces,
 ) -> Option<Failure> {
     f.fn_ -= g.kn_a * inc.dn;
@@ -108,10 +111,11 @@ pub fn update(
     f.m -= g.kn_i * inc.dtheta;
     // The two tests multiplied through by A (and R) so the common, intact case divides
     // nothing: R A / I = 3 / R, so sigma >= sigma_c  <=>  -F_n R + 3 beta |M| >= sigma_c A R.
-    let tension = -f.fn_ * g.radius + 3.0 * p.moment_factor * f.m.abs()
-        >= p.tensile_strength * g.area * g.radius;
+    let sigma_c = p.tensile_strength * strength;
+    let tension =
+        -f.fn_ * g.radius + 3.0 * p.moment_factor * f.m.abs() >= sigma_c * g.area * g.radius;
     let shear = f.fs.abs()
-        >= p.cohesion * g.area - (-f.fn_).min(p.tensile_strength * g.area) * p.tan_friction_angle;
+        >= p.cohesion * strength * g.area - (-f.fn_).min(sigma_c * g.area) * p.tan_friction_angle;
     if !(tension || shear) {
         return None;
     }
@@ -182,6 +186,7 @@ mod tests {
                     dn,
                     ..Default::default()
                 },
+                1.0,
                 &mut f
             )
             .is_none()
@@ -194,6 +199,7 @@ mod tests {
                 dn: more,
                 ..Default::default()
             },
+            1.0,
             &mut f,
         )
         .unwrap();
@@ -202,5 +208,32 @@ mod tests {
         // 10 MPa compression: shear strength 30 MPa with tan(phi) = 1.
         assert!((shear_strength(&p, -10e6) - 30e6).abs() < 1e-6);
         assert!((shear_strength(&p, 50e6) - 0.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn strength_factor_scales_both_failure_limits() {
+        let p = props();
+        let g = BondGeometry::new(&p, 1.0, 2e-4, 2e-4);
+        let s = 0.6;
+        let pull = |frac: f64| Increments {
+            dn: frac * s * p.tensile_strength * g.area / g.kn_a,
+            ..Default::default()
+        };
+        // Tension: intact at 0.999 of s sigma_c A, broken just past it.
+        let mut f = BondForces::default();
+        assert!(update(&p, &g, &pull(0.999), s, &mut f).is_none());
+        let br = update(&p, &g, &pull(0.002), s, &mut f).unwrap();
+        assert_eq!(br.mode, FailureMode::Tensile);
+        assert!((br.sigma / (s * p.tensile_strength) - 1.0).abs() < 2e-3);
+        // Shear with no normal force: the limit is s c A.
+        let slide = |frac: f64| Increments {
+            ds: frac * s * p.cohesion * g.area / g.ks_a,
+            ..Default::default()
+        };
+        let mut f = BondForces::default();
+        assert!(update(&p, &g, &slide(0.999), s, &mut f).is_none());
+        let br = update(&p, &g, &slide(0.002), s, &mut f).unwrap();
+        assert_eq!(br.mode, FailureMode::Shear);
+        assert!((br.tau / (s * p.cohesion) - 1.0).abs() < 2e-3);
     }
 }

@@ -404,6 +404,21 @@ mod tests {
         assert_eq!(ea, eb);
     }
 
+    /// The same with scattered bond strengths: the restored engine draws the same factors
+    /// from the seed, so it breaks the same bonds at the same steps.
+    #[test]
+    fn restored_engine_with_strength_scatter_continues_bit_for_bit() {
+        let (s, mut lp) = lattice();
+        lp.pipeline.materials.mortar.strength_cov = 0.3;
+        let (mut a, mut b, _, _) = save_restore_continue(&s, &lp.pipeline);
+        assert!(a.bond_states().iter().any(|&st| st != 3), "bonds broke");
+        assert_eq!(a.save_state(), b.save_state());
+        let (mut ea, mut eb) = (Vec::new(), Vec::new());
+        a.drain_breaks(&mut ea);
+        b.drain_breaks(&mut eb);
+        assert_eq!(ea, eb);
+    }
+
     /// Loads `s` under `p` past a neighbour rebuild and bond breaks, saves the state through
     /// the protobuf round trip, restores it, and steps both engines on. Returns the original,
     /// the restored engine, the decoded state and the rebuild count at the save.

@@ -24,6 +24,8 @@ struct Inputs<'a> {
     /// First cross slot of each chunk.
     cross_start: &'a [u32],
     props: &'a [ContactProps; N_CLASSES],
+    /// Per contact strength factor, empty without strength scatter.
+    strength: &'a [f64],
     inv_kappa: &'a [[f64; 2]; N_CLASSES],
     dt: f64,
     n: usize,
@@ -170,11 +172,14 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
                         inv_sum,
                         inp.inv_kappa[cls][1],
                     );
-                    if let Some(failure) = contact::parallel_bond::update(p, &g, &inc, &mut h.bond)
+                    let c = c0 + a + k;
+                    let s = inp.strength.get(c).copied().unwrap_or(1.0);
+                    if let Some(failure) =
+                        contact::parallel_bond::update(p, &g, &inc, s, &mut h.bond)
                     {
                         *word &= !J_BONDED;
                         breaks.push(RawBreak {
-                            contact: (c0 + a + k) as u32,
+                            contact: c as u32,
                             failure,
                         });
                     }
@@ -222,6 +227,7 @@ impl Engine {
             contact_start: &self.contact_start,
             cross_start: &self.cross_start,
             props: &self.props,
+            strength: &self.contact_strength,
             inv_kappa: &self.inv_kappa,
             dt: self.dt,
             n,

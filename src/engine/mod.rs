@@ -27,7 +27,9 @@ mod timestep;
 use crate::config::Pipeline;
 use crate::contact::{self, BOND_INTACT, BondForces, BondGeometry};
 use crate::error::{Error, Result};
-use crate::material::{ContactClass, ContactProps, N_CLASSES, class_properties, densities};
+use crate::material::{
+    ContactClass, ContactProps, N_CLASSES, bond_strength_factors, class_properties, densities,
+};
 use crate::specimen::{Phase, Specimen};
 use std::time::Instant;
 
@@ -173,6 +175,8 @@ pub struct Engine {
     hist: Vec<History>,
     /// Per contact: j, class and the bond flag packed (see `J_INDEX`); the hot loop's copy.
     cj: Vec<u32>,
+    /// Per contact: its bond's strength factor (1 if unbonded); empty without scatter.
+    contact_strength: Vec<f64>,
     /// Contacts whose first particle is p: `contact_start[p]..contact_start[p + 1]`.
     contact_start: Vec<u32>,
     /// Cross slots (contacts whose j lies in a later chunk than i) of chunk q:
@@ -191,6 +195,8 @@ pub struct Engine {
     bond_pairs: Vec<[u32; 2]>,
     bond_class: Vec<ContactClass>,
     bond_state: Vec<u8>,
+    /// Per bond: its strength factor (`materials.*.strength_cov`); empty without scatter.
+    bond_strength: Vec<f64>,
     bond_contact: Vec<u32>,
     /// Bond ids sorted by (i, j), for merging.
     bond_sorted: Vec<u32>,
@@ -356,6 +362,7 @@ impl Engine {
             bond_of: Vec::new(),
             hist: Vec::new(),
             cj: Vec::new(),
+            contact_strength: Vec::new(),
             contact_start: Vec::new(),
             cross_start: Vec::new(),
             n_cross: 0,
@@ -365,6 +372,7 @@ impl Engine {
             adj: Vec::new(),
             bond_class: b.class.clone(),
             bond_state: vec![BOND_INTACT; b.len()],
+            bond_strength: bond_strength_factors(p, &b.class),
             bond_contact: vec![0; b.len()],
             bond_pairs,
             bond_sorted,

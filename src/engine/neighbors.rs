@@ -248,6 +248,15 @@ impl Engine {
             };
             self.pairs[c][1] | ((self.class[c] as u32) << J_CLASS_SHIFT) | bonded
         }));
+        self.contact_strength.clear();
+        if !self.bond_strength.is_empty() {
+            let bs = &self.bond_strength;
+            self.contact_strength
+                .extend(self.bond_of.iter().map(|&b| match b {
+                    NO_BOND => 1.0,
+                    b => bs[b as usize],
+                }));
+        }
         let chunks = n.div_ceil(PARTICLE_CHUNK);
         self.cross_start.clear();
         let slot_j = &mut self.grid.near;

@@ -30,6 +30,13 @@ pub fn run_to_log(
 pub fn specimen_message(specimen: &Specimen, lp: &LoadedPipeline) -> crate::proto::Specimen {
     let props = crate::material::class_properties(&lp.pipeline);
     let mut msg = crate::specimen::io::to_proto(specimen, &props);
+    // With strength scatter each bond carries its own strengths, as the engine draws them.
+    let factors = crate::material::bond_strength_factors(&lp.pipeline, &specimen.bonds.class);
+    for (k, (f, c)) in factors.iter().zip(&specimen.bonds.class).enumerate() {
+        let p = &props[*c as usize];
+        msg.bond_tensile[k] = (p.tensile_strength * f) as f32;
+        msg.bond_cohesion[k] = (p.cohesion * f) as f32;
+    }
     msg.pipeline_toml.clone_from(&lp.text);
     msg.seed = lp.pipeline.seed;
     msg

@@ -452,23 +452,37 @@ fn group_labels(groups: &[GroupStats]) -> (Vec<String>, String) {
     (labels, axes)
 }
 
-/// The columns drawn in sweep.png, one panel each, and in sweep.md: (column, title).
-fn summary_columns(columns: &[String]) -> Vec<(usize, String)> {
+/// A column of sweep.md and sweep.png: its index, title and decimals in the table.
+struct SummaryColumn {
+    index: usize,
+    title: String,
+    decimals: usize,
+}
+
+/// The columns drawn in sweep.png, one panel each, and in sweep.md.
+fn summary_columns(columns: &[String]) -> Vec<SummaryColumn> {
     columns
         .iter()
         .enumerate()
-        .filter_map(|(c, name)| {
-            let title = match name.as_str() {
-                "peak_stress_mpa" => "peak stress (MPa)".to_string(),
-                "youngs_modulus_gpa" => "Young's modulus (GPa)".to_string(),
-                "poisson_ratio" => "Poisson's ratio".to_string(),
-                "wall_seconds" => "wall time (s)".to_string(),
-                other => format!(
-                    "cracks at the end of stage {}",
-                    other.strip_prefix("cracks_total@")?
+        .filter_map(|(index, name)| {
+            let (title, decimals) = match name.as_str() {
+                "peak_stress_mpa" => ("peak stress (MPa)".to_string(), 2),
+                "youngs_modulus_gpa" => ("Young's modulus (GPa)".to_string(), 2),
+                "poisson_ratio" => ("Poisson's ratio".to_string(), 3),
+                "wall_seconds" => ("wall time (s)".to_string(), 0),
+                other => (
+                    format!(
+                        "cracks at the end of stage {}",
+                        other.strip_prefix("cracks_total@")?
+                    ),
+                    1,
                 ),
             };
-            Some((c, title))
+            Some(SummaryColumn {
+                index,
+                title,
+                decimals,
+            })
         })
         .collect()
 }
@@ -482,21 +496,16 @@ fn to_markdown(t: &SweepTable) -> String {
         "Mean +- sample standard deviation over the seeds of each group ({} runs).\n\n| {first} |",
         t.rows.len()
     );
-    for (_, title) in &cols {
-        s.push_str(&format!(" {title} |"));
+    for col in &cols {
+        s.push_str(&format!(" {} |", col.title));
     }
     s.push_str("\n|---|");
     s.push_str(&"---|".repeat(cols.len()));
     s.push('\n');
     for (g, label) in t.groups.iter().zip(&labels) {
         s.push_str(&format!("| {label} |"));
-        for &(c, _) in &cols {
-            let digits = match t.columns[c].as_str() {
-                "poisson_ratio" => 3,
-                "wall_seconds" => 0,
-                name if name.starts_with("cracks_total@") => 1,
-                _ => 2,
-            };
+        for col in &cols {
+            let (c, digits) = (col.index, col.decimals);
             let cell = match (g.mean[c], g.std[c]) {
                 (Some(m), Some(sd)) => format!("{m:.digits$} +- {sd:.digits$}"),
                 (Some(m), None) => format!("{m:.digits$}"),
@@ -518,7 +527,8 @@ fn plot(path: &Path, columns: &[String], groups: &[GroupStats]) -> Result<()> {
     let err = |e: String| Error::Other(format!("{}: plot: {e}", path.display()));
     let panels: Vec<(usize, String)> = summary_columns(columns)
         .into_iter()
-        .filter(|(c, _)| columns[*c] != "wall_seconds" && columns[*c] != "poisson_ratio")
+        .filter(|c| columns[c.index] != "wall_seconds" && columns[c.index] != "poisson_ratio")
+        .map(|c| (c.index, c.title))
         .collect();
     let (labels, axes) = group_labels(groups);
     let ncols = panels.len().clamp(1, 4);

@@ -68,6 +68,39 @@ fn tension_breaks_at_sigma_c_times_area() {
     assert_eq!(e.bond_force(0), Default::default());
 }
 
+/// With strength scatter the bond breaks at its own factor times sigma_c A (0.5 %).
+#[test]
+fn tension_with_strength_scatter_breaks_at_the_bond_factor() {
+    let mut p = pipeline();
+    p.materials.mortar.strength_cov = 0.3;
+    let m = mortar(&p);
+    let spec = pair(R, R, 0.0);
+    let factor = itzdem::material::bond_strength_factors(&p, &spec.bonds.class)[0];
+    assert!(
+        (factor - 1.0).abs() > 0.01,
+        "a factor away from 1: {factor}"
+    );
+    let mut e = Engine::new(&spec, &p).unwrap();
+    let area = 2.0 * R;
+    let f_t = factor * m.tensile_strength * area;
+    let kn_a = m.bond_modulus / (2.0 * R) * area;
+    let v = f_t / 2000.0 / kn_a / e.dt();
+    let (ev, before) = drive_until_break(&mut e, 10_000, |_| {
+        [(-0.5 * v, 0.0, 0.0), (0.5 * v, 0.0, 0.0)]
+    });
+    assert_eq!(ev.mode, FailureMode::Tensile);
+    assert!(
+        rel(ev.sigma, factor * m.tensile_strength) < 5e-3,
+        "sigma {}",
+        ev.sigma
+    );
+    assert!(
+        rel(-before.fn_, f_t) < 5e-3,
+        "force before break {}",
+        before.fn_
+    );
+}
+
 /// Compresses the pair to bond normal stress `sigma_n`, then shears along the current
 /// contact tangent until a break; returns the engine, the event, and the shear velocity.
 fn shear_test(sigma_n: f64) -> (Engine, BreakEvent, f64) {

@@ -1,6 +1,6 @@
 //! Thread-count independence: 1,000 loaded steps of a synthetic specimen in which bonds break
 //! give bitwise-identical particle state, bond states and break events on 1 and 2 threads,
-//! with deformable and with rigid aggregates.
+//! with deformable and with rigid aggregates, and with scattered bond strengths.
 use crate::common::pipeline;
 use itzdem::config::ItzPreset;
 use itzdem::engine::{BreakEvent, Engine, bench::bench_specimen};
@@ -33,7 +33,7 @@ fn with_aggregates(s: &mut Specimen) {
     }
 }
 
-fn run(threads: usize, rigid: bool) -> (Vec<u64>, Vec<u8>, Vec<BreakEvent>) {
+fn run(threads: usize, rigid: bool, scatter: f64) -> (Vec<u64>, Vec<u8>, Vec<BreakEvent>) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -44,6 +44,7 @@ fn run(threads: usize, rigid: bool) -> (Vec<u64>, Vec<u8>, Vec<BreakEvent>) {
         p.loading.damping = 0.7;
         p.materials.mortar.tensile_strength_mpa = 0.5;
         p.materials.mortar.cohesion_mpa = 0.5;
+        p.materials.mortar.strength_cov = scatter;
         let mut s = bench_specimen(9000, 3);
         if rigid {
             with_aggregates(&mut s);
@@ -69,8 +70,8 @@ fn run(threads: usize, rigid: bool) -> (Vec<u64>, Vec<u8>, Vec<BreakEvent>) {
 
 #[test]
 fn one_and_two_threads_are_bitwise_identical() {
-    let a = run(1, false);
-    let b = run(2, false);
+    let a = run(1, false, 0.0);
+    let b = run(2, false, 0.0);
     assert!(a.2.len() > 10, "bonds must break: {} breaks", a.2.len());
     assert!(a.0 == b.0, "particle state differs");
     assert_eq!(a.1, b.1);
@@ -79,10 +80,22 @@ fn one_and_two_threads_are_bitwise_identical() {
 
 #[test]
 fn one_and_two_threads_are_bitwise_identical_with_rigid_aggregates() {
-    let a = run(1, true);
-    let b = run(2, true);
+    let a = run(1, true, 0.0);
+    let b = run(2, true, 0.0);
     assert!(a.2.len() > 10, "bonds must break: {} breaks", a.2.len());
     assert!(a.0 == b.0, "particle state differs");
     assert_eq!(a.1, b.1);
     assert_eq!(a.2, b.2);
+}
+
+#[test]
+fn one_and_two_threads_are_bitwise_identical_with_strength_scatter() {
+    let a = run(1, false, 0.3);
+    let b = run(2, false, 0.3);
+    assert!(a.2.len() > 10, "bonds must break: {} breaks", a.2.len());
+    assert!(a.0 == b.0, "particle state differs");
+    assert_eq!(a.1, b.1);
+    assert_eq!(a.2, b.2);
+    // The scatter changes which bonds break.
+    assert_ne!(a.2, run(1, false, 0.0).2);
 }
