@@ -34,23 +34,26 @@ fn drive_until_break(
     panic!("no break within {max} steps");
 }
 
-#[test]
-fn tension_breaks_at_sigma_c_times_area() {
-    let p = pipeline();
-    let m = mortar(&p);
-    let mut e = Engine::new(&pair(R, R, 0.0), &p).unwrap();
+/// Pulls two bonded disks of radius R apart under `p` in 2,000 equal force increments to the
+/// predicted break load `strength x sigma_c 2 R t` (`strength` is the bond's scatter factor,
+/// 1 without scatter). Returns the engine, the event, the bond forces of the step before and
+/// the predicted load; checks the mode and both the stress and the load within 0.5 %.
+fn tension_test(
+    p: &itzdem::config::Pipeline,
+    strength: f64,
+) -> (Engine, BreakEvent, itzdem::contact::BondForces, f64) {
+    let m = mortar(p);
+    let mut e = Engine::new(&pair(R, R, 0.0), p).unwrap();
     let area = 2.0 * R;
-    let f_t = m.tensile_strength * area;
+    let f_t = strength * m.tensile_strength * area;
     let kn_a = m.bond_modulus / (2.0 * R) * area;
-    // 2000 equal force increments to the predicted break.
     let v = f_t / 2000.0 / kn_a / e.dt();
     let (ev, before) = drive_until_break(&mut e, 10_000, |_| {
         [(-0.5 * v, 0.0, 0.0), (0.5 * v, 0.0, 0.0)]
     });
     assert_eq!(ev.mode, FailureMode::Tensile);
-    assert_eq!(e.bond_states()[0], 1);
     assert!(
-        rel(ev.sigma, m.tensile_strength) < 5e-3,
+        rel(ev.sigma, strength * m.tensile_strength) < 5e-3,
         "sigma {}",
         ev.sigma
     );
@@ -60,6 +63,13 @@ fn tension_breaks_at_sigma_c_times_area() {
         before.fn_
     );
     assert!(-before.fn_ < f_t);
+    (e, ev, before, f_t)
+}
+
+#[test]
+fn tension_breaks_at_sigma_c_times_area() {
+    let (e, ev, _, _) = tension_test(&pipeline(), 1.0);
+    assert_eq!(e.bond_states()[0], 1);
     assert!((ev.width - 2.0 * R).abs() < 1e-15);
     assert!(ev.normal_angle.abs() < 1e-12);
     // Contact point in the middle of the (opened) gap.
@@ -73,32 +83,13 @@ fn tension_breaks_at_sigma_c_times_area() {
 fn tension_with_strength_scatter_breaks_at_the_bond_factor() {
     let mut p = pipeline();
     p.materials.mortar.strength_cov = 0.3;
-    let m = mortar(&p);
     let spec = pair(R, R, 0.0);
     let factor = itzdem::material::bond_strength_factors(&p, &spec.bonds.class)[0];
     assert!(
         (factor - 1.0).abs() > 0.01,
         "a factor away from 1: {factor}"
     );
-    let mut e = Engine::new(&spec, &p).unwrap();
-    let area = 2.0 * R;
-    let f_t = factor * m.tensile_strength * area;
-    let kn_a = m.bond_modulus / (2.0 * R) * area;
-    let v = f_t / 2000.0 / kn_a / e.dt();
-    let (ev, before) = drive_until_break(&mut e, 10_000, |_| {
-        [(-0.5 * v, 0.0, 0.0), (0.5 * v, 0.0, 0.0)]
-    });
-    assert_eq!(ev.mode, FailureMode::Tensile);
-    assert!(
-        rel(ev.sigma, factor * m.tensile_strength) < 5e-3,
-        "sigma {}",
-        ev.sigma
-    );
-    assert!(
-        rel(-before.fn_, f_t) < 5e-3,
-        "force before break {}",
-        before.fn_
-    );
+    tension_test(&p, factor);
 }
 
 /// Compresses the pair to bond normal stress `sigma_n`, then shears along the current
