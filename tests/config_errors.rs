@@ -360,9 +360,15 @@ fn levers_name_what_is_on() {
         paper.pipeline.levers()
     );
     let mut p = LoadedPipeline::load(None).unwrap().pipeline;
+    assert_eq!(
+        p.levers(),
+        vec![
+            "timestep_safety=1.2".to_string(),
+            "aggregate_mass_scaling=10".to_string()
+        ]
+    );
+    p.loading.timestep_safety = 0.8;
     assert_eq!(p.levers(), vec!["aggregate_mass_scaling=10".to_string()]);
-    p.loading.timestep_safety = 1.2;
-    assert_eq!(p.levers()[0], "timestep_safety=1.2");
 }
 
 #[test]

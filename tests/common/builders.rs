@@ -5,12 +5,14 @@ use itzdem::material::{ContactClass, ContactProps, class_properties};
 use itzdem::specimen::{Bonds, Particles, Phase, Specimen};
 
 /// The embedded pipeline with mortar-only contacts (ITZ preset `none`), no damping, bare
-/// platens (a test that wants the cap sets it).
+/// platens (a test that wants the cap sets it), and PFC's time-step safety 0.8, at which the
+/// verification cases were set up (the embedded pipeline runs at 1.2).
 pub fn pipeline() -> Pipeline {
     let mut p = LoadedPipeline::load(None).unwrap().pipeline;
     p.itz.preset = ItzPreset::None;
     p.loading.damping = 0.0;
     p.loading.platen_cap_mm = 0.0;
+    p.loading.timestep_safety = 0.8;
     p
 }
 

@@ -68,34 +68,31 @@ fn run(threads: usize, rigid: bool, scatter: f64) -> (Vec<u64>, Vec<u8>, Vec<Bre
     })
 }
 
-#[test]
-fn one_and_two_threads_are_bitwise_identical() {
-    let a = run(1, false, 0.0);
-    let b = run(2, false, 0.0);
+/// Runs 1 and 2 threads and asserts that bonds broke and that state, bond states and break
+/// events are bitwise identical; returns the one-thread break events.
+fn assert_thread_count_independent(rigid: bool, scatter: f64) -> Vec<BreakEvent> {
+    let a = run(1, rigid, scatter);
+    let b = run(2, rigid, scatter);
     assert!(a.2.len() > 10, "bonds must break: {} breaks", a.2.len());
     assert!(a.0 == b.0, "particle state differs");
-    assert_eq!(a.1, b.1);
-    assert_eq!(a.2, b.2);
+    assert_eq!(a.1, b.1, "bond states differ");
+    assert_eq!(a.2, b.2, "break events differ");
+    a.2
+}
+
+#[test]
+fn one_and_two_threads_are_bitwise_identical() {
+    assert_thread_count_independent(false, 0.0);
 }
 
 #[test]
 fn one_and_two_threads_are_bitwise_identical_with_rigid_aggregates() {
-    let a = run(1, true, 0.0);
-    let b = run(2, true, 0.0);
-    assert!(a.2.len() > 10, "bonds must break: {} breaks", a.2.len());
-    assert!(a.0 == b.0, "particle state differs");
-    assert_eq!(a.1, b.1);
-    assert_eq!(a.2, b.2);
+    assert_thread_count_independent(true, 0.0);
 }
 
 #[test]
 fn one_and_two_threads_are_bitwise_identical_with_strength_scatter() {
-    let a = run(1, false, 0.3);
-    let b = run(2, false, 0.3);
-    assert!(a.2.len() > 10, "bonds must break: {} breaks", a.2.len());
-    assert!(a.0 == b.0, "particle state differs");
-    assert_eq!(a.1, b.1);
-    assert_eq!(a.2, b.2);
+    let scattered = assert_thread_count_independent(false, 0.3);
     // The scatter changes which bonds break.
-    assert_ne!(a.2, run(1, false, 0.0).2);
+    assert_ne!(scattered, run(1, false, 0.0).2);
 }
