@@ -215,25 +215,31 @@ mod tests {
         let p = props();
         let g = BondGeometry::new(&p, 1.0, 2e-4, 2e-4);
         let s = 0.6;
-        let pull = |frac: f64| Increments {
-            dn: frac * s * p.tensile_strength * g.area / g.kn_a,
-            ..Default::default()
+        // Intact at 0.999 of the scaled limit, broken just past it, in the expected mode and
+        // at the scaled stress. Tension: s sigma_c A; shear with no normal force: s c A.
+        let check = |limit: f64, stiffness: f64, along_normal: bool, mode: FailureMode| {
+            let step = |frac: f64| {
+                let d = frac * s * limit * g.area / stiffness;
+                if along_normal {
+                    Increments {
+                        dn: d,
+                        ..Default::default()
+                    }
+                } else {
+                    Increments {
+                        ds: d,
+                        ..Default::default()
+                    }
+                }
+            };
+            let mut f = BondForces::default();
+            assert!(update(&p, &g, &step(0.999), s, &mut f).is_none());
+            let br = update(&p, &g, &step(0.002), s, &mut f).unwrap();
+            assert_eq!(br.mode, mode);
+            let stress = if along_normal { br.sigma } else { br.tau };
+            assert!((stress / (s * limit) - 1.0).abs() < 2e-3);
         };
-        // Tension: intact at 0.999 of s sigma_c A, broken just past it.
-        let mut f = BondForces::default();
-        assert!(update(&p, &g, &pull(0.999), s, &mut f).is_none());
-        let br = update(&p, &g, &pull(0.002), s, &mut f).unwrap();
-        assert_eq!(br.mode, FailureMode::Tensile);
-        assert!((br.sigma / (s * p.tensile_strength) - 1.0).abs() < 2e-3);
-        // Shear with no normal force: the limit is s c A.
-        let slide = |frac: f64| Increments {
-            ds: frac * s * p.cohesion * g.area / g.ks_a,
-            ..Default::default()
-        };
-        let mut f = BondForces::default();
-        assert!(update(&p, &g, &slide(0.999), s, &mut f).is_none());
-        let br = update(&p, &g, &slide(0.002), s, &mut f).unwrap();
-        assert_eq!(br.mode, FailureMode::Shear);
-        assert!((br.tau / (s * p.cohesion) - 1.0).abs() < 2e-3);
+        check(p.tensile_strength, g.kn_a, true, FailureMode::Tensile);
+        check(p.cohesion, g.ks_a, false, FailureMode::Shear);
     }
 }
