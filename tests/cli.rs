@@ -50,6 +50,55 @@ fn bad_pipeline_value_is_one_line_naming_file_and_key() {
 }
 
 #[test]
+fn set_overrides_are_validated_like_the_file() {
+    let dir = tempdir("set");
+    let (code, err) = stderr_of(
+        itzdem()
+            .args([
+                "run",
+                "pipelines/tiny.toml",
+                "--set",
+                "loading.platen_velocity_m_s=0.01",
+                "--set",
+                "loading.platen_velocity_m_s=-1",
+                "--out",
+            ])
+            .arg(dir.join("o")),
+    );
+    assert_eq!(code, 1, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("pipelines/tiny.toml with --set")
+            && err.contains("loading.platen_velocity_m_s")
+            && err.contains("-1"),
+        "{err}"
+    );
+    assert!(
+        !dir.join("o").join("run.mcap").exists(),
+        "no work before validation"
+    );
+    let (code, err) = stderr_of(itzdem().args(["check", "--set", "loading.platen_speed=1"]));
+    assert_eq!(code, 1);
+    assert!(err.contains("platen_speed"), "{err}");
+    let out = itzdem()
+        .args([
+            "check",
+            "pipelines/tiny.toml",
+            "--set",
+            "itz.preset=u-shape",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("tiny.toml with --set: ok"));
+    let (code, err) = stderr_of(itzdem().args(["run", "--resume", "x", "--set", "seed=2"]));
+    assert_eq!(
+        code, 2,
+        "a resumed run takes its pipeline from the checkpoint: {err}"
+    );
+}
+
+#[test]
 fn missing_pipeline_file_is_reported() {
     let (code, err) = stderr_of(itzdem().args(["check", "no/such.toml"]));
     assert_eq!(code, 1);

@@ -6,9 +6,11 @@
 //! error names the file, the key, the value and what is allowed.
 
 mod itz;
+pub(crate) mod overrides;
 mod validate;
 
 pub use itz::ItzPreset;
+pub use overrides::display_value;
 
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};

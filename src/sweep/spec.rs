@@ -32,6 +32,7 @@
 //! runs and platforms.
 
 use crate::config::Pipeline;
+use crate::config::overrides::{display_value, set_dotted};
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -472,34 +473,6 @@ fn product(axes: &[Axis]) -> Vec<Vec<(String, toml::Value)>> {
     out
 }
 
-/// Set `a.b.c` in a TOML table, creating missing tables; Err(allowed) if a prefix is a value.
-fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
-    let mut parts: Vec<&str> = key.split('.').collect();
-    let last = parts.pop().unwrap_or(key);
-    let mut t = table;
-    for (i, p) in parts.iter().enumerate() {
-        let entry = t
-            .entry(p.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        t = match entry {
-            toml::Value::Table(inner) => inner,
-            _ => {
-                return Err(format!(
-                    "`{}` is a value, not a table, in the base pipeline",
-                    parts[..=i].join(".")
-                ));
-            }
-        };
-    }
-    if matches!(t.get(last), Some(toml::Value::Table(_))) {
-        return Err(format!(
-            "`{key}` is a table in the base pipeline; name one of its keys"
-        ));
-    }
-    t.insert(last.to_string(), value);
-    Ok(())
-}
-
 fn resolved_text(
     p: &Pipeline,
     source: &str,
@@ -521,28 +494,6 @@ fn resolved_text(
         head.push_str(&format!("# {k} = {}\n", display_value(v)));
     }
     Ok(format!("{head}\n{body}"))
-}
-
-/// Canonical text of a value: strings bare, floats in Rust's shortest round-trip form.
-pub fn display_value(v: &toml::Value) -> String {
-    match v {
-        toml::Value::String(s) => s.clone(),
-        toml::Value::Integer(i) => i.to_string(),
-        toml::Value::Float(f) => format!("{f:?}"),
-        toml::Value::Boolean(b) => b.to_string(),
-        toml::Value::Datetime(d) => d.to_string(),
-        toml::Value::Array(a) => format!(
-            "[{}]",
-            a.iter().map(display_value).collect::<Vec<_>>().join(",")
-        ),
-        toml::Value::Table(t) => format!(
-            "{{{}}}",
-            t.iter()
-                .map(|(k, v)| format!("{k}={}", display_value(v)))
-                .collect::<Vec<_>>()
-                .join(",")
-        ),
-    }
 }
 
 fn toml_to_json(v: &toml::Value) -> serde_json::Value {

@@ -20,6 +20,10 @@ pub struct BenchArgs {
     /// Pipeline for specimen, materials and loading (default: the embedded paper pipeline).
     #[arg(long)]
     pub pipeline: Option<PathBuf>,
+    /// Override a pipeline value, e.g. `--set loading.platen_velocity_m_s=0.01` (repeatable,
+    /// applied in order, before `--particles` scales the radii).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -30,7 +34,8 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
     let mut lp = match &a.pipeline {
         None => paper_pipeline(None)?,
         Some(path) => LoadedPipeline::load(Some(path))?,
-    };
+    }
+    .with_overrides(&a.set)?;
     if let Some(seed) = a.seed {
         lp.pipeline.seed = seed;
     }

@@ -35,6 +35,11 @@ pub struct CalibrateArgs {
     /// Converged when every relative error is at most this.
     #[arg(long, default_value_t = 0.03)]
     pub tolerance: f64,
+    /// Override a value of every pipeline this command reads (the calibrated one, the
+    /// specimen pipeline and the transfer pipeline), e.g. `--set
+    /// loading.platen_velocity_m_s=0.02` (repeatable, applied in order).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Run the calibrated parameters once on this pipeline's specimen and report the change.
     #[arg(long)]
     pub transfer: Option<PathBuf>,
@@ -52,16 +57,16 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
             "calibrate: --max-trials must be at least 1".into(),
         ));
     }
-    let pipeline = LoadedPipeline::load(a.pipeline.as_deref())?;
+    let pipeline = LoadedPipeline::load(a.pipeline.as_deref())?.with_overrides(&a.set)?;
     let specimen_pipeline = a
         .specimen_pipeline
         .as_deref()
-        .map(|p| LoadedPipeline::load(Some(p)))
+        .map(|p| LoadedPipeline::load(Some(p))?.with_overrides(&a.set))
         .transpose()?;
     let transfer = a
         .transfer
         .as_deref()
-        .map(|p| LoadedPipeline::load(Some(p)))
+        .map(|p| LoadedPipeline::load(Some(p))?.with_overrides(&a.set))
         .transpose()?;
     crate::cmd_run::prepare_out_dir(&a.out)?;
     let exe = std::env::current_exe()

@@ -25,6 +25,10 @@ pub struct RunArgs {
     /// Override the pipeline's seed.
     #[arg(long, conflicts_with = "resume")]
     pub seed: Option<u64>,
+    /// Override a pipeline value, e.g. `--set loading.platen_velocity_m_s=0.01` (repeatable,
+    /// applied in order; the log records the merged pipeline).
+    #[arg(long = "set", value_name = "KEY=VALUE", conflicts_with = "resume")]
+    pub set: Vec<String>,
     /// Continue the interrupted run in DIR from DIR/checkpoint.pb.zst (its pipeline, seed and
     /// specimen come from the checkpoint and DIR/run.mcap) into a new segment DIR/run.K.mcap.
     #[arg(long, value_name = "DIR", conflicts_with = "out")]
@@ -124,7 +128,7 @@ pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
     if let Some(dir) = args.resume.clone() {
         return resume(&dir, &args, interrupt);
     }
-    let mut lp = LoadedPipeline::load(args.pipeline.as_deref())?;
+    let mut lp = LoadedPipeline::load(args.pipeline.as_deref())?.with_overrides(&args.set)?;
     if let Some(seed) = args.seed {
         lp.pipeline.seed = seed;
     }

@@ -5,8 +5,8 @@ use itzdem::{Error, Result, specimen};
 use std::io::Write;
 use std::path::Path;
 
-pub fn run(pipeline: Option<&Path>, out: &Path) -> Result<()> {
-    let lp = LoadedPipeline::load(pipeline)?;
+pub fn run(pipeline: Option<&Path>, set: &[String], out: &Path) -> Result<()> {
+    let lp = LoadedPipeline::load(pipeline)?.with_overrides(set)?;
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let (spec, summary) = specimen::build(&lp)?;
     let render_s = specimen::write_outputs(&spec, &summary, out)?;

@@ -30,6 +30,9 @@ enum Command {
     Check {
         /// Pipeline TOML (default: the embedded small pipeline).
         pipeline: Option<PathBuf>,
+        /// Override a pipeline value before checking it (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
     /// Generate the specimen: specimen.json, specimen.png and the reloadable specimen.pb.zst.
     Specimen {
@@ -38,6 +41,10 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = "out/specimen")]
         out: PathBuf,
+        /// Override a pipeline value, e.g. `--set loading.platen_velocity_m_s=0.01` (repeatable,
+        /// applied in order; the specimen file records the merged pipeline).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
     /// Run the uniaxial compression test to failure, record run.mcap, analyse it.
     Run(cmd_run::RunArgs),
@@ -62,9 +69,14 @@ fn main() -> ExitCode {
         });
     }
     let result = match cli.command {
-        Command::Check { pipeline } => itzdem::config::LoadedPipeline::load(pipeline.as_deref())
-            .map(|p| println!("{}: ok ({})", p.source, p.pipeline.name)),
-        Command::Specimen { pipeline, out } => cmd_specimen::run(pipeline.as_deref(), &out),
+        Command::Check { pipeline, set } => {
+            itzdem::config::LoadedPipeline::load(pipeline.as_deref())
+                .and_then(|p| p.with_overrides(&set))
+                .map(|p| println!("{}: ok ({})", p.source, p.pipeline.name))
+        }
+        Command::Specimen { pipeline, out, set } => {
+            cmd_specimen::run(pipeline.as_deref(), &set, &out)
+        }
         Command::Run(a) => match cmd_run::run(a, interrupt.clone()) {
             Ok(true) => Ok(()),
             Ok(false) => {
