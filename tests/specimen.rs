@@ -268,6 +268,31 @@ fn save_load_round_trip_and_rejects_bad_messages() {
 ///   agg B: 9 bonded to 0 (two different aggregates)
 /// ```
 #[test]
+fn reused_specimen_names_the_recipe_parts_that_differ() {
+    let lp = tiny_pipeline(5, 0.3, 20_000);
+    let (s, _) = specimen::build(&lp).unwrap();
+    let same = lp.pipeline.clone();
+    assert!(io::recipe_differences(&s, &same).is_empty());
+    // Materials, ITZ and loading are the run's to choose.
+    let mut p = same.clone();
+    p.materials.mortar.tensile_strength_mpa *= 0.5;
+    p.loading.platen_velocity_m_s *= 0.5;
+    p.itz.preset = itzdem::config::ItzPreset::Linear;
+    assert!(io::recipe_differences(&s, &p).is_empty());
+    let mut p = same.clone();
+    p.seed += 1;
+    p.particles.radius_min_mm *= 0.9;
+    assert_eq!(io::recipe_differences(&s, &p), ["seed", "[particles]"]);
+    let mut p = same;
+    p.specimen.width_mm += 1.0;
+    p.aggregates.area_fraction = 0.35;
+    assert_eq!(
+        io::recipe_differences(&s, &p),
+        ["[specimen]", "[aggregates]"]
+    );
+}
+
+#[test]
 fn itz_layers_and_classes_follow_the_layer_sum_rule() {
     let phase = [
         Phase::Aggregate,

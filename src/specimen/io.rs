@@ -213,6 +213,31 @@ pub fn from_proto(m: &proto::Specimen) -> Result<Specimen> {
     })
 }
 
+/// Which of the pipeline parts that make a specimen (`seed`, `[specimen]`, `[particles]`,
+/// `[aggregates]`) differ between the pipeline stored in `s` and `p`. Reusing a specimen with
+/// other materials, ITZ strengths or loading is what `--specimen` is for; with another
+/// geometry recipe the run still uses the file's geometry, which callers should say.
+pub fn recipe_differences(s: &Specimen, p: &crate::config::Pipeline) -> Vec<&'static str> {
+    let Ok(own) = crate::config::Pipeline::from_toml(&s.pipeline_toml, "<specimen pipeline>")
+    else {
+        return vec!["pipeline (the file's does not parse)"];
+    };
+    let mut d = Vec::new();
+    if own.seed != p.seed {
+        d.push("seed");
+    }
+    if own.specimen != p.specimen {
+        d.push("[specimen]");
+    }
+    if own.particles != p.particles {
+        d.push("[particles]");
+    }
+    if own.aggregates != p.aggregates {
+        d.push("[aggregates]");
+    }
+    d
+}
+
 /// Writes `s` to `path` (zstd-compressed protobuf). Bond strengths come from the pipeline
 /// text stored in the specimen.
 pub fn save(s: &Specimen, path: &Path) -> Result<()> {

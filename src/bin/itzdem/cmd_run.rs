@@ -144,6 +144,16 @@ pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
     let spec = match &args.specimen {
         Some(path) => {
             let s = specimen::io::load(path)?;
+            let differ = specimen::io::recipe_differences(&s, &lp.pipeline);
+            if !differ.is_empty() {
+                // Shown with --quiet too: the run is not what the pipeline file describes.
+                eprintln!(
+                    "itzdem: warning: {} does not match {} in {}; the run uses the file's specimen",
+                    path.display(),
+                    lp.source,
+                    differ.join(", ")
+                );
+            }
             say(&format!(
                 "specimen: {} ({} particles, {} bonds)",
                 path.display(),
