@@ -69,6 +69,18 @@ fn parse_value(text: &str) -> toml::Value {
         .unwrap_or_else(|| toml::Value::String(text.to_string()))
 }
 
+/// `... TOML parse error at line 26, column 1: unknown field ...` without the position.
+fn without_position(message: &str) -> String {
+    const AT: &str = "TOML parse error at line ";
+    match message.find(AT) {
+        Some(i) => match message[i..].find(": ") {
+            Some(j) => format!("{}{}", &message[..i], &message[i + j + 2..]),
+            None => message.to_string(),
+        },
+        None => message.to_string(),
+    }
+}
+
 impl LoadedPipeline {
     /// The pipeline with `key=value` overrides (`--set`) applied in order and validated again.
     /// The stored text (logs, specimen files) is the merged pipeline, headed by the overrides
@@ -100,7 +112,14 @@ impl LoadedPipeline {
         }
         let body = toml::to_string(&table).map_err(|e| Error::Other(format!("--set: {e}")))?;
         let source = format!("{} with --set", self.source);
-        let pipeline = Pipeline::from_toml(&body, &source)?;
+        let pipeline = Pipeline::from_toml(&body, &source).map_err(|e| match e {
+            // A line number would point into the merged text, which the user never sees.
+            Error::ConfigParse { file, message } => Error::ConfigParse {
+                file,
+                message: without_position(&message),
+            },
+            other => other,
+        })?;
         Ok(LoadedPipeline {
             pipeline,
             source,
@@ -157,6 +176,10 @@ mod tests {
         assert!(msg("loading.platen_velocity").contains("`loading.platen_velocity`"));
         let unknown = msg("loading.platen_speed=1");
         assert!(unknown.contains("platen_speed"), "{unknown}");
+        assert!(
+            !unknown.contains("line "),
+            "no position in the unseen merged text: {unknown}"
+        );
         let range = msg("loading.damping=1.5");
         assert!(
             range.contains("loading.damping") && range.contains("1.5"),
