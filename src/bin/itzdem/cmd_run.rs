@@ -22,7 +22,7 @@ pub struct RunArgs {
     /// Reuse a saved specimen (specimen.pb.zst from `itzdem specimen`) instead of generating.
     #[arg(long, conflicts_with = "resume")]
     pub specimen: Option<PathBuf>,
-    /// Override the pipeline's seed.
+    /// Override the pipeline's seed (the same as `--set seed=N`).
     #[arg(long, conflicts_with = "resume")]
     pub seed: Option<u64>,
     /// Override a pipeline value, e.g. `--set loading.platen_velocity_m_s=0.01` (repeatable,
@@ -128,10 +128,14 @@ pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
     if let Some(dir) = args.resume.clone() {
         return resume(&dir, &args, interrupt);
     }
-    let mut lp = LoadedPipeline::load(args.pipeline.as_deref())?.with_overrides(&args.set)?;
-    if let Some(seed) = args.seed {
-        lp.pipeline.seed = seed;
-    }
+    // `--seed N` is `--set seed=N` (after the others), so the log's pipeline text has it too.
+    let sets: Vec<String> = args
+        .set
+        .iter()
+        .cloned()
+        .chain(args.seed.map(|s| format!("seed={s}")))
+        .collect();
+    let lp = LoadedPipeline::load(args.pipeline.as_deref())?.with_overrides(&sets)?;
     prepare_out_dir(&args.out)?;
     remove_stale_run_files(&args.out)?;
     let quiet = args.quiet;
