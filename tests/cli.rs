@@ -35,18 +35,19 @@ fn bad_pipeline_value_is_one_line_naming_file_and_key() {
     let p = dir.join("bad.toml");
     std::fs::write(&p, text).unwrap();
     let (code, err) = stderr_of(itzdem().arg("run").arg(&p).arg("--out").arg(dir.join("o")));
+    rejected_before_work(code, &err, "bad.toml", &dir.join("o"));
+}
+
+/// A run refused in one line naming `source`, the platen velocity key and its value -1,
+/// before it wrote anything to `out`.
+fn rejected_before_work(code: i32, err: &str, source: &str, out: &Path) {
     assert_eq!(code, 1, "{err}");
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(
-        err.contains("bad.toml")
-            && err.contains("loading.platen_velocity_m_s")
-            && err.contains("-1"),
+        err.contains(source) && err.contains("loading.platen_velocity_m_s") && err.contains("-1"),
         "{err}"
     );
-    assert!(
-        !dir.join("o").join("run.mcap").exists(),
-        "no work before validation"
-    );
+    assert!(!out.join("run.mcap").exists(), "no work before validation");
 }
 
 #[test]
@@ -65,18 +66,7 @@ fn set_overrides_are_validated_like_the_file() {
             ])
             .arg(dir.join("o")),
     );
-    assert_eq!(code, 1, "{err}");
-    assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(
-        err.contains("pipelines/tiny.toml with --set")
-            && err.contains("loading.platen_velocity_m_s")
-            && err.contains("-1"),
-        "{err}"
-    );
-    assert!(
-        !dir.join("o").join("run.mcap").exists(),
-        "no work before validation"
-    );
+    rejected_before_work(code, &err, "pipelines/tiny.toml with --set", &dir.join("o"));
     let (code, err) = stderr_of(itzdem().args(["check", "--set", "loading.platen_speed=1"]));
     assert_eq!(code, 1);
     assert!(err.contains("platen_speed"), "{err}");
