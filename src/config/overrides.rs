@@ -94,14 +94,14 @@ impl LoadedPipeline {
                 file: self.source.clone(),
                 message: super::one_line(&e.to_string()),
             })?;
+        let bad = |key: &str, got: &str, allowed: String| Error::Config {
+            file: "--set".into(),
+            key: key.to_string(),
+            got: got.to_string(),
+            allowed,
+        };
         let mut head = format!("# {} with overrides:\n", self.source);
         for s in sets {
-            let bad = |key: &str, got: &str, allowed: String| Error::Config {
-                file: "--set".into(),
-                key: key.to_string(),
-                got: got.to_string(),
-                allowed,
-            };
             let Some((key, text)) = s.split_once('=') else {
                 return Err(bad(s, "(no value)", "KEY=VALUE".into()));
             };

@@ -35,10 +35,7 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
         None => paper_pipeline(None)?,
         Some(path) => LoadedPipeline::load(Some(path))?,
     }
-    .with_overrides(&a.set)?;
-    if let Some(seed) = a.seed {
-        lp.pipeline.seed = seed;
-    }
+    .with_overrides(&crate::cmd_run::with_seed(&a.set, a.seed))?;
     if let Some(n) = a.particles {
         lp = scale_pipeline(&lp, n)?;
     }

@@ -41,6 +41,15 @@ pub struct RunArgs {
     pub no_analyze: bool,
 }
 
+/// The `--set` list with `--seed N` as `seed=N` after the others, so the pipeline text that
+/// logs and specimen files store has the seed that ran.
+pub fn with_seed(sets: &[String], seed: Option<u64>) -> Vec<String> {
+    sets.iter()
+        .cloned()
+        .chain(seed.map(|s| format!("seed={s}")))
+        .collect()
+}
+
 /// Check the output folder before any work: create it and prove it is writable.
 pub fn prepare_out_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -128,14 +137,8 @@ pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
     if let Some(dir) = args.resume.clone() {
         return resume(&dir, &args, interrupt);
     }
-    // `--seed N` is `--set seed=N` (after the others), so the log's pipeline text has it too.
-    let sets: Vec<String> = args
-        .set
-        .iter()
-        .cloned()
-        .chain(args.seed.map(|s| format!("seed={s}")))
-        .collect();
-    let lp = LoadedPipeline::load(args.pipeline.as_deref())?.with_overrides(&sets)?;
+    let lp = LoadedPipeline::load(args.pipeline.as_deref())?
+        .with_overrides(&with_seed(&args.set, args.seed))?;
     prepare_out_dir(&args.out)?;
     remove_stale_run_files(&args.out)?;
     let quiet = args.quiet;
