@@ -46,6 +46,45 @@ fn embedded_and_paper_pipelines_are_valid() {
     assert_eq!(paper.pipeline.itz_ratios(), [0.80, 0.86, 0.90, 0.94, 0.98]);
 }
 
+/// Every pipeline and sweep file the repository ships validates (a sweep expands its axes and
+/// checks each run's merged pipeline), so a study's command cannot fail on its own file.
+#[test]
+fn every_shipped_pipeline_and_sweep_is_valid() {
+    let mut files: Vec<_> = ["pipelines", "data-samples"]
+        .iter()
+        .flat_map(|dir| walk_toml(Path::new(dir)))
+        .collect();
+    files.sort();
+    let mut sweeps = 0;
+    for f in &files {
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        let text = std::fs::read_to_string(f).unwrap();
+        if name.starts_with("sweep") || text.lines().any(|l| l.starts_with("[axes]")) {
+            let s = itzdem::sweep::Sweep::load(f).unwrap_or_else(|e| panic!("{e}"));
+            assert!(!s.runs.is_empty(), "{}: no runs", f.display());
+            sweeps += 1;
+        } else if name == "analysis.toml" {
+            itzdem::analysis::AnalysisConfig::load(Some(f)).unwrap_or_else(|e| panic!("{e}"));
+        } else {
+            LoadedPipeline::load(Some(f)).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+    assert!(sweeps >= 10, "found {sweeps} sweep files in {files:?}");
+}
+
+fn walk_toml(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            out.extend(walk_toml(&path));
+        } else if path.extension().is_some_and(|e| e == "toml") {
+            out.push(path);
+        }
+    }
+    out
+}
+
 #[test]
 fn table_of_bad_values() {
     // (section, key, bad value, fragments the message must contain)
