@@ -107,7 +107,17 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
     let p0 = q * PARTICLE_CHUNK;
     let p1 = (p0 + PARTICLE_CHUNK).min(inp.n);
     let c0 = inp.contact_start[p0] as usize;
-    let (x, y, vx, vy, w, r) = (inp.x, inp.y, inp.vx, inp.vy, inp.w, inp.r);
+    // Every particle array cut to the same length n: the six j-side loads then share one
+    // bounds check (`j < n`) instead of one each.
+    let n = inp.n;
+    let (x, y, vx, vy, w, r) = (
+        &inp.x[..n],
+        &inp.y[..n],
+        &inp.vx[..n],
+        &inp.vy[..n],
+        &inp.w[..n],
+        &inp.r[..n],
+    );
     let dt = inp.dt;
     // j-side sums of in-chunk contacts arrive before their particle's own i-side contacts.
     // One interleaved local array (a power-of-two length, so the masked index needs no bounds
