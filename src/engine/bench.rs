@@ -29,7 +29,7 @@ pub const PAPER_PIPELINE: &str = include_str!("../../pipelines/paper.toml");
 const PACKED_FRACTION: f64 = 0.825;
 
 /// The paper pipeline with radii and bond gap scaled so the builder gives about `n` particles
-/// (see [`scale_pipeline`]); `None` keeps the paper's own radii (~232k particles).
+/// (see [`scale_pipeline`]); `None` keeps the paper's own radii (~259k particles).
 pub fn paper_pipeline(n: Option<usize>) -> Result<LoadedPipeline> {
     let base = LoadedPipeline::from_text(PAPER_PIPELINE, "<embedded paper.toml>")?;
     match n {

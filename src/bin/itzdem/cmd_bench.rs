@@ -8,7 +8,7 @@ use std::path::PathBuf;
 #[derive(clap::Args)]
 pub struct BenchArgs {
     /// About this many particles: radii and bond gap are scaled by one factor (default: the
-    /// pipeline's own radii; the paper pipeline gives ~232,000).
+    /// pipeline's own radii; the paper pipeline gives ~259,000).
     #[arg(long)]
     pub particles: Option<usize>,
     /// Timed steps (after 20 warm-up steps).
