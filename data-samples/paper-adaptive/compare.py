@@ -1,0 +1,79 @@
+"""Compares the interrupted full-scale paper-fast.toml run with the adaptive rate (this folder's
+run.log, the run's progress lines every 400-600 steps) with the full-scale run without it
+(../paper/report.json), at the strains where that run ended its stages I and II.
+
+    python3 data-samples/paper-adaptive/compare.py > data-samples/paper-adaptive/comparison.json
+
+Step, strain and stress between two progress lines are interpolated linearly; crack counts
+are those of the line before.
+"""
+import json
+import re
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+LINE = re.compile(
+    r"step (\d+) strain ([0-9.e+-]+) stress ([0-9.]+) MPa \(peak [0-9.]+\) cracks (\d+)"
+)
+
+
+def progress():
+    rows = []
+    for line in (HERE / "run.log").read_text().splitlines():
+        m = LINE.match(line)
+        if m:
+            rows.append((int(m[1]), float(m[2]), float(m[3]), int(m[4])))
+    return rows
+
+
+def interpolate(rows, column, value):
+    """(step, strain, stress, cracks) where `column` first reaches `value`."""
+    for a, b in zip(rows, rows[1:]):
+        if a[column] <= value <= b[column] and b[column] > a[column]:
+            t = (value - a[column]) / (b[column] - a[column])
+            # Crack counts are not interpolated: the count of the line before.
+            return [a[k] + t * (b[k] - a[k]) for k in range(3)] + [a[3]]
+    sys.exit(f"run.log: {value} not reached in column {column}")
+
+
+def main():
+    rows = progress()
+    ref = json.loads((HERE.parent / "paper" / "report.json").read_text())
+    peak = ref["peak_stress_mpa"]
+    out = {"reference": "data-samples/paper/report.json (adaptive rate off)", "stage_ends": []}
+    for stage in ref["stages"][:2]:
+        step, strain, stress, cracks = interpolate(rows, 1, stage["end_strain"])
+        out["stage_ends"].append(
+            {
+                "stage": stage["name"],
+                "strain": stage["end_strain"],
+                "reference_stress_mpa": stage["end_stress_mpa"],
+                "adaptive_stress_mpa": stress,
+                "stress_change_percent": 100 * (stress / stage["end_stress_mpa"] - 1),
+                "reference_cracks": stage["cracks"]["total"],
+                "adaptive_cracks": cracks,
+                "reference_step": stage["end_step"],
+                "adaptive_step": step,
+                "step_change_percent": 100 * (step / stage["end_step"] - 1),
+            }
+        )
+    # The reference run's secant modulus window: 30-50 % of its peak.
+    lo = interpolate(rows, 2, 0.3 * peak)
+    hi = interpolate(rows, 2, 0.5 * peak)
+    e = (hi[2] - lo[2]) / (hi[1] - lo[1]) / 1e3
+    out["youngs_modulus_gpa"] = {
+        "window_mpa": [0.3 * peak, 0.5 * peak],
+        "reference": ref["youngs_modulus_gpa"],
+        "adaptive": e,
+        "change_percent": 100 * (e / ref["youngs_modulus_gpa"] - 1),
+    }
+    first = next(r for r in rows if r[3] > 0)
+    out["first_crack_by"] = {"step": first[0], "strain": first[1], "stress_mpa": first[2]}
+    out["last_line"] = {"step": rows[-1][0], "strain": rows[-1][1], "stress_mpa": rows[-1][2],
+                        "cracks": rows[-1][3]}
+    json.dump(out, sys.stdout, indent=2)
+    print()
+
+
+main()
