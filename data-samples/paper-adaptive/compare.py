@@ -1,5 +1,5 @@
 """Compares the interrupted full-scale paper-fast.toml run with the adaptive rate (this folder's
-run.log, the run's progress lines every 400-600 steps) with the full-scale run without it
+run.log and run.1.log, the progress lines of its two segments, every 400-600 steps) with the full-scale run without it
 (../paper/report.json), at the strains where that run ended its stages I and II.
 
     python3 data-samples/paper-adaptive/compare.py > data-samples/paper-adaptive/comparison.json
@@ -20,7 +20,10 @@ LINE = re.compile(
 
 def progress():
     rows = []
-    for line in (HERE / "run.log").read_text().splitlines():
+    text = (HERE / "run.log").read_text()
+    if (HERE / "run.1.log").exists():
+        text += (HERE / "run.1.log").read_text()
+    for line in text.splitlines():
         m = LINE.match(line)
         if m:
             rows.append((int(m[1]), float(m[2]), float(m[3]), int(m[4])))
@@ -67,6 +70,26 @@ def main():
         "reference": ref["youngs_modulus_gpa"],
         "adaptive": e,
         "change_percent": 100 * (e / ref["youngs_modulus_gpa"] - 1),
+    }
+    # Each run's own analysis (report.json): peak, E and the stages it completed.
+    own = json.loads((HERE / "report.json").read_text())
+    out["reports"] = {
+        "peak_stress_mpa": [ref["peak_stress_mpa"], own["peak_stress_mpa"]],
+        "peak_reached": [ref["peak_reached"], own["peak_reached"]],
+        "peak_step": [ref["peak_step"], own["peak_step"]],
+        "youngs_modulus_gpa": [ref["youngs_modulus_gpa"], own["youngs_modulus_gpa"]],
+        "stages": [
+            {
+                "stage": a["name"],
+                "cracks": [a["cracks"]["total"], b["cracks"]["total"]],
+                "end_step": [a["end_step"], b["end_step"]],
+            }
+            for a, b in zip(ref["stages"], own["stages"])
+            if a["complete"] and b["complete"]
+            # An interrupted run's stage V ends where it was stopped, not at 30 % of peak.
+            and not (b["name"] == "V" and own["run"]["end_reason"] != "completed")
+        ],
+        "order": "[without the rate (../paper), with it (this folder)]",
     }
     first = next(r for r in rows if r[3] > 0)
     out["first_crack_by"] = {"step": first[0], "strain": first[1], "stress_mpa": first[2]}
