@@ -80,14 +80,14 @@ def main():
         "youngs_modulus_gpa": [ref["youngs_modulus_gpa"], own["youngs_modulus_gpa"]],
         "stages": [
             {
-                "stage": a["name"],
-                "cracks": [a["cracks"]["total"], b["cracks"]["total"]],
-                "end_step": [a["end_step"], b["end_step"]],
+                "stage": r["name"],
+                "cracks": [r["cracks"]["total"], o["cracks"]["total"]],
+                "end_step": [r["end_step"], o["end_step"]],
             }
-            for a, b in zip(ref["stages"], own["stages"])
-            if a["complete"] and b["complete"]
+            for r, o in zip(ref["stages"], own["stages"])
+            if r["complete"] and o["complete"]
             # An interrupted run's stage V ends where it was stopped, not at 30 % of peak.
-            and not (b["name"] == "V" and own["run"]["end_reason"] != "completed")
+            and not (o["name"] == "V" and own["run"]["end_reason"] != "completed")
         ],
         "order": "[without the rate (../paper), with it (this folder)]",
     }
