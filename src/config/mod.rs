@@ -331,7 +331,10 @@ impl Default for LoadingConfig {
 /// the window and the unbalanced-force ratio is below `unbalanced_max`, the platen velocity
 /// grows by the factor `growth`, up to `max_factor` x the base velocity; as soon as a window
 /// has a break, it returns to the base velocity. Stage I (elastic, no cracks) then runs fast
-/// and every stage with cracking runs at the base, verified-quasi-static, velocity.
+/// and every stage with cracking runs at the base, verified-quasi-static, velocity. With
+/// `base_after_breaks` = N > 0 the rate stays at the base for good from the first window
+/// boundary at which N bonds have broken in all, instead of growing again in quiet windows
+/// between sparse early breaks.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AdaptiveLoading {
@@ -350,6 +353,10 @@ pub struct AdaptiveLoading {
     /// Largest unbalanced-force ratio for which the velocity may grow, (0, 1].
     #[serde(default = "default_adaptive_unbalanced")]
     pub unbalanced_max: f64,
+    /// Broken bonds after which the velocity stays at the base; 0: never (it grows again in
+    /// every quiet window).
+    #[serde(default)]
+    pub base_after_breaks: u64,
 }
 
 fn default_adaptive_max() -> f64 {
@@ -373,6 +380,7 @@ impl Default for AdaptiveLoading {
             growth: default_adaptive_growth(),
             window_steps: default_adaptive_window(),
             unbalanced_max: default_adaptive_unbalanced(),
+            base_after_breaks: 0,
         }
     }
 }
@@ -490,10 +498,14 @@ impl Pipeline {
             v.push("rigid_aggregates".to_string());
         }
         if l.adaptive.enabled {
-            v.push(format!(
-                "adaptive_loading(max_factor={})",
-                l.adaptive.max_factor
-            ));
+            v.push(if l.adaptive.base_after_breaks > 0 {
+                format!(
+                    "adaptive_loading(max_factor={}, base_after_breaks={})",
+                    l.adaptive.max_factor, l.adaptive.base_after_breaks
+                )
+            } else {
+                format!("adaptive_loading(max_factor={})", l.adaptive.max_factor)
+            });
         }
         v
     }

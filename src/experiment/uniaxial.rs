@@ -490,7 +490,9 @@ fn loading(
         };
         if adaptive.enabled && k > load.ramp_steps && k.is_multiple_of(adaptive.window_steps) {
             let quiet = st.counters.total == st.cracks_at_window_start;
-            st.rate_factor = if !quiet {
+            let settled =
+                adaptive.base_after_breaks > 0 && st.counters.total >= adaptive.base_after_breaks;
+            st.rate_factor = if !quiet || settled {
                 1.0
             } else if engine.unbalanced_force_ratio() < adaptive.unbalanced_max {
                 (st.rate_factor * adaptive.growth).min(adaptive.max_factor)
