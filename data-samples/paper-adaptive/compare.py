@@ -1,8 +1,11 @@
-"""Compares the interrupted full-scale paper-fast.toml run with the adaptive rate (this folder's
-run.log and run.1.log, the progress lines of its two segments, every 400-600 steps) with the full-scale run without it
-(../paper/report.json), at the strains where that run ended its stages I and II.
+"""Compares a full-scale paper-fast.toml run with an adaptive rate (a folder's run.log,
+run.1.log, ...: the progress lines of its segments, every 400-600 steps; and its report.json)
+with the full-scale run without it (data-samples/paper/report.json), at the strains where that
+run ended its stages I and II. The folder is this script's, or the one given.
 
     python3 data-samples/paper-adaptive/compare.py > data-samples/paper-adaptive/comparison.json
+    python3 data-samples/paper-adaptive/compare.py data-samples/paper-adaptive-base \
+        > data-samples/paper-adaptive-base/comparison.json
 
 Step, strain and stress between two progress lines are interpolated linearly; crack counts
 are those of the line before.
@@ -12,7 +15,7 @@ import re
 import sys
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(sys.argv[1]).resolve() if len(sys.argv) > 1 else Path(__file__).resolve().parent
 LINE = re.compile(
     r"step (\d+) strain ([0-9.e+-]+) stress ([0-9.]+) MPa \(peak [0-9.]+\) cracks (\d+)"
 )
@@ -21,8 +24,10 @@ LINE = re.compile(
 def progress():
     rows = []
     text = (HERE / "run.log").read_text()
-    if (HERE / "run.1.log").exists():
-        text += (HERE / "run.1.log").read_text()
+    k = 1
+    while (HERE / f"run.{k}.log").exists():
+        text += (HERE / f"run.{k}.log").read_text()
+        k += 1
     for line in text.splitlines():
         m = LINE.match(line)
         if m:
@@ -89,7 +94,7 @@ def main():
             # An interrupted run's stage V ends where it was stopped, not at 30 % of peak.
             and not (o["name"] == "V" and own["run"]["end_reason"] != "completed")
         ],
-        "order": "[without the rate (../paper), with it (this folder)]",
+        "order": f"[without the rate (../paper), with it ({HERE.name})]",
     }
     first = next(r for r in rows if r[3] > 0)
     out["first_crack_by"] = {"step": first[0], "strain": first[1], "stress_mpa": first[2]}
