@@ -4,8 +4,10 @@ with the full-scale run without it (data-samples/paper/report.json), at the stra
 run ended its stages I and II. The folder is this script's, or the one given.
 
     python3 data-samples/paper-adaptive/compare.py > data-samples/paper-adaptive/comparison.json
-    python3 data-samples/paper-adaptive/compare.py data-samples/paper-adaptive-base \
-        > data-samples/paper-adaptive-base/comparison.json
+    python3 data-samples/paper-adaptive/compare.py RUN_DIR > RUN_DIR/comparison.json
+
+RUN_DIR holds run.log (and run.1.log, ... for resumed segments: the saved standard output of
+`itzdem run`) and report.json; the reference is always data-samples/paper/.
 
 Step, strain and stress between two progress lines are interpolated linearly; crack counts
 are those of the line before.
@@ -16,6 +18,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(sys.argv[1]).resolve() if len(sys.argv) > 1 else Path(__file__).resolve().parent
+REF = Path(__file__).resolve().parent.parent / "paper" / "report.json"
 LINE = re.compile(
     r"step (\d+) strain ([0-9.e+-]+) stress ([0-9.]+) MPa \(peak [0-9.]+\) cracks (\d+)"
 )
@@ -47,7 +50,7 @@ def interpolate(rows, column, value):
 
 def main():
     rows = progress()
-    ref = json.loads((HERE.parent / "paper" / "report.json").read_text())
+    ref = json.loads(REF.read_text())
     peak = ref["peak_stress_mpa"]
     out = {"reference": "data-samples/paper/report.json (adaptive rate off)", "stage_ends": []}
     for stage in ref["stages"][:2]:
