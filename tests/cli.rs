@@ -247,3 +247,38 @@ fn interrupted_run_closes_its_log_and_exits_non_zero() {
         .unwrap();
     assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
 }
+
+/// `itzdem bench --json` on the tiny specimen, with the default and the portable contact loop:
+/// both report the same state digest, and the portable run says it ran the portable build.
+#[test]
+fn bench_json_reports_the_same_state_with_the_portable_kernel() {
+    let run = |extra: &[&str]| {
+        let out = itzdem()
+            .args([
+                "bench",
+                "--pipeline",
+                "pipelines/tiny.toml",
+                "--steps",
+                "40",
+                "--json",
+            ])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v
+    };
+    let auto = run(&[]);
+    let portable = run(&["--portable"]);
+    assert_eq!(portable["kernel"], "portable");
+    assert!(auto["kernel"] == "avx2" || auto["kernel"] == "portable");
+    let digest = auto["state_digest"].as_str().unwrap();
+    assert_eq!(digest.len(), 16);
+    assert_eq!(auto["state_digest"], portable["state_digest"]);
+    assert!(auto["particles"].as_u64().unwrap() > 1000);
+}

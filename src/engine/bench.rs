@@ -9,7 +9,7 @@
 //! disk assembly with radii in [0.20, 0.25] mm, bonds at the smallest gaps (about 2.2 per
 //! particle), circular aggregates over ~40 % of the area and the ITZ layer-sum classes around
 //! them, so the contact mix resembles the real model.
-use super::Engine;
+use super::{Engine, Kernel};
 use crate::config::{LoadedPipeline, Pipeline};
 use crate::error::{Error, Result};
 use crate::material::ContactClass;
@@ -242,17 +242,43 @@ pub struct BenchReport {
     pub timestep: f64,
     /// Rigid aggregates (0 unless `loading.rigid_aggregates`).
     pub rigid_bodies: usize,
+    /// The contact-loop build that ran ("avx2" or "portable").
+    pub kernel: &'static str,
+    /// FNV-1a digest of the final state's bits (see [`state_digest`]): equal digests mean
+    /// two builds or thread counts gave the same run.
+    pub state_digest: u64,
+}
+
+/// FNV-1a over the bits of every particle's position, rotation, velocity and spin and every
+/// bond's state, so that two runs can be compared bit for bit from their bench reports.
+pub fn state_digest(e: &Engine) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    };
+    for a in [e.x(), e.y(), e.rotation(), e.vx(), e.vy(), e.omega()] {
+        for v in a {
+            eat(&v.to_bits().to_le_bytes());
+        }
+    }
+    eat(e.bond_states());
+    h
 }
 
 /// Times `steps` loaded steps (platens moving at the pipeline's velocity) after `warmup`
-/// steps, on the current rayon pool.
+/// steps, on the current rayon pool, with the contact loop `kernel`.
 pub fn run_bench(
     specimen: &Specimen,
     p: &Pipeline,
     warmup: u64,
     steps: u64,
+    kernel: Kernel,
 ) -> Result<BenchReport> {
     let mut e = Engine::new(specimen, p)?;
+    e.set_kernel(kernel);
     e.install_platens();
     e.set_platen_velocity(p.loading.platen_velocity_m_s);
     for _ in 0..warmup {
@@ -282,6 +308,8 @@ pub fn run_bench(
         stage_ms: [per(0), per(1), per(2), per(3)],
         timestep: e.dt(),
         rigid_bodies: e.num_rigid_bodies(),
+        kernel: kernel.resolved(),
+        state_digest: state_digest(&e),
     })
 }
 

@@ -209,6 +209,8 @@ pub struct Engine {
     /// Per class 1/kappa* and 1/kappa_bar (0 where a ratio is 0: no shear stiffness).
     inv_kappa: [[f64; 2]; N_CLASSES],
     damping: f64,
+    /// Which build of the contact loop runs (see [`Kernel`]).
+    kernel: Kernel,
     platen_friction: f64,
     /// Platen cap depth (m, 0 = bare platens) and the capped particles, sorted by (side,
     /// particle); set when the platens are installed.
@@ -233,6 +235,30 @@ pub struct Engine {
     partials: Vec<integrate::Partial>,
     pending: Vec<BreakEvent>,
     grid: neighbors::Grid,
+}
+
+/// Which machine code the contact loop runs. Both builds compute the same operations in the
+/// same order and neither may fuse a multiply and an add (FMA is not enabled), so they give
+/// bit-identical results (`tests/verification/determinism.rs`); the AVX2 one only encodes them
+/// in fewer instructions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Kernel {
+    /// AVX2 where the CPU has it (checked at run time), the portable build elsewhere.
+    #[default]
+    Auto,
+    /// The baseline x86-64 (SSE2) build, for comparing the two.
+    Portable,
+}
+
+impl Kernel {
+    /// The build `Auto` picks on this CPU: "avx2" or "portable".
+    pub fn resolved(self) -> &'static str {
+        if self == Kernel::Auto && forces::avx2_available() {
+            "avx2"
+        } else {
+            "portable"
+        }
+    }
 }
 
 impl Engine {
@@ -386,6 +412,7 @@ impl Engine {
             }),
             props,
             damping: p.loading.damping,
+            kernel: Kernel::Auto,
             platen_friction: p.loading.platen_friction,
             platen_cap: p.loading.platen_cap_mm * 1e-3,
             caps: Vec::new(),
@@ -424,6 +451,12 @@ impl Engine {
             )));
         }
         Ok(e)
+    }
+
+    /// Chooses the build of the contact loop (default [`Kernel::Auto`]); results do not
+    /// depend on it.
+    pub fn set_kernel(&mut self, kernel: Kernel) {
+        self.kernel = kernel;
     }
 
     /// Time step (s).

@@ -1,9 +1,10 @@
 //! Thread-count independence: 1,000 loaded steps of a synthetic specimen in which bonds break
 //! give bitwise-identical particle state, bond states and break events on 1 and 2 threads,
-//! with deformable and with rigid aggregates, and with scattered bond strengths.
+//! with deformable and with rigid aggregates, and with scattered bond strengths; and the same
+//! with the portable and the AVX2 build of the contact loop.
 use crate::common::pipeline;
 use itzdem::config::ItzPreset;
-use itzdem::engine::{BreakEvent, Engine, bench::bench_specimen};
+use itzdem::engine::{BreakEvent, Engine, Kernel, bench::bench_specimen};
 use itzdem::material::ContactClass;
 use itzdem::specimen::{Phase, Specimen};
 
@@ -33,7 +34,13 @@ fn with_aggregates(s: &mut Specimen) {
     }
 }
 
-fn run(threads: usize, rigid: bool, scatter: f64) -> (Vec<u64>, Vec<u8>, Vec<BreakEvent>) {
+type State = (Vec<u64>, Vec<u8>, Vec<BreakEvent>);
+
+fn run(threads: usize, rigid: bool, scatter: f64) -> State {
+    run_with(threads, rigid, scatter, Kernel::Auto)
+}
+
+fn run_with(threads: usize, rigid: bool, scatter: f64, kernel: Kernel) -> State {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -51,6 +58,7 @@ fn run(threads: usize, rigid: bool, scatter: f64) -> (Vec<u64>, Vec<u8>, Vec<Bre
             p.loading.rigid_aggregates = true;
         }
         let mut e = Engine::new(&s, &p).unwrap();
+        e.set_kernel(kernel);
         e.install_platens();
         e.set_platen_velocity(2.0);
         let mut events = Vec::new();
@@ -95,4 +103,21 @@ fn one_and_two_threads_are_bitwise_identical_with_strength_scatter() {
     let scattered = assert_thread_count_independent(false, 0.3);
     // The scatter changes which bonds break.
     assert_ne!(scattered, run(1, false, 0.0).2);
+}
+
+#[test]
+fn portable_and_avx2_contact_loops_are_bitwise_identical() {
+    // On a CPU without AVX2 both runs take the portable build (nothing to compare); CI's
+    // machines have AVX2, and the resolved name says which build ran.
+    println!("Kernel::Auto runs the {} build", Kernel::Auto.resolved());
+    let auto = run_with(2, false, 0.3, Kernel::Auto);
+    let portable = run_with(2, false, 0.3, Kernel::Portable);
+    assert!(
+        auto.2.len() > 10,
+        "bonds must break: {} breaks",
+        auto.2.len()
+    );
+    assert!(auto.0 == portable.0, "particle state differs");
+    assert_eq!(auto.1, portable.1, "bond states differ");
+    assert_eq!(auto.2, portable.2, "break events differ");
 }

@@ -1,6 +1,7 @@
 //! `itzdem bench`: time loaded solver steps on the real specimen (the builder's output for the
 //! paper pipeline, radii scaled to the requested particle count).
 use itzdem::config::LoadedPipeline;
+use itzdem::engine::Kernel;
 use itzdem::engine::bench::{paper_pipeline, run_bench, scale_pipeline};
 use std::path::PathBuf;
 
@@ -27,6 +28,10 @@ pub struct BenchArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Run the portable (SSE2) build of the contact loop instead of AVX2 where the CPU has
+    /// it; the results are the same bit for bit (compare `state_digest`).
+    #[arg(long)]
+    pub portable: bool,
 }
 
 /// Runs the benchmark and prints the report.
@@ -50,7 +55,12 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             lp.source
         );
     }
-    let r = run_bench(&specimen, &lp.pipeline, 20, a.steps)?;
+    let kernel = if a.portable {
+        Kernel::Portable
+    } else {
+        Kernel::Auto
+    };
+    let r = run_bench(&specimen, &lp.pipeline, 20, a.steps, kernel)?;
     if a.json {
         let v = serde_json::json!({
             "particles": r.particles,
@@ -64,18 +74,21 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             "stage_ms": r.stage_ms,
             "timestep_s": r.timestep,
             "rigid_bodies": r.rigid_bodies,
+            "kernel": r.kernel,
+            "state_digest": format!("{:016x}", r.state_digest),
         });
         println!("{v}");
     } else {
         println!(
             "particles {}  contacts {}  steps {}  {:.3} ms/step  {:.1} M contact-updates/s  \
-             threads {}  peak RSS {:.1} MB  CPU {:.3} ms/step",
+             threads {}  kernel {}  peak RSS {:.1} MB  CPU {:.3} ms/step",
             r.particles,
             r.contacts,
             r.steps,
             r.ms_per_step,
             r.mcups,
             r.threads,
+            r.kernel,
             r.peak_rss_mb,
             r.cpu_ms_per_step
         );
@@ -84,10 +97,11 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             r.stage_ms[0], r.stage_ms[1], r.stage_ms[2], r.stage_ms[3]
         );
         println!(
-            "timestep {:.4e} s  rigid bodies {}  simulated {:.3} us per wall second",
+            "timestep {:.4e} s  rigid bodies {}  simulated {:.3} us per wall second  state digest {:016x}",
             r.timestep,
             r.rigid_bodies,
-            1e6 * r.timestep / (1e-3 * r.ms_per_step)
+            1e6 * r.timestep / (1e-3 * r.ms_per_step),
+            r.state_digest
         );
     }
     Ok(())
