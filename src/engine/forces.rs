@@ -120,16 +120,17 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
     if inp.avx2 {
         // SAFETY: `chunk_avx2` needs only AVX2, and `inp.avx2` is set only after
         // `is_x86_feature_detected!("avx2")` returned true on this CPU. Measured reason for
-        // the unsafe: the contact loop in AVX2 (three-operand) encoding runs 21 % fewer
-        // instructions (callgrind, `bench --particles 20000 --steps 30`, 1 thread).
+        // the unsafe: in AVX2 (three-operand) encoding the contact loop runs 21 % fewer
+        // instructions (callgrind, `bench --particles 20000 --steps 30`, 1 thread) and the
+        // full-scale step takes 6-20 % less time (README, "The contact loop in AVX2 encoding").
         unsafe { chunk_avx2(inp, q, o) };
         return;
     }
     chunk_body(inp, q, o);
 }
 
-/// [`chunk_body`] compiled for AVX2. FMA is deliberately not enabled: fusing a multiply and
-/// an add would change the rounding, and the two builds must agree bit for bit.
+/// [`chunk_body`] compiled for AVX2. FMA is not enabled, so no multiply and add can be fused
+/// (that would change the rounding): the two builds agree bit for bit.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn chunk_avx2(inp: &Inputs, q: usize, o: Outputs) {
@@ -277,7 +278,7 @@ impl Engine {
             inv_kappa: &self.inv_kappa,
             dt: self.dt,
             n,
-            avx2: self.kernel == super::Kernel::Auto && avx2_available(),
+            avx2: self.kernel.uses_avx2(),
         };
         let chunks = n.div_ceil(PARTICLE_CHUNK);
         run(

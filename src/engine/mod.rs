@@ -251,13 +251,14 @@ pub enum Kernel {
 }
 
 impl Kernel {
-    /// The build `Auto` picks on this CPU: "avx2" or "portable".
+    /// Whether this choice runs the AVX2 build on this CPU.
+    pub fn uses_avx2(self) -> bool {
+        self == Kernel::Auto && forces::avx2_available()
+    }
+
+    /// The build this choice runs on this CPU: "avx2" or "portable".
     pub fn resolved(self) -> &'static str {
-        if self == Kernel::Auto && forces::avx2_available() {
-            "avx2"
-        } else {
-            "portable"
-        }
+        if self.uses_avx2() { "avx2" } else { "portable" }
     }
 }
 
