@@ -1,7 +1,8 @@
 """Compares a full-scale paper-fast.toml run with an adaptive rate (a folder's run.log,
 run.1.log, ...: the progress lines of its segments, every 400-600 steps; and its report.json)
 with the full-scale run without it (data-samples/paper/report.json), at the strains where that
-run ended its stages I and II. The folder is this script's, or the one given.
+run ended its stages (every stage end the run's progress lines reach). The folder is this
+script's, or the one given.
 
     python3 data-samples/paper-adaptive/compare.py > data-samples/paper-adaptive/comparison.json
     python3 data-samples/paper-adaptive/compare.py RUN_DIR > RUN_DIR/comparison.json
@@ -53,7 +54,10 @@ def main():
     ref = json.loads(REF.read_text())
     peak = ref["peak_stress_mpa"]
     out = {"reference": "data-samples/paper/report.json (adaptive rate off)", "stage_ends": []}
-    for stage in ref["stages"][:2]:
+    for stage in ref["stages"]:
+        # Past the peak the strain still grows, so a stage end the run got to is reached.
+        if stage["end_strain"] > rows[-1][1]:
+            continue
         step, strain, stress, cracks = interpolate(rows, 1, stage["end_strain"])
         out["stage_ends"].append(
             {
