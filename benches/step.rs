@@ -1,6 +1,5 @@
 //! `cargo bench --bench step`: loaded solver steps on the real (paper pipeline) specimen at
 //! three sizes (the same kernel as `itzdem bench`), to show the cost per contact stays flat.
-use itzdem::engine::Kernel;
 use itzdem::engine::bench::{paper_specimen, run_bench};
 
 fn main() {
@@ -14,7 +13,7 @@ fn main() {
     for &n in sizes {
         let (s, lp) = paper_specimen(n).expect("bench specimen");
         let steps = if quick { 5 } else { 100 };
-        let r = run_bench(&s, &lp.pipeline, 10, steps, Kernel::Auto).expect("bench run");
+        let r = run_bench(&s, &lp.pipeline, 10, steps, &[]).expect("bench run");
         println!(
             "particles {:>7}  contacts {:>7}  {:8.3} ms/step  CPU {:8.3} ms/step  {:6.1} MCUPS  threads {}  peak RSS {:.0} MB",
             r.particles,

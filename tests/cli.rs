@@ -282,3 +282,62 @@ fn bench_json_reports_the_same_state_with_the_portable_kernel() {
     assert_eq!(auto["state_digest"], portable["state_digest"]);
     assert!(auto["particles"].as_u64().unwrap() > 1000);
 }
+
+#[test]
+fn bench_compare_times_three_variants_on_one_run_with_the_same_state() {
+    let run = |extra: &[&str]| {
+        let out = itzdem()
+            .args([
+                "bench",
+                "--pipeline",
+                "pipelines/tiny.toml",
+                "--steps",
+                "130",
+                "--json",
+            ])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v
+    };
+    let compare = run(&["--compare"]);
+    let plain = run(&[]);
+    let no_prefetch = run(&["--no-prefetch"]);
+    assert_eq!(plain["prefetch"], true);
+    assert_eq!(no_prefetch["prefetch"], false);
+    assert_eq!(compare["round_steps"], 20);
+    let variants = compare["variants"].as_array().unwrap();
+    let labels: Vec<&str> = variants
+        .iter()
+        .map(|v| v["variant"].as_str().unwrap())
+        .collect();
+    let build = plain["kernel"].as_str().unwrap();
+    assert_eq!(
+        labels,
+        [
+            build.to_string(),
+            format!("{build}-noprefetch"),
+            "portable".into()
+        ]
+    );
+    // 130 steps in rounds of 20: turns 0, 3, 6 (the last one 10 steps) go to the first.
+    let steps: Vec<u64> = variants
+        .iter()
+        .map(|v| v["steps"].as_u64().unwrap())
+        .collect();
+    assert_eq!(steps, [50, 40, 40]);
+    for v in variants {
+        assert!(v["ms_per_step"].as_f64().unwrap() > 0.0);
+        assert!(v["contact_ms_per_step"].as_f64().unwrap() > 0.0);
+    }
+    // Switching the build and the prefetch every 20 steps leaves the run as it was.
+    assert_eq!(compare["state_digest"], plain["state_digest"]);
+    assert_eq!(no_prefetch["state_digest"], plain["state_digest"]);
+    assert!(plain.get("variants").is_none());
+}

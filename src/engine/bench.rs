@@ -221,6 +221,68 @@ pub fn bench_specimen(n: usize, seed: u64) -> Specimen {
     }
 }
 
+/// One configuration of the contact loop that a bench run times; every configuration gives
+/// the same state bit for bit, only the time differs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Variant {
+    pub kernel: Kernel,
+    /// j-side prefetch ([`Engine::set_prefetch`]).
+    pub prefetch: bool,
+}
+
+impl Default for Variant {
+    /// What a run uses.
+    fn default() -> Self {
+        Variant {
+            kernel: Kernel::Auto,
+            prefetch: true,
+        }
+    }
+}
+
+impl Variant {
+    /// The variants `itzdem bench --compare` alternates: the default, the default without
+    /// prefetch, and the portable build with prefetch.
+    pub fn comparison() -> [Variant; 3] {
+        [
+            Variant::default(),
+            Variant {
+                kernel: Kernel::Auto,
+                prefetch: false,
+            },
+            Variant {
+                kernel: Kernel::Portable,
+                prefetch: true,
+            },
+        ]
+    }
+
+    /// "avx2", "avx2-noprefetch", "portable", ...
+    pub fn label(self) -> String {
+        let build = self.kernel.resolved();
+        if self.prefetch {
+            build.to_string()
+        } else {
+            format!("{build}-noprefetch")
+        }
+    }
+}
+
+/// Steps per round when a bench run alternates variants: short enough that the machine's
+/// drift (which on the VMs here moves single runs by 20 % within minutes) hits every
+/// variant alike, long enough that the timer and the switch cost nothing.
+pub const ROUND_STEPS: u64 = 20;
+
+/// Time of one variant within a bench run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VariantTiming {
+    pub variant: Variant,
+    pub steps: u64,
+    pub ms_per_step: f64,
+    /// Contact phase alone (ms per step).
+    pub contact_ms: f64,
+}
+
 /// What `itzdem bench` reports.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BenchReport {
@@ -242,8 +304,11 @@ pub struct BenchReport {
     pub timestep: f64,
     /// Rigid aggregates (0 unless `loading.rigid_aggregates`).
     pub rigid_bodies: usize,
-    /// The contact-loop build that ran ("avx2" or "portable").
+    /// The contact-loop build of the first variant ("avx2" or "portable").
     pub kernel: &'static str,
+    /// Per variant, in the order given; the variants took turns in rounds of
+    /// [`ROUND_STEPS`] steps.
+    pub variants: Vec<VariantTiming>,
     /// FNV-1a digest of the final state's bits (see [`state_digest`]): equal digests mean
     /// two builds or thread counts gave the same run.
     pub state_digest: u64,
@@ -269,32 +334,73 @@ pub fn state_digest(e: &Engine) -> u64 {
 }
 
 /// Times `steps` loaded steps (platens moving at the pipeline's velocity) after `warmup`
-/// steps, on the current rayon pool, with the contact loop `kernel`.
+/// steps, on the current rayon pool. With several `variants` they take turns in rounds of
+/// [`ROUND_STEPS`] steps on the one run, so each is timed on the same states and under the
+/// same machine load; an empty list means the default variant.
 pub fn run_bench(
     specimen: &Specimen,
     p: &Pipeline,
     warmup: u64,
     steps: u64,
-    kernel: Kernel,
+    variants: &[Variant],
 ) -> Result<BenchReport> {
+    let default = [Variant::default()];
+    let variants = if variants.is_empty() {
+        &default[..]
+    } else {
+        variants
+    };
+    let set = |e: &mut Engine, v: Variant| {
+        e.set_kernel(v.kernel);
+        e.set_prefetch(v.prefetch);
+    };
     let mut e = Engine::new(specimen, p)?;
-    e.set_kernel(kernel);
+    set(&mut e, variants[0]);
     e.install_platens();
     e.set_platen_velocity(p.loading.platen_velocity_m_s);
     for _ in 0..warmup {
         e.step()?;
     }
+    let mut timings: Vec<VariantTiming> = variants
+        .iter()
+        .map(|&variant| VariantTiming {
+            variant,
+            steps: 0,
+            ms_per_step: 0.0,
+            contact_ms: 0.0,
+        })
+        .collect();
     let mut contact_updates = 0u64;
     let stages0 = e.stage_seconds();
     let cpu0 = cpu_seconds();
     let t0 = Instant::now();
-    for _ in 0..steps {
-        contact_updates += e.num_contacts() as u64;
-        e.step()?;
+    let mut done = 0u64;
+    let mut round = 0usize;
+    while done < steps {
+        let k = round % variants.len();
+        set(&mut e, variants[k]);
+        let n = ROUND_STEPS.min(steps - done);
+        let contact0 = e.stage_seconds()[1];
+        let r0 = Instant::now();
+        for _ in 0..n {
+            contact_updates += e.num_contacts() as u64;
+            e.step()?;
+        }
+        let t = &mut timings[k];
+        t.ms_per_step += 1e3 * r0.elapsed().as_secs_f64();
+        t.contact_ms += 1e3 * (e.stage_seconds()[1] - contact0);
+        t.steps += n;
+        done += n;
+        round += 1;
     }
     let secs = t0.elapsed().as_secs_f64();
     let cpu = cpu_seconds() - cpu0;
     let stages = e.stage_seconds();
+    for t in &mut timings {
+        let n = t.steps.max(1) as f64;
+        t.ms_per_step /= n;
+        t.contact_ms /= n;
+    }
     let per = |k: usize| 1e3 * (stages[k] - stages0[k]) / steps.max(1) as f64;
     Ok(BenchReport {
         particles: e.num_particles(),
@@ -308,7 +414,8 @@ pub fn run_bench(
         stage_ms: [per(0), per(1), per(2), per(3)],
         timestep: e.dt(),
         rigid_bodies: e.num_rigid_bodies(),
-        kernel: kernel.resolved(),
+        kernel: variants[0].kernel.resolved(),
+        variants: timings,
         state_digest: state_digest(&e),
     })
 }

@@ -31,6 +31,8 @@ struct Inputs<'a> {
     n: usize,
     /// Run the AVX2 build of [`chunk_body`] (the CPU has been checked).
     avx2: bool,
+    /// Prefetch the j-side state [`PREFETCH_AHEAD`] particles ahead.
+    prefetch: bool,
 }
 
 /// Whether this CPU runs [`chunk_avx2`].
@@ -58,6 +60,38 @@ struct Outputs<'a> {
 }
 
 const _: () = assert!(PARTICLE_CHUNK.is_power_of_two());
+
+/// How many particles ahead the contact loop asks for the j-side state: about 35 contacts,
+/// enough to hide an L2 access, near enough that the lines are still in L1 when used (12, 16
+/// and 24 gave the same time; 2 ahead, or only the j more than 64 particles further on,
+/// gained less).
+const PREFETCH_AHEAD: usize = 16;
+
+/// Asks the cache for the six j-side values of particle `i`'s contacts. Most j lie a few
+/// hundred particles after i along the Hilbert curve, just beyond what L1 holds of the six
+/// arrays, and each contact waits on those loads first.
+#[inline(always)]
+fn prefetch_j_side(inp: &Inputs, cj: &[u32], c0: usize, i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let a = inp.contact_start[i] as usize - c0;
+        let b = inp.contact_start[i + 1] as usize - c0;
+        for word in &cj[a..b] {
+            let j = (*word & J_INDEX) as usize;
+            for arr in [inp.x, inp.y, inp.vx, inp.vy, inp.w, inp.r] {
+                // SAFETY: a prefetch is a hint: it never faults and reads nothing into the
+                // program, whatever the address. It is `unsafe` only as a `target_feature`
+                // function (SSE, part of baseline x86-64). Measured reason: the contact phase
+                // takes 13-14 % less time at full scale, on 1 and 2 threads (README, "Prefetching
+                // the j side").
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(arr.as_ptr().wrapping_add(j) as *const i8) };
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (inp, cj, c0, i);
+}
 
 /// Splits the run at chunk `mid` and processes both halves with `rayon::join`.
 fn run(inp: &Inputs, q0: usize, q1: usize, o: Outputs) {
@@ -170,6 +204,9 @@ fn chunk_body(inp: &Inputs, q: usize, o: Outputs) {
         let (xi, yi, vxi, vyi, wi, ri) = (x[i], y[i], vx[i], vy[i], w[i], r[i]);
         let a = inp.contact_start[i] as usize - c0;
         let b = inp.contact_start[i + 1] as usize - c0;
+        if inp.prefetch {
+            prefetch_j_side(inp, o.cj, c0, (i + PREFETCH_AHEAD).min(p1 - 1));
+        }
         for (k, (word, h)) in o.cj[a..b].iter_mut().zip(&mut o.hist[a..b]).enumerate() {
             let j = (*word & J_INDEX) as usize;
             let rj = r[j];
@@ -279,6 +316,7 @@ impl Engine {
             dt: self.dt,
             n,
             avx2: self.kernel.uses_avx2(),
+            prefetch: self.prefetch,
         };
         let chunks = n.div_ceil(PARTICLE_CHUNK);
         run(

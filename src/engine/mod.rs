@@ -211,6 +211,8 @@ pub struct Engine {
     damping: f64,
     /// Which build of the contact loop runs (see [`Kernel`]).
     kernel: Kernel,
+    /// Whether the contact loop prefetches the j-side particle state (default on).
+    prefetch: bool,
     platen_friction: f64,
     /// Platen cap depth (m, 0 = bare platens) and the capped particles, sorted by (side,
     /// particle); set when the platens are installed.
@@ -414,6 +416,7 @@ impl Engine {
             props,
             damping: p.loading.damping,
             kernel: Kernel::Auto,
+            prefetch: true,
             platen_friction: p.loading.platen_friction,
             platen_cap: p.loading.platen_cap_mm * 1e-3,
             caps: Vec::new(),
@@ -458,6 +461,12 @@ impl Engine {
     /// depend on it.
     pub fn set_kernel(&mut self, kernel: Kernel) {
         self.kernel = kernel;
+    }
+
+    /// Switches the contact loop's j-side prefetch (default on); results do not depend on it,
+    /// only the time does (README, "Prefetching the j side").
+    pub fn set_prefetch(&mut self, on: bool) {
+        self.prefetch = on;
     }
 
     /// Time step (s).

@@ -2,7 +2,7 @@
 //! paper pipeline, radii scaled to the requested particle count).
 use itzdem::config::LoadedPipeline;
 use itzdem::engine::Kernel;
-use itzdem::engine::bench::{paper_pipeline, run_bench, scale_pipeline};
+use itzdem::engine::bench::{ROUND_STEPS, Variant, paper_pipeline, run_bench, scale_pipeline};
 use std::path::PathBuf;
 
 /// Arguments of `itzdem bench`.
@@ -32,6 +32,14 @@ pub struct BenchArgs {
     /// it; the results are the same bit for bit (compare `state_digest`).
     #[arg(long)]
     pub portable: bool,
+    /// Do not prefetch the j-side particle state in the contact loop (same results, to time
+    /// what the prefetch gives).
+    #[arg(long)]
+    pub no_prefetch: bool,
+    /// Time the default contact loop, the same without prefetch and the portable build on one
+    /// run, taking turns every 20 steps, so the machine's drift hits all three alike.
+    #[arg(long, conflicts_with_all = ["portable", "no_prefetch"])]
+    pub compare: bool,
 }
 
 /// Runs the benchmark and prints the report.
@@ -55,14 +63,21 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             lp.source
         );
     }
-    let kernel = if a.portable {
-        Kernel::Portable
+    let variants: Vec<Variant> = if a.compare {
+        Variant::comparison().to_vec()
     } else {
-        Kernel::Auto
+        vec![Variant {
+            kernel: if a.portable {
+                Kernel::Portable
+            } else {
+                Kernel::Auto
+            },
+            prefetch: !a.no_prefetch,
+        }]
     };
-    let r = run_bench(&specimen, &lp.pipeline, 20, a.steps, kernel)?;
+    let r = run_bench(&specimen, &lp.pipeline, 20, a.steps, &variants)?;
     if a.json {
-        let v = serde_json::json!({
+        let mut v = serde_json::json!({
             "particles": r.particles,
             "contacts": r.contacts,
             "steps": r.steps,
@@ -75,8 +90,24 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             "timestep_s": r.timestep,
             "rigid_bodies": r.rigid_bodies,
             "kernel": r.kernel,
+            "prefetch": variants[0].prefetch,
             "state_digest": format!("{:016x}", r.state_digest),
         });
+        if a.compare {
+            v["round_steps"] = ROUND_STEPS.into();
+            v["variants"] = r
+                .variants
+                .iter()
+                .map(|t| {
+                    serde_json::json!({
+                        "variant": t.variant.label(),
+                        "steps": t.steps,
+                        "ms_per_step": t.ms_per_step,
+                        "contact_ms_per_step": t.contact_ms,
+                    })
+                })
+                .collect();
+        }
         println!("{v}");
     } else {
         println!(
@@ -103,6 +134,18 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             1e6 * r.timestep / (1e-3 * r.ms_per_step),
             r.state_digest
         );
+        if a.compare {
+            println!("variants, taking turns every {ROUND_STEPS} steps on this run:");
+            for t in &r.variants {
+                println!(
+                    "  {:<18} {:>5} steps  {:.3} ms/step  contacts {:.3} ms/step",
+                    t.variant.label(),
+                    t.steps,
+                    t.ms_per_step,
+                    t.contact_ms
+                );
+            }
+        }
     }
     Ok(())
 }
