@@ -83,7 +83,7 @@ fn prefetch_j_side(inp: &Inputs, cj: &[u32], c0: usize, i: usize) {
                 // SAFETY: a prefetch is a hint: it never faults and reads nothing into the
                 // program, whatever the address. It is `unsafe` only as a `target_feature`
                 // function (SSE, part of baseline x86-64). Measured reason: the contact phase
-                // takes 13-14 % less time at full scale, on 1 and 2 threads (README, "Prefetching
+                // takes 13-16 % less time at full scale, on 1 and 2 threads (README, "Prefetching
                 // the j side").
                 unsafe { _mm_prefetch::<_MM_HINT_T0>(arr.as_ptr().wrapping_add(j) as *const i8) };
             }
