@@ -248,31 +248,33 @@ fn interrupted_run_closes_its_log_and_exits_non_zero() {
     assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
 }
 
+/// `itzdem bench --json` on tiny.toml for `steps` steps with `extra` flags.
+fn bench_json(steps: &str, extra: &[&str]) -> serde_json::Value {
+    let out = itzdem()
+        .args([
+            "bench",
+            "--pipeline",
+            "pipelines/tiny.toml",
+            "--steps",
+            steps,
+            "--json",
+        ])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 /// `itzdem bench --json` on the tiny specimen, with the default and the portable contact loop:
 /// both report the same state digest, and the portable run says it ran the portable build.
 #[test]
 fn bench_json_reports_the_same_state_with_the_portable_kernel() {
-    let run = |extra: &[&str]| {
-        let out = itzdem()
-            .args([
-                "bench",
-                "--pipeline",
-                "pipelines/tiny.toml",
-                "--steps",
-                "40",
-                "--json",
-            ])
-            .args(extra)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-        v
-    };
+    let run = |extra: &[&str]| bench_json("40", extra);
     let auto = run(&[]);
     let portable = run(&["--portable"]);
     assert_eq!(portable["kernel"], "portable");
@@ -285,27 +287,7 @@ fn bench_json_reports_the_same_state_with_the_portable_kernel() {
 
 #[test]
 fn bench_compare_times_three_variants_on_one_run_with_the_same_state() {
-    let run = |extra: &[&str]| {
-        let out = itzdem()
-            .args([
-                "bench",
-                "--pipeline",
-                "pipelines/tiny.toml",
-                "--steps",
-                "130",
-                "--json",
-            ])
-            .args(extra)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-        v
-    };
+    let run = |extra: &[&str]| bench_json("130", extra);
     let compare = run(&["--compare"]);
     let plain = run(&[]);
     let no_prefetch = run(&["--no-prefetch"]);
