@@ -23,16 +23,25 @@ struct Inputs<'a> {
     contact_start: &'a [u32],
     /// First cross slot of each chunk.
     cross_start: &'a [u32],
-    props: &'a [ContactProps; N_CLASSES],
+    /// Class properties and 1/kappa per class, padded to 8 so the 3-bit class indexes them
+    /// without a bounds check.
+    classes: &'a [ClassConsts; 8],
     /// Per contact strength factor, empty without strength scatter.
     strength: &'a [f64],
-    inv_kappa: &'a [[f64; 2]; N_CLASSES],
     dt: f64,
     n: usize,
     /// Run the AVX2 build of [`chunk_body`] (the CPU has been checked).
     avx2: bool,
     /// Prefetch the j-side state [`PREFETCH_AHEAD`] particles ahead.
     prefetch: bool,
+}
+
+/// One contact class as the contact loop reads it.
+#[derive(Clone, Copy)]
+struct ClassConsts {
+    props: ContactProps,
+    /// 1/kappa* and 1/kappa_bar (0 where a ratio is 0).
+    inv_kappa: [f64; 2],
 }
 
 /// Whether this CPU runs [`chunk_avx2`].
@@ -171,8 +180,19 @@ fn chunk_avx2(inp: &Inputs, q: usize, o: Outputs) {
     chunk_body(inp, q, o);
 }
 
+/// [`chunk_body_with`] for the run's strength model: with per-bond strength factors
+/// (`SCATTER`) or without (a factor of 1, which changes no bit).
 #[inline(always)]
 fn chunk_body(inp: &Inputs, q: usize, o: Outputs) {
+    if inp.strength.is_empty() {
+        chunk_body_with::<false>(inp, q, o);
+    } else {
+        chunk_body_with::<true>(inp, q, o);
+    }
+}
+
+#[inline(always)]
+fn chunk_body_with<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outputs) {
     let breaks = &mut o.breaks[0];
     breaks.clear();
     let p0 = q * PARTICLE_CHUNK;
@@ -234,8 +254,8 @@ fn chunk_body(inp: &Inputs, q: usize, o: Outputs) {
                     ds: (-dvx * ny + dvy * nx - w[j] * aj - wi * ai) * dt,
                     dtheta: (w[j] - wi) * dt,
                 };
-                let cls = ((*word >> J_CLASS_SHIFT) & 7) as usize;
-                let p = &inp.props[cls];
+                let cls = &inp.classes[((*word >> J_CLASS_SHIFT) & 7) as usize];
+                let p = &cls.props;
                 let r_min = ri.min(rj);
                 let inv_sum = 1.0 / (ri + rj);
                 let kn = contact::linear::normal_stiffness_with_reciprocal(
@@ -244,7 +264,7 @@ fn chunk_body(inp: &Inputs, q: usize, o: Outputs) {
                     r_min,
                     inv_sum,
                 );
-                let ks = kn * inp.inv_kappa[cls][0];
+                let ks = kn * cls.inv_kappa[0];
                 let mut fn_ = contact::linear::update(kn, ks, p.friction, lgap, inc.ds, &mut h.fs);
                 let mut fs = h.fs;
                 let mut m = 0.0;
@@ -254,10 +274,10 @@ fn chunk_body(inp: &Inputs, q: usize, o: Outputs) {
                         THICKNESS,
                         r_min,
                         inv_sum,
-                        inp.inv_kappa[cls][1],
+                        cls.inv_kappa[1],
                     );
                     let c = c0 + a + k;
-                    let s = inp.strength.get(c).copied().unwrap_or(1.0);
+                    let s = if SCATTER { inp.strength[c] } else { 1.0 };
                     if let Some(failure) =
                         contact::parallel_bond::update(p, &g, &inc, s, &mut h.bond)
                     {
@@ -301,6 +321,14 @@ impl Engine {
     /// slots.
     pub(super) fn contact_forces(&mut self) {
         let n = self.x.len();
+        // Slot 7 (no class) repeats class 0; the packed class is always below N_CLASSES.
+        let classes = std::array::from_fn(|c| {
+            let c = if c < N_CLASSES { c } else { 0 };
+            ClassConsts {
+                props: self.props[c],
+                inv_kappa: self.inv_kappa[c],
+            }
+        });
         let inp = Inputs {
             x: &self.x,
             y: &self.y,
@@ -310,9 +338,8 @@ impl Engine {
             r: &self.radius,
             contact_start: &self.contact_start,
             cross_start: &self.cross_start,
-            props: &self.props,
+            classes: &classes,
             strength: &self.contact_strength,
-            inv_kappa: &self.inv_kappa,
             dt: self.dt,
             n,
             avx2: self.kernel.uses_avx2(),
