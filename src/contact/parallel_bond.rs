@@ -114,8 +114,12 @@ pub fn update(
     let sigma_c = p.tensile_strength * strength;
     let tension =
         -f.fn_ * g.radius + 3.0 * p.moment_factor * f.m.abs() >= sigma_c * g.area * g.radius;
-    let shear = f.fs.abs()
-        >= p.cohesion * strength * g.area - (-f.fn_).min(sigma_c * g.area) * p.tan_friction_angle;
+    // min(-F_n, sigma_c A) as a compare and select (`f64::min` adds a NaN fix-up; for a NaN
+    // force both give sigma_c A).
+    let compression = -f.fn_;
+    let cap = sigma_c * g.area;
+    let capped = if compression < cap { compression } else { cap };
+    let shear = f.fs.abs() >= p.cohesion * strength * g.area - capped * p.tan_friction_angle;
     if !(tension || shear) {
         return None;
     }

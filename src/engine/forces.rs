@@ -70,36 +70,31 @@ struct Outputs<'a> {
 
 const _: () = assert!(PARTICLE_CHUNK.is_power_of_two());
 
-/// How many particles ahead the contact loop asks for the j-side state: about 35 contacts,
-/// enough to hide an L2 access, near enough that the lines are still in L1 when used (12, 16
-/// and 24 gave the same time; 2 ahead, or only the j more than 64 particles further on,
-/// gained less).
-const PREFETCH_AHEAD: usize = 16;
+/// How many contacts ahead the contact loop asks for the j-side state: about 16 particles'
+/// worth, enough to hide an L2 access, near enough that the lines are still in L1 when used
+/// (12, 16 and 24 particles ahead gave the same time; 2 ahead, or only the j more than 64
+/// particles further on, gained less).
+const PREFETCH_CONTACTS: usize = 40;
 
-/// Asks the cache for the six j-side values of particle `i`'s contacts. Most j lie a few
-/// hundred particles after i along the Hilbert curve, just beyond what L1 holds of the six
-/// arrays, and each contact waits on those loads first.
+/// Asks the cache for the six j-side values of particle `j`. Most j lie a few hundred
+/// particles after i along the Hilbert curve, just beyond what L1 holds of the six arrays,
+/// and each contact waits on those loads first.
 #[inline(always)]
-fn prefetch_j_side(inp: &Inputs, cj: &[u32], c0: usize, i: usize) {
+fn prefetch_j_side(inp: &Inputs, j: usize) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        let a = inp.contact_start[i] as usize - c0;
-        let b = inp.contact_start[i + 1] as usize - c0;
-        for word in &cj[a..b] {
-            let j = (*word & J_INDEX) as usize;
-            for arr in [inp.x, inp.y, inp.vx, inp.vy, inp.w, inp.r] {
-                // SAFETY: a prefetch is a hint: it never faults and reads nothing into the
-                // program, whatever the address. It is `unsafe` only as a `target_feature`
-                // function (SSE, part of baseline x86-64). Measured reason: the contact phase
-                // takes 13-16 % less time at full scale, on 1 and 2 threads (README, "Prefetching
-                // the j side").
-                unsafe { _mm_prefetch::<_MM_HINT_T0>(arr.as_ptr().wrapping_add(j) as *const i8) };
-            }
+        for arr in [inp.x, inp.y, inp.vx, inp.vy, inp.w, inp.r] {
+            // SAFETY: a prefetch is a hint: it never faults and reads nothing into the
+            // program, whatever the address. It is `unsafe` only as a `target_feature`
+            // function (SSE, part of baseline x86-64). Measured reason: the contact phase
+            // takes 13-16 % less time at full scale, on 1 and 2 threads (README, "Prefetching
+            // the j side").
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(arr.as_ptr().wrapping_add(j) as *const i8) };
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (inp, cj, c0, i);
+    let _ = (inp, j);
 }
 
 /// Splits the run at chunk `mid` and processes both halves with `rayon::join`.
@@ -216,6 +211,9 @@ fn chunk_body_with<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outputs) {
     let mut acc = [[0.0f64; 3]; PARTICLE_CHUNK];
     const MASK: usize = PARTICLE_CHUNK - 1;
     let mut slots = o.out.iter_mut();
+    // The j words read-only in the loop, so it can read ahead of itself for the prefetch.
+    let cj: &[u32] = o.cj;
+    let last = cj.len().saturating_sub(1);
     for i in p0..p1 {
         let li = i - p0;
         let [fx0, fy0, tq0] = acc[li & MASK];
@@ -224,10 +222,11 @@ fn chunk_body_with<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outputs) {
         let (xi, yi, vxi, vyi, wi, ri) = (x[i], y[i], vx[i], vy[i], w[i], r[i]);
         let a = inp.contact_start[i] as usize - c0;
         let b = inp.contact_start[i + 1] as usize - c0;
-        if inp.prefetch {
-            prefetch_j_side(inp, o.cj, c0, (i + PREFETCH_AHEAD).min(p1 - 1));
-        }
-        for (k, (word, h)) in o.cj[a..b].iter_mut().zip(&mut o.hist[a..b]).enumerate() {
+        for (k, (word, h)) in cj[a..b].iter().zip(&mut o.hist[a..b]).enumerate() {
+            if inp.prefetch {
+                let ahead = cj[(a + k + PREFETCH_CONTACTS).min(last)];
+                prefetch_j_side(inp, (ahead & J_INDEX) as usize);
+            }
             let j = (*word & J_INDEX) as usize;
             let rj = r[j];
             let dx = x[j] - xi;
@@ -256,7 +255,9 @@ fn chunk_body_with<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outputs) {
                 };
                 let cls = &inp.classes[((*word >> J_CLASS_SHIFT) & 7) as usize];
                 let p = &cls.props;
-                let r_min = ri.min(rj);
+                // A compare and select: radii are never NaN, so this is `ri.min(rj)` without
+                // the NaN fix-up that `f64::min` costs.
+                let r_min = if ri < rj { ri } else { rj };
                 let inv_sum = 1.0 / (ri + rj);
                 let kn = contact::linear::normal_stiffness_with_reciprocal(
                     p.linear_modulus,
@@ -281,7 +282,7 @@ fn chunk_body_with<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outputs) {
                     if let Some(failure) =
                         contact::parallel_bond::update(p, &g, &inc, s, &mut h.bond)
                     {
-                        *word &= !J_BONDED;
+                        // The bond flag is cleared after the loop (nothing reads it before).
                         breaks.push(RawBreak {
                             contact: c as u32,
                             failure,
@@ -312,6 +313,9 @@ fn chunk_body_with<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outputs) {
         o.fx[li] = fi[0];
         o.fy[li] = fi[1];
         o.tq[li] = ti;
+    }
+    for b in breaks.iter() {
+        o.cj[b.contact as usize - c0] &= !J_BONDED;
     }
 }
 
