@@ -32,7 +32,7 @@ struct Inputs<'a> {
     n: usize,
     /// Run the AVX2 build of [`chunk_body`] (the CPU has been checked).
     avx2: bool,
-    /// Prefetch the j-side state [`PREFETCH_AHEAD`] particles ahead.
+    /// Prefetch the j-side state of the contact [`PREFETCH_CONTACTS`] ahead.
     prefetch: bool,
 }
 

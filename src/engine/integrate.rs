@@ -25,6 +25,97 @@ pub(super) fn damp(f: f64, v: f64, alpha: f64) -> f64 {
     if v == 0.0 { f } else { f - d.copysign(v) }
 }
 
+/// The constants of one integration step.
+struct StepConsts {
+    dt: f64,
+    alpha: f64,
+    dom: [f64; 4],
+    lim2: f64,
+}
+
+/// One chunk's particle arrays, all of the same length, with their summed forces.
+struct Chunk<'a> {
+    x: &'a mut [f64],
+    y: &'a mut [f64],
+    th: &'a mut [f64],
+    vx: &'a mut [f64],
+    vy: &'a mut [f64],
+    w: &'a mut [f64],
+    f: [&'a [f64]; 3],
+    inv_m: &'a [f64],
+    inv_i: &'a [f64],
+    r: &'a [f64],
+    x_ref: &'a [f64],
+    y_ref: &'a [f64],
+}
+
+/// Damps, advances velocities and positions of one chunk and checks it, in the AVX2 build
+/// where the CPU has it (`avx2`, checked at run time by the caller).
+fn advance(c: Chunk, s: &StepConsts, avx2: bool) -> Partial {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: `advance_avx2` needs only AVX2, and `avx2` is set only where
+        // `is_x86_feature_detected!("avx2")` returned true (`Kernel::uses_avx2`). Measured
+        // reason: README, "Fewer instructions per contact".
+        return unsafe { advance_avx2(c, s) };
+    }
+    let _ = avx2;
+    advance_body(c, s)
+}
+
+/// [`advance_body`] compiled for AVX2, four particles per vector; no FMA, so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn advance_avx2(c: Chunk, s: &StepConsts) -> Partial {
+    advance_body(c, s)
+}
+
+/// One element-wise pass, no branches, so the compiler runs it in vector lanes.
+#[inline(always)]
+fn advance_body(c: Chunk, s: &StepConsts) -> Partial {
+    let n = c.x.len();
+    let (y, th, vx, vy, w) = (
+        &mut c.y[..n],
+        &mut c.th[..n],
+        &mut c.vx[..n],
+        &mut c.vy[..n],
+        &mut c.w[..n],
+    );
+    let (fx, fy, tq) = (&c.f[0][..n], &c.f[1][..n], &c.f[2][..n]);
+    let (inv_m, inv_i, r) = (&c.inv_m[..n], &c.inv_i[..n], &c.r[..n]);
+    let (x_ref, y_ref) = (&c.x_ref[..n], &c.y_ref[..n]);
+    let (dt, alpha, dom, lim2) = (s.dt, s.alpha, s.dom, s.lim2);
+    // The largest squared displacement as the maximum of its bits: for values >= 0 the order
+    // of the bits is the order of the numbers, and an integer maximum vectorises.
+    let mut max_bits = 0u64;
+    let mut too_fast = false;
+    let mut bad = false;
+    for (k, x) in c.x.iter_mut().enumerate() {
+        let (im, ii) = (inv_m[k], inv_i[k]);
+        vx[k] += dt * damp(fx[k], vx[k], alpha) * im;
+        vy[k] += dt * damp(fy[k], vy[k], alpha) * im;
+        w[k] += dt * damp(tq[k], w[k], alpha) * ii;
+        *x += dt * vx[k];
+        y[k] += dt * vy[k];
+        th[k] += dt * w[k];
+        let ddx = *x - x_ref[k];
+        let ddy = y[k] - y_ref[k];
+        max_bits = max_bits.max((ddx * ddx + ddy * ddy).to_bits());
+        let v2 = (vx[k] * vx[k] + vy[k] * vy[k]) * (dt * dt);
+        // Multiplied out (no division per particle): step^2 > limit^2 r^2.
+        too_fast |= v2 > lim2 * (r[k] * r[k]);
+        // Written so that NaN fails every comparison and counts as bad.
+        let inside =
+            *x > dom[0] && *x < dom[1] && y[k] > dom[2] && y[k] < dom[3] && w[k].is_finite();
+        bad |= !inside || v2.is_nan();
+    }
+    Partial {
+        max_disp2: f64::from_bits(max_bits),
+        too_fast,
+        bad,
+    }
+}
+
 impl Engine {
     /// Sums contact forces per particle, damps, and advances velocities and positions.
     pub(super) fn gather_integrate(&mut self) -> Result<()> {
@@ -40,7 +131,13 @@ impl Engine {
         let x_ref = &self.x_ref[..];
         let y_ref = &self.y_ref[..];
         const C: usize = PARTICLE_CHUNK;
-        let lim2 = MAX_STEP_FRACTION * MAX_STEP_FRACTION;
+        let step = StepConsts {
+            dt,
+            alpha,
+            dom,
+            lim2: MAX_STEP_FRACTION * MAX_STEP_FRACTION,
+        };
+        let avx2 = self.kernel.uses_avx2();
         (
             (
                 self.x.par_chunks_mut(C),
@@ -62,53 +159,40 @@ impl Engine {
             .for_each(|(chunk, ((x, y, th, vx, vy, w), (fxs, fys, tqs, part)))| {
                 let p0 = chunk * C;
                 let p1 = p0 + x.len();
-                let mut acc = Partial::default();
-                // Every array cut to the chunk first, so the loop carries no bounds checks.
-                let particles = x
-                    .iter_mut()
-                    .zip(y.iter_mut())
-                    .zip(th.iter_mut())
-                    .zip(vx.iter_mut().zip(vy.iter_mut()).zip(w.iter_mut()))
-                    .zip(fxs.iter_mut().zip(fys.iter_mut()).zip(tqs.iter_mut()))
-                    .zip(inv_m[p0..p1].iter().zip(&inv_i[p0..p1]).zip(&r[p0..p1]))
-                    .zip(x_ref[p0..p1].iter().zip(&y_ref[p0..p1]))
-                    .zip(adj_start[p0..p1].iter().zip(&adj_start[p0 + 1..p1 + 1]));
-                for (
-                    ((((((x, y), th), ((vx, vy), w)), ((fx, fy), tq)), ((im, ii), r)), (xr, yr)),
-                    (a, b),
-                ) in particles
-                {
-                    // The in-chunk sums came from the contact phase; add the cross and platen
-                    // slots in adjacency order.
-                    let mut f = [*fx, *fy];
-                    let mut t = *tq;
-                    for &e in &adj[*a as usize..*b as usize] {
+                // The in-chunk sums came from the contact phase; add the cross and platen
+                // slots in adjacency order (most particles have none).
+                for (k, ab) in adj_start[p0..=p1].windows(2).enumerate() {
+                    let (a, b) = (ab[0] as usize, ab[1] as usize);
+                    if a == b {
+                        continue;
+                    }
+                    let mut f = [fxs[k], fys[k]];
+                    let mut t = tqs[k];
+                    for &e in &adj[a..b] {
                         let o = &out[e as usize];
                         f[0] += o[0];
                         f[1] += o[1];
                         t += o[2];
                     }
-                    *fx = f[0];
-                    *fy = f[1];
-                    *tq = t;
-                    *vx += dt * damp(f[0], *vx, alpha) * im;
-                    *vy += dt * damp(f[1], *vy, alpha) * im;
-                    *w += dt * damp(t, *w, alpha) * ii;
-                    *x += dt * *vx;
-                    *y += dt * *vy;
-                    *th += dt * *w;
-                    let ddx = *x - xr;
-                    let ddy = *y - yr;
-                    acc.max_disp2 = acc.max_disp2.max(ddx * ddx + ddy * ddy);
-                    let v2 = (*vx * *vx + *vy * *vy) * (dt * dt);
-                    // Multiplied out (no division per particle): step^2 > limit^2 r^2.
-                    acc.too_fast |= v2 > lim2 * (r * r);
-                    // Written so that NaN fails every comparison and counts as bad.
-                    let inside =
-                        *x > dom[0] && *x < dom[1] && *y > dom[2] && *y < dom[3] && w.is_finite();
-                    acc.bad |= !inside || v2.is_nan();
+                    fxs[k] = f[0];
+                    fys[k] = f[1];
+                    tqs[k] = t;
                 }
-                *part = acc;
+                let chunk = Chunk {
+                    x,
+                    y,
+                    th,
+                    vx,
+                    vy,
+                    w,
+                    f: [&*fxs, &*fys, &*tqs],
+                    inv_m: &inv_m[p0..p1],
+                    inv_i: &inv_i[p0..p1],
+                    r: &r[p0..p1],
+                    x_ref: &x_ref[p0..p1],
+                    y_ref: &y_ref[p0..p1],
+                };
+                *part = advance(chunk, &step, avx2);
             });
         let mut max_disp2 = 0.0f64;
         let mut bad = false;

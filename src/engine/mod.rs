@@ -209,7 +209,7 @@ pub struct Engine {
     /// Per class 1/kappa* and 1/kappa_bar (0 where a ratio is 0: no shear stiffness).
     inv_kappa: [[f64; 2]; N_CLASSES],
     damping: f64,
-    /// Which build of the contact loop runs (see [`Kernel`]).
+    /// Which build of the contact loop and the integration runs (see [`Kernel`]).
     kernel: Kernel,
     /// Whether the contact loop prefetches the j-side particle state (default on).
     prefetch: bool,
@@ -239,10 +239,11 @@ pub struct Engine {
     grid: neighbors::Grid,
 }
 
-/// Which machine code the contact loop runs. Both builds compute the same operations in the
-/// same order and neither may fuse a multiply and an add (FMA is not enabled), so they give
-/// bit-identical results (`tests/verification/determinism.rs`); the AVX2 one only encodes them
-/// in fewer instructions.
+/// Which machine code the contact loop and the integration run. Both builds compute the same
+/// operations in the same order and neither may fuse a multiply and an add (FMA is not
+/// enabled), so they give bit-identical results (`tests/verification/determinism.rs`); the
+/// AVX2 one only encodes them in fewer instructions (and runs the integration four particles
+/// per vector).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Kernel {
     /// AVX2 where the CPU has it (checked at run time), the portable build elsewhere.

@@ -1,7 +1,7 @@
 //! Thread-count independence: 1,000 loaded steps of a synthetic specimen in which bonds break
 //! give bitwise-identical particle state, bond states and break events on 1 and 2 threads,
 //! with deformable and with rigid aggregates, and with scattered bond strengths; and the same
-//! with the portable and the AVX2 build of the contact loop.
+//! with the portable and the AVX2 build of the contact loop and the integration.
 use crate::common::pipeline;
 use itzdem::config::ItzPreset;
 use itzdem::engine::{BreakEvent, Engine, Kernel, bench::bench_specimen};
