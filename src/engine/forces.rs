@@ -175,19 +175,21 @@ fn chunk_avx2(inp: &Inputs, q: usize, o: Outputs) {
     chunk_body(inp, q, o);
 }
 
-/// [`chunk_body_with`] for the run's strength model: with per-bond strength factors
-/// (`SCATTER`) or without (a factor of 1, which changes no bit).
+/// [`chunk_body_with`] for the run's strength model, with per-bond strength factors
+/// (`SCATTER`) or without (a factor of 1, which changes no bit), and with or without the
+/// j-side prefetch: one build each, so the loop tests neither per contact.
 #[inline(always)]
 fn chunk_body(inp: &Inputs, q: usize, o: Outputs) {
-    if inp.strength.is_empty() {
-        chunk_body_with::<false>(inp, q, o);
-    } else {
-        chunk_body_with::<true>(inp, q, o);
+    match (inp.strength.is_empty(), inp.prefetch) {
+        (true, true) => chunk_body_with::<false, true>(inp, q, o),
+        (false, true) => chunk_body_with::<true, true>(inp, q, o),
+        (true, false) => chunk_body_with::<false, false>(inp, q, o),
+        (false, false) => chunk_body_with::<true, false>(inp, q, o),
     }
 }
 
 #[inline(always)]
-fn chunk_body_with<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outputs) {
+fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: usize, o: Outputs) {
     let breaks = &mut o.breaks[0];
     breaks.clear();
     let p0 = q * PARTICLE_CHUNK;
@@ -223,7 +225,7 @@ fn chunk_body_with<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outputs) {
         let a = inp.contact_start[i] as usize - c0;
         let b = inp.contact_start[i + 1] as usize - c0;
         for (k, (word, h)) in cj[a..b].iter().zip(&mut o.hist[a..b]).enumerate() {
-            if inp.prefetch {
+            if PREFETCH {
                 let ahead = cj[(a + k + PREFETCH_CONTACTS).min(last)];
                 prefetch_j_side(inp, (ahead & J_INDEX) as usize);
             }
