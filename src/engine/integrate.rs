@@ -56,7 +56,9 @@ fn advance(c: Chunk, s: &StepConsts, avx2: bool) -> Partial {
     if avx2 {
         // SAFETY: `advance_avx2` needs only AVX2, and `avx2` is set only where
         // `is_x86_feature_detected!("avx2")` returned true (`Kernel::uses_avx2`). Measured
-        // reason: README, "Fewer instructions per contact".
+        // reason: at full scale the integration phase takes 1.28-1.39 ms in this build against
+        // 1.66-1.86 ms in the portable one (`bench --steps 800 [--portable]`, two pairs;
+        // README, "Integration in vector lanes").
         return unsafe { advance_avx2(c, s) };
     }
     let _ = avx2;

@@ -28,8 +28,8 @@ pub struct BenchArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Run the portable (SSE2) build of the contact loop instead of AVX2 where the CPU has
-    /// it; the results are the same bit for bit (compare `state_digest`).
+    /// Run the portable (SSE2) build of the contact loop and the integration instead of AVX2
+    /// where the CPU has it; the results are the same bit for bit (compare `state_digest`).
     #[arg(long)]
     pub portable: bool,
     /// Do not prefetch the j-side particle state in the contact loop (same results, to time
