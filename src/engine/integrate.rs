@@ -121,9 +121,6 @@ fn advance_body(c: Chunk, s: &StepConsts) -> Partial {
 impl Engine {
     /// Sums contact forces per particle, damps, and advances velocities and positions.
     pub(super) fn gather_integrate(&mut self) -> Result<()> {
-        let dt = self.dt;
-        let alpha = self.damping;
-        let dom = self.domain;
         let adj_start = &self.adj_start[..];
         let adj = &self.adj[..];
         let out = &self.out[..];
@@ -134,9 +131,9 @@ impl Engine {
         let y_ref = &self.y_ref[..];
         const C: usize = PARTICLE_CHUNK;
         let step = StepConsts {
-            dt,
-            alpha,
-            dom,
+            dt: self.dt,
+            alpha: self.damping,
+            dom: self.domain,
             lim2: MAX_STEP_FRACTION * MAX_STEP_FRACTION,
         };
         let avx2 = self.kernel.uses_avx2();
@@ -180,7 +177,7 @@ impl Engine {
                     fys[k] = f[1];
                     tqs[k] = t;
                 }
-                let chunk = Chunk {
+                let arrays = Chunk {
                     x,
                     y,
                     th,
@@ -194,7 +191,7 @@ impl Engine {
                     x_ref: &x_ref[p0..p1],
                     y_ref: &y_ref[p0..p1],
                 };
-                *part = advance(chunk, &step, avx2);
+                *part = advance(arrays, &step, avx2);
             });
         let mut max_disp2 = 0.0f64;
         let mut bad = false;
