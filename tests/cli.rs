@@ -270,23 +270,26 @@ fn bench_json(steps: &str, extra: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-/// `itzdem bench --json` on the tiny specimen, with the default and the portable contact loop:
-/// both report the same state digest, and the portable run says it ran the portable build.
+/// `itzdem bench --json` on the tiny specimen, with the default, the AVX2 and the portable
+/// contact loop: all report the same state digest, and each says which build it ran.
 #[test]
-fn bench_json_reports_the_same_state_with_the_portable_kernel() {
+fn bench_json_reports_the_same_state_with_every_kernel() {
     let run = |extra: &[&str]| bench_json("40", extra);
     let auto = run(&[]);
+    let avx2 = run(&["--avx2"]);
     let portable = run(&["--portable"]);
     assert_eq!(portable["kernel"], "portable");
-    assert!(auto["kernel"] == "avx2" || auto["kernel"] == "portable");
+    assert!(["avx512", "avx2", "portable"].contains(&auto["kernel"].as_str().unwrap()));
+    assert!(["avx2", "portable"].contains(&avx2["kernel"].as_str().unwrap()));
     let digest = auto["state_digest"].as_str().unwrap();
     assert_eq!(digest.len(), 16);
     assert_eq!(auto["state_digest"], portable["state_digest"]);
+    assert_eq!(avx2["state_digest"], portable["state_digest"]);
     assert!(auto["particles"].as_u64().unwrap() > 1000);
 }
 
 #[test]
-fn bench_compare_times_three_variants_on_one_run_with_the_same_state() {
+fn bench_compare_times_the_variants_on_one_run_with_the_same_state() {
     let run = |extra: &[&str]| bench_json("130", extra);
     let compare = run(&["--compare"]);
     let plain = run(&[]);
@@ -300,20 +303,24 @@ fn bench_compare_times_three_variants_on_one_run_with_the_same_state() {
         .map(|v| v["variant"].as_str().unwrap())
         .collect();
     let build = plain["kernel"].as_str().unwrap();
-    assert_eq!(
-        labels,
-        [
-            build.to_string(),
-            format!("{build}-noprefetch"),
-            "portable".into()
-        ]
-    );
-    // 130 steps in rounds of 20: turns 0, 3, 6 (the last one 10 steps) go to the first.
+    let mut expected = vec![build.to_string(), format!("{build}-noprefetch")];
+    // The AVX2 build takes a turn only where the default is wider.
+    if build == "avx512" {
+        expected.push("avx2".into());
+    }
+    expected.push("portable".into());
+    assert_eq!(labels, expected);
+    // 130 steps in rounds of 20, turn by turn; the last round is 10 steps.
     let steps: Vec<u64> = variants
         .iter()
         .map(|v| v["steps"].as_u64().unwrap())
         .collect();
-    assert_eq!(steps, [50, 40, 40]);
+    let want: &[u64] = if build == "avx512" {
+        &[40, 40, 30, 20]
+    } else {
+        &[50, 40, 40]
+    };
+    assert_eq!(steps, want);
     for v in variants {
         assert!(v["ms_per_step"].as_f64().unwrap() > 0.0);
         assert!(v["contact_ms_per_step"].as_f64().unwrap() > 0.0);

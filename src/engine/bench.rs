@@ -242,22 +242,30 @@ impl Default for Variant {
 
 impl Variant {
     /// The variants `itzdem bench --compare` alternates: the default, the default without
-    /// prefetch, and the portable build with prefetch.
-    pub fn comparison() -> [Variant; 3] {
-        [
+    /// prefetch, the AVX2 build (where the default is wider) and the portable build, each with
+    /// prefetch.
+    pub fn comparison() -> Vec<Variant> {
+        let mut v = vec![
             Variant::default(),
             Variant {
                 kernel: Kernel::Auto,
                 prefetch: false,
             },
-            Variant {
-                kernel: Kernel::Portable,
+        ];
+        if Kernel::Avx2.isa() != Kernel::Auto.isa() {
+            v.push(Variant {
+                kernel: Kernel::Avx2,
                 prefetch: true,
-            },
-        ]
+            });
+        }
+        v.push(Variant {
+            kernel: Kernel::Portable,
+            prefetch: true,
+        });
+        v
     }
 
-    /// "avx2", "avx2-noprefetch", "portable", ...
+    /// "avx512", "avx512-noprefetch", "avx2", "portable", ...
     pub fn label(self) -> String {
         let build = self.kernel.resolved();
         if self.prefetch {

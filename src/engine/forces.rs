@@ -8,7 +8,7 @@
 //! depends on the thread count. Bonds that fail are recorded per chunk; all of them are
 //! evaluated from the same particle state.
 use super::{BreakEvent, Engine, History, J_BONDED, J_INDEX, NO_BOND, PARTICLE_CHUNK, RawBreak};
-use super::{FLAG_BONDED, J_CLASS_SHIFT, THICKNESS};
+use super::{FLAG_BONDED, Isa, J_CLASS_SHIFT, THICKNESS};
 use crate::contact::{self, BondGeometry, Increments};
 use crate::material::{ContactClass, ContactProps, N_CLASSES};
 
@@ -30,8 +30,8 @@ struct Inputs<'a> {
     strength: &'a [f64],
     dt: f64,
     n: usize,
-    /// Run the AVX2 build of [`chunk_body`] (the CPU has been checked).
-    avx2: bool,
+    /// Which build of [`chunk_body`] runs (the CPU has been checked).
+    isa: Isa,
     /// Prefetch the j-side state of the contact [`PREFETCH_CONTACTS`] ahead.
     prefetch: bool,
 }
@@ -44,15 +44,16 @@ struct ClassConsts {
     inv_kappa: [f64; 2],
 }
 
-/// Whether this CPU runs [`chunk_avx2`].
-pub(super) fn avx2_available() -> bool {
+/// Whether this CPU runs the AVX-512 builds ([`chunk_avx512`]: F and VL) and the AVX2 ones.
+pub(super) fn isa_available() -> (bool, bool) {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx2")
+        use std::arch::is_x86_feature_detected as has;
+        (has!("avx512f") && has!("avx512vl"), has!("avx2"))
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        false
+        (false, false)
     }
 }
 
@@ -155,23 +156,39 @@ fn run(inp: &Inputs, q0: usize, q1: usize, o: Outputs) {
 /// One particle chunk: all contacts whose i lies in it.
 fn chunk(inp: &Inputs, q: usize, o: Outputs) {
     #[cfg(target_arch = "x86_64")]
-    if inp.avx2 {
-        // SAFETY: `chunk_avx2` needs only AVX2, and `inp.avx2` is set only after
+    match inp.isa {
+        // SAFETY: `chunk_avx512` needs AVX-512 F and VL, and `Isa::Avx512` is chosen only
+        // after `is_x86_feature_detected!` returned true for both on this CPU
+        // (`Kernel::isa`). Measured reason: its 16 extra vector registers keep the i-side
+        // values and the law's intermediates out of the stack (about 186 instead of 204
+        // instructions on the bonded path), and the contact phase takes 5-12 % less time than
+        // in the AVX2 build (`bench --compare`, 25k-259k particles, 1 and 2 threads; README,
+        // "The contact loop in AVX-512").
+        Isa::Avx512 => return unsafe { chunk_avx512(inp, q, o) },
+        // SAFETY: `chunk_avx2` needs only AVX2, and `Isa::Avx2` is chosen only after
         // `is_x86_feature_detected!("avx2")` returned true on this CPU. Measured reason for
         // the unsafe: in AVX2 (three-operand) encoding the contact loop runs 21 % fewer
         // instructions (callgrind, `bench --particles 20000 --steps 30`, 1 thread) and the
         // full-scale step takes 6-20 % less time (README, "The contact loop in AVX2 encoding").
-        unsafe { chunk_avx2(inp, q, o) };
-        return;
+        Isa::Avx2 => return unsafe { chunk_avx2(inp, q, o) },
+        Isa::Portable => {}
     }
     chunk_body(inp, q, o);
 }
 
-/// [`chunk_body`] compiled for AVX2. FMA is not enabled, so no multiply and add can be fused
-/// (that would change the rounding): the two builds agree bit for bit.
+/// [`chunk_body`] compiled for AVX2. Rust never fuses a multiply and an add on its own (FMA,
+/// where a build has it, is used only when asked for), so all builds agree bit for bit.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn chunk_avx2(inp: &Inputs, q: usize, o: Outputs) {
+    chunk_body(inp, q, o);
+}
+
+/// [`chunk_body`] compiled for AVX-512 (F and VL): the same scalar code with 32 vector
+/// registers instead of 16.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl")]
+fn chunk_avx512(inp: &Inputs, q: usize, o: Outputs) {
     chunk_body(inp, q, o);
 }
 
@@ -348,7 +365,7 @@ impl Engine {
             strength: &self.contact_strength,
             dt: self.dt,
             n,
-            avx2: self.kernel.uses_avx2(),
+            isa: self.kernel.isa(),
             prefetch: self.prefetch,
         };
         let chunks = n.div_ceil(PARTICLE_CHUNK);

@@ -1,7 +1,7 @@
 //! Gather, damping, integration and the divergence guard, in parallel over fixed-size particle
 //! chunks. Each particle adds the slots it receives as j (and its platen slots) to its i-side
 //! sum in slot order, so the sums are the same whatever the number of threads.
-use super::{Engine, MAX_STEP_FRACTION, PARTICLE_CHUNK};
+use super::{Engine, Isa, MAX_STEP_FRACTION, PARTICLE_CHUNK};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
@@ -50,18 +50,20 @@ struct Chunk<'a> {
 }
 
 /// Damps, advances velocities and positions of one chunk and checks it, in the AVX2 build
-/// where the CPU has it (`avx2`, checked at run time by the caller).
-fn advance(c: Chunk, s: &StepConsts, avx2: bool) -> Partial {
+/// where the CPU has it (`isa`, checked at run time by the caller). The AVX-512 choice runs
+/// the AVX2 build here: an AVX-512 build of this loop measured no faster (full scale, two
+/// pairs of `bench --steps 600 [--avx2]`: 1.95 / 2.31 against 2.06 / 2.00 ms).
+fn advance(c: Chunk, s: &StepConsts, isa: Isa) -> Partial {
     #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: `advance_avx2` needs only AVX2, and `avx2` is set only where
-        // `is_x86_feature_detected!("avx2")` returned true (`Kernel::uses_avx2`). Measured
+    if isa != Isa::Portable {
+        // SAFETY: `advance_avx2` needs only AVX2, and both wider choices are made only where
+        // `is_x86_feature_detected!("avx2")` returned true (`Kernel::isa`). Measured
         // reason: at full scale the integration phase takes 1.28-1.39 ms in this build against
         // 1.66-1.86 ms in the portable one (`bench --steps 800 [--portable]`, two pairs;
         // README, "Integration in vector lanes").
         return unsafe { advance_avx2(c, s) };
     }
-    let _ = avx2;
+    let _ = isa;
     advance_body(c, s)
 }
 
@@ -136,7 +138,7 @@ impl Engine {
             dom: self.domain,
             lim2: MAX_STEP_FRACTION * MAX_STEP_FRACTION,
         };
-        let avx2 = self.kernel.uses_avx2();
+        let isa = self.kernel.isa();
         (
             (
                 self.x.par_chunks_mut(C),
@@ -191,7 +193,7 @@ impl Engine {
                     x_ref: &x_ref[p0..p1],
                     y_ref: &y_ref[p0..p1],
                 };
-                *part = advance(arrays, &step, avx2);
+                *part = advance(arrays, &step, isa);
             });
         let mut max_disp2 = 0.0f64;
         let mut bad = false;

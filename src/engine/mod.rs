@@ -239,29 +239,49 @@ pub struct Engine {
     grid: neighbors::Grid,
 }
 
-/// Which machine code the contact loop and the integration run. Both builds compute the same
-/// operations in the same order and neither may fuse a multiply and an add (FMA is not
-/// enabled), so they give bit-identical results (`tests/verification/determinism.rs`); the
-/// AVX2 one only encodes them in fewer instructions (and runs the integration four particles
-/// per vector).
+/// Which machine code the contact loop and the integration run. Every build computes the same
+/// operations in the same order and none may fuse a multiply and an add (Rust never contracts
+/// them), so they give bit-identical results (`tests/verification/determinism.rs`); the AVX2
+/// and AVX-512 ones only encode them in fewer instructions (three-operand forms; AVX-512 adds
+/// 16 more vector registers, so the contact loop keeps its values out of the stack), and the
+/// integration runs four particles per vector in AVX2 under both.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Kernel {
-    /// AVX2 where the CPU has it (checked at run time), the portable build elsewhere.
+    /// The widest build the CPU has (checked at run time): AVX-512, AVX2 or portable.
     #[default]
     Auto,
-    /// The baseline x86-64 (SSE2) build, for comparing the two.
+    /// The AVX2 build where the CPU has AVX2 (portable elsewhere), for comparing.
+    Avx2,
+    /// The baseline x86-64 (SSE2) build, for comparing.
     Portable,
 }
 
+/// The instruction set a [`Kernel`] choice runs on this CPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Isa {
+    Portable,
+    Avx2,
+    Avx512,
+}
+
 impl Kernel {
-    /// Whether this choice runs the AVX2 build on this CPU.
-    pub fn uses_avx2(self) -> bool {
-        self == Kernel::Auto && forces::avx2_available()
+    /// The build this choice runs on this CPU.
+    pub(crate) fn isa(self) -> Isa {
+        let (avx512, avx2) = forces::isa_available();
+        match self {
+            Kernel::Auto if avx512 => Isa::Avx512,
+            Kernel::Auto | Kernel::Avx2 if avx2 => Isa::Avx2,
+            _ => Isa::Portable,
+        }
     }
 
-    /// The build this choice runs on this CPU: "avx2" or "portable".
+    /// The build this choice runs on this CPU: "avx512", "avx2" or "portable".
     pub fn resolved(self) -> &'static str {
-        if self.uses_avx2() { "avx2" } else { "portable" }
+        match self.isa() {
+            Isa::Avx512 => "avx512",
+            Isa::Avx2 => "avx2",
+            Isa::Portable => "portable",
+        }
     }
 }
 

@@ -106,18 +106,24 @@ fn one_and_two_threads_are_bitwise_identical_with_strength_scatter() {
 }
 
 #[test]
-fn portable_and_avx2_contact_loops_are_bitwise_identical() {
-    // On a CPU without AVX2 both runs take the portable build (nothing to compare); CI's
-    // machines have AVX2, and the resolved name says which build ran.
-    println!("Kernel::Auto runs the {} build", Kernel::Auto.resolved());
-    let auto = run_with(2, false, 0.3, Kernel::Auto);
+fn portable_avx2_and_avx512_builds_are_bitwise_identical() {
+    // On a CPU without AVX2 (or AVX-512) the runs take the narrower build (nothing to compare
+    // there); CI's machines have AVX2, and the resolved names say which builds ran.
+    println!(
+        "Kernel::Auto runs the {} build, Kernel::Avx2 the {} build",
+        Kernel::Auto.resolved(),
+        Kernel::Avx2.resolved()
+    );
     let portable = run_with(2, false, 0.3, Kernel::Portable);
     assert!(
-        auto.2.len() > 10,
+        portable.2.len() > 10,
         "bonds must break: {} breaks",
-        auto.2.len()
+        portable.2.len()
     );
-    assert!(auto.0 == portable.0, "particle state differs");
-    assert_eq!(auto.1, portable.1, "bond states differ");
-    assert_eq!(auto.2, portable.2, "break events differ");
+    for kernel in [Kernel::Auto, Kernel::Avx2] {
+        let other = run_with(2, false, 0.3, kernel);
+        assert!(other.0 == portable.0, "{kernel:?}: particle state differs");
+        assert_eq!(other.1, portable.1, "{kernel:?}: bond states differ");
+        assert_eq!(other.2, portable.2, "{kernel:?}: break events differ");
+    }
 }

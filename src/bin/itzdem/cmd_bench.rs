@@ -28,17 +28,23 @@ pub struct BenchArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Run the portable (SSE2) build of the contact loop and the integration instead of AVX2
-    /// where the CPU has it; the results are the same bit for bit (compare `state_digest`).
+    /// Run the portable (SSE2) build of the contact loop and the integration instead of the
+    /// widest one the CPU has (AVX-512 or AVX2); the results are the same bit for bit (compare
+    /// `state_digest`).
     #[arg(long)]
     pub portable: bool,
+    /// Run the AVX2 build (where the CPU has AVX2) instead of AVX-512 where it has that; the
+    /// same bits.
+    #[arg(long, conflicts_with = "portable")]
+    pub avx2: bool,
     /// Do not prefetch the j-side particle state in the contact loop (same results, to time
     /// what the prefetch gives).
     #[arg(long)]
     pub no_prefetch: bool,
-    /// Time the default contact loop, the same without prefetch and the portable build on one
-    /// run, taking turns every 20 steps, so the machine's drift hits all three alike.
-    #[arg(long, conflicts_with_all = ["portable", "no_prefetch"])]
+    /// Time the default contact loop, the same without prefetch, the AVX2 build (where the
+    /// default is AVX-512) and the portable build on one run, taking turns every 20 steps, so
+    /// the machine's drift hits all alike.
+    #[arg(long, conflicts_with_all = ["portable", "avx2", "no_prefetch"])]
     pub compare: bool,
 }
 
@@ -64,11 +70,13 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
         );
     }
     let variants: Vec<Variant> = if a.compare {
-        Variant::comparison().to_vec()
+        Variant::comparison()
     } else {
         vec![Variant {
             kernel: if a.portable {
                 Kernel::Portable
+            } else if a.avx2 {
+                Kernel::Avx2
             } else {
                 Kernel::Auto
             },
