@@ -432,3 +432,21 @@ fn strength_scatter_is_range_checked_and_written_only_when_set() {
     let plain = toml::to_string(&LoadedPipeline::load(None).unwrap().pipeline).unwrap();
     assert!(!plain.contains("strength_cov"), "{plain}");
 }
+
+#[test]
+fn rigid_and_affine_aggregates_together_are_rejected() {
+    let text = with("loading", "affine_aggregates", "true").replacen(
+        "rigid_aggregates = false",
+        "rigid_aggregates = true",
+        1,
+    );
+    let msg = err_of(&text);
+    for part in [
+        "case.toml",
+        "loading.affine_aggregates",
+        "loading.rigid_aggregates",
+    ] {
+        assert!(msg.contains(part), "{part:?} missing in: {msg}");
+    }
+    assert!(Pipeline::from_toml(&with("loading", "affine_aggregates", "true"), "ok.toml").is_ok());
+}

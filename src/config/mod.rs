@@ -274,6 +274,13 @@ pub struct LoadingConfig {
     /// from the mortar and ITZ contacts. Off by default.
     #[serde(default)]
     pub rigid_aggregates: bool,
+    /// Affine aggregates (pseudo-rigid bodies): each aggregate moves as a rigid body plus one
+    /// uniform strain; its internal contacts and bonds are computed as usual (they are its
+    /// stiffness, and they may break), but the members follow the body, so the stiff
+    /// aggregate springs no longer set the time step. Off by default; not with
+    /// `rigid_aggregates`.
+    #[serde(default)]
+    pub affine_aggregates: bool,
     /// Adaptive loading rate (off by default); see [`AdaptiveLoading`].
     #[serde(default)]
     pub adaptive: AdaptiveLoading,
@@ -320,6 +327,7 @@ impl Default for LoadingConfig {
             density_scaling: 1.0,
             aggregate_mass_scaling: 1.0,
             rigid_aggregates: false,
+            affine_aggregates: false,
             adaptive: AdaptiveLoading::default(),
             stop_post_peak_fraction: default_stop(),
             max_strain: default_max_strain(),
@@ -496,6 +504,9 @@ impl Pipeline {
         }
         if l.rigid_aggregates {
             v.push("rigid_aggregates".to_string());
+        }
+        if l.affine_aggregates {
+            v.push("affine_aggregates".to_string());
         }
         if l.adaptive.enabled {
             v.push(if l.adaptive.base_after_breaks > 0 {

@@ -420,6 +420,13 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
         true,
         true,
     )?;
+    if l.affine_aggregates && l.rigid_aggregates {
+        return Err(c.fail(
+            "loading.affine_aggregates",
+            true,
+            "false while loading.rigid_aggregates is true (an aggregate is rigid or affine)",
+        ));
+    }
     let a = &l.adaptive;
     c.range(
         "loading.adaptive.max_factor",

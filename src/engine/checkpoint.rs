@@ -83,13 +83,20 @@ impl Engine {
         }
     }
 
-    /// The rigid aggregates' part of the state (all empty when they are off).
+    /// The rigid or affine aggregates' part of the state (all empty when they are off).
     fn body_state(&self) -> proto::EngineState {
         let Some(bd) = &self.bodies else {
             return proto::EngineState::default();
         };
         let [x, y, theta, vx, vy, omega, fx, fy] = bd.state().map(|v| v.clone());
+        let [exx, eyy, exy, rate_exx, rate_eyy, rate_exy] = bd.strain_state();
         proto::EngineState {
+            body_exx: exx,
+            body_eyy: eyy,
+            body_exy: exy,
+            body_rate_exx: rate_exx,
+            body_rate_eyy: rate_eyy,
+            body_rate_exy: rate_exy,
             body_x: x,
             body_y: y,
             body_theta: theta,
@@ -283,10 +290,22 @@ impl Engine {
             &s.body_fy[..],
         ];
         match &mut e.bodies {
-            Some(bd) => bd.set_state(body).map_err(bad)?,
+            Some(bd) => {
+                bd.set_state(body).map_err(bad)?;
+                bd.set_strain_state([
+                    &s.body_exx[..],
+                    &s.body_eyy[..],
+                    &s.body_exy[..],
+                    &s.body_rate_exx[..],
+                    &s.body_rate_eyy[..],
+                    &s.body_rate_exy[..],
+                ])
+                .map_err(bad)?;
+            }
             None if body.iter().any(|v| !v.is_empty()) => {
                 return Err(bad(
-                    "the state has rigid aggregates, the pipeline has loading.rigid_aggregates off",
+                    "the state has aggregate bodies, the pipeline has loading.rigid_aggregates \
+                     and loading.affine_aggregates off",
                 ));
             }
             None => {}
@@ -470,6 +489,16 @@ mod tests {
     /// The same with rigid aggregates: the bodies' state is saved and restored too.
     #[test]
     fn restored_engine_with_rigid_aggregates_continues_bit_for_bit() {
+        bodies_round_trip(false);
+    }
+
+    /// The same with affine aggregates: their strain and strain rate too.
+    #[test]
+    fn restored_engine_with_affine_aggregates_continues_bit_for_bit() {
+        bodies_round_trip(true);
+    }
+
+    fn bodies_round_trip(affine: bool) {
         let (mut s, mut lp) = lattice();
         let p = &mut s.particles;
         for k in 0..p.len() {
@@ -486,20 +515,39 @@ mod tests {
                 Phase::Mortar
             };
         }
-        lp.pipeline.loading.rigid_aggregates = true;
+        lp.pipeline.loading.rigid_aggregates = !affine;
+        lp.pipeline.loading.affine_aggregates = affine;
         assert_eq!(Engine::new(&s, &lp.pipeline).unwrap().num_rigid_bodies(), 2);
         let (a, b, state, _) = save_restore_continue(&s, &lp.pipeline);
         assert_eq!(state.body_x.len(), 2);
+        assert_eq!(state.body_exx.len(), if affine { 2 } else { 0 });
+        if affine {
+            assert!(
+                state
+                    .body_exx
+                    .iter()
+                    .chain(&state.body_eyy)
+                    .any(|&e| e != 0.0),
+                "the bodies must have strained"
+            );
+        }
         assert!(
             a.bond_states().iter().any(|&st| st != 3),
             "bonds must break"
         );
         assert_eq!(a.save_state(), b.save_state());
-        // A rigid state does not restore into a pipeline without rigid aggregates.
+        // A body state does not restore into a pipeline without bodies, nor a rigid one into
+        // an affine pipeline or back.
         let mut off = lp.pipeline.clone();
         off.loading.rigid_aggregates = false;
+        off.loading.affine_aggregates = false;
         let err = Engine::restore(&s, &off, &state).err().unwrap();
         assert!(err.to_string().contains("rigid"), "{err}");
+        let mut other = lp.pipeline.clone();
+        other.loading.rigid_aggregates = affine;
+        other.loading.affine_aggregates = !affine;
+        let err = Engine::restore(&s, &other, &state).err().unwrap();
+        assert!(err.to_string().contains("affine"), "{err}");
     }
 
     #[test]

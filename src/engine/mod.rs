@@ -361,10 +361,9 @@ impl Engine {
             inv_inertia.push(2.0 / (m * r * r));
             particle_class.push(cls as u8);
         }
-        let bodies = p
-            .loading
-            .rigid_aggregates
-            .then(|| rigid::Bodies::new(specimen, &mass));
+        let affine = p.loading.affine_aggregates;
+        let bodies = (p.loading.rigid_aggregates || affine)
+            .then(|| rigid::Bodies::new(specimen, &mass, affine));
         let mut bond_rigid = Vec::new();
         if let Some(bd) = &bodies {
             for k in 0..n {
@@ -374,10 +373,12 @@ impl Engine {
                     inv_inertia[k] = 0.0;
                 }
             }
-            bond_rigid = bond_pairs
-                .iter()
-                .map(|&[i, j]| bd.same(i as usize, j as usize))
-                .collect();
+            if !bd.affine {
+                bond_rigid = bond_pairs
+                    .iter()
+                    .map(|&[i, j]| bd.same(i as usize, j as usize))
+                    .collect();
+            }
         }
         let max_radius = parts.radius.iter().fold(0.0f64, |a, &r| a.max(r));
         let min_radius = parts.radius.iter().fold(f64::INFINITY, |a, &r| a.min(r));

@@ -91,7 +91,7 @@ impl Engine {
                             continue;
                         }
                         let j_ = j as usize;
-                        if self.bodies.as_ref().is_some_and(|b| b.same(i, j_)) {
+                        if self.bodies.as_ref().is_some_and(|b| b.skips(i, j_)) {
                             continue;
                         }
                         let reach = self.radius[i] + self.radius[j_] + self.skin;

@@ -2,6 +2,10 @@
 //! with `K_t = sum (k_n + kb_n A) + (k_s + kb_s A)` and `K_r = sum (k_s + kb_s A) d_c^2 +
 //! kb_n I` over its bonded and touching contacts; particles near the top or bottom also count
 //! one platen contact (`2 E* t`, its shear stiffness, lever arm R) so seating cannot go unstable.
+//! A rigid or affine aggregate counts as one body against its members' outer springs; an affine
+//! body's strain modes count too, each its generalised mass against `sum (k_n + k_s) |E_a L|^2`
+//! over its internal contacts (branch vector L at rest) and `|E_a X|^2` times the outer springs.
+use super::rigid::{NO_BODY, Strain};
 use super::{Engine, FLAG_BONDED, THICKNESS};
 use crate::contact::{self, BondGeometry};
 
@@ -11,6 +15,9 @@ impl Engine {
         let n = self.x.len();
         let mut kt = vec![0.0f64; n];
         let mut kr = vec![0.0f64; n];
+        let nbodies = self.bodies.as_ref().map_or(0, |b| b.len());
+        // Per affine body: an upper bound of the stiffness matrix of its three strain modes.
+        let mut kq = vec![[[0.0f64; 3]; 3]; nbodies];
         for c in 0..self.pairs.len() {
             let [i, j] = self.pairs[c];
             let (i, j) = (i as usize, j as usize);
@@ -31,6 +38,13 @@ impl Engine {
                 ks += g.ks_a;
                 krot = g.kn_i;
             }
+            if let Some(bd) = self.bodies.as_ref().filter(|b| b.affine && b.same(i, j)) {
+                // Internal: no rigid mode of the body strains it; its strain modes do.
+                let ((xi, yi), (xj, yj)) = (bd.offset(i), bd.offset(j));
+                let b = bd.body_of[i] as usize;
+                add_modes(&mut kq[b], &bd.strain[b], kn + ks, xj - xi, yj - yi);
+                continue;
+            }
             for (k, r) in [(i, ri + 0.5 * gap), (j, rj + 0.5 * gap)] {
                 kt[k] += kn + ks;
                 kr[k] += ks * r * r + krot;
@@ -50,7 +64,7 @@ impl Engine {
             if self
                 .bodies
                 .as_ref()
-                .is_some_and(|b| b.body_of[k] != super::rigid::NO_BODY)
+                .is_some_and(|b| b.body_of[k] != NO_BODY)
             {
                 continue; // counted with its body below
             }
@@ -65,7 +79,7 @@ impl Engine {
         if let Some(bd) = &self.bodies {
             // A rigid body: its mass against all its members' springs, its moment of inertia
             // against those springs' stiffness times the squared arm from the centroid.
-            for b in 0..bd.len() {
+            for (b, &kq_b) in kq.iter().enumerate().take(bd.len()) {
                 let (mut kt_b, mut kr_b) = (0.0, 0.0);
                 for &k in bd.members(b) {
                     let k = k as usize;
@@ -78,6 +92,21 @@ impl Engine {
                 }
                 if kr_b > 0.0 {
                     dt = dt.min((bd.inertia[b] / kr_b).sqrt());
+                }
+                if bd.affine {
+                    let mut k_b = kq_b;
+                    for &k in bd.members(b) {
+                        let (ox, oy) = bd.offset(k as usize);
+                        add_modes(&mut k_b, &bd.strain[b], kt[k as usize], ox, oy);
+                    }
+                    // Gershgorin on M^-1/2 K M^-1/2 bounds its largest eigenvalue.
+                    let m = bd.strain[b].mass;
+                    for a in 0..3 {
+                        let row: f64 = (0..3).map(|c| k_b[a][c].abs() / (m[a] * m[c]).sqrt()).sum();
+                        if row > 0.0 {
+                            dt = dt.min(row.recip().sqrt());
+                        }
+                    }
                 }
             }
         }
@@ -92,6 +121,17 @@ impl Engine {
                     (self.mass[k] / kn).sqrt()
                 })
                 .fold(f64::INFINITY, f64::min)
+        }
+    }
+}
+
+/// Adds `k (E_a v) . (E_b v)` to the strain-mode stiffness bound `kq`: a spring of stiffness
+/// `k` in every direction whose stretch is the strain modes applied to `v` (m).
+fn add_modes(kq: &mut [[f64; 3]; 3], st: &Strain, k: f64, vx: f64, vy: f64) {
+    let u = [0, 1, 2].map(|a| st.mode(a, vx, vy));
+    for a in 0..3 {
+        for b in 0..3 {
+            kq[a][b] += k * (u[a].0 * u[b].0 + u[a].1 * u[b].1);
         }
     }
 }

@@ -1,6 +1,6 @@
 //! Thread-count independence: 1,000 loaded steps of a synthetic specimen in which bonds break
 //! give bitwise-identical particle state, bond states and break events on 1 and 2 threads,
-//! with deformable and with rigid aggregates, and with scattered bond strengths; and the same
+//! with deformable, rigid and affine aggregates, and with scattered bond strengths; and the same
 //! with the portable and the AVX2 build of the contact loop and the integration.
 use crate::common::pipeline;
 use itzdem::config::ItzPreset;
@@ -36,11 +36,19 @@ fn with_aggregates(s: &mut Specimen) {
 
 type State = (Vec<u64>, Vec<u8>, Vec<BreakEvent>);
 
-fn run(threads: usize, rigid: bool, scatter: f64) -> State {
-    run_with(threads, rigid, scatter, Kernel::Auto)
+/// How the aggregates of [`with_aggregates`] move (none without them).
+#[derive(Clone, Copy, PartialEq)]
+enum Aggregates {
+    None,
+    Rigid,
+    Affine,
 }
 
-fn run_with(threads: usize, rigid: bool, scatter: f64, kernel: Kernel) -> State {
+fn run(threads: usize, agg: Aggregates, scatter: f64) -> State {
+    run_with(threads, agg, scatter, Kernel::Auto)
+}
+
+fn run_with(threads: usize, agg: Aggregates, scatter: f64, kernel: Kernel) -> State {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -53,9 +61,10 @@ fn run_with(threads: usize, rigid: bool, scatter: f64, kernel: Kernel) -> State 
         p.materials.mortar.cohesion_mpa = 0.5;
         p.materials.mortar.strength_cov = scatter;
         let mut s = bench_specimen(9000, 3);
-        if rigid {
+        if agg != Aggregates::None {
             with_aggregates(&mut s);
-            p.loading.rigid_aggregates = true;
+            p.loading.rigid_aggregates = agg == Aggregates::Rigid;
+            p.loading.affine_aggregates = agg == Aggregates::Affine;
         }
         let mut e = Engine::new(&s, &p).unwrap();
         e.set_kernel(kernel);
@@ -78,9 +87,9 @@ fn run_with(threads: usize, rigid: bool, scatter: f64, kernel: Kernel) -> State 
 
 /// Runs 1 and 2 threads and asserts that bonds broke and that state, bond states and break
 /// events are bitwise identical; returns the one-thread break events.
-fn assert_thread_count_independent(rigid: bool, scatter: f64) -> Vec<BreakEvent> {
-    let a = run(1, rigid, scatter);
-    let b = run(2, rigid, scatter);
+fn assert_thread_count_independent(agg: Aggregates, scatter: f64) -> Vec<BreakEvent> {
+    let a = run(1, agg, scatter);
+    let b = run(2, agg, scatter);
     assert!(a.2.len() > 10, "bonds must break: {} breaks", a.2.len());
     assert!(a.0 == b.0, "particle state differs");
     assert_eq!(a.1, b.1, "bond states differ");
@@ -90,19 +99,24 @@ fn assert_thread_count_independent(rigid: bool, scatter: f64) -> Vec<BreakEvent>
 
 #[test]
 fn one_and_two_threads_are_bitwise_identical() {
-    assert_thread_count_independent(false, 0.0);
+    assert_thread_count_independent(Aggregates::None, 0.0);
 }
 
 #[test]
 fn one_and_two_threads_are_bitwise_identical_with_rigid_aggregates() {
-    assert_thread_count_independent(true, 0.0);
+    assert_thread_count_independent(Aggregates::Rigid, 0.0);
+}
+
+#[test]
+fn one_and_two_threads_are_bitwise_identical_with_affine_aggregates() {
+    assert_thread_count_independent(Aggregates::Affine, 0.0);
 }
 
 #[test]
 fn one_and_two_threads_are_bitwise_identical_with_strength_scatter() {
-    let scattered = assert_thread_count_independent(false, 0.3);
+    let scattered = assert_thread_count_independent(Aggregates::None, 0.3);
     // The scatter changes which bonds break.
-    assert_ne!(scattered, run(1, false, 0.0).2);
+    assert_ne!(scattered, run(1, Aggregates::None, 0.0).2);
 }
 
 #[test]
@@ -114,14 +128,14 @@ fn portable_avx2_and_avx512_builds_are_bitwise_identical() {
         Kernel::Auto.resolved(),
         Kernel::Avx2.resolved()
     );
-    let portable = run_with(2, false, 0.3, Kernel::Portable);
+    let portable = run_with(2, Aggregates::None, 0.3, Kernel::Portable);
     assert!(
         portable.2.len() > 10,
         "bonds must break: {} breaks",
         portable.2.len()
     );
     for kernel in [Kernel::Auto, Kernel::Avx2] {
-        let other = run_with(2, false, 0.3, kernel);
+        let other = run_with(2, Aggregates::None, 0.3, kernel);
         assert!(other.0 == portable.0, "{kernel:?}: particle state differs");
         assert_eq!(other.1, portable.1, "{kernel:?}: bond states differ");
         assert_eq!(other.2, portable.2, "{kernel:?}: break events differ");

@@ -22,8 +22,16 @@
 //! edges) lowers nu by 0.003-0.005 at every kappa (measured: kappa 0 -> 0.3289 vs 1/3,
 //! kappa 1.5 -> 0.0856, kappa 4 -> 0.2277), which is 6 % of the small paper value. On 64 x 96
 //! (ignored test) E is within 0.1 %.
+//!
+//! The same patch made one affine aggregate (`loading.affine_aggregates`: a rigid body plus one
+//! uniform strain) must give the same constants: the homogeneous strain above is the lattice's
+//! exact answer, and it is all an affine body can do, so the test checks the body's strain
+//! modes, their generalised forces from the internal bonds and the platens, and the members'
+//! placement. Without free edges to relax, nu is the lattice value: within 2 % at kappa 4.
 use crate::common::{hex_patch, mortar, pipeline, rel};
 use itzdem::engine::Engine;
+use itzdem::material::{ContactClass, class_properties};
+use itzdem::specimen::Phase;
 
 const R: f64 = 0.2e-3;
 
@@ -49,13 +57,32 @@ fn slope(x: &[f64], u: &[f64]) -> f64 {
 
 /// Runs the uniaxial test on a `cols` x `rows` patch; returns measured and lattice (E, nu).
 fn measure(cols: usize, rows: usize, kappa: f64) -> ((f64, f64), (f64, f64)) {
+    measure_with(cols, rows, kappa, false)
+}
+
+/// [`measure`], with the patch one affine aggregate (aggregate bonds) when `affine`.
+fn measure_with(cols: usize, rows: usize, kappa: f64, affine: bool) -> ((f64, f64), (f64, f64)) {
     let mut p = pipeline();
     p.materials.mortar.stiffness_ratio = kappa;
+    p.materials.aggregate.stiffness_ratio = kappa;
+    p.loading.aggregate_mass_scaling = 1.0;
+    p.loading.affine_aggregates = affine;
     p.loading.damping = 0.7;
-    let m = mortar(&p);
+    let m = if affine {
+        class_properties(&p)[ContactClass::Aggregate as usize]
+    } else {
+        mortar(&p)
+    };
     // Small enough that the relaxed bond tension (k_n overlap / 2) stays far below sigma_c A.
     let overlap = 5e-7;
-    let s = hex_patch(cols, rows, R, 2.0 * R - overlap);
+    let mut s = hex_patch(cols, rows, R, 2.0 * R - overlap);
+    if affine {
+        let n = s.particles.len();
+        s.particles.phase = vec![Phase::Aggregate; n];
+        s.particles.aggregate_id = vec![0; n];
+        s.particles.itz_layer = vec![0; n];
+        s.bonds.class = vec![ContactClass::Aggregate; s.bonds.len()];
+    }
     let mut e = Engine::new(&s, &p).unwrap();
     relax(&mut e, 20_000, 1e-20);
     let x0 = e.x().to_vec();
@@ -124,6 +151,13 @@ fn hexagonal_patch_with_paper_stiffness_ratio() {
     let ((e, nu), (e_lat, nu_lat)) = measure(32, 48, 1.5);
     assert!(rel(e, e_lat) < 0.02, "E {e:.4e} vs {e_lat:.4e}");
     assert!((nu - nu_lat).abs() < 0.01, "nu {nu:.4} vs {nu_lat:.4}");
+}
+
+#[test]
+fn hexagonal_patch_as_one_affine_aggregate_matches_the_lattice_constants() {
+    let ((e, nu), (e_lat, nu_lat)) = measure_with(32, 48, 4.0, true);
+    assert!(rel(e, e_lat) < 0.02, "E {e:.4e} vs {e_lat:.4e}");
+    assert!(rel(nu, nu_lat) < 0.02, "nu {nu:.4} vs {nu_lat:.4}");
 }
 
 /// The same on a 64 x 96 patch (about a minute in release): E within 0.5 %.

@@ -10,6 +10,17 @@
 //! * Bonds and contacts inside a rigid cluster are never contacts, and the critical time step
 //!   of a specimen whose aggregate bonds are 10x stiffer than its mortar bonds rises when the
 //!   aggregate is rigid (the aggregate springs no longer count).
+//!
+//! Affine aggregates (`loading.affine_aggregates`: a rigid body plus one uniform strain):
+//! * The same blow, frictionless (slip would dissipate about 4 % of the energy, rigid or
+//!   affine), on the cluster made affine with its 100 GPa bonds kept: linear momentum to
+//!   round-off, angular momentum within 1e-5 of the exchanged amount (measured 7e-8), the
+//!   leapfrog energy (`tests/verification/dynamics.rs`) within 0.1 % at the separation and
+//!   after 2,000 steps of ringing (measured 3e-5) while the body carries strain energy of its
+//!   own; the members stay on one affine map of their rest positions to 1e-12 R.
+//! * A 16 x 16 affine cluster keeps its bonds as contacts, and its critical time step is more
+//!   than twice the deformable one's with aggregate bonds 10x stiffer than the mortar's (and
+//!   at most the rigid one's). The affine constants of a hexagonal patch: `lattice.rs`.
 use crate::common::{hex_patch, pipeline, rel, specimen};
 use itzdem::engine::Engine;
 use itzdem::material::ContactClass;
@@ -187,4 +198,195 @@ fn rigid_aggregates_drop_their_springs_from_the_time_step() {
         deformable.critical_dt()
     );
     assert!(rigid.bond_states().iter().all(|&b| b == 3));
+}
+
+/// Members of an affine cluster of `n0` particles sit at `c + A X` for one 2x2 `A`: the
+/// largest residual of the least-squares affine fit of their displacements from `(x0, y0)`.
+fn affine_residual(e: &Engine, n0: usize, x0: &[f64], y0: &[f64]) -> f64 {
+    let m = |k: usize| e.mass()[k];
+    let mt: f64 = (0..n0).map(m).sum();
+    let mean = |v: &dyn Fn(usize) -> f64| (0..n0).map(|k| m(k) * v(k)).sum::<f64>() / mt;
+    let (cx0, cy0) = (mean(&|k| x0[k]), mean(&|k| y0[k]));
+    let (cx, cy) = (mean(&|k| e.x()[k]), mean(&|k| e.y()[k]));
+    // Normal equations of x - c = A (X0 - c0), row by row.
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    let (mut bx, mut by) = ([0.0; 2], [0.0; 2]);
+    for k in 0..n0 {
+        let (px, py) = (x0[k] - cx0, y0[k] - cy0);
+        let (qx, qy) = (e.x()[k] - cx, e.y()[k] - cy);
+        sxx += px * px;
+        sxy += px * py;
+        syy += py * py;
+        bx[0] += qx * px;
+        bx[1] += qx * py;
+        by[0] += qy * px;
+        by[1] += qy * py;
+    }
+    let det = sxx * syy - sxy * sxy;
+    let solve = |b: [f64; 2]| {
+        [
+            (b[0] * syy - b[1] * sxy) / det,
+            (b[1] * sxx - b[0] * sxy) / det,
+        ]
+    };
+    let (a0, a1) = (solve(bx), solve(by));
+    (0..n0)
+        .map(|k| {
+            let (px, py) = (x0[k] - cx0, y0[k] - cy0);
+            let fx = cx + a0[0] * px + a0[1] * py;
+            let fy = cy + a1[0] * px + a1[1] * py;
+            (e.x()[k] - fx).hypot(e.y()[k] - fy)
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn struck_affine_cluster_conserves_momentum_and_energy_and_stays_affine() {
+    // The striker of the rigid test against the same cluster made affine: it keeps its 100 GPa
+    // bonds, deforms by one uniform strain, and rings after the blow (no damping).
+    let mut p = pipeline();
+    p.loading.affine_aggregates = true;
+    p.loading.aggregate_mass_scaling = 1.0;
+    // Frictionless, so the off-centre blow slips nowhere (slip dissipates: about 4 % of the
+    // energy with the default friction, rigid or affine).
+    p.materials.mortar.friction = 0.0;
+    p.materials.aggregate.friction = 0.0;
+    let mut s = cluster();
+    let n0 = s.particles.len();
+    let y0 = 2.0 * (2.0 * R) * 3f64.sqrt() / 2.0 + R;
+    let xmin = s.particles.x.iter().cloned().fold(f64::MAX, f64::min);
+    s.particles
+        .x
+        .push(xmin - ((2.1 * R).powi(2) - R * R).sqrt());
+    s.particles.y.push(y0);
+    s.particles.radius.push(R);
+    s.particles.phase.push(Phase::Mortar);
+    s.particles.itz_layer.push(4);
+    s.particles.aggregate_id.push(-1);
+    let x0 = s.particles.x.clone();
+    let y0s = s.particles.y.clone();
+    let mut e = Engine::new(&s, &p).unwrap();
+    assert_eq!(e.num_rigid_bodies(), 1);
+    let internal = e.num_contacts();
+    assert_eq!(
+        internal,
+        s.bonds.len(),
+        "the cluster keeps its bonds as contacts"
+    );
+    let striker = n0;
+    let v0 = 0.5;
+    e.set_velocity(striker, v0, 0.0, 0.0);
+    let (px0, py0, l0) = momentum(&e);
+    // The leapfrog energy (tests/verification/dynamics.rs): one step, with the kinetic part
+    // from the velocities on both sides of it.
+    let n = e.num_particles();
+    let energy_step = |e: &mut Engine| {
+        let (vx, vy, w) = (e.vx().to_vec(), e.vy().to_vec(), e.omega().to_vec());
+        e.step().unwrap();
+        let mut ke = 0.0;
+        for k in 0..n {
+            let m = e.mass()[k];
+            ke += 0.5 * m * (vx[k] * e.vx()[k] + vy[k] * e.vy()[k])
+                + 0.25 * m * R * R * w[k] * e.omega()[k];
+        }
+        ke + e.strain_energy()
+    };
+    let e0 = energy_step(&mut e);
+    let mut e1 = e0;
+    let mut touched = false;
+    let mut max_strain_energy = 0.0f64;
+    for _ in 0..40_000 {
+        e1 = energy_step(&mut e);
+        touched |= e.num_contacts() > internal;
+        if touched && e.vx()[striker] < 0.9 * v0 && e.num_contacts() == internal {
+            break;
+        }
+    }
+    assert!(touched, "the striker must reach the cluster");
+    assert!(
+        e.num_contacts() == internal,
+        "the striker must leave the cluster again"
+    );
+    let (px, py, l) = momentum(&e);
+    assert!(rel(px, px0) < 1e-12, "px {px} vs {px0}");
+    assert!((py - py0).abs() < 1e-12 * px0.abs(), "py {py} vs {py0}");
+    let m_s = e.mass()[striker];
+    let exchanged = (m_s * e.vx()[striker] - m_s * v0).abs() * y0.abs().max(R);
+    assert!(
+        (l - l0).abs() < 1e-5 * exchanged,
+        "angular momentum {l} vs {l0} (exchanged {exchanged})"
+    );
+    // Alone again, the body rings with strain energy in its own bonds; the total is kept.
+    assert!(rel(e1, e0) < 1e-3, "energy {e1} vs {e0} at the separation");
+    for _ in 0..2000 {
+        e1 = energy_step(&mut e);
+        max_strain_energy = max_strain_energy.max(e.strain_energy());
+    }
+    assert!(rel(e1, e0) < 1e-3, "energy {e1} vs {e0} after ringing");
+    assert!(
+        max_strain_energy > 1e-6 * e0,
+        "the cluster must deform: {max_strain_energy}"
+    );
+    let res = affine_residual(&e, n0, &x0, &y0s);
+    assert!(res < 1e-12 * R, "members off the affine map by {res}");
+}
+
+#[test]
+fn affine_aggregates_keep_their_bonds_but_leave_the_time_step() {
+    // A 16 x 16 cluster with aggregate bonds 10x stiffer than the mortar's, bonded to a row of
+    // mortar disks: deformable, its own springs set the time step; affine, its strain modes are
+    // soft against them, so the mortar sets it.
+    let mut s = hex_patch(16, 16, R, 2.0 * R);
+    let n0 = s.particles.len();
+    s.particles.phase = vec![Phase::Aggregate; n0];
+    s.particles.aggregate_id = vec![0; n0];
+    s.particles.itz_layer = vec![0; n0];
+    s.bonds.class = vec![ContactClass::Aggregate; s.bonds.len()];
+    let n_cluster_bonds = s.bonds.len();
+    // The bottom row's last disk, one spacing left of the first row disk.
+    let corner = (0..n0)
+        .filter(|&k| s.particles.y[k] == 0.0)
+        .max_by(|&a, &b| s.particles.x[a].total_cmp(&s.particles.x[b]))
+        .unwrap();
+    let row: Vec<(f64, f64)> = (1..=3)
+        .map(|k| (s.particles.x[corner] + 2.0 * k as f64 * R, 0.0))
+        .collect();
+    let mut extra = specimen(&row, &[R, R, R], &[(0, 1), (1, 2)]);
+    s.particles.x.append(&mut extra.particles.x);
+    s.particles.y.append(&mut extra.particles.y);
+    s.particles.radius.append(&mut extra.particles.radius);
+    s.particles.phase.append(&mut extra.particles.phase);
+    s.particles.itz_layer.append(&mut extra.particles.itz_layer);
+    s.particles
+        .aggregate_id
+        .append(&mut extra.particles.aggregate_id);
+    s.bonds.i.push(corner as u32);
+    s.bonds.j.push(n0 as u32);
+    s.bonds.class.push(ContactClass::Itz1);
+    for k in 0..2 {
+        s.bonds.i.push((n0 + k) as u32);
+        s.bonds.j.push((n0 + k + 1) as u32);
+        s.bonds.class.push(ContactClass::Mortar);
+    }
+    let mut p = pipeline();
+    p.loading.aggregate_mass_scaling = 1.0;
+    p.materials.aggregate.bond_modulus_gpa = 10.0 * p.materials.mortar.bond_modulus_gpa;
+    p.materials.aggregate.linear_modulus_gpa = None;
+    let deformable = Engine::new(&s, &p).unwrap();
+    p.loading.affine_aggregates = true;
+    let affine = Engine::new(&s, &p).unwrap();
+    assert!(
+        affine.num_contacts() >= n_cluster_bonds + 3,
+        "internal contacts are kept"
+    );
+    assert!(
+        affine.critical_dt() > 2.0 * deformable.critical_dt(),
+        "affine {} vs deformable {}",
+        affine.critical_dt(),
+        deformable.critical_dt()
+    );
+    p.loading.rigid_aggregates = true;
+    p.loading.affine_aggregates = false;
+    let rigid = Engine::new(&s, &p).unwrap();
+    assert!(affine.critical_dt() <= rigid.critical_dt());
 }
