@@ -14,18 +14,18 @@
 //! Affine aggregates (`loading.affine_aggregates`, a pseudo-rigid body in the sense of Cohen
 //! and Muncaster) keep every contact and bond inside the aggregate, computed by the contact
 //! phase like any other, but constrain the members to `x = c + R(theta) (I + eps) X`: a rigid
-//! motion plus a symmetric strain `eps` (exx, eyy, exy) in the body frame, `X` the member's
-//! offset at rest in the body's principal axes. The shear mode moves a point by
-//! `((1 + c) Y, (1 - c) X)` with `c = (Ixx - Iyy) / (Ixx + Iyy)` (I.. = sum m X X): the plain
-//! symmetric shear `(Y, X)` of an elongated body carries angular momentum, and this one does
-//! not, so translation, rotation and the three strain modes are orthogonal in the mass metric
-//! and each has its own generalised mass (`sum m X^2`, `sum m Y^2`, `sum m |mode|^2`). The
-//! strain is driven by
-//! the virtual work of the members' forces, internal ones included (that is the aggregate's
-//! stiffness), and damped locally like any degree of freedom. The particle-scale vibrations
-//! of the stiff aggregate lattice, which set the faithful time step, are gone; its stiffness
-//! is kept, in the affine (upper-bound) form. Strains are small, so the inertial coupling
-//! between rotation and strain that is of first order in the strain is left out.
+//! motion plus three strain modes in the body frame, `X` the member's offset at rest in the
+//! body's principal axes. The two stretches move a point by `(X, 0)` and `(0, Y)`; the shear
+//! mode by `((1 + c) Y, (1 - c) X)` with `c = (Ixx - Iyy) / (Ixx + Iyy)` (I.. = sum m X X):
+//! the plain symmetric shear `(Y, X)` of an elongated body carries angular momentum, and this
+//! one does not, so translation, rotation and the three strain modes are orthogonal in the
+//! mass metric and each has its own generalised mass (`sum m |mode|^2`). The strain is driven
+//! by the virtual work of the members' forces, internal ones included (that is the
+//! aggregate's stiffness), and damped locally like any degree of freedom. The particle-scale
+//! vibrations of the stiff aggregate lattice, which set the faithful time step, are gone; its
+//! stiffness is kept, in the affine (upper-bound) form. Strains are small, so the inertial
+//! coupling between rotation and strain that is of first order in the strain is left out.
+//! The amplitudes are kept in the order (exx, eyy, shear) everywhere.
 
 use super::{Engine, PARTICLE_CHUNK, integrate::damp};
 use crate::specimen::{Phase, Specimen};
@@ -65,7 +65,7 @@ pub(super) struct Bodies {
     /// Per body: theta at rest (its principal-axis angle for affine bodies, 0 for rigid ones);
     /// members' own rotation is theta - theta0.
     theta0: Vec<f64>,
-    /// Per body (affine): strain, strain rate and generalised masses of (exx, eyy, exy).
+    /// Per body (affine): amplitudes, rates and generalised masses of the three strain modes.
     pub strain: Vec<Strain>,
 }
 
@@ -280,8 +280,8 @@ impl Bodies {
         Ok(())
     }
 
-    /// An affine body's strain state: exx, eyy, exy and their rates, one entry per body
-    /// (all empty for rigid bodies).
+    /// An affine body's strain state: the amplitudes of its two stretches and its shear
+    /// mode, then their rates, one entry per body (all empty for rigid bodies).
     pub(super) fn strain_state(&self) -> [Vec<f64>; 6] {
         if !self.affine {
             return Default::default();

@@ -39,6 +39,58 @@ fn cluster() -> Specimen {
     s
 }
 
+/// The cluster and, last, the striker: a mortar disk left of the cluster's third row (row 2:
+/// y = 2 h, starting at x = 0), one radius above it, 0.1 R from contact (to be sent +x: an
+/// off-centre blow). Returns the specimen and the striker's height.
+fn struck_cluster() -> (Specimen, f64) {
+    let mut s = cluster();
+    let y_row2 = 2.0 * (2.0 * R) * 3f64.sqrt() / 2.0;
+    let y0 = y_row2 + R;
+    let xmin = s.particles.x.iter().cloned().fold(f64::MAX, f64::min);
+    s.particles
+        .x
+        .push(xmin - ((2.1 * R).powi(2) - R * R).sqrt());
+    s.particles.y.push(y0);
+    s.particles.radius.push(R);
+    s.particles.phase.push(Phase::Mortar);
+    s.particles.itz_layer.push(4);
+    s.particles.aggregate_id.push(-1);
+    (s, y0)
+}
+
+/// Appends three mortar disks in a row along y = 0 from x = `x0`, bonded to each other and
+/// (ITZ-1) the first to particle `anchor`.
+fn append_mortar_row(s: &mut Specimen, anchor: usize, x0: f64) {
+    let n0 = s.particles.len();
+    let row: Vec<(f64, f64)> = (0..3).map(|k| (x0 + 2.0 * k as f64 * R, 0.0)).collect();
+    let mut extra = specimen(&row, &[R, R, R], &[(0, 1), (1, 2)]);
+    s.particles.x.append(&mut extra.particles.x);
+    s.particles.y.append(&mut extra.particles.y);
+    s.particles.radius.append(&mut extra.particles.radius);
+    s.particles.phase.append(&mut extra.particles.phase);
+    s.particles.itz_layer.append(&mut extra.particles.itz_layer);
+    s.particles
+        .aggregate_id
+        .append(&mut extra.particles.aggregate_id);
+    s.bonds.i.push(anchor as u32);
+    s.bonds.j.push(n0 as u32);
+    s.bonds.class.push(ContactClass::Itz1);
+    for k in 0..2 {
+        s.bonds.i.push((n0 + k) as u32);
+        s.bonds.j.push((n0 + k + 1) as u32);
+        s.bonds.class.push(ContactClass::Mortar);
+    }
+}
+
+/// The test pipeline with real aggregate masses and aggregate bonds 10x stiffer than mortar.
+fn stiff_aggregates() -> itzdem::config::Pipeline {
+    let mut p = pipeline();
+    p.loading.aggregate_mass_scaling = 1.0;
+    p.materials.aggregate.bond_modulus_gpa = 10.0 * p.materials.mortar.bond_modulus_gpa;
+    p.materials.aggregate.linear_modulus_gpa = None;
+    p
+}
+
 fn momentum(e: &Engine) -> (f64, f64, f64) {
     let (mut px, mut py, mut l) = (0.0, 0.0, 0.0);
     for k in 0..e.num_particles() {
@@ -56,21 +108,8 @@ fn struck_rigid_cluster_conserves_momentum_and_stays_rigid() {
     let mut p = pipeline();
     p.loading.rigid_aggregates = true;
     p.loading.aggregate_mass_scaling = 1.0;
-    let mut s = cluster();
-    let n0 = s.particles.len();
-    // The striker: a mortar disk left of the cluster's third row (row 2: y = 2 h, starting at
-    // x = 0), one radius above it, 0.1 R from contact, moving +x: an off-centre blow.
-    let y_row2 = 2.0 * (2.0 * R) * 3f64.sqrt() / 2.0;
-    let y0 = y_row2 + R;
-    let xmin = s.particles.x.iter().cloned().fold(f64::MAX, f64::min);
-    s.particles
-        .x
-        .push(xmin - ((2.1 * R).powi(2) - R * R).sqrt());
-    s.particles.y.push(y0);
-    s.particles.radius.push(R);
-    s.particles.phase.push(Phase::Mortar);
-    s.particles.itz_layer.push(4);
-    s.particles.aggregate_id.push(-1);
+    let (s, y0) = struck_cluster();
+    let n0 = s.particles.len() - 1;
     let mut e = Engine::new(&s, &p).unwrap();
     assert_eq!(e.num_rigid_bodies(), 1);
     assert_eq!(e.num_contacts(), 0, "no contact inside the rigid cluster");
@@ -150,39 +189,11 @@ fn struck_rigid_cluster_conserves_momentum_and_stays_rigid() {
 fn rigid_aggregates_drop_their_springs_from_the_time_step() {
     // A row of mortar disks bonded to a rigid cluster; aggregate bonds 10x stiffer.
     let mut s = cluster();
-    let n0 = s.particles.len();
     let xmax = s.particles.x.iter().cloned().fold(f64::MIN, f64::max);
-    let mut extra = specimen(
-        &[
-            (xmax + 2.0 * R, 0.0),
-            (xmax + 4.0 * R, 0.0),
-            (xmax + 6.0 * R, 0.0),
-        ],
-        &[R, R, R],
-        &[(0, 1), (1, 2)],
-    );
-    s.particles.x.append(&mut extra.particles.x);
-    s.particles.y.append(&mut extra.particles.y);
-    s.particles.radius.append(&mut extra.particles.radius);
-    s.particles.phase.append(&mut extra.particles.phase);
-    s.particles.itz_layer.append(&mut extra.particles.itz_layer);
-    s.particles
-        .aggregate_id
-        .append(&mut extra.particles.aggregate_id);
-    let n_row = 3;
     // Bottom-right cluster disk (index 4, at y = 0) to the first row disk.
-    s.bonds.i.push(4);
-    s.bonds.j.push(n0 as u32);
-    s.bonds.class.push(ContactClass::Itz1);
-    for k in 0..n_row - 1 {
-        s.bonds.i.push((n0 + k) as u32);
-        s.bonds.j.push((n0 + k + 1) as u32);
-        s.bonds.class.push(ContactClass::Mortar);
-    }
-    let mut p = pipeline();
-    p.loading.aggregate_mass_scaling = 1.0;
-    p.materials.aggregate.bond_modulus_gpa = 10.0 * p.materials.mortar.bond_modulus_gpa;
-    p.materials.aggregate.linear_modulus_gpa = None;
+    append_mortar_row(&mut s, 4, xmax + 2.0 * R);
+    let n_row = 3;
+    let mut p = stiff_aggregates();
     let deformable = Engine::new(&s, &p).unwrap();
     p.loading.rigid_aggregates = true;
     let rigid = Engine::new(&s, &p).unwrap();
@@ -251,18 +262,8 @@ fn struck_affine_cluster_conserves_momentum_and_energy_and_stays_affine() {
     // energy with the default friction, rigid or affine).
     p.materials.mortar.friction = 0.0;
     p.materials.aggregate.friction = 0.0;
-    let mut s = cluster();
-    let n0 = s.particles.len();
-    let y0 = 2.0 * (2.0 * R) * 3f64.sqrt() / 2.0 + R;
-    let xmin = s.particles.x.iter().cloned().fold(f64::MAX, f64::min);
-    s.particles
-        .x
-        .push(xmin - ((2.1 * R).powi(2) - R * R).sqrt());
-    s.particles.y.push(y0);
-    s.particles.radius.push(R);
-    s.particles.phase.push(Phase::Mortar);
-    s.particles.itz_layer.push(4);
-    s.particles.aggregate_id.push(-1);
+    let (s, y0) = struck_cluster();
+    let n0 = s.particles.len() - 1;
     let x0 = s.particles.x.clone();
     let y0s = s.particles.y.clone();
     let mut e = Engine::new(&s, &p).unwrap();
@@ -348,30 +349,9 @@ fn affine_aggregates_keep_their_bonds_but_leave_the_time_step() {
         .filter(|&k| s.particles.y[k] == 0.0)
         .max_by(|&a, &b| s.particles.x[a].total_cmp(&s.particles.x[b]))
         .unwrap();
-    let row: Vec<(f64, f64)> = (1..=3)
-        .map(|k| (s.particles.x[corner] + 2.0 * k as f64 * R, 0.0))
-        .collect();
-    let mut extra = specimen(&row, &[R, R, R], &[(0, 1), (1, 2)]);
-    s.particles.x.append(&mut extra.particles.x);
-    s.particles.y.append(&mut extra.particles.y);
-    s.particles.radius.append(&mut extra.particles.radius);
-    s.particles.phase.append(&mut extra.particles.phase);
-    s.particles.itz_layer.append(&mut extra.particles.itz_layer);
-    s.particles
-        .aggregate_id
-        .append(&mut extra.particles.aggregate_id);
-    s.bonds.i.push(corner as u32);
-    s.bonds.j.push(n0 as u32);
-    s.bonds.class.push(ContactClass::Itz1);
-    for k in 0..2 {
-        s.bonds.i.push((n0 + k) as u32);
-        s.bonds.j.push((n0 + k + 1) as u32);
-        s.bonds.class.push(ContactClass::Mortar);
-    }
-    let mut p = pipeline();
-    p.loading.aggregate_mass_scaling = 1.0;
-    p.materials.aggregate.bond_modulus_gpa = 10.0 * p.materials.mortar.bond_modulus_gpa;
-    p.materials.aggregate.linear_modulus_gpa = None;
+    let x0 = s.particles.x[corner] + 2.0 * R;
+    append_mortar_row(&mut s, corner, x0);
+    let mut p = stiff_aggregates();
     let deformable = Engine::new(&s, &p).unwrap();
     p.loading.affine_aggregates = true;
     let affine = Engine::new(&s, &p).unwrap();
