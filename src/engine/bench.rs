@@ -310,7 +310,8 @@ pub struct BenchReport {
     pub stage_ms: [f64; 4],
     /// The run's time step (s): with ms/step it sets the simulated time per wall second.
     pub timestep: f64,
-    /// Rigid aggregates (0 unless `loading.rigid_aggregates`).
+    /// Aggregate bodies, rigid or affine (0 unless `loading.rigid_aggregates` or
+    /// `loading.affine_aggregates`); the JSON key keeps its name `rigid_bodies`.
     pub rigid_bodies: usize,
     /// The contact-loop build of the first variant ("avx2" or "portable").
     pub kernel: &'static str,

@@ -552,7 +552,8 @@ impl Engine {
     pub fn stage_seconds(&self) -> [f64; 4] {
         self.stage_seconds
     }
-    /// Number of rigid aggregates (0 when `loading.rigid_aggregates` is off).
+    /// Number of aggregate bodies, rigid or affine (0 when `loading.rigid_aggregates` and
+    /// `loading.affine_aggregates` are off).
     pub fn num_rigid_bodies(&self) -> usize {
         self.bodies.as_ref().map_or(0, |b| b.len())
     }
@@ -770,8 +771,8 @@ impl Engine {
     /// stored bond and shear forces with the linear normal force at the current gap.
     pub fn unbalanced_force_ratio(&self) -> f64 {
         let n = self.x.len();
-        // A rigid aggregate counts once, with its net force; its members' own (external
-        // contact) forces are not out of balance.
+        // A rigid or affine aggregate counts once, with its net force; its members' own
+        // forces are not out of balance (an affine body's strain modes are left out).
         let unbalanced: f64 = match &self.bodies {
             None => (0..n).map(|k| self.fx[k].hypot(self.fy[k])).sum::<f64>() / n as f64,
             Some(bd) => {

@@ -34,7 +34,7 @@ use rayon::prelude::*;
 /// `body_of` value of a particle that is not part of a rigid body.
 pub(super) const NO_BODY: u32 = u32::MAX;
 
-/// The rigid bodies and their members.
+/// The aggregate bodies (rigid or affine) and their members.
 #[derive(Debug, Clone, Default)]
 pub(super) struct Bodies {
     /// Per particle: its body, or `NO_BODY`.

@@ -3,8 +3,10 @@
 //! kb_n I` over its bonded and touching contacts; particles near the top or bottom also count
 //! one platen contact (`2 E* t`, its shear stiffness, lever arm R) so seating cannot go unstable.
 //! A rigid or affine aggregate counts as one body against its members' outer springs; an affine
-//! body's strain modes count too, each its generalised mass against `sum (k_n + k_s) |E_a L|^2`
-//! over its internal contacts (branch vector L at rest) and `|E_a X|^2` times the outer springs.
+//! body's strain modes count too: their generalised masses against an upper bound of their
+//! stiffness matrix, `sum (k_n + k_s) (E_a L).(E_b L)` over its internal contacts (branch vector
+//! L at rest) plus the outer springs times `(E_a X).(E_b X)`, through Gershgorin's bound on the
+//! largest eigenvalue.
 use super::rigid::{NO_BODY, Strain};
 use super::{Engine, FLAG_BONDED, THICKNESS};
 use crate::contact::{self, BondGeometry};

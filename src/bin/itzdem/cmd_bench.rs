@@ -136,7 +136,7 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             r.stage_ms[0], r.stage_ms[1], r.stage_ms[2], r.stage_ms[3]
         );
         println!(
-            "timestep {:.4e} s  rigid bodies {}  simulated {:.3} us per wall second  state digest {:016x}",
+            "timestep {:.4e} s  aggregate bodies {}  simulated {:.3} us per wall second  state digest {:016x}",
             r.timestep,
             r.rigid_bodies,
             1e6 * r.timestep / (1e-3 * r.ms_per_step),
