@@ -450,3 +450,21 @@ fn rigid_and_affine_aggregates_together_are_rejected() {
     }
     assert!(Pipeline::from_toml(&with("loading", "affine_aggregates", "true"), "ok.toml").is_ok());
 }
+
+#[test]
+fn subcycled_with_rigid_or_affine_aggregates_is_rejected() {
+    for other in ["rigid_aggregates", "affine_aggregates"] {
+        let text = with("loading", "subcycle_aggregates", "true").replacen(
+            &format!("{other} = false"),
+            &format!("{other} = true"),
+            1,
+        );
+        let msg = err_of(&text);
+        for part in ["case.toml", "loading.subcycle_aggregates", other] {
+            assert!(msg.contains(part), "{part:?} missing in: {msg}");
+        }
+    }
+    assert!(
+        Pipeline::from_toml(&with("loading", "subcycle_aggregates", "true"), "ok.toml").is_ok()
+    );
+}

@@ -281,6 +281,13 @@ pub struct LoadingConfig {
     /// `rigid_aggregates`.
     #[serde(default)]
     pub affine_aggregates: bool,
+    /// Subcycled aggregates (multi-rate stepping): the aggregate particles take several
+    /// substeps of their own stable time step within each step of the mortar's, against the
+    /// mortar particles moved linearly over the step; every contact and bond is computed as in
+    /// the faithful model, only less often where no aggregate particle is in it. Off by
+    /// default; not with `rigid_aggregates` or `affine_aggregates`.
+    #[serde(default)]
+    pub subcycle_aggregates: bool,
     /// Adaptive loading rate (off by default); see [`AdaptiveLoading`].
     #[serde(default)]
     pub adaptive: AdaptiveLoading,
@@ -328,6 +335,7 @@ impl Default for LoadingConfig {
             aggregate_mass_scaling: 1.0,
             rigid_aggregates: false,
             affine_aggregates: false,
+            subcycle_aggregates: false,
             adaptive: AdaptiveLoading::default(),
             stop_post_peak_fraction: default_stop(),
             max_strain: default_max_strain(),
@@ -507,6 +515,9 @@ impl Pipeline {
         }
         if l.affine_aggregates {
             v.push("affine_aggregates".to_string());
+        }
+        if l.subcycle_aggregates {
+            v.push("subcycle_aggregates".to_string());
         }
         if l.adaptive.enabled {
             v.push(if l.adaptive.base_after_breaks > 0 {

@@ -427,6 +427,14 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
             "false while loading.rigid_aggregates is true (an aggregate is rigid or affine)",
         ));
     }
+    if l.subcycle_aggregates && (l.rigid_aggregates || l.affine_aggregates) {
+        return Err(c.fail(
+            "loading.subcycle_aggregates",
+            true,
+            "false while loading.rigid_aggregates or loading.affine_aggregates is true \
+             (only deformable aggregates are subcycled)",
+        ));
+    }
     let a = &l.adaptive;
     c.range(
         "loading.adaptive.max_factor",

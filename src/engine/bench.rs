@@ -313,6 +313,8 @@ pub struct BenchReport {
     /// Aggregate bodies, rigid or affine (0 unless `loading.rigid_aggregates` or
     /// `loading.affine_aggregates`); the JSON key keeps its name `rigid_bodies`.
     pub rigid_bodies: usize,
+    /// Substeps of the aggregate particles per step (1 unless `loading.subcycle_aggregates`).
+    pub substeps: u32,
     /// The contact-loop build of the first variant ("avx2" or "portable").
     pub kernel: &'static str,
     /// Per variant, in the order given; the variants took turns in rounds of
@@ -392,7 +394,7 @@ pub fn run_bench(
         let contact0 = e.stage_seconds()[1];
         let r0 = Instant::now();
         for _ in 0..n {
-            contact_updates += e.num_contacts() as u64;
+            contact_updates += e.contact_updates_per_step() as u64;
             e.step()?;
         }
         let t = &mut timings[k];
@@ -423,6 +425,7 @@ pub fn run_bench(
         stage_ms: [per(0), per(1), per(2), per(3)],
         timestep: e.dt(),
         rigid_bodies: e.num_rigid_bodies(),
+        substeps: e.substeps(),
         kernel: variants[0].kernel.resolved(),
         variants: timings,
         state_digest: state_digest(&e),

@@ -79,6 +79,7 @@ impl Engine {
             cap_particle: self.caps.iter().map(|c| c.particle).collect(),
             cap_side: self.caps.iter().map(|c| c.side as u32).collect(),
             cap_gap: self.caps.iter().map(|c| c.gap).collect(),
+            substeps: if self.substeps > 1 { self.substeps } else { 0 },
             ..self.body_state()
         }
     }
@@ -273,7 +274,15 @@ impl Engine {
             force: (s.platen_force_bottom, s.platen_force_top),
             travel: s.platen_travel,
         };
-        e.dt = s.dt;
+        if s.substeps.max(1) != e.substeps {
+            return Err(bad(format!(
+                "the state has {} aggregate substeps per step, the pipeline {} \
+                 (loading.subcycle_aggregates)",
+                s.substeps.max(1),
+                e.substeps
+            )));
+        }
+        e.set_dt(s.dt);
         e.dt_critical = s.dt_critical;
         e.time = s.time;
         e.step = s.step;
@@ -436,6 +445,41 @@ mod tests {
         a.drain_breaks(&mut ea);
         b.drain_breaks(&mut eb);
         assert_eq!(ea, eb);
+    }
+
+    /// The same with subcycled aggregates (`loading.subcycle_aggregates`): the lattice's
+    /// aggregate particles bonded to each other with aggregate bonds (10x stiffer), so they
+    /// take substeps; a pipeline without the lever refuses the state.
+    #[test]
+    fn restored_subcycled_engine_continues_bit_for_bit() {
+        use crate::material::ContactClass;
+        let (mut s, mut lp) = lattice();
+        for k in 0..s.bonds.len() {
+            let agg = [s.bonds.i[k], s.bonds.j[k]]
+                .map(|q| s.particles.phase[q as usize] == Phase::Aggregate);
+            s.bonds.class[k] = match agg {
+                [true, true] => ContactClass::Aggregate,
+                [false, false] => ContactClass::Mortar,
+                _ => ContactClass::Itz1,
+            };
+        }
+        lp.pipeline.loading.subcycle_aggregates = true;
+        lp.pipeline.loading.aggregate_mass_scaling = 1.0;
+        let (mut a, mut b, state, _) = save_restore_continue(&s, &lp.pipeline);
+        assert!(a.substeps() > 1, "{} substeps", a.substeps());
+        assert_eq!(state.substeps, a.substeps());
+        assert!(a.bond_states().iter().any(|&st| st != 3), "bonds broke");
+        assert_eq!(a.save_state(), b.save_state());
+        let (mut ea, mut eb) = (Vec::new(), Vec::new());
+        a.drain_breaks(&mut ea);
+        b.drain_breaks(&mut eb);
+        assert_eq!(ea, eb);
+        lp.pipeline.loading.subcycle_aggregates = false;
+        let err = Engine::restore(&s, &lp.pipeline, &state).err().unwrap();
+        assert!(
+            err.to_string().contains("loading.subcycle_aggregates"),
+            "{err}"
+        );
     }
 
     /// Loads `s` under `p` past a neighbour rebuild and bond breaks, saves the state through

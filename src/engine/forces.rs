@@ -7,8 +7,9 @@
 //! adds later in a fixed order. No atomics, no shared accumulators, and the split never
 //! depends on the thread count. Bonds that fail are recorded per chunk; all of them are
 //! evaluated from the same particle state.
+use super::subcycle::{KIND_AGGREGATE, SubLists};
 use super::{BreakEvent, Engine, History, J_BONDED, J_INDEX, NO_BOND, PARTICLE_CHUNK, RawBreak};
-use super::{FLAG_BONDED, Isa, J_CLASS_SHIFT, THICKNESS};
+use super::{FLAG_BONDED, Isa, J_CLASS_SHIFT, J_SUBCYCLED, THICKNESS};
 use crate::contact::{self, BondGeometry, Increments};
 use crate::material::{ContactClass, ContactProps, N_CLASSES};
 
@@ -23,13 +24,20 @@ struct Inputs<'a> {
     contact_start: &'a [u32],
     /// First cross slot of each chunk.
     cross_start: &'a [u32],
-    /// Class properties and 1/kappa per class, padded to 8 so the 3-bit class indexes them
-    /// without a bounds check.
-    classes: &'a [ClassConsts; 8],
+    /// Class properties, 1/kappa and the time step per class, padded to 16 so the 4-bit class
+    /// field (class and subcycle flag) indexes them without a bounds check.
+    classes: &'a [ClassConsts; 16],
     /// Per contact strength factor, empty without strength scatter.
     strength: &'a [f64],
-    dt: f64,
     n: usize,
+    /// The substep pass: only the contacts with an aggregate particle in them, from these
+    /// lists (`loading.subcycle_aggregates`); `None` for the pass over every contact.
+    sub: Option<&'a SubLists>,
+    /// Per particle kind when subcycled (`subcycle::KIND_*`), else empty.
+    kind: &'a [u8],
+    /// In a substep: how far back along its velocity each mortar particle is from where the
+    /// step put it (s), `(m - k) dt / m` in substep k.
+    back: f64,
     /// Which build of [`chunk_body`] runs (the CPU has been checked).
     isa: Isa,
     /// Prefetch the j-side state of the contact [`PREFETCH_CONTACTS`] ahead.
@@ -42,6 +50,9 @@ struct ClassConsts {
     props: ContactProps,
     /// 1/kappa* and 1/kappa_bar (0 where a ratio is 0).
     inv_kappa: [f64; 2],
+    /// The time over which the contact's increments accumulate: the step, or the substep
+    /// for a subcycled contact (the relative displacement since it was last computed).
+    dt: f64,
 }
 
 /// Whether this CPU runs the AVX-512 builds ([`chunk_avx512`]: F and VL) and the AVX2 ones.
@@ -197,6 +208,15 @@ fn chunk_avx512(inp: &Inputs, q: usize, o: Outputs) {
 /// j-side prefetch: one build each, so the loop tests neither per contact.
 #[inline(always)]
 fn chunk_body(inp: &Inputs, q: usize, o: Outputs) {
+    if let Some(sub) = inp.sub {
+        match (inp.strength.is_empty(), inp.prefetch) {
+            (true, true) => chunk_sub_with::<false, true>(inp, sub, q, o),
+            (false, true) => chunk_sub_with::<true, true>(inp, sub, q, o),
+            (true, false) => chunk_sub_with::<false, false>(inp, sub, q, o),
+            (false, false) => chunk_sub_with::<true, false>(inp, sub, q, o),
+        }
+        return;
+    }
     match (inp.strength.is_empty(), inp.prefetch) {
         (true, true) => chunk_body_with::<false, true>(inp, q, o),
         (false, true) => chunk_body_with::<true, true>(inp, q, o),
@@ -215,15 +235,15 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: u
     // Every particle array cut to the same length n: the six j-side loads then share one
     // bounds check (`j < n`) instead of one each.
     let n = inp.n;
-    let (x, y, vx, vy, w, r) = (
-        &inp.x[..n],
-        &inp.y[..n],
-        &inp.vx[..n],
-        &inp.vy[..n],
-        &inp.w[..n],
-        &inp.r[..n],
-    );
-    let dt = inp.dt;
+    let side = JSide {
+        x: &inp.x[..n],
+        y: &inp.y[..n],
+        vx: &inp.vx[..n],
+        vy: &inp.vy[..n],
+        w: &inp.w[..n],
+        r: &inp.r[..n],
+    };
+    let (x, y, vx, vy, w, r) = (side.x, side.y, side.vx, side.vy, side.w, side.r);
     // j-side sums of in-chunk contacts arrive before their particle's own i-side contacts.
     // One interleaved local array (a power-of-two length, so the masked index needs no bounds
     // check) keeps each particle's three sums in one cache line.
@@ -238,7 +258,7 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: u
         let [fx0, fy0, tq0] = acc[li & MASK];
         let mut fi = [fx0, fy0];
         let mut ti = tq0;
-        let (xi, yi, vxi, vyi, wi, ri) = (x[i], y[i], vx[i], vy[i], w[i], r[i]);
+        let me = [x[i], y[i], vx[i], vy[i], w[i], r[i]];
         let a = inp.contact_start[i] as usize - c0;
         let b = inp.contact_start[i + 1] as usize - c0;
         for (k, (word, h)) in cj[a..b].iter().zip(&mut o.hist[a..b]).enumerate() {
@@ -247,79 +267,16 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: u
                 prefetch_j_side(inp, (ahead & J_INDEX) as usize);
             }
             let j = (*word & J_INDEX) as usize;
-            let rj = r[j];
-            let dx = x[j] - xi;
-            let dy = y[j] - yi;
-            let d = (dx * dx + dy * dy).sqrt();
-            let gap = d - ri - rj;
-            // The linear part's own gap, from its reference (0 unless installed overlapped).
-            let lgap = gap - h.g0;
-            let bonded = *word & J_BONDED != 0;
-            let (fxj, fyj, tj) = if !bonded && lgap >= 0.0 {
-                // Open unbonded contact: no force, no shear history.
-                h.fs = 0.0;
-                (0.0, 0.0, 0.0)
-            } else {
-                let inv = 1.0 / d;
-                let nx = dx * inv;
-                let ny = dy * inv;
-                let ai = ri + 0.5 * gap;
-                let aj = rj + 0.5 * gap;
-                let dvx = vx[j] - vxi;
-                let dvy = vy[j] - vyi;
-                let inc = Increments {
-                    dn: (dvx * nx + dvy * ny) * dt,
-                    ds: (-dvx * ny + dvy * nx - w[j] * aj - wi * ai) * dt,
-                    dtheta: (w[j] - wi) * dt,
-                };
-                let cls = &inp.classes[((*word >> J_CLASS_SHIFT) & 7) as usize];
-                let p = &cls.props;
-                // A compare and select: radii are never NaN, so this is `ri.min(rj)` without
-                // the NaN fix-up that `f64::min` costs.
-                let r_min = if ri < rj { ri } else { rj };
-                let inv_sum = 1.0 / (ri + rj);
-                let kn = contact::linear::normal_stiffness_with_reciprocal(
-                    p.linear_modulus,
-                    THICKNESS,
-                    r_min,
-                    inv_sum,
-                );
-                let ks = kn * cls.inv_kappa[0];
-                let mut fn_ = contact::linear::update(kn, ks, p.friction, lgap, inc.ds, &mut h.fs);
-                let mut fs = h.fs;
-                let mut m = 0.0;
-                if bonded {
-                    let g = BondGeometry::with_reciprocals(
-                        p,
-                        THICKNESS,
-                        r_min,
-                        inv_sum,
-                        cls.inv_kappa[1],
-                    );
-                    let c = c0 + a + k;
-                    let s = if SCATTER { inp.strength[c] } else { 1.0 };
-                    if let Some(failure) =
-                        contact::parallel_bond::update(p, &g, &inc, s, &mut h.bond)
-                    {
-                        // The bond flag is cleared after the loop (nothing reads it before).
-                        breaks.push(RawBreak {
-                            contact: c as u32,
-                            failure,
-                        });
-                    }
-                    fn_ += h.bond.fn_;
-                    fs += h.bond.fs;
-                    m = h.bond.m;
-                }
-                // Force on j: fn n + fs t with t = (-ny, nx); i gets the reaction. Torques per
-                // physics reference 1.2.
-                let fxj = fn_ * nx - fs * ny;
-                let fyj = fn_ * ny + fs * nx;
-                fi[0] -= fxj;
-                fi[1] -= fyj;
-                ti += -ai * fs - m;
-                (fxj, fyj, -aj * fs + m)
-            };
+            let (fxj, fyj, tj) = contact_pair::<SCATTER, false>(
+                inp,
+                &side,
+                &me,
+                *word,
+                h,
+                c0 + a + k,
+                (&mut fi, &mut ti),
+                breaks,
+            );
             if j < p1 {
                 let sum = &mut acc[(j - p0) & MASK];
                 sum[0] += fxj;
@@ -338,18 +295,225 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: u
     }
 }
 
+/// The j-side particle arrays of the contact loop, all cut to the same length n: the six
+/// j-side loads then share one bounds check (`j < n`) instead of one each.
+struct JSide<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    vx: &'a [f64],
+    vy: &'a [f64],
+    w: &'a [f64],
+    r: &'a [f64],
+}
+
+/// One contact (`word`, history `h`, index `c`) of particle i (`me`: x, y, vx, vy, omega, R):
+/// updates its history, adds the reaction on i to `fi` and `ti`, records a break, and returns
+/// the force and torque on j.
+/// `BACK`: a substep's pass, where a mortar particle j stands `inp.back` back along its
+/// velocity (the caller does the same for i in `me`).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn contact_pair<const SCATTER: bool, const BACK: bool>(
+    inp: &Inputs,
+    side: &JSide,
+    me: &[f64; 6],
+    word: u32,
+    h: &mut History,
+    c: usize,
+    (fi, ti): (&mut [f64; 2], &mut f64),
+    breaks: &mut Vec<RawBreak>,
+) -> (f64, f64, f64) {
+    let [xi, yi, vxi, vyi, wi, ri] = *me;
+    let JSide { x, y, vx, vy, w, r } = *side;
+    let j = (word & J_INDEX) as usize;
+    let rj = r[j];
+    let (xj, yj) = if BACK {
+        let b = if inp.kind[j] == KIND_AGGREGATE {
+            0.0
+        } else {
+            inp.back
+        };
+        (x[j] - b * vx[j], y[j] - b * vy[j])
+    } else {
+        (x[j], y[j])
+    };
+    let dx = xj - xi;
+    let dy = yj - yi;
+    let d = (dx * dx + dy * dy).sqrt();
+    let gap = d - ri - rj;
+    // The linear part's own gap, from its reference (0 unless installed overlapped).
+    let lgap = gap - h.g0;
+    let bonded = word & J_BONDED != 0;
+    if !bonded && lgap >= 0.0 {
+        // Open unbonded contact: no force, no shear history.
+        h.fs = 0.0;
+        return (0.0, 0.0, 0.0);
+    }
+    let inv = 1.0 / d;
+    let nx = dx * inv;
+    let ny = dy * inv;
+    let ai = ri + 0.5 * gap;
+    let aj = rj + 0.5 * gap;
+    let dvx = vx[j] - vxi;
+    let dvy = vy[j] - vyi;
+    let cls = &inp.classes[((word >> J_CLASS_SHIFT) & 15) as usize];
+    let dt = cls.dt;
+    let inc = Increments {
+        dn: (dvx * nx + dvy * ny) * dt,
+        ds: (-dvx * ny + dvy * nx - w[j] * aj - wi * ai) * dt,
+        dtheta: (w[j] - wi) * dt,
+    };
+    let p = &cls.props;
+    // A compare and select: radii are never NaN, so this is `ri.min(rj)` without the NaN
+    // fix-up that `f64::min` costs.
+    let r_min = if ri < rj { ri } else { rj };
+    let inv_sum = 1.0 / (ri + rj);
+    let kn = contact::linear::normal_stiffness_with_reciprocal(
+        p.linear_modulus,
+        THICKNESS,
+        r_min,
+        inv_sum,
+    );
+    let ks = kn * cls.inv_kappa[0];
+    let mut fn_ = contact::linear::update(kn, ks, p.friction, lgap, inc.ds, &mut h.fs);
+    let mut fs = h.fs;
+    let mut m = 0.0;
+    if bonded {
+        let g = BondGeometry::with_reciprocals(p, THICKNESS, r_min, inv_sum, cls.inv_kappa[1]);
+        let s = if SCATTER { inp.strength[c] } else { 1.0 };
+        if let Some(failure) = contact::parallel_bond::update(p, &g, &inc, s, &mut h.bond) {
+            // The bond flag is cleared after the loop (nothing reads it before).
+            breaks.push(RawBreak {
+                contact: c as u32,
+                failure,
+            });
+        }
+        fn_ += h.bond.fn_;
+        fs += h.bond.fs;
+        m = h.bond.m;
+    }
+    // Force on j: fn n + fs t with t = (-ny, nx); i gets the reaction. Torques per physics
+    // reference 1.2.
+    let fxj = fn_ * nx - fs * ny;
+    let fyj = fn_ * ny + fs * nx;
+    fi[0] -= fxj;
+    fi[1] -= fyj;
+    *ti += -ai * fs - m;
+    (fxj, fyj, -aj * fs + m)
+}
+
+/// A substep's pass over chunk `q` (`loading.subcycle_aggregates`): only the contacts with an
+/// aggregate particle in them, in contact order, from `sub`; the same law and sums as
+/// [`chunk_body_with`]. Writes the summed force of the chunk's aggregate particles only (the
+/// mortar keeps the step's), and each cross contact's j-side force into its own slot.
+#[inline(always)]
+fn chunk_sub_with<const SCATTER: bool, const PREFETCH: bool>(
+    inp: &Inputs,
+    sub: &SubLists,
+    q: usize,
+    o: Outputs,
+) {
+    let breaks = &mut o.breaks[0];
+    breaks.clear();
+    let p0 = q * PARTICLE_CHUNK;
+    let p1 = (p0 + PARTICLE_CHUNK).min(inp.n);
+    let c0 = inp.contact_start[p0] as usize;
+    let s0 = inp.cross_start[q] as usize;
+    let n = inp.n;
+    let side = JSide {
+        x: &inp.x[..n],
+        y: &inp.y[..n],
+        vx: &inp.vx[..n],
+        vy: &inp.vy[..n],
+        w: &inp.w[..n],
+        r: &inp.r[..n],
+    };
+    let mut acc = [[0.0f64; 3]; PARTICLE_CHUNK];
+    const MASK: usize = PARTICLE_CHUNK - 1;
+    let (e0, e1) = (sub.chunk[q] as usize, sub.chunk[q + 1] as usize);
+    let last = sub.contact.len().saturating_sub(1);
+    for e in e0..e1 {
+        let i = sub.entry[e] as usize;
+        let li = i - p0;
+        let [fx0, fy0, tq0] = acc[li & MASK];
+        let mut fi = [fx0, fy0];
+        let mut ti = tq0;
+        let (vxi, vyi) = (side.vx[i], side.vy[i]);
+        let b = if inp.kind[i] == KIND_AGGREGATE {
+            0.0
+        } else {
+            inp.back
+        };
+        let me = [
+            side.x[i] - b * vxi,
+            side.y[i] - b * vyi,
+            vxi,
+            vyi,
+            side.w[i],
+            side.r[i],
+        ];
+        for s in sub.start[e] as usize..sub.start[e + 1] as usize {
+            if PREFETCH {
+                let ahead = sub.contact[(s + PREFETCH_CONTACTS).min(last)] as usize;
+                if let Some(word) = o.cj.get(ahead.wrapping_sub(c0)) {
+                    prefetch_j_side(inp, (*word & J_INDEX) as usize);
+                }
+            }
+            let c = sub.contact[s] as usize;
+            let word = o.cj[c - c0];
+            let j = (word & J_INDEX) as usize;
+            let (fxj, fyj, tj) = contact_pair::<SCATTER, true>(
+                inp,
+                &side,
+                &me,
+                word,
+                &mut o.hist[c - c0],
+                c,
+                (&mut fi, &mut ti),
+                breaks,
+            );
+            if j < p1 {
+                let sum = &mut acc[(j - p0) & MASK];
+                sum[0] += fxj;
+                sum[1] += fyj;
+                sum[2] += tj;
+            } else {
+                o.out[sub.slot[s] as usize - s0] = [fxj, fyj, tj];
+            }
+        }
+        if inp.kind[i] == KIND_AGGREGATE {
+            o.fx[li] = fi[0];
+            o.fy[li] = fi[1];
+            o.tq[li] = ti;
+        }
+    }
+    for b in breaks.iter() {
+        o.cj[b.contact as usize - c0] &= !J_BONDED;
+    }
+}
+
 impl Engine {
     /// Computes all particle-particle contact forces for the current state: sums within a
     /// chunk into `fx, fy, torque`, j-side force and torque of cross-chunk contacts into their
     /// slots.
     pub(super) fn contact_forces(&mut self) {
+        self.contact_pass(None);
+    }
+
+    /// The pass over every contact (`substep` None) or substep k's pass over the contacts
+    /// with an aggregate particle in them (`loading.subcycle_aggregates`).
+    pub(super) fn contact_pass(&mut self, substep: Option<u32>) {
         let n = self.x.len();
-        // Slot 7 (no class) repeats class 0; the packed class is always below N_CLASSES.
+        // Slots 7 and 15 (no class) repeat class 0; the packed class is always below
+        // N_CLASSES. Slots 8-15 are the subcycled contacts, whose increments span a substep.
         let classes = std::array::from_fn(|c| {
+            let subcycled = c as u32 & J_SUBCYCLED != 0;
+            let c = c & 7;
             let c = if c < N_CLASSES { c } else { 0 };
             ClassConsts {
                 props: self.props[c],
                 inv_kappa: self.inv_kappa[c],
+                dt: if subcycled { self.sub_dt } else { self.dt },
             }
         });
         let inp = Inputs {
@@ -363,8 +527,10 @@ impl Engine {
             cross_start: &self.cross_start,
             classes: &classes,
             strength: &self.contact_strength,
-            dt: self.dt,
             n,
+            sub: substep.map(|_| &self.sub),
+            kind: &self.kind,
+            back: substep.map_or(0.0, |k| (self.substeps - k) as f64 * self.sub_dt),
             isa: self.kernel.isa(),
             prefetch: self.prefetch,
         };
@@ -443,7 +609,7 @@ impl Engine {
                 let spec = self.bond_pairs[bond as usize];
                 self.pending.push(BreakEvent {
                     step: self.step,
-                    time: self.time,
+                    time: self.time + self.sub_time,
                     bond,
                     i: spec[0],
                     j: spec[1],

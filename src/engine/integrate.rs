@@ -9,11 +9,11 @@ use rayon::prelude::*;
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Partial {
     /// Largest squared displacement since the last rebuild.
-    max_disp2: f64,
+    pub max_disp2: f64,
     /// Some particle moved more than `MAX_STEP_FRACTION` of its radius in one step.
-    too_fast: bool,
+    pub too_fast: bool,
     /// A non-finite value or a particle outside the domain was seen.
-    bad: bool,
+    pub bad: bool,
 }
 
 /// Local non-viscous damping of one component: `F - alpha |F| sign(v)`.
@@ -26,34 +26,37 @@ pub(super) fn damp(f: f64, v: f64, alpha: f64) -> f64 {
 }
 
 /// The constants of one integration step.
-struct StepConsts {
-    dt: f64,
-    alpha: f64,
-    dom: [f64; 4],
-    lim2: f64,
+pub(super) struct StepConsts {
+    pub dt: f64,
+    pub alpha: f64,
+    pub dom: [f64; 4],
+    pub lim2: f64,
 }
 
 /// One chunk's particle arrays, all of the same length, with their summed forces.
-struct Chunk<'a> {
-    x: &'a mut [f64],
-    y: &'a mut [f64],
-    th: &'a mut [f64],
-    vx: &'a mut [f64],
-    vy: &'a mut [f64],
-    w: &'a mut [f64],
-    f: [&'a [f64]; 3],
-    inv_m: &'a [f64],
-    inv_i: &'a [f64],
-    r: &'a [f64],
-    x_ref: &'a [f64],
-    y_ref: &'a [f64],
+pub(super) struct Chunk<'a> {
+    pub x: &'a mut [f64],
+    pub y: &'a mut [f64],
+    pub th: &'a mut [f64],
+    pub vx: &'a mut [f64],
+    pub vy: &'a mut [f64],
+    pub w: &'a mut [f64],
+    pub f: [&'a [f64]; 3],
+    pub inv_m: &'a [f64],
+    pub inv_i: &'a [f64],
+    pub r: &'a [f64],
+    pub x_ref: &'a [f64],
+    pub y_ref: &'a [f64],
+    /// Per particle time steps when the aggregates are subcycled (then `StepConsts::dt` is
+    /// unused), else empty.
+    pub step_dt: &'a [f64],
 }
 
 /// Damps, advances velocities and positions of one chunk and checks it, in the AVX2 build
 /// where the CPU has it (`isa`, checked at run time by the caller). The AVX-512 choice runs
 /// the AVX2 build here: an AVX-512 build of this loop measured no faster (full scale, two
 /// pairs of `bench --steps 600 [--avx2]`: 1.95 / 2.31 against 2.06 / 2.00 ms).
-fn advance(c: Chunk, s: &StepConsts, isa: Isa) -> Partial {
+pub(super) fn advance(c: Chunk, s: &StepConsts, isa: Isa) -> Partial {
     #[cfg(target_arch = "x86_64")]
     if isa != Isa::Portable {
         // SAFETY: `advance_avx2` needs only AVX2, and both wider choices are made only where
@@ -64,19 +67,30 @@ fn advance(c: Chunk, s: &StepConsts, isa: Isa) -> Partial {
         return unsafe { advance_avx2(c, s) };
     }
     let _ = isa;
-    advance_body(c, s)
+    advance_any(c, s)
+}
+
+/// [`advance_body`] with one time step for all, or per particle (subcycled aggregates).
+#[inline(always)]
+fn advance_any(c: Chunk, s: &StepConsts) -> Partial {
+    if c.step_dt.is_empty() {
+        advance_body::<false>(c, s)
+    } else {
+        advance_body::<true>(c, s)
+    }
 }
 
 /// [`advance_body`] compiled for AVX2, four particles per vector; no FMA, so the same bits.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn advance_avx2(c: Chunk, s: &StepConsts) -> Partial {
-    advance_body(c, s)
+    advance_any(c, s)
 }
 
-/// One element-wise pass, no branches, so the compiler runs it in vector lanes.
+/// One element-wise pass, no branches, so the compiler runs it in vector lanes. `PER_PARTICLE`:
+/// each particle's time step comes from `c.step_dt`.
 #[inline(always)]
-fn advance_body(c: Chunk, s: &StepConsts) -> Partial {
+fn advance_body<const PER_PARTICLE: bool>(c: Chunk, s: &StepConsts) -> Partial {
     let n = c.x.len();
     let (y, th, vx, vy, w) = (
         &mut c.y[..n],
@@ -88,7 +102,12 @@ fn advance_body(c: Chunk, s: &StepConsts) -> Partial {
     let (fx, fy, tq) = (&c.f[0][..n], &c.f[1][..n], &c.f[2][..n]);
     let (inv_m, inv_i, r) = (&c.inv_m[..n], &c.inv_i[..n], &c.r[..n]);
     let (x_ref, y_ref) = (&c.x_ref[..n], &c.y_ref[..n]);
-    let (dt, alpha, dom, lim2) = (s.dt, s.alpha, s.dom, s.lim2);
+    let step_dt = if PER_PARTICLE {
+        &c.step_dt[..n]
+    } else {
+        &c.step_dt[..0]
+    };
+    let (alpha, dom, lim2) = (s.alpha, s.dom, s.lim2);
     // The largest squared displacement as the maximum of its bits: for values >= 0 the order
     // of the bits is the order of the numbers, and an integer maximum vectorises.
     let mut max_bits = 0u64;
@@ -96,6 +115,7 @@ fn advance_body(c: Chunk, s: &StepConsts) -> Partial {
     let mut bad = false;
     for (k, x) in c.x.iter_mut().enumerate() {
         let (im, ii) = (inv_m[k], inv_i[k]);
+        let dt = if PER_PARTICLE { step_dt[k] } else { s.dt };
         vx[k] += dt * damp(fx[k], vx[k], alpha) * im;
         vy[k] += dt * damp(fy[k], vy[k], alpha) * im;
         w[k] += dt * damp(tq[k], w[k], alpha) * ii;
@@ -131,6 +151,8 @@ impl Engine {
         let r = &self.radius[..];
         let x_ref = &self.x_ref[..];
         let y_ref = &self.y_ref[..];
+        let step_dt = &self.step_dt[..];
+        let per_particle = !step_dt.is_empty();
         const C: usize = PARTICLE_CHUNK;
         let step = StepConsts {
             dt: self.dt,
@@ -192,6 +214,7 @@ impl Engine {
                     r: &r[p0..p1],
                     x_ref: &x_ref[p0..p1],
                     y_ref: &y_ref[p0..p1],
+                    step_dt: if per_particle { &step_dt[p0..p1] } else { &[] },
                 };
                 *part = advance(arrays, &step, isa);
             });
@@ -209,7 +232,7 @@ impl Engine {
     }
 
     /// Names the first offending particle and the likely cause (off the hot path).
-    fn diagnose(&self) -> Error {
+    pub(super) fn diagnose(&self) -> Error {
         let dom = self.domain;
         let advice = format!(
             "the time step ({:.3e} s, critical estimate {:.3e} s) is too large or the contact \

@@ -9,7 +9,8 @@
 //! bookkeeping -> gather, damping and integration (rayon over the same chunks; each particle
 //! adds the cross and platen slots it receives over a CSR adjacency in a fixed order) -> guard
 //! -> platen motion. No floating-point sum depends on the thread count, so the state is
-//! bitwise identical for any number of threads.
+//! bitwise identical for any number of threads. With `loading.subcycle_aggregates` the
+//! aggregate particles then take their further substeps (`subcycle.rs`).
 //!
 //! Time integration is the PFC centred-difference scheme (physics reference 3.1): contact
 //! increments use the half-step velocities, `v(t+dt/2) = v(t-dt/2) + dt (F + F_d)/m`,
@@ -22,6 +23,7 @@ mod forces;
 mod integrate;
 mod neighbors;
 mod rigid;
+mod subcycle;
 mod timestep;
 
 use crate::config::Pipeline;
@@ -45,10 +47,14 @@ const MAX_STEP_FRACTION: f64 = 0.05;
 
 /// Contact flag: the contact carries an intact parallel bond.
 const FLAG_BONDED: u8 = 1;
-/// Packed per-contact word of the hot loop: j in the low 28 bits, the contact class in the
-/// next 3, the intact-bond flag in the top bit (one 4-byte stream instead of pair, class, flags).
-const J_INDEX: u32 = (1 << 28) - 1;
-const J_CLASS_SHIFT: u32 = 28;
+/// Packed per-contact word of the hot loop: j in the low 27 bits, the contact class in the
+/// next 3, the subcycle flag (`J_SUBCYCLED`) above them, the intact-bond flag in the top bit
+/// (one 4-byte stream instead of pair, class, flags).
+const J_INDEX: u32 = (1 << 27) - 1;
+const J_CLASS_SHIFT: u32 = 27;
+/// Added to the class field of a contact with an aggregate particle in it when the aggregates
+/// are subcycled: its class constants then carry the substep (`loading.subcycle_aggregates`).
+const J_SUBCYCLED: u32 = 8;
 const J_BONDED: u32 = 1 << 31;
 /// Marker for "no bond" in `bond_of`.
 const NO_BOND: u32 = u32::MAX;
@@ -204,6 +210,18 @@ pub struct Engine {
     bond_rigid: Vec<bool>,
     /// Rigid aggregates (`loading.rigid_aggregates`).
     bodies: Option<rigid::Bodies>,
+    /// Substeps of the aggregate particles per step (`loading.subcycle_aggregates`; 1 = off).
+    substeps: u32,
+    /// `dt / substeps` (s).
+    sub_dt: f64,
+    /// Time into the step of the substep being computed (s; for break events).
+    sub_time: f64,
+    /// Per particle, when subcycled: mortar or aggregate (`subcycle::KIND_*`); else empty.
+    kind: Vec<u8>,
+    /// Per particle, when subcycled: its time step in the step's first pass; else empty.
+    step_dt: Vec<f64>,
+    /// What the substeps visit (built with the contact list).
+    sub: subcycle::SubLists,
 
     props: [ContactProps; N_CLASSES],
     /// Per class 1/kappa* and 1/kappa_bar (0 where a ratio is 0: no shear stiffness).
@@ -429,6 +447,12 @@ impl Engine {
             bond_sorted,
             bond_rigid,
             bodies,
+            substeps: 1,
+            sub_dt: 0.0,
+            sub_time: 0.0,
+            kind: Vec::new(),
+            step_dt: Vec::new(),
+            sub: subcycle::SubLists::default(),
             inv_kappa: props.map(|p| {
                 [
                     contact::linear::shear_stiffness(1.0, p.linear_stiffness_ratio),
@@ -468,13 +492,24 @@ impl Engine {
                 }
             }
         }
-        e.dt_critical = e.critical_timestep();
-        e.dt = p.loading.timestep_safety * e.dt_critical;
-        if !(e.dt > 0.0 && e.dt.is_finite()) {
+        let [dt_mortar, dt_aggregate] = e.critical_timesteps();
+        if p.loading.subcycle_aggregates && dt_mortar.is_finite() && dt_aggregate < dt_mortar {
+            // The step is the mortar's; the aggregate particles take as many substeps as
+            // their own estimate needs (the safety factor applies to both alike).
+            e.dt_critical = dt_mortar;
+            e.substeps = (dt_mortar / dt_aggregate).ceil().min(64.0) as u32;
+        } else {
+            e.dt_critical = dt_mortar.min(dt_aggregate);
+        }
+        if !(e.dt_critical > 0.0 && e.dt_critical.is_finite()) {
             return Err(Error::Specimen(format!(
                 "critical time step {} is not positive: check the moduli and densities",
                 e.dt_critical
             )));
+        }
+        e.set_dt(p.loading.timestep_safety * e.dt_critical);
+        if e.substeps > 1 {
+            e.index_contacts();
         }
         Ok(e)
     }
@@ -500,8 +535,16 @@ impl Engine {
         self.dt_critical
     }
     /// Overrides the time step (s). For experiments and tests; the safety factor is bypassed.
+    /// Subcycled aggregate particles keep their number of substeps per step.
     pub fn set_dt(&mut self, dt: f64) {
         self.dt = dt;
+        self.sub_dt = dt / self.substeps as f64;
+        self.refresh_step_sizes();
+    }
+    /// Substeps the aggregate particles take per step (1 unless
+    /// `loading.subcycle_aggregates` is on and the aggregate is the stiffer phase).
+    pub fn substeps(&self) -> u32 {
+        self.substeps
     }
     /// Sets particle `k`'s half-step velocities (m/s, rad/s). Used to drive particles
     /// kinematically (tests, experiments): the next step's contact increments use exactly these.
@@ -547,6 +590,11 @@ impl Engine {
     pub fn num_contacts(&self) -> usize {
         self.pairs.len()
     }
+    /// Contact computations per step: every contact once, and those with an aggregate
+    /// particle in them once more per further substep (`loading.subcycle_aggregates`).
+    pub fn contact_updates_per_step(&self) -> usize {
+        self.pairs.len() + (self.substeps as usize - 1) * self.sub.contact.len()
+    }
     /// Wall-clock seconds spent so far in (neighbour rebuilds, contact forces, platen contacts
     /// and break bookkeeping, gather and integration).
     pub fn stage_seconds(&self) -> [f64; 4] {
@@ -562,7 +610,8 @@ impl Engine {
         self.rebuilds
     }
 
-    /// One explicit step: contacts -> forces -> gather -> damping -> integrate -> platens.
+    /// One explicit step: contacts -> forces -> gather -> damping -> integrate -> the
+    /// aggregate's substeps (when subcycled) -> platens.
     pub fn step(&mut self) -> Result<()> {
         let t0 = Instant::now();
         if self.max_disp + self.platens.travel > 0.5 * self.skin {
@@ -587,6 +636,10 @@ impl Engine {
         {
             *acc += (b - a).as_secs_f64();
         }
+        for k in 1..self.substeps {
+            self.substep(k)?;
+        }
+        self.sub_time = 0.0;
         if self.platens.installed {
             let d = self.platens.velocity * self.dt;
             self.platens.bottom += d;

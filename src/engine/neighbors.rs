@@ -305,6 +305,7 @@ impl Engine {
         self.out.clear();
         self.out.resize(ns + self.walls.len(), [0.0; 3]);
 
+        self.index_subcycle();
         self.break_bufs.resize_with(chunks, Vec::new);
         self.partials
             .resize(n.div_ceil(PARTICLE_CHUNK), Partial::default());

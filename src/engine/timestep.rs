@@ -7,13 +7,17 @@
 //! stiffness matrix, `sum (k_n + k_s) (E_a L).(E_b L)` over its internal contacts (branch vector
 //! L at rest) plus the outer springs times `(E_a X).(E_b X)`, through Gershgorin's bound on the
 //! largest eigenvalue.
+//! The minimum is taken over the mortar and over the deformable aggregate particles apart, so
+//! that subcycled aggregates (`loading.subcycle_aggregates`) can take their own substep.
 use super::rigid::{NO_BODY, Strain};
 use super::{Engine, FLAG_BONDED, THICKNESS};
 use crate::contact::{self, BondGeometry};
 
 impl Engine {
-    /// The smallest per-particle critical time step (s), before the safety factor.
-    pub(super) fn critical_timestep(&self) -> f64 {
+    /// The smallest per-particle critical time step (s), before the safety factor, over the
+    /// mortar particles (and aggregate bodies) and over the deformable aggregate particles
+    /// (infinite where there are none); the step of the whole is the smaller one.
+    pub(super) fn critical_timesteps(&self) -> [f64; 2] {
         let n = self.x.len();
         let mut kt = vec![0.0f64; n];
         let mut kr = vec![0.0f64; n];
@@ -54,6 +58,8 @@ impl Engine {
         }
         let (_, _, ymin, ymax) = super::bbox(&self.x, &self.y, &self.radius);
         let mut dt = f64::INFINITY;
+        let mut dt_aggregate = f64::INFINITY;
+        let aggregate = crate::material::ContactClass::Aggregate as u8;
         for k in 0..n {
             let r = self.radius[k];
             if self.y[k] - r < ymin + self.skin || self.y[k] + r > ymax - self.skin {
@@ -70,12 +76,17 @@ impl Engine {
             {
                 continue; // counted with its body below
             }
+            let own = if self.particle_class[k] == aggregate {
+                &mut dt_aggregate
+            } else {
+                &mut dt
+            };
             if kt[k] > 0.0 {
-                dt = dt.min((self.mass[k] / kt[k]).sqrt());
+                *own = own.min((self.mass[k] / kt[k]).sqrt());
             }
             if kr[k] > 0.0 {
                 let r = self.radius[k];
-                dt = dt.min((0.5 * self.mass[k] * r * r / kr[k]).sqrt());
+                *own = own.min((0.5 * self.mass[k] * r * r / kr[k]).sqrt());
             }
         }
         if let Some(bd) = &self.bodies {
@@ -112,17 +123,18 @@ impl Engine {
                 }
             }
         }
-        if dt.is_finite() {
-            dt
+        if dt.is_finite() || dt_aggregate.is_finite() {
+            [dt, dt_aggregate]
         } else {
             // No contact anywhere: a lone particle against a platen is the stiffest case.
-            (0..n)
+            let lone = (0..n)
                 .map(|k| {
                     let p = &self.props[self.particle_class[k] as usize];
                     let kn = contact::wall::normal_stiffness(p.linear_modulus, THICKNESS);
                     (self.mass[k] / kn).sqrt()
                 })
-                .fold(f64::INFINITY, f64::min)
+                .fold(f64::INFINITY, f64::min);
+            [lone, f64::INFINITY]
         }
     }
 }

@@ -1,6 +1,6 @@
 //! Thread-count independence: 1,000 loaded steps of a synthetic specimen in which bonds break
 //! give bitwise-identical particle state, bond states and break events on 1 and 2 threads,
-//! with deformable, rigid and affine aggregates, and with scattered bond strengths; and the same
+//! with deformable, rigid, affine and subcycled aggregates, and with scattered bond strengths; and the same
 //! with the portable and the AVX2 build of the contact loop and the integration.
 use crate::common::pipeline;
 use itzdem::config::ItzPreset;
@@ -42,6 +42,7 @@ enum Aggregates {
     None,
     Rigid,
     Affine,
+    Subcycled,
 }
 
 fn run(threads: usize, agg: Aggregates, scatter: f64) -> State {
@@ -65,9 +66,15 @@ fn run_with(threads: usize, agg: Aggregates, scatter: f64, kernel: Kernel) -> St
             with_aggregates(&mut s);
             p.loading.rigid_aggregates = agg == Aggregates::Rigid;
             p.loading.affine_aggregates = agg == Aggregates::Affine;
+            p.loading.subcycle_aggregates = agg == Aggregates::Subcycled;
+            if agg == Aggregates::Subcycled {
+                // True aggregate masses, so the aggregate's bonds set a smaller time step.
+                p.loading.aggregate_mass_scaling = 1.0;
+            }
         }
         let mut e = Engine::new(&s, &p).unwrap();
         e.set_kernel(kernel);
+        assert_eq!(e.substeps() > 1, agg == Aggregates::Subcycled);
         e.install_platens();
         e.set_platen_velocity(2.0);
         let mut events = Vec::new();
@@ -110,6 +117,13 @@ fn one_and_two_threads_are_bitwise_identical_with_rigid_aggregates() {
 #[test]
 fn one_and_two_threads_are_bitwise_identical_with_affine_aggregates() {
     assert_thread_count_independent(Aggregates::Affine, 0.0);
+}
+
+#[test]
+fn one_and_two_threads_are_bitwise_identical_with_subcycled_aggregates() {
+    let events = assert_thread_count_independent(Aggregates::Subcycled, 0.0);
+    // Bonds with an aggregate particle in them break in the substeps, too.
+    assert!(events.iter().any(|e| e.class == ContactClass::Itz1));
 }
 
 #[test]

@@ -14,3 +14,4 @@ mod lattice;
 mod platen_cap;
 mod rigid;
 mod stiffness;
+mod subcycle;

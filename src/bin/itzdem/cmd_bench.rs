@@ -97,6 +97,7 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             "stage_ms": r.stage_ms,
             "timestep_s": r.timestep,
             "rigid_bodies": r.rigid_bodies,
+            "aggregate_substeps": r.substeps,
             "kernel": r.kernel,
             "prefetch": variants[0].prefetch,
             "state_digest": format!("{:016x}", r.state_digest),
@@ -136,9 +137,11 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             r.stage_ms[0], r.stage_ms[1], r.stage_ms[2], r.stage_ms[3]
         );
         println!(
-            "timestep {:.4e} s  aggregate bodies {}  simulated {:.3} us per wall second  state digest {:016x}",
+            "timestep {:.4e} s  aggregate bodies {}  aggregate substeps {}  simulated {:.3} us per wall \
+             second  state digest {:016x}",
             r.timestep,
             r.rigid_bodies,
+            r.substeps,
             1e6 * r.timestep / (1e-3 * r.ms_per_step),
             r.state_digest
         );

@@ -1,0 +1,249 @@
+//! Subcycled aggregates (`loading.subcycle_aggregates`): multi-rate central differences with a
+//! partition by particle (Belytschko, Yen and Mullen 1979; Smolinski, Sleith and Belytschko
+//! 1996). The step `dt` is the mortar's stable one; the aggregate particles, whose 10x stiffer
+//! bonds would set a step about 3x smaller, take `m` substeps of `dt / m` within it.
+//!
+//! One step from t to t + dt:
+//! 1. every contact is computed at t (a subcycled contact, one with an aggregate particle in
+//!    it, with the increments of the last substep; any other with those of the whole step);
+//! 2. every particle is damped and advanced: the mortar over `dt`, the aggregate over `dt / m`;
+//! 3. for each further substep k = 1..m-1: only the subcycled contacts are computed, with each
+//!    mortar particle where it is at t + k dt / m on its straight path of the step (its
+//!    velocity is held over the step: the linear interpolation of the mortar's displacement in
+//!    the schemes above), that is `(m - k) dt / m` back along its velocity from where step 2
+//!    put it; then the aggregate particles are advanced `dt / m`.
+//!
+//! Every contact and bond keeps the faithful law; a mortar particle sees the aggregate only
+//! at the start of the step. Each half is stable under its own time-step estimate.
+use super::integrate::{Chunk, Partial, StepConsts, advance};
+use super::{Engine, J_INDEX, MAX_STEP_FRACTION, PARTICLE_CHUNK};
+use crate::error::Result;
+use crate::material::ContactClass;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Particle kinds when subcycled: mortar (stepped over `dt`) and aggregate (over `dt / m`).
+pub(super) const KIND_MORTAR: u8 = 0;
+pub(super) const KIND_AGGREGATE: u8 = 1;
+/// `SubLists::slot` of a contact whose j lies in i's own chunk.
+const NO_SLOT: u32 = u32::MAX;
+
+/// What a substep visits, built with the contact list.
+#[derive(Debug, Default)]
+pub(super) struct SubLists {
+    /// Chunk q's entries: `chunk[q]..chunk[q + 1]`.
+    pub chunk: Vec<u32>,
+    /// Per entry: a particle of the chunk that is an aggregate particle or the first particle
+    /// of a subcycled contact, increasing.
+    pub entry: Vec<u32>,
+    /// Entry e's subcycled contacts (it is their first particle): `start[e]..start[e + 1]`.
+    pub start: Vec<u32>,
+    /// Contact indices, increasing.
+    pub contact: Vec<u32>,
+    /// Per listed contact: its cross slot, or `NO_SLOT`.
+    pub slot: Vec<u32>,
+    /// Chunk q's runs of consecutive aggregate particles, advanced in a substep:
+    /// `run_start[q]..run_start[q + 1]` into `runs` (`[first, end)` particle ranges).
+    pub run_start: Vec<u32>,
+    pub runs: Vec<[u32; 2]>,
+}
+
+impl Engine {
+    /// Particle kinds, the subcycle flag of each contact's packed word and the substep lists,
+    /// from the contact list (part of `index_contacts`; clears them when not subcycled).
+    pub(super) fn index_subcycle(&mut self) {
+        let n = self.x.len();
+        let s = &mut self.sub;
+        for v in [
+            &mut s.chunk,
+            &mut s.entry,
+            &mut s.start,
+            &mut s.contact,
+            &mut s.slot,
+            &mut s.run_start,
+        ] {
+            v.clear();
+        }
+        s.runs.clear();
+        self.kind.clear();
+        if self.substeps <= 1 {
+            self.refresh_step_sizes();
+            return;
+        }
+        let aggregate = ContactClass::Aggregate as u8;
+        self.kind.extend(self.particle_class.iter().map(|&c| {
+            if c == aggregate {
+                KIND_AGGREGATE
+            } else {
+                KIND_MORTAR
+            }
+        }));
+        let kind = &self.kind;
+        let chunks = n.div_ceil(PARTICLE_CHUNK);
+        for q in 0..chunks {
+            s.chunk.push(s.entry.len() as u32);
+            s.run_start.push(s.runs.len() as u32);
+            let p0 = q * PARTICLE_CHUNK;
+            let p1 = (p0 + PARTICLE_CHUNK).min(n);
+            let mut slot = self.cross_start[q];
+            for i in p0..p1 {
+                let first = s.contact.len();
+                for c in self.contact_start[i] as usize..self.contact_start[i + 1] as usize {
+                    let j = self.pairs[c][1] as usize;
+                    let cross = j >= p1;
+                    if kind[i] == KIND_AGGREGATE || kind[j] == KIND_AGGREGATE {
+                        s.contact.push(c as u32);
+                        s.slot.push(if cross { slot } else { NO_SLOT });
+                        self.cj[c] |= super::J_SUBCYCLED << super::J_CLASS_SHIFT;
+                    }
+                    if cross {
+                        slot += 1;
+                    }
+                }
+                if kind[i] == KIND_AGGREGATE || s.contact.len() > first {
+                    s.entry.push(i as u32);
+                    s.start.push(first as u32);
+                }
+                if kind[i] == KIND_AGGREGATE {
+                    match s.runs.last_mut() {
+                        Some(run) if run[1] == i as u32 && i != p0 => run[1] += 1,
+                        _ => s.runs.push([i as u32, i as u32 + 1]),
+                    }
+                }
+            }
+        }
+        s.chunk.push(s.entry.len() as u32);
+        s.start.push(s.contact.len() as u32);
+        s.run_start.push(s.runs.len() as u32);
+        debug_assert!(
+            s.contact
+                .iter()
+                .all(|&c| (self.cj[c as usize] & J_INDEX) < n as u32)
+        );
+        self.refresh_step_sizes();
+    }
+
+    /// The per-particle time step of a step's first pass (empty when not subcycled): the
+    /// substep for the aggregate, the step for the mortar.
+    pub(super) fn refresh_step_sizes(&mut self) {
+        let (dt, sub) = (self.dt, self.sub_dt);
+        self.step_dt.clear();
+        self.step_dt.extend(
+            self.kind
+                .iter()
+                .map(|&k| if k == KIND_AGGREGATE { sub } else { dt }),
+        );
+    }
+
+    /// Substep `k` (1..substeps) of the step: the subcycled contacts, their breaks, and the
+    /// aggregate particles advanced by a substep.
+    pub(super) fn substep(&mut self, k: u32) -> Result<()> {
+        self.sub_time = k as f64 * self.sub_dt;
+        let t0 = Instant::now();
+        self.contact_pass(Some(k));
+        let t1 = Instant::now();
+        self.resolve_breaks();
+        let t2 = Instant::now();
+        self.integrate_substep()?;
+        let t3 = Instant::now();
+        for (acc, (a, b)) in self.stage_seconds[1..]
+            .iter_mut()
+            .zip([(t0, t1), (t1, t2), (t2, t3)])
+        {
+            *acc += (b - a).as_secs_f64();
+        }
+        Ok(())
+    }
+
+    /// Gathers, damps and advances the aggregate particles over a substep; the same checks as
+    /// the full integration.
+    fn integrate_substep(&mut self) -> Result<()> {
+        let sub = &self.sub;
+        let adj_start = &self.adj_start[..];
+        let adj = &self.adj[..];
+        let out = &self.out[..];
+        let inv_m = &self.inv_mass[..];
+        let inv_i = &self.inv_inertia[..];
+        let r = &self.radius[..];
+        let x_ref = &self.x_ref[..];
+        let y_ref = &self.y_ref[..];
+        let consts = StepConsts {
+            dt: self.sub_dt,
+            alpha: self.damping,
+            dom: self.domain,
+            lim2: MAX_STEP_FRACTION * MAX_STEP_FRACTION,
+        };
+        let isa = self.kernel.isa();
+        const C: usize = PARTICLE_CHUNK;
+        (
+            (
+                self.x.par_chunks_mut(C),
+                self.y.par_chunks_mut(C),
+                self.theta.par_chunks_mut(C),
+                self.vx.par_chunks_mut(C),
+                self.vy.par_chunks_mut(C),
+                self.omega.par_chunks_mut(C),
+            ),
+            (
+                self.fx.par_chunks_mut(C),
+                self.fy.par_chunks_mut(C),
+                self.torque.par_chunks_mut(C),
+                self.partials.par_iter_mut(),
+            ),
+        )
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(q, ((x, y, th, vx, vy, w), (fx, fy, tq, part)))| {
+                let p0 = q * C;
+                let runs = &sub.runs[sub.run_start[q] as usize..sub.run_start[q + 1] as usize];
+                let mut acc = Partial::default();
+                for &[a, b] in runs {
+                    let (a, b) = (a as usize, b as usize);
+                    let (ka, kb) = (a - p0, b - p0);
+                    // The substep's in-chunk sums are in place; add the cross and platen slots.
+                    for p in a..b {
+                        let (s0, s1) = (adj_start[p] as usize, adj_start[p + 1] as usize);
+                        let k = p - p0;
+                        for &e in &adj[s0..s1] {
+                            let o = &out[e as usize];
+                            fx[k] += o[0];
+                            fy[k] += o[1];
+                            tq[k] += o[2];
+                        }
+                    }
+                    let run = Chunk {
+                        x: &mut x[ka..kb],
+                        y: &mut y[ka..kb],
+                        th: &mut th[ka..kb],
+                        vx: &mut vx[ka..kb],
+                        vy: &mut vy[ka..kb],
+                        w: &mut w[ka..kb],
+                        f: [&fx[ka..kb], &fy[ka..kb], &tq[ka..kb]],
+                        inv_m: &inv_m[a..b],
+                        inv_i: &inv_i[a..b],
+                        r: &r[a..b],
+                        x_ref: &x_ref[a..b],
+                        y_ref: &y_ref[a..b],
+                        step_dt: &[],
+                    };
+                    let got = advance(run, &consts, isa);
+                    acc.max_disp2 = acc.max_disp2.max(got.max_disp2);
+                    acc.too_fast |= got.too_fast;
+                    acc.bad |= got.bad;
+                }
+                *part = acc;
+            });
+        let mut max_disp2 = 0.0f64;
+        let mut bad = false;
+        for p in &self.partials {
+            max_disp2 = max_disp2.max(p.max_disp2);
+            bad |= p.bad || p.too_fast;
+        }
+        // The step's first pass saw every particle; the aggregate's only went further.
+        self.max_disp = self.max_disp.max(max_disp2.sqrt());
+        if bad {
+            return Err(self.diagnose());
+        }
+        Ok(())
+    }
+}

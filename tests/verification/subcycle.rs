@@ -1,0 +1,173 @@
+//! Subcycled aggregates (`loading.subcycle_aggregates`: the aggregate particles take substeps
+//! of their own stable time step within each step of the mortar's).
+//!
+//! * Bond law through the substeps: aggregate disks A0-A1 (aggregate bond) and a mortar disk
+//!   M2 bonded to A1 (ITZ-1 bond), A0 and A1 held, M2 pulled at constant v. The ITZ-1 bond
+//!   elongates at v whether it is computed in a step's first pass or in a substep (against M2
+//!   on its straight path), so it breaks in tension at `F = sigma_c 2 R t` (within 0.5 %) at
+//!   the time `F / (k_n A v)` (within one substep, with the half-step offset of the leapfrog).
+//!   A substep that counted the whole step's displacement, or a contact computed only once per
+//!   step, would break it about m times too early or too late.
+//! * Undamped dynamics: a randomly excited two-phase hexagonal patch (one half aggregate, 10x
+//!   stiffer bonds) keeps its energy: the mean of `KE + U` over the last 500 of 10,000 steps
+//!   within 1 % of that over the first 500, at a step 2.5x the faithful one and 3 substeps.
+//! * Thread-count independence: `determinism.rs`; checkpoints: `src/engine/checkpoint.rs`.
+use crate::common::{hex_patch, mortar, pipeline, rel, specimen};
+use itzdem::engine::{Engine, FailureMode};
+use itzdem::material::ContactClass;
+use itzdem::specimen::{Phase, Specimen};
+
+const R: f64 = 0.2e-3;
+
+/// Marks particle `k` of `s` as a member of aggregate 0.
+fn make_aggregate(s: &mut Specimen, k: usize) {
+    s.particles.phase[k] = Phase::Aggregate;
+    s.particles.itz_layer[k] = 0;
+    s.particles.aggregate_id[k] = 0;
+}
+
+/// Bond classes from the phases: aggregate inside, ITZ-1 across, mortar elsewhere.
+fn classify(s: &mut Specimen) {
+    for b in 0..s.bonds.len() {
+        let agg =
+            [s.bonds.i[b], s.bonds.j[b]].map(|k| s.particles.phase[k as usize] == Phase::Aggregate);
+        s.bonds.class[b] = match agg {
+            [true, true] => ContactClass::Aggregate,
+            [false, false] => ContactClass::Mortar,
+            _ => ContactClass::Itz1,
+        };
+    }
+}
+
+#[test]
+fn itz_bond_breaks_at_the_predicted_force_and_time_through_the_substeps() {
+    let mut p = pipeline();
+    p.loading.subcycle_aggregates = true;
+    p.loading.aggregate_mass_scaling = 1.0;
+    let m = mortar(&p); // ITZ preset `none`: the ITZ-1 bond has the mortar's properties
+    let mut s = specimen(
+        &[(0.0, 0.0), (2.0 * R, 0.0), (4.0 * R, 0.0)],
+        &[R, R, R],
+        &[(0, 1), (1, 2)],
+    );
+    make_aggregate(&mut s, 0);
+    make_aggregate(&mut s, 1);
+    classify(&mut s);
+    let mut e = Engine::new(&s, &p).unwrap();
+    let substeps = e.substeps();
+    assert!(substeps >= 3, "{substeps} substeps");
+    let sub_dt = e.dt() / substeps as f64;
+    let area = 2.0 * R;
+    let f_t = m.tensile_strength * area;
+    let kn_a = m.bond_modulus / (2.0 * R) * area;
+    let stretch = f_t / kn_a; // elongation at the break
+    // About 2,000 substeps to the break.
+    let v = stretch / (2000.0 * sub_dt);
+    e.fix_velocity(0, 0.0, 0.0, 0.0);
+    e.fix_velocity(1, 0.0, 0.0, 0.0);
+    e.fix_velocity(2, v, 0.0, 0.0);
+    let mut events = Vec::new();
+    let mut before = e.bond_force(1);
+    for _ in 0..10_000 {
+        e.step().unwrap();
+        e.drain_breaks(&mut events);
+        if !events.is_empty() {
+            break;
+        }
+        before = e.bond_force(1);
+    }
+    let ev = events.first().expect("the ITZ-1 bond breaks");
+    assert_eq!(ev.bond, 1);
+    assert_eq!(ev.class, ContactClass::Itz1);
+    assert_eq!(ev.mode, FailureMode::Tensile);
+    assert!(
+        rel(ev.sigma, m.tensile_strength) < 5e-3,
+        "sigma {}",
+        ev.sigma
+    );
+    // The last force seen at a step's end, at most one step before the break.
+    assert!(
+        -before.fn_ < f_t && rel(-before.fn_, f_t) < 5e-3 * substeps as f64,
+        "force before the break {} against {f_t}",
+        -before.fn_
+    );
+    // A contact computed at time tau has taken the increments up to tau + dt_sub (the
+    // half-step velocities of the leapfrog): it breaks at the first substep with
+    // v (tau + dt_sub) >= F / (k_n A).
+    let expected = stretch / v - sub_dt;
+    println!(
+        "{substeps} substeps; break at {:.6e} s against {expected:.6e} s (substep {sub_dt:.3e} \
+         s), sigma {:.6e} against {:.6e} Pa",
+        ev.time, ev.sigma, m.tensile_strength
+    );
+    assert!(
+        (ev.time - expected).abs() <= 1.0001 * sub_dt,
+        "break at {:.6e} s, expected {expected:.6e} s (substep {sub_dt:.3e} s)",
+        ev.time
+    );
+    // Not at a step boundary only: the substeps' times are reported.
+    assert!(e.bond_states()[0] == 3, "the aggregate bond holds");
+}
+
+/// Mean of `KE + U` over the first and the last `window` of `steps` steps of a randomly
+/// excited, undamped two-phase hex patch at time-step safety `safety`, with or without the
+/// subcycling; also the engine's step and substeps.
+fn two_phase_energy(subcycle: bool, safety: f64, steps: usize) -> (f64, f64, f64, u32) {
+    let mut p = pipeline();
+    p.loading.timestep_safety = safety;
+    p.loading.subcycle_aggregates = subcycle;
+    p.loading.aggregate_mass_scaling = 1.0;
+    let (cols, rows) = (10, 10);
+    let mut s = hex_patch(cols, rows, R, 2.0 * R * (1.0 + 1e-3));
+    for k in 0..s.particles.len() {
+        if k % cols < cols / 2 {
+            make_aggregate(&mut s, k);
+        }
+    }
+    classify(&mut s);
+    let mut e = Engine::new(&s, &p).unwrap();
+    let n = e.num_particles();
+    let mut seed = 12345u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    for k in 0..n {
+        e.set_velocity(k, 1e-3 * rnd(), 1e-3 * rnd(), 5.0 * rnd());
+    }
+    let window = 500;
+    let (mut first, mut last) = (0.0, 0.0);
+    for step in 0..steps {
+        e.step().unwrap();
+        let en = e.kinetic_energy() + e.strain_energy();
+        if step < window {
+            first += en / window as f64;
+        } else if step >= steps - window {
+            last += en / window as f64;
+        }
+    }
+    assert!(e.bond_states().iter().all(|&b| b == 3));
+    (first, last, e.dt(), e.substeps())
+}
+
+#[test]
+fn undamped_two_phase_patch_keeps_its_energy_when_subcycled() {
+    let (first, last, dt, substeps) = two_phase_energy(true, 0.8, 10_000);
+    let (f0, l0, dt0, one) = two_phase_energy(false, 0.8, 10_000);
+    println!(
+        "subcycled: step {dt:.3e} s, {substeps} substeps, energy {first:.5e} -> {last:.5e} J; \
+         faithful: step {dt0:.3e} s, {f0:.5e} -> {l0:.5e} J"
+    );
+    assert_eq!(one, 1);
+    assert_eq!(substeps, 3, "substeps");
+    assert!(dt > 2.5 * dt0, "step {dt:.3e} against {dt0:.3e} s");
+    assert!(
+        rel(last, first) < 0.01,
+        "energy {first:.4e} -> {last:.4e} J"
+    );
+    // The faithful scheme for scale (same measure, same start).
+    assert!(rel(l0, f0) < 0.01, "faithful energy {f0:.4e} -> {l0:.4e} J");
+    assert!(rel(first, f0) < 0.02, "{first:.4e} against {f0:.4e} J");
+}
