@@ -234,15 +234,7 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: u
     let c0 = inp.contact_start[p0] as usize;
     // Every particle array cut to the same length n: the six j-side loads then share one
     // bounds check (`j < n`) instead of one each.
-    let n = inp.n;
-    let side = JSide {
-        x: &inp.x[..n],
-        y: &inp.y[..n],
-        vx: &inp.vx[..n],
-        vy: &inp.vy[..n],
-        w: &inp.w[..n],
-        r: &inp.r[..n],
-    };
+    let side = JSide::of(inp);
     let (x, y, vx, vy, w, r) = (side.x, side.y, side.vx, side.vy, side.w, side.r);
     // j-side sums of in-chunk contacts arrive before their particle's own i-side contacts.
     // One interleaved local array (a power-of-two length, so the masked index needs no bounds
@@ -304,6 +296,20 @@ struct JSide<'a> {
     vy: &'a [f64],
     w: &'a [f64],
     r: &'a [f64],
+}
+
+impl<'a> JSide<'a> {
+    fn of(inp: &Inputs<'a>) -> JSide<'a> {
+        let n = inp.n;
+        JSide {
+            x: &inp.x[..n],
+            y: &inp.y[..n],
+            vx: &inp.vx[..n],
+            vy: &inp.vy[..n],
+            w: &inp.w[..n],
+            r: &inp.r[..n],
+        }
+    }
 }
 
 /// One contact (`word`, history `h`, index `c`) of particle i (`me`: x, y, vx, vy, omega, R):
@@ -419,15 +425,7 @@ fn chunk_sub_with<const SCATTER: bool, const PREFETCH: bool>(
     let p1 = (p0 + PARTICLE_CHUNK).min(inp.n);
     let c0 = inp.contact_start[p0] as usize;
     let s0 = inp.cross_start[q] as usize;
-    let n = inp.n;
-    let side = JSide {
-        x: &inp.x[..n],
-        y: &inp.y[..n],
-        vx: &inp.vx[..n],
-        vy: &inp.vy[..n],
-        w: &inp.w[..n],
-        r: &inp.r[..n],
-    };
+    let side = JSide::of(inp);
     let mut acc = [[0.0f64; 3]; PARTICLE_CHUNK];
     const MASK: usize = PARTICLE_CHUNK - 1;
     let (e0, e1) = (sub.chunk[q] as usize, sub.chunk[q + 1] as usize);

@@ -140,6 +140,69 @@ fn advance_body<const PER_PARTICLE: bool>(c: Chunk, s: &StepConsts) -> Partial {
     }
 }
 
+/// One particle chunk's state and force sums, for the per-chunk passes.
+pub(super) struct ChunkMut<'a> {
+    pub x: &'a mut [f64],
+    pub y: &'a mut [f64],
+    pub th: &'a mut [f64],
+    pub vx: &'a mut [f64],
+    pub vy: &'a mut [f64],
+    pub w: &'a mut [f64],
+    pub fx: &'a mut [f64],
+    pub fy: &'a mut [f64],
+    pub tq: &'a mut [f64],
+}
+
+/// Runs `pass(q, chunk q)` over the fixed particle chunks in parallel and reduces their
+/// partials: the largest squared displacement since the rebuild, and whether any particle was
+/// bad or too fast (maxima and ors only, so the result never depends on the thread count).
+pub(super) fn chunk_pass(
+    s: ChunkMut,
+    partials: &mut [Partial],
+    pass: impl Fn(usize, ChunkMut) -> Partial + Sync + Send,
+) -> (f64, bool) {
+    const C: usize = PARTICLE_CHUNK;
+    (
+        (
+            s.x.par_chunks_mut(C),
+            s.y.par_chunks_mut(C),
+            s.th.par_chunks_mut(C),
+            s.vx.par_chunks_mut(C),
+            s.vy.par_chunks_mut(C),
+            s.w.par_chunks_mut(C),
+        ),
+        (
+            s.fx.par_chunks_mut(C),
+            s.fy.par_chunks_mut(C),
+            s.tq.par_chunks_mut(C),
+            partials.par_iter_mut(),
+        ),
+    )
+        .into_par_iter()
+        .enumerate()
+        .for_each(|(q, ((x, y, th, vx, vy, w), (fx, fy, tq, part)))| {
+            let c = ChunkMut {
+                x,
+                y,
+                th,
+                vx,
+                vy,
+                w,
+                fx,
+                fy,
+                tq,
+            };
+            *part = pass(q, c);
+        });
+    let mut max_disp2 = 0.0f64;
+    let mut bad = false;
+    for p in partials.iter() {
+        max_disp2 = max_disp2.max(p.max_disp2);
+        bad |= p.bad || p.too_fast;
+    }
+    (max_disp2, bad)
+}
+
 impl Engine {
     /// Sums contact forces per particle, damps, and advances velocities and positions.
     pub(super) fn gather_integrate(&mut self) -> Result<()> {
@@ -161,25 +224,31 @@ impl Engine {
             lim2: MAX_STEP_FRACTION * MAX_STEP_FRACTION,
         };
         let isa = self.kernel.isa();
-        (
-            (
-                self.x.par_chunks_mut(C),
-                self.y.par_chunks_mut(C),
-                self.theta.par_chunks_mut(C),
-                self.vx.par_chunks_mut(C),
-                self.vy.par_chunks_mut(C),
-                self.omega.par_chunks_mut(C),
-            ),
-            (
-                self.fx.par_chunks_mut(C),
-                self.fy.par_chunks_mut(C),
-                self.torque.par_chunks_mut(C),
-                self.partials.par_iter_mut(),
-            ),
-        )
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(chunk, ((x, y, th, vx, vy, w), (fxs, fys, tqs, part)))| {
+        let (max_disp2, bad) = chunk_pass(
+            ChunkMut {
+                x: &mut self.x,
+                y: &mut self.y,
+                th: &mut self.theta,
+                vx: &mut self.vx,
+                vy: &mut self.vy,
+                w: &mut self.omega,
+                fx: &mut self.fx,
+                fy: &mut self.fy,
+                tq: &mut self.torque,
+            },
+            &mut self.partials,
+            |chunk, c| {
+                let ChunkMut {
+                    x,
+                    y,
+                    th,
+                    vx,
+                    vy,
+                    w,
+                    fx: fxs,
+                    fy: fys,
+                    tq: tqs,
+                } = c;
                 let p0 = chunk * C;
                 let p1 = p0 + x.len();
                 // The in-chunk sums came from the contact phase; add the cross and platen
@@ -216,14 +285,9 @@ impl Engine {
                     y_ref: &y_ref[p0..p1],
                     step_dt: if per_particle { &step_dt[p0..p1] } else { &[] },
                 };
-                *part = advance(arrays, &step, isa);
-            });
-        let mut max_disp2 = 0.0f64;
-        let mut bad = false;
-        for p in &self.partials {
-            max_disp2 = max_disp2.max(p.max_disp2);
-            bad |= p.bad || p.too_fast;
-        }
+                advance(arrays, &step, isa)
+            },
+        );
         self.max_disp = max_disp2.sqrt();
         if bad {
             return Err(self.diagnose());

@@ -14,12 +14,13 @@
 //!    put it; then the aggregate particles are advanced `dt / m`.
 //!
 //! Every contact and bond keeps the faithful law; a mortar particle sees the aggregate only
-//! at the start of the step. Each half is stable under its own time-step estimate.
-use super::integrate::{Chunk, Partial, StepConsts, advance};
+//! at the start of the step. Each half is stable under its own time-step estimate. Platen
+//! contacts are computed once per step, like the mortar's (the aggregate keeps 1 mm from the
+//! platens; a particle of it that touched one would feel that force over the substeps).
+use super::integrate::{Chunk, ChunkMut, Partial, StepConsts, advance, chunk_pass};
 use super::{Engine, J_INDEX, MAX_STEP_FRACTION, PARTICLE_CHUNK};
 use crate::error::Result;
 use crate::material::ContactClass;
-use rayon::prelude::*;
 use std::time::Instant;
 
 /// Particle kinds when subcycled: mortar (stepped over `dt`) and aggregate (over `dt / m`).
@@ -175,25 +176,31 @@ impl Engine {
         };
         let isa = self.kernel.isa();
         const C: usize = PARTICLE_CHUNK;
-        (
-            (
-                self.x.par_chunks_mut(C),
-                self.y.par_chunks_mut(C),
-                self.theta.par_chunks_mut(C),
-                self.vx.par_chunks_mut(C),
-                self.vy.par_chunks_mut(C),
-                self.omega.par_chunks_mut(C),
-            ),
-            (
-                self.fx.par_chunks_mut(C),
-                self.fy.par_chunks_mut(C),
-                self.torque.par_chunks_mut(C),
-                self.partials.par_iter_mut(),
-            ),
-        )
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(q, ((x, y, th, vx, vy, w), (fx, fy, tq, part)))| {
+        let (max_disp2, bad) = chunk_pass(
+            ChunkMut {
+                x: &mut self.x,
+                y: &mut self.y,
+                th: &mut self.theta,
+                vx: &mut self.vx,
+                vy: &mut self.vy,
+                w: &mut self.omega,
+                fx: &mut self.fx,
+                fy: &mut self.fy,
+                tq: &mut self.torque,
+            },
+            &mut self.partials,
+            |q, c| {
+                let ChunkMut {
+                    x,
+                    y,
+                    th,
+                    vx,
+                    vy,
+                    w,
+                    fx,
+                    fy,
+                    tq,
+                } = c;
                 let p0 = q * C;
                 let runs = &sub.runs[sub.run_start[q] as usize..sub.run_start[q + 1] as usize];
                 let mut acc = Partial::default();
@@ -231,14 +238,9 @@ impl Engine {
                     acc.too_fast |= got.too_fast;
                     acc.bad |= got.bad;
                 }
-                *part = acc;
-            });
-        let mut max_disp2 = 0.0f64;
-        let mut bad = false;
-        for p in &self.partials {
-            max_disp2 = max_disp2.max(p.max_disp2);
-            bad |= p.bad || p.too_fast;
-        }
+                acc
+            },
+        );
         // The step's first pass saw every particle; the aggregate's only went further.
         self.max_disp = self.max_disp.max(max_disp2.sqrt());
         if bad {

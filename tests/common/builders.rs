@@ -81,6 +81,21 @@ pub fn hex_patch(cols: usize, rows: usize, r: f64, l: f64) -> Specimen {
     specimen(&xy, &vec![r; xy.len()], &bonds)
 }
 
+/// Gives every particle of `e` a random half-step velocity (up to 0.5 mm/s a component) and
+/// spin (up to 2.5 rad/s), from a fixed LCG sequence, for the undamped-dynamics tests.
+pub fn excite_randomly(e: &mut itzdem::engine::Engine) {
+    let mut seed = 12345u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    for k in 0..e.num_particles() {
+        e.set_velocity(k, 1e-3 * rnd(), 1e-3 * rnd(), 5.0 * rnd());
+    }
+}
+
 /// Relative error.
 pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()

@@ -9,7 +9,7 @@
 //!   open) driven at one end at constant velocity carries a front at the long-wave speed
 //!   `c = a sqrt(k/m)`; the half-velocity arrival times at particles 100 and 300 differ by
 //!   `200 / sqrt(k/m)` within 2 %.
-use crate::common::{chain, hex_patch, mortar, pipeline, rel};
+use crate::common::{chain, excite_randomly, hex_patch, mortar, pipeline, rel};
 use itzdem::engine::Engine;
 
 const R: f64 = 0.2e-3;
@@ -23,16 +23,7 @@ fn patch_energy_drift(safety: f64, steps: usize) -> (f64, f64, f64) {
     let s = hex_patch(6, 6, R, 2.0 * R * (1.0 + 1e-3));
     let mut e = Engine::new(&s, &p).unwrap();
     let n = e.num_particles();
-    let mut seed = 12345u64;
-    let mut rnd = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
-    for k in 0..n {
-        e.set_velocity(k, 1e-3 * rnd(), 1e-3 * rnd(), 5.0 * rnd());
-    }
+    excite_randomly(&mut e);
     let inertia: Vec<f64> = (0..n).map(|k| 0.5 * e.mass()[k] * R * R).collect();
     let energy = |e: &mut Engine| {
         let (vx, vy, w) = (e.vx().to_vec(), e.vy().to_vec(), e.omega().to_vec());

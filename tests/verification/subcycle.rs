@@ -12,7 +12,7 @@
 //!   stiffer bonds) keeps its energy: the mean of `KE + U` over the last 500 of 10,000 steps
 //!   within 1 % of that over the first 500, at a step 2.5x the faithful one and 3 substeps.
 //! * Thread-count independence: `determinism.rs`; checkpoints: `src/engine/checkpoint.rs`.
-use crate::common::{hex_patch, mortar, pipeline, rel, specimen};
+use crate::common::{excite_randomly, hex_patch, mortar, pipeline, rel, specimen};
 use itzdem::engine::{Engine, FailureMode};
 use itzdem::material::ContactClass;
 use itzdem::specimen::{Phase, Specimen};
@@ -126,17 +126,7 @@ fn two_phase_energy(subcycle: bool, safety: f64, steps: usize) -> (f64, f64, f64
     }
     classify(&mut s);
     let mut e = Engine::new(&s, &p).unwrap();
-    let n = e.num_particles();
-    let mut seed = 12345u64;
-    let mut rnd = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
-    for k in 0..n {
-        e.set_velocity(k, 1e-3 * rnd(), 1e-3 * rnd(), 5.0 * rnd());
-    }
+    excite_randomly(&mut e);
     let window = 500;
     let (mut first, mut last) = (0.0, 0.0);
     for step in 0..steps {
