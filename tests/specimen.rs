@@ -378,3 +378,51 @@ fn hilbert_curve_steps_to_a_neighbour_cell() {
         assert_eq!(d, 1, "consecutive Hilbert cells must be adjacent");
     }
 }
+
+#[test]
+fn aggregates_first_order_is_the_same_specimen_renumbered() {
+    use itzdem::config::ParticleOrder;
+    let hilbert = tiny_pipeline(5, 0.4, 20000);
+    let mut first = hilbert.clone();
+    first.pipeline.particles.order = ParticleOrder::AggregatesFirst;
+    let (h, _) = specimen::build(&hilbert).unwrap();
+    let (a, _) = specimen::build(&first).unwrap();
+    let (hp, ap) = (&h.particles, &a.particles);
+    let n = hp.len();
+    assert_eq!(ap.len(), n);
+    // The stable partition of the Hilbert order: aggregate particles first, each phase in
+    // its Hilbert order.
+    let perm: Vec<usize> = (0..n)
+        .filter(|&k| hp.phase[k] == Phase::Aggregate)
+        .chain((0..n).filter(|&k| hp.phase[k] != Phase::Aggregate))
+        .collect();
+    let na = (0..n).filter(|&k| hp.phase[k] == Phase::Aggregate).count();
+    assert!(na > n / 5 && na < n, "{na} aggregate particles of {n}");
+    for (k, &old) in perm.iter().enumerate() {
+        assert_eq!(ap.phase[k] == Phase::Aggregate, k < na, "particle {k}");
+        assert_eq!(
+            (ap.x[k], ap.y[k], ap.radius[k]),
+            (hp.x[old], hp.y[old], hp.radius[old])
+        );
+        assert_eq!(
+            (ap.phase[k], ap.itz_layer[k], ap.aggregate_id[k]),
+            (hp.phase[old], hp.itz_layer[old], hp.aggregate_id[old])
+        );
+    }
+    // The same bonds and classes under the renumbering.
+    let mut new_of = vec![0u32; n];
+    for (k, &old) in perm.iter().enumerate() {
+        new_of[old] = k as u32;
+    }
+    let mut renumbered: Vec<(u32, u32, ContactClass)> = (0..h.bonds.len())
+        .map(|b| {
+            let (i, j) = (new_of[h.bonds.i[b] as usize], new_of[h.bonds.j[b] as usize]);
+            (i.min(j), i.max(j), h.bonds.class[b])
+        })
+        .collect();
+    renumbered.sort_by_key(|&(i, j, _)| (i, j));
+    let got: Vec<(u32, u32, ContactClass)> = (0..a.bonds.len())
+        .map(|b| (a.bonds.i[b], a.bonds.j[b], a.bonds.class[b]))
+        .collect();
+    assert_eq!(got, renumbered);
+}

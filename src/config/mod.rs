@@ -84,6 +84,23 @@ pub struct ParticleConfig {
     /// is locked in. 0 (the default) packs without overlap.
     #[serde(default)]
     pub overlap: f64,
+    /// How the particles are numbered (the solver's memory order); see [`ParticleOrder`].
+    #[serde(default)]
+    pub order: ParticleOrder,
+}
+
+/// Particle numbering. Both keep neighbours near in memory; the physics is the same, only the
+/// floating-point summation order (so the bits of a run) differs.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum ParticleOrder {
+    /// All particles along one Hilbert curve over the box (the default).
+    #[default]
+    Hilbert,
+    /// The aggregate particles first, then the mortar, each along the Hilbert curve: with
+    /// `loading.subcycle_aggregates` a substep then visits one block of particles and one
+    /// block of contacts (every contact with an aggregate particle has it as its first).
+    AggregatesFirst,
 }
 
 fn default_solid_fraction() -> f64 {

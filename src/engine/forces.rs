@@ -209,6 +209,18 @@ fn chunk_avx512(inp: &Inputs, q: usize, o: Outputs) {
 #[inline(always)]
 fn chunk_body(inp: &Inputs, q: usize, o: Outputs) {
     if let Some(sub) = inp.sub {
+        if sub.dense[q] {
+            // Every particle of the chunk is an aggregate particle, so every contact of it is
+            // listed, in contact order: the plain loop visits the same contacts in the same
+            // order, without the lists.
+            match (inp.strength.is_empty(), inp.prefetch) {
+                (true, true) => chunk_body_with::<false, true, true>(inp, q, o),
+                (false, true) => chunk_body_with::<true, true, true>(inp, q, o),
+                (true, false) => chunk_body_with::<false, false, true>(inp, q, o),
+                (false, false) => chunk_body_with::<true, false, true>(inp, q, o),
+            }
+            return;
+        }
         match (inp.strength.is_empty(), inp.prefetch) {
             (true, true) => chunk_sub_with::<false, true>(inp, sub, q, o),
             (false, true) => chunk_sub_with::<true, true>(inp, sub, q, o),
@@ -218,15 +230,21 @@ fn chunk_body(inp: &Inputs, q: usize, o: Outputs) {
         return;
     }
     match (inp.strength.is_empty(), inp.prefetch) {
-        (true, true) => chunk_body_with::<false, true>(inp, q, o),
-        (false, true) => chunk_body_with::<true, true>(inp, q, o),
-        (true, false) => chunk_body_with::<false, false>(inp, q, o),
-        (false, false) => chunk_body_with::<true, false>(inp, q, o),
+        (true, true) => chunk_body_with::<false, true, false>(inp, q, o),
+        (false, true) => chunk_body_with::<true, true, false>(inp, q, o),
+        (true, false) => chunk_body_with::<false, false, false>(inp, q, o),
+        (false, false) => chunk_body_with::<true, false, false>(inp, q, o),
     }
 }
 
+/// Every contact of chunk `q`. `BACK`: a substep's pass over a chunk of aggregate particles
+/// only (their mortar partners stand back along their velocity, see [`contact_pair`]).
 #[inline(always)]
-fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: usize, o: Outputs) {
+fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool, const BACK: bool>(
+    inp: &Inputs,
+    q: usize,
+    o: Outputs,
+) {
     let breaks = &mut o.breaks[0];
     breaks.clear();
     let p0 = q * PARTICLE_CHUNK;
@@ -259,7 +277,7 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: u
                 prefetch_j_side(inp, (ahead & J_INDEX) as usize);
             }
             let j = (*word & J_INDEX) as usize;
-            let (fxj, fyj, tj) = contact_pair::<SCATTER, false>(
+            let (fxj, fyj, tj) = contact_pair::<SCATTER, BACK>(
                 inp,
                 &side,
                 &me,
@@ -532,19 +550,36 @@ impl Engine {
             isa: self.kernel.isa(),
             prefetch: self.prefetch,
         };
-        let chunks = n.div_ceil(PARTICLE_CHUNK);
+        // A substep visits only the chunks with subcycled contacts; the others' break lists
+        // are emptied so that the step's breaks are not taken twice.
+        let [qa, qb] = match substep {
+            None => [0, n.div_ceil(PARTICLE_CHUNK)],
+            Some(_) => self.sub.chunks,
+        };
+        for (q, b) in self.break_bufs.iter_mut().enumerate() {
+            if q < qa || q >= qb {
+                b.clear();
+            }
+        }
+        if qa == qb {
+            return;
+        }
+        let (pa, ca) = (
+            qa * PARTICLE_CHUNK,
+            self.contact_start[qa * PARTICLE_CHUNK] as usize,
+        );
         run(
             &inp,
-            0,
-            chunks,
+            qa,
+            qb,
             Outputs {
-                fx: &mut self.fx,
-                fy: &mut self.fy,
-                tq: &mut self.torque,
-                hist: &mut self.hist,
-                cj: &mut self.cj,
-                out: &mut self.out[..self.n_cross],
-                breaks: &mut self.break_bufs,
+                fx: &mut self.fx[pa..],
+                fy: &mut self.fy[pa..],
+                tq: &mut self.torque[pa..],
+                hist: &mut self.hist[ca..],
+                cj: &mut self.cj[ca..],
+                out: &mut self.out[self.cross_start[qa] as usize..self.n_cross],
+                breaks: &mut self.break_bufs[qa..],
             },
         );
     }

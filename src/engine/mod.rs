@@ -249,6 +249,8 @@ pub struct Engine {
     max_disp: f64,
     rebuilds: u64,
     stage_seconds: [f64; 4],
+    /// The part of `stage_seconds` spent in substeps (`loading.subcycle_aggregates`).
+    substep_seconds: [f64; 4],
 
     // Scratch.
     break_bufs: Vec<Vec<RawBreak>>,
@@ -478,6 +480,7 @@ impl Engine {
             max_disp: 0.0,
             rebuilds: 0,
             stage_seconds: [0.0; 4],
+            substep_seconds: [0.0; 4],
             break_bufs: Vec::new(),
             partials: Vec::new(),
             pending: Vec::new(),
@@ -599,6 +602,11 @@ impl Engine {
     /// and break bookkeeping, gather and integration).
     pub fn stage_seconds(&self) -> [f64; 4] {
         self.stage_seconds
+    }
+    /// The part of [`Engine::stage_seconds`] spent in the aggregate's substeps (zero unless
+    /// `loading.subcycle_aggregates`).
+    pub fn substep_seconds(&self) -> [f64; 4] {
+        self.substep_seconds
     }
     /// Number of aggregate bodies, rigid or affine (0 when `loading.rigid_aggregates` and
     /// `loading.affine_aggregates` are off).

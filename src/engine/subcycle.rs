@@ -47,6 +47,12 @@ pub(super) struct SubLists {
     /// `run_start[q]..run_start[q + 1]` into `runs` (`[first, end)` particle ranges).
     pub run_start: Vec<u32>,
     pub runs: Vec<[u32; 2]>,
+    /// The chunks with entries, `[first, end)`: a substep visits only these (one block when
+    /// the aggregate particles are numbered first, `particles.order`).
+    pub chunks: [usize; 2],
+    /// Per chunk: all its particles are aggregate particles (then every contact of it is
+    /// listed).
+    pub dense: Vec<bool>,
 }
 
 impl Engine {
@@ -66,6 +72,8 @@ impl Engine {
             v.clear();
         }
         s.runs.clear();
+        s.chunks = [0, 0];
+        s.dense.clear();
         self.kind.clear();
         if self.substeps <= 1 {
             self.refresh_step_sizes();
@@ -86,6 +94,8 @@ impl Engine {
             s.run_start.push(s.runs.len() as u32);
             let p0 = q * PARTICLE_CHUNK;
             let p1 = (p0 + PARTICLE_CHUNK).min(n);
+            s.dense
+                .push(kind[p0..p1].iter().all(|&k| k == KIND_AGGREGATE));
             let mut slot = self.cross_start[q];
             for i in p0..p1 {
                 let first = s.contact.len();
@@ -116,6 +126,10 @@ impl Engine {
         s.chunk.push(s.entry.len() as u32);
         s.start.push(s.contact.len() as u32);
         s.run_start.push(s.runs.len() as u32);
+        let busy = |q: &usize| s.chunk[q + 1] > s.chunk[*q];
+        let first = (0..chunks).find(busy).unwrap_or(0);
+        let end = (0..chunks).rev().find(busy).map_or(first, |q| q + 1);
+        s.chunks = [first, end];
         debug_assert!(
             s.contact
                 .iter()
@@ -147,11 +161,10 @@ impl Engine {
         let t2 = Instant::now();
         self.integrate_substep()?;
         let t3 = Instant::now();
-        for (acc, (a, b)) in self.stage_seconds[1..]
-            .iter_mut()
-            .zip([(t0, t1), (t1, t2), (t2, t3)])
-        {
-            *acc += (b - a).as_secs_f64();
+        for (k, (a, b)) in [(t0, t1), (t1, t2), (t2, t3)].into_iter().enumerate() {
+            let s = (b - a).as_secs_f64();
+            self.stage_seconds[k + 1] += s;
+            self.substep_seconds[k + 1] += s;
         }
         Ok(())
     }
@@ -176,20 +189,23 @@ impl Engine {
         };
         let isa = self.kernel.isa();
         const C: usize = PARTICLE_CHUNK;
+        let [qa, qb] = sub.chunks;
+        let (pa, pb) = (qa * C, (qb * C).min(self.x.len()));
         let (max_disp2, bad) = chunk_pass(
             ChunkMut {
-                x: &mut self.x,
-                y: &mut self.y,
-                th: &mut self.theta,
-                vx: &mut self.vx,
-                vy: &mut self.vy,
-                w: &mut self.omega,
-                fx: &mut self.fx,
-                fy: &mut self.fy,
-                tq: &mut self.torque,
+                x: &mut self.x[pa..pb],
+                y: &mut self.y[pa..pb],
+                th: &mut self.theta[pa..pb],
+                vx: &mut self.vx[pa..pb],
+                vy: &mut self.vy[pa..pb],
+                w: &mut self.omega[pa..pb],
+                fx: &mut self.fx[pa..pb],
+                fy: &mut self.fy[pa..pb],
+                tq: &mut self.torque[pa..pb],
             },
-            &mut self.partials,
+            &mut self.partials[qa..qb],
             |q, c| {
+                let q = q + qa;
                 let ChunkMut {
                     x,
                     y,

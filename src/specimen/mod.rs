@@ -20,7 +20,7 @@ mod summary;
 
 pub use summary::{BondsByPhase, SpecimenSummary};
 
-use crate::config::LoadedPipeline;
+use crate::config::{LoadedPipeline, ParticleOrder};
 use crate::error::Result;
 use crate::material::ContactClass;
 use rand::SeedableRng;
@@ -140,10 +140,22 @@ pub fn build(lp: &LoadedPipeline) -> Result<(Specimen, SpecimenSummary)> {
         &mut stream(p.seed, STREAM_PACKING),
     )?;
     let order = phases::hilbert_order(&disks.x, &disks.y, width, height);
-    let x: Vec<f64> = order.iter().map(|&k| disks.x[k]).collect();
-    let y: Vec<f64> = order.iter().map(|&k| disks.y[k]).collect();
-    let radius: Vec<f64> = order.iter().map(|&k| disks.r[k]).collect();
-    let (phase, aggregate_id) = phases::assign_phases(&x, &y, &aggs, width, height)?;
+    let mut x: Vec<f64> = order.iter().map(|&k| disks.x[k]).collect();
+    let mut y: Vec<f64> = order.iter().map(|&k| disks.y[k]).collect();
+    let mut radius: Vec<f64> = order.iter().map(|&k| disks.r[k]).collect();
+    let (mut phase, mut aggregate_id) = phases::assign_phases(&x, &y, &aggs, width, height)?;
+    if p.particles.order == ParticleOrder::AggregatesFirst {
+        // A stable partition keeps each phase in its Hilbert order.
+        let first: Vec<usize> = (0..x.len())
+            .filter(|&k| phase[k] == Phase::Aggregate)
+            .chain((0..x.len()).filter(|&k| phase[k] != Phase::Aggregate))
+            .collect();
+        x = first.iter().map(|&k| x[k]).collect();
+        y = first.iter().map(|&k| y[k]).collect();
+        radius = first.iter().map(|&k| radius[k]).collect();
+        phase = first.iter().map(|&k| phase[k]).collect();
+        aggregate_id = first.iter().map(|&k| aggregate_id[k]).collect();
+    }
     let (bi, bj) = phases::bond_pairs(
         &x,
         &y,

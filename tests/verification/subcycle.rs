@@ -11,6 +11,10 @@
 //! * Undamped dynamics: a randomly excited two-phase hexagonal patch (one half aggregate, 10x
 //!   stiffer bonds) keeps its energy: the mean of `KE + U` over the last 500 of 10,000 steps
 //!   within 1 % of that over the first 500, at a step 2.5x the faithful one and 3 substeps.
+//! * Particle numbering (`particles.order`): the tiny specimen (enlarged) numbered along one Hilbert curve
+//!   and with the aggregate particles first gives the same undamped subcycled run, within
+//!   rounding (platen forces within 1e-8 relative, positions within 1e-13 m, over 4,000 steps);
+//!   the second visits one block of chunks per substep.
 //! * Thread-count independence: `determinism.rs`; checkpoints: `src/engine/checkpoint.rs`.
 use crate::common::{excite_randomly, hex_patch, mortar, pipeline, rel, specimen};
 use itzdem::engine::{Engine, FailureMode};
@@ -160,4 +164,115 @@ fn undamped_two_phase_patch_keeps_its_energy_when_subcycled() {
     // The faithful scheme for scale (same measure, same start).
     assert!(rel(l0, f0) < 0.01, "faithful energy {f0:.4e} -> {l0:.4e} J");
     assert!(rel(first, f0) < 0.02, "{first:.4e} against {f0:.4e} J");
+}
+
+/// What [`tiny_subcycled_run`] gives.
+struct TinyRun {
+    /// Bottom and top platen force every 50 steps.
+    forces: Vec<(f64, f64)>,
+    breaks: usize,
+    specimen: Specimen,
+    x: Vec<f64>,
+    y: Vec<f64>,
+}
+
+/// The tiny pipeline's specimen in the given particle order, subcycled and undamped, loaded
+/// for `steps`: the platen forces every 50 steps, the break count, the specimen and the final
+/// positions.
+fn tiny_subcycled_run(order: itzdem::config::ParticleOrder, steps: usize) -> TinyRun {
+    // Widened to about 10,000 particles, so that a substep visits some chunks (of 2,048
+    // particles) and not others, and with the aggregate first, one chunk of aggregate only.
+    let text = include_str!("../../pipelines/tiny.toml")
+        .replace("width_mm = 30.0", "width_mm = 90.0")
+        .replace("height_mm = 60.0", "height_mm = 120.0");
+    let mut lp =
+        itzdem::config::LoadedPipeline::from_text(&text, "<tiny.toml, 90 x 120 mm>").unwrap();
+    lp.pipeline.particles.order = order;
+    lp.pipeline.loading.aggregate_mass_scaling = 1.0;
+    lp.pipeline.loading.subcycle_aggregates = true;
+    lp.pipeline.loading.damping = 0.0;
+    let (s, _) = itzdem::specimen::build(&lp).unwrap();
+    let mut e = Engine::new(&s, &lp.pipeline).unwrap();
+    assert_eq!(e.substeps(), 3);
+    let aggregate = s
+        .particles
+        .phase
+        .iter()
+        .filter(|&&p| p == Phase::Aggregate)
+        .count();
+    assert!(
+        aggregate > 2048 && s.particles.len() > 4 * 2048,
+        "{aggregate} aggregate particles of {}",
+        s.particles.len()
+    );
+    e.install_platens();
+    e.set_platen_velocity(0.05);
+    let (mut forces, mut events) = (Vec::new(), Vec::new());
+    for k in 1..=steps {
+        e.step().unwrap();
+        e.drain_breaks(&mut events);
+        if k % 50 == 0 {
+            forces.push(e.platen_forces());
+        }
+    }
+    TinyRun {
+        forces,
+        breaks: events.len(),
+        x: e.x().to_vec(),
+        y: e.y().to_vec(),
+        specimen: s,
+    }
+}
+
+#[test]
+fn numbering_the_aggregate_first_keeps_the_subcycled_run() {
+    use itzdem::config::ParticleOrder;
+    let steps = 4000;
+    let TinyRun {
+        forces: fh,
+        breaks: bh,
+        specimen: sh,
+        x: xh,
+        y: yh,
+    } = tiny_subcycled_run(ParticleOrder::Hilbert, steps);
+    let TinyRun {
+        forces: fa,
+        breaks: ba,
+        x: xa,
+        y: ya,
+        ..
+    } = tiny_subcycled_run(ParticleOrder::AggregatesFirst, steps);
+    // Undamped: the local damping's sign(v) flips on rounding-size velocities, so with it any
+    // two summation orders part within a few hundred steps (as any two builds would); without
+    // it the run is smooth and the rounding differences stay at rounding size. Loaded into
+    // the elastic range, before the first crack.
+    let (_, top) = *fh.last().unwrap();
+    let stress = top.abs() / sh.width;
+    println!(
+        "platen stress {:.3} MPa after {steps} steps, breaks {bh} / {ba}",
+        stress * 1e-6
+    );
+    assert!(stress > 1e6, "stress {stress} Pa: not loaded");
+    assert_eq!(bh, ba);
+    let worst = fh
+        .iter()
+        .zip(&fa)
+        .map(|(h, a)| rel(h.0, a.0).max(rel(h.1, a.1)))
+        .fold(0.0, f64::max);
+    println!("largest relative platen-force difference {worst:.2e}");
+    assert!(worst < 1e-8, "platen forces differ by {worst:.2e}");
+    // Particle k of the Hilbert order is particle `new` of the other one.
+    let p = &sh.particles;
+    let n = p.len();
+    let perm: Vec<usize> = (0..n)
+        .filter(|&k| p.phase[k] == Phase::Aggregate)
+        .chain((0..n).filter(|&k| p.phase[k] != Phase::Aggregate))
+        .collect();
+    let moved = perm
+        .iter()
+        .enumerate()
+        .map(|(new, &old)| (xh[old] - xa[new]).abs().max((yh[old] - ya[new]).abs()))
+        .fold(0.0, f64::max);
+    println!("largest position difference {moved:.2e} m");
+    assert!(moved < 1e-13, "positions differ by {moved:.2e} m");
 }

@@ -95,6 +95,7 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             "peak_rss_mb": r.peak_rss_mb,
             "cpu_ms_per_step": r.cpu_ms_per_step,
             "stage_ms": r.stage_ms,
+            "substep_stage_ms": r.substep_ms,
             "timestep_s": r.timestep,
             "rigid_bodies": r.rigid_bodies,
             "aggregate_substeps": r.substeps,
@@ -136,6 +137,12 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             "stages (ms/step): rebuild {:.3}  contacts {:.3}  platens+breaks {:.3}  gather+integrate {:.3}",
             r.stage_ms[0], r.stage_ms[1], r.stage_ms[2], r.stage_ms[3]
         );
+        if r.substeps > 1 {
+            println!(
+                "  of which in the substeps: contacts {:.3}  breaks {:.3}  integrate {:.3}",
+                r.substep_ms[1], r.substep_ms[2], r.substep_ms[3]
+            );
+        }
         println!(
             "timestep {:.4e} s  aggregate bodies {}  aggregate substeps {}  simulated {:.3} us per wall \
              second  state digest {:016x}",
