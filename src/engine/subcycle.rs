@@ -17,6 +17,11 @@
 //! at the start of the step. Each half is stable under its own time-step estimate. Platen
 //! contacts are computed once per step, like the mortar's (the aggregate keeps 1 mm from the
 //! platens; a particle of it that touched one would feel that force over the substeps).
+//!
+//! Any particle order works; with `particles.order = "aggregates-first"` every subcycled
+//! contact has its aggregate particle as its first, so a substep's chunks are one block
+//! (`SubLists::chunks`), those of aggregate particles only take the plain contact loop
+//! (`SubLists::dense`), and the substep integration runs over whole chunks.
 use super::integrate::{Chunk, ChunkMut, Partial, StepConsts, advance, chunk_pass};
 use super::{Engine, J_INDEX, MAX_STEP_FRACTION, PARTICLE_CHUNK};
 use crate::error::Result;
