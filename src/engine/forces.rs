@@ -554,13 +554,16 @@ impl Engine {
         // are emptied so that the step's breaks are not taken twice.
         let [qa, qb] = match substep {
             None => [0, n.div_ceil(PARTICLE_CHUNK)],
-            Some(_) => self.sub.chunks,
-        };
-        for (q, b) in self.break_bufs.iter_mut().enumerate() {
-            if q < qa || q >= qb {
-                b.clear();
+            Some(_) => {
+                let [qa, qb] = self.sub.chunks;
+                for (q, b) in self.break_bufs.iter_mut().enumerate() {
+                    if q < qa || q >= qb {
+                        b.clear();
+                    }
+                }
+                [qa, qb]
             }
-        }
+        };
         if qa == qb {
             return;
         }

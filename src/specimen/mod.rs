@@ -116,6 +116,11 @@ fn stream(seed: u64, k: u64) -> ChaCha8Rng {
     rng
 }
 
+/// `v` in the order `order` (new index -> old index).
+fn permuted<T: Copy>(v: &[T], order: &[usize]) -> Vec<T> {
+    order.iter().map(|&k| v[k]).collect()
+}
+
 /// Builds the specimen a pipeline describes, and its summary (`specimen.json`).
 pub fn build(lp: &LoadedPipeline) -> Result<(Specimen, SpecimenSummary)> {
     let t0 = std::time::Instant::now();
@@ -140,9 +145,9 @@ pub fn build(lp: &LoadedPipeline) -> Result<(Specimen, SpecimenSummary)> {
         &mut stream(p.seed, STREAM_PACKING),
     )?;
     let order = phases::hilbert_order(&disks.x, &disks.y, width, height);
-    let mut x: Vec<f64> = order.iter().map(|&k| disks.x[k]).collect();
-    let mut y: Vec<f64> = order.iter().map(|&k| disks.y[k]).collect();
-    let mut radius: Vec<f64> = order.iter().map(|&k| disks.r[k]).collect();
+    let mut x = permuted(&disks.x, &order);
+    let mut y = permuted(&disks.y, &order);
+    let mut radius = permuted(&disks.r, &order);
     let (mut phase, mut aggregate_id) = phases::assign_phases(&x, &y, &aggs, width, height)?;
     if p.particles.order == ParticleOrder::AggregatesFirst {
         // A stable partition keeps each phase in its Hilbert order.
@@ -150,11 +155,11 @@ pub fn build(lp: &LoadedPipeline) -> Result<(Specimen, SpecimenSummary)> {
             .filter(|&k| phase[k] == Phase::Aggregate)
             .chain((0..x.len()).filter(|&k| phase[k] != Phase::Aggregate))
             .collect();
-        x = first.iter().map(|&k| x[k]).collect();
-        y = first.iter().map(|&k| y[k]).collect();
-        radius = first.iter().map(|&k| radius[k]).collect();
-        phase = first.iter().map(|&k| phase[k]).collect();
-        aggregate_id = first.iter().map(|&k| aggregate_id[k]).collect();
+        x = permuted(&x, &first);
+        y = permuted(&y, &first);
+        radius = permuted(&radius, &first);
+        phase = permuted(&phase, &first);
+        aggregate_id = permuted(&aggregate_id, &first);
     }
     let (bi, bj) = phases::bond_pairs(
         &x,
