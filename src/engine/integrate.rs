@@ -140,6 +140,38 @@ fn advance_body<const PER_PARTICLE: bool>(c: Chunk, s: &StepConsts) -> Partial {
     }
 }
 
+/// The cross-chunk and platen force slots and which particle each belongs to.
+pub(super) struct Slots<'a> {
+    pub adj_start: &'a [u32],
+    pub adj: &'a [u32],
+    pub out: &'a [[f64; 3]],
+}
+
+impl Slots<'_> {
+    /// Adds the slots of particles `a..b` to their in-chunk sums `fx, fy, tq` (of the chunk
+    /// that starts at particle `p0`), in adjacency order (most particles have none).
+    pub fn add_to(
+        &self,
+        a: usize,
+        b: usize,
+        p0: usize,
+        fx: &mut [f64],
+        fy: &mut [f64],
+        tq: &mut [f64],
+    ) {
+        for p in a..b {
+            let (s0, s1) = (self.adj_start[p] as usize, self.adj_start[p + 1] as usize);
+            let k = p - p0;
+            for &e in &self.adj[s0..s1] {
+                let o = &self.out[e as usize];
+                fx[k] += o[0];
+                fy[k] += o[1];
+                tq[k] += o[2];
+            }
+        }
+    }
+}
+
 /// One particle chunk's state and force sums, for the per-chunk passes.
 pub(super) struct ChunkMut<'a> {
     pub x: &'a mut [f64],
@@ -206,9 +238,11 @@ pub(super) fn chunk_pass(
 impl Engine {
     /// Sums contact forces per particle, damps, and advances velocities and positions.
     pub(super) fn gather_integrate(&mut self) -> Result<()> {
-        let adj_start = &self.adj_start[..];
-        let adj = &self.adj[..];
-        let out = &self.out[..];
+        let slots = Slots {
+            adj_start: &self.adj_start,
+            adj: &self.adj,
+            out: &self.out,
+        };
         let inv_m = &self.inv_mass[..];
         let inv_i = &self.inv_inertia[..];
         let r = &self.radius[..];
@@ -251,25 +285,8 @@ impl Engine {
                 } = c;
                 let p0 = chunk * C;
                 let p1 = p0 + x.len();
-                // The in-chunk sums came from the contact phase; add the cross and platen
-                // slots in adjacency order (most particles have none).
-                for (k, ab) in adj_start[p0..=p1].windows(2).enumerate() {
-                    let (a, b) = (ab[0] as usize, ab[1] as usize);
-                    if a == b {
-                        continue;
-                    }
-                    let mut f = [fxs[k], fys[k]];
-                    let mut t = tqs[k];
-                    for &e in &adj[a..b] {
-                        let o = &out[e as usize];
-                        f[0] += o[0];
-                        f[1] += o[1];
-                        t += o[2];
-                    }
-                    fxs[k] = f[0];
-                    fys[k] = f[1];
-                    tqs[k] = t;
-                }
+                // The in-chunk sums came from the contact phase.
+                slots.add_to(p0, p1, p0, fxs, fys, tqs);
                 let arrays = Chunk {
                     x,
                     y,

@@ -22,7 +22,7 @@
 //! contact has its aggregate particle as its first, so a substep's chunks are one block
 //! (`SubLists::chunks`), those of aggregate particles only take the plain contact loop
 //! (`SubLists::dense`), and the substep integration runs over whole chunks.
-use super::integrate::{Chunk, ChunkMut, Partial, StepConsts, advance, chunk_pass};
+use super::integrate::{Chunk, ChunkMut, Partial, Slots, StepConsts, advance, chunk_pass};
 use super::{Engine, J_INDEX, MAX_STEP_FRACTION, PARTICLE_CHUNK};
 use crate::error::Result;
 use crate::material::ContactClass;
@@ -178,9 +178,11 @@ impl Engine {
     /// the full integration.
     fn integrate_substep(&mut self) -> Result<()> {
         let sub = &self.sub;
-        let adj_start = &self.adj_start[..];
-        let adj = &self.adj[..];
-        let out = &self.out[..];
+        let slots = Slots {
+            adj_start: &self.adj_start,
+            adj: &self.adj,
+            out: &self.out,
+        };
         let inv_m = &self.inv_mass[..];
         let inv_i = &self.inv_inertia[..];
         let r = &self.radius[..];
@@ -228,17 +230,8 @@ impl Engine {
                 for &[a, b] in runs {
                     let (a, b) = (a as usize, b as usize);
                     let (ka, kb) = (a - p0, b - p0);
-                    // The substep's in-chunk sums are in place; add the cross and platen slots.
-                    for p in a..b {
-                        let (s0, s1) = (adj_start[p] as usize, adj_start[p + 1] as usize);
-                        let k = p - p0;
-                        for &e in &adj[s0..s1] {
-                            let o = &out[e as usize];
-                            fx[k] += o[0];
-                            fy[k] += o[1];
-                            tq[k] += o[2];
-                        }
-                    }
+                    // The substep's in-chunk sums are in place.
+                    slots.add_to(a, b, p0, fx, fy, tq);
                     let run = Chunk {
                         x: &mut x[ka..kb],
                         y: &mut y[ka..kb],
