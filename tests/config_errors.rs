@@ -452,6 +452,31 @@ fn rigid_and_affine_aggregates_together_are_rejected() {
 }
 
 #[test]
+fn subcycled_with_rigid_or_affine_aggregates_needs_a_shell() {
+    for other in ["rigid_aggregates", "affine_aggregates"] {
+        let both = with("loading", "subcycle_aggregates", "true").replacen(
+            &format!("{other} = false"),
+            &format!("{other} = true"),
+            1,
+        );
+        let shell = both.replacen(
+            "aggregate_shell_layers = 0",
+            "aggregate_shell_layers = 3",
+            1,
+        );
+        assert!(
+            Pipeline::from_toml(&shell, "ok.toml").is_ok(),
+            "{other} with a shell"
+        );
+    }
+    // A shell without bodies is an error naming the key.
+    let msg = err_of(&with("loading", "aggregate_shell_layers", "2"));
+    for part in ["case.toml", "loading.aggregate_shell_layers", "2"] {
+        assert!(msg.contains(part), "{part:?} missing in: {msg}");
+    }
+}
+
+#[test]
 fn subcycled_with_rigid_or_affine_aggregates_is_rejected() {
     for other in ["rigid_aggregates", "affine_aggregates"] {
         let text = with("loading", "subcycle_aggregates", "true").replacen(

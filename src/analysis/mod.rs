@@ -456,15 +456,23 @@ pub fn analyze(
         states.push(st);
     }
 
-    if data
-        .run
-        .is_some_and(|r| r.levers.iter().any(|l| l == "rigid_aggregates"))
+    if let Some(r) = &data.run
+        && r.levers.iter().any(|l| l == "rigid_aggregates")
     {
-        warnings.push(
+        let shell = r
+            .levers
+            .iter()
+            .any(|l| l.starts_with("aggregate_shell_layers="));
+        warnings.push(if shell {
+            "rigid aggregate cores (loading.rigid_aggregates with \
+             loading.aggregate_shell_layers): bonds inside each core were not computed, so \
+             aggregate cracks can occur only in the shell"
+                .into()
+        } else {
             "rigid aggregates (loading.rigid_aggregates): bonds inside aggregates were not \
              computed, so aggregate cracks cannot occur in this run"
-                .into(),
-        );
+                .into()
+        });
     }
     let run = data.run.map(|r| RunSummary {
         steps: r.steps,

@@ -302,9 +302,16 @@ pub struct LoadingConfig {
     /// substeps of their own stable time step within each step of the mortar's, against the
     /// mortar particles moved linearly over the step; every contact and bond is computed as in
     /// the faithful model, only less often where no aggregate particle is in it. Off by
-    /// default; not with `rigid_aggregates` or `affine_aggregates`.
+    /// default; with `rigid_aggregates` or `affine_aggregates` only together with
+    /// `aggregate_shell_layers` (the shell is what is subcycled).
     #[serde(default)]
     pub subcycle_aggregates: bool,
+    /// With rigid or affine aggregates: the aggregate particles within this many bond hops of
+    /// their aggregate's boundary (an aggregate particle bonded to a particle outside it is
+    /// hop 1) stay free particles, and only the rest, the core, forms the body. 0 (the
+    /// default) = the whole aggregate. With `subcycle_aggregates` the shell is subcycled.
+    #[serde(default)]
+    pub aggregate_shell_layers: u32,
     /// Adaptive loading rate (off by default); see [`AdaptiveLoading`].
     #[serde(default)]
     pub adaptive: AdaptiveLoading,
@@ -353,6 +360,7 @@ impl Default for LoadingConfig {
             rigid_aggregates: false,
             affine_aggregates: false,
             subcycle_aggregates: false,
+            aggregate_shell_layers: 0,
             adaptive: AdaptiveLoading::default(),
             stop_post_peak_fraction: default_stop(),
             max_strain: default_max_strain(),
@@ -535,6 +543,12 @@ impl Pipeline {
         }
         if l.subcycle_aggregates {
             v.push("subcycle_aggregates".to_string());
+        }
+        if l.aggregate_shell_layers > 0 {
+            v.push(format!(
+                "aggregate_shell_layers={}",
+                l.aggregate_shell_layers
+            ));
         }
         if l.adaptive.enabled {
             v.push(if l.adaptive.base_after_breaks > 0 {

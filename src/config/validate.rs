@@ -427,12 +427,29 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
             "false while loading.rigid_aggregates is true (an aggregate is rigid or affine)",
         ));
     }
-    if l.subcycle_aggregates && (l.rigid_aggregates || l.affine_aggregates) {
+    let bodies = l.rigid_aggregates || l.affine_aggregates;
+    if l.subcycle_aggregates && bodies && l.aggregate_shell_layers == 0 {
         return Err(c.fail(
             "loading.subcycle_aggregates",
             true,
             "false while loading.rigid_aggregates or loading.affine_aggregates is true \
-             (only deformable aggregates are subcycled)",
+             without loading.aggregate_shell_layers (only deformable aggregate particles \
+             are subcycled)",
+        ));
+    }
+    if l.aggregate_shell_layers > 0 && !bodies {
+        return Err(c.fail(
+            "loading.aggregate_shell_layers",
+            l.aggregate_shell_layers,
+            "0 unless loading.rigid_aggregates or loading.affine_aggregates is true \
+             (the shell is what stays outside the aggregate's body)",
+        ));
+    }
+    if l.aggregate_shell_layers > 1000 {
+        return Err(c.fail(
+            "loading.aggregate_shell_layers",
+            l.aggregate_shell_layers,
+            "at most 1000 bond hops",
         ));
     }
     let a = &l.adaptive;

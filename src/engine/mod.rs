@@ -382,24 +382,17 @@ impl Engine {
             particle_class.push(cls as u8);
         }
         let affine = p.loading.affine_aggregates;
+        let shell = p.loading.aggregate_shell_layers;
         let bodies = (p.loading.rigid_aggregates || affine)
-            .then(|| rigid::Bodies::new(specimen, &mass, affine));
-        let mut bond_rigid = Vec::new();
-        if let Some(bd) = &bodies {
-            for k in 0..n {
-                if bd.body_of[k] != rigid::NO_BODY {
-                    // Moved by their body, not by their own forces.
-                    inv_mass[k] = 0.0;
-                    inv_inertia[k] = 0.0;
-                }
-            }
-            if !bd.affine {
-                bond_rigid = bond_pairs
-                    .iter()
-                    .map(|&[i, j]| bd.same(i as usize, j as usize))
-                    .collect();
-            }
-        }
+            .then(|| {
+                rigid::Bodies::new(
+                    specimen,
+                    &mass,
+                    affine,
+                    &rigid::core_members(specimen, shell),
+                )
+            })
+            .filter(|bd| bd.len() > 0);
         let max_radius = parts.radius.iter().fold(0.0f64, |a, &r| a.max(r));
         let min_radius = parts.radius.iter().fold(f64::INFINITY, |a, &r| a.min(r));
         let (mut xmin, mut xmax, mut ymin, mut ymax) = bbox(&parts.x, &parts.y, &parts.radius);
@@ -447,8 +440,8 @@ impl Engine {
             bond_contact: vec![0; b.len()],
             bond_pairs,
             bond_sorted,
-            bond_rigid,
-            bodies,
+            bond_rigid: Vec::new(),
+            bodies: None,
             substeps: 1,
             sub_dt: 0.0,
             sub_time: 0.0,
@@ -486,7 +479,11 @@ impl Engine {
             pending: Vec::new(),
             grid: neighbors::Grid::default(),
         };
+        e.set_bodies(bodies);
         e.rebuild();
+        if shell > 0 {
+            e.dissolve_stiff_cores(specimen);
+        }
         if p.particles.overlap > 0.0 {
             for c in 0..e.pairs.len() {
                 if e.bond_of[c] != NO_BOND {
@@ -515,6 +512,52 @@ impl Engine {
             e.index_contacts();
         }
         Ok(e)
+    }
+
+    /// Installs the aggregate bodies: their members are moved by their body, not by their
+    /// own forces (zero inverse mass), and a rigid body's internal bonds are never computed.
+    fn set_bodies(&mut self, bodies: Option<rigid::Bodies>) {
+        for k in 0..self.x.len() {
+            let member = bodies
+                .as_ref()
+                .is_some_and(|bd| bd.body_of[k] != rigid::NO_BODY);
+            let (m, r) = (self.mass[k], self.radius[k]);
+            (self.inv_mass[k], self.inv_inertia[k]) = if member {
+                (0.0, 0.0)
+            } else {
+                (1.0 / m, 2.0 / (m * r * r))
+            };
+        }
+        self.bond_rigid = match &bodies {
+            Some(bd) if !bd.affine => self
+                .bond_pairs
+                .iter()
+                .map(|&[i, j]| bd.same(i as usize, j as usize))
+                .collect(),
+            _ => Vec::new(),
+        };
+        self.bodies = bodies;
+    }
+
+    /// With `loading.aggregate_shell_layers`: a core whose own stable step is below the mortar
+    /// particles' (a small core, few particles against its shell's stiff bonds) would set the
+    /// step of the whole, so its aggregate stays deformable (subcycled with the shells).
+    fn dissolve_stiff_cores(&mut self, specimen: &Specimen) {
+        let ([dt_mortar, _], body_dt) = self.critical_timesteps_by_part();
+        let Some(bd) = &self.bodies else {
+            return;
+        };
+        if body_dt.iter().all(|&d| d >= dt_mortar) {
+            return;
+        }
+        let core: Vec<bool> = bd
+            .body_of
+            .iter()
+            .map(|&b| b != rigid::NO_BODY && body_dt[b as usize] >= dt_mortar)
+            .collect();
+        let bodies = rigid::Bodies::new(specimen, &self.mass, bd.affine, &core);
+        self.set_bodies((bodies.len() > 0).then_some(bodies));
+        self.rebuild();
     }
 
     /// Chooses the build of the contact loop (default [`Kernel::Auto`]); results do not
@@ -612,6 +655,15 @@ impl Engine {
     /// `loading.affine_aggregates` are off).
     pub fn num_rigid_bodies(&self) -> usize {
         self.bodies.as_ref().map_or(0, |b| b.len())
+    }
+    /// The aggregate body particle `k` moves with (rigid or affine aggregates), if any: every
+    /// aggregate particle, or with `loading.aggregate_shell_layers` those of the cores kept.
+    pub fn aggregate_body(&self, k: usize) -> Option<usize> {
+        self.bodies
+            .as_ref()
+            .map(|bd| bd.body_of[k])
+            .filter(|&b| b != rigid::NO_BODY)
+            .map(|b| b as usize)
     }
     /// Neighbour-list rebuilds so far (the first one at construction included).
     pub fn rebuild_count(&self) -> u64 {

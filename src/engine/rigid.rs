@@ -104,12 +104,13 @@ impl Strain {
 
 impl Bodies {
     /// One body per aggregate id among the aggregate particles, from the particles' masses;
-    /// rigid, or affine when `affine`.
-    pub(super) fn new(specimen: &Specimen, mass: &[f64], affine: bool) -> Bodies {
+    /// rigid, or affine when `affine`, with the particles that `core` marks as members (all
+    /// aggregate particles, or each aggregate's core: [`core_members`]).
+    pub(super) fn new(specimen: &Specimen, mass: &[f64], affine: bool, core: &[bool]) -> Bodies {
         let p = &specimen.particles;
         let n = p.len();
         let mut ids: Vec<i32> = (0..n)
-            .filter(|&k| p.phase[k] == Phase::Aggregate && p.aggregate_id[k] >= 0)
+            .filter(|&k| core[k])
             .map(|k| p.aggregate_id[k])
             .collect();
         ids.sort_unstable();
@@ -118,7 +119,7 @@ impl Bodies {
         let mut body_of = vec![NO_BODY; n];
         let mut count = vec![0u32; nb + 1];
         for (k, body) in body_of.iter_mut().enumerate() {
-            if p.phase[k] == Phase::Aggregate
+            if core[k]
                 && let Ok(b) = ids.binary_search(&p.aggregate_id[k])
             {
                 *body = b as u32;
@@ -363,6 +364,65 @@ impl Bodies {
     pub(super) fn skips(&self, i: usize, j: usize) -> bool {
         !self.affine && self.same(i, j)
     }
+}
+
+/// Per particle: whether it belongs to its aggregate's body. Every aggregate particle for
+/// `shell` 0; else those more than `shell` bond hops from the aggregate's boundary, where an
+/// aggregate particle bonded to a particle outside its aggregate is hop 1 and each bond inside
+/// the aggregate adds one (an aggregate particle the boundary cannot reach is in the core).
+pub(super) fn core_members(specimen: &Specimen, shell: u32) -> Vec<bool> {
+    let p = &specimen.particles;
+    let n = p.len();
+    let inside = |k: usize| p.phase[k] == Phase::Aggregate && p.aggregate_id[k] >= 0;
+    if shell == 0 {
+        return (0..n).map(inside).collect();
+    }
+    let b = &specimen.bonds;
+    let mut start = vec![0u32; n + 1];
+    for (&i, &j) in b.i.iter().zip(&b.j) {
+        start[i as usize + 1] += 1;
+        start[j as usize + 1] += 1;
+    }
+    for k in 0..n {
+        start[k + 1] += start[k];
+    }
+    let mut fill = start[..n].to_vec();
+    let mut adj = vec![0u32; start[n] as usize];
+    for (&i, &j) in b.i.iter().zip(&b.j) {
+        for (a, o) in [(i, j), (j, i)] {
+            adj[fill[a as usize] as usize] = o;
+            fill[a as usize] += 1;
+        }
+    }
+    let same = |k: usize, o: usize| inside(o) && p.aggregate_id[o] == p.aggregate_id[k];
+    let mut hops = vec![u32::MAX; n];
+    let mut front: Vec<usize> = (0..n)
+        .filter(|&k| {
+            inside(k)
+                && adj[start[k] as usize..start[k + 1] as usize]
+                    .iter()
+                    .any(|&o| !same(k, o as usize))
+        })
+        .collect();
+    for &k in &front {
+        hops[k] = 1;
+    }
+    let mut depth = 1;
+    while depth < shell && !front.is_empty() {
+        let mut next = Vec::new();
+        for &k in &front {
+            for &o in &adj[start[k] as usize..start[k + 1] as usize] {
+                let o = o as usize;
+                if same(k, o) && hops[o] == u32::MAX {
+                    hops[o] = depth + 1;
+                    next.push(o);
+                }
+            }
+        }
+        front = next;
+        depth += 1;
+    }
+    (0..n).map(|k| inside(k) && hops[k] > shell).collect()
 }
 
 impl Engine {

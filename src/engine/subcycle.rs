@@ -84,14 +84,18 @@ impl Engine {
             self.refresh_step_sizes();
             return;
         }
+        // An aggregate particle in a body (the core, `loading.aggregate_shell_layers`) is
+        // moved by its body over the whole step, like the mortar.
         let aggregate = ContactClass::Aggregate as u8;
-        self.kind.extend(self.particle_class.iter().map(|&c| {
-            if c == aggregate {
-                KIND_AGGREGATE
-            } else {
-                KIND_MORTAR
-            }
-        }));
+        let bodies = self.bodies.as_ref();
+        self.kind
+            .extend(self.particle_class.iter().enumerate().map(|(k, &c)| {
+                if c == aggregate && bodies.is_none_or(|b| b.body_of[k] == super::rigid::NO_BODY) {
+                    KIND_AGGREGATE
+                } else {
+                    KIND_MORTAR
+                }
+            }));
         let kind = &self.kind;
         let chunks = n.div_ceil(PARTICLE_CHUNK);
         for q in 0..chunks {

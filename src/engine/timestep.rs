@@ -18,6 +18,14 @@ impl Engine {
     /// mortar particles (and aggregate bodies) and over the deformable aggregate particles
     /// (infinite where there are none); the step of the whole is the smaller one.
     pub(super) fn critical_timesteps(&self) -> [f64; 2] {
+        let ([dt, dt_aggregate], bodies) = self.critical_timesteps_by_part();
+        [bodies.into_iter().fold(dt, f64::min), dt_aggregate]
+    }
+
+    /// The same, apart: the mortar particles' and the deformable aggregate particles' smallest
+    /// estimates (both over particles only, infinite where there are none), and each
+    /// aggregate body's own (rigid modes, and strain modes for affine bodies).
+    pub(super) fn critical_timesteps_by_part(&self) -> ([f64; 2], Vec<f64>) {
         let n = self.x.len();
         let mut kt = vec![0.0f64; n];
         let mut kr = vec![0.0f64; n];
@@ -89,10 +97,12 @@ impl Engine {
                 *own = own.min((0.5 * self.mass[k] * r * r / kr[k]).sqrt());
             }
         }
+        let mut body_dt = Vec::new();
         if let Some(bd) = &self.bodies {
             // A rigid body: its mass against all its members' springs, its moment of inertia
             // against those springs' stiffness times the squared arm from the centroid.
             for (b, &kq_b) in kq.iter().enumerate().take(bd.len()) {
+                let mut dt = f64::INFINITY;
                 let (mut kt_b, mut kr_b) = (0.0, 0.0);
                 for &k in bd.members(b) {
                     let k = k as usize;
@@ -121,10 +131,12 @@ impl Engine {
                         }
                     }
                 }
+                body_dt.push(dt);
             }
         }
-        if dt.is_finite() || dt_aggregate.is_finite() {
-            [dt, dt_aggregate]
+        let any_body = body_dt.iter().any(|d| d.is_finite());
+        if dt.is_finite() || dt_aggregate.is_finite() || any_body {
+            ([dt, dt_aggregate], body_dt)
         } else {
             // No contact anywhere: a lone particle against a platen is the stiffest case.
             let lone = (0..n)
@@ -134,7 +146,7 @@ impl Engine {
                     (self.mass[k] / kn).sqrt()
                 })
                 .fold(f64::INFINITY, f64::min);
-            [lone, f64::INFINITY]
+            ([lone, f64::INFINITY], body_dt)
         }
     }
 }

@@ -1,6 +1,7 @@
 //! Thread-count independence: 1,000 loaded steps of a synthetic specimen in which bonds break
 //! give bitwise-identical particle state, bond states and break events on 1 and 2 threads,
-//! with deformable, rigid, affine and subcycled aggregates, and with scattered bond strengths; and the same
+//! with deformable, rigid, affine and subcycled aggregates, affine cores in subcycled shells,
+//! and with scattered bond strengths; and the same
 //! with the portable and the AVX2 build of the contact loop and the integration.
 use crate::common::pipeline;
 use itzdem::config::ItzPreset;
@@ -43,6 +44,8 @@ enum Aggregates {
     Rigid,
     Affine,
     Subcycled,
+    /// Affine cores in a subcycled shell of 2 bond hops (`loading.aggregate_shell_layers`).
+    AffineCores,
 }
 
 fn run(threads: usize, agg: Aggregates, scatter: f64) -> State {
@@ -64,17 +67,23 @@ fn run_with(threads: usize, agg: Aggregates, scatter: f64, kernel: Kernel) -> St
         let mut s = bench_specimen(9000, 3);
         if agg != Aggregates::None {
             with_aggregates(&mut s);
+            let cores = agg == Aggregates::AffineCores;
             p.loading.rigid_aggregates = agg == Aggregates::Rigid;
-            p.loading.affine_aggregates = agg == Aggregates::Affine;
-            p.loading.subcycle_aggregates = agg == Aggregates::Subcycled;
-            if agg == Aggregates::Subcycled {
+            p.loading.affine_aggregates = agg == Aggregates::Affine || cores;
+            p.loading.subcycle_aggregates = agg == Aggregates::Subcycled || cores;
+            p.loading.aggregate_shell_layers = if cores { 2 } else { 0 };
+            if agg == Aggregates::Subcycled || cores {
                 // True aggregate masses, so the aggregate's bonds set a smaller time step.
                 p.loading.aggregate_mass_scaling = 1.0;
             }
         }
         let mut e = Engine::new(&s, &p).unwrap();
         e.set_kernel(kernel);
-        assert_eq!(e.substeps() > 1, agg == Aggregates::Subcycled);
+        let subcycled = matches!(agg, Aggregates::Subcycled | Aggregates::AffineCores);
+        assert_eq!(e.substeps() > 1, subcycled);
+        if agg == Aggregates::AffineCores {
+            assert!(e.num_rigid_bodies() > 0, "no core kept");
+        }
         e.install_platens();
         e.set_platen_velocity(2.0);
         let mut events = Vec::new();
@@ -124,6 +133,11 @@ fn one_and_two_threads_are_bitwise_identical_with_subcycled_aggregates() {
     let events = assert_thread_count_independent(Aggregates::Subcycled, 0.0);
     // Bonds with an aggregate particle in them break in the substeps, too.
     assert!(events.iter().any(|e| e.class == ContactClass::Itz1));
+}
+
+#[test]
+fn one_and_two_threads_are_bitwise_identical_with_affine_cores_in_subcycled_shells() {
+    assert_thread_count_independent(Aggregates::AffineCores, 0.0);
 }
 
 #[test]

@@ -15,6 +15,12 @@
 //!   and with the aggregate particles first gives the same undamped subcycled run, within
 //!   rounding (platen forces within 1e-8 relative, positions within 1e-13 m, over 4,000 steps);
 //!   the second visits one block of chunks per substep.
+//! * Affine cores in a subcycled shell (`loading.aggregate_shell_layers`): on a hex patch
+//!   whose left columns are one aggregate, the shell is exactly the aggregate particles within
+//!   the given number of bond hops of the mortar (column c of 24 is hop 24 - c); a core too
+//!   small for the mortar's step stays deformable, and the run is then the subcycled one bit
+//!   for bit; the undamped, randomly excited patch with a core keeps its energy within 1 % over
+//!   10,000 steps at the subcycled step; a saved state restores and runs on bit for bit.
 //! * Thread-count independence: `determinism.rs`; checkpoints: `src/engine/checkpoint.rs`.
 use crate::common::{excite_randomly, hex_patch, mortar, pipeline, rel, specimen};
 use itzdem::engine::{Engine, FailureMode};
@@ -275,4 +281,156 @@ fn numbering_the_aggregate_first_keeps_the_subcycled_run() {
         .fold(0.0, f64::max);
     println!("largest position difference {moved:.2e} m");
     assert!(moved < 1e-13, "positions differ by {moved:.2e} m");
+}
+
+/// A `cols` x `rows` hex patch whose columns below `agg_cols` are one aggregate (aggregate
+/// bonds inside, ITZ-1 across), the rest mortar; undamped, true masses, and with affine cores
+/// in a subcycled shell of `shell` bond hops when `shell` > 0 (else plainly subcycled).
+fn patch_with_core(cols: usize, rows: usize, agg_cols: usize, shell: u32) -> Engine {
+    patch_and_engine(cols, rows, agg_cols, shell).1
+}
+
+/// The pipeline of [`patch_with_core`].
+fn core_pipeline(shell: u32) -> itzdem::config::Pipeline {
+    let mut p = pipeline();
+    p.loading.damping = 0.0;
+    p.loading.timestep_safety = 0.8;
+    p.loading.subcycle_aggregates = true;
+    p.loading.aggregate_mass_scaling = 1.0;
+    p.loading.affine_aggregates = shell > 0;
+    p.loading.aggregate_shell_layers = shell;
+    p
+}
+
+/// [`patch_with_core`] and its specimen.
+fn patch_and_engine(cols: usize, rows: usize, agg_cols: usize, shell: u32) -> (Specimen, Engine) {
+    let p = core_pipeline(shell);
+    let mut s = hex_patch(cols, rows, R, 2.0 * R * (1.0 + 1e-3));
+    for k in 0..s.particles.len() {
+        if k % cols < agg_cols {
+            make_aggregate(&mut s, k);
+        }
+    }
+    classify(&mut s);
+    let e = Engine::new(&s, &p).unwrap();
+    (s, e)
+}
+
+#[test]
+fn the_shell_is_the_aggregate_particles_within_its_hops_of_the_mortar() {
+    let (cols, rows, agg) = (32, 12, 24);
+    for shell in [1, 2, 4] {
+        let (s, e) = patch_and_engine(cols, rows, agg, shell);
+        assert_eq!(e.num_rigid_bodies(), 1, "shell {shell}: one core");
+        assert!(
+            e.substeps() >= 3,
+            "shell {shell}: {} substeps",
+            e.substeps()
+        );
+        // The contacts are the bonds (the next neighbours lie beyond the skin); a substep
+        // computes those with a free aggregate particle in them, not the core's own.
+        let free_aggregate = |k: u32| {
+            let k = k as usize;
+            s.particles.phase[k] == Phase::Aggregate && e.aggregate_body(k).is_none()
+        };
+        let subcycled = (0..s.bonds.len())
+            .filter(|&b| free_aggregate(s.bonds.i[b]) || free_aggregate(s.bonds.j[b]))
+            .count();
+        assert_eq!(e.num_contacts(), s.bonds.len());
+        assert_eq!(
+            e.contact_updates_per_step(),
+            s.bonds.len() + (e.substeps() as usize - 1) * subcycled,
+            "shell {shell}"
+        );
+        for k in 0..e.num_particles() {
+            // Column agg - 1 is bonded to the mortar (hop 1); each column further in adds one.
+            let col = k % cols;
+            let core = col < agg && agg - col > shell as usize;
+            assert_eq!(
+                e.aggregate_body(k).is_some(),
+                core,
+                "shell {shell}: particle {k} in column {col}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_core_too_stiff_for_the_mortar_step_stays_deformable() {
+    // Two columns of core against the shell's stiff bonds: stable only below the mortar's
+    // step, so there is no body, and the run is the plainly subcycled one.
+    let mut a = patch_with_core(24, 12, 4, 2);
+    let mut b = patch_with_core(24, 12, 4, 0);
+    assert_eq!(a.num_rigid_bodies(), 0);
+    assert_eq!((a.dt(), a.substeps()), (b.dt(), b.substeps()));
+    excite_randomly(&mut a);
+    excite_randomly(&mut b);
+    for _ in 0..500 {
+        a.step().unwrap();
+        b.step().unwrap();
+    }
+    let bits = |e: &Engine| {
+        [e.x(), e.y(), e.vx(), e.vy(), e.omega()]
+            .iter()
+            .flat_map(|v| v.iter().map(|f| f.to_bits()))
+            .collect::<Vec<_>>()
+    };
+    assert!(bits(&a) == bits(&b), "not the subcycled run");
+}
+
+#[test]
+fn undamped_patch_with_an_affine_core_keeps_its_energy_when_subcycled() {
+    let mut e = patch_with_core(24, 12, 16, 2);
+    let plain = patch_with_core(24, 12, 16, 0);
+    assert_eq!(e.num_rigid_bodies(), 1);
+    assert_eq!(e.substeps(), plain.substeps());
+    assert!(
+        e.dt() >= plain.dt(),
+        "step {} against {}",
+        e.dt(),
+        plain.dt()
+    );
+    excite_randomly(&mut e);
+    let (steps, window) = (10_000, 500);
+    let (mut first, mut last) = (0.0, 0.0);
+    for step in 0..steps {
+        e.step().unwrap();
+        let en = e.kinetic_energy() + e.strain_energy();
+        if step < window {
+            first += en / window as f64;
+        } else if step >= steps - window {
+            last += en / window as f64;
+        }
+    }
+    println!(
+        "affine core, subcycled shell: step {:.3e} s, {} substeps, energy {first:.5e} -> \
+         {last:.5e} J",
+        e.dt(),
+        e.substeps()
+    );
+    assert!(e.bond_states().iter().all(|&b| b == 3));
+    assert!(
+        rel(last, first) < 0.01,
+        "energy {first:.4e} -> {last:.4e} J"
+    );
+}
+
+#[test]
+fn a_restored_patch_with_an_affine_core_runs_on_bit_for_bit() {
+    let (s, mut a) = patch_and_engine(24, 12, 16, 2);
+    let p = core_pipeline(2);
+    excite_randomly(&mut a);
+    for _ in 0..300 {
+        a.step().unwrap();
+    }
+    let state = a.save_state();
+    assert_eq!(state.body_exx.len(), 1);
+    assert!(state.body_exx.iter().any(|&e| e != 0.0), "the core strains");
+    let mut b = Engine::restore(&s, &p, &state).unwrap();
+    assert_eq!((b.num_rigid_bodies(), b.substeps()), (1, a.substeps()));
+    for _ in 0..500 {
+        a.step().unwrap();
+        b.step().unwrap();
+    }
+    assert_eq!(a.save_state(), b.save_state());
 }
