@@ -451,15 +451,19 @@ fn rigid_and_affine_aggregates_together_are_rejected() {
     assert!(Pipeline::from_toml(&with("loading", "affine_aggregates", "true"), "ok.toml").is_ok());
 }
 
+/// small.toml with subcycled aggregates and `other` (rigid or affine aggregates) on.
+fn subcycled_with(other: &str) -> String {
+    with("loading", "subcycle_aggregates", "true").replacen(
+        &format!("{other} = false"),
+        &format!("{other} = true"),
+        1,
+    )
+}
+
 #[test]
 fn subcycled_with_rigid_or_affine_aggregates_needs_a_shell() {
     for other in ["rigid_aggregates", "affine_aggregates"] {
-        let both = with("loading", "subcycle_aggregates", "true").replacen(
-            &format!("{other} = false"),
-            &format!("{other} = true"),
-            1,
-        );
-        let shell = both.replacen(
+        let shell = subcycled_with(other).replacen(
             "aggregate_shell_layers = 0",
             "aggregate_shell_layers = 3",
             1,
@@ -479,12 +483,7 @@ fn subcycled_with_rigid_or_affine_aggregates_needs_a_shell() {
 #[test]
 fn subcycled_with_rigid_or_affine_aggregates_is_rejected() {
     for other in ["rigid_aggregates", "affine_aggregates"] {
-        let text = with("loading", "subcycle_aggregates", "true").replacen(
-            &format!("{other} = false"),
-            &format!("{other} = true"),
-            1,
-        );
-        let msg = err_of(&text);
+        let msg = err_of(&subcycled_with(other));
         for part in ["case.toml", "loading.subcycle_aggregates", other] {
             assert!(msg.contains(part), "{part:?} missing in: {msg}");
         }

@@ -136,8 +136,15 @@ fn two_phase_energy(subcycle: bool, safety: f64, steps: usize) -> (f64, f64, f64
     }
     classify(&mut s);
     let mut e = Engine::new(&s, &p).unwrap();
-    excite_randomly(&mut e);
-    let window = 500;
+    let (first, last) = excited_energy(&mut e, steps, 500);
+    assert!(e.bond_states().iter().all(|&b| b == 3));
+    (first, last, e.dt(), e.substeps())
+}
+
+/// Excites `e` randomly, runs `steps` steps and returns the mean of `KE + U` over the first and
+/// over the last `window` of them.
+fn excited_energy(e: &mut Engine, steps: usize, window: usize) -> (f64, f64) {
+    excite_randomly(e);
     let (mut first, mut last) = (0.0, 0.0);
     for step in 0..steps {
         e.step().unwrap();
@@ -148,8 +155,7 @@ fn two_phase_energy(subcycle: bool, safety: f64, steps: usize) -> (f64, f64, f64
             last += en / window as f64;
         }
     }
-    assert!(e.bond_states().iter().all(|&b| b == 3));
-    (first, last, e.dt(), e.substeps())
+    (first, last)
 }
 
 #[test]
@@ -390,18 +396,7 @@ fn undamped_patch_with_an_affine_core_keeps_its_energy_when_subcycled() {
         e.dt(),
         plain.dt()
     );
-    excite_randomly(&mut e);
-    let (steps, window) = (10_000, 500);
-    let (mut first, mut last) = (0.0, 0.0);
-    for step in 0..steps {
-        e.step().unwrap();
-        let en = e.kinetic_energy() + e.strain_energy();
-        if step < window {
-            first += en / window as f64;
-        } else if step >= steps - window {
-            last += en / window as f64;
-        }
-    }
+    let (first, last) = excited_energy(&mut e, 10_000, 500);
     println!(
         "affine core, subcycled shell: step {:.3e} s, {} substeps, energy {first:.5e} -> \
          {last:.5e} J",
