@@ -366,8 +366,6 @@ impl Engine {
         let props = class_properties(p);
         let (rho_mortar, rho_aggregate) = densities(p);
         let mut mass = Vec::with_capacity(n);
-        let mut inv_mass = Vec::with_capacity(n);
-        let mut inv_inertia = Vec::with_capacity(n);
         let mut particle_class = Vec::with_capacity(n);
         for k in 0..n {
             let r = parts.radius[k];
@@ -377,8 +375,6 @@ impl Engine {
             };
             let m = rho * std::f64::consts::PI * r * r * THICKNESS;
             mass.push(m);
-            inv_mass.push(1.0 / m);
-            inv_inertia.push(2.0 / (m * r * r));
             particle_class.push(cls as u8);
         }
         let affine = p.loading.affine_aggregates;
@@ -414,8 +410,8 @@ impl Engine {
             fy: vec![0.0; n],
             torque: vec![0.0; n],
             mass,
-            inv_mass,
-            inv_inertia,
+            inv_mass: Vec::new(),
+            inv_inertia: Vec::new(),
             radius: parts.radius.clone(),
             particle_class,
             x_ref: parts.x.clone(),
@@ -517,15 +513,17 @@ impl Engine {
     /// Installs the aggregate bodies: their members are moved by their body, not by their
     /// own forces (zero inverse mass), and a rigid body's internal bonds are never computed.
     fn set_bodies(&mut self, bodies: Option<rigid::Bodies>) {
-        for k in 0..self.x.len() {
+        let n = self.x.len();
+        self.inv_mass.resize(n, 0.0);
+        self.inv_inertia.resize(n, 0.0);
+        for k in 0..n {
             let member = bodies
                 .as_ref()
                 .is_some_and(|bd| bd.body_of[k] != rigid::NO_BODY);
-            let (m, r) = (self.mass[k], self.radius[k]);
             (self.inv_mass[k], self.inv_inertia[k]) = if member {
                 (0.0, 0.0)
             } else {
-                (1.0 / m, 2.0 / (m * r * r))
+                self.free_inverse(k)
             };
         }
         self.bond_rigid = match &bodies {
@@ -616,9 +614,12 @@ impl Engine {
         {
             return;
         }
-        let r = self.radius[k];
-        self.inv_mass[k] = 1.0 / self.mass[k];
-        self.inv_inertia[k] = 2.0 / (self.mass[k] * r * r);
+        (self.inv_mass[k], self.inv_inertia[k]) = self.free_inverse(k);
+    }
+    /// The inverse mass and moment of inertia of particle `k` moving on its own (a disk).
+    fn free_inverse(&self, k: usize) -> (f64, f64) {
+        let (m, r) = (self.mass[k], self.radius[k]);
+        (1.0 / m, 2.0 / (m * r * r))
     }
     /// Model time (s).
     pub fn time(&self) -> f64 {
