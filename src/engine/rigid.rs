@@ -378,28 +378,13 @@ pub(super) fn core_members(specimen: &Specimen, shell: u32) -> Vec<bool> {
         return (0..n).map(inside).collect();
     }
     let b = &specimen.bonds;
-    let mut start = vec![0u32; n + 1];
-    for (&i, &j) in b.i.iter().zip(&b.j) {
-        start[i as usize + 1] += 1;
-        start[j as usize + 1] += 1;
-    }
-    for k in 0..n {
-        start[k + 1] += start[k];
-    }
-    let mut fill = start[..n].to_vec();
-    let mut adj = vec![0u32; start[n] as usize];
-    for (&i, &j) in b.i.iter().zip(&b.j) {
-        for (a, o) in [(i, j), (j, i)] {
-            adj[fill[a as usize] as usize] = o;
-            fill[a as usize] += 1;
-        }
-    }
+    let (start, adj) = crate::specimen::phases::bond_adjacency(n, &b.i, &b.j);
     let same = |k: usize, o: usize| inside(o) && p.aggregate_id[o] == p.aggregate_id[k];
     let mut hops = vec![u32::MAX; n];
     let mut front: Vec<usize> = (0..n)
         .filter(|&k| {
             inside(k)
-                && adj[start[k] as usize..start[k + 1] as usize]
+                && adj[start[k]..start[k + 1]]
                     .iter()
                     .any(|&o| !same(k, o as usize))
         })
@@ -411,7 +396,7 @@ pub(super) fn core_members(specimen: &Specimen, shell: u32) -> Vec<bool> {
     while depth < shell && !front.is_empty() {
         let mut next = Vec::new();
         for &k in &front {
-            for &o in &adj[start[k] as usize..start[k + 1] as usize] {
+            for &o in &adj[start[k]..start[k + 1]] {
                 let o = o as usize;
                 if same(k, o) && hops[o] == u32::MAX {
                     hops[o] = depth + 1;

@@ -146,18 +146,17 @@ pub fn bond_pairs(
     Ok((bi, bj))
 }
 
-/// ITZ layer of every particle: 0 for aggregate, BFS distance through mortar on the bond
-/// graph from the aggregate particles, capped at [`BULK_LAYER`].
-pub fn itz_layers(n: usize, bond_i: &[u32], bond_j: &[u32], phase: &[Phase]) -> Vec<u8> {
-    let mut deg = vec![0usize; n + 1];
+/// The bond graph of `n` particles as CSR: particle p's bonded neighbours are
+/// `adj[start[p]..start[p + 1]]`, in bond order.
+pub fn bond_adjacency(n: usize, bond_i: &[u32], bond_j: &[u32]) -> (Vec<usize>, Vec<u32>) {
+    let mut start = vec![0usize; n + 1];
     for (&i, &j) in bond_i.iter().zip(bond_j) {
-        deg[i as usize + 1] += 1;
-        deg[j as usize + 1] += 1;
+        start[i as usize + 1] += 1;
+        start[j as usize + 1] += 1;
     }
     for k in 0..n {
-        deg[k + 1] += deg[k];
+        start[k + 1] += start[k];
     }
-    let start = deg;
     let mut fill = start.clone();
     let mut adj = vec![0u32; start[n]];
     for (&i, &j) in bond_i.iter().zip(bond_j) {
@@ -166,6 +165,13 @@ pub fn itz_layers(n: usize, bond_i: &[u32], bond_j: &[u32], phase: &[Phase]) -> 
         adj[fill[j as usize]] = i;
         fill[j as usize] += 1;
     }
+    (start, adj)
+}
+
+/// ITZ layer of every particle: 0 for aggregate, BFS distance through mortar on the bond
+/// graph from the aggregate particles, capped at [`BULK_LAYER`].
+pub fn itz_layers(n: usize, bond_i: &[u32], bond_j: &[u32], phase: &[Phase]) -> Vec<u8> {
+    let (start, adj) = bond_adjacency(n, bond_i, bond_j);
     let mut layer = vec![BULK_LAYER; n];
     let mut queue = VecDeque::new();
     for (p, ph) in phase.iter().enumerate() {
