@@ -55,6 +55,8 @@ pub struct RunOutcome {
     /// Wall-clock seconds of the whole run, earlier segments of a resumed run included.
     pub wall_seconds: f64,
     pub timestep: f64,
+    /// Substeps of the aggregate particles per step (1 unless `loading.subcycle_aggregates`).
+    pub substeps: u32,
     pub peak_stress_mpa: f64,
     pub peak_strain: f64,
     pub cracks: u64,
@@ -70,11 +72,12 @@ pub struct RunOutcome {
 }
 
 impl RunOutcome {
-    fn new(timestep: f64) -> RunOutcome {
+    fn new(engine: &Engine) -> RunOutcome {
         RunOutcome {
             steps: 0,
             wall_seconds: 0.0,
-            timestep,
+            timestep: engine.dt(),
+            substeps: engine.substeps(),
             peak_stress_mpa: 0.0,
             peak_strain: 0.0,
             cracks: 0,
@@ -307,7 +310,7 @@ pub fn run(
     let load = &p.loading;
     let started = Instant::now();
     let mut engine = Engine::new(specimen, p)?;
-    let mut outcome = RunOutcome::new(engine.dt());
+    let mut outcome = RunOutcome::new(&engine);
     let ctx = Ctx {
         specimen,
         lp,
@@ -368,7 +371,7 @@ pub fn resume(
         ));
     };
     let mut engine = Engine::restore(specimen, p, saved_engine)?;
-    let mut outcome = RunOutcome::new(engine.dt());
+    let mut outcome = RunOutcome::new(&engine);
     let mut st = Loading::restore(saved_loop, specimen, &mut outcome)?;
     let step = engine.step_count();
     if step <= st.start_step {

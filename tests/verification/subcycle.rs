@@ -11,6 +11,9 @@
 //! * Undamped dynamics: a randomly excited two-phase hexagonal patch (one half aggregate, 10x
 //!   stiffer bonds) keeps its energy: the mean of `KE + U` over the last 500 of 10,000 steps
 //!   within 1 % of that over the first 500, at a step 2.5x the faithful one and 3 substeps.
+//!   With the aggregate particles 4x heavier (`loading.aggregate_mass_scaling`) their stable
+//!   step doubles, so the same step takes ceil(r / 2) = 2 substeps instead of 3, with the
+//!   energy kept as well.
 //! * Particle numbering (`particles.order`): the tiny specimen (enlarged) numbered along one Hilbert curve
 //!   and with the aggregate particles first gives the same undamped subcycled run, within
 //!   rounding (platen forces within 1e-8 relative, positions within 1e-13 m, over 4,000 steps);
@@ -123,10 +126,20 @@ fn itz_bond_breaks_at_the_predicted_force_and_time_through_the_substeps() {
 /// excited, undamped two-phase hex patch at time-step safety `safety`, with or without the
 /// subcycling; also the engine's step and substeps.
 fn two_phase_energy(subcycle: bool, safety: f64, steps: usize) -> (f64, f64, f64, u32) {
+    two_phase_energy_scaled(subcycle, safety, 1.0, steps)
+}
+
+/// [`two_phase_energy`] with the aggregate particles' mass scaled by `mass_factor`.
+fn two_phase_energy_scaled(
+    subcycle: bool,
+    safety: f64,
+    mass_factor: f64,
+    steps: usize,
+) -> (f64, f64, f64, u32) {
     let mut p = pipeline();
     p.loading.timestep_safety = safety;
     p.loading.subcycle_aggregates = subcycle;
-    p.loading.aggregate_mass_scaling = 1.0;
+    p.loading.aggregate_mass_scaling = mass_factor;
     let (cols, rows) = (10, 10);
     let mut s = hex_patch(cols, rows, R, 2.0 * R * (1.0 + 1e-3));
     for k in 0..s.particles.len() {
@@ -176,6 +189,25 @@ fn undamped_two_phase_patch_keeps_its_energy_when_subcycled() {
     // The faithful scheme for scale (same measure, same start).
     assert!(rel(l0, f0) < 0.01, "faithful energy {f0:.4e} -> {l0:.4e} J");
     assert!(rel(first, f0) < 0.02, "{first:.4e} against {f0:.4e} J");
+}
+
+#[test]
+fn heavier_aggregate_particles_take_fewer_substeps_of_the_same_step() {
+    // The aggregate's stable step grows with the square root of its mass, the mortar's (the
+    // step) not at all: 3 substeps (a ratio r in (2, 3]) become ceil(r / 2) = 2 at 4x the
+    // mass (`pipelines/paper-fast.toml` uses 2.1x, enough there).
+    let (first, last, dt, substeps) = two_phase_energy_scaled(true, 0.8, 4.0, 10_000);
+    let (.., dt1, three) = two_phase_energy(true, 0.8, 500);
+    println!(
+        "4x aggregate mass: step {dt:.3e} s, {substeps} substeps, energy {first:.5e} -> \
+         {last:.5e} J; 1x: step {dt1:.3e} s, {three} substeps"
+    );
+    assert_eq!((three, substeps), (3, 2), "substeps");
+    assert_eq!(dt, dt1, "the step is the mortar's");
+    assert!(
+        rel(last, first) < 0.01,
+        "energy {first:.4e} -> {last:.4e} J"
+    );
 }
 
 /// What [`tiny_subcycled_run`] gives.

@@ -75,11 +75,18 @@ fn report_run(o: &experiment::uniaxial::RunOutcome, quiet: bool) {
     if quiet {
         return;
     }
+    // Mass scaling and the specimen decide the substeps; say how many the run took.
+    let substeps = if o.substeps > 1 {
+        format!(", {} aggregate substeps", o.substeps)
+    } else {
+        String::new()
+    };
     eprintln!(
-        "run: {} steps in {:.1} s (dt {:.3e} s), peak {:.2} MPa at strain {:.3e}, {} cracks, end: {}",
+        "run: {} steps in {:.1} s (dt {:.3e} s{}), peak {:.2} MPa at strain {:.3e}, {} cracks, end: {}",
         o.steps,
         o.wall_seconds,
         o.timestep,
+        substeps,
         o.peak_stress_mpa,
         o.peak_strain,
         o.cracks,
