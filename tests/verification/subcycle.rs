@@ -195,7 +195,7 @@ fn undamped_two_phase_patch_keeps_its_energy_when_subcycled() {
 fn heavier_aggregate_particles_take_fewer_substeps_of_the_same_step() {
     // The aggregate's stable step grows with the square root of its mass, the mortar's (the
     // step) not at all: 3 substeps (a ratio r in (2, 3]) become ceil(r / 2) = 2 at 4x the
-    // mass (`pipelines/paper-fast.toml` uses 2.1x, enough there).
+    // mass (2.1x is enough for the paper's specimen: data-samples/levers-sub2/).
     let (first, last, dt, substeps) = two_phase_energy_scaled(true, 0.8, 4.0, 10_000);
     let (.., dt1, three) = two_phase_energy(true, 0.8, 500);
     println!(
