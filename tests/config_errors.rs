@@ -492,3 +492,27 @@ fn subcycled_with_rigid_or_affine_aggregates_is_rejected() {
         Pipeline::from_toml(&with("loading", "subcycle_aggregates", "true"), "ok.toml").is_ok()
     );
 }
+
+#[test]
+fn selective_mass_to_several_substeps_needs_the_subcycling() {
+    let msg = err_of(&with("loading", "selective_mass_substeps", "2"));
+    for part in [
+        "case.toml",
+        "loading.selective_mass_substeps",
+        "2",
+        "loading.subcycle_aggregates",
+    ] {
+        assert!(msg.contains(part), "{part:?} missing in: {msg}");
+    }
+    let msg = err_of(&with("loading", "selective_mass_substeps", "65"));
+    assert!(msg.contains("at most 64"), "{msg}");
+    let two = with("loading", "subcycle_aggregates", "true").replacen(
+        "selective_mass_substeps = 0",
+        "selective_mass_substeps = 2",
+        1,
+    );
+    assert!(Pipeline::from_toml(&two, "ok.toml").is_ok());
+    assert!(
+        Pipeline::from_toml(&with("loading", "selective_mass_substeps", "1"), "ok.toml").is_ok()
+    );
+}

@@ -312,6 +312,13 @@ pub struct LoadingConfig {
     /// default) = the whole aggregate. With `subcycle_aggregates` the shell is subcycled.
     #[serde(default)]
     pub aggregate_shell_layers: u32,
+    /// Selective mass scaling to a substep count (0 = off): every free aggregate particle
+    /// whose own stable step is below 1/N of the mortar's is made heavier (mass and moment of
+    /// inertia by one factor), each just enough, so the aggregate takes N substeps with
+    /// `subcycle_aggregates` (N = 1: the whole runs at the mortar's step, with or without the
+    /// subcycling). Particles already stable at that step keep their mass.
+    #[serde(default)]
+    pub selective_mass_substeps: u32,
     /// Adaptive loading rate (off by default); see [`AdaptiveLoading`].
     #[serde(default)]
     pub adaptive: AdaptiveLoading,
@@ -361,6 +368,7 @@ impl Default for LoadingConfig {
             affine_aggregates: false,
             subcycle_aggregates: false,
             aggregate_shell_layers: 0,
+            selective_mass_substeps: 0,
             adaptive: AdaptiveLoading::default(),
             stop_post_peak_fraction: default_stop(),
             max_strain: default_max_strain(),
@@ -548,6 +556,12 @@ impl Pipeline {
             v.push(format!(
                 "aggregate_shell_layers={}",
                 l.aggregate_shell_layers
+            ));
+        }
+        if l.selective_mass_substeps > 0 {
+            v.push(format!(
+                "selective_mass_substeps={}",
+                l.selective_mass_substeps
             ));
         }
         if l.adaptive.enabled {

@@ -452,6 +452,21 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
             "at most 1000 bond hops",
         ));
     }
+    if l.selective_mass_substeps > 64 {
+        return Err(c.fail(
+            "loading.selective_mass_substeps",
+            l.selective_mass_substeps,
+            "at most 64 substeps",
+        ));
+    }
+    if l.selective_mass_substeps > 1 && !l.subcycle_aggregates {
+        return Err(c.fail(
+            "loading.selective_mass_substeps",
+            l.selective_mass_substeps,
+            "0 or 1 unless loading.subcycle_aggregates is true (only subcycled aggregate \
+             particles take substeps)",
+        ));
+    }
     let a = &l.adaptive;
     c.range(
         "loading.adaptive.max_factor",

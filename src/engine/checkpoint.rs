@@ -449,7 +449,8 @@ mod tests {
 
     /// The same with subcycled aggregates (`loading.subcycle_aggregates`): the lattice's
     /// aggregate particles bonded to each other with aggregate bonds (10x stiffer), so they
-    /// take substeps; a pipeline without the lever refuses the state.
+    /// take substeps; again with selective mass scaling to 2 substeps; a pipeline without the
+    /// lever refuses the state.
     #[test]
     fn restored_subcycled_engine_continues_bit_for_bit() {
         use crate::material::ContactClass;
@@ -474,6 +475,23 @@ mod tests {
         a.drain_breaks(&mut ea);
         b.drain_breaks(&mut eb);
         assert_eq!(ea, eb);
+        // With selective mass scaling to 2 substeps the masses come from the specimen and
+        // the pipeline again, so the restored run is the same too.
+        let three = a.substeps();
+        lp.pipeline.loading.selective_mass_substeps = 2;
+        let (mut a, mut b, _, _) = save_restore_continue(&s, &lp.pipeline);
+        assert!(
+            three > 2 && a.substeps() == 2,
+            "{three} -> {}",
+            a.substeps()
+        );
+        assert!(a.selective_mass().0 > 0);
+        assert_eq!(a.save_state(), b.save_state());
+        let (mut ea, mut eb) = (Vec::new(), Vec::new());
+        a.drain_breaks(&mut ea);
+        b.drain_breaks(&mut eb);
+        assert_eq!(ea, eb);
+        lp.pipeline.loading.selective_mass_substeps = 0;
         lp.pipeline.loading.subcycle_aggregates = false;
         let err = Engine::restore(&s, &lp.pipeline, &state).err().unwrap();
         assert!(

@@ -212,6 +212,8 @@ pub struct Engine {
     bodies: Option<rigid::Bodies>,
     /// Substeps of the aggregate particles per step (`loading.subcycle_aggregates`; 1 = off).
     substeps: u32,
+    /// Selective mass scaling: particles scaled, mass added over the free aggregate's.
+    selective_mass: (usize, f64),
     /// `dt / substeps` (s).
     sub_dt: f64,
     /// Time into the step of the substep being computed (s; for break events).
@@ -439,6 +441,7 @@ impl Engine {
             bond_rigid: Vec::new(),
             bodies: None,
             substeps: 1,
+            selective_mass: (0, 0.0),
             sub_dt: 0.0,
             sub_time: 0.0,
             kind: Vec::new(),
@@ -488,7 +491,12 @@ impl Engine {
                 }
             }
         }
-        let [dt_mortar, dt_aggregate] = e.critical_timesteps();
+        let [dt_mortar, mut dt_aggregate] = e.critical_timesteps();
+        let n_sub = p.loading.selective_mass_substeps;
+        if n_sub > 0 && dt_mortar.is_finite() && dt_aggregate * f64::from(n_sub) < dt_mortar {
+            e.selective_mass = e.scale_aggregate_masses(dt_mortar / f64::from(n_sub));
+            dt_aggregate = e.critical_timesteps()[1];
+        }
         if p.loading.subcycle_aggregates && dt_mortar.is_finite() && dt_aggregate < dt_mortar {
             // The step is the mortar's; the aggregate particles take as many substeps as
             // their own estimate needs (the safety factor applies to both alike).
@@ -615,6 +623,12 @@ impl Engine {
             return;
         }
         (self.inv_mass[k], self.inv_inertia[k]) = self.free_inverse(k);
+    }
+    /// Selective mass scaling (`loading.selective_mass_substeps`): how many aggregate
+    /// particles were made heavier, and the mass added as a fraction of the free aggregate
+    /// particles' mass ((0, 0) when off or not needed).
+    pub fn selective_mass(&self) -> (usize, f64) {
+        self.selective_mass
     }
     /// The inverse mass and moment of inertia of particle `k` moving on its own (a disk).
     fn free_inverse(&self, k: usize) -> (f64, f64) {

@@ -27,56 +27,11 @@ impl Engine {
     /// aggregate body's own (rigid modes, and strain modes for affine bodies).
     pub(super) fn critical_timesteps_by_part(&self) -> ([f64; 2], Vec<f64>) {
         let n = self.x.len();
-        let mut kt = vec![0.0f64; n];
-        let mut kr = vec![0.0f64; n];
-        let nbodies = self.bodies.as_ref().map_or(0, |b| b.len());
-        // Per affine body: an upper bound of the stiffness matrix of its three strain modes.
-        let mut kq = vec![[[0.0f64; 3]; 3]; nbodies];
-        for c in 0..self.pairs.len() {
-            let [i, j] = self.pairs[c];
-            let (i, j) = (i as usize, j as usize);
-            let gap = self.gap(i, j);
-            let bonded = self.flags[c] & FLAG_BONDED != 0;
-            if !bonded && self.linear_gap(c) >= 0.0 {
-                continue;
-            }
-            let (ri, rj) = (self.radius[i], self.radius[j]);
-            let p = &self.props[self.class[c] as usize];
-            // Bonded contacts may close later, so their linear springs always count.
-            let mut kn = contact::linear::normal_stiffness(p.linear_modulus, THICKNESS, ri, rj);
-            let mut ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
-            let mut krot = 0.0;
-            if bonded {
-                let g = BondGeometry::new(p, THICKNESS, ri, rj);
-                kn += g.kn_a;
-                ks += g.ks_a;
-                krot = g.kn_i;
-            }
-            if let Some(bd) = self.bodies.as_ref().filter(|b| b.affine && b.same(i, j)) {
-                // Internal: no rigid mode of the body strains it; its strain modes do.
-                let ((xi, yi), (xj, yj)) = (bd.offset(i), bd.offset(j));
-                let b = bd.body_of[i] as usize;
-                add_modes(&mut kq[b], &bd.strain[b], kn + ks, xj - xi, yj - yi);
-                continue;
-            }
-            for (k, r) in [(i, ri + 0.5 * gap), (j, rj + 0.5 * gap)] {
-                kt[k] += kn + ks;
-                kr[k] += ks * r * r + krot;
-            }
-        }
-        let (_, _, ymin, ymax) = super::bbox(&self.x, &self.y, &self.radius);
+        let Springs { kt, kr, kq } = self.particle_springs();
         let mut dt = f64::INFINITY;
         let mut dt_aggregate = f64::INFINITY;
         let aggregate = crate::material::ContactClass::Aggregate as u8;
         for k in 0..n {
-            let r = self.radius[k];
-            if self.y[k] - r < ymin + self.skin || self.y[k] + r > ymax - self.skin {
-                let p = &self.props[self.particle_class[k] as usize];
-                let kn = contact::wall::normal_stiffness(p.linear_modulus, THICKNESS);
-                let ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
-                kt[k] += kn + ks;
-                kr[k] += ks * r * r;
-            }
             if self
                 .bodies
                 .as_ref()
@@ -89,13 +44,7 @@ impl Engine {
             } else {
                 &mut dt
             };
-            if kt[k] > 0.0 {
-                *own = own.min((self.mass[k] / kt[k]).sqrt());
-            }
-            if kr[k] > 0.0 {
-                let r = self.radius[k];
-                *own = own.min((0.5 * self.mass[k] * r * r / kr[k]).sqrt());
-            }
+            *own = own.min(self.own_timestep(k, kt[k], kr[k]));
         }
         let mut body_dt = Vec::new();
         if let Some(bd) = &self.bodies {
@@ -149,6 +98,112 @@ impl Engine {
             ([lone, f64::INFINITY], body_dt)
         }
     }
+
+    /// The springs each particle (and affine body) is held by.
+    fn particle_springs(&self) -> Springs {
+        let n = self.x.len();
+        let mut kt = vec![0.0f64; n];
+        let mut kr = vec![0.0f64; n];
+        let nbodies = self.bodies.as_ref().map_or(0, |b| b.len());
+        // Per affine body: an upper bound of the stiffness matrix of its three strain modes.
+        let mut kq = vec![[[0.0f64; 3]; 3]; nbodies];
+        for c in 0..self.pairs.len() {
+            let [i, j] = self.pairs[c];
+            let (i, j) = (i as usize, j as usize);
+            let gap = self.gap(i, j);
+            let bonded = self.flags[c] & FLAG_BONDED != 0;
+            if !bonded && self.linear_gap(c) >= 0.0 {
+                continue;
+            }
+            let (ri, rj) = (self.radius[i], self.radius[j]);
+            let p = &self.props[self.class[c] as usize];
+            // Bonded contacts may close later, so their linear springs always count.
+            let mut kn = contact::linear::normal_stiffness(p.linear_modulus, THICKNESS, ri, rj);
+            let mut ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
+            let mut krot = 0.0;
+            if bonded {
+                let g = BondGeometry::new(p, THICKNESS, ri, rj);
+                kn += g.kn_a;
+                ks += g.ks_a;
+                krot = g.kn_i;
+            }
+            if let Some(bd) = self.bodies.as_ref().filter(|b| b.affine && b.same(i, j)) {
+                // Internal: no rigid mode of the body strains it; its strain modes do.
+                let ((xi, yi), (xj, yj)) = (bd.offset(i), bd.offset(j));
+                let b = bd.body_of[i] as usize;
+                add_modes(&mut kq[b], &bd.strain[b], kn + ks, xj - xi, yj - yi);
+                continue;
+            }
+            for (k, r) in [(i, ri + 0.5 * gap), (j, rj + 0.5 * gap)] {
+                kt[k] += kn + ks;
+                kr[k] += ks * r * r + krot;
+            }
+        }
+        let (_, _, ymin, ymax) = super::bbox(&self.x, &self.y, &self.radius);
+        for k in 0..n {
+            let r = self.radius[k];
+            if self.y[k] - r < ymin + self.skin || self.y[k] + r > ymax - self.skin {
+                let p = &self.props[self.particle_class[k] as usize];
+                let kn = contact::wall::normal_stiffness(p.linear_modulus, THICKNESS);
+                let ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
+                kt[k] += kn + ks;
+                kr[k] += ks * r * r;
+            }
+        }
+        Springs { kt, kr, kq }
+    }
+
+    /// Particle `k`'s own stable step `min(sqrt(m/K_t), sqrt(I/K_r))` (s; infinite without
+    /// springs).
+    fn own_timestep(&self, k: usize, kt: f64, kr: f64) -> f64 {
+        let mut dt = f64::INFINITY;
+        if kt > 0.0 {
+            dt = dt.min((self.mass[k] / kt).sqrt());
+        }
+        if kr > 0.0 {
+            let r = self.radius[k];
+            dt = dt.min((0.5 * self.mass[k] * r * r / kr).sqrt());
+        }
+        dt
+    }
+
+    /// Selective mass scaling (`loading.selective_mass_substeps`): every free aggregate
+    /// particle whose own stable step is below `target` (s) is made heavier by the factor
+    /// that lifts it just above `target`; mass and moment of inertia scale alike (the moment
+    /// of inertia follows the mass). Returns the number of particles scaled and the mass
+    /// added as a fraction of the free aggregate particles' mass.
+    pub(super) fn scale_aggregate_masses(&mut self, target: f64) -> (usize, f64) {
+        let Springs { kt, kr, .. } = self.particle_springs();
+        let aggregate = crate::material::ContactClass::Aggregate as u8;
+        let (mut scaled, mut before, mut added) = (0, 0.0, 0.0);
+        for k in 0..self.x.len() {
+            let free = self.bodies.as_ref().is_none_or(|b| b.body_of[k] == NO_BODY);
+            if !free || self.particle_class[k] != aggregate {
+                continue;
+            }
+            before += self.mass[k];
+            let own = self.own_timestep(k, kt[k], kr[k]);
+            if own < target {
+                // The step grows with sqrt(m); the margin keeps rounding from landing the
+                // particle a hair below the target (one substep more).
+                let s = (target / own).powi(2) * (1.0 + 1e-9);
+                added += (s - 1.0) * self.mass[k];
+                self.mass[k] *= s;
+                (self.inv_mass[k], self.inv_inertia[k]) = self.free_inverse(k);
+                scaled += 1;
+            }
+        }
+        (scaled, if before > 0.0 { added / before } else { 0.0 })
+    }
+}
+
+/// Per particle, the translational and rotational stiffness of its springs (`K_t`, `K_r`;
+/// affine bodies' internal contacts excluded), and per affine body the bound of its strain
+/// modes' stiffness matrix.
+struct Springs {
+    kt: Vec<f64>,
+    kr: Vec<f64>,
+    kq: Vec<[[f64; 3]; 3]>,
 }
 
 /// Adds `k (E_a v) . (E_b v)` to the strain-mode stiffness bound `kq`: a spring of stiffness

@@ -57,6 +57,9 @@ pub struct RunOutcome {
     pub timestep: f64,
     /// Substeps of the aggregate particles per step (1 unless `loading.subcycle_aggregates`).
     pub substeps: u32,
+    /// Selective mass scaling: aggregate particles made heavier, and the mass added as a
+    /// fraction of the free aggregate particles' (`loading.selective_mass_substeps`).
+    pub selective_mass: (usize, f64),
     pub peak_stress_mpa: f64,
     pub peak_strain: f64,
     pub cracks: u64,
@@ -78,6 +81,7 @@ impl RunOutcome {
             wall_seconds: 0.0,
             timestep: engine.dt(),
             substeps: engine.substeps(),
+            selective_mass: engine.selective_mass(),
             peak_stress_mpa: 0.0,
             peak_strain: 0.0,
             cracks: 0,

@@ -14,6 +14,12 @@
 //!   With the aggregate particles 4x heavier (`loading.aggregate_mass_scaling`) their stable
 //!   step doubles, so the same step takes ceil(r / 2) = 2 substeps instead of 3, with the
 //!   energy kept as well.
+//! * Selective mass scaling (`loading.selective_mass_substeps = 2`) on that patch: only
+//!   aggregate particles get heavier, the stiffest by exactly `(r / 2)^2` (r the ratio of the
+//!   mortar's estimate to the aggregate's, within 1e-6), the softer ones (patch edge, ITZ
+//!   side) less, none at N = 3 (r < 3); 3 substeps become 2 of the same step, the energy is kept within
+//!   1 % over 10,000 undamped steps; at N = 1 without the subcycling the whole runs at the
+//!   mortar's step (within 1e-8).
 //! * Particle numbering (`particles.order`): the tiny specimen (enlarged) numbered along one Hilbert curve
 //!   and with the aggregate particles first gives the same undamped subcycled run, within
 //!   rounding (platen forces within 1e-8 relative, positions within 1e-13 m, over 4,000 steps);
@@ -204,6 +210,110 @@ fn heavier_aggregate_particles_take_fewer_substeps_of_the_same_step() {
     );
     assert_eq!((three, substeps), (3, 2), "substeps");
     assert_eq!(dt, dt1, "the step is the mortar's");
+    assert!(
+        rel(last, first) < 0.01,
+        "energy {first:.4e} -> {last:.4e} J"
+    );
+}
+
+/// The two-phase hex patch of [`two_phase_energy_scaled`] and its engine under `p`.
+fn two_phase_patch(p: &itzdem::config::Pipeline) -> (Specimen, Engine) {
+    let (cols, rows) = (10, 10);
+    let mut s = hex_patch(cols, rows, R, 2.0 * R * (1.0 + 1e-3));
+    for k in 0..s.particles.len() {
+        if k % cols < cols / 2 {
+            make_aggregate(&mut s, k);
+        }
+    }
+    classify(&mut s);
+    let e = Engine::new(&s, p).unwrap();
+    (s, e)
+}
+
+#[test]
+fn selective_mass_scaling_makes_only_the_stiff_aggregate_particles_heavier_just_enough() {
+    let mut p = pipeline();
+    p.loading.subcycle_aggregates = true;
+    p.loading.aggregate_mass_scaling = 1.0;
+    let (s, plain) = two_phase_patch(&p);
+    p.loading.selective_mass_substeps = 2;
+    let (_, mut sel) = two_phase_patch(&p);
+    // The ratio r of the mortar's estimate to the aggregate's: the plain engine without the
+    // subcycling runs at the aggregate's.
+    let mut q = p.clone();
+    q.loading.subcycle_aggregates = false;
+    q.loading.selective_mass_substeps = 0;
+    let (_, unsub) = two_phase_patch(&q);
+    let r = plain.critical_dt() / unsub.critical_dt();
+    let factors: Vec<f64> = (0..s.particles.len())
+        .map(|k| sel.mass()[k] / plain.mass()[k])
+        .collect();
+    let agg: Vec<bool> = (0..s.particles.len())
+        .map(|k| s.particles.phase[k] == Phase::Aggregate)
+        .collect();
+    let scaled = factors.iter().filter(|&&f| f > 1.0).count();
+    let max = factors.iter().copied().fold(0.0, f64::max);
+    let (n_sel, added) = sel.selective_mass();
+    let agg_mass: f64 = (0..agg.len())
+        .filter(|&k| agg[k])
+        .map(|k| plain.mass()[k])
+        .sum();
+    let added_mass: f64 = (0..agg.len())
+        .map(|k| sel.mass()[k] - plain.mass()[k])
+        .sum();
+    println!(
+        "r {r:.4}: {} -> {} substeps, {scaled} of {} aggregate particles heavier, largest \
+         factor {max:.6} against (r / 2)^2 = {:.6}, mass +{:.2} %",
+        plain.substeps(),
+        sel.substeps(),
+        agg.iter().filter(|&&a| a).count(),
+        (r / 2.0).powi(2),
+        100.0 * added
+    );
+    assert!(r > 2.0 && r <= 3.0, "ratio {r}");
+    assert_eq!((plain.substeps(), sel.substeps()), (3, 2), "substeps");
+    assert_eq!(sel.dt(), plain.dt(), "the step is the mortar's");
+    // Only aggregate particles get heavier, none lighter; the stiffest just enough.
+    for k in 0..agg.len() {
+        assert!(factors[k] >= 1.0, "particle {k}: factor {}", factors[k]);
+        assert!(agg[k] || factors[k] == 1.0, "mortar particle {k} scaled");
+    }
+    assert!(
+        rel(max, (r / 2.0).powi(2)) < 1e-6,
+        "largest factor {max} against {}",
+        (r / 2.0).powi(2)
+    );
+    assert_eq!(n_sel, scaled);
+    assert!(rel(added, added_mass / agg_mass) < 1e-9, "{added}");
+    // Selective: the patch's edge and ITZ-side particles have softer springs, so they need
+    // less, and the whole less than every aggregate particle scaled by the largest factor.
+    let min = factors
+        .iter()
+        .copied()
+        .filter(|&f| f > 1.0)
+        .fold(f64::MAX, f64::min);
+    assert!(min < 0.8 * max, "factors {min} to {max}");
+    assert!(added < 0.8 * (max - 1.0), "{added} against {}", max - 1.0);
+    // At 3 substeps (r <= 3) nothing needs scaling.
+    p.loading.selective_mass_substeps = 3;
+    let (_, three) = two_phase_patch(&p);
+    assert_eq!(three.selective_mass(), (0, 0.0));
+    assert_eq!(three.mass(), plain.mass());
+    assert_eq!(three.substeps(), 3);
+    // N = 1 without the subcycling: the whole runs at the mortar's step.
+    q.loading.selective_mass_substeps = 1;
+    let (_, one) = two_phase_patch(&q);
+    assert_eq!(one.substeps(), 1);
+    assert!(
+        rel(one.critical_dt(), plain.critical_dt()) < 1e-8,
+        "{:.6e} against {:.6e} s",
+        one.critical_dt(),
+        plain.critical_dt()
+    );
+    // The scaled, subcycled patch undamped and randomly excited keeps its energy.
+    let (first, last) = excited_energy(&mut sel, 10_000, 500);
+    assert!(sel.bond_states().iter().all(|&b| b == 3));
+    println!("energy {first:.5e} -> {last:.5e} J over 10,000 steps");
     assert!(
         rel(last, first) < 0.01,
         "energy {first:.4e} -> {last:.4e} J"

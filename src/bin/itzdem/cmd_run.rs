@@ -76,11 +76,18 @@ fn report_run(o: &experiment::uniaxial::RunOutcome, quiet: bool) {
         return;
     }
     // Mass scaling and the specimen decide the substeps; say how many the run took.
-    let substeps = if o.substeps > 1 {
+    let mut substeps = if o.substeps > 1 {
         format!(", {} aggregate substeps", o.substeps)
     } else {
         String::new()
     };
+    let (scaled, added) = o.selective_mass;
+    if scaled > 0 {
+        substeps += &format!(
+            ", {scaled} aggregate particles heavier by {:.1} % of the aggregate's mass",
+            100.0 * added
+        );
+    }
     eprintln!(
         "run: {} steps in {:.1} s (dt {:.3e} s{}), peak {:.2} MPa at strain {:.3e}, {} cracks, end: {}",
         o.steps,
