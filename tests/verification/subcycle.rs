@@ -146,15 +146,7 @@ fn two_phase_energy_scaled(
     p.loading.timestep_safety = safety;
     p.loading.subcycle_aggregates = subcycle;
     p.loading.aggregate_mass_scaling = mass_factor;
-    let (cols, rows) = (10, 10);
-    let mut s = hex_patch(cols, rows, R, 2.0 * R * (1.0 + 1e-3));
-    for k in 0..s.particles.len() {
-        if k % cols < cols / 2 {
-            make_aggregate(&mut s, k);
-        }
-    }
-    classify(&mut s);
-    let mut e = Engine::new(&s, &p).unwrap();
+    let (_, mut e) = two_phase_patch(&p);
     let (first, last) = excited_energy(&mut e, steps, 500);
     assert!(e.bond_states().iter().all(|&b| b == 3));
     (first, last, e.dt(), e.substeps())
@@ -216,7 +208,8 @@ fn heavier_aggregate_particles_take_fewer_substeps_of_the_same_step() {
     );
 }
 
-/// The two-phase hex patch of [`two_phase_energy_scaled`] and its engine under `p`.
+/// A 10 x 10 hex patch whose left half is one aggregate (aggregate bonds inside, ITZ-1
+/// across, mortar elsewhere), and its engine under `p`.
 fn two_phase_patch(p: &itzdem::config::Pipeline) -> (Specimen, Engine) {
     let (cols, rows) = (10, 10);
     let mut s = hex_patch(cols, rows, R, 2.0 * R * (1.0 + 1e-3));
