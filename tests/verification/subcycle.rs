@@ -17,9 +17,9 @@
 //! * Selective mass scaling (`loading.selective_mass_substeps = 2`) on that patch: only
 //!   aggregate particles get heavier, the stiffest by exactly `(r / 2)^2` (r the ratio of the
 //!   mortar's estimate to the aggregate's, within 1e-6), the softer ones (patch edge, ITZ
-//!   side) less, none at N = 3 (r < 3); 3 substeps become 2 of the same step, the energy is kept within
-//!   1 % over 10,000 undamped steps; at N = 1 without the subcycling the whole runs at the
-//!   mortar's step (within 1e-8).
+//!   side) less, none at N = 3 (r < 3); 3 substeps become 2 of the same step, the energy is
+//!   kept within 1 % over 10,000 undamped steps; at N = 1 without the subcycling the whole runs
+//!   at the mortar's step (within 1e-8).
 //! * Particle numbering (`particles.order`): the tiny specimen (enlarged) numbered along one Hilbert curve
 //!   and with the aggregate particles first gives the same undamped subcycled run, within
 //!   rounding (platen forces within 1e-8 relative, positions within 1e-13 m, over 4,000 steps);
@@ -195,7 +195,12 @@ fn heavier_aggregate_particles_take_fewer_substeps_of_the_same_step() {
     // step) not at all: 3 substeps (a ratio r in (2, 3]) become ceil(r / 2) = 2 at 4x the
     // mass (2.1x is enough for the paper's specimen: data-samples/levers-sub2/).
     let (first, last, dt, substeps) = two_phase_energy_scaled(true, 0.8, 4.0, 10_000);
-    let (.., dt1, three) = two_phase_energy(true, 0.8, 500);
+    let mut p = pipeline();
+    p.loading.timestep_safety = 0.8;
+    p.loading.subcycle_aggregates = true;
+    p.loading.aggregate_mass_scaling = 1.0;
+    let (_, plain) = two_phase_patch(&p);
+    let (dt1, three) = (plain.dt(), plain.substeps());
     println!(
         "4x aggregate mass: step {dt:.3e} s, {substeps} substeps, energy {first:.5e} -> \
          {last:.5e} J; 1x: step {dt1:.3e} s, {three} substeps"

@@ -75,15 +75,15 @@ fn report_run(o: &experiment::uniaxial::RunOutcome, quiet: bool) {
     if quiet {
         return;
     }
-    // Mass scaling and the specimen decide the substeps; say how many the run took.
-    let mut substeps = if o.substeps > 1 {
+    // Mass scaling and the specimen decide the substeps and the step; say what the run took.
+    let mut stepping = if o.substeps > 1 {
         format!(", {} aggregate substeps", o.substeps)
     } else {
         String::new()
     };
     let (scaled, added) = o.selective_mass;
     if scaled > 0 {
-        substeps += &format!(
+        stepping += &format!(
             ", {scaled} aggregate particles heavier by {:.1} % of the aggregate's mass",
             100.0 * added
         );
@@ -93,7 +93,7 @@ fn report_run(o: &experiment::uniaxial::RunOutcome, quiet: bool) {
         o.steps,
         o.wall_seconds,
         o.timestep,
-        substeps,
+        stepping,
         o.peak_stress_mpa,
         o.peak_strain,
         o.cracks,
