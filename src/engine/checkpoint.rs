@@ -425,11 +425,7 @@ mod tests {
             "{referenced} contacts with a reference gap"
         );
         assert!(a.bond_states().iter().any(|&st| st != 3), "bonds broke");
-        assert_eq!(a.save_state(), b.save_state());
-        let (mut ea, mut eb) = (Vec::new(), Vec::new());
-        a.drain_breaks(&mut ea);
-        b.drain_breaks(&mut eb);
-        assert_eq!(ea, eb);
+        assert_same_run(&mut a, &mut b);
     }
 
     /// The same with scattered bond strengths: the restored engine draws the same factors
@@ -440,11 +436,7 @@ mod tests {
         lp.pipeline.materials.mortar.strength_cov = 0.3;
         let (mut a, mut b, _, _) = save_restore_continue(&s, &lp.pipeline);
         assert!(a.bond_states().iter().any(|&st| st != 3), "bonds broke");
-        assert_eq!(a.save_state(), b.save_state());
-        let (mut ea, mut eb) = (Vec::new(), Vec::new());
-        a.drain_breaks(&mut ea);
-        b.drain_breaks(&mut eb);
-        assert_eq!(ea, eb);
+        assert_same_run(&mut a, &mut b);
     }
 
     /// The same with subcycled aggregates (`loading.subcycle_aggregates`): the lattice's
@@ -470,11 +462,7 @@ mod tests {
         assert!(a.substeps() > 1, "{} substeps", a.substeps());
         assert_eq!(state.substeps, a.substeps());
         assert!(a.bond_states().iter().any(|&st| st != 3), "bonds broke");
-        assert_eq!(a.save_state(), b.save_state());
-        let (mut ea, mut eb) = (Vec::new(), Vec::new());
-        a.drain_breaks(&mut ea);
-        b.drain_breaks(&mut eb);
-        assert_eq!(ea, eb);
+        assert_same_run(&mut a, &mut b);
         // With selective mass scaling to 2 substeps the masses come from the specimen and
         // the pipeline again, so the restored run is the same too.
         let three = a.substeps();
@@ -486,11 +474,7 @@ mod tests {
             a.substeps()
         );
         assert!(a.selective_mass().0 > 0);
-        assert_eq!(a.save_state(), b.save_state());
-        let (mut ea, mut eb) = (Vec::new(), Vec::new());
-        a.drain_breaks(&mut ea);
-        b.drain_breaks(&mut eb);
-        assert_eq!(ea, eb);
+        assert_same_run(&mut a, &mut b);
         lp.pipeline.loading.selective_mass_substeps = 0;
         lp.pipeline.loading.subcycle_aggregates = false;
         let err = Engine::restore(&s, &lp.pipeline, &state).err().unwrap();
@@ -498,6 +482,15 @@ mod tests {
             err.to_string().contains("loading.subcycle_aggregates"),
             "{err}"
         );
+    }
+
+    /// Asserts that two engines hold the same state and have reported the same breaks.
+    fn assert_same_run(a: &mut Engine, b: &mut Engine) {
+        assert_eq!(a.save_state(), b.save_state());
+        let (mut ea, mut eb) = (Vec::new(), Vec::new());
+        a.drain_breaks(&mut ea);
+        b.drain_breaks(&mut eb);
+        assert_eq!(ea, eb);
     }
 
     /// Loads `s` under `p` past a neighbour rebuild and bond breaks, saves the state through
