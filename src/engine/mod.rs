@@ -902,7 +902,7 @@ impl Engine {
         // A rigid or affine aggregate counts once, with its net force; its members' own
         // forces are not out of balance (an affine body's strain modes are left out).
         let unbalanced: f64 = match &self.bodies {
-            None => (0..n).map(|k| self.fx[k].hypot(self.fy[k])).sum::<f64>() / n as f64,
+            None => in_order_sum(n, RATIO_CHUNK, |k| norm(self.fx[k], self.fy[k])).0 / n as f64,
             Some(bd) => {
                 let free: f64 = (0..n)
                     .filter(|&k| bd.body_of[k] == rigid::NO_BODY)
@@ -913,19 +913,14 @@ impl Engine {
                 (free + bodies) / (n_free + bd.len()).max(1) as f64
             }
         };
-        let mut sum = 0.0;
-        let mut count = 0usize;
-        let mut add = |f: f64| {
-            if f > 0.0 {
-                sum += f;
-                count += 1;
-            }
-        };
-        for c in 0..self.pairs.len() {
+        let contact_force = |c: usize| {
             let [i, j] = self.pairs[c];
             let (iu, ju) = (i as usize, j as usize);
             let h = &self.hist[c];
-            let gap = self.linear_gap(c);
+            let gap = norm(self.x[ju] - self.x[iu], self.y[ju] - self.y[iu])
+                - self.radius[iu]
+                - self.radius[ju]
+                - h.g0;
             let (mut fn_, mut fs) = (0.0, 0.0);
             if gap < 0.0 {
                 let p = &self.props[self.class[c] as usize];
@@ -942,10 +937,17 @@ impl Engine {
                 fn_ += h.bond.fn_;
                 fs += h.bond.fs;
             }
-            add(fn_.hypot(fs));
-        }
+            // Only loaded contacts count (a NaN force is left out, as before).
+            let f = norm(fn_, fs);
+            if f > 0.0 { f } else { 0.0 }
+        };
+        let (mut sum, mut count) = in_order_sum(self.pairs.len(), RATIO_CHUNK, contact_force);
         for w in &self.walls {
-            add(w.fn_.hypot(w.fs));
+            let f = w.fn_.hypot(w.fs);
+            if f > 0.0 {
+                sum += f;
+                count += 1;
+            }
         }
         if count == 0 || sum == 0.0 {
             0.0
@@ -971,6 +973,39 @@ impl Engine {
 /// when aggregates are deformable).
 fn is_rigid_bond(bond_rigid: &[bool], k: usize) -> bool {
     bond_rigid.get(k).copied().unwrap_or(false)
+}
+
+/// Items per rayon task in [`Engine::unbalanced_force_ratio`]: it runs every stress sample
+/// and was a serial pass over every particle and contact (about 3 % of a full-scale run).
+const RATIO_CHUNK: usize = 8192;
+
+/// |(a, b)| without `hypot`'s guard against overflow, which forces and lengths here never
+/// come near; `hypot` is a library call that took most of the ratio's time.
+#[inline]
+fn norm(a: f64, b: f64) -> f64 {
+    (a * a + b * b).sqrt()
+}
+
+/// The sum of `f(k)` for `k < n` and how many are positive, in parallel over fixed chunks of
+/// `chunk` items whose partial sums are added in chunk order: the same bits whatever the
+/// thread count.
+fn in_order_sum(n: usize, chunk: usize, f: impl Fn(usize) -> f64 + Sync) -> (f64, usize) {
+    use rayon::prelude::*;
+    let partials: Vec<(f64, usize)> = (0..n.div_ceil(chunk))
+        .into_par_iter()
+        .map(|q| {
+            let (mut sum, mut count) = (0.0, 0);
+            for k in q * chunk..((q + 1) * chunk).min(n) {
+                let v = f(k);
+                sum += v;
+                count += usize::from(v > 0.0);
+            }
+            (sum, count)
+        })
+        .collect();
+    partials
+        .iter()
+        .fold((0.0, 0), |(s, c), &(ps, pc)| (s + ps, c + pc))
 }
 
 /// Bounding box of the disks (xmin, xmax, ymin, ymax).

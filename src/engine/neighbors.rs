@@ -17,13 +17,32 @@ pub(super) struct Grid {
     fill: Vec<u32>,
     cell_of: Vec<u32>,
     near: Vec<u32>,
-    new_pairs: Vec<[u32; 2]>,
+    /// Per block of [`REBUILD_BLOCK`] particles: its part of the new list.
+    blocks: Vec<Block>,
     merged: Vec<[u32; 2]>,
     class: Vec<u8>,
     flags: Vec<u8>,
     bond_of: Vec<u32>,
     hist: Vec<History>,
     walls: Vec<WallContact>,
+}
+
+/// Particles per rayon task of the rebuild. Each block finds its particles' pairs and merges
+/// them with their bonds and old contacts on its own; the blocks' lists are joined in block
+/// order, so the list is the same whatever the thread count. A serial rebuild took 75-85 ms
+/// at full scale, every 40 steps after the peak (about 15 % of the run there).
+const REBUILD_BLOCK: usize = PARTICLE_CHUNK;
+
+/// One block's part of the rebuilt list, in (i, j) order, and its scratch.
+#[derive(Default)]
+pub(super) struct Block {
+    near: Vec<u32>,
+    new_pairs: Vec<[u32; 2]>,
+    pairs: Vec<[u32; 2]>,
+    class: Vec<u8>,
+    flags: Vec<u8>,
+    bond_of: Vec<u32>,
+    hist: Vec<History>,
 }
 
 impl Engine {
@@ -47,17 +66,18 @@ impl Engine {
         // The guard keeps particles inside the domain, so the grid stays bounded.
         let nx = (((xmax - xmin) / h) as usize + 1).max(1);
         let ny = (((ymax - ymin) / h) as usize + 1).max(1);
-        let cell = |x: f64, y: f64| -> (usize, usize) {
-            (
-                (((x - xmin) / h) as usize).min(nx - 1),
-                (((y - ymin) / h) as usize).min(ny - 1),
-            )
+        let cells = Cells {
+            xmin,
+            ymin,
+            h,
+            nx,
+            ny,
         };
         g.cell_start.clear();
         g.cell_start.resize(nx * ny + 1, 0);
         g.cell_of.clear();
         for k in 0..n {
-            let (cx, cy) = cell(self.x[k], self.y[k]);
+            let (cx, cy) = cells.of(self.x[k], self.y[k]);
             let c = (cy * nx + cx) as u32;
             g.cell_of.push(c);
             g.cell_start[c as usize + 1] += 1;
@@ -78,105 +98,75 @@ impl Engine {
             }
         }
 
-        // Candidate pairs, generated in (i, j) order.
-        g.new_pairs.clear();
-        for i in 0..n {
-            let (cx, cy) = cell(self.x[i], self.y[i]);
-            g.near.clear();
-            for yy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
-                for xx in cx.saturating_sub(1)..=(cx + 1).min(nx - 1) {
-                    let c = yy * nx + xx;
-                    for &j in &g.items[g.cell_start[c] as usize..g.cell_start[c + 1] as usize] {
-                        if (j as usize) <= i {
-                            continue;
-                        }
-                        let j_ = j as usize;
-                        if self.bodies.as_ref().is_some_and(|b| b.skips(i, j_)) {
-                            continue;
-                        }
-                        let reach = self.radius[i] + self.radius[j_] + self.skin;
-                        let dx = self.x[j_] - self.x[i];
-                        let dy = self.y[j_] - self.y[i];
-                        if dx * dx + dy * dy < reach * reach {
-                            g.near.push(j);
+        // Each block: candidate pairs in (i, j) order, then the union with the intact bonds
+        // (they stay contacts whatever their gap), carrying the history of the old list.
+        g.blocks
+            .resize_with(n.div_ceil(REBUILD_BLOCK), Block::default);
+        {
+            use rayon::prelude::*;
+            let (cell_start, items) = (&g.cell_start[..], &g.items[..]);
+            let (x, y, radius) = (&self.x[..], &self.y[..], &self.radius[..]);
+            let (skin, bodies) = (self.skin, self.bodies.as_ref());
+            let old = OldList {
+                pairs: &self.pairs,
+                class: &self.class,
+                hist: &self.hist,
+            };
+            let bonds = Bonds {
+                sorted: &self.bond_sorted,
+                pairs: &self.bond_pairs,
+                state: &self.bond_state,
+                rigid: &self.bond_rigid,
+                class: &self.bond_class,
+            };
+            let particle_class = &self.particle_class[..];
+            g.blocks.par_iter_mut().enumerate().for_each(|(q, blk)| {
+                let p0 = q * REBUILD_BLOCK;
+                let p1 = (p0 + REBUILD_BLOCK).min(n);
+                blk.new_pairs.clear();
+                for i in p0..p1 {
+                    let (cx, cy) = cells.of(x[i], y[i]);
+                    blk.near.clear();
+                    for yy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+                        for xx in cx.saturating_sub(1)..=(cx + 1).min(nx - 1) {
+                            let c = yy * nx + xx;
+                            let cell = cell_start[c] as usize..cell_start[c + 1] as usize;
+                            for &j in &items[cell] {
+                                if (j as usize) <= i {
+                                    continue;
+                                }
+                                let j_ = j as usize;
+                                if bodies.is_some_and(|b| b.skips(i, j_)) {
+                                    continue;
+                                }
+                                let reach = radius[i] + radius[j_] + skin;
+                                let dx = x[j_] - x[i];
+                                let dy = y[j_] - y[i];
+                                if dx * dx + dy * dy < reach * reach {
+                                    blk.near.push(j);
+                                }
+                            }
                         }
                     }
+                    blk.near.sort_unstable();
+                    for &j in &blk.near {
+                        blk.new_pairs.push([i as u32, j]);
+                    }
                 }
-            }
-            g.near.sort_unstable();
-            for &j in &g.near {
-                g.new_pairs.push([i as u32, j]);
-            }
+                merge_block(blk, p0 as u32, p1 as u32, &old, &bonds, particle_class);
+            });
         }
-
-        // Union with the intact bonds (they stay contacts whatever their gap).
         g.merged.clear();
         g.class.clear();
         g.flags.clear();
         g.bond_of.clear();
         g.hist.clear();
-        let mut a = 0;
-        let mut b = 0;
-        let mut old = 0;
-        let nb = self.bond_sorted.len();
-        loop {
-            while b < nb
-                && (self.bond_state[self.bond_sorted[b] as usize] != BOND_INTACT
-                    || super::is_rigid_bond(&self.bond_rigid, self.bond_sorted[b] as usize))
-            {
-                b += 1;
-            }
-            let pa = g.new_pairs.get(a).copied();
-            let pb = if b < nb {
-                Some(self.bond_pairs[self.bond_sorted[b] as usize])
-            } else {
-                None
-            };
-            let (pair, bond) = match (pa, pb) {
-                (None, None) => break,
-                (Some(p), None) => {
-                    a += 1;
-                    (p, NO_BOND)
-                }
-                (None, Some(p)) => {
-                    b += 1;
-                    (p, self.bond_sorted[b - 1])
-                }
-                (Some(p), Some(q)) => {
-                    if p < q {
-                        a += 1;
-                        (p, NO_BOND)
-                    } else if q < p {
-                        b += 1;
-                        (q, self.bond_sorted[b - 1])
-                    } else {
-                        a += 1;
-                        b += 1;
-                        (p, self.bond_sorted[b - 1])
-                    }
-                }
-            };
-            // Carry the history of the same pair from the old list.
-            while old < self.pairs.len() && self.pairs[old] < pair {
-                old += 1;
-            }
-            let hist = if old < self.pairs.len() && self.pairs[old] == pair {
-                self.hist[old]
-            } else {
-                History::default()
-            };
-            let class = if bond != NO_BOND {
-                self.bond_class[bond as usize] as u8
-            } else if old < self.pairs.len() && self.pairs[old] == pair {
-                self.class[old]
-            } else {
-                unbonded_class(&self.particle_class, pair)
-            };
-            g.merged.push(pair);
-            g.class.push(class);
-            g.flags.push(if bond != NO_BOND { FLAG_BONDED } else { 0 });
-            g.bond_of.push(bond);
-            g.hist.push(hist);
+        for blk in &g.blocks {
+            g.merged.extend_from_slice(&blk.pairs);
+            g.class.extend_from_slice(&blk.class);
+            g.flags.extend_from_slice(&blk.flags);
+            g.bond_of.extend_from_slice(&blk.bond_of);
+            g.hist.extend_from_slice(&blk.hist);
         }
         std::mem::swap(&mut self.pairs, &mut g.merged);
         std::mem::swap(&mut self.class, &mut g.class);
@@ -321,5 +311,204 @@ fn unbonded_class(particle_class: &[u8], pair: [u32; 2]) -> u8 {
         a
     } else {
         crate::material::ContactClass::Mortar as u8
+    }
+}
+
+/// The cell grid of a rebuild: square cells of side `h` from (xmin, ymin), nx by ny.
+#[derive(Clone, Copy)]
+struct Cells {
+    xmin: f64,
+    ymin: f64,
+    h: f64,
+    nx: usize,
+    ny: usize,
+}
+
+impl Cells {
+    /// The cell of a point (clamped to the grid).
+    fn of(&self, x: f64, y: f64) -> (usize, usize) {
+        (
+            (((x - self.xmin) / self.h) as usize).min(self.nx - 1),
+            (((y - self.ymin) / self.h) as usize).min(self.ny - 1),
+        )
+    }
+}
+
+/// The contact list before the rebuild, sorted by (i, j).
+struct OldList<'a> {
+    pairs: &'a [[u32; 2]],
+    class: &'a [u8],
+    hist: &'a [History],
+}
+
+/// The specimen's bonds: `sorted` lists them by particle pair.
+struct Bonds<'a> {
+    sorted: &'a [u32],
+    pairs: &'a [[u32; 2]],
+    state: &'a [u8],
+    rigid: &'a [bool],
+    class: &'a [crate::material::ContactClass],
+}
+
+/// Block `[p0, p1)`'s part of the new list: the union of its candidate pairs with its intact
+/// bonds, each with the history and class of the same pair in the old list.
+fn merge_block(
+    blk: &mut Block,
+    p0: u32,
+    p1: u32,
+    old_list: &OldList,
+    bonds: &Bonds,
+    particle_class: &[u8],
+) {
+    blk.pairs.clear();
+    blk.class.clear();
+    blk.flags.clear();
+    blk.bond_of.clear();
+    blk.hist.clear();
+    let mut a = 0;
+    let bond_end = bonds
+        .sorted
+        .partition_point(|&k| bonds.pairs[k as usize][0] < p1);
+    let mut b = bonds
+        .sorted
+        .partition_point(|&k| bonds.pairs[k as usize][0] < p0);
+    let mut old = old_list.pairs.partition_point(|p| p[0] < p0);
+    let old_pairs = old_list.pairs;
+    loop {
+        while b < bond_end
+            && (bonds.state[bonds.sorted[b] as usize] != BOND_INTACT
+                || super::is_rigid_bond(bonds.rigid, bonds.sorted[b] as usize))
+        {
+            b += 1;
+        }
+        let pa = blk.new_pairs.get(a).copied();
+        let pb = if b < bond_end {
+            Some(bonds.pairs[bonds.sorted[b] as usize])
+        } else {
+            None
+        };
+        let (pair, bond) = match (pa, pb) {
+            (None, None) => break,
+            (Some(p), None) => {
+                a += 1;
+                (p, NO_BOND)
+            }
+            (None, Some(p)) => {
+                b += 1;
+                (p, bonds.sorted[b - 1])
+            }
+            (Some(p), Some(q)) => {
+                if p < q {
+                    a += 1;
+                    (p, NO_BOND)
+                } else if q < p {
+                    b += 1;
+                    (q, bonds.sorted[b - 1])
+                } else {
+                    a += 1;
+                    b += 1;
+                    (p, bonds.sorted[b - 1])
+                }
+            }
+        };
+        // Carry the history of the same pair from the old list.
+        while old < old_pairs.len() && old_pairs[old] < pair {
+            old += 1;
+        }
+        let same = old < old_pairs.len() && old_pairs[old] == pair;
+        let hist = if same {
+            old_list.hist[old]
+        } else {
+            History::default()
+        };
+        let class = if bond != NO_BOND {
+            bonds.class[bond as usize] as u8
+        } else if same {
+            old_list.class[old]
+        } else {
+            unbonded_class(particle_class, pair)
+        };
+        blk.pairs.push(pair);
+        blk.class.push(class);
+        blk.flags
+            .push(if bond != NO_BOND { FLAG_BONDED } else { 0 });
+        blk.bond_of.push(bond);
+        blk.hist.push(hist);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::LoadedPipeline;
+    use crate::engine::bench::bench_specimen;
+
+    /// After rebuilds in a breaking, moving specimen of several rebuild blocks, the list is
+    /// exactly the pairs within reach (by brute force over all pairs) and the intact bonds, in
+    /// (i, j) order, and every pair that was listed before keeps its history bit for bit.
+    #[test]
+    fn rebuilt_list_is_every_pair_in_reach_and_every_intact_bond_with_its_history() {
+        let mut lp = LoadedPipeline::load(Some(std::path::Path::new("pipelines/tiny.toml")))
+            .expect("tiny pipeline");
+        lp.pipeline.materials.mortar.tensile_strength_mpa = 0.5;
+        lp.pipeline.materials.mortar.cohesion_mpa = 0.5;
+        let s = bench_specimen(9000, 3);
+        let mut e = Engine::new(&s, &lp.pipeline).expect("engine");
+        assert!(
+            e.x.len() > 3 * REBUILD_BLOCK,
+            "the test needs several blocks"
+        );
+        e.install_platens();
+        e.set_platen_velocity(2.0);
+        let first = e.rebuild_count();
+        let mut steps = 0;
+        while e.rebuild_count() < first + 3 && steps < 5000 {
+            e.step().expect("step");
+            steps += 1;
+        }
+        assert!(
+            e.rebuild_count() >= first + 3,
+            "no rebuilds in {steps} steps"
+        );
+        assert!(
+            e.bond_state.iter().any(|&b| b != BOND_INTACT),
+            "bonds must break"
+        );
+        let (old_pairs, old_hist) = (e.pairs.clone(), e.hist.clone());
+        e.rebuild();
+
+        let n = e.x.len();
+        let mut expected = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                let reach = e.radius[i] + e.radius[j] + e.skin;
+                let (dx, dy) = (e.x[j] - e.x[i], e.y[j] - e.y[i]);
+                if dx * dx + dy * dy < reach * reach {
+                    expected.push([i as u32, j as u32]);
+                }
+            }
+        }
+        for (b, pair) in e.bond_pairs.iter().enumerate() {
+            if e.bond_state[b] == BOND_INTACT {
+                expected.push(*pair);
+            }
+        }
+        expected.sort_unstable();
+        expected.dedup();
+        // The first difference only: the lists hold tens of thousands of pairs.
+        let first = e.pairs.iter().zip(&expected).position(|(a, b)| a != b);
+        assert!(
+            first.is_none() && e.pairs.len() == expected.len(),
+            "list of {} pairs against {} in reach or bonded; first difference at {first:?}",
+            e.pairs.len(),
+            expected.len()
+        );
+        for (c, pair) in e.pairs.iter().enumerate() {
+            let bonded = e.flags[c] & FLAG_BONDED != 0;
+            assert_eq!(bonded, e.bond_of[c] != NO_BOND);
+            if let Ok(k) = old_pairs.binary_search(pair) {
+                assert_eq!(e.hist[c], old_hist[k], "history of pair {pair:?}");
+            }
+        }
     }
 }

@@ -72,6 +72,13 @@ pub struct RunOutcome {
     pub checkpoints: u64,
     pub checkpoint_bytes: u64,
     pub checkpoint_seconds: f64,
+    /// Where this process's time went: wall seconds in neighbour rebuilds, contact forces,
+    /// platens and breaks, gather and integration ([`Engine::stage_seconds`]), and its wall
+    /// seconds from the solver's set-up to the end (the rest is sampling and recording).
+    pub stage_seconds: [f64; 4],
+    pub segment_seconds: f64,
+    /// Neighbour-list rebuilds of the whole run, earlier segments included.
+    pub rebuilds: u64,
 }
 
 impl RunOutcome {
@@ -92,6 +99,9 @@ impl RunOutcome {
             checkpoints: 0,
             checkpoint_bytes: 0,
             checkpoint_seconds: 0.0,
+            stage_seconds: [0.0; 4],
+            segment_seconds: 0.0,
+            rebuilds: 0,
         }
     }
 }
@@ -693,6 +703,9 @@ fn finish(mut o: RunOutcome, engine: &Engine, ctx: &Ctx, progress: &Progress) ->
     progress.finish();
     o.steps = engine.step_count();
     o.wall_seconds = ctx.wall_seconds();
+    o.stage_seconds = engine.stage_seconds();
+    o.segment_seconds = ctx.started.elapsed().as_secs_f64();
+    o.rebuilds = engine.rebuild_count();
     o
 }
 

@@ -97,6 +97,8 @@ fn run_with(threads: usize, agg: Aggregates, scatter: f64, kernel: Kernel) -> St
         }
         let (fb, ft) = e.platen_forces();
         bits.extend([fb.to_bits(), ft.to_bits(), e.kinetic_energy().to_bits()]);
+        // A sum in parallel over the contacts, which the adaptive rate reads.
+        bits.push(e.unbalanced_force_ratio().to_bits());
         (bits, e.bond_states().to_vec(), events)
     })
 }

@@ -99,6 +99,20 @@ fn report_run(o: &experiment::uniaxial::RunOutcome, quiet: bool) {
         o.cracks,
         o.end.label()
     );
+    if o.segment_seconds > 0.0 {
+        let share = |s: f64| 100.0 * s / o.segment_seconds;
+        let [rebuild, contacts, platens, integrate] = o.stage_seconds;
+        eprintln!(
+            "time: contacts {:.1} %, gather and integration {:.1} %, neighbour rebuilds {:.1} % \
+             ({} in all), platens and breaks {:.1} %, sampling and recording {:.1} %",
+            share(contacts),
+            share(integrate),
+            share(rebuild),
+            o.rebuilds,
+            share(platens),
+            share(o.segment_seconds - o.stage_seconds.iter().sum::<f64>()),
+        );
+    }
     if o.checkpoints > 0 {
         eprintln!(
             "checkpoints: {} written, last {:.2} MB, {:.2} s in all",
