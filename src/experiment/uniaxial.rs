@@ -74,7 +74,8 @@ pub struct RunOutcome {
     pub checkpoint_seconds: f64,
     /// Where this process's time went: wall seconds in neighbour rebuilds, contact forces,
     /// platens and breaks, gather and integration ([`Engine::stage_seconds`]), and its wall
-    /// seconds from the solver's set-up to the end (the rest is sampling and recording).
+    /// seconds from the solver's set-up to the end (the rest is set-up, sampling and
+    /// recording).
     pub stage_seconds: [f64; 4],
     pub segment_seconds: f64,
     /// Neighbour-list rebuilds of the whole run, earlier segments included.

@@ -104,7 +104,7 @@ fn report_run(o: &experiment::uniaxial::RunOutcome, quiet: bool) {
         let [rebuild, contacts, platens, integrate] = o.stage_seconds;
         eprintln!(
             "time: contacts {:.1} %, gather and integration {:.1} %, neighbour rebuilds {:.1} % \
-             ({} in all), platens and breaks {:.1} %, sampling and recording {:.1} %",
+             ({} in all), platens and breaks {:.1} %, set-up, sampling and recording {:.1} %",
             share(contacts),
             share(integrate),
             share(rebuild),
