@@ -104,9 +104,18 @@ impl Engine {
             .resize_with(n.div_ceil(REBUILD_BLOCK), Block::default);
         {
             use rayon::prelude::*;
-            let (cell_start, items) = (&g.cell_start[..], &g.items[..]);
-            let (x, y, radius) = (&self.x[..], &self.y[..], &self.radius[..]);
-            let (skin, bodies) = (self.skin, self.bodies.as_ref());
+            let grid = GridView {
+                cells,
+                cell_start: &g.cell_start,
+                items: &g.items,
+            };
+            let disks = Disks {
+                x: &self.x,
+                y: &self.y,
+                radius: &self.radius,
+                skin: self.skin,
+            };
+            let bodies = self.bodies.as_ref();
             let old = OldList {
                 pairs: &self.pairs,
                 class: &self.class,
@@ -123,36 +132,7 @@ impl Engine {
             g.blocks.par_iter_mut().enumerate().for_each(|(q, blk)| {
                 let p0 = q * REBUILD_BLOCK;
                 let p1 = (p0 + REBUILD_BLOCK).min(n);
-                blk.new_pairs.clear();
-                for i in p0..p1 {
-                    let (cx, cy) = cells.of(x[i], y[i]);
-                    blk.near.clear();
-                    for yy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
-                        for xx in cx.saturating_sub(1)..=(cx + 1).min(nx - 1) {
-                            let c = yy * nx + xx;
-                            let cell = cell_start[c] as usize..cell_start[c + 1] as usize;
-                            for &j in &items[cell] {
-                                if (j as usize) <= i {
-                                    continue;
-                                }
-                                let j_ = j as usize;
-                                if bodies.is_some_and(|b| b.skips(i, j_)) {
-                                    continue;
-                                }
-                                let reach = radius[i] + radius[j_] + skin;
-                                let dx = x[j_] - x[i];
-                                let dy = y[j_] - y[i];
-                                if dx * dx + dy * dy < reach * reach {
-                                    blk.near.push(j);
-                                }
-                            }
-                        }
-                    }
-                    blk.near.sort_unstable();
-                    for &j in &blk.near {
-                        blk.new_pairs.push([i as u32, j]);
-                    }
-                }
+                find_block_pairs(blk, p0, p1, &grid, &disks, bodies);
                 merge_block(blk, p0 as u32, p1 as u32, &old, &bonds, particle_class);
             });
         }
@@ -331,6 +311,61 @@ impl Cells {
             (((x - self.xmin) / self.h) as usize).min(self.nx - 1),
             (((y - self.ymin) / self.h) as usize).min(self.ny - 1),
         )
+    }
+}
+
+/// The cell grid of a rebuild with its particles, counting-sorted by cell.
+struct GridView<'a> {
+    cells: Cells,
+    cell_start: &'a [u32],
+    items: &'a [u32],
+}
+
+/// Particle positions and radii, and the Verlet skin.
+struct Disks<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    radius: &'a [f64],
+    skin: f64,
+}
+
+/// Every pair (i, j > i) with i in `[p0, p1)` closer than `R_i + R_j + skin`, in (i, j) order,
+/// into `blk.new_pairs` (pairs inside one rigid body left out).
+fn find_block_pairs(
+    blk: &mut Block,
+    p0: usize,
+    p1: usize,
+    grid: &GridView,
+    d: &Disks,
+    bodies: Option<&super::rigid::Bodies>,
+) {
+    let Cells { nx, ny, .. } = grid.cells;
+    blk.new_pairs.clear();
+    for i in p0..p1 {
+        let (cx, cy) = grid.cells.of(d.x[i], d.y[i]);
+        blk.near.clear();
+        for yy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+            for xx in cx.saturating_sub(1)..=(cx + 1).min(nx - 1) {
+                let c = yy * nx + xx;
+                let cell = grid.cell_start[c] as usize..grid.cell_start[c + 1] as usize;
+                for &j in &grid.items[cell] {
+                    let j_ = j as usize;
+                    if j_ <= i || bodies.is_some_and(|b| b.skips(i, j_)) {
+                        continue;
+                    }
+                    let reach = d.radius[i] + d.radius[j_] + d.skin;
+                    let dx = d.x[j_] - d.x[i];
+                    let dy = d.y[j_] - d.y[i];
+                    if dx * dx + dy * dy < reach * reach {
+                        blk.near.push(j);
+                    }
+                }
+            }
+        }
+        blk.near.sort_unstable();
+        for &j in &blk.near {
+            blk.new_pairs.push([i as u32, j]);
+        }
     }
 }
 
