@@ -19,11 +19,6 @@ pub(super) struct Grid {
     near: Vec<u32>,
     /// Per block of [`REBUILD_BLOCK`] particles: its part of the new list.
     blocks: Vec<Block>,
-    merged: Vec<[u32; 2]>,
-    class: Vec<u8>,
-    flags: Vec<u8>,
-    bond_of: Vec<u32>,
-    hist: Vec<History>,
     walls: Vec<WallContact>,
 }
 
@@ -136,23 +131,19 @@ impl Engine {
                 merge_block(blk, p0 as u32, p1 as u32, &old, &bonds, particle_class);
             });
         }
-        g.merged.clear();
-        g.class.clear();
-        g.flags.clear();
-        g.bond_of.clear();
-        g.hist.clear();
+        // The old list has been read; the blocks' parts replace it.
+        self.pairs.clear();
+        self.class.clear();
+        self.flags.clear();
+        self.bond_of.clear();
+        self.hist.clear();
         for blk in &g.blocks {
-            g.merged.extend_from_slice(&blk.pairs);
-            g.class.extend_from_slice(&blk.class);
-            g.flags.extend_from_slice(&blk.flags);
-            g.bond_of.extend_from_slice(&blk.bond_of);
-            g.hist.extend_from_slice(&blk.hist);
+            self.pairs.extend_from_slice(&blk.pairs);
+            self.class.extend_from_slice(&blk.class);
+            self.flags.extend_from_slice(&blk.flags);
+            self.bond_of.extend_from_slice(&blk.bond_of);
+            self.hist.extend_from_slice(&blk.hist);
         }
-        std::mem::swap(&mut self.pairs, &mut g.merged);
-        std::mem::swap(&mut self.class, &mut g.class);
-        std::mem::swap(&mut self.flags, &mut g.flags);
-        std::mem::swap(&mut self.bond_of, &mut g.bond_of);
-        std::mem::swap(&mut self.hist, &mut g.hist);
         for c in 0..self.pairs.len() {
             if self.bond_of[c] != NO_BOND {
                 self.bond_contact[self.bond_of[c] as usize] = c as u32;
