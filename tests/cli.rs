@@ -270,20 +270,24 @@ fn bench_json(steps: &str, extra: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-/// `itzdem bench --json` on the tiny specimen, with the default, the AVX2 and the portable
-/// contact loop: all report the same state digest, and each says which build it ran.
+/// `itzdem bench --json` on the tiny specimen, with the default, the scalar AVX-512, the AVX2
+/// and the portable contact loop: all report the same state digest, and each says which build
+/// it ran.
 #[test]
 fn bench_json_reports_the_same_state_with_every_kernel() {
     let run = |extra: &[&str]| bench_json("40", extra);
     let auto = run(&[]);
+    let avx512 = run(&["--avx512"]);
     let avx2 = run(&["--avx2"]);
     let portable = run(&["--portable"]);
     assert_eq!(portable["kernel"], "portable");
-    assert!(["avx512", "avx2", "portable"].contains(&auto["kernel"].as_str().unwrap()));
+    assert!(["avx512-lanes", "avx2", "portable"].contains(&auto["kernel"].as_str().unwrap()));
+    assert!(["avx512", "avx2", "portable"].contains(&avx512["kernel"].as_str().unwrap()));
     assert!(["avx2", "portable"].contains(&avx2["kernel"].as_str().unwrap()));
     let digest = auto["state_digest"].as_str().unwrap();
     assert_eq!(digest.len(), 16);
     assert_eq!(auto["state_digest"], portable["state_digest"]);
+    assert_eq!(avx512["state_digest"], portable["state_digest"]);
     assert_eq!(avx2["state_digest"], portable["state_digest"]);
     assert!(auto["particles"].as_u64().unwrap() > 1000);
 }
@@ -303,20 +307,33 @@ fn bench_compare_times_the_variants_on_one_run_with_the_same_state() {
         .map(|v| v["variant"].as_str().unwrap())
         .collect();
     let build = plain["kernel"].as_str().unwrap();
-    let mut expected = vec![build.to_string(), format!("{build}-noprefetch")];
-    // The AVX2 build takes a turn only where the default is wider.
-    if build == "avx512" {
-        expected.push("avx2".into());
-    }
-    expected.push("portable".into());
+    // Where the default is the AVX-512 lanes loop, the scalar AVX-512 loop (with and without
+    // prefetch) and the AVX2 build take turns too.
+    let expected: Vec<String> = if build == "avx512-lanes" {
+        [
+            "avx512-lanes",
+            "avx512",
+            "avx512-noprefetch",
+            "avx2",
+            "portable",
+        ]
+        .map(String::from)
+        .to_vec()
+    } else {
+        vec![
+            build.to_string(),
+            format!("{build}-noprefetch"),
+            "portable".into(),
+        ]
+    };
     assert_eq!(labels, expected);
     // 130 steps in rounds of 20, turn by turn; the last round is 10 steps.
     let steps: Vec<u64> = variants
         .iter()
         .map(|v| v["steps"].as_u64().unwrap())
         .collect();
-    let want: &[u64] = if build == "avx512" {
-        &[40, 40, 30, 20]
+    let want: &[u64] = if build == "avx512-lanes" {
+        &[40, 30, 20, 20, 20]
     } else {
         &[50, 40, 40]
     };

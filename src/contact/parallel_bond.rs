@@ -64,6 +64,7 @@ impl BondGeometry {
 
 /// The bond's force state (history): normal force (compression positive), shear force, moment.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
 pub struct BondForces {
     pub fn_: f64,
     pub fs: f64,

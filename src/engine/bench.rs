@@ -241,18 +241,22 @@ impl Default for Variant {
 }
 
 impl Variant {
-    /// The variants `itzdem bench --compare` alternates: the default, the default without
-    /// prefetch, the AVX2 build (where the default is wider) and the portable build, each with
-    /// prefetch.
+    /// The variants `itzdem bench --compare` alternates: the default, the scalar AVX-512 loop
+    /// (where the default is the lanes loop) with and without prefetch, the AVX2 build (where
+    /// the CPU has something wider) and the portable build, each with prefetch.
     pub fn comparison() -> Vec<Variant> {
-        let mut v = vec![
-            Variant::default(),
-            Variant {
-                kernel: Kernel::Auto,
-                prefetch: false,
-            },
-        ];
-        if Kernel::Avx2.isa() != Kernel::Auto.isa() {
+        let mut v = vec![Variant::default()];
+        if Kernel::Avx512.isa() != Kernel::Auto.isa() {
+            v.push(Variant {
+                kernel: Kernel::Avx512,
+                prefetch: true,
+            });
+        }
+        v.push(Variant {
+            kernel: Kernel::Avx512,
+            prefetch: false,
+        });
+        if Kernel::Avx2.isa() != Kernel::Avx512.isa() {
             v.push(Variant {
                 kernel: Kernel::Avx2,
                 prefetch: true,
@@ -265,7 +269,7 @@ impl Variant {
         v
     }
 
-    /// "avx512", "avx512-noprefetch", "avx2", "portable", ...
+    /// "avx512-lanes", "avx512", "avx512-noprefetch", "avx2", "portable", ...
     pub fn label(self) -> String {
         let build = self.kernel.resolved();
         if self.prefetch {

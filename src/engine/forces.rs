@@ -6,12 +6,17 @@
 //! in a later chunk writes its j-side force and torque into a "cross" slot, which the gather
 //! adds later in a fixed order. No atomics, no shared accumulators, and the split never
 //! depends on the thread count. Bonds that fail are recorded per chunk; all of them are
-//! evaluated from the same particle state.
+//! evaluated from the same particle state. On a CPU with AVX-512 the pass over every contact
+//! runs the same law eight contacts per vector ([`lanes`]), with the same bits; the subcycle
+//! substeps and the narrower builds run the scalar loop here.
 use super::subcycle::{KIND_AGGREGATE, SubLists};
 use super::{BreakEvent, Engine, History, J_BONDED, J_INDEX, NO_BOND, PARTICLE_CHUNK, RawBreak};
 use super::{FLAG_BONDED, Isa, J_CLASS_SHIFT, J_SUBCYCLED, THICKNESS};
 use crate::contact::{self, BondGeometry, Increments};
 use crate::material::{ContactClass, ContactProps, N_CLASSES};
+
+#[cfg(target_arch = "x86_64")]
+mod lanes;
 
 /// Read-only inputs of the contact phase.
 struct Inputs<'a> {
@@ -22,11 +27,16 @@ struct Inputs<'a> {
     w: &'a [f64],
     r: &'a [f64],
     contact_start: &'a [u32],
+    /// Per contact (i, j), in contact order.
+    pairs: &'a [[u32; 2]],
     /// First cross slot of each chunk.
     cross_start: &'a [u32],
     /// Class properties, 1/kappa and the time step per class, padded to 16 so the 4-bit class
     /// field (class and subcycle flag) indexes them without a bounds check.
     classes: &'a [ClassConsts; 16],
+    /// The same per class as the lanes read them.
+    #[cfg(target_arch = "x86_64")]
+    tables: &'a lanes::Tables,
     /// Per contact strength factor, empty without strength scatter.
     strength: &'a [f64],
     n: usize,
@@ -168,6 +178,19 @@ fn run(inp: &Inputs, q0: usize, q1: usize, o: Outputs) {
 fn chunk(inp: &Inputs, q: usize, o: Outputs) {
     #[cfg(target_arch = "x86_64")]
     match inp.isa {
+        // SAFETY: `lanes::chunk` needs AVX-512 F and VL, and `Isa::Lanes` is chosen only after
+        // `is_x86_feature_detected!` returned true for both on this CPU (`Kernel::isa`).
+        // Measured reason: at full scale the contact phase takes about 40 % less time than in
+        // the scalar AVX-512 loop, the same bits (README, "The contact loop in lanes").
+        Isa::Lanes if inp.sub.is_none() => {
+            return unsafe {
+                if inp.strength.is_empty() {
+                    lanes::chunk::<false>(inp, q, o)
+                } else {
+                    lanes::chunk::<true>(inp, q, o)
+                }
+            };
+        }
         // SAFETY: `chunk_avx512` needs AVX-512 F and VL, and `Isa::Avx512` is chosen only
         // after `is_x86_feature_detected!` returned true for both on this CPU
         // (`Kernel::isa`). Measured reason: its 16 extra vector registers keep the i-side
@@ -175,7 +198,7 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
         // instructions on the bonded path), and the contact phase takes 5-12 % less time than
         // in the AVX2 build (`bench --compare`, 25k-259k particles, 1 and 2 threads; README,
         // "The contact loop in AVX-512").
-        Isa::Avx512 => return unsafe { chunk_avx512(inp, q, o) },
+        Isa::Avx512 | Isa::Lanes => return unsafe { chunk_avx512(inp, q, o) },
         // SAFETY: `chunk_avx2` needs only AVX2, and `Isa::Avx2` is chosen only after
         // `is_x86_feature_detected!("avx2")` returned true on this CPU. Measured reason for
         // the unsafe: in AVX2 (three-operand) encoding the contact loop runs 21 % fewer
@@ -532,6 +555,8 @@ impl Engine {
                 dt: if subcycled { self.sub_dt } else { self.dt },
             }
         });
+        #[cfg(target_arch = "x86_64")]
+        let tables = lanes::Tables::of(&classes);
         let inp = Inputs {
             x: &self.x,
             y: &self.y,
@@ -540,8 +565,11 @@ impl Engine {
             w: &self.omega,
             r: &self.radius,
             contact_start: &self.contact_start,
+            pairs: &self.pairs,
             cross_start: &self.cross_start,
             classes: &classes,
+            #[cfg(target_arch = "x86_64")]
+            tables: &tables,
             strength: &self.contact_strength,
             n,
             sub: substep.map(|_| &self.sub),

@@ -84,7 +84,9 @@ pub struct BreakEvent {
 }
 
 /// Contact history carried across neighbour rebuilds.
+/// `repr(C)`: the contact loop's lanes (`forces::lanes`) read it as five f64 in this order.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
 struct History {
     /// Linear-part shear force.
     fs: f64,
@@ -265,13 +267,18 @@ pub struct Engine {
 /// operations in the same order and none may fuse a multiply and an add (Rust never contracts
 /// them), so they give bit-identical results (`tests/verification/determinism.rs`); the AVX2
 /// and AVX-512 ones only encode them in fewer instructions (three-operand forms; AVX-512 adds
-/// 16 more vector registers, so the contact loop keeps its values out of the stack), and the
-/// integration runs four particles per vector in AVX2 under both.
+/// 16 more vector registers, so the contact loop keeps its values out of the stack), the
+/// default on an AVX-512 CPU runs the contact law on eight contacts per vector
+/// (`forces::lanes`), and the integration runs four particles per vector in AVX2 under all.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Kernel {
-    /// The widest build the CPU has (checked at run time): AVX-512, AVX2 or portable.
+    /// The widest build the CPU has (checked at run time): the AVX-512 lanes loop, AVX2 or
+    /// portable.
     #[default]
     Auto,
+    /// The scalar contact loop in AVX-512 encoding where the CPU has it (else as `Avx2`), for
+    /// comparing.
+    Avx512,
     /// The AVX2 build where the CPU has AVX2 (portable elsewhere), for comparing.
     Avx2,
     /// The baseline x86-64 (SSE2) build, for comparing.
@@ -284,6 +291,8 @@ pub(crate) enum Isa {
     Portable,
     Avx2,
     Avx512,
+    /// The contact loop eight contacts per vector (`forces::lanes`), the rest as `Avx512`.
+    Lanes,
 }
 
 impl Kernel {
@@ -291,8 +300,9 @@ impl Kernel {
     pub(crate) fn isa(self) -> Isa {
         let (avx512, avx2) = forces::isa_available();
         match self {
-            Kernel::Auto if avx512 => Isa::Avx512,
-            Kernel::Auto | Kernel::Avx2 if avx2 => Isa::Avx2,
+            Kernel::Auto if avx512 => Isa::Lanes,
+            Kernel::Avx512 if avx512 => Isa::Avx512,
+            Kernel::Auto | Kernel::Avx512 | Kernel::Avx2 if avx2 => Isa::Avx2,
             _ => Isa::Portable,
         }
     }
@@ -300,6 +310,7 @@ impl Kernel {
     /// The build this choice runs on this CPU: "avx512", "avx2" or "portable".
     pub fn resolved(self) -> &'static str {
         match self.isa() {
+            Isa::Lanes => "avx512-lanes",
             Isa::Avx512 => "avx512",
             Isa::Avx2 => "avx2",
             Isa::Portable => "portable",

@@ -164,10 +164,31 @@ fn portable_avx2_and_avx512_builds_are_bitwise_identical() {
         "bonds must break: {} breaks",
         portable.2.len()
     );
-    for kernel in [Kernel::Auto, Kernel::Avx2] {
+    for kernel in [Kernel::Auto, Kernel::Avx512, Kernel::Avx2] {
         let other = run_with(2, Aggregates::None, 0.3, kernel);
         assert!(other.0 == portable.0, "{kernel:?}: particle state differs");
         assert_eq!(other.1, portable.1, "{kernel:?}: bond states differ");
         assert_eq!(other.2, portable.2, "{kernel:?}: break events differ");
+    }
+}
+
+#[test]
+fn lanes_loop_matches_the_portable_build_without_scatter_and_with_rigid_or_subcycled_aggregates() {
+    // The default build's contact loop (eight contacts per vector where the CPU has AVX-512)
+    // against the portable scalar loop: uniform strengths (no per-bond factor read), rigid
+    // aggregates (their bodies' contacts go through the same loop) and subcycled ones (the
+    // substeps take the scalar loop, the full pass the lanes).
+    println!("Kernel::Auto runs the {} build", Kernel::Auto.resolved());
+    for agg in [Aggregates::None, Aggregates::Rigid, Aggregates::Subcycled] {
+        let portable = run_with(2, agg, 0.0, Kernel::Portable);
+        let auto = run_with(2, agg, 0.0, Kernel::Auto);
+        assert!(
+            portable.2.len() > 10,
+            "bonds must break: {}",
+            portable.2.len()
+        );
+        assert!(auto.0 == portable.0, "particle state differs");
+        assert_eq!(auto.1, portable.1, "bond states differ");
+        assert_eq!(auto.2, portable.2, "break events differ");
     }
 }

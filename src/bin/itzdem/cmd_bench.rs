@@ -29,22 +29,26 @@ pub struct BenchArgs {
     #[arg(long)]
     pub json: bool,
     /// Run the portable (SSE2) build of the contact loop and the integration instead of the
-    /// widest one the CPU has (AVX-512 or AVX2); the results are the same bit for bit (compare
-    /// `state_digest`).
+    /// widest one the CPU has (AVX-512 lanes, AVX-512 or AVX2); the results are the same bit
+    /// for bit (compare `state_digest`).
     #[arg(long)]
     pub portable: bool,
-    /// Run the AVX2 build (where the CPU has AVX2) instead of AVX-512 where it has that; the
-    /// same bits.
+    /// Run the AVX2 build (where the CPU has AVX2) instead of a wider one; the same bits.
     #[arg(long, conflicts_with = "portable")]
     pub avx2: bool,
-    /// Do not prefetch the j-side particle state in the contact loop (same results, to time
-    /// what the prefetch gives).
+    /// Run the scalar contact loop in AVX-512 encoding instead of the eight-contact lanes
+    /// (where the CPU has AVX-512); the same bits.
+    #[arg(long, conflicts_with_all = ["portable", "avx2"])]
+    pub avx512: bool,
+    /// Do not prefetch the j-side particle state and the histories in the contact loop (same
+    /// results, to time what the prefetch gives).
     #[arg(long)]
     pub no_prefetch: bool,
-    /// Time the default contact loop, the same without prefetch, the AVX2 build (where the
-    /// default is AVX-512) and the portable build on one run, taking turns every 20 steps, so
-    /// the machine's drift hits all alike.
-    #[arg(long, conflicts_with_all = ["portable", "avx2", "no_prefetch"])]
+    /// Time the default contact loop, the scalar AVX-512 loop with and without prefetch (where
+    /// the default is the lanes loop), the AVX2 build (where the CPU has something wider) and
+    /// the portable build on one run, taking turns every 20 steps, so the machine's drift hits
+    /// all alike.
+    #[arg(long, conflicts_with_all = ["portable", "avx2", "avx512", "no_prefetch"])]
     pub compare: bool,
 }
 
@@ -77,6 +81,8 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
                 Kernel::Portable
             } else if a.avx2 {
                 Kernel::Avx2
+            } else if a.avx512 {
+                Kernel::Avx512
             } else {
                 Kernel::Auto
             },
