@@ -39,6 +39,7 @@ struct Inputs<'a> {
     tables: &'a lanes::Tables,
     /// Per contact strength factor, empty without strength scatter.
     strength: &'a [f64],
+    /// The particle count, the length of every particle array.
     n: usize,
     /// The substep pass: only the contacts with an aggregate particle in them, from these
     /// lists (`loading.subcycle_aggregates`); `None` for the pass over every contact.
@@ -191,9 +192,9 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
                 }
             };
         }
-        // SAFETY: `chunk_avx512` needs AVX-512 F and VL, and `Isa::Avx512` is chosen only
-        // after `is_x86_feature_detected!` returned true for both on this CPU
-        // (`Kernel::isa`). Measured reason: its 16 extra vector registers keep the i-side
+        // SAFETY: `chunk_avx512` needs AVX-512 F and VL, and `Isa::Avx512` and `Isa::Lanes`
+        // (whose subcycle substeps run here) are chosen only after `is_x86_feature_detected!`
+        // returned true for both on this CPU (`Kernel::isa`). Measured reason: its 16 extra vector registers keep the i-side
         // values and the law's intermediates out of the stack (about 186 instead of 204
         // instructions on the bonded path), and the contact phase takes 5-12 % less time than
         // in the AVX2 build (`bench --compare`, 25k-259k particles, 1 and 2 threads; README,

@@ -22,7 +22,7 @@ const LANES: usize = 8;
 /// How many contacts ahead the loop asks for the histories.
 const HIST_AHEAD: usize = 64;
 
-// The history is read and written with gathers and scatters in f64 units.
+// The histories are read and written as whole vectors of f64.
 const _: () = assert!(size_of::<History>().is_multiple_of(8));
 const STRIDE: i32 = (size_of::<History>() / 8) as i32;
 const _: () = assert!(
@@ -39,21 +39,20 @@ const _: () = assert!(
     "the transposes below are for histories of 5 f64"
 );
 
-/// One 8-lane output of a 5-to-1 transpose: lanes from a two-vector permute of inputs 0-1
-/// (`a`), of inputs 2-3 (`b`, lanes `mb`) and a permute of input 4 (`c`, lanes `mc`).
+/// One 8-lane output of a transpose of five vectors (40 elements, element e in input e / 8,
+/// lane e % 8): its lanes come from a two-vector permute of inputs 0-1, one of inputs 2-3
+/// (lanes `mb`), both with index `ab`, and a permute of input 4 with index `c` (lanes `mc`).
 struct Transpose {
-    a: [i64; 8],
-    b: [i64; 8],
+    ab: [i64; 8],
     c: [i64; 8],
     mb: u8,
     mc: u8,
 }
 
-/// Element `e` of the 40 whose source is input `src(e) / 8`, lane `src(e) % 8`, for one output.
+/// The transpose whose output lane l takes element `src[l]` of the 40.
 const fn transpose(src: [usize; 8]) -> Transpose {
     let mut t = Transpose {
-        a: [0; 8],
-        b: [0; 8],
+        ab: [0; 8],
         c: [0; 8],
         mb: 0,
         mc: 0,
@@ -61,8 +60,8 @@ const fn transpose(src: [usize; 8]) -> Transpose {
     let mut l = 0;
     while l < 8 {
         let e = src[l];
-        t.a[l] = (e % 16) as i64;
-        t.b[l] = ((e + 16) % 16) as i64;
+        // A two-vector permute indexes 16 elements: e % 16 in inputs 0-1 or 2-3.
+        t.ab[l] = (e % 16) as i64;
         t.c[l] = (e % 8) as i64;
         if e >= 32 {
             t.mc |= 1 << l;
@@ -304,20 +303,24 @@ unsafe fn batch<const SCATTER: bool>(
     sums: &mut Sums,
     breaks: &mut Vec<RawBreak>,
 ) {
-    // SAFETY (the whole body): the masked loads, gathers and scatters touch only valid lanes,
-    // whose contacts lie in `cj`, `hist` and `strength` (caller), whose j is checked against
-    // n below and whose i = p0 + owner is a particle of the chunk; the arrays of `inp` are at
-    // least n long (`JSide::of`).
+    // SAFETY (the whole body): the masked loads and stores touch only valid lanes, whose
+    // contacts lie in `cj`, `hist`, `pairs` and `strength` (caller); the gathers read with
+    // indices checked against n below, and the i-side window only where it ends by n; the
+    // particle arrays of `inp` are n long (`Inputs::n`).
     unsafe {
         let words = _mm256_maskz_loadu_epi32(valid, cj.as_ptr().add(k0) as *const i32);
         let jv = _mm256_and_si256(words, _mm256_set1_epi32(J_INDEX as i32));
-        let over = _mm256_mask_cmpge_epu32_mask(valid, jv, _mm256_set1_epi32(inp.n as i32));
-        assert!(over == 0, "contact j beyond the particles");
+
         // i of each contact: the low half of each (i, j) pair.
         let iv = _mm512_cvtepi64_epi32(_mm512_maskz_loadu_epi64(
             valid,
             pairs.as_ptr().add(k0) as *const i64,
         ));
+        // Both particle indices are checked before any gather reads with them.
+        let n = _mm256_set1_epi32(inp.n as i32);
+        let over =
+            _mm256_mask_cmpge_epu32_mask(valid, jv, n) | _mm256_mask_cmpge_epu32_mask(valid, iv, n);
+        assert!(over == 0, "contact particle beyond the particles");
         let cls = _mm512_cvtepu32_epi64(_mm256_and_si256(
             _mm256_srli_epi32::<{ J_CLASS_SHIFT as i32 }>(words),
             _mm256_set1_epi32(15),
@@ -399,8 +402,9 @@ unsafe fn batch<const SCATTER: bool>(
         macro_rules! transposed {
             ($t:expr, $v0:expr, $v1:expr, $v2:expr, $v3:expr, $v4:expr) => {{
                 let t = &$t;
-                let a = _mm512_permutex2var_pd($v0, _mm512_loadu_epi64(t.a.as_ptr()), $v1);
-                let b = _mm512_permutex2var_pd($v2, _mm512_loadu_epi64(t.b.as_ptr()), $v3);
+                let ab = _mm512_loadu_epi64(t.ab.as_ptr());
+                let a = _mm512_permutex2var_pd($v0, ab, $v1);
+                let b = _mm512_permutex2var_pd($v2, ab, $v3);
                 let c = _mm512_permutexvar_pd(_mm512_loadu_epi64(t.c.as_ptr()), $v4);
                 _mm512_mask_blend_pd(t.mc, _mm512_mask_blend_pd(t.mb, a, b), c)
             }};
