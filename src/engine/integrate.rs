@@ -144,12 +144,15 @@ fn advance_body<const PER_PARTICLE: bool>(c: Chunk, s: &StepConsts) -> Partial {
 pub(super) struct Slots<'a> {
     pub adj_start: &'a [u32],
     pub adj: &'a [u32],
+    /// The particles that have slots, increasing.
+    pub slotted: &'a [u32],
     pub out: &'a [[f64; 3]],
 }
 
 impl Slots<'_> {
     /// Adds the slots of particles `a..b` to their in-chunk sums `fx, fy, tq` (of the chunk
-    /// that starts at particle `p0`), in adjacency order (most particles have none).
+    /// that starts at particle `p0`), in adjacency order. Only the particles that have slots
+    /// are visited (a few per cent of them).
     pub fn add_to(
         &self,
         a: usize,
@@ -159,7 +162,10 @@ impl Slots<'_> {
         fy: &mut [f64],
         tq: &mut [f64],
     ) {
-        for p in a..b {
+        let lo = self.slotted.partition_point(|&p| (p as usize) < a);
+        let hi = lo + self.slotted[lo..].partition_point(|&p| (p as usize) < b);
+        for &p in &self.slotted[lo..hi] {
+            let p = p as usize;
             let (s0, s1) = (self.adj_start[p] as usize, self.adj_start[p + 1] as usize);
             let k = p - p0;
             for &e in &self.adj[s0..s1] {
@@ -241,6 +247,7 @@ impl Engine {
         let slots = Slots {
             adj_start: &self.adj_start,
             adj: &self.adj,
+            slotted: &self.slotted,
             out: &self.out,
         };
         let inv_m = &self.inv_mass[..];

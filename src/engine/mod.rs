@@ -198,6 +198,8 @@ pub struct Engine {
     /// CSR particle -> the cross slots it receives as j (and its wall slots), increasing order.
     adj_start: Vec<u32>,
     adj: Vec<u32>,
+    /// The particles with a slot in `adj`, increasing (a few per cent of them).
+    slotted: Vec<u32>,
 
     // Bonds in specimen order.
     bond_pairs: Vec<[u32; 2]>,
@@ -442,6 +444,7 @@ impl Engine {
             out: Vec::new(),
             walls: Vec::new(),
             adj_start: Vec::new(),
+            slotted: Vec::new(),
             adj: Vec::new(),
             bond_class: b.class.clone(),
             bond_state: vec![BOND_INTACT; b.len()],

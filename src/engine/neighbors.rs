@@ -245,7 +245,11 @@ impl Engine {
         for w in &self.walls {
             self.adj_start[w.particle as usize + 1] += 1;
         }
+        self.slotted.clear();
         for k in 0..n {
+            if self.adj_start[k + 1] > 0 {
+                self.slotted.push(k as u32);
+            }
             self.adj_start[k + 1] += self.adj_start[k];
         }
         self.adj.clear();

@@ -185,6 +185,7 @@ impl Engine {
         let slots = Slots {
             adj_start: &self.adj_start,
             adj: &self.adj,
+            slotted: &self.slotted,
             out: &self.out,
         };
         let inv_m = &self.inv_mass[..];
