@@ -207,11 +207,7 @@ pub(super) unsafe fn chunk<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outpu
         }
         // SAFETY: AVX-512 F and VL per this function's contract; contacts k0..k0+8 lie in
         // the chunk's slices.
-        unsafe {
-            batch::<SCATTER>(
-                inp, inp.tables, cj, hist, pairs, c0, k0, 0xff, &mut sums, breaks,
-            )
-        };
+        unsafe { batch::<SCATTER>(inp, cj, hist, pairs, c0, k0, 0xff, &mut sums, breaks) };
         k0 += LANES;
     }
     if k0 < nc {
@@ -219,7 +215,6 @@ pub(super) unsafe fn chunk<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outpu
         unsafe {
             batch::<SCATTER>(
                 inp,
-                inp.tables,
                 cj,
                 hist,
                 pairs,
@@ -281,8 +276,8 @@ macro_rules! sub {
     };
 }
 
-/// Contacts `k0..k0 + 8` of the chunk (lanes outside `valid` are not read nor written), whose
-/// particles i are `p0 + owner[l]`: the law in lanes, then the sums in contact order.
+/// Contacts `k0..k0 + 8` of the chunk (lanes outside `valid` are not read nor written), their
+/// particles i and j from `pairs` and `cj`: the law in lanes, then the sums in contact order.
 ///
 /// Inlined into [`chunk`], whose target features its intrinsics then take (a call per batch
 /// cost more than a quarter of the loop's time).
@@ -293,7 +288,6 @@ macro_rules! sub {
 #[inline(always)]
 unsafe fn batch<const SCATTER: bool>(
     inp: &Inputs,
-    t: &Tables,
     cj: &[u32],
     hist: &mut [History],
     pairs: &[[u32; 2]],
@@ -307,6 +301,7 @@ unsafe fn batch<const SCATTER: bool>(
     // contacts lie in `cj`, `hist`, `pairs` and `strength` (caller); the gathers read with
     // indices checked against n below, and the i-side window only where it ends by n; the
     // particle arrays of `inp` are n long (`Inputs::n`).
+    let t = inp.tables;
     unsafe {
         let words = _mm256_maskz_loadu_epi32(valid, cj.as_ptr().add(k0) as *const i32);
         let jv = _mm256_and_si256(words, _mm256_set1_epi32(J_INDEX as i32));
