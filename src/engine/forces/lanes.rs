@@ -283,7 +283,7 @@ macro_rules! sub {
 /// cost more than a quarter of the loop's time).
 ///
 /// # Safety
-/// AVX-512 F and VL; every valid lane's contact index lies in `cj` and `hist`.
+/// AVX-512 F and VL; every valid lane's contact index lies in `cj`, `hist` and `pairs`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 unsafe fn batch<const SCATTER: bool>(
@@ -525,8 +525,8 @@ unsafe fn batch<const SCATTER: bool>(
         let fyj = _mm512_maskz_mov_pd(keep, add!(mul!(fn_t, ny), mul!(fs_t, nx)));
         let tj = _mm512_maskz_mov_pd(keep, add!(mul!(neg!(aj), fs_t), m));
         let ti = _mm512_mask_mov_pd(_mm512_set1_pd(-0.0), keep, sub!(mul!(neg!(ai), fs_t), m));
-        // The fields back (a bond field keeps its old value in an unbonded lane; g0 is not
-        // written), transposed to the 5 vectors of the eight histories.
+        // The fields back (a bond field keeps its old value in an unbonded lane; g0 goes back
+        // unchanged), transposed to the 5 vectors of the eight histories.
         let w1 = _mm512_mask_mov_pd(bfn0, bonded, bfn);
         let w2 = _mm512_mask_mov_pd(bfs0, bonded, bfs);
         let w3 = _mm512_mask_mov_pd(bm0, bonded, bm);
