@@ -298,8 +298,11 @@ fn bench_compare_times_the_variants_on_one_run_with_the_same_state() {
     let compare = run(&["--compare"]);
     let plain = run(&[]);
     let no_prefetch = run(&["--no-prefetch"]);
+    let no_fuse = run(&["--no-fuse"]);
     assert_eq!(plain["prefetch"], true);
     assert_eq!(no_prefetch["prefetch"], false);
+    assert_eq!(plain["fused"], true);
+    assert_eq!(no_fuse["fused"], false);
     assert_eq!(compare["round_steps"], 20);
     let variants = compare["variants"].as_array().unwrap();
     let labels: Vec<&str> = variants
@@ -307,23 +310,26 @@ fn bench_compare_times_the_variants_on_one_run_with_the_same_state() {
         .map(|v| v["variant"].as_str().unwrap())
         .collect();
     let build = plain["kernel"].as_str().unwrap();
-    // Where the default is the AVX-512 lanes loop, the scalar AVX-512 loop (with and without
+    // The default, then the same and the other builds with the integration as its own pass;
+    // where the default is the AVX-512 lanes loop, the scalar AVX-512 loop (with and without
     // prefetch) and the AVX2 build take turns too.
     let expected: Vec<String> = if build == "avx512-lanes" {
         [
             "avx512-lanes",
-            "avx512",
-            "avx512-noprefetch",
-            "avx2",
-            "portable",
+            "avx512-lanes-unfused",
+            "avx512-unfused",
+            "avx512-noprefetch-unfused",
+            "avx2-unfused",
+            "portable-unfused",
         ]
         .map(String::from)
         .to_vec()
     } else {
         vec![
             build.to_string(),
-            format!("{build}-noprefetch"),
-            "portable".into(),
+            format!("{build}-unfused"),
+            format!("{build}-noprefetch-unfused"),
+            "portable-unfused".into(),
         ]
     };
     assert_eq!(labels, expected);
@@ -333,17 +339,19 @@ fn bench_compare_times_the_variants_on_one_run_with_the_same_state() {
         .map(|v| v["steps"].as_u64().unwrap())
         .collect();
     let want: &[u64] = if build == "avx512-lanes" {
-        &[40, 30, 20, 20, 20]
+        &[30, 20, 20, 20, 20, 20]
     } else {
-        &[50, 40, 40]
+        &[40, 40, 30, 20]
     };
     assert_eq!(steps, want);
     for v in variants {
         assert!(v["ms_per_step"].as_f64().unwrap() > 0.0);
         assert!(v["contact_ms_per_step"].as_f64().unwrap() > 0.0);
     }
-    // Switching the build and the prefetch every 20 steps leaves the run as it was.
+    // Switching the build, the prefetch and the fusion every 20 steps leaves the run as it
+    // was.
     assert_eq!(compare["state_digest"], plain["state_digest"]);
     assert_eq!(no_prefetch["state_digest"], plain["state_digest"]);
+    assert_eq!(no_fuse["state_digest"], plain["state_digest"]);
     assert!(plain.get("variants").is_none());
 }

@@ -228,6 +228,8 @@ pub struct Variant {
     pub kernel: Kernel,
     /// j-side prefetch ([`Engine::set_prefetch`]).
     pub prefetch: bool,
+    /// The integration fused into the contact pass ([`Engine::set_fuse`]).
+    pub fuse: bool,
 }
 
 impl Default for Variant {
@@ -236,47 +238,45 @@ impl Default for Variant {
         Variant {
             kernel: Kernel::Auto,
             prefetch: true,
+            fuse: true,
         }
     }
 }
 
 impl Variant {
-    /// The variants `itzdem bench --compare` alternates: the default, the scalar AVX-512 loop
-    /// (where the default is the lanes loop) with and without prefetch, the AVX2 build (where
-    /// the CPU has something wider) and the portable build, each with prefetch.
+    /// The variants `itzdem bench --compare` alternates: the default, the same unfused, the
+    /// scalar AVX-512 loop (where the default is the lanes loop) with and without prefetch,
+    /// the AVX2 build (where the CPU has something wider) and the portable build, each with
+    /// prefetch; all but the first unfused, so that they time the loops alone.
     pub fn comparison() -> Vec<Variant> {
-        let mut v = vec![Variant::default()];
+        let unfused = |kernel, prefetch| Variant {
+            kernel,
+            prefetch,
+            fuse: false,
+        };
+        let mut v = vec![Variant::default(), unfused(Kernel::Auto, true)];
         if Kernel::Avx512.isa() != Kernel::Auto.isa() {
-            v.push(Variant {
-                kernel: Kernel::Avx512,
-                prefetch: true,
-            });
+            v.push(unfused(Kernel::Avx512, true));
         }
-        v.push(Variant {
-            kernel: Kernel::Avx512,
-            prefetch: false,
-        });
+        v.push(unfused(Kernel::Avx512, false));
         if Kernel::Avx2.isa() != Kernel::Avx512.isa() {
-            v.push(Variant {
-                kernel: Kernel::Avx2,
-                prefetch: true,
-            });
+            v.push(unfused(Kernel::Avx2, true));
         }
-        v.push(Variant {
-            kernel: Kernel::Portable,
-            prefetch: true,
-        });
+        v.push(unfused(Kernel::Portable, true));
         v
     }
 
-    /// "avx512-lanes", "avx512", "avx512-noprefetch", "avx2", "portable", ...
+    /// "avx512-lanes", "avx512-lanes-unfused", "avx512-unfused", "avx512-noprefetch-unfused",
+    /// "avx2-unfused", "portable-unfused", ...
     pub fn label(self) -> String {
-        let build = self.kernel.resolved();
-        if self.prefetch {
-            build.to_string()
-        } else {
-            format!("{build}-noprefetch")
+        let mut s = self.kernel.resolved().to_string();
+        if !self.prefetch {
+            s += "-noprefetch";
         }
+        if !self.fuse {
+            s += "-unfused";
+        }
+        s
     }
 }
 
@@ -323,6 +323,9 @@ pub struct BenchReport {
     pub substeps: u32,
     /// The contact-loop build of the first variant ("avx2" or "portable").
     pub kernel: &'static str,
+    /// Whether the first variant's steps fused the integration into the contact pass
+    /// ([`Engine::integration_fused`]).
+    pub fused: bool,
     /// Per variant, in the order given; the variants took turns in rounds of
     /// [`ROUND_STEPS`] steps.
     pub variants: Vec<VariantTiming>,
@@ -370,6 +373,7 @@ pub fn run_bench(
     let set = |e: &mut Engine, v: Variant| {
         e.set_kernel(v.kernel);
         e.set_prefetch(v.prefetch);
+        e.set_fuse(v.fuse);
     };
     let mut e = Engine::new(specimen, p)?;
     set(&mut e, variants[0]);
@@ -436,6 +440,7 @@ pub fn run_bench(
         rigid_bodies: e.num_rigid_bodies(),
         substeps: e.substeps(),
         kernel: variants[0].kernel.resolved(),
+        fused: variants[0].fuse && e.integration_fused(),
         variants: timings,
         state_digest: state_digest(&e),
     })

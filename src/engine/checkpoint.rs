@@ -59,8 +59,8 @@ impl Engine {
             bond_shear: hist(|h| h.bond.fs),
             bond_moment: hist(|h| h.bond.m),
             // Empty when no contact has a reference gap (the common case, and old files).
-            reference_gap: if self.hist.iter().any(|h| h.g0 != 0.0) {
-                hist(|h| h.g0)
+            reference_gap: if self.g0.iter().any(|&g| g != 0.0) {
+                self.g0.clone()
             } else {
                 Vec::new()
             },
@@ -256,8 +256,10 @@ impl Engine {
                     fs: s.bond_shear[c],
                     m: s.bond_moment[c],
                 },
-                g0: s.reference_gap.get(c).copied().unwrap_or(0.0),
             })
+            .collect();
+        e.g0 = (0..nc)
+            .map(|c| s.reference_gap.get(c).copied().unwrap_or(0.0))
             .collect();
         e.walls = walls;
         e.bond_state.clone_from(&s.bond_state);

@@ -9,11 +9,13 @@
 //! evaluated from the same particle state. On a CPU with AVX-512 the pass over every contact
 //! runs the same law eight contacts per vector ([`lanes`]), with the same bits; the subcycle
 //! substeps and the narrower builds run the scalar loop here.
+use super::integrate::{Finisher, Partial, StatePtrs, StepConsts};
 use super::subcycle::{KIND_AGGREGATE, SubLists};
 use super::{BreakEvent, Engine, History, J_BONDED, J_INDEX, NO_BOND, PARTICLE_CHUNK, RawBreak};
-use super::{FLAG_BONDED, Isa, J_CLASS_SHIFT, J_SUBCYCLED, THICKNESS};
+use super::{FLAG_BONDED, Isa, J_CLASS_SHIFT, J_SUBCYCLED, MAX_STEP_FRACTION, THICKNESS};
 use crate::contact::{self, BondGeometry, Increments};
 use crate::material::{ContactClass, ContactProps, N_CLASSES};
+use std::sync::atomic::Ordering;
 
 #[cfg(target_arch = "x86_64")]
 mod lanes;
@@ -39,6 +41,8 @@ struct Inputs<'a> {
     tables: &'a lanes::Tables,
     /// Per contact strength factor, empty without strength scatter.
     strength: &'a [f64],
+    /// Per contact reference gap of the linear part (`Engine::g0`).
+    g0: &'a [f64],
     /// The particle count, the length of every particle array.
     n: usize,
     /// The substep pass: only the contacts with an aggregate particle in them, from these
@@ -89,6 +93,8 @@ struct Outputs<'a> {
     cj: &'a mut [u32],
     out: &'a mut [[f64; 3]],
     breaks: &'a mut [Vec<RawBreak>],
+    /// Per chunk: what its integration found (a fused pass only, else empty).
+    partials: &'a mut [Partial],
 }
 
 const _: () = assert!(PARTICLE_CHUNK.is_power_of_two());
@@ -120,59 +126,83 @@ fn prefetch_j_side(inp: &Inputs, j: usize) {
     let _ = (inp, j);
 }
 
+impl<'a> Outputs<'a> {
+    /// A reborrow of these outputs for the contact loop (which writes no partials).
+    fn reborrow(&mut self) -> Outputs<'_> {
+        Outputs {
+            fx: self.fx,
+            fy: self.fy,
+            tq: self.tq,
+            hist: self.hist,
+            cj: self.cj,
+            out: self.out,
+            breaks: self.breaks,
+            partials: &mut [],
+        }
+    }
+
+    /// The outputs of chunks `q0..mid` and `mid..` of a run that starts at chunk `q0`.
+    fn split(self, inp: &Inputs, q0: usize, mid: usize) -> (Outputs<'a>, Outputs<'a>) {
+        let p0 = q0 * PARTICLE_CHUNK;
+        let pm = (mid * PARTICLE_CHUNK).min(inp.n);
+        let c0 = inp.contact_start[p0] as usize;
+        let cm = inp.contact_start[pm] as usize - c0;
+        let sm = (inp.cross_start[mid] - inp.cross_start[q0]) as usize;
+        let (fx_a, fx_b) = self.fx.split_at_mut(pm - p0);
+        let (fy_a, fy_b) = self.fy.split_at_mut(pm - p0);
+        let (tq_a, tq_b) = self.tq.split_at_mut(pm - p0);
+        let (h_a, h_b) = self.hist.split_at_mut(cm);
+        let (j_a, j_b) = self.cj.split_at_mut(cm);
+        let (o_a, o_b) = self.out.split_at_mut(sm);
+        let (b_a, b_b) = self.breaks.split_at_mut(mid - q0);
+        let (r_a, r_b) = self
+            .partials
+            .split_at_mut((mid - q0).min(self.partials.len()));
+        (
+            Outputs {
+                fx: fx_a,
+                fy: fy_a,
+                tq: tq_a,
+                hist: h_a,
+                cj: j_a,
+                out: o_a,
+                breaks: b_a,
+                partials: r_a,
+            },
+            Outputs {
+                fx: fx_b,
+                fy: fy_b,
+                tq: tq_b,
+                hist: h_b,
+                cj: j_b,
+                out: o_b,
+                breaks: b_b,
+                partials: r_b,
+            },
+        )
+    }
+}
+
 /// Splits the run at chunk `mid` and processes both halves with `rayon::join`.
-fn run(inp: &Inputs, q0: usize, q1: usize, o: Outputs) {
+fn run(inp: &Inputs, fin: Option<&Finisher>, q0: usize, q1: usize, mut o: Outputs) {
     if q1 - q0 == 1 {
-        chunk(inp, q0, o);
+        chunk(inp, q0, o.reborrow());
+        if let Some(fin) = fin {
+            finish(inp, fin, q0, o);
+        }
         return;
     }
     let mid = (q0 + q1) / 2;
-    let p0 = q0 * PARTICLE_CHUNK;
-    let pm = mid * PARTICLE_CHUNK;
-    let c0 = inp.contact_start[p0] as usize;
-    let cm = inp.contact_start[pm] as usize - c0;
-    let sm = (inp.cross_start[mid] - inp.cross_start[q0]) as usize;
-    let (fx_a, fx_b) = o.fx.split_at_mut(pm - p0);
-    let (fy_a, fy_b) = o.fy.split_at_mut(pm - p0);
-    let (tq_a, tq_b) = o.tq.split_at_mut(pm - p0);
-    let (h_a, h_b) = o.hist.split_at_mut(cm);
-    let (j_a, j_b) = o.cj.split_at_mut(cm);
-    let (o_a, o_b) = o.out.split_at_mut(sm);
-    let (b_a, b_b) = o.breaks.split_at_mut(mid - q0);
-    rayon::join(
-        || {
-            run(
-                inp,
-                q0,
-                mid,
-                Outputs {
-                    fx: fx_a,
-                    fy: fy_a,
-                    tq: tq_a,
-                    hist: h_a,
-                    cj: j_a,
-                    out: o_a,
-                    breaks: b_a,
-                },
-            )
-        },
-        || {
-            run(
-                inp,
-                mid,
-                q1,
-                Outputs {
-                    fx: fx_b,
-                    fy: fy_b,
-                    tq: tq_b,
-                    hist: h_b,
-                    cj: j_b,
-                    out: o_b,
-                    breaks: b_b,
-                },
-            )
-        },
-    );
+    let (a, b) = o.split(inp, q0, mid);
+    rayon::join(|| run(inp, fin, q0, mid, a), || run(inp, fin, mid, q1, b));
+}
+
+/// In a fused pass, chunk `q`'s particles advanced right after its contacts, while their
+/// state is still in cache (the deferred ones where they are ready, see [`Finisher`]).
+fn finish(inp: &Inputs, fin: &Finisher, q: usize, o: Outputs) {
+    let p0 = q * PARTICLE_CHUNK;
+    let p1 = (p0 + PARTICLE_CHUNK).min(inp.n);
+    o.partials[0] = fin.chunk(q, p0, p1, [o.fx, o.fy, o.tq]);
 }
 
 /// One particle chunk: all contacts whose i lies in it.
@@ -324,8 +354,25 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool, const BACK: bool>(
         o.fy[li] = fi[1];
         o.tq[li] = ti;
     }
+    locate_breaks(inp, breaks);
     for b in breaks.iter() {
         o.cj[b.contact as usize - c0] &= !J_BONDED;
+    }
+}
+
+/// Where each of a chunk's breaks lies: the contact point and the normal's angle, from the
+/// state the contact loop read (the fused pass moves the chunk's particles before the breaks
+/// are resolved).
+fn locate_breaks(inp: &Inputs, breaks: &mut [RawBreak]) {
+    for b in breaks {
+        let [i, j] = inp.pairs[b.contact as usize];
+        let (iu, ju) = (i as usize, j as usize);
+        let dx = inp.x[ju] - inp.x[iu];
+        let dy = inp.y[ju] - inp.y[iu];
+        let d = dx.hypot(dy);
+        let gap = d - inp.r[iu] - inp.r[ju];
+        let s = (inp.r[iu] + 0.5 * gap) / d;
+        b.at = [inp.x[iu] + s * dx, inp.y[iu] + s * dy, dy.atan2(dx)];
     }
 }
 
@@ -390,7 +437,7 @@ fn contact_pair<const SCATTER: bool, const BACK: bool>(
     let d = (dx * dx + dy * dy).sqrt();
     let gap = d - ri - rj;
     // The linear part's own gap, from its reference (0 unless installed overlapped).
-    let lgap = gap - h.g0;
+    let lgap = gap - inp.g0[c];
     let bonded = word & J_BONDED != 0;
     if !bonded && lgap >= 0.0 {
         // Open unbonded contact: no force, no shear history.
@@ -434,6 +481,7 @@ fn contact_pair<const SCATTER: bool, const BACK: bool>(
             breaks.push(RawBreak {
                 contact: c as u32,
                 failure,
+                at: [0.0; 3],
             });
         }
         fn_ += h.bond.fn_;
@@ -527,6 +575,7 @@ fn chunk_sub_with<const SCATTER: bool, const PREFETCH: bool>(
             o.tq[li] = ti;
         }
     }
+    locate_breaks(inp, breaks);
     for b in breaks.iter() {
         o.cj[b.contact as usize - c0] &= !J_BONDED;
     }
@@ -540,10 +589,49 @@ impl Engine {
         self.contact_pass(None);
     }
 
+    /// Whether the step runs the fused pass ([`Engine::contact_pass`] with `fuse`): on unless
+    /// switched off, and only where each particle has one time step and no rigid body.
+    pub(super) fn fused(&self) -> bool {
+        self.fuse && self.substeps == 1 && self.bodies.is_none() && self.step_dt.is_empty()
+    }
+
     /// The pass over every contact (`substep` None) or substep k's pass over the contacts
     /// with an aggregate particle in them (`loading.subcycle_aggregates`).
     pub(super) fn contact_pass(&mut self, substep: Option<u32>) {
+        self.contact_pass_with(substep, false);
+    }
+
+    /// The pass over every contact with each chunk's particles advanced right after its
+    /// contacts (but the deferred ones, see [`Finisher`]); the platen slots must be written.
+    pub(super) fn contact_pass_fused(&mut self) {
+        self.contact_pass_with(None, true);
+    }
+
+    fn contact_pass_with(&mut self, substep: Option<u32>, fuse: bool) {
         let n = self.x.len();
+        let state = StatePtrs {
+            x: self.x.as_mut_ptr(),
+            y: self.y.as_mut_ptr(),
+            th: self.theta.as_mut_ptr(),
+            vx: self.vx.as_mut_ptr(),
+            vy: self.vy.as_mut_ptr(),
+            w: self.omega.as_mut_ptr(),
+            n,
+        };
+        // SAFETY: each pointer is the start of its n-long array, borrowed mutably here for
+        // the pass (`state` is made from it). The contact loop reads these shared slices, and
+        // in a fused pass the chunks' integration writes through `state`: a particle is never
+        // read through them after it has been written in the pass (see `Finisher`).
+        let (x, y, vx, vy, w) = unsafe {
+            use std::slice::from_raw_parts as view;
+            (
+                view(state.x as *const f64, n),
+                view(state.y as *const f64, n),
+                view(state.vx as *const f64, n),
+                view(state.vy as *const f64, n),
+                view(state.w as *const f64, n),
+            )
+        };
         // Slots 7 and 15 (no class) repeat class 0; the packed class is always below
         // N_CLASSES. Slots 8-15 are the subcycled contacts, whose increments span a substep.
         let classes = std::array::from_fn(|c| {
@@ -559,11 +647,11 @@ impl Engine {
         #[cfg(target_arch = "x86_64")]
         let tables = lanes::Tables::of(&classes);
         let inp = Inputs {
-            x: &self.x,
-            y: &self.y,
-            vx: &self.vx,
-            vy: &self.vy,
-            w: &self.omega,
+            x,
+            y,
+            vx,
+            vy,
+            w,
             r: &self.radius,
             contact_start: &self.contact_start,
             pairs: &self.pairs,
@@ -572,6 +660,7 @@ impl Engine {
             #[cfg(target_arch = "x86_64")]
             tables: &tables,
             strength: &self.contact_strength,
+            g0: &self.g0,
             n,
             sub: substep.map(|_| &self.sub),
             kind: &self.kind,
@@ -600,8 +689,43 @@ impl Engine {
             qa * PARTICLE_CHUNK,
             self.contact_start[qa * PARTICLE_CHUNK] as usize,
         );
+        if fuse {
+            for d in self.chunk_done.iter().chain(&self.deferred_done) {
+                d.store(false, Ordering::Relaxed);
+            }
+        }
+        let n_out = self.out.len();
+        let out_ptr = self.out.as_mut_ptr();
+        // SAFETY: `out_ptr` is the start of the `n_out` slots, borrowed mutably here for the
+        // pass: the chunks write their cross slots through this slice, and the finisher reads
+        // only slots that are written and no longer written (see `Finisher`).
+        let out = unsafe { std::slice::from_raw_parts_mut(out_ptr, n_out) };
+        let fin = Finisher {
+            state,
+            inv_m: &self.inv_mass,
+            inv_i: &self.inv_inertia,
+            r: &self.radius,
+            x_ref: &self.x_ref,
+            y_ref: &self.y_ref,
+            adj_start: &self.adj_start,
+            adj: &self.adj,
+            slotted: &self.slotted,
+            deferred: &self.deferred,
+            deferred_done: &self.deferred_done,
+            chunk_done: &self.chunk_done,
+            out: out_ptr,
+            n_out,
+            step: StepConsts {
+                dt: self.dt,
+                alpha: self.damping,
+                dom: self.domain,
+                lim2: MAX_STEP_FRACTION * MAX_STEP_FRACTION,
+            },
+            isa: inp.isa,
+        };
         run(
             &inp,
+            fuse.then_some(&fin),
             qa,
             qb,
             Outputs {
@@ -610,8 +734,9 @@ impl Engine {
                 tq: &mut self.torque[pa..],
                 hist: &mut self.hist[ca..],
                 cj: &mut self.cj[ca..],
-                out: &mut self.out[self.cross_start[qa] as usize..self.n_cross],
+                out: &mut out[self.cross_start[qa] as usize..self.n_cross],
                 breaks: &mut self.break_bufs[qa..],
+                partials: &mut self.partials[qa..],
             },
         );
     }
@@ -664,11 +789,6 @@ impl Engine {
                 self.bond_state[bond as usize] = raw.failure.mode.state_code();
                 let [i, j] = self.pairs[c];
                 let (iu, ju) = (i as usize, j as usize);
-                let dx = self.x[ju] - self.x[iu];
-                let dy = self.y[ju] - self.y[iu];
-                let d = dx.hypot(dy);
-                let gap = d - self.radius[iu] - self.radius[ju];
-                let s = (self.radius[iu] + 0.5 * gap) / d;
                 let p = &self.props[self.class[c] as usize];
                 let rbar = p.radius_multiplier * self.radius[iu].min(self.radius[ju]);
                 let spec = self.bond_pairs[bond as usize];
@@ -681,9 +801,9 @@ impl Engine {
                     class: ContactClass::from_index(self.class[c] as u32)
                         .unwrap_or(ContactClass::Mortar),
                     mode: raw.failure.mode,
-                    x: self.x[iu] + s * dx,
-                    y: self.y[iu] + s * dy,
-                    normal_angle: dy.atan2(dx),
+                    x: raw.at[0],
+                    y: raw.at[1],
+                    normal_angle: raw.at[2],
                     width: 2.0 * rbar,
                     sigma: raw.failure.sigma,
                     tau: raw.failure.tau,

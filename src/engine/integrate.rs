@@ -4,6 +4,7 @@
 use super::{Engine, Isa, MAX_STEP_FRACTION, PARTICLE_CHUNK};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Per-chunk reductions (max only, so the result is order-independent).
 #[derive(Debug, Clone, Copy, Default)]
@@ -14,6 +15,17 @@ pub(super) struct Partial {
     pub too_fast: bool,
     /// A non-finite value or a particle outside the domain was seen.
     pub bad: bool,
+}
+
+impl Partial {
+    /// Both reductions together (order-independent).
+    pub fn merge(self, o: Partial) -> Partial {
+        Partial {
+            max_disp2: self.max_disp2.max(o.max_disp2),
+            too_fast: self.too_fast | o.too_fast,
+            bad: self.bad | o.bad,
+        }
+    }
 }
 
 /// Local non-viscous damping of one component: `F - alpha |F| sign(v)`.
@@ -178,6 +190,152 @@ impl Slots<'_> {
     }
 }
 
+/// The particle state the fused pass reads in the contact loop and writes in the chunks'
+/// integration, as raw pointers into the engine's arrays (each `n` long).
+#[derive(Clone, Copy)]
+pub(super) struct StatePtrs {
+    pub x: *mut f64,
+    pub y: *mut f64,
+    pub th: *mut f64,
+    pub vx: *mut f64,
+    pub vy: *mut f64,
+    pub w: *mut f64,
+    pub n: usize,
+}
+
+// SAFETY: the pointers are shared between the threads of one fused pass, which write
+// disjoint particles and read a particle only before it is written (see `Finisher`).
+unsafe impl Send for StatePtrs {}
+unsafe impl Sync for StatePtrs {}
+
+/// What the fused pass needs to finish a chunk right after its contacts: add the slots its
+/// particles receive and advance them.
+///
+/// The rule that makes this sound: a particle is read by the contact loop (as i or j) only in
+/// the contacts of its own chunk and of earlier chunks, and it receives slots only from
+/// those. A particle that a contact of an earlier chunk reads (it has a cross slot) is
+/// *deferred*: its chunk advances it only if every chunk from the earliest one that reads it
+/// on has done its contacts (`chunk_done`, set with release, read with acquire), which is the
+/// rule on one thread, that runs its chunks in order. Otherwise it is left untouched until
+/// the whole pass is done ([`Engine::finish_deferred`]). Every particle is advanced once,
+/// from the same sums in the same order as in the separate integration pass, so neither the
+/// thread count nor the schedule changes a bit.
+pub(super) struct Finisher<'a> {
+    pub state: StatePtrs,
+    pub inv_m: &'a [f64],
+    pub inv_i: &'a [f64],
+    pub r: &'a [f64],
+    pub x_ref: &'a [f64],
+    pub y_ref: &'a [f64],
+    pub adj_start: &'a [u32],
+    pub adj: &'a [u32],
+    pub slotted: &'a [u32],
+    /// The deferred particles, increasing, each with the earliest chunk that reads it.
+    pub deferred: &'a [[u32; 2]],
+    /// Per deferred particle: advanced by its chunk.
+    pub deferred_done: &'a [AtomicBool],
+    /// Per chunk: its contacts are done.
+    pub chunk_done: &'a [AtomicBool],
+    /// All `n_out` slots (cross, then platen); the platen slots are written before the pass.
+    pub out: *const [f64; 3],
+    pub n_out: usize,
+    pub step: StepConsts,
+    pub isa: Isa,
+}
+
+// SAFETY: `out` is read only at slots that are written and no longer written (those of
+// chunks whose contacts are done, and the platen slots), see above.
+unsafe impl Sync for Finisher<'_> {}
+
+impl Finisher<'_> {
+    /// Finishes chunk `q` of particles `p0..p1`, whose contacts are done and whose in-chunk
+    /// sums are `fx, fy, tq`.
+    pub fn chunk(&self, q: usize, p0: usize, p1: usize, [fx, fy, tq]: [&mut [f64]; 3]) -> Partial {
+        self.chunk_done[q].store(true, Ordering::Release);
+        let da = self.deferred.partition_point(|d| (d[0] as usize) < p0);
+        let db = da + self.deferred[da..].partition_point(|d| (d[0] as usize) < p1);
+        // Which of the chunk's deferred particles are ready: no contact still to come reads
+        // them.
+        for (d, done) in self.deferred[da..db]
+            .iter()
+            .zip(&self.deferred_done[da..db])
+        {
+            let ready = self.chunk_done[d[1] as usize..q]
+                .iter()
+                .all(|c| c.load(Ordering::Acquire));
+            done.store(ready, Ordering::Relaxed);
+        }
+        let waiting = |e: usize| !self.deferred_done[e].load(Ordering::Relaxed);
+        let lo = self.slotted.partition_point(|&p| (p as usize) < p0);
+        let hi = lo + self.slotted[lo..].partition_point(|&p| (p as usize) < p1);
+        let mut e = da;
+        for &p in &self.slotted[lo..hi] {
+            while e < db && self.deferred[e][0] < p {
+                e += 1;
+            }
+            if e < db && self.deferred[e][0] == p && waiting(e) {
+                continue;
+            }
+            let p = p as usize;
+            let k = p - p0;
+            for &s in &self.adj[self.adj_start[p] as usize..self.adj_start[p + 1] as usize] {
+                assert!((s as usize) < self.n_out);
+                // SAFETY: in the slots (checked); this slot is written and no longer
+                // written: p is not deferred (its slots come from the earlier chunks of this
+                // thread) or ready (its slots' chunks are done), or it is a platen slot.
+                let o = unsafe { *self.out.add(s as usize) };
+                fx[k] += o[0];
+                fy[k] += o[1];
+                tq[k] += o[2];
+            }
+        }
+        let mut part = Partial::default();
+        let mut a = p0;
+        let gaps = (da..db)
+            .filter(|&e| waiting(e))
+            .map(|e| self.deferred[e][0] as usize);
+        for b in gaps.chain([p1]) {
+            if a < b {
+                let (ka, kb) = (a - p0, b - p0);
+                let s = self.state;
+                assert!(b <= s.n && self.inv_m.len() >= s.n && self.x_ref.len() >= s.n);
+                // SAFETY: particles a..b lie in the arrays (checked above) and in the chunk
+                // being finished, and no contact still to come reads them (the rule above),
+                // so no other thread touches them in this pass; these slices are the only
+                // access to them while they live.
+                let (x, y, th, vx, vy, w) = unsafe {
+                    (
+                        std::slice::from_raw_parts_mut(s.x.add(a), b - a),
+                        std::slice::from_raw_parts_mut(s.y.add(a), b - a),
+                        std::slice::from_raw_parts_mut(s.th.add(a), b - a),
+                        std::slice::from_raw_parts_mut(s.vx.add(a), b - a),
+                        std::slice::from_raw_parts_mut(s.vy.add(a), b - a),
+                        std::slice::from_raw_parts_mut(s.w.add(a), b - a),
+                    )
+                };
+                let c = Chunk {
+                    x,
+                    y,
+                    th,
+                    vx,
+                    vy,
+                    w,
+                    f: [&fx[ka..kb], &fy[ka..kb], &tq[ka..kb]],
+                    inv_m: &self.inv_m[a..b],
+                    inv_i: &self.inv_i[a..b],
+                    r: &self.r[a..b],
+                    x_ref: &self.x_ref[a..b],
+                    y_ref: &self.y_ref[a..b],
+                    step_dt: &[],
+                };
+                part = part.merge(advance(c, &self.step, self.isa));
+            }
+            a = b + 1;
+        }
+        part
+    }
+}
+
 /// One particle chunk's state and force sums, for the per-chunk passes.
 pub(super) struct ChunkMut<'a> {
     pub x: &'a mut [f64],
@@ -314,6 +472,71 @@ impl Engine {
         );
         self.max_disp = max_disp2.sqrt();
         if bad {
+            return Err(self.diagnose());
+        }
+        Ok(())
+    }
+
+    /// The end of a fused pass: adds the slots of the deferred particles (all written now)
+    /// and advances them, then reduces every chunk's partials; the same checks as
+    /// [`Engine::gather_integrate`].
+    pub(super) fn finish_deferred(&mut self) -> Result<()> {
+        let slots = Slots {
+            adj_start: &self.adj_start,
+            adj: &self.adj,
+            slotted: &self.slotted,
+            out: &self.out,
+        };
+        let step = StepConsts {
+            dt: self.dt,
+            alpha: self.damping,
+            dom: self.domain,
+            lim2: MAX_STEP_FRACTION * MAX_STEP_FRACTION,
+        };
+        let isa = self.kernel.isa();
+        let mut part = Partial::default();
+        let d = &self.deferred;
+        let waiting = |e: usize| !self.deferred_done[e].load(Ordering::Relaxed);
+        let mut k = 0;
+        while k < d.len() {
+            if !waiting(k) {
+                k += 1;
+                continue;
+            }
+            // A run of consecutive waiting particles a..b.
+            let a = d[k][0] as usize;
+            let mut b = a + 1;
+            k += 1;
+            while k < d.len() && d[k][0] as usize == b && waiting(k) {
+                b += 1;
+                k += 1;
+            }
+            let (fx, fy, tq) = (
+                &mut self.fx[a..b],
+                &mut self.fy[a..b],
+                &mut self.torque[a..b],
+            );
+            slots.add_to(a, b, a, fx, fy, tq);
+            let c = Chunk {
+                x: &mut self.x[a..b],
+                y: &mut self.y[a..b],
+                th: &mut self.theta[a..b],
+                vx: &mut self.vx[a..b],
+                vy: &mut self.vy[a..b],
+                w: &mut self.omega[a..b],
+                f: [&*fx, &*fy, &*tq],
+                inv_m: &self.inv_mass[a..b],
+                inv_i: &self.inv_inertia[a..b],
+                r: &self.radius[a..b],
+                x_ref: &self.x_ref[a..b],
+                y_ref: &self.y_ref[a..b],
+                step_dt: &[],
+            };
+            part = part.merge(advance(c, &step, isa));
+        }
+        let part = self.partials.iter().fold(part, |a, &b| a.merge(b));
+        self.max_disp = part.max_disp2.sqrt();
+        if part.bad || part.too_fast {
             return Err(self.diagnose());
         }
         Ok(())

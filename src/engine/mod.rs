@@ -8,7 +8,11 @@
 //! second particle into a "cross" slot) -> platen contacts (serial, few) -> bond-break
 //! bookkeeping -> gather, damping and integration (rayon over the same chunks; each particle
 //! adds the cross and platen slots it receives over a CSR adjacency in a fixed order) -> guard
-//! -> platen motion. No floating-point sum depends on the thread count, so the state is
+//! -> platen motion. Where every particle has the step's time step and there are no aggregate
+//! bodies, the step fuses the integration into the contact pass instead: the platen contacts
+//! first, then each chunk's particles gathered and advanced right after its contacts, while
+//! their state is in cache, but for those an earlier chunk still has to read (deferred to the
+//! pass's end; `integrate::Finisher`). No floating-point sum depends on the thread count, so the state is
 //! bitwise identical for any number of threads. With `loading.subcycle_aggregates` the
 //! aggregate particles then take their further substeps (`subcycle.rs`).
 //!
@@ -83,8 +87,9 @@ pub struct BreakEvent {
     pub tau: f64,
 }
 
-/// Contact history carried across neighbour rebuilds.
-/// `repr(C)`: the contact loop's lanes (`forces::lanes`) read it as five f64 in this order.
+/// Contact history carried across neighbour rebuilds (with the contact's reference gap,
+/// `Engine::g0`, which the step only reads and so is kept apart).
+/// `repr(C)`: the contact loop's lanes (`forces::lanes`) read it as four f64 in this order.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 #[repr(C)]
 struct History {
@@ -92,10 +97,6 @@ struct History {
     fs: f64,
     /// Bond forces (zero unless bonded).
     bond: BondForces,
-    /// Reference gap of the linear part (m, <= 0): the surface gap at which it is
-    /// force-free. A bond installed across an overlap (`particles.overlap`) takes that
-    /// overlap as its reference (PFC's `rgap`), so nothing is locked in; 0 otherwise.
-    g0: f64,
 }
 
 /// A particle-platen contact.
@@ -124,6 +125,9 @@ struct PlatenCap {
 struct RawBreak {
     contact: u32,
     failure: contact::Failure,
+    /// Contact point (x, y) and normal angle, from the state the contact loop read (the
+    /// fused pass moves the particles before the breaks are resolved).
+    at: [f64; 3],
 }
 
 /// Surface gap between a particle at height `y` with radius `r` and platen `side`.
@@ -181,6 +185,11 @@ pub struct Engine {
     flags: Vec<u8>,
     bond_of: Vec<u32>,
     hist: Vec<History>,
+    /// Per contact: the reference gap of the linear part (m, <= 0), the surface gap at which
+    /// it is force-free. A bond installed across an overlap (`particles.overlap`) takes that
+    /// overlap as its reference (PFC's `rgap`), so nothing is locked in; 0 otherwise. Carried
+    /// across rebuilds with the history.
+    g0: Vec<f64>,
     /// Per contact: j, class and the bond flag packed (see `J_INDEX`); the hot loop's copy.
     cj: Vec<u32>,
     /// Per contact: its bond's strength factor (1 if unbonded); empty without scatter.
@@ -200,6 +209,15 @@ pub struct Engine {
     adj: Vec<u32>,
     /// The particles with a slot in `adj`, increasing (a few per cent of them).
     slotted: Vec<u32>,
+    /// Whether the step may fuse the integration into the contact pass (default on).
+    fuse: bool,
+    /// The particles a contact of an earlier chunk reads, increasing, each with the earliest
+    /// such chunk: the fused pass advances them only once those chunks are done.
+    deferred: Vec<[u32; 2]>,
+    /// Per deferred particle: advanced in the fused pass by its chunk.
+    deferred_done: Vec<std::sync::atomic::AtomicBool>,
+    /// Per chunk: its contacts are done (fused pass).
+    chunk_done: Vec<std::sync::atomic::AtomicBool>,
 
     // Bonds in specimen order.
     bond_pairs: Vec<[u32; 2]>,
@@ -436,6 +454,7 @@ impl Engine {
             flags: Vec::new(),
             bond_of: Vec::new(),
             hist: Vec::new(),
+            g0: Vec::new(),
             cj: Vec::new(),
             contact_strength: Vec::new(),
             contact_start: Vec::new(),
@@ -445,6 +464,10 @@ impl Engine {
             walls: Vec::new(),
             adj_start: Vec::new(),
             slotted: Vec::new(),
+            fuse: true,
+            deferred: Vec::new(),
+            deferred_done: Vec::new(),
+            chunk_done: Vec::new(),
             adj: Vec::new(),
             bond_class: b.class.clone(),
             bond_state: vec![BOND_INTACT; b.len()],
@@ -501,7 +524,7 @@ impl Engine {
             for c in 0..e.pairs.len() {
                 if e.bond_of[c] != NO_BOND {
                     let [i, j] = e.pairs[c];
-                    e.hist[c].g0 = e.gap(i as usize, j as usize).min(0.0);
+                    e.g0[c] = e.gap(i as usize, j as usize).min(0.0);
                 }
             }
         }
@@ -590,6 +613,20 @@ impl Engine {
     /// only the time does (README, "Prefetching the j side").
     pub fn set_prefetch(&mut self, on: bool) {
         self.prefetch = on;
+    }
+
+    /// Switches the fused pass (default on: each chunk's particles are advanced right after
+    /// its contacts, where the step allows it); results do not depend on it, only the time
+    /// does (README, "The fused pass").
+    pub fn set_fuse(&mut self, on: bool) {
+        self.fuse = on;
+    }
+
+    /// Whether the steps fuse the integration into the contact pass: switched on, one time
+    /// step for every particle and no aggregate bodies (then `stage_seconds`' contact stage
+    /// holds most of the integration, and its integration stage the deferred particles).
+    pub fn integration_fused(&self) -> bool {
+        self.fused()
     }
 
     /// Time step (s).
@@ -707,23 +744,36 @@ impl Engine {
             self.rebuild();
         }
         let t1 = Instant::now();
-        self.contact_forces();
-        let t2 = Instant::now();
-        self.wall_forces();
-        self.resolve_breaks();
-        let t3 = Instant::now();
-        self.gather_integrate()?;
-        if self.bodies.is_some() {
-            let members_max2 = self.integrate_bodies();
-            self.max_disp = self.max_disp.max(members_max2.sqrt());
-        }
-        let t4 = Instant::now();
-        for (acc, (a, b)) in
-            self.stage_seconds
-                .iter_mut()
-                .zip([(t0, t1), (t1, t2), (t2, t3), (t3, t4)])
+        // Seconds in the contacts, platens and breaks, and integration stages.
+        let [contacts, platens, integration] = if self.fused() {
+            // The platen slots first: the fused pass reads them as it advances the particles.
+            self.wall_forces();
+            let t2 = Instant::now();
+            self.contact_pass_fused();
+            let t3 = Instant::now();
+            self.resolve_breaks();
+            let t4 = Instant::now();
+            self.finish_deferred()?;
+            [t3 - t2, (t2 - t1) + (t4 - t3), t4.elapsed()]
+        } else {
+            self.contact_forces();
+            let t2 = Instant::now();
+            self.wall_forces();
+            self.resolve_breaks();
+            let t3 = Instant::now();
+            self.gather_integrate()?;
+            if self.bodies.is_some() {
+                let members_max2 = self.integrate_bodies();
+                self.max_disp = self.max_disp.max(members_max2.sqrt());
+            }
+            [t2 - t1, t3 - t2, t3.elapsed()]
+        };
+        for (acc, d) in self
+            .stage_seconds
+            .iter_mut()
+            .zip([t1 - t0, contacts, platens, integration])
         {
-            *acc += (b - a).as_secs_f64();
+            *acc += d.as_secs_f64();
         }
         for k in 1..self.substeps {
             self.substep(k)?;
@@ -934,7 +984,7 @@ impl Engine {
             let gap = norm(self.x[ju] - self.x[iu], self.y[ju] - self.y[iu])
                 - self.radius[iu]
                 - self.radius[ju]
-                - h.g0;
+                - self.g0[c];
             let (mut fn_, mut fs) = (0.0, 0.0);
             if gap < 0.0 {
                 let p = &self.props[self.class[c] as usize];
@@ -979,7 +1029,7 @@ impl Engine {
     /// in `forces.rs` computes the same inline).
     fn linear_gap(&self, c: usize) -> f64 {
         let [i, j] = self.pairs[c];
-        self.gap(i as usize, j as usize) - self.hist[c].g0
+        self.gap(i as usize, j as usize) - self.g0[c]
     }
 }
 

@@ -38,6 +38,7 @@ pub(super) struct Block {
     flags: Vec<u8>,
     bond_of: Vec<u32>,
     hist: Vec<History>,
+    g0: Vec<f64>,
 }
 
 impl Engine {
@@ -115,6 +116,7 @@ impl Engine {
                 pairs: &self.pairs,
                 class: &self.class,
                 hist: &self.hist,
+                g0: &self.g0,
             };
             let bonds = Bonds {
                 sorted: &self.bond_sorted,
@@ -137,12 +139,14 @@ impl Engine {
         self.flags.clear();
         self.bond_of.clear();
         self.hist.clear();
+        self.g0.clear();
         for blk in &g.blocks {
             self.pairs.extend_from_slice(&blk.pairs);
             self.class.extend_from_slice(&blk.class);
             self.flags.extend_from_slice(&blk.flags);
             self.bond_of.extend_from_slice(&blk.bond_of);
             self.hist.extend_from_slice(&blk.hist);
+            self.g0.extend_from_slice(&blk.g0);
         }
         for c in 0..self.pairs.len() {
             if self.bond_of[c] != NO_BOND {
@@ -269,6 +273,22 @@ impl Engine {
         }
         self.out.clear();
         self.out.resize(ns + self.walls.len(), [0.0; 3]);
+        // The deferred particles of the fused pass: the cross slots' j, with the earliest
+        // chunk that reads them (sorted by particle, then chunk).
+        self.deferred.clear();
+        for q in 0..chunks {
+            let (s0, s1) = (
+                self.cross_start[q] as usize,
+                self.cross_start[q + 1] as usize,
+            );
+            self.deferred
+                .extend(self.grid.near[s0..s1].iter().map(|&j| [j, q as u32]));
+        }
+        self.deferred.sort_unstable();
+        self.deferred.dedup_by_key(|d| d[0]);
+        self.deferred_done
+            .resize_with(self.deferred.len(), Default::default);
+        self.chunk_done.resize_with(chunks, Default::default);
 
         self.index_subcycle();
         self.break_bufs.resize_with(chunks, Vec::new);
@@ -369,6 +389,7 @@ struct OldList<'a> {
     pairs: &'a [[u32; 2]],
     class: &'a [u8],
     hist: &'a [History],
+    g0: &'a [f64],
 }
 
 /// The specimen's bonds: `sorted` lists them by particle pair.
@@ -395,6 +416,7 @@ fn merge_block(
     blk.flags.clear();
     blk.bond_of.clear();
     blk.hist.clear();
+    blk.g0.clear();
     let mut a = 0;
     let bond_end = bonds
         .sorted
@@ -446,10 +468,10 @@ fn merge_block(
             old += 1;
         }
         let same = old < old_pairs.len() && old_pairs[old] == pair;
-        let hist = if same {
-            old_list.hist[old]
+        let (hist, g0) = if same {
+            (old_list.hist[old], old_list.g0[old])
         } else {
-            History::default()
+            (History::default(), 0.0)
         };
         let class = if bond != NO_BOND {
             bonds.class[bond as usize] as u8
@@ -464,6 +486,7 @@ fn merge_block(
             .push(if bond != NO_BOND { FLAG_BONDED } else { 0 });
         blk.bond_of.push(bond);
         blk.hist.push(hist);
+        blk.g0.push(g0);
     }
 }
 
@@ -504,7 +527,7 @@ mod tests {
             e.bond_state.iter().any(|&b| b != BOND_INTACT),
             "bonds must break"
         );
-        let (old_pairs, old_hist) = (e.pairs.clone(), e.hist.clone());
+        let (old_pairs, old_hist, old_g0) = (e.pairs.clone(), e.hist.clone(), e.g0.clone());
         e.rebuild();
 
         let n = e.x.len();
@@ -538,6 +561,7 @@ mod tests {
             assert_eq!(bonded, e.bond_of[c] != NO_BOND);
             if let Ok(k) = old_pairs.binary_search(pair) {
                 assert_eq!(e.hist[c], old_hist[k], "history of pair {pair:?}");
+                assert_eq!(e.g0[c], old_g0[k], "reference gap of pair {pair:?}");
             }
         }
     }

@@ -53,6 +53,12 @@ fn run(threads: usize, agg: Aggregates, scatter: f64) -> State {
 }
 
 fn run_with(threads: usize, agg: Aggregates, scatter: f64, kernel: Kernel) -> State {
+    run_opts(threads, agg, scatter, kernel, true)
+}
+
+/// `fuse`: the integration fused into the contact pass where the step allows it (the
+/// default), or always its own pass.
+fn run_opts(threads: usize, agg: Aggregates, scatter: f64, kernel: Kernel, fuse: bool) -> State {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -79,6 +85,7 @@ fn run_with(threads: usize, agg: Aggregates, scatter: f64, kernel: Kernel) -> St
         }
         let mut e = Engine::new(&s, &p).unwrap();
         e.set_kernel(kernel);
+        e.set_fuse(fuse);
         let subcycled = matches!(agg, Aggregates::Subcycled | Aggregates::AffineCores);
         assert_eq!(e.substeps() > 1, subcycled);
         if agg == Aggregates::AffineCores {
@@ -190,5 +197,37 @@ fn lanes_loop_matches_the_portable_build_without_scatter_and_with_rigid_or_subcy
         assert!(auto.0 == portable.0, "particle state differs");
         assert_eq!(auto.1, portable.1, "bond states differ");
         assert_eq!(auto.2, portable.2, "break events differ");
+    }
+}
+
+#[test]
+fn the_fused_pass_matches_the_separate_integration_on_any_thread_count() {
+    // Each chunk's particles advanced right after its contacts, those that an earlier chunk
+    // reads once it is done (4 threads on the specimen's 5 chunks make the schedule vary
+    // most), against the integration as its own pass; the portable build runs the scalar
+    // loop, the default one the lanes where the CPU has AVX-512. The break events' positions
+    // are taken before the chunk's particles move.
+    for kernel in [Kernel::Auto, Kernel::Portable] {
+        let separate = run_opts(1, Aggregates::None, 0.3, kernel, false);
+        assert!(
+            separate.2.len() > 10,
+            "bonds must break: {}",
+            separate.2.len()
+        );
+        for threads in [1, 2, 4] {
+            let fused = run_opts(threads, Aggregates::None, 0.3, kernel, true);
+            assert!(
+                fused.0 == separate.0,
+                "{kernel:?}, {threads} threads: state differs"
+            );
+            assert_eq!(
+                fused.1, separate.1,
+                "{kernel:?}, {threads} threads: bond states"
+            );
+            assert_eq!(
+                fused.2, separate.2,
+                "{kernel:?}, {threads} threads: break events"
+            );
+        }
     }
 }

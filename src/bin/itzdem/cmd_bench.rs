@@ -44,11 +44,15 @@ pub struct BenchArgs {
     /// results, to time what the prefetch gives).
     #[arg(long)]
     pub no_prefetch: bool,
-    /// Time the default contact loop, the scalar AVX-512 loop with and without prefetch (where
-    /// the default is the lanes loop), the AVX2 build (where the CPU has something wider) and
-    /// the portable build on one run, taking turns every 20 steps, so the machine's drift hits
-    /// all alike.
-    #[arg(long, conflicts_with_all = ["portable", "avx2", "avx512", "no_prefetch"])]
+    /// Run the integration as its own pass after the contacts instead of fused into the
+    /// contact pass (same results, to time what the fusion gives).
+    #[arg(long)]
+    pub no_fuse: bool,
+    /// Time the default step, the same with the integration as its own pass, and, unfused, the
+    /// scalar AVX-512 loop with and without prefetch (where the default is the lanes loop),
+    /// the AVX2 build (where the CPU has something wider) and the portable build on one run,
+    /// taking turns every 20 steps, so the machine's drift hits all alike.
+    #[arg(long, conflicts_with_all = ["portable", "avx2", "avx512", "no_prefetch", "no_fuse"])]
     pub compare: bool,
 }
 
@@ -87,6 +91,7 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
                 Kernel::Auto
             },
             prefetch: !a.no_prefetch,
+            fuse: !a.no_fuse,
         }]
     };
     let r = run_bench(&specimen, &lp.pipeline, 20, a.steps, &variants)?;
@@ -107,6 +112,7 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             "aggregate_substeps": r.substeps,
             "kernel": r.kernel,
             "prefetch": variants[0].prefetch,
+            "fused": variants[0].fuse,
             "state_digest": format!("{:016x}", r.state_digest),
         });
         if a.compare {
@@ -140,8 +146,16 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             r.cpu_ms_per_step
         );
         println!(
-            "stages (ms/step): rebuild {:.3}  contacts {:.3}  platens+breaks {:.3}  gather+integrate {:.3}",
-            r.stage_ms[0], r.stage_ms[1], r.stage_ms[2], r.stage_ms[3]
+            "stages (ms/step): rebuild {:.3}  contacts {:.3}  platens+breaks {:.3}  gather+integrate {:.3}{}",
+            r.stage_ms[0],
+            r.stage_ms[1],
+            r.stage_ms[2],
+            r.stage_ms[3],
+            if r.fused {
+                "  (fused: the contacts include the integration of all but the deferred particles)"
+            } else {
+                ""
+            }
         );
         if r.substeps > 1 {
             println!(

@@ -103,7 +103,8 @@ fn report_run(o: &experiment::uniaxial::RunOutcome, quiet: bool) {
         let share = |s: f64| 100.0 * s / o.segment_seconds;
         let [rebuild, contacts, platens, integrate] = o.stage_seconds;
         eprintln!(
-            "time: contacts {:.1} %, gather and integration {:.1} %, neighbour rebuilds {:.1} % \
+            "time: contacts (with the integration, where fused) {:.1} %, gather and integration \
+             {:.1} %, neighbour rebuilds {:.1} % \
              ({} in all), platens and breaks {:.1} %, set-up, sampling and recording {:.1} %",
             share(contacts),
             share(integrate),

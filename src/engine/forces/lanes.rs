@@ -22,92 +22,52 @@ const LANES: usize = 8;
 /// How many contacts ahead the loop asks for the histories.
 const HIST_AHEAD: usize = 64;
 
-// The histories are read and written as whole vectors of f64.
-const _: () = assert!(size_of::<History>().is_multiple_of(8));
-const STRIDE: i32 = (size_of::<History>() / 8) as i32;
+// The histories are read and written as whole vectors of f64: eight of them are four.
 const _: () = assert!(
-    offset_of!(History, fs) == 0
+    size_of::<History>() == 32
+        && offset_of!(History, fs) == 0
         && offset_of!(History, bond) + offset_of!(BondForces, fn_) == 8
         && offset_of!(History, bond) + offset_of!(BondForces, fs) == 16
-        && offset_of!(History, bond) + offset_of!(BondForces, m) == 24
-        && offset_of!(History, g0) == 32,
-    "the lanes read the history as fs, bond fn, fs, m, g0"
+        && offset_of!(History, bond) + offset_of!(BondForces, m) == 24,
+    "the lanes read the history as fs, bond fn, fs, m"
 );
 
-const _: () = assert!(
-    STRIDE == 5,
-    "the transposes below are for histories of 5 f64"
-);
-
-/// One 8-lane output of a transpose of five vectors (40 elements, element e in input e / 8,
-/// lane e % 8): its lanes come from a two-vector permute of inputs 0-1, one of inputs 2-3
-/// (lanes `mb`), both with index `ab`, and a permute of input 4 with index `c` (lanes `mc`).
-struct Transpose {
-    ab: [i64; 8],
-    c: [i64; 8],
-    mb: u8,
-    mc: u8,
-}
-
-/// The transpose whose output lane l takes element `src[l]` of the 40.
-const fn transpose(src: [usize; 8]) -> Transpose {
-    let mut t = Transpose {
-        ab: [0; 8],
-        c: [0; 8],
-        mb: 0,
-        mc: 0,
-    };
-    let mut l = 0;
-    while l < 8 {
-        let e = src[l];
-        // A two-vector permute indexes 16 elements: e % 16 in inputs 0-1 or 2-3.
-        t.ab[l] = (e % 16) as i64;
-        t.c[l] = (e % 8) as i64;
-        if e >= 32 {
-            t.mc |= 1 << l;
-        } else if e >= 16 {
-            t.mb |= 1 << l;
-        }
-        l += 1;
-    }
-    t
-}
-
-/// History vectors (8 histories of 5 f64 in memory order) to one vector per field.
-const TO_FIELDS: [Transpose; 5] = {
-    let mut out = [const { transpose([0; 8]) }; 5];
+/// History vectors to field vectors: field f of history k is element 4k + f of the four
+/// vectors (two histories each). A two-vector permute of vectors 0-1 with these indices
+/// gives histories 0-3 in lanes 0-3, one of vectors 2-3 histories 4-7 in lanes 4-7.
+const TO_FIELD: [[i64; 8]; 4] = {
+    let mut t = [[0; 8]; 4];
     let mut f = 0;
-    while f < 5 {
-        let mut src = [0; 8];
-        let mut k = 0;
-        while k < 8 {
-            src[k] = 5 * k + f;
-            k += 1;
+    while f < 4 {
+        let mut l = 0;
+        while l < 8 {
+            t[f][l] = (4 * (l % 4) + f) as i64;
+            l += 1;
         }
-        out[f] = transpose(src);
         f += 1;
     }
-    out
+    t
 };
 
-/// Field vectors (lane k: history k) back to the 5 history vectors.
-const TO_HISTORIES: [Transpose; 5] = {
-    let mut out = [const { transpose([0; 8]) }; 5];
+/// Field vectors back to history vectors: lane e of history vector r is field e % 4 of
+/// history 2r + e / 4. A two-vector permute of fields 0-1 with these indices gives the lanes
+/// of fields 0 and 1, one of fields 2-3 those of fields 2 and 3 (lanes [`HIGH_FIELDS`]).
+const TO_HISTORY: [[i64; 8]; 4] = {
+    let mut t = [[0; 8]; 4];
     let mut r = 0;
-    while r < 5 {
-        let mut src = [0; 8];
+    while r < 4 {
         let mut e = 0;
         while e < 8 {
-            let flat = 8 * r + e;
-            // Field flat % 5 of history flat / 5: input (field), lane (history).
-            src[e] = 8 * (flat % 5) + flat / 5;
+            t[r][e] = (8 * (e % 2) + 2 * r + e / 4) as i64;
             e += 1;
         }
-        out[r] = transpose(src);
         r += 1;
     }
-    out
+    t
 };
+
+/// The lanes of a history vector that hold fields 2 and 3.
+const HIGH_FIELDS: __mmask8 = 0b1100_1100;
 
 /// The class constants the lanes read, one 16-entry table per constant (indexed by the 4-bit
 /// class field of the j word, as [`Inputs::classes`]), each a pair of vectors for a two-table
@@ -182,7 +142,12 @@ pub(super) unsafe fn chunk<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outpu
     let p1 = (p0 + PARTICLE_CHUNK).min(inp.n);
     let c0 = inp.contact_start[p0] as usize;
     let nc = inp.contact_start[p1] as usize - c0;
-    assert!(nc <= o.cj.len() && nc <= o.hist.len() && (!SCATTER || c0 + nc <= inp.strength.len()));
+    assert!(
+        nc <= o.cj.len()
+            && nc <= o.hist.len()
+            && c0 + nc <= inp.g0.len()
+            && (!SCATTER || c0 + nc <= inp.strength.len())
+    );
     let mut sums = Sums {
         p0,
         p1,
@@ -198,10 +163,10 @@ pub(super) unsafe fn chunk<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outpu
             for w in &cj[ahead..ahead + LANES] {
                 super::prefetch_j_side(inp, (w & J_INDEX) as usize);
             }
-            // The histories HIST_AHEAD contacts on: 5 lines for 8 of them. A prefetch never
+            // The histories HIST_AHEAD contacts on: 4 lines for 8 of them. A prefetch never
             // faults, whatever the address.
             let h = hist.as_ptr().wrapping_add(k0 + HIST_AHEAD) as *const i8;
-            for line in 0..5 {
+            for line in 0..4 {
                 _mm_prefetch::<_MM_HINT_T0>(h.wrapping_add(64 * line));
             }
         }
@@ -231,6 +196,7 @@ pub(super) unsafe fn chunk<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outpu
         o.fy[li] = *fy;
         o.tq[li] = *tq;
     }
+    super::locate_breaks(inp, breaks);
     for b in breaks.iter() {
         o.cj[b.contact as usize - c0] &= !J_BONDED;
     }
@@ -321,9 +287,11 @@ unsafe fn batch<const SCATTER: bool>(
             _mm256_set1_epi32(15),
         ));
         let bonded = _mm256_mask_test_epi32_mask(valid, words, _mm256_set1_epi32(J_BONDED as i32));
+        // Masked, so that a lane past the chunk's last contact reads nothing (another thread
+        // may be advancing particle 0 in a fused pass).
         macro_rules! gather {
             ($a:expr, $idx:expr) => {
-                _mm512_i32gather_pd::<8>($idx, $a.as_ptr())
+                _mm512_mask_i32gather_pd::<8>(_mm512_setzero_pd(), valid, $idx, $a.as_ptr())
             };
         }
         macro_rules! table {
@@ -340,7 +308,9 @@ unsafe fn batch<const SCATTER: bool>(
         let n_valid = valid.count_ones() as usize;
         let first = pairs[k0][0] as usize;
         let span = pairs[k0 + n_valid - 1][0] as usize - first;
-        let (xi, yi, vxi, vyi, wi, ri) = if span < LANES && first + LANES <= inp.n {
+        // The window stays in the chunk: in a fused pass another thread may be advancing the
+        // next chunk's particles meanwhile.
+        let (xi, yi, vxi, vyi, wi, ri) = if span < LANES && first + LANES <= sums.p1 {
             let rel = _mm512_cvtepu32_epi64(_mm256_sub_epi32(iv, _mm256_set1_epi32(first as i32)));
             macro_rules! window {
                 ($a:expr) => {
@@ -373,44 +343,43 @@ unsafe fn batch<const SCATTER: bool>(
             gather!(inp.w, jv),
             gather!(inp.r, jv),
         );
-        // The eight histories are 5 vectors in memory: loaded and stored whole, transposed to
+        // The eight histories are 4 vectors in memory: loaded and stored whole, transposed to
         // and from one vector per field in registers (permutes are far cheaper than gathers
         // and scatters).
         let hbase = hist.as_mut_ptr().add(k0) as *mut f64;
+        // History vector r holds histories 2r and 2r + 1.
         let reg_mask = |r: usize| -> __mmask8 {
-            let lim = STRIDE as usize * n_valid;
-            if lim >= 8 * r + 8 {
+            if n_valid >= 2 * r + 2 {
                 0xff
-            } else if lim <= 8 * r {
+            } else if n_valid <= 2 * r {
                 0
             } else {
-                (1u8 << (lim - 8 * r)) - 1
+                0x0f
             }
         };
-        let (r0, r1, r2, r3, r4) = (
+        let (r0, r1, r2, r3) = (
             _mm512_maskz_loadu_pd(reg_mask(0), hbase),
             _mm512_maskz_loadu_pd(reg_mask(1), hbase.add(8)),
             _mm512_maskz_loadu_pd(reg_mask(2), hbase.add(16)),
             _mm512_maskz_loadu_pd(reg_mask(3), hbase.add(24)),
-            _mm512_maskz_loadu_pd(reg_mask(4), hbase.add(32)),
         );
-        macro_rules! transposed {
-            ($t:expr, $v0:expr, $v1:expr, $v2:expr, $v3:expr, $v4:expr) => {{
-                let t = &$t;
-                let ab = _mm512_loadu_epi64(t.ab.as_ptr());
-                let a = _mm512_permutex2var_pd($v0, ab, $v1);
-                let b = _mm512_permutex2var_pd($v2, ab, $v3);
-                let c = _mm512_permutexvar_pd(_mm512_loadu_epi64(t.c.as_ptr()), $v4);
-                _mm512_mask_blend_pd(t.mc, _mm512_mask_blend_pd(t.mb, a, b), c)
+        macro_rules! field {
+            ($f:expr) => {{
+                let idx = _mm512_loadu_epi64(TO_FIELD[$f].as_ptr());
+                _mm512_mask_blend_pd(
+                    0xf0,
+                    _mm512_permutex2var_pd(r0, idx, r1),
+                    _mm512_permutex2var_pd(r2, idx, r3),
+                )
             }};
         }
         let zero = _mm512_setzero_pd();
-        // History field order (`#[repr(C)]`, asserted above): fs, bond fn, fs, m, g0.
-        let fs0 = transposed!(TO_FIELDS[0], r0, r1, r2, r3, r4);
-        let bfn0 = transposed!(TO_FIELDS[1], r0, r1, r2, r3, r4);
-        let bfs0 = transposed!(TO_FIELDS[2], r0, r1, r2, r3, r4);
-        let bm0 = transposed!(TO_FIELDS[3], r0, r1, r2, r3, r4);
-        let g0 = transposed!(TO_FIELDS[4], r0, r1, r2, r3, r4);
+        // History field order (`#[repr(C)]`, asserted above): fs, bond fn, fs, m.
+        let fs0 = field!(0);
+        let bfn0 = field!(1);
+        let bfs0 = field!(2);
+        let bm0 = field!(3);
+        let g0 = _mm512_maskz_loadu_pd(valid, inp.g0.as_ptr().add(c0 + k0));
         let half = _mm512_set1_pd(0.5);
         let one = _mm512_set1_pd(1.0);
         let thick = _mm512_set1_pd(THICKNESS);
@@ -525,25 +494,29 @@ unsafe fn batch<const SCATTER: bool>(
         let fyj = _mm512_maskz_mov_pd(keep, add!(mul!(fn_t, ny), mul!(fs_t, nx)));
         let tj = _mm512_maskz_mov_pd(keep, add!(mul!(neg!(aj), fs_t), m));
         let ti = _mm512_mask_mov_pd(_mm512_set1_pd(-0.0), keep, sub!(mul!(neg!(ai), fs_t), m));
-        // The fields back (a bond field keeps its old value in an unbonded lane; g0 goes back
-        // unchanged), transposed to the 5 vectors of the eight histories.
+        // The fields back (a bond field keeps its old value in an unbonded lane), transposed
+        // to the 4 vectors of the eight histories.
         let w1 = _mm512_mask_mov_pd(bfn0, bonded, bfn);
         let w2 = _mm512_mask_mov_pd(bfs0, bonded, bfs);
         let w3 = _mm512_mask_mov_pd(bm0, bonded, bm);
         macro_rules! store {
-            ($r:expr) => {
+            ($r:expr) => {{
+                let idx = _mm512_loadu_epi64(TO_HISTORY[$r].as_ptr());
                 _mm512_mask_storeu_pd(
                     hbase.add(8 * $r),
                     reg_mask($r),
-                    transposed!(TO_HISTORIES[$r], fs_lin, w1, w2, w3, g0),
+                    _mm512_mask_blend_pd(
+                        HIGH_FIELDS,
+                        _mm512_permutex2var_pd(fs_lin, idx, w1),
+                        _mm512_permutex2var_pd(w2, idx, w3),
+                    ),
                 )
-            };
+            }};
         }
         store!(0);
         store!(1);
         store!(2);
         store!(3);
-        store!(4);
         let mut out = BatchOut {
             fxj: [0.0; LANES],
             fyj: [0.0; LANES],
@@ -632,6 +605,7 @@ unsafe fn record_breaks(
         breaks.push(RawBreak {
             contact: (c + l) as u32,
             failure: Failure { mode, sigma, tau },
+            at: [0.0; 3],
         });
     }
 }
