@@ -84,17 +84,46 @@ pub(super) fn isa_available() -> (bool, bool) {
 }
 
 /// The mutable state of a run of particle chunks `[q0, q1)`: their particles' force arrays,
-/// their contacts' packed j words and history, and their cross slots.
+/// their contacts' packed j words and history, and (for one chunk) its cross slots.
 struct Outputs<'a> {
     fx: &'a mut [f64],
     fy: &'a mut [f64],
     tq: &'a mut [f64],
     hist: &'a mut [History],
     cj: &'a mut [u32],
+    /// The chunk's cross slots (empty for a run of several: see [`CrossSlots`]).
     out: &'a mut [[f64; 3]],
     breaks: &'a mut [Vec<RawBreak>],
     /// Per chunk: what its integration found (a fused pass only, else empty).
     partials: &'a mut [Partial],
+}
+
+/// All cross slots of the pass. Each chunk borrows its own range only while its contacts
+/// run, so that no borrow covers the slots of the chunks that the fused pass's finisher reads
+/// (those whose contacts are done).
+#[derive(Clone, Copy)]
+struct CrossSlots {
+    ptr: *mut [f64; 3],
+    n_cross: usize,
+}
+
+// SAFETY: each chunk's range is borrowed by that chunk alone, and read by the finisher only
+// after the chunk has marked its contacts done (release and acquire, see `Finisher`).
+unsafe impl Send for CrossSlots {}
+unsafe impl Sync for CrossSlots {}
+
+impl CrossSlots {
+    /// Chunk `q`'s slots.
+    ///
+    /// # Safety
+    /// Called once per chunk and pass, so that the ranges borrowed are disjoint.
+    unsafe fn of_chunk<'a>(self, inp: &Inputs, q: usize) -> &'a mut [[f64; 3]] {
+        let (a, b) = (inp.cross_start[q] as usize, inp.cross_start[q + 1] as usize);
+        assert!(a <= b && b <= self.n_cross);
+        // SAFETY: a..b lies in the cross slots (checked), and no other borrow of it is live
+        // (the caller's contract).
+        unsafe { std::slice::from_raw_parts_mut(self.ptr.add(a), b - a) }
+    }
 }
 
 const _: () = assert!(PARTICLE_CHUNK.is_power_of_two());
@@ -127,15 +156,16 @@ fn prefetch_j_side(inp: &Inputs, j: usize) {
 }
 
 impl<'a> Outputs<'a> {
-    /// A reborrow of these outputs for the contact loop (which writes no partials).
-    fn reborrow(&mut self) -> Outputs<'_> {
+    /// A reborrow of these outputs for the contact loop of one chunk, with its cross slots
+    /// (and no partials, which it does not write).
+    fn for_chunk<'b>(&'b mut self, out: &'b mut [[f64; 3]]) -> Outputs<'b> {
         Outputs {
             fx: self.fx,
             fy: self.fy,
             tq: self.tq,
             hist: self.hist,
             cj: self.cj,
-            out: self.out,
+            out,
             breaks: self.breaks,
             partials: &mut [],
         }
@@ -147,13 +177,11 @@ impl<'a> Outputs<'a> {
         let pm = (mid * PARTICLE_CHUNK).min(inp.n);
         let c0 = inp.contact_start[p0] as usize;
         let cm = inp.contact_start[pm] as usize - c0;
-        let sm = (inp.cross_start[mid] - inp.cross_start[q0]) as usize;
         let (fx_a, fx_b) = self.fx.split_at_mut(pm - p0);
         let (fy_a, fy_b) = self.fy.split_at_mut(pm - p0);
         let (tq_a, tq_b) = self.tq.split_at_mut(pm - p0);
         let (h_a, h_b) = self.hist.split_at_mut(cm);
         let (j_a, j_b) = self.cj.split_at_mut(cm);
-        let (o_a, o_b) = self.out.split_at_mut(sm);
         let (b_a, b_b) = self.breaks.split_at_mut(mid - q0);
         let (r_a, r_b) = self
             .partials
@@ -165,7 +193,7 @@ impl<'a> Outputs<'a> {
                 tq: tq_a,
                 hist: h_a,
                 cj: j_a,
-                out: o_a,
+                out: &mut [],
                 breaks: b_a,
                 partials: r_a,
             },
@@ -175,7 +203,7 @@ impl<'a> Outputs<'a> {
                 tq: tq_b,
                 hist: h_b,
                 cj: j_b,
-                out: o_b,
+                out: &mut [],
                 breaks: b_b,
                 partials: r_b,
             },
@@ -184,9 +212,17 @@ impl<'a> Outputs<'a> {
 }
 
 /// Splits the run at chunk `mid` and processes both halves with `rayon::join`.
-fn run(inp: &Inputs, fin: Option<&Finisher>, q0: usize, q1: usize, mut o: Outputs) {
+fn run(
+    inp: &Inputs,
+    fin: Option<&Finisher>,
+    slots: CrossSlots,
+    q0: usize,
+    q1: usize,
+    mut o: Outputs,
+) {
     if q1 - q0 == 1 {
-        chunk(inp, q0, o.reborrow());
+        // SAFETY: the one borrow of chunk q0's slots in this pass.
+        chunk(inp, q0, o.for_chunk(unsafe { slots.of_chunk(inp, q0) }));
         if let Some(fin) = fin {
             finish(inp, fin, q0, o);
         }
@@ -194,7 +230,10 @@ fn run(inp: &Inputs, fin: Option<&Finisher>, q0: usize, q1: usize, mut o: Output
     }
     let mid = (q0 + q1) / 2;
     let (a, b) = o.split(inp, q0, mid);
-    rayon::join(|| run(inp, fin, q0, mid, a), || run(inp, fin, mid, q1, b));
+    rayon::join(
+        || run(inp, fin, slots, q0, mid, a),
+        || run(inp, fin, slots, mid, q1, b),
+    );
 }
 
 /// In a fused pass, chunk `q`'s particles advanced right after its contacts, while their
@@ -694,12 +733,15 @@ impl Engine {
                 d.store(false, Ordering::Relaxed);
             }
         }
+        // The slots, borrowed mutably here for the pass: the chunks write their cross slots
+        // through `CrossSlots`, and the finisher reads only slots that are written and no
+        // longer written (see `Finisher`).
         let n_out = self.out.len();
         let out_ptr = self.out.as_mut_ptr();
-        // SAFETY: `out_ptr` is the start of the `n_out` slots, borrowed mutably here for the
-        // pass: the chunks write their cross slots through this slice, and the finisher reads
-        // only slots that are written and no longer written (see `Finisher`).
-        let out = unsafe { std::slice::from_raw_parts_mut(out_ptr, n_out) };
+        let slots = CrossSlots {
+            ptr: out_ptr,
+            n_cross: self.n_cross,
+        };
         let fin = Finisher {
             state,
             inv_m: &self.inv_mass,
@@ -726,6 +768,7 @@ impl Engine {
         run(
             &inp,
             fuse.then_some(&fin),
+            slots,
             qa,
             qb,
             Outputs {
@@ -734,7 +777,7 @@ impl Engine {
                 tq: &mut self.torque[pa..],
                 hist: &mut self.hist[ca..],
                 cj: &mut self.cj[ca..],
-                out: &mut out[self.cross_start[qa] as usize..self.n_cross],
+                out: &mut [],
                 breaks: &mut self.break_bufs[qa..],
                 partials: &mut self.partials[qa..],
             },

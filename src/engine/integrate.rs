@@ -212,12 +212,12 @@ unsafe impl Sync for StatePtrs {}
 /// particles receive and advance them.
 ///
 /// The rule that makes this sound: a particle is read by the contact loop (as i or j) only in
-/// the contacts of its own chunk and of earlier chunks, and it receives slots only from
+/// the contacts of its own chunk and of earlier chunks, and it receives cross slots only from
 /// those. A particle that a contact of an earlier chunk reads (it has a cross slot) is
 /// *deferred*: its chunk advances it only if every chunk from the earliest one that reads it
-/// on has done its contacts (`chunk_done`, set with release, read with acquire), which is the
-/// rule on one thread, that runs its chunks in order. Otherwise it is left untouched until
-/// the whole pass is done ([`Engine::finish_deferred`]). Every particle is advanced once,
+/// on has done its contacts (`chunk_done`, set with release, read with acquire). On one
+/// thread, which runs its chunks in order, that always holds. Otherwise it is left untouched
+/// until the whole pass is done ([`Engine::finish_deferred`]). Every particle is advanced once,
 /// from the same sums in the same order as in the separate integration pass, so neither the
 /// thread count nor the schedule changes a bit.
 pub(super) struct Finisher<'a> {
@@ -281,8 +281,8 @@ impl Finisher<'_> {
             for &s in &self.adj[self.adj_start[p] as usize..self.adj_start[p + 1] as usize] {
                 assert!((s as usize) < self.n_out);
                 // SAFETY: in the slots (checked); this slot is written and no longer
-                // written: p is not deferred (its slots come from the earlier chunks of this
-                // thread) or ready (its slots' chunks are done), or it is a platen slot.
+                // written: a platen slot (a particle that is not deferred has no other), or
+                // a cross slot of a ready particle, whose chunks are done.
                 let o = unsafe { *self.out.add(s as usize) };
                 fx[k] += o[0];
                 fy[k] += o[1];
