@@ -9,10 +9,10 @@
 //! evaluated from the same particle state. On a CPU with AVX-512 the pass over every contact
 //! runs the same law eight contacts per vector ([`lanes`]), with the same bits; the subcycle
 //! substeps and the narrower builds run the scalar loop here.
-use super::integrate::{Finisher, Partial, StatePtrs, StepConsts};
+use super::integrate::{Finisher, Partial, StatePtrs};
 use super::subcycle::{KIND_AGGREGATE, SubLists};
 use super::{BreakEvent, Engine, History, J_BONDED, J_INDEX, NO_BOND, PARTICLE_CHUNK, RawBreak};
-use super::{FLAG_BONDED, Isa, J_CLASS_SHIFT, J_SUBCYCLED, MAX_STEP_FRACTION, THICKNESS};
+use super::{FLAG_BONDED, Isa, J_CLASS_SHIFT, J_SUBCYCLED, THICKNESS};
 use crate::contact::{self, BondGeometry, Increments};
 use crate::material::{ContactClass, ContactProps, N_CLASSES};
 use std::sync::atomic::Ordering;
@@ -757,12 +757,7 @@ impl Engine {
             chunk_done: &self.chunk_done,
             out: out_ptr,
             n_out,
-            step: StepConsts {
-                dt: self.dt,
-                alpha: self.damping,
-                dom: self.domain,
-                lim2: MAX_STEP_FRACTION * MAX_STEP_FRACTION,
-            },
+            step: self.step_consts(self.dt),
             isa: inp.isa,
         };
         run(

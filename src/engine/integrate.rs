@@ -400,6 +400,16 @@ pub(super) fn chunk_pass(
 }
 
 impl Engine {
+    /// The constants of an integration step of `dt`.
+    pub(super) fn step_consts(&self, dt: f64) -> StepConsts {
+        StepConsts {
+            dt,
+            alpha: self.damping,
+            dom: self.domain,
+            lim2: MAX_STEP_FRACTION * MAX_STEP_FRACTION,
+        }
+    }
+
     /// Sums contact forces per particle, damps, and advances velocities and positions.
     pub(super) fn gather_integrate(&mut self) -> Result<()> {
         let slots = Slots {
@@ -416,12 +426,7 @@ impl Engine {
         let step_dt = &self.step_dt[..];
         let per_particle = !step_dt.is_empty();
         const C: usize = PARTICLE_CHUNK;
-        let step = StepConsts {
-            dt: self.dt,
-            alpha: self.damping,
-            dom: self.domain,
-            lim2: MAX_STEP_FRACTION * MAX_STEP_FRACTION,
-        };
+        let step = self.step_consts(self.dt);
         let isa = self.kernel.isa();
         let (max_disp2, bad) = chunk_pass(
             ChunkMut {
@@ -487,12 +492,7 @@ impl Engine {
             slotted: &self.slotted,
             out: &self.out,
         };
-        let step = StepConsts {
-            dt: self.dt,
-            alpha: self.damping,
-            dom: self.domain,
-            lim2: MAX_STEP_FRACTION * MAX_STEP_FRACTION,
-        };
+        let step = self.step_consts(self.dt);
         let isa = self.kernel.isa();
         let mut part = Partial::default();
         let d = &self.deferred;

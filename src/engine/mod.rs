@@ -8,11 +8,12 @@
 //! second particle into a "cross" slot) -> platen contacts (serial, few) -> bond-break
 //! bookkeeping -> gather, damping and integration (rayon over the same chunks; each particle
 //! adds the cross and platen slots it receives over a CSR adjacency in a fixed order) -> guard
-//! -> platen motion. Where every particle has the step's time step and there are no aggregate
-//! bodies, the step fuses the integration into the contact pass instead: the platen contacts
-//! first, then each chunk's particles gathered and advanced right after its contacts, while
-//! their state is in cache, but for those an earlier chunk still has to read (deferred to the
-//! pass's end; `integrate::Finisher`). No floating-point sum depends on the thread count, so the state is
+//! -> platen motion. Where every particle has the step's time step and there are no
+//! aggregate bodies, the step fuses the integration into the contact pass instead: the platen
+//! contacts first, then each chunk's particles gathered and advanced right after its
+//! contacts, while their state is in cache, but for those an earlier chunk still has to read
+//! (deferred to the pass's end; `integrate::Finisher`). No floating-point sum depends on the
+//! thread count, so the state is
 //! bitwise identical for any number of threads. With `loading.subcycle_aggregates` the
 //! aggregate particles then take their further substeps (`subcycle.rs`).
 //!
@@ -617,7 +618,7 @@ impl Engine {
 
     /// Switches the fused pass (default on: each chunk's particles are advanced right after
     /// its contacts, where the step allows it); results do not depend on it, only the time
-    /// does (README, "The fused pass").
+    /// does (README, "The fused pass and a 32-byte history").
     pub fn set_fuse(&mut self, on: bool) {
         self.fuse = on;
     }

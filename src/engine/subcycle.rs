@@ -22,8 +22,8 @@
 //! contact has its aggregate particle as its first, so a substep's chunks are one block
 //! (`SubLists::chunks`), those of aggregate particles only take the plain contact loop
 //! (`SubLists::dense`), and the substep integration runs over whole chunks.
-use super::integrate::{Chunk, ChunkMut, Partial, Slots, StepConsts, advance, chunk_pass};
-use super::{Engine, J_INDEX, MAX_STEP_FRACTION, PARTICLE_CHUNK};
+use super::integrate::{Chunk, ChunkMut, Partial, Slots, advance, chunk_pass};
+use super::{Engine, J_INDEX, PARTICLE_CHUNK};
 use crate::error::Result;
 use crate::material::ContactClass;
 use std::time::Instant;
@@ -193,12 +193,7 @@ impl Engine {
         let r = &self.radius[..];
         let x_ref = &self.x_ref[..];
         let y_ref = &self.y_ref[..];
-        let consts = StepConsts {
-            dt: self.sub_dt,
-            alpha: self.damping,
-            dom: self.domain,
-            lim2: MAX_STEP_FRACTION * MAX_STEP_FRACTION,
-        };
+        let consts = self.step_consts(self.sub_dt);
         let isa = self.kernel.isa();
         const C: usize = PARTICLE_CHUNK;
         let [qa, qb] = sub.chunks;

@@ -264,9 +264,10 @@ unsafe fn batch<const SCATTER: bool>(
     breaks: &mut Vec<RawBreak>,
 ) {
     // SAFETY (the whole body): the masked loads and stores touch only valid lanes, whose
-    // contacts lie in `cj`, `hist`, `pairs` and `strength` (caller); the gathers read with
-    // indices checked against n below, and the i-side window only where it ends by n; the
-    // particle arrays of `inp` are n long (`Inputs::n`).
+    // contacts lie in `cj`, `hist`, `pairs`, `g0` and `strength` (caller and `chunk`'s
+    // check); the gathers read valid lanes only, with indices checked against n below, and
+    // the i-side window only where it ends in the chunk (so by n); the particle arrays of
+    // `inp` are n long (`Inputs::n`).
     let t = inp.tables;
     unsafe {
         let words = _mm256_maskz_loadu_epi32(valid, cj.as_ptr().add(k0) as *const i32);
