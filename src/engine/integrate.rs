@@ -174,18 +174,35 @@ impl Slots<'_> {
         fy: &mut [f64],
         tq: &mut [f64],
     ) {
-        let lo = self.slotted.partition_point(|&p| (p as usize) < a);
-        let hi = lo + self.slotted[lo..].partition_point(|&p| (p as usize) < b);
-        for &p in &self.slotted[lo..hi] {
-            let p = p as usize;
-            let (s0, s1) = (self.adj_start[p] as usize, self.adj_start[p + 1] as usize);
-            let k = p - p0;
-            for &e in &self.adj[s0..s1] {
-                let o = &self.out[e as usize];
-                fx[k] += o[0];
-                fy[k] += o[1];
-                tq[k] += o[2];
-            }
+        let index = [self.adj_start, self.adj, self.slotted];
+        add_slots(index, [a, b, p0], |_| false, |e| self.out[e], [fx, fy, tq]);
+    }
+}
+
+/// [`Slots::add_to`] with the slots read through `slot`, and the particles for which `skip`
+/// says so left out (called in increasing order). `index`: `adj_start`, `adj`, `slotted`;
+/// `range`: `a`, `b`, `p0`.
+#[inline(always)]
+fn add_slots(
+    [adj_start, adj, slotted]: [&[u32]; 3],
+    [a, b, p0]: [usize; 3],
+    mut skip: impl FnMut(u32) -> bool,
+    slot: impl Fn(usize) -> [f64; 3],
+    [fx, fy, tq]: [&mut [f64]; 3],
+) {
+    let lo = slotted.partition_point(|&p| (p as usize) < a);
+    let hi = lo + slotted[lo..].partition_point(|&p| (p as usize) < b);
+    for &p in &slotted[lo..hi] {
+        if skip(p) {
+            continue;
+        }
+        let p = p as usize;
+        let k = p - p0;
+        for &e in &adj[adj_start[p] as usize..adj_start[p + 1] as usize] {
+            let o = slot(e as usize);
+            fx[k] += o[0];
+            fy[k] += o[1];
+            tq[k] += o[2];
         }
     }
 }
@@ -266,29 +283,29 @@ impl Finisher<'_> {
             done.store(ready, Ordering::Relaxed);
         }
         let waiting = |e: usize| !self.deferred_done[e].load(Ordering::Relaxed);
-        let lo = self.slotted.partition_point(|&p| (p as usize) < p0);
-        let hi = lo + self.slotted[lo..].partition_point(|&p| (p as usize) < p1);
+        // The slots of the chunk's particles but the waiting ones.
         let mut e = da;
-        for &p in &self.slotted[lo..hi] {
+        let skip = |p: u32| {
             while e < db && self.deferred[e][0] < p {
                 e += 1;
             }
-            if e < db && self.deferred[e][0] == p && waiting(e) {
-                continue;
-            }
-            let p = p as usize;
-            let k = p - p0;
-            for &s in &self.adj[self.adj_start[p] as usize..self.adj_start[p + 1] as usize] {
-                assert!((s as usize) < self.n_out);
-                // SAFETY: in the slots (checked); this slot is written and no longer
-                // written: a platen slot (a particle that is not deferred has no other), or
-                // a cross slot of a ready particle, whose chunks are done.
-                let o = unsafe { *self.out.add(s as usize) };
-                fx[k] += o[0];
-                fy[k] += o[1];
-                tq[k] += o[2];
-            }
-        }
+            e < db && self.deferred[e][0] == p && waiting(e)
+        };
+        let slot = |s: usize| {
+            assert!(s < self.n_out);
+            // SAFETY: in the slots (checked); this slot is written and no longer written: a
+            // platen slot (a particle that is not deferred has no other), or a cross slot of
+            // a ready particle, whose chunks are done.
+            unsafe { *self.out.add(s) }
+        };
+        let index = [self.adj_start, self.adj, self.slotted];
+        add_slots(
+            index,
+            [p0, p1, p0],
+            skip,
+            slot,
+            [&mut *fx, &mut *fy, &mut *tq],
+        );
         let mut part = Partial::default();
         let mut a = p0;
         let gaps = (da..db)
