@@ -628,12 +628,6 @@ impl Engine {
         self.contact_pass(None);
     }
 
-    /// Whether the step runs the fused pass ([`Engine::contact_pass`] with `fuse`): on unless
-    /// switched off, and only where each particle has one time step and no rigid body.
-    pub(super) fn fused(&self) -> bool {
-        self.fuse && self.substeps == 1 && self.bodies.is_none() && self.step_dt.is_empty()
-    }
-
     /// The pass over every contact (`substep` None) or substep k's pass over the contacts
     /// with an aggregate particle in them (`loading.subcycle_aggregates`).
     pub(super) fn contact_pass(&mut self, substep: Option<u32>) {
@@ -742,7 +736,8 @@ impl Engine {
             ptr: out_ptr,
             n_cross: self.n_cross,
         };
-        let fin = Finisher {
+        let step = self.step_consts(self.dt);
+        let fin = fuse.then_some(Finisher {
             state,
             inv_m: &self.inv_mass,
             inv_i: &self.inv_inertia,
@@ -757,12 +752,12 @@ impl Engine {
             chunk_done: &self.chunk_done,
             out: out_ptr,
             n_out,
-            step: self.step_consts(self.dt),
+            step,
             isa: inp.isa,
-        };
+        });
         run(
             &inp,
-            fuse.then_some(&fin),
+            fin.as_ref(),
             slots,
             qa,
             qb,

@@ -627,7 +627,7 @@ impl Engine {
     /// step for every particle and no aggregate bodies (then `stage_seconds`' contact stage
     /// holds most of the integration, and its integration stage the deferred particles).
     pub fn integration_fused(&self) -> bool {
-        self.fused()
+        self.fuse && self.substeps == 1 && self.bodies.is_none() && self.step_dt.is_empty()
     }
 
     /// Time step (s).
@@ -746,7 +746,7 @@ impl Engine {
         }
         let t1 = Instant::now();
         // Seconds in the contacts, platens and breaks, and integration stages.
-        let [contacts, platens, integration] = if self.fused() {
+        let [contacts, platens, integration] = if self.integration_fused() {
             // The platen slots first: the fused pass reads them as it advances the particles.
             self.wall_forces();
             let t2 = Instant::now();
