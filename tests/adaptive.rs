@@ -54,7 +54,7 @@ fn adaptive_rate_speeds_up_quiet_loading_and_falls_back_when_cracking() {
         last.platen_velocity
     );
     // And the whole test needs fewer steps than the faithful sample run of the same pipeline.
-    let faithful = LogReader::open(Path::new("data-samples/tiny/run.mcap"))
+    let faithful = LogReader::open(Path::new("data-samples/golden/tiny/run.mcap"))
         .unwrap()
         .run_info()
         .unwrap();

@@ -132,7 +132,7 @@ fn analyze_rejects_non_mcap_and_missing_files_in_one_line() {
 #[test]
 fn analyze_reads_a_log_cut_short_and_says_so() {
     let dir = tempdir("cut");
-    let full = std::fs::read("data-samples/tiny/run.mcap").unwrap();
+    let full = std::fs::read("data-samples/golden/tiny/run.mcap").unwrap();
     let cut = dir.join("cut.mcap");
     std::fs::write(&cut, &full[..full.len() * 6 / 10]).unwrap();
     let out = analyze().arg(&cut).arg("--out").arg(&dir).output().unwrap();

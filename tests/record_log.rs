@@ -378,13 +378,13 @@ fn crashed_writer_leaves_flushed_frames_readable() {
     assert!(r.stress().unwrap().len() >= 3);
 }
 
-/// The bounded fuzz pass over the real sample log (`data-samples/tiny/run.mcap`, a finished
+/// The bounded fuzz pass over the real sample log (`data-samples/golden/tiny/run.mcap`, a finished
 /// run): 300 mutated copies (bit flips, random bytes, zeroed and duplicated spans, cuts) go
 /// through the whole `analyze` path (reader, curve, stages, patterns, report, figures). Each
 /// must end in a report or an error, never a panic, within a few seconds.
 #[test]
 fn mutated_sample_logs_analyse_or_fail_cleanly() {
-    let good = std::fs::read("data-samples/tiny/run.mcap").unwrap();
+    let good = std::fs::read("data-samples/golden/tiny/run.mcap").unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(77);
     let p = tmp("sample-fuzz.mcap");
     let out = tmp("sample-fuzz-out");

@@ -344,7 +344,11 @@ fn resume_without_a_usable_checkpoint_is_a_one_line_error() {
     let foreign = base.join("foreign");
     std::fs::create_dir_all(&foreign).unwrap();
     std::fs::copy(&ck, foreign.join(checkpoint::FILE_NAME)).unwrap();
-    std::fs::copy("data-samples/tiny/run.mcap", foreign.join("run.mcap")).unwrap();
+    std::fs::copy(
+        "data-samples/golden/tiny/run.mcap",
+        foreign.join("run.mcap"),
+    )
+    .unwrap();
     assert_one_line_error(&foreign, &["another run", "run.mcap"]);
     // A checkpoint without the run's first log segment.
     let alone = base.join("alone");

@@ -1,7 +1,7 @@
-//! Golden tests on the committed sample run (`data-samples/tiny/`, made by the command in
-//! `data-samples/README.md`). They catch a change in how logs are read or analysed, and a
-//! change in the physics: re-running the sample's pipeline and seed must reproduce its
-//! crack stream and curve exactly.
+//! Golden tests on the committed sample run (`data-samples/golden/tiny/`, made by the command
+//! in `data-samples/golden/tiny/README.md`). They catch a change in how logs are read or
+//! analysed, and a change in the physics: re-running the sample's pipeline and seed must
+//! reproduce its crack stream and curve exactly.
 use itzdem::analysis::analyze_log;
 use itzdem::config::LoadedPipeline;
 use itzdem::experiment::run_to_log;
@@ -10,10 +10,10 @@ use itzdem::record::{LogReader, RecorderOptions};
 use itzdem::specimen;
 use std::path::Path;
 
-const SAMPLE: &str = "data-samples/tiny/run.mcap";
+const SAMPLE: &str = "data-samples/golden/tiny/run.mcap";
 
 fn golden() -> serde_json::Value {
-    let text = std::fs::read_to_string("data-samples/tiny/report.json").unwrap();
+    let text = std::fs::read_to_string("data-samples/golden/tiny/report.json").unwrap();
     serde_json::from_str(&text).unwrap()
 }
 
@@ -39,9 +39,10 @@ fn sample_log_reads_with_every_channel() {
         );
     }
     let spec = r.specimen().unwrap();
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string("data-samples/tiny/specimen.json").unwrap())
-            .unwrap();
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string("data-samples/golden/tiny/specimen.json").unwrap(),
+    )
+    .unwrap();
     assert_eq!(spec.x.len() as u64, summary["particles"].as_u64().unwrap());
     assert_eq!(
         spec.bond_i.len() as u64,
