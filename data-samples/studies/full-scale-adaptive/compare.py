@@ -1,14 +1,14 @@
 """Compares a full-scale paper-fast.toml run with an adaptive rate (a folder's run.log,
 run.1.log, ...: the progress lines of its segments, every 400-600 steps; and its report.json)
-with the full-scale run without it (data-samples/paper/report.json), at the strains where that
+with the full-scale run without it (data-samples/studies/full-scale-constant-rate/report.json), at the strains where that
 run ended its stages (every stage end the run's progress lines reach). The folder is this
 script's, or the one given.
 
-    python3 data-samples/paper-adaptive/compare.py > data-samples/paper-adaptive/comparison.json
-    python3 data-samples/paper-adaptive/compare.py RUN_DIR > RUN_DIR/comparison.json
+    python3 data-samples/studies/full-scale-adaptive/compare.py > data-samples/studies/full-scale-adaptive/comparison.json
+    python3 data-samples/studies/full-scale-adaptive/compare.py RUN_DIR > RUN_DIR/comparison.json
 
 RUN_DIR holds run.log (and run.1.log, ... for resumed segments: the saved standard output of
-`itzdem run`) and report.json; the reference is always data-samples/paper/.
+`itzdem run`) and report.json; the reference is always data-samples/studies/full-scale-constant-rate/.
 
 Step, strain and stress between two progress lines are interpolated linearly; crack counts
 are those of the line before.
@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(sys.argv[1]).resolve() if len(sys.argv) > 1 else Path(__file__).resolve().parent
-REF = Path(__file__).resolve().parent.parent / "paper" / "report.json"
+REF = Path(__file__).resolve().parent.parent / "full-scale-constant-rate" / "report.json"
 LINE = re.compile(
     r"step (\d+) strain ([0-9.e+-]+) stress ([0-9.]+) MPa \(peak [0-9.]+\) cracks (\d+)"
 )
@@ -53,7 +53,7 @@ def main():
     rows = progress()
     ref = json.loads(REF.read_text())
     peak = ref["peak_stress_mpa"]
-    out = {"reference": "data-samples/paper/report.json (adaptive rate off)", "stage_ends": []}
+    out = {"reference": "data-samples/studies/full-scale-constant-rate/report.json (adaptive rate off)", "stage_ends": []}
     for stage in ref["stages"]:
         # Past the peak the strain still grows, so a stage end the run got to is reached.
         if stage["end_strain"] > rows[-1][1]:
