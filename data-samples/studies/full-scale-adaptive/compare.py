@@ -101,7 +101,7 @@ def main():
             # An interrupted run's stage V ends where it was stopped, not at 30 % of peak.
             and not (o["name"] == "V" and own["run"]["end_reason"] != "completed")
         ],
-        "order": f"[without the rate (../paper), with it ({HERE.name})]",
+        "order": f"[without the rate (../full-scale-constant-rate), with it ({HERE.name})]",
     }
     first = next(r for r in rows if r[3] > 0)
     out["first_crack_by"] = {"step": first[0], "strain": first[1], "stress_mpa": first[2]}
