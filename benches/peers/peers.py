@@ -408,11 +408,10 @@ def write_lammps_inputs(spec: dict, p: dict, work: Path, tag: str) -> dict:
     dt_b = [step_of(k, mass[k]) for k in range(n)]
     dt_mortar = min((dt_b[k] for k in range(n) if phase[k] != 1), default=math.inf)
     dt_all = min(dt_b)
-    selective = bool(
-        pick(p, "solver.selective_mass_scaling", default=None)
-        if pick(p, "solver.selective_mass_scaling", default=None) is not None
-        else pick(p, "loading.selective_mass_substeps", default=0) == 1
-    )
+    # solver.selective_mass_scaling = true, or the old loading.selective_mass_substeps = 1.
+    selective = pick(p, "solver.selective_mass_scaling", default=None)
+    if selective is None:
+        selective = pick(p, "loading.selective_mass_substeps", default=0) == 1
     scaled = 0
     if selective and math.isfinite(dt_mortar):
         for k in range(n):
@@ -624,8 +623,23 @@ def main() -> None:
         log(f"  itzdem {it['ms_per_step']:.2f} ms/step ({it['particles']} particles, kernel {it['kernel']}); LAMMPS ...")
         lm = run_lammps(args, info, model, k + 1)
         ratio = (lm["ms_per_step"] / lm["particles"]) / (it["ms_per_step"] / it["particles"])
+        # The same ratio in CPU time (all threads / ranks) per step, which a busy host
+        # disturbs less than wall time: itzdem's cpu_ms_per_step, LAMMPS's loop time times
+        # its "% CPU use" times the ranks.
+        lm["cpu_ms_per_step"] = (
+            lm["ms_per_step"] * lm["cpu_use_percent"] / 100.0 * lm["procs"]
+            if lm["cpu_use_percent"] is not None
+            else None
+        )
+        cpu_ratio = (
+            (lm["cpu_ms_per_step"] / lm["particles"]) / (it["cpu_ms_per_step"] / it["particles"])
+            if lm["cpu_ms_per_step"] and it.get("cpu_ms_per_step")
+            else None
+        )
         log(f"  LAMMPS {lm['ms_per_step']:.2f} ms/step ({lm['particles']} particles); ratio {ratio:.2f}")
-        pairs.append({"itzdem": it, "lammps": lm, "ratio_per_particle_step": ratio})
+        pairs.append(
+            {"itzdem": it, "lammps": lm, "ratio_per_particle_step": ratio, "cpu_ratio_per_particle_step": cpu_ratio}
+        )
 
     med = statistics.median
     it_ms = med(q["itzdem"]["ms_per_step"] for q in pairs)
@@ -656,6 +670,9 @@ def main() -> None:
             "lammps_bonds": model["bonds"],
             "lammps_touching_pairs": lm0["touching_pairs_end"],
             "ratio_per_particle_step": med(q["ratio_per_particle_step"] for q in pairs),
+            "cpu_ratio_per_particle_step": med(
+                [q["cpu_ratio_per_particle_step"] for q in pairs if q["cpu_ratio_per_particle_step"]] or [float("nan")]
+            ),
             "itzdem_timestep_s": it_dt,
             "lammps_timestep_s": lm_dt,
             "itzdem_wall_s_per_simulated_s": it_ms * 1e-3 / it_dt,
@@ -676,10 +693,13 @@ def print_table(s: dict, f) -> None:
     w(f"itzdem kernel: {s['itzdem']['kernel']}, {s['itzdem']['threads']} threads; adaptive rate off by --set {s['itzdem']['adaptive_key']}")
     w(f"{s['steps']} timed steps per run")
     w("")
-    w(f"{'pair':>4} {'itzdem ms/step':>15} {'LAMMPS ms/step':>15} {'ratio/particle-step':>20}")
+    w(f"{'pair':>4} {'itzdem ms/step':>15} {'LAMMPS ms/step':>15} {'ratio/particle-step':>20} {'CPU-time ratio':>15}")
     for k, q in enumerate(s["pairs"], start=1):
-        w(f"{k:>4} {q['itzdem']['ms_per_step']:>15.2f} {q['lammps']['ms_per_step']:>15.2f} {q['ratio_per_particle_step']:>20.2f}")
-    w(f"{'med':>4} {m['itzdem_ms_per_step']:>15.2f} {m['lammps_ms_per_step']:>15.2f} {m['ratio_per_particle_step']:>20.2f}")
+        cr = q["cpu_ratio_per_particle_step"]
+        w(f"{k:>4} {q['itzdem']['ms_per_step']:>15.2f} {q['lammps']['ms_per_step']:>15.2f} "
+          f"{q['ratio_per_particle_step']:>20.2f} {cr if cr is not None else float('nan'):>15.2f}")
+    w(f"{'med':>4} {m['itzdem_ms_per_step']:>15.2f} {m['lammps_ms_per_step']:>15.2f} "
+      f"{m['ratio_per_particle_step']:>20.2f} {m['cpu_ratio_per_particle_step']:>15.2f}")
     w("")
     w(f"particles: itzdem {m['itzdem_particles']} ({m['itzdem_contacts']} contacts), LAMMPS {m['lammps_particles']} "
       f"({m['lammps_bonds']} bonds, {m['lammps_touching_pairs']} touching pairs)")
@@ -687,6 +707,7 @@ def print_table(s: dict, f) -> None:
     w(f"wall time per simulated second: itzdem {m['itzdem_wall_s_per_simulated_s']:.4g} s, "
       f"LAMMPS {m['lammps_wall_s_per_simulated_s']:.4g} s")
     w("ratio = (LAMMPS ms/step / LAMMPS particles) / (itzdem ms/step / itzdem particles); > 1: LAMMPS slower")
+    w("CPU-time ratio: the same with CPU time per step of all threads/ranks (less disturbed by a busy host)")
 
 
 if __name__ == "__main__":
