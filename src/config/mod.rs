@@ -89,18 +89,14 @@ pub struct ParticleConfig {
     pub order: ParticleOrder,
 }
 
-/// Particle numbering. Both keep neighbours near in memory; the physics is the same, only the
-/// floating-point summation order (so the bits of a run) differs.
+/// Particle numbering: it keeps neighbours near in memory (only the floating-point summation
+/// order, so the bits of a run, depends on it).
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum ParticleOrder {
-    /// All particles along one Hilbert curve over the box (the default).
+    /// All particles along one Hilbert curve over the box (the default and only choice).
     #[default]
     Hilbert,
-    /// The aggregate particles first, then the mortar, each along the Hilbert curve: with
-    /// `loading.subcycle_aggregates` a substep then visits one block of particles and one
-    /// block of contacts (every contact with an aggregate particle has it as its first).
-    AggregatesFirst,
 }
 
 fn default_solid_fraction() -> f64 {
@@ -291,34 +287,12 @@ pub struct LoadingConfig {
     /// from the mortar and ITZ contacts. Off by default.
     #[serde(default)]
     pub rigid_aggregates: bool,
-    /// Affine aggregates (pseudo-rigid bodies): each aggregate moves as a rigid body plus one
-    /// uniform strain; its internal contacts and bonds are computed as usual (they are its
-    /// stiffness, and they may break), but the members follow the body, so the stiff
-    /// aggregate springs no longer set the time step. Off by default; not with
-    /// `rigid_aggregates`.
+    /// Selective mass scaling to the mortar's step: every free aggregate particle whose own
+    /// stable step is below the mortar's is made heavier (mass and moment of inertia by one
+    /// factor), each just enough, so the whole runs at the mortar's step. Particles already
+    /// stable at that step keep their mass. Off by default.
     #[serde(default)]
-    pub affine_aggregates: bool,
-    /// Subcycled aggregates (multi-rate stepping): the aggregate particles take several
-    /// substeps of their own stable time step within each step of the mortar's, against the
-    /// mortar particles moved linearly over the step; every contact and bond is computed as in
-    /// the faithful model, only less often where no aggregate particle is in it. Off by
-    /// default; with `rigid_aggregates` or `affine_aggregates` only together with
-    /// `aggregate_shell_layers` (the shell is what is subcycled).
-    #[serde(default)]
-    pub subcycle_aggregates: bool,
-    /// With rigid or affine aggregates: the aggregate particles within this many bond hops of
-    /// their aggregate's boundary (an aggregate particle bonded to a particle outside it is
-    /// hop 1) stay free particles, and only the rest, the core, forms the body. 0 (the
-    /// default) = the whole aggregate. With `subcycle_aggregates` the shell is subcycled.
-    #[serde(default)]
-    pub aggregate_shell_layers: u32,
-    /// Selective mass scaling to a substep count (0 = off): every free aggregate particle
-    /// whose own stable step is below 1/N of the mortar's is made heavier (mass and moment of
-    /// inertia by one factor), each just enough, so the aggregate takes N substeps with
-    /// `subcycle_aggregates` (N = 1: the whole runs at the mortar's step, with or without the
-    /// subcycling). Particles already stable at that step keep their mass.
-    #[serde(default)]
-    pub selective_mass_substeps: u32,
+    pub selective_mass_scaling: bool,
     /// Adaptive loading rate (off by default); see [`AdaptiveLoading`].
     #[serde(default)]
     pub adaptive: AdaptiveLoading,
@@ -365,10 +339,7 @@ impl Default for LoadingConfig {
             density_scaling: 1.0,
             aggregate_mass_scaling: 1.0,
             rigid_aggregates: false,
-            affine_aggregates: false,
-            subcycle_aggregates: false,
-            aggregate_shell_layers: 0,
-            selective_mass_substeps: 0,
+            selective_mass_scaling: false,
             adaptive: AdaptiveLoading::default(),
             stop_post_peak_fraction: default_stop(),
             max_strain: default_max_strain(),
@@ -546,23 +517,8 @@ impl Pipeline {
         if l.rigid_aggregates {
             v.push("rigid_aggregates".to_string());
         }
-        if l.affine_aggregates {
-            v.push("affine_aggregates".to_string());
-        }
-        if l.subcycle_aggregates {
-            v.push("subcycle_aggregates".to_string());
-        }
-        if l.aggregate_shell_layers > 0 {
-            v.push(format!(
-                "aggregate_shell_layers={}",
-                l.aggregate_shell_layers
-            ));
-        }
-        if l.selective_mass_substeps > 0 {
-            v.push(format!(
-                "selective_mass_substeps={}",
-                l.selective_mass_substeps
-            ));
+        if l.selective_mass_scaling {
+            v.push("selective_mass_scaling".to_string());
         }
         if l.adaptive.enabled {
             v.push(if l.adaptive.base_after_breaks > 0 {

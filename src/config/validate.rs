@@ -420,53 +420,6 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
         true,
         true,
     )?;
-    if l.affine_aggregates && l.rigid_aggregates {
-        return Err(c.fail(
-            "loading.affine_aggregates",
-            true,
-            "false while loading.rigid_aggregates is true (an aggregate is rigid or affine)",
-        ));
-    }
-    let bodies = l.rigid_aggregates || l.affine_aggregates;
-    if l.subcycle_aggregates && bodies && l.aggregate_shell_layers == 0 {
-        return Err(c.fail(
-            "loading.subcycle_aggregates",
-            true,
-            "false while loading.rigid_aggregates or loading.affine_aggregates is true \
-             without loading.aggregate_shell_layers (only deformable aggregate particles \
-             are subcycled)",
-        ));
-    }
-    if l.aggregate_shell_layers > 0 && !bodies {
-        return Err(c.fail(
-            "loading.aggregate_shell_layers",
-            l.aggregate_shell_layers,
-            "0 unless loading.rigid_aggregates or loading.affine_aggregates is true \
-             (the shell is what stays outside the aggregate's body)",
-        ));
-    }
-    if l.aggregate_shell_layers > 1000 {
-        return Err(c.fail(
-            "loading.aggregate_shell_layers",
-            l.aggregate_shell_layers,
-            "at most 1000 bond hops",
-        ));
-    }
-    if l.selective_mass_substeps > 64 {
-        return Err(c.fail(
-            "loading.selective_mass_substeps",
-            l.selective_mass_substeps,
-            "at most 64 substeps",
-        ));
-    }
-    if l.selective_mass_substeps > 1 && !l.subcycle_aggregates {
-        return Err(c.fail(
-            "loading.selective_mass_substeps",
-            l.selective_mass_substeps,
-            "0 or 1 unless loading.subcycle_aggregates is true (only subcycled aggregate \
-             particles take substeps)",
-        ));
-    }
     let a = &l.adaptive;
     c.range(
         "loading.adaptive.max_factor",

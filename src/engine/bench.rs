@@ -312,15 +312,10 @@ pub struct BenchReport {
     pub cpu_ms_per_step: f64,
     /// Wall ms per step in (rebuild, contact forces, platens + breaks, gather + integrate).
     pub stage_ms: [f64; 4],
-    /// The part of `stage_ms` spent in the aggregate's substeps.
-    pub substep_ms: [f64; 4],
     /// The run's time step (s): with ms/step it sets the simulated time per wall second.
     pub timestep: f64,
-    /// Aggregate bodies, rigid or affine (0 unless `loading.rigid_aggregates` or
-    /// `loading.affine_aggregates`); the JSON key keeps its name `rigid_bodies`.
+    /// Rigid aggregate bodies (0 unless `loading.rigid_aggregates`).
     pub rigid_bodies: usize,
-    /// Substeps of the aggregate particles per step (1 unless `loading.subcycle_aggregates`).
-    pub substeps: u32,
     /// The contact-loop build of the first variant ("avx2" or "portable").
     pub kernel: &'static str,
     /// Whether the first variant's steps fused the integration into the contact pass
@@ -393,7 +388,6 @@ pub fn run_bench(
         .collect();
     let mut contact_updates = 0u64;
     let stages0 = e.stage_seconds();
-    let sub0 = e.substep_seconds();
     let cpu0 = cpu_seconds();
     let t0 = Instant::now();
     let mut done = 0u64;
@@ -418,7 +412,6 @@ pub fn run_bench(
     let secs = t0.elapsed().as_secs_f64();
     let cpu = cpu_seconds() - cpu0;
     let stages = e.stage_seconds();
-    let subs = e.substep_seconds();
     for t in &mut timings {
         let n = t.steps.max(1) as f64;
         t.ms_per_step /= n;
@@ -435,10 +428,8 @@ pub fn run_bench(
         peak_rss_mb: peak_rss_mb(),
         cpu_ms_per_step: 1e3 * cpu / steps.max(1) as f64,
         stage_ms: [per(0), per(1), per(2), per(3)],
-        substep_ms: std::array::from_fn(|k| 1e3 * (subs[k] - sub0[k]) / steps.max(1) as f64),
         timestep: e.dt(),
         rigid_bodies: e.num_rigid_bodies(),
-        substeps: e.substeps(),
         kernel: variants[0].kernel.resolved(),
         fused: variants[0].fuse && e.integration_fused(),
         variants: timings,

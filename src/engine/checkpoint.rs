@@ -79,25 +79,17 @@ impl Engine {
             cap_particle: self.caps.iter().map(|c| c.particle).collect(),
             cap_side: self.caps.iter().map(|c| c.side as u32).collect(),
             cap_gap: self.caps.iter().map(|c| c.gap).collect(),
-            substeps: if self.substeps > 1 { self.substeps } else { 0 },
             ..self.body_state()
         }
     }
 
-    /// The rigid or affine aggregates' part of the state (all empty when they are off).
+    /// The rigid aggregates' part of the state (all empty when they are off).
     fn body_state(&self) -> proto::EngineState {
         let Some(bd) = &self.bodies else {
             return proto::EngineState::default();
         };
         let [x, y, theta, vx, vy, omega, fx, fy] = bd.state().map(|v| v.clone());
-        let [exx, eyy, exy, rate_exx, rate_eyy, rate_exy] = bd.strain_state();
         proto::EngineState {
-            body_exx: exx,
-            body_eyy: eyy,
-            body_exy: exy,
-            body_rate_exx: rate_exx,
-            body_rate_eyy: rate_eyy,
-            body_rate_exy: rate_exy,
             body_x: x,
             body_y: y,
             body_theta: theta,
@@ -276,14 +268,6 @@ impl Engine {
             force: (s.platen_force_bottom, s.platen_force_top),
             travel: s.platen_travel,
         };
-        if s.substeps.max(1) != e.substeps {
-            return Err(bad(format!(
-                "the state has {} aggregate substeps per step, the pipeline {} \
-                 (loading.subcycle_aggregates)",
-                s.substeps.max(1),
-                e.substeps
-            )));
-        }
         e.set_dt(s.dt);
         e.dt_critical = s.dt_critical;
         e.time = s.time;
@@ -301,22 +285,10 @@ impl Engine {
             &s.body_fy[..],
         ];
         match &mut e.bodies {
-            Some(bd) => {
-                bd.set_state(body).map_err(bad)?;
-                bd.set_strain_state([
-                    &s.body_exx[..],
-                    &s.body_eyy[..],
-                    &s.body_exy[..],
-                    &s.body_rate_exx[..],
-                    &s.body_rate_eyy[..],
-                    &s.body_rate_exy[..],
-                ])
-                .map_err(bad)?;
-            }
+            Some(bd) => bd.set_state(body).map_err(bad)?,
             None if body.iter().any(|v| !v.is_empty()) => {
                 return Err(bad(
-                    "the state has aggregate bodies, the pipeline has loading.rigid_aggregates \
-                     and loading.affine_aggregates off",
+                    "the state has aggregate bodies, the pipeline has loading.rigid_aggregates off",
                 ));
             }
             None => {}
@@ -441,51 +413,6 @@ mod tests {
         assert_same_run(&mut a, &mut b);
     }
 
-    /// The same with subcycled aggregates (`loading.subcycle_aggregates`): the lattice's
-    /// aggregate particles bonded to each other with aggregate bonds (10x stiffer), so they
-    /// take substeps; again with selective mass scaling to 2 substeps; a pipeline without the
-    /// lever refuses the state.
-    #[test]
-    fn restored_subcycled_engine_continues_bit_for_bit() {
-        use crate::material::ContactClass;
-        let (mut s, mut lp) = lattice();
-        for k in 0..s.bonds.len() {
-            let agg = [s.bonds.i[k], s.bonds.j[k]]
-                .map(|q| s.particles.phase[q as usize] == Phase::Aggregate);
-            s.bonds.class[k] = match agg {
-                [true, true] => ContactClass::Aggregate,
-                [false, false] => ContactClass::Mortar,
-                _ => ContactClass::Itz1,
-            };
-        }
-        lp.pipeline.loading.subcycle_aggregates = true;
-        lp.pipeline.loading.aggregate_mass_scaling = 1.0;
-        let (mut a, mut b, state, _) = save_restore_continue(&s, &lp.pipeline);
-        assert!(a.substeps() > 1, "{} substeps", a.substeps());
-        assert_eq!(state.substeps, a.substeps());
-        assert!(a.bond_states().iter().any(|&st| st != 3), "bonds broke");
-        assert_same_run(&mut a, &mut b);
-        // With selective mass scaling to 2 substeps the masses come from the specimen and
-        // the pipeline again, so the restored run is the same too.
-        let three = a.substeps();
-        lp.pipeline.loading.selective_mass_substeps = 2;
-        let (mut a, mut b, _, _) = save_restore_continue(&s, &lp.pipeline);
-        assert!(
-            three > 2 && a.substeps() == 2,
-            "{three} -> {}",
-            a.substeps()
-        );
-        assert!(a.selective_mass().0 > 0);
-        assert_same_run(&mut a, &mut b);
-        lp.pipeline.loading.selective_mass_substeps = 0;
-        lp.pipeline.loading.subcycle_aggregates = false;
-        let err = Engine::restore(&s, &lp.pipeline, &state).err().unwrap();
-        assert!(
-            err.to_string().contains("loading.subcycle_aggregates"),
-            "{err}"
-        );
-    }
-
     /// Asserts that two engines hold the same state and have reported the same breaks.
     fn assert_same_run(a: &mut Engine, b: &mut Engine) {
         assert_eq!(a.save_state(), b.save_state());
@@ -546,16 +473,6 @@ mod tests {
     /// The same with rigid aggregates: the bodies' state is saved and restored too.
     #[test]
     fn restored_engine_with_rigid_aggregates_continues_bit_for_bit() {
-        bodies_round_trip(false);
-    }
-
-    /// The same with affine aggregates: their strain and strain rate too.
-    #[test]
-    fn restored_engine_with_affine_aggregates_continues_bit_for_bit() {
-        bodies_round_trip(true);
-    }
-
-    fn bodies_round_trip(affine: bool) {
         let (mut s, mut lp) = lattice();
         let p = &mut s.particles;
         for k in 0..p.len() {
@@ -572,39 +489,20 @@ mod tests {
                 Phase::Mortar
             };
         }
-        lp.pipeline.loading.rigid_aggregates = !affine;
-        lp.pipeline.loading.affine_aggregates = affine;
+        lp.pipeline.loading.rigid_aggregates = true;
         assert_eq!(Engine::new(&s, &lp.pipeline).unwrap().num_rigid_bodies(), 2);
         let (a, b, state, _) = save_restore_continue(&s, &lp.pipeline);
         assert_eq!(state.body_x.len(), 2);
-        assert_eq!(state.body_exx.len(), if affine { 2 } else { 0 });
-        if affine {
-            assert!(
-                state
-                    .body_exx
-                    .iter()
-                    .chain(&state.body_eyy)
-                    .any(|&e| e != 0.0),
-                "the bodies must have strained"
-            );
-        }
         assert!(
             a.bond_states().iter().any(|&st| st != 3),
             "bonds must break"
         );
         assert_eq!(a.save_state(), b.save_state());
-        // A body state does not restore into a pipeline without bodies, nor a rigid one into
-        // an affine pipeline or back.
+        // A body state does not restore into a pipeline without bodies.
         let mut off = lp.pipeline.clone();
         off.loading.rigid_aggregates = false;
-        off.loading.affine_aggregates = false;
         let err = Engine::restore(&s, &off, &state).err().unwrap();
         assert!(err.to_string().contains("rigid"), "{err}");
-        let mut other = lp.pipeline.clone();
-        other.loading.rigid_aggregates = affine;
-        other.loading.affine_aggregates = !affine;
-        let err = Engine::restore(&s, &other, &state).err().unwrap();
-        assert!(err.to_string().contains("affine"), "{err}");
     }
 
     #[test]

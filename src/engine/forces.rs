@@ -7,12 +7,11 @@
 //! adds later in a fixed order. No atomics, no shared accumulators, and the split never
 //! depends on the thread count. Bonds that fail are recorded per chunk; all of them are
 //! evaluated from the same particle state. On a CPU with AVX-512 the pass over every contact
-//! runs the same law eight contacts per vector ([`lanes`]), with the same bits; the subcycle
-//! substeps and the narrower builds run the scalar loop here.
+//! runs the same law eight contacts per vector ([`lanes`]), with the same bits; the narrower
+//! builds run the scalar loop here.
 use super::integrate::{Finisher, Partial, StatePtrs};
-use super::subcycle::{KIND_AGGREGATE, SubLists};
 use super::{BreakEvent, Engine, History, J_BONDED, J_INDEX, NO_BOND, PARTICLE_CHUNK, RawBreak};
-use super::{FLAG_BONDED, Isa, J_CLASS_SHIFT, J_SUBCYCLED, THICKNESS};
+use super::{FLAG_BONDED, Isa, J_CLASS_SHIFT, THICKNESS};
 use crate::contact::{self, BondGeometry, Increments};
 use crate::material::{ContactClass, ContactProps, N_CLASSES};
 use std::sync::atomic::Ordering;
@@ -34,7 +33,7 @@ struct Inputs<'a> {
     /// First cross slot of each chunk.
     cross_start: &'a [u32],
     /// Class properties, 1/kappa and the time step per class, padded to 16 so the 4-bit class
-    /// field (class and subcycle flag) indexes them without a bounds check.
+    /// field indexes them without a bounds check.
     classes: &'a [ClassConsts; 16],
     /// The same per class as the lanes read them.
     #[cfg(target_arch = "x86_64")]
@@ -45,14 +44,6 @@ struct Inputs<'a> {
     g0: &'a [f64],
     /// The particle count, the length of every particle array.
     n: usize,
-    /// The substep pass: only the contacts with an aggregate particle in them, from these
-    /// lists (`loading.subcycle_aggregates`); `None` for the pass over every contact.
-    sub: Option<&'a SubLists>,
-    /// Per particle kind when subcycled (`subcycle::KIND_*`), else empty.
-    kind: &'a [u8],
-    /// In a substep: how far back along its velocity each mortar particle is from where the
-    /// step put it (s), `(m - k) dt / m` in substep k.
-    back: f64,
     /// Which build of [`chunk_body`] runs (the CPU has been checked).
     isa: Isa,
     /// Prefetch the j-side state of the contact [`PREFETCH_CONTACTS`] ahead.
@@ -65,8 +56,7 @@ struct ClassConsts {
     props: ContactProps,
     /// 1/kappa* and 1/kappa_bar (0 where a ratio is 0).
     inv_kappa: [f64; 2],
-    /// The time over which the contact's increments accumulate: the step, or the substep
-    /// for a subcycled contact (the relative displacement since it was last computed).
+    /// The time over which the contact's increments accumulate: the step.
     dt: f64,
 }
 
@@ -252,7 +242,7 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
         // `is_x86_feature_detected!` returned true for both on this CPU (`Kernel::isa`).
         // Measured reason: at full scale the contact phase takes about 40 % less time than in
         // the scalar AVX-512 loop, the same bits (README, "The contact loop in lanes").
-        Isa::Lanes if inp.sub.is_none() => {
+        Isa::Lanes => {
             return unsafe {
                 if inp.strength.is_empty() {
                     lanes::chunk::<false>(inp, q, o)
@@ -261,14 +251,13 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
                 }
             };
         }
-        // SAFETY: `chunk_avx512` needs AVX-512 F and VL, and `Isa::Avx512` and `Isa::Lanes`
-        // (whose subcycle substeps run here) are chosen only after `is_x86_feature_detected!`
-        // returned true for both on this CPU (`Kernel::isa`). Measured reason: its 16 extra vector registers keep the i-side
+        // SAFETY: `chunk_avx512` needs AVX-512 F and VL, and `Isa::Avx512` is chosen only after
+        // `is_x86_feature_detected!` returned true for both on this CPU (`Kernel::isa`). Measured reason: its 16 extra vector registers keep the i-side
         // values and the law's intermediates out of the stack (about 186 instead of 204
         // instructions on the bonded path), and the contact phase takes 5-12 % less time than
         // in the AVX2 build (`bench --compare`, 25k-259k particles, 1 and 2 threads; README,
         // "The contact loop in AVX-512").
-        Isa::Avx512 | Isa::Lanes => return unsafe { chunk_avx512(inp, q, o) },
+        Isa::Avx512 => return unsafe { chunk_avx512(inp, q, o) },
         // SAFETY: `chunk_avx2` needs only AVX2, and `Isa::Avx2` is chosen only after
         // `is_x86_feature_detected!("avx2")` returned true on this CPU. Measured reason for
         // the unsafe: in AVX2 (three-operand) encoding the contact loop runs 21 % fewer
@@ -301,43 +290,17 @@ fn chunk_avx512(inp: &Inputs, q: usize, o: Outputs) {
 /// j-side prefetch: one build each, so the loop tests neither per contact.
 #[inline(always)]
 fn chunk_body(inp: &Inputs, q: usize, o: Outputs) {
-    if let Some(sub) = inp.sub {
-        if sub.dense[q] {
-            // Every particle of the chunk is an aggregate particle, so every contact of it is
-            // listed, in contact order: the plain loop visits the same contacts in the same
-            // order, without the lists.
-            match (inp.strength.is_empty(), inp.prefetch) {
-                (true, true) => chunk_body_with::<false, true, true>(inp, q, o),
-                (false, true) => chunk_body_with::<true, true, true>(inp, q, o),
-                (true, false) => chunk_body_with::<false, false, true>(inp, q, o),
-                (false, false) => chunk_body_with::<true, false, true>(inp, q, o),
-            }
-            return;
-        }
-        match (inp.strength.is_empty(), inp.prefetch) {
-            (true, true) => chunk_sub_with::<false, true>(inp, sub, q, o),
-            (false, true) => chunk_sub_with::<true, true>(inp, sub, q, o),
-            (true, false) => chunk_sub_with::<false, false>(inp, sub, q, o),
-            (false, false) => chunk_sub_with::<true, false>(inp, sub, q, o),
-        }
-        return;
-    }
     match (inp.strength.is_empty(), inp.prefetch) {
-        (true, true) => chunk_body_with::<false, true, false>(inp, q, o),
-        (false, true) => chunk_body_with::<true, true, false>(inp, q, o),
-        (true, false) => chunk_body_with::<false, false, false>(inp, q, o),
-        (false, false) => chunk_body_with::<true, false, false>(inp, q, o),
+        (true, true) => chunk_body_with::<false, true>(inp, q, o),
+        (false, true) => chunk_body_with::<true, true>(inp, q, o),
+        (true, false) => chunk_body_with::<false, false>(inp, q, o),
+        (false, false) => chunk_body_with::<true, false>(inp, q, o),
     }
 }
 
-/// Every contact of chunk `q`. `BACK`: a substep's pass over a chunk of aggregate particles
-/// only (their mortar partners stand back along their velocity, see [`contact_pair`]).
+/// Every contact of chunk `q`.
 #[inline(always)]
-fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool, const BACK: bool>(
-    inp: &Inputs,
-    q: usize,
-    o: Outputs,
-) {
+fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: usize, o: Outputs) {
     let breaks = &mut o.breaks[0];
     breaks.clear();
     let p0 = q * PARTICLE_CHUNK;
@@ -370,7 +333,7 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool, const BACK: bool>(
                 prefetch_j_side(inp, (ahead & J_INDEX) as usize);
             }
             let j = (*word & J_INDEX) as usize;
-            let (fxj, fyj, tj) = contact_pair::<SCATTER, BACK>(
+            let (fxj, fyj, tj) = contact_pair::<SCATTER>(
                 inp,
                 &side,
                 &me,
@@ -443,11 +406,9 @@ impl<'a> JSide<'a> {
 /// One contact (`word`, history `h`, index `c`) of particle i (`me`: x, y, vx, vy, omega, R):
 /// updates its history, adds the reaction on i to `fi` and `ti`, records a break, and returns
 /// the force and torque on j.
-/// `BACK`: a substep's pass, where a mortar particle j stands `inp.back` back along its
-/// velocity (the caller does the same for i in `me`).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn contact_pair<const SCATTER: bool, const BACK: bool>(
+fn contact_pair<const SCATTER: bool>(
     inp: &Inputs,
     side: &JSide,
     me: &[f64; 6],
@@ -461,16 +422,7 @@ fn contact_pair<const SCATTER: bool, const BACK: bool>(
     let JSide { x, y, vx, vy, w, r } = *side;
     let j = (word & J_INDEX) as usize;
     let rj = r[j];
-    let (xj, yj) = if BACK {
-        let b = if inp.kind[j] == KIND_AGGREGATE {
-            0.0
-        } else {
-            inp.back
-        };
-        (x[j] - b * vx[j], y[j] - b * vy[j])
-    } else {
-        (x[j], y[j])
-    };
+    let (xj, yj) = (x[j], y[j]);
     let dx = xj - xi;
     let dy = yj - yi;
     let d = (dx * dx + dy * dy).sqrt();
@@ -537,110 +489,21 @@ fn contact_pair<const SCATTER: bool, const BACK: bool>(
     (fxj, fyj, -aj * fs + m)
 }
 
-/// A substep's pass over chunk `q` (`loading.subcycle_aggregates`): only the contacts with an
-/// aggregate particle in them, in contact order, from `sub`; the same law and sums as
-/// [`chunk_body_with`]. Writes the summed force of the chunk's aggregate particles only (the
-/// mortar keeps the step's), and each cross contact's j-side force into its own slot.
-#[inline(always)]
-fn chunk_sub_with<const SCATTER: bool, const PREFETCH: bool>(
-    inp: &Inputs,
-    sub: &SubLists,
-    q: usize,
-    o: Outputs,
-) {
-    let breaks = &mut o.breaks[0];
-    breaks.clear();
-    let p0 = q * PARTICLE_CHUNK;
-    let p1 = (p0 + PARTICLE_CHUNK).min(inp.n);
-    let c0 = inp.contact_start[p0] as usize;
-    let s0 = inp.cross_start[q] as usize;
-    let side = JSide::of(inp);
-    let mut acc = [[0.0f64; 3]; PARTICLE_CHUNK];
-    const MASK: usize = PARTICLE_CHUNK - 1;
-    let (e0, e1) = (sub.chunk[q] as usize, sub.chunk[q + 1] as usize);
-    let last = sub.contact.len().saturating_sub(1);
-    for e in e0..e1 {
-        let i = sub.entry[e] as usize;
-        let li = i - p0;
-        let [fx0, fy0, tq0] = acc[li & MASK];
-        let mut fi = [fx0, fy0];
-        let mut ti = tq0;
-        let (vxi, vyi) = (side.vx[i], side.vy[i]);
-        let b = if inp.kind[i] == KIND_AGGREGATE {
-            0.0
-        } else {
-            inp.back
-        };
-        let me = [
-            side.x[i] - b * vxi,
-            side.y[i] - b * vyi,
-            vxi,
-            vyi,
-            side.w[i],
-            side.r[i],
-        ];
-        for s in sub.start[e] as usize..sub.start[e + 1] as usize {
-            if PREFETCH {
-                let ahead = sub.contact[(s + PREFETCH_CONTACTS).min(last)] as usize;
-                if let Some(word) = o.cj.get(ahead.wrapping_sub(c0)) {
-                    prefetch_j_side(inp, (*word & J_INDEX) as usize);
-                }
-            }
-            let c = sub.contact[s] as usize;
-            let word = o.cj[c - c0];
-            let j = (word & J_INDEX) as usize;
-            let (fxj, fyj, tj) = contact_pair::<SCATTER, true>(
-                inp,
-                &side,
-                &me,
-                word,
-                &mut o.hist[c - c0],
-                c,
-                (&mut fi, &mut ti),
-                breaks,
-            );
-            if j < p1 {
-                let sum = &mut acc[(j - p0) & MASK];
-                sum[0] += fxj;
-                sum[1] += fyj;
-                sum[2] += tj;
-            } else {
-                o.out[sub.slot[s] as usize - s0] = [fxj, fyj, tj];
-            }
-        }
-        if inp.kind[i] == KIND_AGGREGATE {
-            o.fx[li] = fi[0];
-            o.fy[li] = fi[1];
-            o.tq[li] = ti;
-        }
-    }
-    locate_breaks(inp, breaks);
-    for b in breaks.iter() {
-        o.cj[b.contact as usize - c0] &= !J_BONDED;
-    }
-}
-
 impl Engine {
     /// Computes all particle-particle contact forces for the current state: sums within a
     /// chunk into `fx, fy, torque`, j-side force and torque of cross-chunk contacts into their
     /// slots.
     pub(super) fn contact_forces(&mut self) {
-        self.contact_pass(None);
-    }
-
-    /// The pass over every contact (`substep` None) or substep k's pass over the contacts
-    /// with an aggregate particle in them (`loading.subcycle_aggregates`).
-    pub(super) fn contact_pass(&mut self, substep: Option<u32>) {
-        self.contact_pass_with(substep, false);
+        self.contact_pass_with(false);
     }
 
     /// The pass over every contact with each chunk's particles advanced right after its
     /// contacts (but the deferred ones, see [`Finisher`]); the platen slots must be written.
     pub(super) fn contact_pass_fused(&mut self) {
-        self.contact_pass_with(None, true);
+        self.contact_pass_with(true);
     }
 
-    fn contact_pass_with(&mut self, substep: Option<u32>, fuse: bool) {
+    fn contact_pass_with(&mut self, fuse: bool) {
         let n = self.x.len();
         let state = StatePtrs {
             x: self.x.as_mut_ptr(),
@@ -665,16 +528,15 @@ impl Engine {
                 view(state.w as *const f64, n),
             )
         };
-        // Slots 7 and 15 (no class) repeat class 0; the packed class is always below
-        // N_CLASSES. Slots 8-15 are the subcycled contacts, whose increments span a substep.
+        // Slots 7 to 15 (no class) repeat class 0; the packed class is always below
+        // N_CLASSES.
         let classes = std::array::from_fn(|c| {
-            let subcycled = c as u32 & J_SUBCYCLED != 0;
             let c = c & 7;
             let c = if c < N_CLASSES { c } else { 0 };
             ClassConsts {
                 props: self.props[c],
                 inv_kappa: self.inv_kappa[c],
-                dt: if subcycled { self.sub_dt } else { self.dt },
+                dt: self.dt,
             }
         });
         #[cfg(target_arch = "x86_64")]
@@ -695,26 +557,10 @@ impl Engine {
             strength: &self.contact_strength,
             g0: &self.g0,
             n,
-            sub: substep.map(|_| &self.sub),
-            kind: &self.kind,
-            back: substep.map_or(0.0, |k| (self.substeps - k) as f64 * self.sub_dt),
             isa: self.kernel.isa(),
             prefetch: self.prefetch,
         };
-        // A substep visits only the chunks with subcycled contacts; the others' break lists
-        // are emptied so that the step's breaks are not taken twice.
-        let [qa, qb] = match substep {
-            None => [0, n.div_ceil(PARTICLE_CHUNK)],
-            Some(_) => {
-                let [qa, qb] = self.sub.chunks;
-                for (q, b) in self.break_bufs.iter_mut().enumerate() {
-                    if q < qa || q >= qb {
-                        b.clear();
-                    }
-                }
-                [qa, qb]
-            }
-        };
+        let [qa, qb] = [0, n.div_ceil(PARTICLE_CHUNK)];
         if qa == qb {
             return;
         }
@@ -827,7 +673,7 @@ impl Engine {
                 let spec = self.bond_pairs[bond as usize];
                 self.pending.push(BreakEvent {
                     step: self.step,
-                    time: self.time + self.sub_time,
+                    time: self.time,
                     bond,
                     i: spec[0],
                     j: spec[1],

@@ -59,9 +59,6 @@ pub(super) struct Chunk<'a> {
     pub r: &'a [f64],
     pub x_ref: &'a [f64],
     pub y_ref: &'a [f64],
-    /// Per particle time steps when the aggregates are subcycled (then `StepConsts::dt` is
-    /// unused), else empty.
-    pub step_dt: &'a [f64],
 }
 
 /// Damps, advances velocities and positions of one chunk and checks it, in the AVX2 build
@@ -79,30 +76,19 @@ pub(super) fn advance(c: Chunk, s: &StepConsts, isa: Isa) -> Partial {
         return unsafe { advance_avx2(c, s) };
     }
     let _ = isa;
-    advance_any(c, s)
-}
-
-/// [`advance_body`] with one time step for all, or per particle (subcycled aggregates).
-#[inline(always)]
-fn advance_any(c: Chunk, s: &StepConsts) -> Partial {
-    if c.step_dt.is_empty() {
-        advance_body::<false>(c, s)
-    } else {
-        advance_body::<true>(c, s)
-    }
+    advance_body(c, s)
 }
 
 /// [`advance_body`] compiled for AVX2, four particles per vector; no FMA, so the same bits.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn advance_avx2(c: Chunk, s: &StepConsts) -> Partial {
-    advance_any(c, s)
+    advance_body(c, s)
 }
 
-/// One element-wise pass, no branches, so the compiler runs it in vector lanes. `PER_PARTICLE`:
-/// each particle's time step comes from `c.step_dt`.
+/// One element-wise pass, no branches, so the compiler runs it in vector lanes.
 #[inline(always)]
-fn advance_body<const PER_PARTICLE: bool>(c: Chunk, s: &StepConsts) -> Partial {
+fn advance_body(c: Chunk, s: &StepConsts) -> Partial {
     let n = c.x.len();
     let (y, th, vx, vy, w) = (
         &mut c.y[..n],
@@ -114,11 +100,6 @@ fn advance_body<const PER_PARTICLE: bool>(c: Chunk, s: &StepConsts) -> Partial {
     let (fx, fy, tq) = (&c.f[0][..n], &c.f[1][..n], &c.f[2][..n]);
     let (inv_m, inv_i, r) = (&c.inv_m[..n], &c.inv_i[..n], &c.r[..n]);
     let (x_ref, y_ref) = (&c.x_ref[..n], &c.y_ref[..n]);
-    let step_dt = if PER_PARTICLE {
-        &c.step_dt[..n]
-    } else {
-        &c.step_dt[..0]
-    };
     let (alpha, dom, lim2) = (s.alpha, s.dom, s.lim2);
     // The largest squared displacement as the maximum of its bits: for values >= 0 the order
     // of the bits is the order of the numbers, and an integer maximum vectorises.
@@ -127,7 +108,7 @@ fn advance_body<const PER_PARTICLE: bool>(c: Chunk, s: &StepConsts) -> Partial {
     let mut bad = false;
     for (k, x) in c.x.iter_mut().enumerate() {
         let (im, ii) = (inv_m[k], inv_i[k]);
-        let dt = if PER_PARTICLE { step_dt[k] } else { s.dt };
+        let dt = s.dt;
         vx[k] += dt * damp(fx[k], vx[k], alpha) * im;
         vy[k] += dt * damp(fy[k], vy[k], alpha) * im;
         w[k] += dt * damp(tq[k], w[k], alpha) * ii;
@@ -343,7 +324,6 @@ impl Finisher<'_> {
                     r: &self.r[a..b],
                     x_ref: &self.x_ref[a..b],
                     y_ref: &self.y_ref[a..b],
-                    step_dt: &[],
                 };
                 part = part.merge(advance(c, &self.step, self.isa));
             }
@@ -440,8 +420,6 @@ impl Engine {
         let r = &self.radius[..];
         let x_ref = &self.x_ref[..];
         let y_ref = &self.y_ref[..];
-        let step_dt = &self.step_dt[..];
-        let per_particle = !step_dt.is_empty();
         const C: usize = PARTICLE_CHUNK;
         let step = self.step_consts(self.dt);
         let isa = self.kernel.isa();
@@ -487,7 +465,6 @@ impl Engine {
                     r: &r[p0..p1],
                     x_ref: &x_ref[p0..p1],
                     y_ref: &y_ref[p0..p1],
-                    step_dt: if per_particle { &step_dt[p0..p1] } else { &[] },
                 };
                 advance(arrays, &step, isa)
             },
@@ -547,7 +524,6 @@ impl Engine {
                 r: &self.radius[a..b],
                 x_ref: &self.x_ref[a..b],
                 y_ref: &self.y_ref[a..b],
-                step_dt: &[],
             };
             part = part.merge(advance(c, &step, isa));
         }

@@ -14,8 +14,7 @@
 //! contacts, while their state is in cache, but for those an earlier chunk still has to read
 //! (deferred to the pass's end; `integrate::Finisher`). No floating-point sum depends on the
 //! thread count, so the state is
-//! bitwise identical for any number of threads. With `loading.subcycle_aggregates` the
-//! aggregate particles then take their further substeps (`subcycle.rs`).
+//! bitwise identical for any number of threads.
 //!
 //! Time integration is the PFC centred-difference scheme (physics reference 3.1): contact
 //! increments use the half-step velocities, `v(t+dt/2) = v(t-dt/2) + dt (F + F_d)/m`,
@@ -28,7 +27,6 @@ mod forces;
 mod integrate;
 mod neighbors;
 mod rigid;
-mod subcycle;
 mod timestep;
 
 use crate::config::Pipeline;
@@ -53,13 +51,10 @@ const MAX_STEP_FRACTION: f64 = 0.05;
 /// Contact flag: the contact carries an intact parallel bond.
 const FLAG_BONDED: u8 = 1;
 /// Packed per-contact word of the hot loop: j in the low 27 bits, the contact class in the
-/// next 3, the subcycle flag (`J_SUBCYCLED`) above them, the intact-bond flag in the top bit
-/// (one 4-byte stream instead of pair, class, flags).
+/// next 3, the intact-bond flag in the top bit (one 4-byte stream instead of pair, class,
+/// flags).
 const J_INDEX: u32 = (1 << 27) - 1;
 const J_CLASS_SHIFT: u32 = 27;
-/// Added to the class field of a contact with an aggregate particle in it when the aggregates
-/// are subcycled: its class constants then carry the substep (`loading.subcycle_aggregates`).
-const J_SUBCYCLED: u32 = 8;
 const J_BONDED: u32 = 1 << 31;
 /// Marker for "no bond" in `bond_of`.
 const NO_BOND: u32 = u32::MAX;
@@ -233,20 +228,8 @@ pub struct Engine {
     bond_rigid: Vec<bool>,
     /// Rigid aggregates (`loading.rigid_aggregates`).
     bodies: Option<rigid::Bodies>,
-    /// Substeps of the aggregate particles per step (`loading.subcycle_aggregates`; 1 = off).
-    substeps: u32,
     /// Selective mass scaling: particles scaled, mass added over the free aggregate's.
     selective_mass: (usize, f64),
-    /// `dt / substeps` (s).
-    sub_dt: f64,
-    /// Time into the step of the substep being computed (s; for break events).
-    sub_time: f64,
-    /// Per particle, when subcycled: mortar or aggregate (`subcycle::KIND_*`); else empty.
-    kind: Vec<u8>,
-    /// Per particle, when subcycled: its time step in the step's first pass; else empty.
-    step_dt: Vec<f64>,
-    /// What the substeps visit (built with the contact list).
-    sub: subcycle::SubLists,
 
     props: [ContactProps; N_CLASSES],
     /// Per class 1/kappa* and 1/kappa_bar (0 where a ratio is 0: no shear stiffness).
@@ -274,8 +257,6 @@ pub struct Engine {
     max_disp: f64,
     rebuilds: u64,
     stage_seconds: [f64; 4],
-    /// The part of `stage_seconds` spent in substeps (`loading.subcycle_aggregates`).
-    substep_seconds: [f64; 4],
 
     // Scratch.
     break_bufs: Vec<Vec<RawBreak>>,
@@ -411,17 +392,10 @@ impl Engine {
             mass.push(m);
             particle_class.push(cls as u8);
         }
-        let affine = p.loading.affine_aggregates;
-        let shell = p.loading.aggregate_shell_layers;
-        let bodies = (p.loading.rigid_aggregates || affine)
-            .then(|| {
-                rigid::Bodies::new(
-                    specimen,
-                    &mass,
-                    affine,
-                    &rigid::core_members(specimen, shell),
-                )
-            })
+        let bodies = p
+            .loading
+            .rigid_aggregates
+            .then(|| rigid::Bodies::new(specimen, &mass))
             .filter(|bd| bd.len() > 0);
         let max_radius = parts.radius.iter().fold(0.0f64, |a, &r| a.max(r));
         let min_radius = parts.radius.iter().fold(f64::INFINITY, |a, &r| a.min(r));
@@ -478,13 +452,7 @@ impl Engine {
             bond_sorted,
             bond_rigid: Vec::new(),
             bodies: None,
-            substeps: 1,
             selective_mass: (0, 0.0),
-            sub_dt: 0.0,
-            sub_time: 0.0,
-            kind: Vec::new(),
-            step_dt: Vec::new(),
-            sub: subcycle::SubLists::default(),
             inv_kappa: props.map(|p| {
                 [
                     contact::linear::shear_stiffness(1.0, p.linear_stiffness_ratio),
@@ -510,7 +478,6 @@ impl Engine {
             max_disp: 0.0,
             rebuilds: 0,
             stage_seconds: [0.0; 4],
-            substep_seconds: [0.0; 4],
             break_bufs: Vec::new(),
             partials: Vec::new(),
             pending: Vec::new(),
@@ -518,9 +485,6 @@ impl Engine {
         };
         e.set_bodies(bodies);
         e.rebuild();
-        if shell > 0 {
-            e.dissolve_stiff_cores(specimen);
-        }
         if p.particles.overlap > 0.0 {
             for c in 0..e.pairs.len() {
                 if e.bond_of[c] != NO_BOND {
@@ -530,19 +494,11 @@ impl Engine {
             }
         }
         let [dt_mortar, mut dt_aggregate] = e.critical_timesteps();
-        let n_sub = p.loading.selective_mass_substeps;
-        if n_sub > 0 && dt_mortar.is_finite() && dt_aggregate * f64::from(n_sub) < dt_mortar {
-            e.selective_mass = e.scale_aggregate_masses(dt_mortar / f64::from(n_sub));
+        if p.loading.selective_mass_scaling && dt_mortar.is_finite() && dt_aggregate < dt_mortar {
+            e.selective_mass = e.scale_aggregate_masses(dt_mortar);
             dt_aggregate = e.critical_timesteps()[1];
         }
-        if p.loading.subcycle_aggregates && dt_mortar.is_finite() && dt_aggregate < dt_mortar {
-            // The step is the mortar's; the aggregate particles take as many substeps as
-            // their own estimate needs (the safety factor applies to both alike).
-            e.dt_critical = dt_mortar;
-            e.substeps = (dt_mortar / dt_aggregate).ceil().min(64.0) as u32;
-        } else {
-            e.dt_critical = dt_mortar.min(dt_aggregate);
-        }
+        e.dt_critical = dt_mortar.min(dt_aggregate);
         if !(e.dt_critical > 0.0 && e.dt_critical.is_finite()) {
             return Err(Error::Specimen(format!(
                 "critical time step {} is not positive: check the moduli and densities",
@@ -550,9 +506,6 @@ impl Engine {
             )));
         }
         e.set_dt(p.loading.timestep_safety * e.dt_critical);
-        if e.substeps > 1 {
-            e.index_contacts();
-        }
         Ok(e)
     }
 
@@ -573,7 +526,7 @@ impl Engine {
             };
         }
         self.bond_rigid = match &bodies {
-            Some(bd) if !bd.affine => self
+            Some(bd) => self
                 .bond_pairs
                 .iter()
                 .map(|&[i, j]| bd.same(i as usize, j as usize))
@@ -581,27 +534,6 @@ impl Engine {
             _ => Vec::new(),
         };
         self.bodies = bodies;
-    }
-
-    /// With `loading.aggregate_shell_layers`: a core whose own stable step is below the mortar
-    /// particles' (a small core, few particles against its shell's stiff bonds) would set the
-    /// step of the whole, so its aggregate stays deformable (subcycled with the shells).
-    fn dissolve_stiff_cores(&mut self, specimen: &Specimen) {
-        let ([dt_mortar, _], body_dt) = self.critical_timesteps_by_part();
-        let Some(bd) = &self.bodies else {
-            return;
-        };
-        if body_dt.iter().all(|&d| d >= dt_mortar) {
-            return;
-        }
-        let core: Vec<bool> = bd
-            .body_of
-            .iter()
-            .map(|&b| b != rigid::NO_BODY && body_dt[b as usize] >= dt_mortar)
-            .collect();
-        let bodies = rigid::Bodies::new(specimen, &self.mass, bd.affine, &core);
-        self.set_bodies((bodies.len() > 0).then_some(bodies));
-        self.rebuild();
     }
 
     /// Chooses the build of the contact loop (default [`Kernel::Auto`]); results do not
@@ -623,11 +555,11 @@ impl Engine {
         self.fuse = on;
     }
 
-    /// Whether the steps fuse the integration into the contact pass: switched on, one time
-    /// step for every particle and no aggregate bodies (then `stage_seconds`' contact stage
-    /// holds most of the integration, and its integration stage the deferred particles).
+    /// Whether the steps fuse the integration into the contact pass: switched on and no
+    /// aggregate bodies (then `stage_seconds`' contact stage holds most of the integration,
+    /// and its integration stage the deferred particles).
     pub fn integration_fused(&self) -> bool {
-        self.fuse && self.substeps == 1 && self.bodies.is_none() && self.step_dt.is_empty()
+        self.fuse && self.bodies.is_none()
     }
 
     /// Time step (s).
@@ -639,16 +571,8 @@ impl Engine {
         self.dt_critical
     }
     /// Overrides the time step (s). For experiments and tests; the safety factor is bypassed.
-    /// Subcycled aggregate particles keep their number of substeps per step.
     pub fn set_dt(&mut self, dt: f64) {
         self.dt = dt;
-        self.sub_dt = dt / self.substeps as f64;
-        self.refresh_step_sizes();
-    }
-    /// Substeps the aggregate particles take per step (1 unless
-    /// `loading.subcycle_aggregates` is on and the aggregate is the stiffer phase).
-    pub fn substeps(&self) -> u32 {
-        self.substeps
     }
     /// Sets particle `k`'s half-step velocities (m/s, rad/s). Used to drive particles
     /// kinematically (tests, experiments): the next step's contact increments use exactly these.
@@ -676,7 +600,7 @@ impl Engine {
         }
         (self.inv_mass[k], self.inv_inertia[k]) = self.free_inverse(k);
     }
-    /// Selective mass scaling (`loading.selective_mass_substeps`): how many aggregate
+    /// Selective mass scaling (`loading.selective_mass_scaling`): how many aggregate
     /// particles were made heavier, and the mass added as a fraction of the free aggregate
     /// particles' mass ((0, 0) when off or not needed).
     pub fn selective_mass(&self) -> (usize, f64) {
@@ -703,28 +627,21 @@ impl Engine {
     pub fn num_contacts(&self) -> usize {
         self.pairs.len()
     }
-    /// Contact computations per step: every contact once, and those with an aggregate
-    /// particle in them once more per further substep (`loading.subcycle_aggregates`).
+    /// Contact computations per step: every contact once.
     pub fn contact_updates_per_step(&self) -> usize {
-        self.pairs.len() + (self.substeps as usize - 1) * self.sub.contact.len()
+        self.pairs.len()
     }
     /// Wall-clock seconds spent so far in (neighbour rebuilds, contact forces, platen contacts
     /// and break bookkeeping, gather and integration).
     pub fn stage_seconds(&self) -> [f64; 4] {
         self.stage_seconds
     }
-    /// The part of [`Engine::stage_seconds`] spent in the aggregate's substeps (zero unless
-    /// `loading.subcycle_aggregates`).
-    pub fn substep_seconds(&self) -> [f64; 4] {
-        self.substep_seconds
-    }
-    /// Number of aggregate bodies, rigid or affine (0 when `loading.rigid_aggregates` and
-    /// `loading.affine_aggregates` are off).
+    /// Number of rigid aggregate bodies (0 when `loading.rigid_aggregates` is off).
     pub fn num_rigid_bodies(&self) -> usize {
         self.bodies.as_ref().map_or(0, |b| b.len())
     }
-    /// The aggregate body particle `k` moves with (rigid or affine aggregates), if any: every
-    /// aggregate particle, or with `loading.aggregate_shell_layers` those of the cores kept.
+    /// The rigid aggregate body particle `k` moves with, if any (every aggregate particle
+    /// with `loading.rigid_aggregates`).
     pub fn aggregate_body(&self, k: usize) -> Option<usize> {
         self.bodies
             .as_ref()
@@ -737,8 +654,7 @@ impl Engine {
         self.rebuilds
     }
 
-    /// One explicit step: contacts -> forces -> gather -> damping -> integrate -> the
-    /// aggregate's substeps (when subcycled) -> platens.
+    /// One explicit step: contacts -> forces -> gather -> damping -> integrate -> platens.
     pub fn step(&mut self) -> Result<()> {
         let t0 = Instant::now();
         if self.max_disp + self.platens.travel > 0.5 * self.skin {
@@ -776,10 +692,6 @@ impl Engine {
         {
             *acc += d.as_secs_f64();
         }
-        for k in 1..self.substeps {
-            self.substep(k)?;
-        }
-        self.sub_time = 0.0;
         if self.platens.installed {
             let d = self.platens.velocity * self.dt;
             self.platens.bottom += d;
@@ -964,8 +876,8 @@ impl Engine {
     /// stored bond and shear forces with the linear normal force at the current gap.
     pub fn unbalanced_force_ratio(&self) -> f64 {
         let n = self.x.len();
-        // A rigid or affine aggregate counts once, with its net force; its members' own
-        // forces are not out of balance (an affine body's strain modes are left out).
+        // A rigid aggregate counts once, with its net force; its members' own forces are not
+        // out of balance.
         let unbalanced: f64 = match &self.bodies {
             None => in_order_sum(n, RATIO_CHUNK, |k| norm(self.fx[k], self.fy[k])).0 / n as f64,
             Some(bd) => {

@@ -290,7 +290,6 @@ impl Engine {
             .resize_with(self.deferred.len(), Default::default);
         self.chunk_done.resize_with(chunks, Default::default);
 
-        self.index_subcycle();
         self.break_bufs.resize_with(chunks, Vec::new);
         self.partials
             .resize(n.div_ceil(PARTICLE_CHUNK), Partial::default());

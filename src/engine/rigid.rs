@@ -1,5 +1,4 @@
-//! Rigid aggregates (PFC clumps): each aggregate's particles move as one rigid body; and
-//! affine aggregates, rigid bodies that also carry one uniform strain.
+//! Rigid aggregates (PFC clumps): each aggregate's particles move as one rigid body.
 //!
 //! Contacts and bonds inside one aggregate are never built, so the stiff 100 GPa aggregate
 //! springs leave the time step (physics reference 4.4a). The boundary particles keep their
@@ -10,22 +9,6 @@
 //! `V + omega x r`. Member particles carry zero inverse mass, so the per-particle pass leaves
 //! their velocities alone. Every sum has a fixed order, so the state stays bitwise identical
 //! for any thread count.
-//!
-//! Affine aggregates (`loading.affine_aggregates`, a pseudo-rigid body in the sense of Cohen
-//! and Muncaster) keep every contact and bond inside the aggregate, computed by the contact
-//! phase like any other, but constrain the members to `x = c + R(theta) (I + eps) X`: a rigid
-//! motion plus three strain modes in the body frame, `X` the member's offset at rest in the
-//! body's principal axes. The two stretches move a point by `(X, 0)` and `(0, Y)`; the shear
-//! mode by `((1 + c) Y, (1 - c) X)` with `c = (Ixx - Iyy) / (Ixx + Iyy)` (I.. = sum m X X):
-//! the plain symmetric shear `(Y, X)` of an elongated body carries angular momentum, and this
-//! one does not, so translation, rotation and the three strain modes are orthogonal in the
-//! mass metric and each has its own generalised mass (`sum m |mode|^2`). The strain is driven
-//! by the virtual work of the members' forces, internal ones included (that is the
-//! aggregate's stiffness), and damped locally like any degree of freedom. The particle-scale
-//! vibrations of the stiff aggregate lattice, which set the faithful time step, are gone; its
-//! stiffness is kept, in the affine (upper-bound) form. Strains are small, so the inertial
-//! coupling between rotation and strain that is of first order in the strain is left out.
-//! The amplitudes are kept in the order (exx, eyy, shear) everywhere.
 
 use super::{Engine, PARTICLE_CHUNK, integrate::damp};
 use crate::specimen::{Phase, Specimen};
@@ -34,7 +17,7 @@ use rayon::prelude::*;
 /// `body_of` value of a particle that is not part of a rigid body.
 pub(super) const NO_BODY: u32 = u32::MAX;
 
-/// The aggregate bodies (rigid or affine) and their members.
+/// The rigid aggregate bodies and their members.
 #[derive(Debug, Clone, Default)]
 pub(super) struct Bodies {
     /// Per particle: its body, or `NO_BODY`.
@@ -60,55 +43,17 @@ pub(super) struct Bodies {
     /// cos and sin of theta, refreshed after each integration.
     cos: Vec<f64>,
     sin: Vec<f64>,
-    /// Affine bodies: internal contacts are computed and every body carries a strain.
-    pub affine: bool,
-    /// Per body: theta at rest (its principal-axis angle for affine bodies, 0 for rigid ones);
-    /// members' own rotation is theta - theta0.
-    theta0: Vec<f64>,
-    /// Per body (affine): amplitudes, rates and generalised masses of the three strain modes.
-    pub strain: Vec<Strain>,
-}
-
-/// The strain degrees of freedom of one affine body, in its body frame.
-#[derive(Debug, Clone, Copy, Default)]
-pub(super) struct Strain {
-    pub e: [f64; 3],
-    pub rate: [f64; 3],
-    /// Generalised masses of the three modes over the members.
-    pub mass: [f64; 3],
-    /// The shear mode's coefficient `c` (module docs).
-    pub c: f64,
-}
-
-impl Strain {
-    /// The displacement per unit of strain mode a (exx, eyy, shear) of a point at body-frame
-    /// offset (x, y).
-    #[inline]
-    pub(super) fn mode(&self, a: usize, x: f64, y: f64) -> (f64, f64) {
-        match a {
-            0 => (x, 0.0),
-            1 => (0.0, y),
-            _ => ((1.0 + self.c) * y, (1.0 - self.c) * x),
-        }
-    }
-
-    /// The displacement of the point at body-frame offset (x, y) for the strain `e`.
-    #[inline]
-    fn displacement(&self, e: &[f64; 3], x: f64, y: f64) -> (f64, f64) {
-        (
-            e[0] * x + (1.0 + self.c) * e[2] * y,
-            (1.0 - self.c) * e[2] * x + e[1] * y,
-        )
-    }
 }
 
 impl Bodies {
-    /// One body per aggregate id among the aggregate particles, from the particles' masses;
-    /// rigid, or affine when `affine`, with the particles that `core` marks as members (all
-    /// aggregate particles, or each aggregate's core: [`core_members`]).
-    pub(super) fn new(specimen: &Specimen, mass: &[f64], affine: bool, core: &[bool]) -> Bodies {
+    /// One rigid body per aggregate id among the aggregate particles, from the particles'
+    /// masses.
+    pub(super) fn new(specimen: &Specimen, mass: &[f64]) -> Bodies {
         let p = &specimen.particles;
         let n = p.len();
+        let core: Vec<bool> = (0..n)
+            .map(|k| p.phase[k] == Phase::Aggregate && p.aggregate_id[k] >= 0)
+            .collect();
         let mut ids: Vec<i32> = (0..n)
             .filter(|&k| core[k])
             .map(|k| p.aggregate_id[k])
@@ -144,7 +89,6 @@ impl Bodies {
             off_y: vec![0.0; n],
             start,
             members,
-            affine,
             ..Bodies::default()
         };
         for b in 0..nb {
@@ -157,65 +101,22 @@ impl Bodies {
                 my += mass[k] * p.y[k];
             }
             let (cx, cy) = (mx / m, my / m);
-            // An affine body's frame lies along its principal axes, so the generalised masses
-            // of its strain modes are diagonal; a rigid body's frame is the global one.
-            let phi = if affine {
-                let (mut ixx, mut iyy, mut ixy) = (0.0, 0.0, 0.0);
-                for &k in ms {
-                    let k = k as usize;
-                    let (ox, oy) = (p.x[k] - cx, p.y[k] - cy);
-                    ixx += mass[k] * ox * ox;
-                    iyy += mass[k] * oy * oy;
-                    ixy += mass[k] * ox * oy;
-                }
-                0.5 * (2.0 * ixy).atan2(ixx - iyy)
-            } else {
-                0.0
-            };
-            let (sp, cp) = phi.sin_cos();
             let mut inertia = 0.0;
-            let mut strain = Strain::default();
-            if affine {
-                let (mut ixx, mut iyy) = (0.0, 0.0);
-                for &k in ms {
-                    let k = k as usize;
-                    let (gx, gy) = (p.x[k] - cx, p.y[k] - cy);
-                    let (ox, oy) = (cp * gx + sp * gy, -sp * gx + cp * gy);
-                    ixx += mass[k] * ox * ox;
-                    iyy += mass[k] * oy * oy;
-                }
-                strain.c = if ixx + iyy > 0.0 {
-                    (ixx - iyy) / (ixx + iyy)
-                } else {
-                    0.0
-                };
-            }
             for &k in ms {
                 let k = k as usize;
-                let (gx, gy) = (p.x[k] - cx, p.y[k] - cy);
-                let (ox, oy) = if affine {
-                    (cp * gx + sp * gy, -sp * gx + cp * gy)
-                } else {
-                    (gx, gy)
-                };
+                let (ox, oy) = (p.x[k] - cx, p.y[k] - cy);
                 bodies.off_x[k] = ox;
                 bodies.off_y[k] = oy;
                 let r = p.radius[k];
                 inertia += mass[k] * (0.5 * r * r + ox * ox + oy * oy);
-                for a in 0..3 {
-                    let (ux, uy) = strain.mode(a, ox, oy);
-                    strain.mass[a] += mass[k] * (ux * ux + uy * uy);
-                }
             }
             bodies.x.push(cx);
             bodies.y.push(cy);
             bodies.mass.push(m);
             bodies.inertia.push(inertia);
-            bodies.theta.push(phi);
-            bodies.theta0.push(phi);
-            bodies.sin.push(sp);
-            bodies.cos.push(cp);
-            bodies.strain.push(strain);
+            bodies.theta.push(0.0);
+            bodies.sin.push(0.0);
+            bodies.cos.push(1.0);
         }
         for v in [
             &mut bodies.vx,
@@ -281,74 +182,17 @@ impl Bodies {
         Ok(())
     }
 
-    /// An affine body's strain state: the amplitudes of its two stretches and its shear
-    /// mode, then their rates, one entry per body (all empty for rigid bodies).
-    pub(super) fn strain_state(&self) -> [Vec<f64>; 6] {
-        if !self.affine {
-            return Default::default();
-        }
-        std::array::from_fn(|a| {
-            self.strain
-                .iter()
-                .map(|s| if a < 3 { s.e[a] } else { s.rate[a - 3] })
-                .collect()
-        })
-    }
-
-    /// Sets the strain state [`Bodies::strain_state`] gave. Err(message) when it does not fit.
-    pub(super) fn set_strain_state(&mut self, s: [&[f64]; 6]) -> Result<(), String> {
-        let names = ["exx", "eyy", "exy", "rate_exx", "rate_eyy", "rate_exy"];
-        let want = if self.affine { self.len() } else { 0 };
-        if let Some(a) = (0..6).find(|&a| s[a].len() != want) {
-            return Err(if self.affine {
-                format!(
-                    "`body_{}` has {} entries, the specimen {want} affine aggregates",
-                    names[a],
-                    s[a].len()
-                )
-            } else {
-                "the state has affine aggregates, the pipeline has loading.affine_aggregates off"
-                    .to_string()
-            });
-        }
-        for (b, st) in self.strain.iter_mut().enumerate().take(want) {
-            for a in 0..3 {
-                st.e[a] = s[a][b];
-                st.rate[a] = s[a + 3][b];
-            }
-        }
-        Ok(())
-    }
-
     /// Members of body `b`.
     pub(super) fn members(&self, b: usize) -> &[u32] {
         &self.members[self.start[b] as usize..self.start[b + 1] as usize]
     }
 
-    /// Body-frame offset of particle k, strained (affine bodies), rotated to the current
-    /// orientation of its body.
+    /// Body-frame offset of particle k, rotated to the current orientation of its body.
     pub(super) fn arm(&self, k: usize) -> (f64, f64) {
         let b = self.body_of[k] as usize;
         let (c, s) = (self.cos[b], self.sin[b]);
-        let (ox, oy) = self.strained_offset(k);
-        (c * ox - s * oy, s * ox + c * oy)
-    }
-
-    /// Body-frame offset of member k at rest, `X`.
-    pub(super) fn offset(&self, k: usize) -> (f64, f64) {
-        (self.off_x[k], self.off_y[k])
-    }
-
-    /// Body-frame offset of member k with its body's strain, `(I + eps) X`.
-    #[inline]
-    fn strained_offset(&self, k: usize) -> (f64, f64) {
         let (ox, oy) = (self.off_x[k], self.off_y[k]);
-        if !self.affine {
-            return (ox, oy);
-        }
-        let st = &self.strain[self.body_of[k] as usize];
-        let (ux, uy) = st.displacement(&st.e, ox, oy);
-        (ox + ux, oy + uy)
+        (c * ox - s * oy, s * ox + c * oy)
     }
 
     /// True when i and j belong to the same body (their contact is internal).
@@ -358,56 +202,11 @@ impl Bodies {
         b != NO_BODY && b == self.body_of[j]
     }
 
-    /// True when the contact of i and j is never built: both in one rigid body (an affine
-    /// body keeps its internal contacts, they are its stiffness).
+    /// True when the contact of i and j is never built: both in one rigid body.
     #[inline]
     pub(super) fn skips(&self, i: usize, j: usize) -> bool {
-        !self.affine && self.same(i, j)
+        self.same(i, j)
     }
-}
-
-/// Per particle: whether it belongs to its aggregate's body. Every aggregate particle for
-/// `shell` 0; else those more than `shell` bond hops from the aggregate's boundary, where an
-/// aggregate particle bonded to a particle outside its aggregate is hop 1 and each bond inside
-/// the aggregate adds one (an aggregate particle the boundary cannot reach is in the core).
-pub(super) fn core_members(specimen: &Specimen, shell: u32) -> Vec<bool> {
-    let p = &specimen.particles;
-    let n = p.len();
-    let inside = |k: usize| p.phase[k] == Phase::Aggregate && p.aggregate_id[k] >= 0;
-    if shell == 0 {
-        return (0..n).map(inside).collect();
-    }
-    let b = &specimen.bonds;
-    let (start, adj) = crate::specimen::phases::bond_adjacency(n, &b.i, &b.j);
-    let same = |k: usize, o: usize| inside(o) && p.aggregate_id[o] == p.aggregate_id[k];
-    let mut hops = vec![u32::MAX; n];
-    let mut front: Vec<usize> = (0..n)
-        .filter(|&k| {
-            inside(k)
-                && adj[start[k]..start[k + 1]]
-                    .iter()
-                    .any(|&o| !same(k, o as usize))
-        })
-        .collect();
-    for &k in &front {
-        hops[k] = 1;
-    }
-    let mut depth = 1;
-    while depth < shell && !front.is_empty() {
-        let mut next = Vec::new();
-        for &k in &front {
-            for &o in &adj[start[k]..start[k + 1]] {
-                let o = o as usize;
-                if same(k, o) && hops[o] == u32::MAX {
-                    hops[o] = depth + 1;
-                    next.push(o);
-                }
-            }
-        }
-        front = next;
-        depth += 1;
-    }
-    (0..n).map(|k| inside(k) && hops[k] > shell).collect()
 }
 
 impl Engine {
@@ -422,7 +221,6 @@ impl Engine {
         let (fx, fy, tq) = (&self.fx[..], &self.fy[..], &self.torque[..]);
         let (start, members) = (&bd.start[..], &bd.members[..]);
         let (off_x, off_y) = (&bd.off_x[..], &bd.off_y[..]);
-        let affine = bd.affine;
         (
             (
                 bd.x.par_iter_mut(),
@@ -440,29 +238,16 @@ impl Engine {
                 bd.mass.par_iter(),
                 bd.inertia.par_iter(),
             ),
-            bd.strain.par_iter_mut(),
         )
             .into_par_iter()
             .enumerate()
             .for_each(
-                |(b, ((x, y, th, vx, vy, w), (cos, sin, bfx, bfy, m, inertia), strain))| {
+                |(b, ((x, y, th, vx, vy, w), (cos, sin, bfx, bfy, m, inertia)))| {
                     let (c, s) = (*cos, *sin);
                     let (mut f0, mut f1, mut t) = (0.0, 0.0, 0.0);
-                    // Virtual work of the members' forces on the strain modes (body frame).
-                    let mut q = [0.0f64; 3];
-                    let st = *strain;
                     for &k in &members[start[b] as usize..start[b + 1] as usize] {
                         let k = k as usize;
-                        let (mut ox, mut oy) = (off_x[k], off_y[k]);
-                        if affine {
-                            let (bx, by) = (c * fx[k] + s * fy[k], -s * fx[k] + c * fy[k]);
-                            for (a, qa) in q.iter_mut().enumerate() {
-                                let (ux, uy) = st.mode(a, ox, oy);
-                                *qa += bx * ux + by * uy;
-                            }
-                            let (ux, uy) = st.displacement(&st.e, ox, oy);
-                            (ox, oy) = (ox + ux, oy + uy);
-                        }
+                        let (ox, oy) = (off_x[k], off_y[k]);
                         let (ax, ay) = (c * ox - s * oy, s * ox + c * oy);
                         f0 += fx[k];
                         f1 += fy[k];
@@ -477,13 +262,6 @@ impl Engine {
                     *y += dt * *vy;
                     *th += dt * *w;
                     (*sin, *cos) = th.sin_cos();
-                    if affine {
-                        let Strain { e, rate, mass, .. } = strain;
-                        for (a, &qa) in q.iter().enumerate() {
-                            rate[a] += dt * damp(qa, rate[a], alpha) / mass[a];
-                            e[a] += dt * rate[a];
-                        }
-                    }
                 },
             );
         let bd = self.bodies.as_ref().expect("bodies checked above");
@@ -512,17 +290,9 @@ impl Engine {
                     let (ax, ay) = bd.arm(k);
                     x[i] = bd.x[b] + ax;
                     y[i] = bd.y[b] + ay;
-                    th[i] = bd.theta[b] - bd.theta0[b];
+                    th[i] = bd.theta[b];
                     vx[i] = bd.vx[b] - bd.omega[b] * ay;
                     vy[i] = bd.vy[b] + bd.omega[b] * ax;
-                    if bd.affine {
-                        // The strain rate's velocity, R(theta) (d eps/dt) X.
-                        let st = &bd.strain[b];
-                        let (ux, uy) = st.displacement(&st.rate, bd.off_x[k], bd.off_y[k]);
-                        let (c, s) = (bd.cos[b], bd.sin[b]);
-                        vx[i] += c * ux - s * uy;
-                        vy[i] += s * ux + c * uy;
-                    }
                     w[i] = bd.omega[b];
                     let (dx, dy) = (x[i] - x_ref[k], y[i] - y_ref[k]);
                     max2 = max2.max(dx * dx + dy * dy);

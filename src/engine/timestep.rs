@@ -2,14 +2,11 @@
 //! with `K_t = sum (k_n + kb_n A) + (k_s + kb_s A)` and `K_r = sum (k_s + kb_s A) d_c^2 +
 //! kb_n I` over its bonded and touching contacts; particles near the top or bottom also count
 //! one platen contact (`2 E* t`, its shear stiffness, lever arm R) so seating cannot go unstable.
-//! A rigid or affine aggregate counts as one body against its members' outer springs; an affine
-//! body's strain modes count too: their generalised masses against an upper bound of their
-//! stiffness matrix, `sum (k_n + k_s) (E_a L).(E_b L)` over its internal contacts (branch vector
-//! L at rest) plus the outer springs times `(E_a X).(E_b X)`, through Gershgorin's bound on the
-//! largest eigenvalue.
+//! A rigid aggregate counts as one body against its members' outer springs.
 //! The minimum is taken over the mortar and over the deformable aggregate particles apart, so
-//! that subcycled aggregates (`loading.subcycle_aggregates`) can take their own substep.
-use super::rigid::{NO_BODY, Strain};
+//! that selective mass scaling (`loading.selective_mass_scaling`) can lift the aggregate's to
+//! the mortar's.
+use super::rigid::NO_BODY;
 use super::{Engine, FLAG_BONDED, THICKNESS};
 use crate::contact::{self, BondGeometry};
 
@@ -24,10 +21,10 @@ impl Engine {
 
     /// The same, apart: the mortar particles' and the deformable aggregate particles' smallest
     /// estimates (both over particles only, infinite where there are none), and each
-    /// aggregate body's own (rigid modes, and strain modes for affine bodies).
+    /// aggregate body's own.
     pub(super) fn critical_timesteps_by_part(&self) -> ([f64; 2], Vec<f64>) {
         let n = self.x.len();
-        let Springs { kt, kr, kq } = self.particle_springs();
+        let Springs { kt, kr } = self.particle_springs();
         let mut dt = f64::INFINITY;
         let mut dt_aggregate = f64::INFINITY;
         let aggregate = crate::material::ContactClass::Aggregate as u8;
@@ -50,7 +47,7 @@ impl Engine {
         if let Some(bd) = &self.bodies {
             // A rigid body: its mass against all its members' springs, its moment of inertia
             // against those springs' stiffness times the squared arm from the centroid.
-            for (b, &kq_b) in kq.iter().enumerate().take(bd.len()) {
+            for b in 0..bd.len() {
                 let mut dt = f64::INFINITY;
                 let (mut kt_b, mut kr_b) = (0.0, 0.0);
                 for &k in bd.members(b) {
@@ -64,21 +61,6 @@ impl Engine {
                 }
                 if kr_b > 0.0 {
                     dt = dt.min((bd.inertia[b] / kr_b).sqrt());
-                }
-                if bd.affine {
-                    let mut k_b = kq_b;
-                    for &k in bd.members(b) {
-                        let (ox, oy) = bd.offset(k as usize);
-                        add_modes(&mut k_b, &bd.strain[b], kt[k as usize], ox, oy);
-                    }
-                    // Gershgorin on M^-1/2 K M^-1/2 bounds its largest eigenvalue.
-                    let m = bd.strain[b].mass;
-                    for a in 0..3 {
-                        let row: f64 = (0..3).map(|c| k_b[a][c].abs() / (m[a] * m[c]).sqrt()).sum();
-                        if row > 0.0 {
-                            dt = dt.min(row.recip().sqrt());
-                        }
-                    }
                 }
                 body_dt.push(dt);
             }
@@ -99,14 +81,11 @@ impl Engine {
         }
     }
 
-    /// The springs each particle (and affine body) is held by.
+    /// The springs each particle is held by.
     fn particle_springs(&self) -> Springs {
         let n = self.x.len();
         let mut kt = vec![0.0f64; n];
         let mut kr = vec![0.0f64; n];
-        let nbodies = self.bodies.as_ref().map_or(0, |b| b.len());
-        // Per affine body: an upper bound of the stiffness matrix of its three strain modes.
-        let mut kq = vec![[[0.0f64; 3]; 3]; nbodies];
         for c in 0..self.pairs.len() {
             let [i, j] = self.pairs[c];
             let (i, j) = (i as usize, j as usize);
@@ -127,13 +106,6 @@ impl Engine {
                 ks += g.ks_a;
                 krot = g.kn_i;
             }
-            if let Some(bd) = self.bodies.as_ref().filter(|b| b.affine && b.same(i, j)) {
-                // Internal: no rigid mode of the body strains it; its strain modes do.
-                let ((xi, yi), (xj, yj)) = (bd.offset(i), bd.offset(j));
-                let b = bd.body_of[i] as usize;
-                add_modes(&mut kq[b], &bd.strain[b], kn + ks, xj - xi, yj - yi);
-                continue;
-            }
             for (k, r) in [(i, ri + 0.5 * gap), (j, rj + 0.5 * gap)] {
                 kt[k] += kn + ks;
                 kr[k] += ks * r * r + krot;
@@ -150,7 +122,7 @@ impl Engine {
                 kr[k] += ks * r * r;
             }
         }
-        Springs { kt, kr, kq }
+        Springs { kt, kr }
     }
 
     /// Particle `k`'s own stable step `min(sqrt(m/K_t), sqrt(I/K_r))` (s; infinite without
@@ -167,13 +139,13 @@ impl Engine {
         dt
     }
 
-    /// Selective mass scaling (`loading.selective_mass_substeps`): every free aggregate
+    /// Selective mass scaling (`loading.selective_mass_scaling`): every free aggregate
     /// particle whose own stable step is below `target` (s) is made heavier by the factor
     /// that lifts it just above `target`; mass and moment of inertia scale alike (the moment
     /// of inertia follows the mass). Returns the number of particles scaled and the mass
     /// added as a fraction of the free aggregate particles' mass.
     pub(super) fn scale_aggregate_masses(&mut self, target: f64) -> (usize, f64) {
-        let Springs { kt, kr, .. } = self.particle_springs();
+        let Springs { kt, kr } = self.particle_springs();
         let aggregate = crate::material::ContactClass::Aggregate as u8;
         let (mut scaled, mut before, mut added) = (0, 0.0, 0.0);
         for k in 0..self.x.len() {
@@ -197,22 +169,8 @@ impl Engine {
     }
 }
 
-/// Per particle, the translational and rotational stiffness of its springs (`K_t`, `K_r`;
-/// affine bodies' internal contacts excluded), and per affine body the bound of its strain
-/// modes' stiffness matrix.
+/// Per particle, the translational and rotational stiffness of its springs (`K_t`, `K_r`).
 struct Springs {
     kt: Vec<f64>,
     kr: Vec<f64>,
-    kq: Vec<[[f64; 3]; 3]>,
-}
-
-/// Adds `k (E_a v) . (E_b v)` to the strain-mode stiffness bound `kq`: a spring of stiffness
-/// `k` in every direction whose stretch is the strain modes applied to `v` (m).
-fn add_modes(kq: &mut [[f64; 3]; 3], st: &Strain, k: f64, vx: f64, vy: f64) {
-    let u = [0, 1, 2].map(|a| st.mode(a, vx, vy));
-    for a in 0..3 {
-        for b in 0..3 {
-            kq[a][b] += k * (u[a].0 * u[b].0 + u[a].1 * u[b].1);
-        }
-    }
 }

@@ -55,10 +55,8 @@ pub struct RunOutcome {
     /// Wall-clock seconds of the whole run, earlier segments of a resumed run included.
     pub wall_seconds: f64,
     pub timestep: f64,
-    /// Substeps of the aggregate particles per step (1 unless `loading.subcycle_aggregates`).
-    pub substeps: u32,
     /// Selective mass scaling: aggregate particles made heavier, and the mass added as a
-    /// fraction of the free aggregate particles' (`loading.selective_mass_substeps`).
+    /// fraction of the free aggregate particles' (`loading.selective_mass_scaling`).
     pub selective_mass: (usize, f64),
     pub peak_stress_mpa: f64,
     pub peak_strain: f64,
@@ -88,7 +86,6 @@ impl RunOutcome {
             steps: 0,
             wall_seconds: 0.0,
             timestep: engine.dt(),
-            substeps: engine.substeps(),
             selective_mass: engine.selective_mass(),
             peak_stress_mpa: 0.0,
             peak_strain: 0.0,

@@ -20,7 +20,7 @@ mod summary;
 
 pub use summary::{BondsByPhase, SpecimenSummary};
 
-use crate::config::{LoadedPipeline, ParticleOrder};
+use crate::config::LoadedPipeline;
 use crate::error::Result;
 use crate::material::ContactClass;
 use rand::SeedableRng;
@@ -145,22 +145,10 @@ pub fn build(lp: &LoadedPipeline) -> Result<(Specimen, SpecimenSummary)> {
         &mut stream(p.seed, STREAM_PACKING),
     )?;
     let order = phases::hilbert_order(&disks.x, &disks.y, width, height);
-    let mut x = permuted(&disks.x, &order);
-    let mut y = permuted(&disks.y, &order);
-    let mut radius = permuted(&disks.r, &order);
-    let (mut phase, mut aggregate_id) = phases::assign_phases(&x, &y, &aggs, width, height)?;
-    if p.particles.order == ParticleOrder::AggregatesFirst {
-        // A stable partition keeps each phase in its Hilbert order.
-        let first: Vec<usize> = (0..x.len())
-            .filter(|&k| phase[k] == Phase::Aggregate)
-            .chain((0..x.len()).filter(|&k| phase[k] != Phase::Aggregate))
-            .collect();
-        x = permuted(&x, &first);
-        y = permuted(&y, &first);
-        radius = permuted(&radius, &first);
-        phase = permuted(&phase, &first);
-        aggregate_id = permuted(&aggregate_id, &first);
-    }
+    let x = permuted(&disks.x, &order);
+    let y = permuted(&disks.y, &order);
+    let radius = permuted(&disks.r, &order);
+    let (phase, aggregate_id) = phases::assign_phases(&x, &y, &aggs, width, height)?;
     let (bi, bj) = phases::bond_pairs(
         &x,
         &y,

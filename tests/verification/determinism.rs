@@ -1,7 +1,7 @@
 //! Thread-count independence: 1,000 loaded steps of a synthetic specimen in which bonds break
 //! give bitwise-identical particle state, bond states and break events on 1 and 2 threads,
-//! with deformable, rigid, affine and subcycled aggregates, affine cores in subcycled shells,
-//! and with scattered bond strengths; and the same
+//! with deformable and rigid aggregates, with selectively scaled aggregate masses, and with
+//! scattered bond strengths; and the same
 //! with the portable and the AVX2 build of the contact loop and the integration.
 use crate::common::pipeline;
 use itzdem::config::ItzPreset;
@@ -42,10 +42,8 @@ type State = (Vec<u64>, Vec<u8>, Vec<BreakEvent>);
 enum Aggregates {
     None,
     Rigid,
-    Affine,
-    Subcycled,
-    /// Affine cores in a subcycled shell of 2 bond hops (`loading.aggregate_shell_layers`).
-    AffineCores,
+    /// Deformable, true masses, with selective mass scaling to the mortar's step.
+    Selective,
 }
 
 fn run(threads: usize, agg: Aggregates, scatter: f64) -> State {
@@ -73,24 +71,17 @@ fn run_opts(threads: usize, agg: Aggregates, scatter: f64, kernel: Kernel, fuse:
         let mut s = bench_specimen(9000, 3);
         if agg != Aggregates::None {
             with_aggregates(&mut s);
-            let cores = agg == Aggregates::AffineCores;
             p.loading.rigid_aggregates = agg == Aggregates::Rigid;
-            p.loading.affine_aggregates = agg == Aggregates::Affine || cores;
-            p.loading.subcycle_aggregates = agg == Aggregates::Subcycled || cores;
-            p.loading.aggregate_shell_layers = if cores { 2 } else { 0 };
-            if agg == Aggregates::Subcycled || cores {
-                // True aggregate masses, so the aggregate's bonds set a smaller time step.
+            if agg == Aggregates::Selective {
+                // True aggregate masses, so the aggregate's bonds would set a smaller step.
                 p.loading.aggregate_mass_scaling = 1.0;
+                p.loading.selective_mass_scaling = true;
             }
         }
         let mut e = Engine::new(&s, &p).unwrap();
         e.set_kernel(kernel);
         e.set_fuse(fuse);
-        let subcycled = matches!(agg, Aggregates::Subcycled | Aggregates::AffineCores);
-        assert_eq!(e.substeps() > 1, subcycled);
-        if agg == Aggregates::AffineCores {
-            assert!(e.num_rigid_bodies() > 0, "no core kept");
-        }
+        assert_eq!(e.selective_mass().0 > 0, agg == Aggregates::Selective);
         e.install_platens();
         e.set_platen_velocity(2.0);
         let mut events = Vec::new();
@@ -133,20 +124,9 @@ fn one_and_two_threads_are_bitwise_identical_with_rigid_aggregates() {
 }
 
 #[test]
-fn one_and_two_threads_are_bitwise_identical_with_affine_aggregates() {
-    assert_thread_count_independent(Aggregates::Affine, 0.0);
-}
-
-#[test]
-fn one_and_two_threads_are_bitwise_identical_with_subcycled_aggregates() {
-    let events = assert_thread_count_independent(Aggregates::Subcycled, 0.0);
-    // Bonds with an aggregate particle in them break in the substeps, too.
+fn one_and_two_threads_are_bitwise_identical_with_selective_mass_scaling() {
+    let events = assert_thread_count_independent(Aggregates::Selective, 0.0);
     assert!(events.iter().any(|e| e.class == ContactClass::Itz1));
-}
-
-#[test]
-fn one_and_two_threads_are_bitwise_identical_with_affine_cores_in_subcycled_shells() {
-    assert_thread_count_independent(Aggregates::AffineCores, 0.0);
 }
 
 #[test]
@@ -180,13 +160,13 @@ fn portable_avx2_and_avx512_builds_are_bitwise_identical() {
 }
 
 #[test]
-fn lanes_loop_matches_the_portable_build_without_scatter_and_with_rigid_or_subcycled_aggregates() {
+fn lanes_loop_matches_the_portable_build_without_scatter_and_with_rigid_aggregates() {
     // The default build's contact loop (eight contacts per vector where the CPU has AVX-512)
     // against the portable scalar loop: uniform strengths (no per-bond factor read), rigid
-    // aggregates (their bodies' contacts go through the same loop) and subcycled ones (the
-    // substeps take the scalar loop, the full pass the lanes).
+    // aggregates (their bodies' contacts go through the same loop) and selectively scaled
+    // masses.
     println!("Kernel::Auto runs the {} build", Kernel::Auto.resolved());
-    for agg in [Aggregates::None, Aggregates::Rigid, Aggregates::Subcycled] {
+    for agg in [Aggregates::None, Aggregates::Rigid, Aggregates::Selective] {
         let portable = run_with(2, agg, 0.0, Kernel::Portable);
         let auto = run_with(2, agg, 0.0, Kernel::Auto);
         assert!(

@@ -22,19 +22,8 @@
 //! edges) lowers nu by 0.003-0.005 at every kappa (measured: kappa 0 -> 0.3289 vs 1/3,
 //! kappa 1.5 -> 0.0856, kappa 4 -> 0.2277), which is 6 % of the small paper value. On 64 x 96
 //! (ignored test) E is within 0.1 %.
-//!
-//! The same patch made one affine aggregate (`loading.affine_aggregates`: a rigid body plus one
-//! uniform strain) must give the same constants: the homogeneous strain above is the lattice's
-//! exact answer, and it is all an affine body can do, so the test checks the body's strain
-//! modes, their generalised forces from the internal bonds and the platens, and the members'
-//! placement. Without free edges to relax, nu is the lattice value: within 2 % at kappa 4.
-//! The same again with only the aggregate's core affine (`loading.aggregate_shell_layers = 2`:
-//! a band of mortar of the aggregate's own properties at the lateral edges, the aggregate
-//! particles within two bond hops of it free): core, shell and mortar must strain alike.
 use crate::common::{hex_patch, mortar, pipeline, rel};
 use itzdem::engine::Engine;
-use itzdem::material::{ContactClass, class_properties};
-use itzdem::specimen::Phase;
 
 const R: f64 = 0.2e-3;
 
@@ -60,69 +49,16 @@ fn slope(x: &[f64], u: &[f64]) -> f64 {
 
 /// Runs the uniaxial test on a `cols` x `rows` patch; returns measured and lattice (E, nu).
 fn measure(cols: usize, rows: usize, kappa: f64) -> ((f64, f64), (f64, f64)) {
-    measure_with(cols, rows, kappa, false, 0)
-}
-
-/// [`measure`], with the patch one affine aggregate (aggregate bonds) when `affine`; with
-/// `shell` > 0 only its core, inside `shell` bond hops of free aggregate particles, and the
-/// outer two columns on each side mortar with the aggregate's properties.
-fn measure_with(
-    cols: usize,
-    rows: usize,
-    kappa: f64,
-    affine: bool,
-    shell: u32,
-) -> ((f64, f64), (f64, f64)) {
     let mut p = pipeline();
     p.materials.mortar.stiffness_ratio = kappa;
     p.materials.aggregate.stiffness_ratio = kappa;
-    if shell > 0 {
-        p.materials.mortar = p.materials.aggregate.clone();
-        p.loading.aggregate_shell_layers = shell;
-    }
     p.loading.aggregate_mass_scaling = 1.0;
-    p.loading.affine_aggregates = affine;
     p.loading.damping = 0.7;
-    let m = if affine {
-        class_properties(&p)[ContactClass::Aggregate as usize]
-    } else {
-        mortar(&p)
-    };
+    let m = mortar(&p);
     // Small enough that the relaxed bond tension (k_n overlap / 2) stays far below sigma_c A.
     let overlap = 5e-7;
-    let mut s = hex_patch(cols, rows, R, 2.0 * R - overlap);
-    if affine {
-        let n = s.particles.len();
-        s.particles.phase = vec![Phase::Aggregate; n];
-        s.particles.aggregate_id = vec![0; n];
-        s.particles.itz_layer = vec![0; n];
-        s.bonds.class = vec![ContactClass::Aggregate; s.bonds.len()];
-    }
-    if shell > 0 {
-        let frame = |k: usize| k % cols < 2 || k % cols >= cols - 2;
-        for k in (0..s.particles.len()).filter(|&k| frame(k)) {
-            s.particles.phase[k] = Phase::Mortar;
-            s.particles.aggregate_id[k] = -1;
-            s.particles.itz_layer[k] = 4;
-        }
-        for b in 0..s.bonds.len() {
-            let ends = [s.bonds.i[b], s.bonds.j[b]].map(|k| frame(k as usize));
-            s.bonds.class[b] = match ends {
-                [false, false] => ContactClass::Aggregate,
-                [true, true] => ContactClass::Mortar,
-                _ => ContactClass::Itz1,
-            };
-        }
-    }
+    let s = hex_patch(cols, rows, R, 2.0 * R - overlap);
     let mut e = Engine::new(&s, &p).unwrap();
-    if shell > 0 {
-        // One core, with a free shell and a free mortar band around it.
-        assert_eq!(e.num_rigid_bodies(), 1);
-        let free = (0..s.particles.len())
-            .filter(|&k| e.aggregate_body(k).is_none())
-            .count();
-        assert_eq!(free, rows * (4 + 2 * shell as usize));
-    }
     relax(&mut e, 20_000, 1e-20);
     let x0 = e.x().to_vec();
     let y0 = e.y().to_vec();
@@ -192,21 +128,6 @@ fn hexagonal_patch_with_paper_stiffness_ratio() {
     assert!((nu - nu_lat).abs() < 0.01, "nu {nu:.4} vs {nu_lat:.4}");
 }
 
-#[test]
-fn hexagonal_patch_as_one_affine_aggregate_matches_the_lattice_constants() {
-    let ((e, nu), (e_lat, nu_lat)) = measure_with(32, 48, 4.0, true, 0);
-    assert!(rel(e, e_lat) < 0.02, "E {e:.4e} vs {e_lat:.4e}");
-    assert!(rel(nu, nu_lat) < 0.02, "nu {nu:.4} vs {nu_lat:.4}");
-}
-
-#[test]
-fn hexagonal_patch_with_an_affine_core_in_a_free_shell_matches_the_lattice_constants() {
-    let ((e, nu), (e_lat, nu_lat)) = measure_with(32, 48, 4.0, true, 2);
-    assert!(rel(e, e_lat) < 0.02, "E {e:.4e} vs {e_lat:.4e}");
-    assert!(rel(nu, nu_lat) < 0.02, "nu {nu:.4} vs {nu_lat:.4}");
-}
-
-/// The same on a 64 x 96 patch (about a minute in release): E within 0.5 %.
 #[test]
 #[ignore]
 fn large_hexagonal_patch_converges_to_lattice_modulus() {

@@ -13,5 +13,5 @@ mod installed_overlap;
 mod lattice;
 mod platen_cap;
 mod rigid;
+mod selective_mass;
 mod stiffness;
-mod subcycle;

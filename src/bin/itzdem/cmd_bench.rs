@@ -106,10 +106,8 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             "peak_rss_mb": r.peak_rss_mb,
             "cpu_ms_per_step": r.cpu_ms_per_step,
             "stage_ms": r.stage_ms,
-            "substep_stage_ms": r.substep_ms,
             "timestep_s": r.timestep,
             "rigid_bodies": r.rigid_bodies,
-            "aggregate_substeps": r.substeps,
             "kernel": r.kernel,
             "prefetch": variants[0].prefetch,
             "fused": variants[0].fuse,
@@ -157,18 +155,11 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
                 ""
             }
         );
-        if r.substeps > 1 {
-            println!(
-                "  of which in the substeps: contacts {:.3}  breaks {:.3}  integrate {:.3}",
-                r.substep_ms[1], r.substep_ms[2], r.substep_ms[3]
-            );
-        }
         println!(
-            "timestep {:.4e} s  aggregate bodies {}  aggregate substeps {}  simulated {:.3} us per wall \
-             second  state digest {:016x}",
+            "timestep {:.4e} s  aggregate bodies {}  simulated {:.3} us per wall second  \
+             state digest {:016x}",
             r.timestep,
             r.rigid_bodies,
-            r.substeps,
             1e6 * r.timestep / (1e-3 * r.ms_per_step),
             r.state_digest
         );

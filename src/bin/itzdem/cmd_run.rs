@@ -75,12 +75,8 @@ fn report_run(o: &experiment::uniaxial::RunOutcome, quiet: bool) {
     if quiet {
         return;
     }
-    // Mass scaling and the specimen decide the substeps and the step; say what the run took.
-    let mut stepping = if o.substeps > 1 {
-        format!(", {} aggregate substeps", o.substeps)
-    } else {
-        String::new()
-    };
+    // Mass scaling and the specimen decide the step; say what the run took.
+    let mut stepping = String::new();
     let (scaled, added) = o.selective_mass;
     if scaled > 0 {
         stepping += &format!(

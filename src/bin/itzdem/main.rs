@@ -70,7 +70,7 @@ fn main() -> ExitCode {
     }
     // Run the command on a worker of a pool of its own (RAYON_NUM_THREADS or one per CPU), so
     // that the solver's parallel loops start on a worker instead of waking one from the main
-    // thread twice per step (and, with subcycled aggregates, twice per substep).
+    // thread twice per step.
     match rayon::ThreadPoolBuilder::new().build() {
         Ok(pool) => pool.install(|| dispatch(cli, interrupt)),
         Err(_) => dispatch(cli, interrupt),
