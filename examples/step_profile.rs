@@ -21,7 +21,7 @@ fn main() {
     let p = &lp.pipeline;
     let mut e = Engine::new(&s, p).unwrap();
     e.install_platens();
-    e.set_platen_velocity(p.loading.platen_velocity_m_s);
+    e.set_platen_velocity(p.experiment.platen_velocity_m_s);
     for _ in 0..20 {
         e.step().unwrap();
     }

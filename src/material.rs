@@ -128,10 +128,10 @@ pub fn class_properties(p: &Pipeline) -> [ContactProps; N_CLASSES] {
 /// Particle densities (kg/m^3) by phase: (mortar, aggregate), with the uniform density
 /// scaling and the aggregate-only mass scaling applied.
 pub fn densities(p: &Pipeline) -> (f64, f64) {
-    let s = p.loading.density_scaling;
+    let s = p.solver.density_scaling;
     (
         p.materials.mortar.density_kg_m3 * s,
-        p.materials.aggregate.density_kg_m3 * s * p.loading.aggregate_mass_scaling,
+        p.materials.aggregate.density_kg_m3 * s * p.solver.aggregate_mass_scaling,
     )
 }
 

@@ -1,4 +1,4 @@
-//! The adaptive loading rate (loading.adaptive): faster while nothing breaks, back to the base
+//! The adaptive loading rate (solver.adaptive_rate): faster while nothing breaks, back to the base
 //! velocity while cracks grow, never above max_factor x base.
 use itzdem::config::LoadedPipeline;
 use itzdem::experiment::run_to_log;
@@ -31,10 +31,10 @@ fn run(lp: &LoadedPipeline, tag: &str) -> (u64, Vec<itzdem::proto::StressSample>
 #[test]
 fn adaptive_rate_speeds_up_quiet_loading_and_falls_back_when_cracking() {
     let mut lp = LoadedPipeline::load(Some(Path::new("pipelines/tiny.toml"))).unwrap();
-    lp.pipeline.loading.adaptive.enabled = true;
-    lp.pipeline.loading.adaptive.max_factor = 4.0;
+    lp.pipeline.solver.adaptive_rate.enabled = true;
+    lp.pipeline.solver.adaptive_rate.max_factor = 4.0;
     assert_eq!(lp.pipeline.levers().len(), 2, "{:?}", lp.pipeline.levers());
-    let base = lp.pipeline.loading.platen_velocity_m_s;
+    let base = lp.pipeline.experiment.platen_velocity_m_s;
     let (steps, stress) = run(&lp, "regrow");
     let vmax = stress.iter().map(|s| s.platen_velocity).fold(0.0, f64::max);
     assert!(vmax <= 4.0 * base * (1.0 + 1e-12), "{vmax}");
@@ -64,11 +64,11 @@ fn adaptive_rate_speeds_up_quiet_loading_and_falls_back_when_cracking() {
 #[test]
 fn base_after_breaks_keeps_the_base_velocity_once_that_many_bonds_broke() {
     let mut lp = LoadedPipeline::load(Some(Path::new("pipelines/tiny.toml"))).unwrap();
-    let a = &mut lp.pipeline.loading.adaptive;
+    let a = &mut lp.pipeline.solver.adaptive_rate;
     a.enabled = true;
     a.max_factor = 4.0;
     let window = a.window_steps;
-    let base = lp.pipeline.loading.platen_velocity_m_s;
+    let base = lp.pipeline.experiment.platen_velocity_m_s;
     let n = 3;
     // After the first window boundary with n breaks, every sample is at the base velocity.
     let settled = |stress: &[itzdem::proto::StressSample]| {
@@ -84,7 +84,7 @@ fn base_after_breaks_keeps_the_base_velocity_once_that_many_bonds_broke() {
     let (_, regrow) = run(&lp, "unsettled");
     assert!(settled(&regrow) > 1.2 * base, "{}", settled(&regrow));
 
-    lp.pipeline.loading.adaptive.base_after_breaks = n;
+    lp.pipeline.solver.adaptive_rate.base_after_breaks = n;
     assert!(
         lp.pipeline
             .levers()

@@ -44,7 +44,9 @@ fn rejected_before_work(code: i32, err: &str, source: &str, out: &Path) {
     assert_eq!(code, 1, "{err}");
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(
-        err.contains(source) && err.contains("loading.platen_velocity_m_s") && err.contains("-1"),
+        err.contains(source)
+            && err.contains("experiment.platen_velocity_m_s")
+            && err.contains("-1"),
         "{err}"
     );
     assert!(!out.join("run.mcap").exists(), "no work before validation");
@@ -59,15 +61,15 @@ fn set_overrides_are_validated_like_the_file() {
                 "run",
                 "pipelines/tiny.toml",
                 "--set",
-                "loading.platen_velocity_m_s=0.01",
+                "experiment.platen_velocity_m_s=0.01",
                 "--set",
-                "loading.platen_velocity_m_s=-1",
+                "experiment.platen_velocity_m_s=-1",
                 "--out",
             ])
             .arg(dir.join("o")),
     );
     rejected_before_work(code, &err, "pipelines/tiny.toml with --set", &dir.join("o"));
-    let (code, err) = stderr_of(itzdem().args(["check", "--set", "loading.platen_speed=1"]));
+    let (code, err) = stderr_of(itzdem().args(["check", "--set", "experiment.platen_speed=1"]));
     assert_eq!(code, 1);
     assert!(err.contains("platen_speed"), "{err}");
     let out = itzdem()

@@ -59,6 +59,21 @@ fn every_shipped_pipeline_and_sweep_is_valid() {
     for f in &files {
         let name = f.file_name().unwrap().to_string_lossy().into_owned();
         let text = std::fs::read_to_string(f).unwrap();
+        let removed = [
+            "subcycle_aggregates",
+            "affine_aggregates",
+            "aggregate_shell_layers",
+        ];
+        if removed
+            .iter()
+            .any(|k| text.contains(&format!("\"loading.{k}\" = true")))
+        {
+            // A study of a removed approximation (left in its old layout): refused, naming an
+            // old key and where it went.
+            let e = itzdem::sweep::Sweep::load(f).unwrap_err().to_string();
+            assert!(e.contains("`loading."), "{}: {e}", f.display());
+            continue;
+        }
         if name.starts_with("sweep") || text.lines().any(|l| l.starts_with("[axes]")) {
             let s = itzdem::sweep::Sweep::load(f).unwrap_or_else(|e| panic!("{e}"));
             assert!(!s.runs.is_empty(), "{}: no runs", f.display());
@@ -220,60 +235,65 @@ fn table_of_bad_values() {
             &["materials.mortar.density_kg_m3"],
         ),
         (
-            "loading",
+            "experiment",
             "platen_velocity_m_s",
             "-0.02",
-            &["loading.platen_velocity_m_s", "-0.02", "(0, 10]"],
+            &["experiment.platen_velocity_m_s", "-0.02", "(0, 10]"],
         ),
-        ("loading", "damping", "1.0", &["loading.damping", "[0, 1)"]),
+        ("solver", "damping", "1.0", &["solver.damping", "[0, 1)"]),
         (
-            "loading",
+            "solver",
             "timestep_safety",
             "1.5",
-            &["loading.timestep_safety", "(0, 1.2]"],
+            &["solver.timestep_safety", "(0, 1.2]"],
         ),
         (
-            "loading",
+            "solver",
             "density_scaling",
             "0.5",
-            &["loading.density_scaling"],
+            &["solver.density_scaling"],
         ),
-        ("loading", "max_strain", "0.0", &["loading.max_strain"]),
         (
-            "loading",
+            "experiment",
+            "max_strain",
+            "0.0",
+            &["experiment.max_strain"],
+        ),
+        (
+            "experiment",
             "platen_cap_mm",
             "1.5",
-            &["loading.platen_cap_mm", "1.5", "[0, 1]"],
+            &["experiment.platen_cap_mm", "1.5", "[0, 1]"],
         ),
         (
-            "loading",
+            "solver",
             "aggregate_mass_scaling",
             "0.5",
-            &["loading.aggregate_mass_scaling", "[1, 10000]"],
+            &["solver.aggregate_mass_scaling", "[1, 10000]"],
         ),
         (
-            "loading.adaptive",
+            "solver.adaptive_rate",
             "window_steps",
             "0",
-            &["loading.adaptive.window_steps", "at least 1"],
+            &["solver.adaptive_rate.window_steps", "at least 1"],
         ),
         (
-            "loading.adaptive",
+            "solver.adaptive_rate",
             "growth",
             "1.0",
-            &["loading.adaptive.growth", "(1, 2]"],
+            &["solver.adaptive_rate.growth", "(1, 2]"],
         ),
         (
-            "loading.adaptive",
+            "solver.adaptive_rate",
             "max_factor",
             "0.5",
-            &["loading.adaptive.max_factor", "[1, 100]"],
+            &["solver.adaptive_rate.max_factor", "[1, 100]"],
         ),
         (
-            "loading.adaptive",
+            "solver.adaptive_rate",
             "unbalanced_max",
             "0.0",
-            &["loading.adaptive.unbalanced_max", "(0, 1]"],
+            &["solver.adaptive_rate.unbalanced_max", "(0, 1]"],
         ),
         (
             "recording",
@@ -352,7 +372,7 @@ fn explicit_itz_ratios_out_of_range() {
 
 #[test]
 fn unknown_key_is_rejected() {
-    let text = SMALL_PIPELINE.replace("[loading]", "[loading]\nplaten_speed = 3.0");
+    let text = SMALL_PIPELINE.replace("[experiment]", "[experiment]\nplaten_speed = 3.0");
     let msg = err_of(&text);
     assert!(
         msg.contains("platen_speed") && msg.contains("unknown field"),
@@ -406,7 +426,7 @@ fn levers_name_what_is_on() {
             "aggregate_mass_scaling=10".to_string()
         ]
     );
-    p.loading.timestep_safety = 0.8;
+    p.solver.timestep_safety = 0.8;
     assert_eq!(p.levers(), vec!["aggregate_mass_scaling=10".to_string()]);
 }
 
@@ -431,4 +451,100 @@ fn strength_scatter_is_range_checked_and_written_only_when_set() {
     assert_eq!(text.matches("strength_cov").count(), 1, "{text}");
     let plain = toml::to_string(&LoadedPipeline::load(None).unwrap().pipeline).unwrap();
     assert!(!plain.contains("strength_cov"), "{plain}");
+}
+
+/// small.toml written in the old layout: one `[loading]` table with the removed keys off.
+fn old_layout() -> String {
+    let mut out = String::new();
+    for line in SMALL_PIPELINE.lines() {
+        match line.trim_end() {
+            "[experiment]" => out.push_str("[loading]\n"),
+            "[solver]" => {}
+            "[solver.adaptive_rate]" => out.push_str("[loading.adaptive]\n"),
+            l if l.starts_with("kind =") => {}
+            l if l.starts_with("selective_mass_scaling =") => out.push_str(
+                "affine_aggregates = false\nsubcycle_aggregates = false\n\
+                 aggregate_shell_layers = 0\nselective_mass_substeps = 1\n",
+            ),
+            _ => {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn a_pipeline_of_the_old_layout_is_refused_with_every_new_key() {
+    let msg = err_of(&old_layout());
+    assert_eq!(msg.lines().count(), 1, "{msg}");
+    for part in [
+        "case.toml",
+        "[loading] is now [experiment]",
+        "`loading.platen_velocity_m_s`: now `experiment.platen_velocity_m_s`",
+        "`loading.damping`: now `solver.damping`",
+        "`loading.adaptive`: now `solver.adaptive_rate`",
+        "`loading.selective_mass_substeps`: now `solver.selective_mass_scaling`",
+        "`loading.subcycle_aggregates`: removed: see docs/approximations.md",
+        "`loading.affine_aggregates`: removed: see docs/approximations.md",
+    ] {
+        assert!(msg.contains(part), "{part:?} missing in: {msg}");
+    }
+    // The old layout is named before serde's unknown-field message.
+    assert!(!msg.contains("unknown field"), "{msg}");
+    let order = SMALL_PIPELINE.replace("order = \"hilbert\"", "order = \"aggregates-first\"");
+    let msg = err_of(&order);
+    assert!(
+        msg.contains("particles.order") && msg.contains("docs/approximations.md"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn old_keys_in_overrides_are_refused_with_their_new_name() {
+    let lp = LoadedPipeline::load(None).unwrap();
+    let msg = lp
+        .with_overrides(&["loading.adaptive.enabled=true".into()])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("loading.adaptive.enabled") && msg.contains("solver.adaptive_rate.enabled"),
+        "{msg}"
+    );
+    let lp = LoadedPipeline::load(None).unwrap();
+    let msg = lp
+        .with_overrides(&["loading.subcycle_aggregates=true".into()])
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("docs/approximations.md"), "{msg}");
+}
+
+#[test]
+fn stored_text_of_the_old_layout_is_migrated() {
+    // What an archived log stores: read as today's small.toml with selective mass scaling on.
+    let p = Pipeline::from_stored_toml(&old_layout(), "log").unwrap();
+    let mut want = Pipeline::from_toml(SMALL_PIPELINE, "small").unwrap();
+    want.solver.selective_mass_scaling = true;
+    assert_eq!(p, want);
+    // Today's layout reads as it is.
+    assert_eq!(
+        Pipeline::from_stored_toml(SMALL_PIPELINE, "log")
+            .unwrap()
+            .solver
+            .selective_mass_scaling,
+        false
+    );
+    // A removed approximation that was on cannot be read any more.
+    for (old, on) in [
+        ("subcycle_aggregates = false", "subcycle_aggregates = true"),
+        ("aggregate_shell_layers = 0", "aggregate_shell_layers = 2"),
+        ("selective_mass_substeps = 1", "selective_mass_substeps = 2"),
+    ] {
+        let text = old_layout().replace(old, on);
+        let msg = Pipeline::from_stored_toml(&text, "log")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("docs/approximations.md"), "{on}: {msg}");
+    }
 }

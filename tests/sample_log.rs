@@ -128,7 +128,7 @@ fn sample_report_is_reproduced_by_analyze() {
 fn rerunning_the_sample_pipeline_reproduces_its_cracks_bit_for_bit() {
     let sample = LogReader::open(Path::new(SAMPLE)).unwrap();
     let stored = sample.specimen().unwrap();
-    let lp = LoadedPipeline::from_text(&stored.pipeline_toml, "sample pipeline").unwrap();
+    let lp = LoadedPipeline::from_stored_text(&stored.pipeline_toml, "sample pipeline").unwrap();
     let (spec, _) = specimen::build(&lp).unwrap();
     let out = tempdir("golden-rerun");
     let path = out.join("run.mcap");

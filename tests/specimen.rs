@@ -276,7 +276,7 @@ fn reused_specimen_names_the_recipe_parts_that_differ() {
     // Materials, ITZ and loading are the run's to choose.
     let mut p = same.clone();
     p.materials.mortar.tensile_strength_mpa *= 0.5;
-    p.loading.platen_velocity_m_s *= 0.5;
+    p.experiment.platen_velocity_m_s *= 0.5;
     p.itz.preset = itzdem::config::ItzPreset::Linear;
     assert!(io::recipe_differences(&s, &p).is_empty());
     let mut p = same.clone();

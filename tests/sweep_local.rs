@@ -127,7 +127,7 @@ fn bad_sweep_rejected_up_front() {
     std::fs::write(
         &spec,
         format!(
-            "base = \"{}\"\n[[axes.param]]\nkey = \"loading.platen_velocity_m_s\"\nvalues = [0.02, -1.0]\n",
+            "base = \"{}\"\n[[axes.param]]\nkey = \"experiment.platen_velocity_m_s\"\nvalues = [0.02, -1.0]\n",
             base.display()
         ),
     )
@@ -143,7 +143,7 @@ fn bad_sweep_rejected_up_front() {
     let stderr = String::from_utf8_lossy(&r.stderr);
     assert!(
         stderr.contains(&spec.display().to_string())
-            && stderr.contains("loading.platen_velocity_m_s"),
+            && stderr.contains("experiment.platen_velocity_m_s"),
         "{stderr}"
     );
     assert!(!out.exists(), "nothing is written for an invalid sweep");

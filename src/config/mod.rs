@@ -6,6 +6,7 @@
 //! error names the file, the key, the value and what is allowed.
 
 mod itz;
+pub mod legacy;
 pub(crate) mod overrides;
 mod validate;
 
@@ -21,7 +22,7 @@ pub const SMALL_PIPELINE: &str = include_str!("../../pipelines/small.toml");
 /// The name used in messages for the embedded pipeline.
 pub const EMBEDDED_NAME: &str = "<embedded pipelines/small.toml>";
 
-/// A whole pipeline: specimen recipe, materials, loading and recording.
+/// A whole pipeline: specimen recipe, materials, experiment, solver and recording.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Pipeline {
@@ -38,7 +39,9 @@ pub struct Pipeline {
     #[serde(default)]
     pub itz: ItzConfig,
     #[serde(default)]
-    pub loading: LoadingConfig,
+    pub experiment: ExperimentConfig,
+    #[serde(default)]
+    pub solver: SolverConfig,
     #[serde(default)]
     pub recording: RecordingConfig,
     /// Optional `[analysis.*]` settings (the format of `pipelines/analysis.toml`), used by
@@ -245,10 +248,22 @@ impl Default for ItzConfig {
     }
 }
 
-/// Uniaxial compression between rigid platens.
+/// What is done to the specimen.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ExperimentKind {
+    /// Uniaxial compression between rigid platens (the default and only kind).
+    #[default]
+    UniaxialCompression,
+}
+
+/// The experiment: uniaxial compression between rigid platens, and when it stops.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
-pub struct LoadingConfig {
+pub struct ExperimentConfig {
+    /// What is done to the specimen.
+    #[serde(default)]
+    pub kind: ExperimentKind,
     /// Velocity of each platen towards the other (m/s).
     #[serde(default = "default_velocity")]
     pub platen_velocity_m_s: f64,
@@ -268,6 +283,19 @@ pub struct LoadingConfig {
     /// alone at first and crack there.
     #[serde(default)]
     pub platen_cap_mm: f64,
+    /// Stop when the post-peak stress falls below this fraction of the peak.
+    #[serde(default = "default_stop")]
+    pub stop_post_peak_fraction: f64,
+    /// Stop at this axial strain in any case.
+    #[serde(default = "default_max_strain")]
+    pub max_strain: f64,
+}
+
+/// How the motion is integrated: damping, the time step and the approximations that buy
+/// speed (all off by default, the faithful model).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SolverConfig {
     /// Local non-viscous damping coefficient alpha.
     #[serde(default = "default_damping")]
     pub damping: f64,
@@ -277,31 +305,25 @@ pub struct LoadingConfig {
     /// Uniform density scaling factor (1 = off). Raises dt by sqrt(s); check quasi-staticity.
     #[serde(default = "one")]
     pub density_scaling: f64,
-    /// Selective mass scaling of aggregate particles only (1 = off). The 100 GPa aggregate
-    /// bonds set a time step about 3x smaller than the mortar's; a factor of about
+    /// Mass scaling of aggregate particles only (1 = off). The 100 GPa aggregate bonds set a
+    /// time step about 3x smaller than the mortar's; a factor of about
     /// E_aggregate / E_mortar makes both stable at the mortar's dt. Changes inertia only.
     #[serde(default = "one")]
     pub aggregate_mass_scaling: f64,
-    /// Rigid aggregates (PFC clumps): each aggregate moves as one rigid body, the bonds
-    /// inside it are not computed (so aggregate cracks cannot occur) and the time step comes
-    /// from the mortar and ITZ contacts. Off by default.
-    #[serde(default)]
-    pub rigid_aggregates: bool,
     /// Selective mass scaling to the mortar's step: every free aggregate particle whose own
     /// stable step is below the mortar's is made heavier (mass and moment of inertia by one
     /// factor), each just enough, so the whole runs at the mortar's step. Particles already
     /// stable at that step keep their mass. Off by default.
     #[serde(default)]
     pub selective_mass_scaling: bool,
-    /// Adaptive loading rate (off by default); see [`AdaptiveLoading`].
+    /// Rigid aggregates (PFC clumps): each aggregate moves as one rigid body, the bonds
+    /// inside it are not computed (so aggregate cracks cannot occur) and the time step comes
+    /// from the mortar and ITZ contacts. Off by default.
     #[serde(default)]
-    pub adaptive: AdaptiveLoading,
-    /// Stop when the post-peak stress falls below this fraction of the peak.
-    #[serde(default = "default_stop")]
-    pub stop_post_peak_fraction: f64,
-    /// Stop at this axial strain in any case.
-    #[serde(default = "default_max_strain")]
-    pub max_strain: f64,
+    pub rigid_aggregates: bool,
+    /// Adaptive loading rate (off by default); see [`AdaptiveRate`].
+    #[serde(default)]
+    pub adaptive_rate: AdaptiveRate,
 }
 
 fn default_velocity() -> f64 {
@@ -326,28 +348,36 @@ fn default_max_strain() -> f64 {
     0.01
 }
 
-impl Default for LoadingConfig {
+impl Default for ExperimentConfig {
     fn default() -> Self {
-        LoadingConfig {
+        ExperimentConfig {
+            kind: ExperimentKind::UniaxialCompression,
             platen_velocity_m_s: default_velocity(),
             ramp_steps: default_ramp(),
             settle_steps: default_settle(),
             platen_friction: 0.0,
             platen_cap_mm: 0.0,
-            damping: default_damping(),
-            timestep_safety: default_safety(),
-            density_scaling: 1.0,
-            aggregate_mass_scaling: 1.0,
-            rigid_aggregates: false,
-            selective_mass_scaling: false,
-            adaptive: AdaptiveLoading::default(),
             stop_post_peak_fraction: default_stop(),
             max_strain: default_max_strain(),
         }
     }
 }
 
-/// Adaptive loading rate. Every `window_steps` steps (after the ramp): if no bond broke in
+impl Default for SolverConfig {
+    fn default() -> Self {
+        SolverConfig {
+            damping: default_damping(),
+            timestep_safety: default_safety(),
+            density_scaling: 1.0,
+            aggregate_mass_scaling: 1.0,
+            selective_mass_scaling: false,
+            rigid_aggregates: false,
+            adaptive_rate: AdaptiveRate::default(),
+        }
+    }
+}
+
+/// Adaptive loading rate (`[solver.adaptive_rate]`). Every `window_steps` steps (after the ramp): if no bond broke in
 /// the window and the unbalanced-force ratio is below `unbalanced_max`, the platen velocity
 /// grows by the factor `growth`, up to `max_factor` x the base velocity; as soon as a window
 /// has a break, it returns to the base velocity. Stage I (elastic, no cracks) then runs fast
@@ -357,7 +387,7 @@ impl Default for LoadingConfig {
 /// between sparse early breaks.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
-pub struct AdaptiveLoading {
+pub struct AdaptiveRate {
     /// Switch.
     #[serde(default)]
     pub enabled: bool,
@@ -392,9 +422,9 @@ fn default_adaptive_unbalanced() -> f64 {
     0.01
 }
 
-impl Default for AdaptiveLoading {
+impl Default for AdaptiveRate {
     fn default() -> Self {
-        AdaptiveLoading {
+        AdaptiveRate {
             enabled: false,
             max_factor: default_adaptive_max(),
             growth: default_adaptive_growth(),
@@ -476,6 +506,10 @@ impl Pipeline {
             file: source.to_string(),
             message,
         };
+        // A pipeline of the old layout is refused before serde names its first unknown key.
+        if let Ok(table) = text.parse::<toml::Table>() {
+            legacy::refuse(&table, source)?;
+        }
         let de =
             toml::Deserializer::parse(text).map_err(|e| parse_err(one_line(&e.to_string())))?;
         let p: Pipeline = serde_path_to_error::deserialize(de).map_err(|e| {
@@ -491,6 +525,22 @@ impl Pipeline {
         Ok(p)
     }
 
+    /// Parse and validate pipeline text stored by an earlier run (inside a log, a specimen
+    /// file or a run folder): a pipeline of the old layout is migrated first
+    /// ([`legacy::migrate`]), so archived runs stay readable.
+    pub fn from_stored_toml(text: &str, source: &str) -> Result<Pipeline> {
+        let Ok(mut table) = text.parse::<toml::Table>() else {
+            return Pipeline::from_toml(text, source);
+        };
+        if !table.contains_key("loading") {
+            return Pipeline::from_toml(text, source);
+        }
+        legacy::migrate(&mut table, source)?;
+        let migrated =
+            toml::to_string(&table).map_err(|e| Error::Other(format!("{source}: {e}")))?;
+        Pipeline::from_toml(&migrated, source)
+    }
+
     /// The five ITZ strength ratios (layer 1 at the aggregate first).
     pub fn itz_ratios(&self) -> [f64; 5] {
         self.itz.preset.ratios(self.itz.ratios.as_deref())
@@ -499,7 +549,7 @@ impl Pipeline {
     /// The speed levers this pipeline switches on, as stored in the run log's `/run` record
     /// and reported by `analyze` (empty for the faithful model).
     pub fn levers(&self) -> Vec<String> {
-        let l = &self.loading;
+        let l = &self.solver;
         let mut v = Vec::new();
         // A larger time step than PFC's default margin (a verified lever, README).
         if l.timestep_safety > default_safety() {
@@ -520,14 +570,15 @@ impl Pipeline {
         if l.selective_mass_scaling {
             v.push("selective_mass_scaling".to_string());
         }
-        if l.adaptive.enabled {
-            v.push(if l.adaptive.base_after_breaks > 0 {
+        let a = &l.adaptive_rate;
+        if a.enabled {
+            v.push(if a.base_after_breaks > 0 {
                 format!(
                     "adaptive_loading(max_factor={}, base_after_breaks={})",
-                    l.adaptive.max_factor, l.adaptive.base_after_breaks
+                    a.max_factor, a.base_after_breaks
                 )
             } else {
-                format!("adaptive_loading(max_factor={})", l.adaptive.max_factor)
+                format!("adaptive_loading(max_factor={})", a.max_factor)
             });
         }
         v
@@ -555,6 +606,16 @@ impl LoadedPipeline {
     pub fn from_text(text: &str, source: &str) -> Result<LoadedPipeline> {
         Ok(LoadedPipeline {
             pipeline: Pipeline::from_toml(text, source)?,
+            source: source.to_string(),
+            text: text.to_string(),
+        })
+    }
+
+    /// Parse and validate pipeline text stored by an earlier run, migrating the old layout
+    /// ([`Pipeline::from_stored_toml`]); the text is kept as stored.
+    pub fn from_stored_text(text: &str, source: &str) -> Result<LoadedPipeline> {
+        Ok(LoadedPipeline {
+            pipeline: Pipeline::from_stored_toml(text, source)?,
             source: source.to_string(),
             text: text.to_string(),
         })

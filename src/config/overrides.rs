@@ -9,10 +9,13 @@ pub(crate) fn set_dotted(
     key: &str,
     value: toml::Value,
 ) -> Result<(), String> {
+    if let Some(moved) = super::legacy::moved_key(key) {
+        return Err(moved);
+    }
     let mut parts: Vec<&str> = key.split('.').collect();
     let last = parts.pop().unwrap_or(key);
     if last.is_empty() || parts.iter().any(|p| p.is_empty()) {
-        return Err("a dotted key such as `loading.platen_velocity_m_s`".into());
+        return Err("a dotted key such as `experiment.platen_velocity_m_s`".into());
     }
     let mut t = table;
     for (i, p) in parts.iter().enumerate() {
@@ -140,13 +143,13 @@ mod tests {
     fn overrides_set_typed_values_and_read_back() {
         let lp = small()
             .with_overrides(&[
-                "loading.platen_velocity_m_s = 0.01".into(),
+                "experiment.platen_velocity_m_s = 0.01".into(),
                 "itz.preset=linear".into(),
                 "seed=7".into(),
                 "recording.viz=false".into(),
             ])
             .unwrap();
-        assert_eq!(lp.pipeline.loading.platen_velocity_m_s, 0.01);
+        assert_eq!(lp.pipeline.experiment.platen_velocity_m_s, 0.01);
         assert_eq!(lp.pipeline.itz.preset, super::super::ItzPreset::Linear);
         assert_eq!(lp.pipeline.seed, 7);
         assert!(!lp.pipeline.recording.viz);
@@ -156,7 +159,7 @@ mod tests {
         assert!(lp.text.starts_with("# <embedded"));
         // Everything not named is left as it was.
         let mut expect = small().pipeline;
-        expect.loading.platen_velocity_m_s = 0.01;
+        expect.experiment.platen_velocity_m_s = 0.01;
         expect.itz.preset = super::super::ItzPreset::Linear;
         expect.seed = 7;
         expect.recording.viz = false;
@@ -173,21 +176,21 @@ mod tests {
     #[test]
     fn bad_overrides_name_the_key_and_value() {
         let msg = |s: &str| small().with_overrides(&[s.into()]).unwrap_err().to_string();
-        assert!(msg("loading.platen_velocity").contains("`loading.platen_velocity`"));
-        let unknown = msg("loading.platen_speed=1");
+        assert!(msg("experiment.platen_velocity").contains("`experiment.platen_velocity`"));
+        let unknown = msg("experiment.platen_speed=1");
         assert!(unknown.contains("platen_speed"), "{unknown}");
         assert!(
             !unknown.contains("line "),
             "no position in the unseen merged text: {unknown}"
         );
-        let range = msg("loading.damping=1.5");
+        let range = msg("solver.damping=1.5");
         assert!(
-            range.contains("loading.damping") && range.contains("1.5"),
+            range.contains("solver.damping") && range.contains("1.5"),
             "{range}"
         );
-        let table = msg("loading=1");
+        let table = msg("experiment=1");
         assert!(table.contains("is a table"), "{table}");
-        let typed = msg("loading.damping=fast");
+        let typed = msg("solver.damping=fast");
         assert!(typed.contains("damping"), "{typed}");
         assert!(msg("=3").contains("dotted key"));
     }

@@ -3,7 +3,7 @@
 use super::{ItzPreset, Material, Pipeline};
 use crate::error::{Error, Result};
 
-/// Largest `loading.timestep_safety`. The per-particle estimate `sqrt(m / K)` sits below the
+/// Largest `solver.timestep_safety`. The per-particle estimate `sqrt(m / K)` sits below the
 /// stability limit of central differences (Gershgorin guarantees `sqrt(2)` times it; an undamped
 /// hexagonal patch holds up to 2.2, `tests/verification/dynamics.rs`), but a loaded specimen
 /// is not a lattice: on `small.toml`, 1.2 matched 0.4 and 0.8 (peak within 1.7 %, E within
@@ -149,6 +149,16 @@ fn material(c: &Checker, prefix: &str, m: &Material) -> Result<()> {
 /// Check every field of `p`; `file` names the pipeline in messages.
 pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
     let c = Checker { file };
+    specimen_and_particles(&c, p)?;
+    aggregates(&c, p)?;
+    materials_and_itz(&c, p)?;
+    experiment(&c, p)?;
+    solver(&c, p)?;
+    recording(&c, p)
+}
+
+/// `[specimen]` and `[particles]`.
+fn specimen_and_particles(c: &Checker, p: &Pipeline) -> Result<()> {
     let s = &p.specimen;
     c.range("specimen.width_mm", s.width_mm, 0.0, 10_000.0, false, true)?;
     c.range(
@@ -205,7 +215,14 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
         true,
     )?;
     c.range("particles.overlap", pt.overlap, 0.0, 0.1, true, false)?;
+    Ok(())
+}
 
+/// `[aggregates]`.
+fn aggregates(c: &Checker, p: &Pipeline) -> Result<()> {
+    let s = &p.specimen;
+    let pt = &p.particles;
+    let short_side = s.width_mm.min(s.height_mm);
     let a = &p.aggregates;
     c.range(
         "aggregates.area_fraction",
@@ -310,9 +327,13 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
             "must be in [1, 10000000]",
         ));
     }
+    Ok(())
+}
 
-    material(&c, "materials.aggregate", &p.materials.aggregate)?;
-    material(&c, "materials.mortar", &p.materials.mortar)?;
+/// `[materials.*]` and `[itz]`.
+fn materials_and_itz(c: &Checker, p: &Pipeline) -> Result<()> {
+    material(c, "materials.aggregate", &p.materials.aggregate)?;
+    material(c, "materials.mortar", &p.materials.mortar)?;
 
     match (p.itz.preset, &p.itz.ratios) {
         (ItzPreset::Explicit, None) => {
@@ -346,10 +367,14 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
         }
         _ => {}
     }
+    Ok(())
+}
 
-    let l = &p.loading;
+/// `[experiment]`.
+fn experiment(c: &Checker, p: &Pipeline) -> Result<()> {
+    let l = &p.experiment;
     c.range(
-        "loading.platen_velocity_m_s",
+        "experiment.platen_velocity_m_s",
         l.platen_velocity_m_s,
         0.0,
         10.0,
@@ -358,20 +383,20 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
     )?;
     if l.ramp_steps > 100_000_000 {
         return Err(c.fail(
-            "loading.ramp_steps",
+            "experiment.ramp_steps",
             l.ramp_steps,
             "must be at most 100000000",
         ));
     }
     if l.settle_steps > 100_000_000 {
         return Err(c.fail(
-            "loading.settle_steps",
+            "experiment.settle_steps",
             l.settle_steps,
             "must be at most 100000000",
         ));
     }
     c.range(
-        "loading.platen_friction",
+        "experiment.platen_friction",
         l.platen_friction,
         0.0,
         10.0,
@@ -379,16 +404,31 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
         true,
     )?;
     c.range(
-        "loading.platen_cap_mm",
+        "experiment.platen_cap_mm",
         l.platen_cap_mm,
         0.0,
         2.0 * p.particles.radius_max_mm,
         true,
         true,
     )?;
-    c.range("loading.damping", l.damping, 0.0, 1.0, true, false)?;
     c.range(
-        "loading.timestep_safety",
+        "experiment.stop_post_peak_fraction",
+        l.stop_post_peak_fraction,
+        0.0,
+        1.0,
+        true,
+        false,
+    )?;
+    c.range("experiment.max_strain", l.max_strain, 0.0, 0.5, false, true)?;
+    Ok(())
+}
+
+/// `[solver]` and `[solver.adaptive_rate]`.
+fn solver(c: &Checker, p: &Pipeline) -> Result<()> {
+    let l = &p.solver;
+    c.range("solver.damping", l.damping, 0.0, 1.0, true, false)?;
+    c.range(
+        "solver.timestep_safety",
         l.timestep_safety,
         0.0,
         MAX_TIMESTEP_SAFETY,
@@ -396,7 +436,7 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
         true,
     )?;
     c.range(
-        "loading.density_scaling",
+        "solver.density_scaling",
         l.density_scaling,
         1.0,
         1e8,
@@ -404,44 +444,46 @@ pub fn validate(p: &Pipeline, file: &str) -> Result<()> {
         true,
     )?;
     c.range(
-        "loading.stop_post_peak_fraction",
-        l.stop_post_peak_fraction,
-        0.0,
-        1.0,
-        true,
-        false,
-    )?;
-    c.range("loading.max_strain", l.max_strain, 0.0, 0.5, false, true)?;
-    c.range(
-        "loading.aggregate_mass_scaling",
+        "solver.aggregate_mass_scaling",
         l.aggregate_mass_scaling,
         1.0,
         1e4,
         true,
         true,
     )?;
-    let a = &l.adaptive;
+    let a = &l.adaptive_rate;
     c.range(
-        "loading.adaptive.max_factor",
+        "solver.adaptive_rate.max_factor",
         a.max_factor,
         1.0,
         100.0,
         true,
         true,
     )?;
-    c.range("loading.adaptive.growth", a.growth, 1.0, 2.0, false, true)?;
+    c.range(
+        "solver.adaptive_rate.growth",
+        a.growth,
+        1.0,
+        2.0,
+        false,
+        true,
+    )?;
     if a.window_steps == 0 {
-        return Err(c.fail("loading.adaptive.window_steps", 0, "must be at least 1"));
+        return Err(c.fail("solver.adaptive_rate.window_steps", 0, "must be at least 1"));
     }
     c.range(
-        "loading.adaptive.unbalanced_max",
+        "solver.adaptive_rate.unbalanced_max",
         a.unbalanced_max,
         0.0,
         1.0,
         false,
         true,
     )?;
+    Ok(())
+}
 
+/// `[recording]`.
+fn recording(c: &Checker, p: &Pipeline) -> Result<()> {
     let r = &p.recording;
     for (key, v) in [
         ("recording.particles_every", r.particles_every),

@@ -314,7 +314,7 @@ pub struct BenchReport {
     pub stage_ms: [f64; 4],
     /// The run's time step (s): with ms/step it sets the simulated time per wall second.
     pub timestep: f64,
-    /// Rigid aggregate bodies (0 unless `loading.rigid_aggregates`).
+    /// Rigid aggregate bodies (0 unless `solver.rigid_aggregates`).
     pub rigid_bodies: usize,
     /// The contact-loop build of the first variant ("avx2" or "portable").
     pub kernel: &'static str,
@@ -373,7 +373,7 @@ pub fn run_bench(
     let mut e = Engine::new(specimen, p)?;
     set(&mut e, variants[0]);
     e.install_platens();
-    e.set_platen_velocity(p.loading.platen_velocity_m_s);
+    e.set_platen_velocity(p.experiment.platen_velocity_m_s);
     for _ in 0..warmup {
         e.step()?;
     }

@@ -288,7 +288,7 @@ impl Engine {
             Some(bd) => bd.set_state(body).map_err(bad)?,
             None if body.iter().any(|v| !v.is_empty()) => {
                 return Err(bad(
-                    "the state has aggregate bodies, the pipeline has loading.rigid_aggregates off",
+                    "the state has aggregate bodies, the pipeline has solver.rigid_aggregates off",
                 ));
             }
             None => {}
@@ -448,7 +448,7 @@ mod tests {
 
     fn round_trip(cap_mm: f64) {
         let (s, mut lp) = lattice();
-        lp.pipeline.loading.platen_cap_mm = cap_mm;
+        lp.pipeline.experiment.platen_cap_mm = cap_mm;
         let (mut a, mut b, state, rebuilds) = save_restore_continue(&s, &lp.pipeline);
         // Lowest-row radii differ by up to 8 %, so a cap of a fraction of r takes several.
         assert_eq!(
@@ -489,7 +489,7 @@ mod tests {
                 Phase::Mortar
             };
         }
-        lp.pipeline.loading.rigid_aggregates = true;
+        lp.pipeline.solver.rigid_aggregates = true;
         assert_eq!(Engine::new(&s, &lp.pipeline).unwrap().num_rigid_bodies(), 2);
         let (a, b, state, _) = save_restore_continue(&s, &lp.pipeline);
         assert_eq!(state.body_x.len(), 2);
@@ -500,7 +500,7 @@ mod tests {
         assert_eq!(a.save_state(), b.save_state());
         // A body state does not restore into a pipeline without bodies.
         let mut off = lp.pipeline.clone();
-        off.loading.rigid_aggregates = false;
+        off.solver.rigid_aggregates = false;
         let err = Engine::restore(&s, &off, &state).err().unwrap();
         assert!(err.to_string().contains("rigid"), "{err}");
     }

@@ -540,8 +540,8 @@ impl Engine {
         let dom = self.domain;
         let advice = format!(
             "the time step ({:.3e} s, critical estimate {:.3e} s) is too large or the contact \
-             stiffness too high for the particle masses; lower loading.timestep_safety, raise \
-             loading.density_scaling, or check the moduli",
+             stiffness too high for the particle masses; lower solver.timestep_safety, raise \
+             solver.density_scaling, or check the moduli",
             self.dt, self.dt_critical
         );
         for k in 0..self.x.len() {

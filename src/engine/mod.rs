@@ -226,7 +226,7 @@ pub struct Engine {
     bond_sorted: Vec<u32>,
     /// Per bond: inside one rigid aggregate, so never a contact (empty when none are rigid).
     bond_rigid: Vec<bool>,
-    /// Rigid aggregates (`loading.rigid_aggregates`).
+    /// Rigid aggregates (`solver.rigid_aggregates`).
     bodies: Option<rigid::Bodies>,
     /// Selective mass scaling: particles scaled, mass added over the free aggregate's.
     selective_mass: (usize, f64),
@@ -322,7 +322,7 @@ impl Kernel {
 
 impl Engine {
     /// Builds the solver state from a specimen. Particle order = specimen order. Properties come
-    /// from `class_properties(p)`, `densities(p)` and `p.loading`.
+    /// from `class_properties(p)`, `densities(p)` and `p.experiment`, `p.solver`.
     pub fn new(specimen: &Specimen, p: &Pipeline) -> Result<Engine> {
         let parts = &specimen.particles;
         let n = parts.len();
@@ -393,7 +393,7 @@ impl Engine {
             particle_class.push(cls as u8);
         }
         let bodies = p
-            .loading
+            .solver
             .rigid_aggregates
             .then(|| rigid::Bodies::new(specimen, &mass))
             .filter(|bd| bd.len() > 0);
@@ -460,11 +460,11 @@ impl Engine {
                 ]
             }),
             props,
-            damping: p.loading.damping,
+            damping: p.solver.damping,
             kernel: Kernel::Auto,
             prefetch: true,
-            platen_friction: p.loading.platen_friction,
-            platen_cap: p.loading.platen_cap_mm * 1e-3,
+            platen_friction: p.experiment.platen_friction,
+            platen_cap: p.experiment.platen_cap_mm * 1e-3,
             caps: Vec::new(),
             dt: 0.0,
             dt_critical: 0.0,
@@ -494,7 +494,7 @@ impl Engine {
             }
         }
         let [dt_mortar, mut dt_aggregate] = e.critical_timesteps();
-        if p.loading.selective_mass_scaling && dt_mortar.is_finite() && dt_aggregate < dt_mortar {
+        if p.solver.selective_mass_scaling && dt_mortar.is_finite() && dt_aggregate < dt_mortar {
             e.selective_mass = e.scale_aggregate_masses(dt_mortar);
             dt_aggregate = e.critical_timesteps()[1];
         }
@@ -505,7 +505,7 @@ impl Engine {
                 e.dt_critical
             )));
         }
-        e.set_dt(p.loading.timestep_safety * e.dt_critical);
+        e.set_dt(p.solver.timestep_safety * e.dt_critical);
         Ok(e)
     }
 
@@ -600,7 +600,7 @@ impl Engine {
         }
         (self.inv_mass[k], self.inv_inertia[k]) = self.free_inverse(k);
     }
-    /// Selective mass scaling (`loading.selective_mass_scaling`): how many aggregate
+    /// Selective mass scaling (`solver.selective_mass_scaling`): how many aggregate
     /// particles were made heavier, and the mass added as a fraction of the free aggregate
     /// particles' mass ((0, 0) when off or not needed).
     pub fn selective_mass(&self) -> (usize, f64) {
@@ -636,12 +636,12 @@ impl Engine {
     pub fn stage_seconds(&self) -> [f64; 4] {
         self.stage_seconds
     }
-    /// Number of rigid aggregate bodies (0 when `loading.rigid_aggregates` is off).
+    /// Number of rigid aggregate bodies (0 when `solver.rigid_aggregates` is off).
     pub fn num_rigid_bodies(&self) -> usize {
         self.bodies.as_ref().map_or(0, |b| b.len())
     }
     /// The rigid aggregate body particle `k` moves with, if any (every aggregate particle
-    /// with `loading.rigid_aggregates`).
+    /// with `solver.rigid_aggregates`).
     pub fn aggregate_body(&self, k: usize) -> Option<usize> {
         self.bodies
             .as_ref()

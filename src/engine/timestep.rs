@@ -4,7 +4,7 @@
 //! one platen contact (`2 E* t`, its shear stiffness, lever arm R) so seating cannot go unstable.
 //! A rigid aggregate counts as one body against its members' outer springs.
 //! The minimum is taken over the mortar and over the deformable aggregate particles apart, so
-//! that selective mass scaling (`loading.selective_mass_scaling`) can lift the aggregate's to
+//! that selective mass scaling (`solver.selective_mass_scaling`) can lift the aggregate's to
 //! the mortar's.
 use super::rigid::NO_BODY;
 use super::{Engine, FLAG_BONDED, THICKNESS};
@@ -139,7 +139,7 @@ impl Engine {
         dt
     }
 
-    /// Selective mass scaling (`loading.selective_mass_scaling`): every free aggregate
+    /// Selective mass scaling (`solver.selective_mass_scaling`): every free aggregate
     /// particle whose own stable step is below `target` (s) is made heavier by the factor
     /// that lifts it just above `target`; mass and moment of inertia scale alike (the moment
     /// of inertia follows the mass). Returns the number of particles scaled and the mass

@@ -169,7 +169,7 @@ pub fn prepare_resume(dir: &Path) -> Result<Resume> {
         message: format!("/specimen: {e}"),
     })?;
     let specimen = specimen::io::from_proto(&msg)?;
-    let mut pipeline = LoadedPipeline::from_text(
+    let mut pipeline = LoadedPipeline::from_stored_text(
         &checkpoint.pipeline_toml,
         &format!("{} (stored pipeline)", ck_path.display()),
     )?;

@@ -28,7 +28,7 @@ use std::time::{Duration, Instant};
 pub enum EndReason {
     /// Post-peak stress fell below `stop_post_peak_fraction` of the peak.
     Failed,
-    /// Reached `loading.max_strain`.
+    /// Reached `experiment.max_strain`.
     MaxStrain,
     /// Ctrl-C / SIGTERM.
     Interrupted,
@@ -56,7 +56,7 @@ pub struct RunOutcome {
     pub wall_seconds: f64,
     pub timestep: f64,
     /// Selective mass scaling: aggregate particles made heavier, and the mass added as a
-    /// fraction of the free aggregate particles' (`loading.selective_mass_scaling`).
+    /// fraction of the free aggregate particles' (`solver.selective_mass_scaling`).
     pub selective_mass: (usize, f64),
     pub peak_stress_mpa: f64,
     pub peak_strain: f64,
@@ -319,7 +319,7 @@ pub fn run(
     opts: &RunOptions,
 ) -> Result<RunOutcome> {
     let p = &lp.pipeline;
-    let load = &p.loading;
+    let load = &p.experiment;
     let started = Instant::now();
     let mut engine = Engine::new(specimen, p)?;
     let mut outcome = RunOutcome::new(&engine);
@@ -411,7 +411,7 @@ pub fn resume(
         started,
         prior_wall: saved_loop.wall_seconds,
     };
-    let mut progress = Progress::new(opts.quiet, p.loading.max_strain);
+    let mut progress = Progress::new(opts.quiet, p.experiment.max_strain);
     progress.println(&format!("resuming at step {step} (segment {segment})"));
     let ckp = Checkpointer::new(opts, lp, ck.identity, segment);
     loading(&mut engine, &mut st, outcome, &ctx, rec, &mut progress, ckp)
@@ -465,7 +465,7 @@ fn loading(
 ) -> Result<RunOutcome> {
     let specimen = ctx.specimen;
     let p = &ctx.lp.pipeline;
-    let load = &p.loading;
+    let load = &p.experiment;
     let recording = &p.recording;
     let opts = ctx.opts;
     let n = specimen.particles.len();
@@ -493,7 +493,7 @@ fn loading(
     let mut last_rate_step = engine.step_count();
     let mut steps_per_second = 0.0;
 
-    let adaptive = &load.adaptive;
+    let adaptive = &p.solver.adaptive_rate;
     let start_step = st.start_step;
     let h0 = st.h0;
     loop {

@@ -218,7 +218,8 @@ pub fn from_proto(m: &proto::Specimen) -> Result<Specimen> {
 /// other materials, ITZ strengths or loading is what `--specimen` is for; with another
 /// geometry recipe the run still uses the file's geometry, which callers should say.
 pub fn recipe_differences(s: &Specimen, p: &crate::config::Pipeline) -> Vec<&'static str> {
-    let Ok(own) = crate::config::Pipeline::from_toml(&s.pipeline_toml, "<specimen pipeline>")
+    let Ok(own) =
+        crate::config::Pipeline::from_stored_toml(&s.pipeline_toml, "<specimen pipeline>")
     else {
         return vec!["pipeline (the file's does not parse)"];
     };
@@ -241,7 +242,8 @@ pub fn recipe_differences(s: &Specimen, p: &crate::config::Pipeline) -> Vec<&'st
 /// Writes `s` to `path` (zstd-compressed protobuf). Bond strengths come from the pipeline
 /// text stored in the specimen.
 pub fn save(s: &Specimen, path: &Path) -> Result<()> {
-    let pipeline = crate::config::Pipeline::from_toml(&s.pipeline_toml, "<specimen pipeline>")?;
+    let pipeline =
+        crate::config::Pipeline::from_stored_toml(&s.pipeline_toml, "<specimen pipeline>")?;
     let bytes = to_proto(s, &class_properties(&pipeline)).encode_to_vec();
     let z = zstd::encode_all(&bytes[..], ZSTD_LEVEL).map_err(|e| Error::io(path, e))?;
     std::fs::write(path, z).map_err(|e| Error::io(path, e))

@@ -6,14 +6,14 @@
 //! seeds = { from = 1, to = 5 }            # or [1, 2, 3]; sets the pipeline's `seed`
 //! itz_presets = ["table2", "none"]        # sets `itz.preset`
 //! [[axes.param]]                          # any pipeline key, as a dotted path
-//! key = "loading.platen_velocity_m_s"
+//! key = "experiment.platen_velocity_m_s"
 //! values = [0.02, 0.01]
 //! [[axes.mode]]                           # named bundles of settings: one axis `mode`
 //! name = "faithful"
 //! set = {}
 //! [[axes.mode]]
 //! name = "rigid"
-//! set = { "loading.rigid_aggregates" = true }
+//! set = { "solver.rigid_aggregates" = true }
 //! [slurm]                                 # all optional
 //! cpus_per_task = 2
 //! time = "01:00:00"
@@ -27,7 +27,7 @@
 //!
 //! Each run's pipeline is the base TOML with the run's values set, validated through
 //! [`Pipeline::from_toml`] at load time, so a bad key or value stops the sweep before any run
-//! starts. Run ids are readable (`seed1-itz_table2-loading.platen_velocity_m_s=0.02`) plus an
+//! starts. Run ids are readable (`seed1-itz_table2-experiment.platen_velocity_m_s=0.02`) plus an
 //! FNV-1a hash of the values, so they are unique even after sanitising and stable across
 //! runs and platforms.
 
@@ -589,15 +589,15 @@ mod tests {
             name = "faithful"
             [[axes.mode]]
             name = "fast"
-            set = { "loading.rigid_aggregates" = true, loading.adaptive.enabled = true }
+            set = { "solver.rigid_aggregates" = true, solver.adaptive_rate.enabled = true }
             "#,
         )
         .unwrap();
         assert_eq!(s.axes, ["seed", "mode"]);
         assert_eq!(s.runs.len(), 4);
         let p = |k: usize| Pipeline::from_toml(&s.runs[k].pipeline_text, "run").unwrap();
-        assert!(!p(0).loading.rigid_aggregates && !p(0).loading.adaptive.enabled);
-        assert!(p(1).loading.rigid_aggregates && p(1).loading.adaptive.enabled);
+        assert!(!p(0).solver.rigid_aggregates && !p(0).solver.adaptive_rate.enabled);
+        assert!(p(1).solver.rigid_aggregates && p(1).solver.adaptive_rate.enabled);
         assert_eq!(s.runs[1].values[1].1, toml::Value::String("fast".into()));
         let bad = load(
             r#"
@@ -629,14 +629,14 @@ mod tests {
             seeds = { from = 1, to = 3 }
             itz_presets = ["table2", "none"]
             [[axes.param]]
-            key = "loading.platen_velocity_m_s"
+            key = "experiment.platen_velocity_m_s"
             values = [0.02, 0.01]
             "#,
         )
         .unwrap();
         assert_eq!(
             s.axes,
-            ["seed", "itz.preset", "loading.platen_velocity_m_s"]
+            ["seed", "itz.preset", "experiment.platen_velocity_m_s"]
         );
         assert_eq!(s.runs.len(), 12);
         // First axis slowest, last fastest.
@@ -655,8 +655,8 @@ mod tests {
         assert_eq!(
             s.runs[0].id,
             format!(
-                "seed1-itz_table2-loading.platen_velocity_m_s=0.02-{:08x}",
-                fnv1a64(b"seed=1\nitz.preset=table2\nloading.platen_velocity_m_s=0.02\n") as u32
+                "seed1-itz_table2-experiment.platen_velocity_m_s=0.02-{:08x}",
+                fnv1a64(b"seed=1\nitz.preset=table2\nexperiment.platen_velocity_m_s=0.02\n") as u32
             )
         );
         assert_eq!(fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
@@ -667,7 +667,7 @@ mod tests {
         let p = Pipeline::from_toml(&s.runs[11].pipeline_text, "x").unwrap();
         assert_eq!(p.seed, 3);
         assert_eq!(p.itz.preset, crate::config::ItzPreset::None);
-        assert_eq!(p.loading.platen_velocity_m_s, 0.01);
+        assert_eq!(p.experiment.platen_velocity_m_s, 0.01);
         // Loading twice gives the same ids and texts.
         let tiny =
             load(&std::fs::read_to_string(small_dir().join("sweep-tiny.toml")).unwrap()).unwrap();
@@ -725,12 +725,12 @@ mod tests {
             "{e}"
         );
         let e = load(
-            "base = \"small.toml\"\n[[axes.param]]\nkey = \"loading.damping\"\nvalues = [0.5, 2.0]\n",
+            "base = \"small.toml\"\n[[axes.param]]\nkey = \"solver.damping\"\nvalues = [0.5, 2.0]\n",
         )
         .unwrap_err()
         .to_string();
         assert!(
-            e.contains("test-sweep.toml") && e.contains("loading.damping"),
+            e.contains("test-sweep.toml") && e.contains("solver.damping"),
             "{e}"
         );
         let e = load("base = \"small.toml\"\n[axes]\nitz_presets = [\"bogus\"]\n")

@@ -10,9 +10,9 @@ use itzdem::specimen::{Bonds, Particles, Phase, Specimen};
 pub fn pipeline() -> Pipeline {
     let mut p = LoadedPipeline::load(None).unwrap().pipeline;
     p.itz.preset = ItzPreset::None;
-    p.loading.damping = 0.0;
-    p.loading.platen_cap_mm = 0.0;
-    p.loading.timestep_safety = 0.8;
+    p.solver.damping = 0.0;
+    p.experiment.platen_cap_mm = 0.0;
+    p.solver.timestep_safety = 0.8;
     p
 }
 

@@ -64,18 +64,18 @@ fn run_opts(threads: usize, agg: Aggregates, scatter: f64, kernel: Kernel, fuse:
     pool.install(|| {
         let mut p = pipeline();
         p.itz.preset = ItzPreset::Table2;
-        p.loading.damping = 0.7;
+        p.solver.damping = 0.7;
         p.materials.mortar.tensile_strength_mpa = 0.5;
         p.materials.mortar.cohesion_mpa = 0.5;
         p.materials.mortar.strength_cov = scatter;
         let mut s = bench_specimen(9000, 3);
         if agg != Aggregates::None {
             with_aggregates(&mut s);
-            p.loading.rigid_aggregates = agg == Aggregates::Rigid;
+            p.solver.rigid_aggregates = agg == Aggregates::Rigid;
             if agg == Aggregates::Selective {
                 // True aggregate masses, so the aggregate's bonds would set a smaller step.
-                p.loading.aggregate_mass_scaling = 1.0;
-                p.loading.selective_mass_scaling = true;
+                p.solver.aggregate_mass_scaling = 1.0;
+                p.solver.selective_mass_scaling = true;
             }
         }
         let mut e = Engine::new(&s, &p).unwrap();

@@ -7,7 +7,7 @@ use itzdem::engine::Engine;
 
 fn loaded(dt_factor: f64) -> itzdem::Result<Engine> {
     let mut p = pipeline();
-    p.loading.damping = 0.7;
+    p.solver.damping = 0.7;
     let mut e = Engine::new(&hex_patch(8, 8, 0.2e-3, 0.4e-3), &p)?;
     e.set_dt(dt_factor * e.critical_dt());
     e.install_platens();

@@ -19,7 +19,7 @@ const R: f64 = 0.2e-3;
 /// strain energy seen (so the springs are known to take part).
 fn patch_energy_drift(safety: f64, steps: usize) -> (f64, f64, f64) {
     let mut p = pipeline();
-    p.loading.timestep_safety = safety;
+    p.solver.timestep_safety = safety;
     let s = hex_patch(6, 6, R, 2.0 * R * (1.0 + 1e-3));
     let mut e = Engine::new(&s, &p).unwrap();
     let n = e.num_particles();

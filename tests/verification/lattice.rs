@@ -52,8 +52,8 @@ fn measure(cols: usize, rows: usize, kappa: f64) -> ((f64, f64), (f64, f64)) {
     let mut p = pipeline();
     p.materials.mortar.stiffness_ratio = kappa;
     p.materials.aggregate.stiffness_ratio = kappa;
-    p.loading.aggregate_mass_scaling = 1.0;
-    p.loading.damping = 0.7;
+    p.solver.aggregate_mass_scaling = 1.0;
+    p.solver.damping = 0.7;
     let m = mortar(&p);
     // Small enough that the relaxed bond tension (k_n overlap / 2) stays far below sigma_c A.
     let overlap = 5e-7;

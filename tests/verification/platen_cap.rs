@@ -1,4 +1,4 @@
-//! The platen cap (`loading.platen_cap_mm`): a particle whose gap to a platen at installation
+//! The platen cap (`experiment.platen_cap_mm`): a particle whose gap to a platen at installation
 //! is below the cap depth gets a contact that closes at that gap, so it carries load from the
 //! first platen movement, `F = k_n delta` with the particle-platen `k_n = 2 E* t`; a particle
 //! beyond the depth touches only when the platen has travelled its gap. Closed form, relative
@@ -18,7 +18,7 @@ fn engine(cap_mm: f64) -> Engine {
         .collect();
     xy.push((2e-3, 5e-3));
     let mut p = pipeline();
-    p.loading.platen_cap_mm = cap_mm;
+    p.experiment.platen_cap_mm = cap_mm;
     let mut e = Engine::new(&specimen(&xy, &[R; 6], &[]), &p).unwrap();
     for k in 0..6 {
         e.fix_velocity(k, 0.0, 0.0, 0.0);

@@ -1,4 +1,4 @@
-//! Rigid aggregates (`loading.rigid_aggregates`) against rigid-body mechanics.
+//! Rigid aggregates (`solver.rigid_aggregates`) against rigid-body mechanics.
 //!
 //! * A free disk strikes a rigid hexagonal cluster off-centre (no damping, no friction limit
 //!   reached, frictionless-free linear contact). Total linear momentum `sum m v` is conserved
@@ -74,7 +74,7 @@ fn append_mortar_row(s: &mut Specimen, anchor: usize, x0: f64) {
 /// The test pipeline with real aggregate masses and aggregate bonds 10x stiffer than mortar.
 fn stiff_aggregates() -> itzdem::config::Pipeline {
     let mut p = pipeline();
-    p.loading.aggregate_mass_scaling = 1.0;
+    p.solver.aggregate_mass_scaling = 1.0;
     p.materials.aggregate.bond_modulus_gpa = 10.0 * p.materials.mortar.bond_modulus_gpa;
     p.materials.aggregate.linear_modulus_gpa = None;
     p
@@ -95,8 +95,8 @@ fn momentum(e: &Engine) -> (f64, f64, f64) {
 #[test]
 fn struck_rigid_cluster_conserves_momentum_and_stays_rigid() {
     let mut p = pipeline();
-    p.loading.rigid_aggregates = true;
-    p.loading.aggregate_mass_scaling = 1.0;
+    p.solver.rigid_aggregates = true;
+    p.solver.aggregate_mass_scaling = 1.0;
     let (s, y0) = struck_cluster();
     let n0 = s.particles.len() - 1;
     let mut e = Engine::new(&s, &p).unwrap();
@@ -184,7 +184,7 @@ fn rigid_aggregates_drop_their_springs_from_the_time_step() {
     let n_row = 3;
     let mut p = stiff_aggregates();
     let deformable = Engine::new(&s, &p).unwrap();
-    p.loading.rigid_aggregates = true;
+    p.solver.rigid_aggregates = true;
     let rigid = Engine::new(&s, &p).unwrap();
     assert_eq!(
         rigid.num_contacts(),

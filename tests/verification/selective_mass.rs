@@ -1,4 +1,4 @@
-//! Selective mass scaling (`loading.selective_mass_scaling`): every free aggregate particle
+//! Selective mass scaling (`solver.selective_mass_scaling`): every free aggregate particle
 //! whose own stable step is below the mortar's is made heavier, just enough.
 //!
 //! On a 10 x 10 hexagonal patch whose left half is one aggregate (10x stiffer bonds): only
@@ -60,13 +60,13 @@ fn excited_energy(e: &mut Engine, steps: usize, window: usize) -> (f64, f64) {
 #[test]
 fn selective_mass_scaling_makes_only_the_stiff_aggregate_particles_heavier_just_enough() {
     let mut p = pipeline();
-    p.loading.aggregate_mass_scaling = 1.0;
+    p.solver.aggregate_mass_scaling = 1.0;
     let (s, plain) = two_phase_patch(&p);
-    p.loading.selective_mass_scaling = true;
+    p.solver.selective_mass_scaling = true;
     let (_, mut sel) = two_phase_patch(&p);
     // The mortar alone (the aggregate made mortar) gives the mortar's estimate.
     let mut soft = p.clone();
-    soft.loading.selective_mass_scaling = false;
+    soft.solver.selective_mass_scaling = false;
     soft.materials.aggregate = soft.materials.mortar.clone();
     let (_, mortar_only) = two_phase_patch(&soft);
     let n = s.particles.len();

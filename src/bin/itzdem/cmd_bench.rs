@@ -21,7 +21,7 @@ pub struct BenchArgs {
     /// Pipeline for specimen, materials and loading (default: the embedded paper pipeline).
     #[arg(long)]
     pub pipeline: Option<PathBuf>,
-    /// Override a pipeline value, e.g. `--set loading.platen_velocity_m_s=0.01` (repeatable,
+    /// Override a pipeline value, e.g. `--set experiment.platen_velocity_m_s=0.01` (repeatable,
     /// applied in order, before `--particles` scales the radii).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,

@@ -37,7 +37,7 @@ pub struct CalibrateArgs {
     pub tolerance: f64,
     /// Override a value of every pipeline this command reads (the calibrated one, the
     /// specimen pipeline and the transfer pipeline), e.g. `--set
-    /// loading.platen_velocity_m_s=0.02` (repeatable, applied in order).
+    /// experiment.platen_velocity_m_s=0.02` (repeatable, applied in order).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Run the calibrated parameters once on this pipeline's specimen and report the change.

@@ -25,7 +25,7 @@ pub struct RunArgs {
     /// Override the pipeline's seed (the same as `--set seed=N`).
     #[arg(long, conflicts_with = "resume")]
     pub seed: Option<u64>,
-    /// Override a pipeline value, e.g. `--set loading.platen_velocity_m_s=0.01` (repeatable,
+    /// Override a pipeline value, e.g. `--set experiment.platen_velocity_m_s=0.01` (repeatable,
     /// applied in order; the log records the merged pipeline).
     #[arg(long = "set", value_name = "KEY=VALUE", conflicts_with = "resume")]
     pub set: Vec<String>,

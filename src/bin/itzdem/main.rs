@@ -26,7 +26,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Validate a pipeline file.
+    /// Validate a pipeline file (or a sweep file, or an analysis settings file).
     Check {
         /// Pipeline TOML (default: the embedded small pipeline).
         pipeline: Option<PathBuf>,
@@ -41,7 +41,7 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = "out/specimen")]
         out: PathBuf,
-        /// Override a pipeline value, e.g. `--set loading.platen_velocity_m_s=0.01` (repeatable,
+        /// Override a pipeline value, e.g. `--set experiment.platen_velocity_m_s=0.01` (repeatable,
         /// applied in order; the specimen file records the merged pipeline).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -77,13 +77,33 @@ fn main() -> ExitCode {
     }
 }
 
+/// `itzdem check`: a pipeline, a sweep (a file with `base`, every run validated) or an
+/// analysis settings file (only `[analysis]`).
+fn check(path: Option<&std::path::Path>, set: &[String]) -> itzdem::error::Result<()> {
+    let table: Option<toml::Table> = path
+        .filter(|_| set.is_empty())
+        .and_then(|p| std::fs::read_to_string(p).ok())
+        .and_then(|t| t.parse().ok());
+    if let (Some(path), Some(t)) = (path, &table) {
+        if t.contains_key("base") {
+            let sweep = itzdem::sweep::Sweep::load(path)?;
+            println!("{}: ok (sweep, {} runs)", path.display(), sweep.runs.len());
+            return Ok(());
+        }
+        if t.len() == 1 && t.contains_key("analysis") {
+            itzdem::analysis::AnalysisConfig::load(Some(path))?;
+            println!("{}: ok (analysis settings)", path.display());
+            return Ok(());
+        }
+    }
+    let p = itzdem::config::LoadedPipeline::load(path)?.with_overrides(set)?;
+    println!("{}: ok ({})", p.source, p.pipeline.name);
+    Ok(())
+}
+
 fn dispatch(cli: Cli, interrupt: Arc<AtomicBool>) -> ExitCode {
     let result = match cli.command {
-        Command::Check { pipeline, set } => {
-            itzdem::config::LoadedPipeline::load(pipeline.as_deref())
-                .and_then(|p| p.with_overrides(&set))
-                .map(|p| println!("{}: ok ({})", p.source, p.pipeline.name))
-        }
+        Command::Check { pipeline, set } => check(pipeline.as_deref(), &set),
         Command::Specimen { pipeline, out, set } => {
             cmd_specimen::run(pipeline.as_deref(), &set, &out)
         }
