@@ -33,7 +33,12 @@ fn adaptive_rate_speeds_up_quiet_loading_and_falls_back_when_cracking() {
     let mut lp = LoadedPipeline::load(Some(Path::new("pipelines/tiny.toml"))).unwrap();
     lp.pipeline.solver.adaptive_rate.enabled = true;
     lp.pipeline.solver.adaptive_rate.max_factor = 4.0;
-    assert_eq!(lp.pipeline.levers().len(), 2, "{:?}", lp.pipeline.levers());
+    assert_eq!(
+        lp.pipeline.approximations().len(),
+        2,
+        "{:?}",
+        lp.pipeline.approximations()
+    );
     let base = lp.pipeline.experiment.platen_velocity_m_s;
     let (steps, stress) = run(&lp, "regrow");
     let vmax = stress.iter().map(|s| s.platen_velocity).fold(0.0, f64::max);
@@ -87,7 +92,7 @@ fn base_after_breaks_keeps_the_base_velocity_once_that_many_bonds_broke() {
     lp.pipeline.solver.adaptive_rate.base_after_breaks = n;
     assert!(
         lp.pipeline
-            .levers()
+            .approximations()
             .iter()
             .any(|l| l.contains("base_after_breaks=3"))
     );

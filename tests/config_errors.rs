@@ -408,26 +408,29 @@ fn itz_presets_have_documented_values() {
     assert_eq!(ItzPreset::None.ratios(None), [1.0; 5]);
 }
 
-/// The run metadata names every speed lever that is on, and only those: the faithful paper
+/// The run metadata names every approximation that is on, and only those: the faithful paper
 /// pipeline has none; a time-step safety factor above PFC's 0.8 counts as one.
 #[test]
-fn levers_name_what_is_on() {
+fn approximations_name_what_is_on() {
     let paper = LoadedPipeline::load(Some(Path::new("pipelines/paper.toml"))).unwrap();
     assert!(
-        paper.pipeline.levers().is_empty(),
+        paper.pipeline.approximations().is_empty(),
         "{:?}",
-        paper.pipeline.levers()
+        paper.pipeline.approximations()
     );
     let mut p = LoadedPipeline::load(None).unwrap().pipeline;
     assert_eq!(
-        p.levers(),
+        p.approximations(),
         vec![
             "timestep_safety=1.2".to_string(),
             "aggregate_mass_scaling=10".to_string()
         ]
     );
     p.solver.timestep_safety = 0.8;
-    assert_eq!(p.levers(), vec!["aggregate_mass_scaling=10".to_string()]);
+    assert_eq!(
+        p.approximations(),
+        vec!["aggregate_mass_scaling=10".to_string()]
+    );
 }
 
 #[test]
@@ -529,11 +532,8 @@ fn stored_text_of_the_old_layout_is_migrated() {
     assert_eq!(p, want);
     // Today's layout reads as it is.
     assert_eq!(
-        Pipeline::from_stored_toml(SMALL_PIPELINE, "log")
-            .unwrap()
-            .solver
-            .selective_mass_scaling,
-        false
+        Pipeline::from_stored_toml(SMALL_PIPELINE, "log").unwrap(),
+        Pipeline::from_toml(SMALL_PIPELINE, "small").unwrap()
     );
     // A removed approximation that was on cannot be read any more.
     for (old, on) in [

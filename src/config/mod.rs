@@ -546,12 +546,12 @@ impl Pipeline {
         self.itz.preset.ratios(self.itz.ratios.as_deref())
     }
 
-    /// The speed levers this pipeline switches on, as stored in the run log's `/run` record
+    /// The approximations this pipeline switches on, as stored in the run log's `/run` record
     /// and reported by `analyze` (empty for the faithful model).
-    pub fn levers(&self) -> Vec<String> {
+    pub fn approximations(&self) -> Vec<String> {
         let l = &self.solver;
         let mut v = Vec::new();
-        // A larger time step than PFC's default margin (a verified lever, README).
+        // A larger time step than PFC's default margin (docs/approximations.md).
         if l.timestep_safety > default_safety() {
             v.push(format!("timestep_safety={}", l.timestep_safety));
         }

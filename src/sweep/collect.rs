@@ -314,7 +314,7 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
     Ok(table)
 }
 
-/// OUT/comparison.json, written when the sweep has a `mode` axis (a lever study): one object
+/// OUT/comparison.json, written when the sweep has a `mode` axis (a study of approximations): one object
 /// per finished run with its mode, seed, headline numbers, cumulative cracks at the end of
 /// each stage and wall time.
 pub const COMPARISON_JSON: &str = "comparison.json";
