@@ -28,7 +28,7 @@ use std::time::{Duration, Instant};
 pub enum EndReason {
     /// Post-peak stress fell below `stop_post_peak_fraction` of the peak.
     Failed,
-    /// Reached `loading.max_strain`.
+    /// Reached `experiment.max_strain`.
     MaxStrain,
     /// Ctrl-C / SIGTERM.
     Interrupted,
@@ -55,10 +55,8 @@ pub struct RunOutcome {
     /// Wall-clock seconds of the whole run, earlier segments of a resumed run included.
     pub wall_seconds: f64,
     pub timestep: f64,
-    /// Substeps of the aggregate particles per step (1 unless `loading.subcycle_aggregates`).
-    pub substeps: u32,
     /// Selective mass scaling: aggregate particles made heavier, and the mass added as a
-    /// fraction of the free aggregate particles' (`loading.selective_mass_substeps`).
+    /// fraction of the free aggregate particles' (`solver.selective_mass_scaling`).
     pub selective_mass: (usize, f64),
     pub peak_stress_mpa: f64,
     pub peak_strain: f64,
@@ -88,7 +86,6 @@ impl RunOutcome {
             steps: 0,
             wall_seconds: 0.0,
             timestep: engine.dt(),
-            substeps: engine.substeps(),
             selective_mass: engine.selective_mass(),
             peak_stress_mpa: 0.0,
             peak_strain: 0.0,
@@ -322,7 +319,7 @@ pub fn run(
     opts: &RunOptions,
 ) -> Result<RunOutcome> {
     let p = &lp.pipeline;
-    let load = &p.loading;
+    let load = &p.experiment;
     let started = Instant::now();
     let mut engine = Engine::new(specimen, p)?;
     let mut outcome = RunOutcome::new(&engine);
@@ -414,7 +411,7 @@ pub fn resume(
         started,
         prior_wall: saved_loop.wall_seconds,
     };
-    let mut progress = Progress::new(opts.quiet, p.loading.max_strain);
+    let mut progress = Progress::new(opts.quiet, p.experiment.max_strain);
     progress.println(&format!("resuming at step {step} (segment {segment})"));
     let ckp = Checkpointer::new(opts, lp, ck.identity, segment);
     loading(&mut engine, &mut st, outcome, &ctx, rec, &mut progress, ckp)
@@ -468,7 +465,7 @@ fn loading(
 ) -> Result<RunOutcome> {
     let specimen = ctx.specimen;
     let p = &ctx.lp.pipeline;
-    let load = &p.loading;
+    let load = &p.experiment;
     let recording = &p.recording;
     let opts = ctx.opts;
     let n = specimen.particles.len();
@@ -496,7 +493,7 @@ fn loading(
     let mut last_rate_step = engine.step_count();
     let mut steps_per_second = 0.0;
 
-    let adaptive = &load.adaptive;
+    let adaptive = &p.solver.adaptive_rate;
     let start_step = st.start_step;
     let h0 = st.h0;
     loop {

@@ -25,7 +25,7 @@ pub struct RunArgs {
     /// Override the pipeline's seed (the same as `--set seed=N`).
     #[arg(long, conflicts_with = "resume")]
     pub seed: Option<u64>,
-    /// Override a pipeline value, e.g. `--set loading.platen_velocity_m_s=0.01` (repeatable,
+    /// Override a pipeline value, e.g. `--set experiment.platen_velocity_m_s=0.01` (repeatable,
     /// applied in order; the log records the merged pipeline).
     #[arg(long = "set", value_name = "KEY=VALUE", conflicts_with = "resume")]
     pub set: Vec<String>,
@@ -75,12 +75,8 @@ fn report_run(o: &experiment::uniaxial::RunOutcome, quiet: bool) {
     if quiet {
         return;
     }
-    // Mass scaling and the specimen decide the substeps and the step; say what the run took.
-    let mut stepping = if o.substeps > 1 {
-        format!(", {} aggregate substeps", o.substeps)
-    } else {
-        String::new()
-    };
+    // Mass scaling and the specimen decide the step; say what the run took.
+    let mut stepping = String::new();
     let (scaled, added) = o.selective_mass;
     if scaled > 0 {
         stepping += &format!(
