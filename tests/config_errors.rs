@@ -59,21 +59,6 @@ fn every_shipped_pipeline_and_sweep_is_valid() {
     for f in &files {
         let name = f.file_name().unwrap().to_string_lossy().into_owned();
         let text = std::fs::read_to_string(f).unwrap();
-        let removed = [
-            "subcycle_aggregates",
-            "affine_aggregates",
-            "aggregate_shell_layers",
-        ];
-        if removed
-            .iter()
-            .any(|k| text.contains(&format!("\"loading.{k}\" = true")))
-        {
-            // A study of a removed approximation (left in its old layout): refused, naming an
-            // old key and where it went.
-            let e = itzdem::sweep::Sweep::load(f).unwrap_err().to_string();
-            assert!(e.contains("`loading."), "{}: {e}", f.display());
-            continue;
-        }
         if name.starts_with("sweep") || text.lines().any(|l| l.starts_with("[axes]")) {
             let s = itzdem::sweep::Sweep::load(f).unwrap_or_else(|e| panic!("{e}"));
             assert!(!s.runs.is_empty(), "{}: no runs", f.display());
