@@ -270,26 +270,39 @@ fn bench_json(steps: &str, extra: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-/// `itzdem bench --json` on the tiny specimen, with the default, the scalar AVX-512, the AVX2
-/// and the portable contact loop: all report the same state digest, and each says which build
-/// it ran.
+/// `itzdem bench --json` on the tiny specimen with every `--kernel`: all report the same
+/// state digest, and each names the build that ran (the one asked for, or the next narrower
+/// one of its kind where the CPU lacks it).
 #[test]
 fn bench_json_reports_the_same_state_with_every_kernel() {
-    let run = |extra: &[&str]| bench_json("40", extra);
-    let auto = run(&[]);
-    let avx512 = run(&["--avx512"]);
-    let avx2 = run(&["--avx2"]);
-    let portable = run(&["--portable"]);
-    assert_eq!(portable["kernel"], "portable");
-    assert!(["avx512-lanes", "avx2", "portable"].contains(&auto["kernel"].as_str().unwrap()));
-    assert!(["avx512", "avx2", "portable"].contains(&avx512["kernel"].as_str().unwrap()));
-    assert!(["avx2", "portable"].contains(&avx2["kernel"].as_str().unwrap()));
-    let digest = auto["state_digest"].as_str().unwrap();
+    let run = |kernel: &str| bench_json("40", &["--kernel", kernel]);
+    let portable = run("scalar-portable");
+    assert_eq!(portable["kernel"], "scalar-portable");
+    let digest = portable["state_digest"].as_str().unwrap();
     assert_eq!(digest.len(), 16);
-    assert_eq!(auto["state_digest"], portable["state_digest"]);
-    assert_eq!(avx512["state_digest"], portable["state_digest"]);
-    assert_eq!(avx2["state_digest"], portable["state_digest"]);
-    assert!(auto["particles"].as_u64().unwrap() > 1000);
+    assert!(portable["particles"].as_u64().unwrap() > 1000);
+    let ran: &[(&str, &[&str])] = &[
+        ("auto", &["lanes-avx512", "lanes-avx2", "scalar-portable"]),
+        (
+            "lanes-avx512",
+            &["lanes-avx512", "lanes-avx2", "lanes-portable"],
+        ),
+        ("lanes-avx2", &["lanes-avx2", "lanes-portable"]),
+        ("lanes-portable", &["lanes-portable"]),
+        (
+            "scalar-avx512",
+            &["scalar-avx512", "scalar-avx2", "scalar-portable"],
+        ),
+        ("scalar-avx2", &["scalar-avx2", "scalar-portable"]),
+    ];
+    for (kernel, builds) in ran {
+        let r = run(kernel);
+        let build = r["kernel"].as_str().unwrap();
+        assert!(builds.contains(&build), "--kernel {kernel} ran {build}");
+        assert_eq!(r["state_digest"], digest, "--kernel {kernel}");
+    }
+    let plain = bench_json("40", &[]);
+    assert_eq!(plain["kernel"], run("auto")["kernel"]);
 }
 
 #[test]
@@ -310,39 +323,40 @@ fn bench_compare_times_the_variants_on_one_run_with_the_same_state() {
         .map(|v| v["variant"].as_str().unwrap())
         .collect();
     let build = plain["kernel"].as_str().unwrap();
-    // The default, then the same and the other builds with the integration as its own pass;
-    // where the default is the AVX-512 lanes loop, the scalar AVX-512 loop (with and without
-    // prefetch) and the AVX2 build take turns too.
-    let expected: Vec<String> = if build == "avx512-lanes" {
-        [
-            "avx512-lanes",
-            "avx512-lanes-unfused",
-            "avx512-unfused",
-            "avx512-noprefetch-unfused",
-            "avx2-unfused",
-            "portable-unfused",
-        ]
-        .map(String::from)
-        .to_vec()
-    } else {
-        vec![
-            build.to_string(),
-            format!("{build}-unfused"),
-            format!("{build}-noprefetch-unfused"),
-            "portable-unfused".into(),
-        ]
+    // The default, then the same unfused with and without prefetch, then unfused every other
+    // build the CPU runs: lanes ones, then scalar ones.
+    let mut expected = vec![
+        build.to_string(),
+        format!("{build}-unfused"),
+        format!("{build}-noprefetch-unfused"),
+    ];
+    let others: &[&str] = match build {
+        "lanes-avx512" => &[
+            "lanes-avx2",
+            "lanes-portable",
+            "scalar-avx512",
+            "scalar-avx2",
+            "scalar-portable",
+        ],
+        "lanes-avx2" => &["lanes-portable", "scalar-avx2", "scalar-portable"],
+        _ => &["lanes-portable"],
     };
+    expected.extend(others.iter().map(|k| format!("{k}-unfused")));
     assert_eq!(labels, expected);
     // 130 steps in rounds of 20, turn by turn; the last round is 10 steps.
     let steps: Vec<u64> = variants
         .iter()
         .map(|v| v["steps"].as_u64().unwrap())
         .collect();
-    let want: &[u64] = if build == "avx512-lanes" {
-        &[30, 20, 20, 20, 20, 20]
-    } else {
-        &[40, 40, 30, 20]
-    };
+    let mut want = vec![0u64; variants.len()];
+    let mut left = 130;
+    for turn in (0..variants.len()).cycle() {
+        if left == 0 {
+            break;
+        }
+        want[turn] += left.min(20);
+        left -= left.min(20);
+    }
     assert_eq!(steps, want);
     for v in variants {
         assert!(v["ms_per_step"].as_f64().unwrap() > 0.0);

@@ -244,30 +244,32 @@ impl Default for Variant {
 }
 
 impl Variant {
-    /// The variants `itzdem bench --compare` alternates: the default, the same unfused, the
-    /// scalar AVX-512 loop (where the default is the lanes loop) with and without prefetch,
-    /// the AVX2 build (where the CPU has something wider) and the portable build, each with
-    /// prefetch; all but the first unfused, so that they time the loops alone.
+    /// The variants `itzdem bench --compare` alternates: the default, the same unfused and
+    /// unfused without prefetch, then unfused every other build this CPU runs as named
+    /// ([`Kernel::ALL`] order: the lanes builds, then the scalar ones); all but the first
+    /// unfused, so that they time the loops alone.
     pub fn comparison() -> Vec<Variant> {
         let unfused = |kernel, prefetch| Variant {
             kernel,
             prefetch,
             fuse: false,
         };
-        let mut v = vec![Variant::default(), unfused(Kernel::Auto, true)];
-        if Kernel::Avx512.isa() != Kernel::Auto.isa() {
-            v.push(unfused(Kernel::Avx512, true));
+        let auto = Kernel::Auto.build();
+        let mut v = vec![
+            Variant::default(),
+            unfused(Kernel::Auto, true),
+            unfused(Kernel::Auto, false),
+        ];
+        for k in Kernel::ALL[1..].iter().copied() {
+            if k.runs_here() && k != auto {
+                v.push(unfused(k, true));
+            }
         }
-        v.push(unfused(Kernel::Avx512, false));
-        if Kernel::Avx2.isa() != Kernel::Avx512.isa() {
-            v.push(unfused(Kernel::Avx2, true));
-        }
-        v.push(unfused(Kernel::Portable, true));
         v
     }
 
-    /// "avx512-lanes", "avx512-lanes-unfused", "avx512-unfused", "avx512-noprefetch-unfused",
-    /// "avx2-unfused", "portable-unfused", ...
+    /// The build that ran, then what differs from a run's: "lanes-avx2",
+    /// "lanes-avx2-unfused", "lanes-avx2-noprefetch-unfused", "scalar-portable-unfused", ...
     pub fn label(self) -> String {
         let mut s = self.kernel.resolved().to_string();
         if !self.prefetch {

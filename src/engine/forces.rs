@@ -17,7 +17,6 @@ use crate::contact::{self, BondGeometry, Increments};
 use crate::material::{ContactClass, ContactProps, N_CLASSES};
 use std::sync::atomic::Ordering;
 
-#[cfg(target_arch = "x86_64")]
 mod lanes;
 
 /// Read-only inputs of the contact phase.
@@ -37,7 +36,6 @@ struct Inputs<'a> {
     /// field (class and subcycle flag) indexes them without a bounds check.
     classes: &'a [ClassConsts; 16],
     /// The same per class as the lanes read them.
-    #[cfg(target_arch = "x86_64")]
     tables: &'a lanes::Tables,
     /// Per contact strength factor, empty without strength scatter.
     strength: &'a [f64],
@@ -53,8 +51,10 @@ struct Inputs<'a> {
     /// In a substep: how far back along its velocity each mortar particle is from where the
     /// step put it (s), `(m - k) dt / m` in substep k.
     back: f64,
-    /// Which build of [`chunk_body`] runs (the CPU has been checked).
+    /// Which build of [`chunk_body`] or [`lanes`] runs (the CPU has been checked).
     isa: Isa,
+    /// The pass over every contact runs in [`lanes`].
+    lanes: bool,
     /// Prefetch the j-side state of the contact [`PREFETCH_CONTACTS`] ahead.
     prefetch: bool,
 }
@@ -246,29 +246,19 @@ fn finish(inp: &Inputs, fin: &Finisher, q: usize, o: Outputs) {
 
 /// One particle chunk: all contacts whose i lies in it.
 fn chunk(inp: &Inputs, q: usize, o: Outputs) {
+    if inp.lanes && inp.sub.is_none() {
+        return lanes::chunk(inp, q, o);
+    }
     #[cfg(target_arch = "x86_64")]
     match inp.isa {
-        // SAFETY: `lanes::chunk` needs AVX-512 F and VL, and `Isa::Lanes` is chosen only after
-        // `is_x86_feature_detected!` returned true for both on this CPU (`Kernel::isa`).
-        // Measured reason: at full scale the contact phase takes about 40 % less time than in
-        // the scalar AVX-512 loop, the same bits (README, "The contact loop in lanes").
-        Isa::Lanes if inp.sub.is_none() => {
-            return unsafe {
-                if inp.strength.is_empty() {
-                    lanes::chunk::<false>(inp, q, o)
-                } else {
-                    lanes::chunk::<true>(inp, q, o)
-                }
-            };
-        }
-        // SAFETY: `chunk_avx512` needs AVX-512 F and VL, and `Isa::Avx512` and `Isa::Lanes`
-        // (whose subcycle substeps run here) are chosen only after `is_x86_feature_detected!`
-        // returned true for both on this CPU (`Kernel::isa`). Measured reason: its 16 extra vector registers keep the i-side
-        // values and the law's intermediates out of the stack (about 186 instead of 204
-        // instructions on the bonded path), and the contact phase takes 5-12 % less time than
-        // in the AVX2 build (`bench --compare`, 25k-259k particles, 1 and 2 threads; README,
-        // "The contact loop in AVX-512").
-        Isa::Avx512 | Isa::Lanes => return unsafe { chunk_avx512(inp, q, o) },
+        // SAFETY: `chunk_avx512` needs AVX-512 F and VL, and `Isa::Avx512` is chosen only
+        // after `is_x86_feature_detected!` returned true for both on this CPU (`Kernel::isa`).
+        // Measured reason: its 16 extra vector registers keep the i-side values and the law's
+        // intermediates out of the stack (about 186 instead of 204 instructions on the bonded
+        // path), and the contact phase takes 5-12 % less time than in the AVX2 build (`bench
+        // --compare`, 25k-259k particles, 1 and 2 threads; README, "The contact loop in
+        // AVX-512").
+        Isa::Avx512 => return unsafe { chunk_avx512(inp, q, o) },
         // SAFETY: `chunk_avx2` needs only AVX2, and `Isa::Avx2` is chosen only after
         // `is_x86_feature_detected!("avx2")` returned true on this CPU. Measured reason for
         // the unsafe: in AVX2 (three-operand) encoding the contact loop runs 21 % fewer
@@ -677,7 +667,6 @@ impl Engine {
                 dt: if subcycled { self.sub_dt } else { self.dt },
             }
         });
-        #[cfg(target_arch = "x86_64")]
         let tables = lanes::Tables::of(&classes);
         let inp = Inputs {
             x,
@@ -690,7 +679,6 @@ impl Engine {
             pairs: &self.pairs,
             cross_start: &self.cross_start,
             classes: &classes,
-            #[cfg(target_arch = "x86_64")]
             tables: &tables,
             strength: &self.contact_strength,
             g0: &self.g0,
@@ -699,6 +687,7 @@ impl Engine {
             kind: &self.kind,
             back: substep.map_or(0.0, |k| (self.substeps - k) as f64 * self.sub_dt),
             isa: self.kernel.isa(),
+            lanes: self.kernel.lanes(),
             prefetch: self.prefetch,
         };
         // A substep visits only the chunks with subcycled contacts; the others' break lists

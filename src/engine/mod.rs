@@ -286,24 +286,30 @@ pub struct Engine {
 
 /// Which machine code the contact loop and the integration run. Every build computes the same
 /// operations in the same order and none may fuse a multiply and an add (Rust never contracts
-/// them), so they give bit-identical results (`tests/verification/determinism.rs`); the AVX2
-/// and AVX-512 ones only encode them in fewer instructions (three-operand forms; AVX-512 adds
-/// 16 more vector registers, so the contact loop keeps its values out of the stack), the
-/// default on an AVX-512 CPU runs the contact law on eight contacts per vector
-/// (`forces::lanes`), and the integration runs four particles per vector in AVX2 under all.
+/// them), so they give bit-identical results (`tests/verification/determinism.rs`). A `lanes`
+/// build runs the contact law on several contacts per vector (`forces::lanes`: eight in
+/// AVX-512, four in AVX2, plain arrays in the portable one), a `scalar` build the scalar loop
+/// (`forces::contact_pair`) in the encoding named; the integration runs four particles per
+/// vector in AVX2 under every build with AVX2 or wider. A build the CPU lacks runs as the
+/// next narrower one of its kind (see [`Kernel::resolved`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Kernel {
-    /// The widest build the CPU has (checked at run time): the AVX-512 lanes loop, AVX2 or
-    /// portable.
+    /// The fastest build the CPU has (checked at run time): `lanes-avx512` where it has
+    /// AVX-512 F and VL, else `lanes-avx2` where it has AVX2, else `scalar-portable`.
     #[default]
     Auto,
-    /// The scalar contact loop in AVX-512 encoding where the CPU has it (else as `Avx2`), for
-    /// comparing.
-    Avx512,
-    /// The AVX2 build where the CPU has AVX2 (portable elsewhere), for comparing.
-    Avx2,
-    /// The baseline x86-64 (SSE2) build, for comparing.
-    Portable,
+    /// The lanes loop in AVX-512, eight contacts per vector.
+    LanesAvx512,
+    /// The lanes loop in AVX2, four contacts per vector.
+    LanesAvx2,
+    /// The lanes loop on plain arrays (any target).
+    LanesPortable,
+    /// The scalar loop in AVX-512 encoding (32 vector registers).
+    ScalarAvx512,
+    /// The scalar loop in AVX2 encoding.
+    ScalarAvx2,
+    /// The scalar loop in the baseline encoding (SSE2 on x86-64).
+    ScalarPortable,
 }
 
 /// The instruction set a [`Kernel`] choice runs on this CPU.
@@ -312,30 +318,103 @@ pub(crate) enum Isa {
     Portable,
     Avx2,
     Avx512,
-    /// The contact loop eight contacts per vector (`forces::lanes`), the rest as `Avx512`.
-    Lanes,
 }
 
 impl Kernel {
-    /// The build this choice runs on this CPU.
-    pub(crate) fn isa(self) -> Isa {
-        let (avx512, avx2) = forces::isa_available();
+    /// Every choice, `auto` first.
+    pub const ALL: [Kernel; 7] = [
+        Kernel::Auto,
+        Kernel::LanesAvx512,
+        Kernel::LanesAvx2,
+        Kernel::LanesPortable,
+        Kernel::ScalarAvx512,
+        Kernel::ScalarAvx2,
+        Kernel::ScalarPortable,
+    ];
+
+    /// The choice's name, as `--kernel` takes it.
+    pub fn name(self) -> &'static str {
         match self {
-            Kernel::Auto if avx512 => Isa::Lanes,
-            Kernel::Avx512 if avx512 => Isa::Avx512,
-            Kernel::Auto | Kernel::Avx512 | Kernel::Avx2 if avx2 => Isa::Avx2,
+            Kernel::Auto => "auto",
+            Kernel::LanesAvx512 => "lanes-avx512",
+            Kernel::LanesAvx2 => "lanes-avx2",
+            Kernel::LanesPortable => "lanes-portable",
+            Kernel::ScalarAvx512 => "scalar-avx512",
+            Kernel::ScalarAvx2 => "scalar-avx2",
+            Kernel::ScalarPortable => "scalar-portable",
+        }
+    }
+
+    /// The build that runs on this CPU for this choice (never `Auto`): the one named where
+    /// the CPU has its instructions, else the next narrower one of its kind.
+    pub fn build(self) -> Kernel {
+        let (avx512, avx2) = forces::isa_available();
+        let isa = match self {
+            Kernel::Auto | Kernel::LanesAvx512 | Kernel::ScalarAvx512 if avx512 => Isa::Avx512,
+            Kernel::LanesPortable | Kernel::ScalarPortable => Isa::Portable,
+            _ if avx2 => Isa::Avx2,
+            _ => Isa::Portable,
+        };
+        let lanes = match self {
+            Kernel::Auto => isa != Isa::Portable,
+            Kernel::LanesAvx512 | Kernel::LanesAvx2 | Kernel::LanesPortable => true,
+            _ => false,
+        };
+        match (isa, lanes) {
+            (Isa::Avx512, true) => Kernel::LanesAvx512,
+            (Isa::Avx2, true) => Kernel::LanesAvx2,
+            (Isa::Portable, true) => Kernel::LanesPortable,
+            (Isa::Avx512, false) => Kernel::ScalarAvx512,
+            (Isa::Avx2, false) => Kernel::ScalarAvx2,
+            (Isa::Portable, false) => Kernel::ScalarPortable,
+        }
+    }
+
+    /// Whether this CPU runs this choice as named (`Auto` always).
+    pub fn runs_here(self) -> bool {
+        self == Kernel::Auto || self.build() == self
+    }
+
+    /// The instruction set the build runs on this CPU.
+    pub(crate) fn isa(self) -> Isa {
+        match self.build() {
+            Kernel::LanesAvx512 | Kernel::ScalarAvx512 => Isa::Avx512,
+            Kernel::LanesAvx2 | Kernel::ScalarAvx2 => Isa::Avx2,
             _ => Isa::Portable,
         }
     }
 
-    /// The build this choice runs on this CPU: "avx512", "avx2" or "portable".
+    /// Whether the build runs the lanes loop (`forces::lanes`).
+    pub(crate) fn lanes(self) -> bool {
+        matches!(
+            self.build(),
+            Kernel::LanesAvx512 | Kernel::LanesAvx2 | Kernel::LanesPortable
+        )
+    }
+
+    /// The name of the build that runs on this CPU, e.g. "lanes-avx2".
     pub fn resolved(self) -> &'static str {
-        match self.isa() {
-            Isa::Lanes => "avx512-lanes",
-            Isa::Avx512 => "avx512",
-            Isa::Avx2 => "avx2",
-            Isa::Portable => "portable",
-        }
+        self.build().name()
+    }
+}
+
+impl std::str::FromStr for Kernel {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Kernel, String> {
+        Kernel::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Kernel::ALL.iter().map(|k| k.name()).collect();
+                format!("unknown kernel {s:?}: one of {}", names.join(", "))
+            })
+    }
+}
+
+impl std::fmt::Display for Kernel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 

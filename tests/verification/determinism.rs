@@ -2,7 +2,8 @@
 //! give bitwise-identical particle state, bond states and break events on 1 and 2 threads,
 //! with deformable, rigid, affine and subcycled aggregates, affine cores in subcycled shells,
 //! and with scattered bond strengths; and the same
-//! with the portable and the AVX2 build of the contact loop and the integration.
+//! with every build of the contact loop and the integration (the lanes builds, also fused
+//! and unfused on 1, 2 and 4 threads).
 use crate::common::pipeline;
 use itzdem::config::ItzPreset;
 use itzdem::engine::{BreakEvent, Engine, Kernel, bench::bench_specimen};
@@ -157,46 +158,58 @@ fn one_and_two_threads_are_bitwise_identical_with_strength_scatter() {
 }
 
 #[test]
-fn portable_avx2_and_avx512_builds_are_bitwise_identical() {
-    // On a CPU without AVX2 (or AVX-512) the runs take the narrower build (nothing to compare
-    // there); CI's machines have AVX2, and the resolved names say which builds ran.
-    println!(
-        "Kernel::Auto runs the {} build, Kernel::Avx2 the {} build",
-        Kernel::Auto.resolved(),
-        Kernel::Avx2.resolved()
-    );
-    let portable = run_with(2, Aggregates::None, 0.3, Kernel::Portable);
+fn every_build_is_bitwise_identical() {
+    // Every build against the portable scalar loop. On a CPU without AVX2 (or AVX-512) those
+    // builds run as the next narrower one of their kind; the resolved names say which ran.
+    let portable = run_with(2, Aggregates::None, 0.3, Kernel::ScalarPortable);
     assert!(
         portable.2.len() > 10,
         "bonds must break: {} breaks",
         portable.2.len()
     );
-    for kernel in [Kernel::Auto, Kernel::Avx512, Kernel::Avx2] {
+    for kernel in Kernel::ALL {
+        println!("{kernel} runs the {} build", kernel.resolved());
         let other = run_with(2, Aggregates::None, 0.3, kernel);
-        assert!(other.0 == portable.0, "{kernel:?}: particle state differs");
-        assert_eq!(other.1, portable.1, "{kernel:?}: bond states differ");
-        assert_eq!(other.2, portable.2, "{kernel:?}: break events differ");
+        assert!(other.0 == portable.0, "{kernel}: particle state differs");
+        assert_eq!(other.1, portable.1, "{kernel}: bond states differ");
+        assert_eq!(other.2, portable.2, "{kernel}: break events differ");
     }
 }
 
+/// The lanes builds this CPU runs as named (`lanes-portable` everywhere, `lanes-avx2` and
+/// `lanes-avx512` where the CPU has them).
+fn lanes_builds() -> Vec<Kernel> {
+    let v: Vec<Kernel> = [
+        Kernel::LanesAvx512,
+        Kernel::LanesAvx2,
+        Kernel::LanesPortable,
+    ]
+    .into_iter()
+    .filter(|k| k.runs_here())
+    .collect();
+    println!("lanes builds run here: {v:?}");
+    v
+}
+
 #[test]
-fn lanes_loop_matches_the_portable_build_without_scatter_and_with_rigid_or_subcycled_aggregates() {
-    // The default build's contact loop (eight contacts per vector where the CPU has AVX-512)
-    // against the portable scalar loop: uniform strengths (no per-bond factor read), rigid
-    // aggregates (their bodies' contacts go through the same loop) and subcycled ones (the
-    // substeps take the scalar loop, the full pass the lanes).
+fn lanes_loops_match_the_portable_build_without_scatter_and_with_rigid_or_subcycled_aggregates() {
+    // Every lanes build's contact loop against the portable scalar loop: uniform strengths
+    // (no per-bond factor read), rigid aggregates (their bodies' contacts go through the same
+    // loop) and subcycled ones (the substeps take the scalar loop, the full pass the lanes).
     println!("Kernel::Auto runs the {} build", Kernel::Auto.resolved());
     for agg in [Aggregates::None, Aggregates::Rigid, Aggregates::Subcycled] {
-        let portable = run_with(2, agg, 0.0, Kernel::Portable);
-        let auto = run_with(2, agg, 0.0, Kernel::Auto);
+        let portable = run_with(2, agg, 0.0, Kernel::ScalarPortable);
         assert!(
             portable.2.len() > 10,
             "bonds must break: {}",
             portable.2.len()
         );
-        assert!(auto.0 == portable.0, "particle state differs");
-        assert_eq!(auto.1, portable.1, "bond states differ");
-        assert_eq!(auto.2, portable.2, "break events differ");
+        for kernel in lanes_builds() {
+            let lanes = run_with(2, agg, 0.0, kernel);
+            assert!(lanes.0 == portable.0, "{kernel}: particle state differs");
+            assert_eq!(lanes.1, portable.1, "{kernel}: bond states differ");
+            assert_eq!(lanes.2, portable.2, "{kernel}: break events differ");
+        }
     }
 }
 
@@ -204,10 +217,13 @@ fn lanes_loop_matches_the_portable_build_without_scatter_and_with_rigid_or_subcy
 fn the_fused_pass_matches_the_separate_integration_on_any_thread_count() {
     // Each chunk's particles advanced right after its contacts, those that an earlier chunk
     // reads once it is done (4 threads on the specimen's 5 chunks make the schedule vary
-    // most), against the integration as its own pass; the portable build runs the scalar
-    // loop, the default one the lanes where the CPU has AVX-512. The break events' positions
-    // are taken before the chunk's particles move.
-    for kernel in [Kernel::Auto, Kernel::Portable] {
+    // most), against the integration as its own pass, in the default build, every lanes
+    // build and the portable scalar loop. The break events' positions are taken before the
+    // chunk's particles move.
+    let mut kernels = vec![Kernel::Auto, Kernel::ScalarPortable];
+    kernels.extend(lanes_builds());
+    let mut reference = None;
+    for kernel in kernels {
         let separate = run_opts(1, Aggregates::None, 0.3, kernel, false);
         assert!(
             separate.2.len() > 10,
@@ -218,16 +234,18 @@ fn the_fused_pass_matches_the_separate_integration_on_any_thread_count() {
             let fused = run_opts(threads, Aggregates::None, 0.3, kernel, true);
             assert!(
                 fused.0 == separate.0,
-                "{kernel:?}, {threads} threads: state differs"
+                "{kernel}, {threads} threads: state differs"
             );
             assert_eq!(
                 fused.1, separate.1,
-                "{kernel:?}, {threads} threads: bond states"
+                "{kernel}, {threads} threads: bond states"
             );
             assert_eq!(
                 fused.2, separate.2,
-                "{kernel:?}, {threads} threads: break events"
+                "{kernel}, {threads} threads: break events"
             );
         }
+        let reference = reference.get_or_insert_with(|| separate.clone());
+        assert!(separate == *reference, "{kernel}: differs from auto");
     }
 }

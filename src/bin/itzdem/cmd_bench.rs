@@ -28,18 +28,13 @@ pub struct BenchArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Run the portable (SSE2) build of the contact loop and the integration instead of the
-    /// widest one the CPU has (AVX-512 lanes, AVX-512 or AVX2); the results are the same bit
-    /// for bit (compare `state_digest`).
-    #[arg(long)]
-    pub portable: bool,
-    /// Run the AVX2 build (where the CPU has AVX2) instead of a wider one; the same bits.
-    #[arg(long, conflicts_with = "portable")]
-    pub avx2: bool,
-    /// Run the scalar contact loop in AVX-512 encoding instead of the eight-contact lanes
-    /// (where the CPU has AVX-512); the same bits.
-    #[arg(long, conflicts_with_all = ["portable", "avx2"])]
-    pub avx512: bool,
+    /// The build of the contact loop and the integration: auto (the fastest the CPU has:
+    /// lanes-avx512, else lanes-avx2, else scalar-portable), lanes-avx512, lanes-avx2,
+    /// lanes-portable, scalar-avx512, scalar-avx2 or scalar-portable. A build the CPU lacks
+    /// runs as the next narrower one of its kind; the report names the one that ran. The
+    /// results are the same bit for bit (compare `state_digest`).
+    #[arg(long, default_value = "auto", value_parser = parse_kernel)]
+    pub kernel: Kernel,
     /// Do not prefetch the j-side particle state and the histories in the contact loop (same
     /// results, to time what the prefetch gives).
     #[arg(long)]
@@ -48,12 +43,15 @@ pub struct BenchArgs {
     /// contact pass (same results, to time what the fusion gives).
     #[arg(long)]
     pub no_fuse: bool,
-    /// Time the default step, the same with the integration as its own pass, and, unfused, the
-    /// scalar AVX-512 loop with and without prefetch (where the default is the lanes loop),
-    /// the AVX2 build (where the CPU has something wider) and the portable build on one run,
+    /// Time the default step, the same with the integration as its own pass and without
+    /// prefetch, and, unfused, every other build the CPU runs (lanes and scalar) on one run,
     /// taking turns every 20 steps, so the machine's drift hits all alike.
-    #[arg(long, conflicts_with_all = ["portable", "avx2", "avx512", "no_prefetch", "no_fuse"])]
+    #[arg(long, conflicts_with_all = ["kernel", "no_prefetch", "no_fuse"])]
     pub compare: bool,
+}
+
+fn parse_kernel(s: &str) -> Result<Kernel, String> {
+    s.parse()
 }
 
 /// Runs the benchmark and prints the report.
@@ -81,15 +79,7 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
         Variant::comparison()
     } else {
         vec![Variant {
-            kernel: if a.portable {
-                Kernel::Portable
-            } else if a.avx2 {
-                Kernel::Avx2
-            } else if a.avx512 {
-                Kernel::Avx512
-            } else {
-                Kernel::Auto
-            },
+            kernel: a.kernel,
             prefetch: !a.no_prefetch,
             fuse: !a.no_fuse,
         }]
@@ -176,7 +166,7 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             println!("variants, taking turns every {ROUND_STEPS} steps on this run:");
             for t in &r.variants {
                 println!(
-                    "  {:<18} {:>5} steps  {:.3} ms/step  contacts {:.3} ms/step",
+                    "  {:<30} {:>5} steps  {:.3} ms/step  contacts {:.3} ms/step",
                     t.variant.label(),
                     t.steps,
                     t.ms_per_step,

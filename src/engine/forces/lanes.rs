@@ -1,28 +1,38 @@
-//! The contact loop eight contacts at a time, in AVX-512 lanes: the law of
-//! [`super::contact_pair`] on a batch of eight consecutive contacts of a chunk (whatever their
+//! The contact loop several contacts at a time, in vector lanes: the law of
+//! [`super::contact_pair`] on a batch of `N` consecutive contacts of a chunk (whatever their
 //! particle i), then the sums in contact order in scalar code, exactly as the scalar loop adds
-//! them. Every lane computes the same IEEE operations in the same order as the scalar code,
-//! with no multiply-add fused, and the sums are the scalar loop's, so the state is the same bit
-//! for bit (`tests/verification/determinism.rs`). Lanes of open contacts are worked out and
-//! then masked away, as are the rare breaks, which are recorded from the lanes' values by the
-//! scalar code.
+//! them. One source, generic over the vector width ([`Simd`]), instantiated by thin shells per
+//! instruction set: [`avx512`] (8 contacts per vector), [`avx2`] (4) and [`portable`] (plain
+//! arrays, any target). Every lane computes the same IEEE operations in the same order as the
+//! scalar code, with no multiply-add fused, and the sums are the scalar loop's, so the state is
+//! the same bit for bit (`tests.rs` here, contact by contact; `tests/verification/determinism.rs`,
+//! whole steps). Lanes of open contacts are worked out and then masked away, as are the rare
+//! breaks, which are recorded from the lanes' values by the scalar code.
 //!
 //! Only the pass over every contact runs here (not a subcycle substep's).
-use std::arch::x86_64::*;
 use std::mem::{offset_of, size_of};
 
 use super::{ClassConsts, Inputs, Outputs};
 use crate::contact::{self, BondForces, BondGeometry, Failure, FailureMode};
 use crate::engine::{
-    History, J_BONDED, J_CLASS_SHIFT, J_INDEX, PARTICLE_CHUNK, RawBreak, THICKNESS,
+    History, Isa, J_BONDED, J_CLASS_SHIFT, J_INDEX, PARTICLE_CHUNK, RawBreak, THICKNESS,
 };
 
-const LANES: usize = 8;
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+mod portable;
+#[cfg(test)]
+mod tests;
+
+/// The widest batch (AVX-512).
+const MAX_LANES: usize = 8;
 
 /// How many contacts ahead the loop asks for the histories.
 const HIST_AHEAD: usize = 64;
 
-// The histories are read and written as whole vectors of f64: eight of them are four.
+// The histories are read and written as whole vectors of f64, four per history.
 const _: () = assert!(
     size_of::<History>() == 32
         && offset_of!(History, fs) == 0
@@ -32,47 +42,132 @@ const _: () = assert!(
     "the lanes read the history as fs, bond fn, fs, m"
 );
 
-/// History vectors to field vectors: field f of history k is element 4k + f of the four
-/// vectors (two histories each). A two-vector permute of vectors 0-1 with these indices
-/// gives histories 0-3 in lanes 0-3, one of vectors 2-3 histories 4-7 in lanes 4-7.
-const TO_FIELD: [[i64; 8]; 4] = {
-    let mut t = [[0; 8]; 4];
-    let mut f = 0;
-    while f < 4 {
-        let mut l = 0;
-        while l < 8 {
-            t[f][l] = (4 * (l % 4) + f) as i64;
-            l += 1;
-        }
-        f += 1;
-    }
-    t
-};
+/// The vector operations of the lanes loop on `N` lanes of f64. A value of an implementing
+/// type is a token: it exists only where the CPU runs its instructions (its constructor
+/// checks), so the operations are safe to call; those that touch memory are `unsafe` and
+/// state what they read or write. Each arithmetic operation is the one IEEE operation of its
+/// name on every lane (no fused multiply-add), so a lane gives the scalar code's bits.
+///
+/// A mask's lanes past the batch's valid ones may be set or not; the loop only reads the
+/// valid lanes.
+pub(super) trait Simd: Copy {
+    /// Lanes per vector (at most [`MAX_LANES`]).
+    const N: usize;
+    /// `N` f64.
+    type F: Copy;
+    /// A mask of `N` lanes.
+    type M: Copy;
+    /// `N` u32 (particle indices, j words).
+    type U: Copy;
+    /// The class field of each lane, as [`Simd::table`] reads it.
+    type C: Copy;
+    /// Lane indices into a window of `N` consecutive f64 ([`Simd::window`]).
+    type R: Copy;
 
-/// Field vectors back to history vectors: lane e of history vector r is field e % 4 of
-/// history 2r + e / 4. A two-vector permute of fields 0-1 with these indices gives the lanes
-/// of fields 0 and 1, one of fields 2-3 those of fields 2 and 3 (lanes [`HIGH_FIELDS`]).
-const TO_HISTORY: [[i64; 8]; 4] = {
-    let mut t = [[0; 8]; 4];
-    let mut r = 0;
-    while r < 4 {
-        let mut e = 0;
-        while e < 8 {
-            t[r][e] = (8 * (e % 2) + 2 * r + e / 4) as i64;
-            e += 1;
-        }
-        r += 1;
-    }
-    t
-};
+    fn splat(self, v: f64) -> Self::F;
+    fn add(self, a: Self::F, b: Self::F) -> Self::F;
+    fn sub(self, a: Self::F, b: Self::F) -> Self::F;
+    fn mul(self, a: Self::F, b: Self::F) -> Self::F;
+    fn div(self, a: Self::F, b: Self::F) -> Self::F;
+    fn sqrt(self, a: Self::F) -> Self::F;
+    /// `|a|` (the sign bit cleared).
+    fn abs(self, a: Self::F) -> Self::F;
+    /// `-a` (the sign bit flipped).
+    fn neg(self, a: Self::F) -> Self::F;
+    /// `mag.copysign(sign)`.
+    fn copysign(self, mag: Self::F, sign: Self::F) -> Self::F;
+    /// `a >= b` (false where either is NaN).
+    fn ge(self, a: Self::F, b: Self::F) -> Self::M;
+    /// `a > b` (false where either is NaN).
+    fn gt(self, a: Self::F, b: Self::F) -> Self::M;
+    /// `a < b` (false where either is NaN).
+    fn lt(self, a: Self::F, b: Self::F) -> Self::M;
+    /// `b` where `m`, else `a`.
+    fn select(self, m: Self::M, a: Self::F, b: Self::F) -> Self::F;
+    /// `a` where `m`, else `+0.0`.
+    fn zero_unless(self, m: Self::M, a: Self::F) -> Self::F;
+    /// `a + b` where `m`, else `a`.
+    fn add_where(self, m: Self::M, a: Self::F, b: Self::F) -> Self::F;
 
-/// The lanes of a history vector that hold fields 2 and 3.
-const HIGH_FIELDS: __mmask8 = 0b1100_1100;
+    /// Lanes `0..n`.
+    fn prefix(self, n: usize) -> Self::M;
+    fn and(self, a: Self::M, b: Self::M) -> Self::M;
+    fn or(self, a: Self::M, b: Self::M) -> Self::M;
+    /// `a & !b`.
+    fn and_not(self, a: Self::M, b: Self::M) -> Self::M;
+    fn not(self, a: Self::M) -> Self::M;
+    /// Bit l set where lane l is.
+    fn bits(self, m: Self::M) -> u32;
+
+    /// `p[0..n]` (the rest 0).
+    ///
+    /// # Safety
+    /// `p[0..n]` is readable, `n <= N`.
+    unsafe fn load_words(self, p: *const u32, n: usize) -> Self::U;
+    /// The first index of each of the pairs `p[0..n]` (the rest 0).
+    ///
+    /// # Safety
+    /// `p[0..n]` is readable, `n <= N`.
+    unsafe fn load_first(self, p: *const [u32; 2], n: usize) -> Self::U;
+    /// Each lane's `word & J_INDEX`.
+    fn j_index(self, words: Self::U) -> Self::U;
+    /// Each lane's 4-bit class field.
+    fn class(self, words: Self::U) -> Self::C;
+    /// The lanes of `valid` whose word has the bond flag.
+    fn bonded(self, valid: Self::M, words: Self::U) -> Self::M;
+    /// Whether any of lanes `0..n` of `a` or `b` is `>= bound` (unsigned).
+    fn any_at_least(self, n: usize, a: Self::U, b: Self::U, bound: u32) -> bool;
+    /// `t[c]` for each lane's class `c`.
+    fn table(self, t: &[f64; 16], cls: Self::C) -> Self::F;
+    /// `a[idx]` in lanes `0..n` (the rest 0).
+    ///
+    /// # Safety
+    /// `a[idx[l]]` is readable for each `l < n`, `n <= N`.
+    unsafe fn gather(self, a: *const f64, idx: Self::U, n: usize) -> Self::F;
+    /// The window indices `idx - first` (wrapping).
+    fn rel(self, idx: Self::U, first: u32) -> Self::R;
+    /// `a[rel % N]` of each lane from the window `a[0..N]`.
+    ///
+    /// # Safety
+    /// `a[0..N]` is readable.
+    unsafe fn window(self, a: *const f64, rel: Self::R) -> Self::F;
+    /// `p[0..n]` in lanes `0..n`, `or` in the others.
+    ///
+    /// # Safety
+    /// `p[0..n]` is readable, `n <= N`.
+    unsafe fn load_or(self, p: *const f64, n: usize, or: Self::F) -> Self::F;
+    /// Histories `p[0..n]` as four field vectors (fs, bond fn, fs, m; the other lanes 0).
+    ///
+    /// # Safety
+    /// `p[0..n]` is readable, `n <= N`.
+    unsafe fn load_hist(self, p: *const History, n: usize) -> [Self::F; 4];
+    /// Lanes `0..n` of the four field vectors to histories `p[0..n]`.
+    ///
+    /// # Safety
+    /// `p[0..n]` is writable, `n <= N`.
+    unsafe fn store_hist(self, p: *mut History, n: usize, f: [Self::F; 4]);
+    /// The lanes to `out[0..N]`.
+    fn store(self, v: Self::F, out: &mut [f64; MAX_LANES]);
+    /// The lanes to `out[0..N]`.
+    fn store_u(self, v: Self::U, out: &mut [u32; MAX_LANES]);
+}
+
+/// The lanes loop of chunk `q`, in the build of `inp.isa` (the CPU has been checked, and each
+/// shell checks again).
+pub(super) fn chunk(inp: &Inputs, q: usize, o: Outputs) {
+    match inp.isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => avx512::chunk(inp, q, o),
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => avx2::chunk(inp, q, o),
+        _ => portable::chunk(inp, q, o),
+    }
+}
 
 /// The class constants the lanes read, one 16-entry table per constant (indexed by the 4-bit
-/// class field of the j word, as [`Inputs::classes`]), each a pair of vectors for a two-table
-/// permute. The products the scalar code forms first are formed here once per class, the same
-/// operations in the same order: `2 E* t` and `3 beta`.
+/// class field of the j word, as [`Inputs::classes`]). The products the scalar code forms
+/// first are formed here once per class, the same operations in the same order: `2 E* t` and
+/// `3 beta`.
 pub(super) struct Tables {
     /// `2 E* t` of the linear normal stiffness.
     k2: [f64; 16],
@@ -121,32 +216,51 @@ struct Sums<'a> {
 
 /// Per-lane results of a batch that the sums read.
 struct BatchOut {
-    fxj: [f64; LANES],
-    fyj: [f64; LANES],
-    tj: [f64; LANES],
+    fxj: [f64; MAX_LANES],
+    fyj: [f64; MAX_LANES],
+    tj: [f64; MAX_LANES],
     /// The torque added to i (`-0.0` for an open contact, which adds nothing).
-    ti: [f64; LANES],
-    j: [u32; LANES],
-    i: [u32; LANES],
+    ti: [f64; MAX_LANES],
+    j: [u32; MAX_LANES],
+    i: [u32; MAX_LANES],
 }
 
-/// Every contact of chunk `q` (the pass over every contact), eight at a time.
-///
-/// # Safety
-/// The CPU must have AVX-512 F and VL (checked by the caller, `Kernel::isa`).
-#[target_feature(enable = "avx2,avx512f,avx512vl")]
-pub(super) unsafe fn chunk<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outputs) {
+/// Asks the cache for the line at `p` (a hint: it never faults, whatever the address).
+#[inline(always)]
+fn prefetch(p: *const u8) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        // SAFETY: a prefetch reads nothing into the program and never faults; SSE is part of
+        // baseline x86-64.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p as *const i8) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
+}
+
+/// Every contact of chunk `q` (the pass over every contact), `S::N` at a time. Inlined into
+/// each shell's `target_feature` function, whose instructions its operations then take.
+#[inline(always)]
+pub(super) fn chunk_with<S: Simd, const SCATTER: bool>(s: S, inp: &Inputs, q: usize, o: Outputs) {
     let breaks = &mut o.breaks[0];
     breaks.clear();
     let p0 = q * PARTICLE_CHUNK;
     let p1 = (p0 + PARTICLE_CHUNK).min(inp.n);
     let c0 = inp.contact_start[p0] as usize;
     let nc = inp.contact_start[p1] as usize - c0;
+    let n = inp.n;
+    // What the batches' loads and gathers rely on: every contact of the chunk lies in its
+    // slices, every particle array is n long.
     assert!(
         nc <= o.cj.len()
             && nc <= o.hist.len()
+            && c0 + nc <= inp.pairs.len()
             && c0 + nc <= inp.g0.len()
             && (!SCATTER || c0 + nc <= inp.strength.len())
+            && [inp.x, inp.y, inp.vx, inp.vy, inp.w, inp.r]
+                .iter()
+                .all(|a| a.len() == n)
     );
     let mut sums = Sums {
         p0,
@@ -157,39 +271,23 @@ pub(super) unsafe fn chunk<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outpu
     let (cj, hist) = (&o.cj[..nc], &mut o.hist[..nc]);
     let pairs = &inp.pairs[c0..c0 + nc];
     let mut k0 = 0;
-    while k0 + LANES <= nc {
+    while k0 + S::N <= nc {
         if inp.prefetch {
-            let ahead = (k0 + super::PREFETCH_CONTACTS).min(nc - LANES);
-            for w in &cj[ahead..ahead + LANES] {
+            let ahead = (k0 + super::PREFETCH_CONTACTS).min(nc - S::N);
+            for w in &cj[ahead..ahead + S::N] {
                 super::prefetch_j_side(inp, (w & J_INDEX) as usize);
             }
-            // The histories HIST_AHEAD contacts on: 4 lines for 8 of them. A prefetch never
-            // faults, whatever the address.
-            let h = hist.as_ptr().wrapping_add(k0 + HIST_AHEAD) as *const i8;
-            for line in 0..4 {
-                _mm_prefetch::<_MM_HINT_T0>(h.wrapping_add(64 * line));
+            // The histories HIST_AHEAD contacts on, 32 bytes each.
+            let h = hist.as_ptr().wrapping_add(k0 + HIST_AHEAD) as *const u8;
+            for line in 0..(32 * S::N).div_ceil(64) {
+                prefetch(h.wrapping_add(64 * line));
             }
         }
-        // SAFETY: AVX-512 F and VL per this function's contract; contacts k0..k0+8 lie in
-        // the chunk's slices.
-        unsafe { batch::<SCATTER>(inp, cj, hist, pairs, c0, k0, 0xff, &mut sums, breaks) };
-        k0 += LANES;
+        batch::<S, SCATTER>(s, inp, cj, hist, pairs, c0, k0, S::N, &mut sums, breaks);
+        k0 += S::N;
     }
     if k0 < nc {
-        // SAFETY: as above; the lanes past the chunk's last contact are masked off.
-        unsafe {
-            batch::<SCATTER>(
-                inp,
-                cj,
-                hist,
-                pairs,
-                c0,
-                k0,
-                (1u8 << (nc - k0)) - 1,
-                &mut sums,
-                breaks,
-            )
-        };
+        batch::<S, SCATTER>(s, inp, cj, hist, pairs, c0, k0, nc - k0, &mut sums, breaks);
     }
     for (li, [fx, fy, tq]) in sums.acc[..p1 - p0].iter().enumerate() {
         o.fx[li] = *fx;
@@ -202,338 +300,261 @@ pub(super) unsafe fn chunk<const SCATTER: bool>(inp: &Inputs, q: usize, o: Outpu
     }
 }
 
-// Macros rather than helper functions or closures, so that every intrinsic is expanded inside
-// the `target_feature` function that calls it.
-
-/// `a` with its sign flipped (exact, as the scalar negation).
-macro_rules! neg {
-    ($a:expr) => {
-        _mm512_castsi512_pd(_mm512_xor_si512(
-            _mm512_castpd_si512($a),
-            _mm512_set1_epi64(i64::MIN),
-        ))
-    };
-}
-
-/// The magnitude of `mag` with the sign of `sign`, as `f64::copysign`: 0xCA is
-/// `(m & sign) | (!m & mag)` bit for bit, m the sign bit.
-macro_rules! copysign {
-    ($mag:expr, $sign:expr) => {
-        _mm512_castsi512_pd(_mm512_ternarylogic_epi64::<0xCA>(
-            _mm512_set1_epi64(i64::MIN),
-            _mm512_castpd_si512($sign),
-            _mm512_castpd_si512($mag),
-        ))
-    };
-}
-macro_rules! mul {
-    ($a:expr, $b:expr) => {
-        _mm512_mul_pd($a, $b)
-    };
-}
-macro_rules! add {
-    ($a:expr, $b:expr) => {
-        _mm512_add_pd($a, $b)
-    };
-}
-macro_rules! sub {
-    ($a:expr, $b:expr) => {
-        _mm512_sub_pd($a, $b)
-    };
-}
-
-/// Contacts `k0..k0 + 8` of the chunk (lanes outside `valid` are not read nor written), their
-/// particles i and j from `pairs` and `cj`: the law in lanes, then the sums in contact order.
+/// Contacts `k0..k0 + n_valid` of the chunk (`1 <= n_valid <= N`; the other lanes are not read
+/// nor written), their particles i and j from `pairs` and `cj`: the law in lanes, then the
+/// sums in contact order.
 ///
-/// Inlined into [`chunk`], whose target features its intrinsics then take (a call per batch
-/// cost more than a quarter of the loop's time).
-///
-/// # Safety
-/// AVX-512 F and VL; every valid lane's contact index lies in `cj`, `hist` and `pairs`.
+/// Inlined into [`chunk_with`] (a call per batch cost more than a quarter of the loop's time
+/// in AVX-512).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-unsafe fn batch<const SCATTER: bool>(
+fn batch<S: Simd, const SCATTER: bool>(
+    s: S,
     inp: &Inputs,
     cj: &[u32],
     hist: &mut [History],
     pairs: &[[u32; 2]],
     c0: usize,
     k0: usize,
-    valid: __mmask8,
+    n_valid: usize,
     sums: &mut Sums,
     breaks: &mut Vec<RawBreak>,
 ) {
-    // SAFETY (the whole body): the masked loads and stores touch only valid lanes, whose
-    // contacts lie in `cj`, `hist`, `pairs`, `g0` and `strength` (caller and `chunk`'s
-    // check); the gathers read valid lanes only, with indices checked against n below, and
-    // the i-side window only where it ends in the chunk (so by n); the particle arrays of
-    // `inp` are n long (`Inputs::n`).
     let t = inp.tables;
-    unsafe {
-        let words = _mm256_maskz_loadu_epi32(valid, cj.as_ptr().add(k0) as *const i32);
-        let jv = _mm256_and_si256(words, _mm256_set1_epi32(J_INDEX as i32));
-
-        // i of each contact: the low half of each (i, j) pair.
-        let iv = _mm512_cvtepi64_epi32(_mm512_maskz_loadu_epi64(
-            valid,
-            pairs.as_ptr().add(k0) as *const i64,
-        ));
-        // Both particle indices are checked before any gather reads with them.
-        let n = _mm256_set1_epi32(inp.n as i32);
-        let over =
-            _mm256_mask_cmpge_epu32_mask(valid, jv, n) | _mm256_mask_cmpge_epu32_mask(valid, iv, n);
-        assert!(over == 0, "contact particle beyond the particles");
-        let cls = _mm512_cvtepu32_epi64(_mm256_and_si256(
-            _mm256_srli_epi32::<{ J_CLASS_SHIFT as i32 }>(words),
-            _mm256_set1_epi32(15),
-        ));
-        let bonded = _mm256_mask_test_epi32_mask(valid, words, _mm256_set1_epi32(J_BONDED as i32));
-        // Masked, so that a lane past the chunk's last contact reads nothing (another thread
-        // may be advancing particle 0 in a fused pass).
-        macro_rules! gather {
-            ($a:expr, $idx:expr) => {
-                _mm512_mask_i32gather_pd::<8>(_mm512_setzero_pd(), valid, $idx, $a.as_ptr())
-            };
-        }
-        macro_rules! table {
-            ($tab:expr) => {
-                _mm512_permutex2var_pd(
-                    _mm512_loadu_pd($tab.as_ptr()),
-                    cls,
-                    _mm512_loadu_pd($tab.as_ptr().add(8)),
-                )
-            };
-        }
-        // The batch's particles i are a few consecutive ones: one load of the eight from the
-        // first and a permute per array, instead of a gather, where they fit in eight.
-        let n_valid = valid.count_ones() as usize;
-        let first = pairs[k0][0] as usize;
-        let span = pairs[k0 + n_valid - 1][0] as usize - first;
-        // The window stays in the chunk: in a fused pass another thread may be advancing the
-        // next chunk's particles meanwhile.
-        let (xi, yi, vxi, vyi, wi, ri) = if span < LANES && first + LANES <= sums.p1 {
-            let rel = _mm512_cvtepu32_epi64(_mm256_sub_epi32(iv, _mm256_set1_epi32(first as i32)));
-            macro_rules! window {
-                ($a:expr) => {
-                    _mm512_permutexvar_pd(rel, _mm512_loadu_pd($a.as_ptr().add(first)))
-                };
-            }
-            (
-                window!(inp.x),
-                window!(inp.y),
-                window!(inp.vx),
-                window!(inp.vy),
-                window!(inp.w),
-                window!(inp.r),
-            )
-        } else {
-            (
-                gather!(inp.x, iv),
-                gather!(inp.y, iv),
-                gather!(inp.vx, iv),
-                gather!(inp.vy, iv),
-                gather!(inp.w, iv),
-                gather!(inp.r, iv),
-            )
+    let n = n_valid;
+    assert!(
+        n >= 1
+            && n <= S::N
+            && k0 + n <= cj.len()
+            && k0 + n <= hist.len()
+            && k0 + n <= pairs.len()
+    );
+    let valid = s.prefix(n);
+    // SAFETY: contacts k0..k0 + n lie in `cj` and `pairs` (checked above).
+    let (words, iv) = unsafe {
+        (
+            s.load_words(cj.as_ptr().add(k0), n),
+            s.load_first(pairs.as_ptr().add(k0), n),
+        )
+    };
+    let jv = s.j_index(words);
+    // Both particle indices are checked before any gather reads with them.
+    assert!(
+        !s.any_at_least(n, jv, iv, inp.n as u32),
+        "contact particle beyond the particles"
+    );
+    let cls = s.class(words);
+    let bonded = s.bonded(valid, words);
+    // SAFETY (the gathers): lanes 0..n index below n (checked), and every particle array of
+    // `inp` is n long (`chunk_with`'s check).
+    macro_rules! gather {
+        ($a:expr, $idx:expr) => {
+            unsafe { s.gather($a.as_ptr(), $idx, n) }
         };
-        let (xj, yj, vxj, vyj, wj, rj) = (
-            gather!(inp.x, jv),
-            gather!(inp.y, jv),
-            gather!(inp.vx, jv),
-            gather!(inp.vy, jv),
-            gather!(inp.w, jv),
-            gather!(inp.r, jv),
-        );
-        // The eight histories are 4 vectors in memory: loaded and stored whole, transposed to
-        // and from one vector per field in registers (permutes are far cheaper than gathers
-        // and scatters).
-        let hbase = hist.as_mut_ptr().add(k0) as *mut f64;
-        // History vector r holds histories 2r and 2r + 1.
-        let reg_mask = |r: usize| -> __mmask8 {
-            if n_valid >= 2 * r + 2 {
-                0xff
-            } else if n_valid <= 2 * r {
-                0
-            } else {
-                0x0f
-            }
-        };
-        let (r0, r1, r2, r3) = (
-            _mm512_maskz_loadu_pd(reg_mask(0), hbase),
-            _mm512_maskz_loadu_pd(reg_mask(1), hbase.add(8)),
-            _mm512_maskz_loadu_pd(reg_mask(2), hbase.add(16)),
-            _mm512_maskz_loadu_pd(reg_mask(3), hbase.add(24)),
-        );
-        macro_rules! field {
-            ($f:expr) => {{
-                let idx = _mm512_loadu_epi64(TO_FIELD[$f].as_ptr());
-                _mm512_mask_blend_pd(
-                    0xf0,
-                    _mm512_permutex2var_pd(r0, idx, r1),
-                    _mm512_permutex2var_pd(r2, idx, r3),
-                )
-            }};
-        }
-        let zero = _mm512_setzero_pd();
-        // History field order (`#[repr(C)]`, asserted above): fs, bond fn, fs, m.
-        let fs0 = field!(0);
-        let bfn0 = field!(1);
-        let bfs0 = field!(2);
-        let bm0 = field!(3);
-        let g0 = _mm512_maskz_loadu_pd(valid, inp.g0.as_ptr().add(c0 + k0));
-        let half = _mm512_set1_pd(0.5);
-        let one = _mm512_set1_pd(1.0);
-        let thick = _mm512_set1_pd(THICKNESS);
-
-        let dx = sub!(xj, xi);
-        let dy = sub!(yj, yi);
-        let d = _mm512_sqrt_pd(add!(mul!(dx, dx), mul!(dy, dy)));
-        let gap = sub!(sub!(d, ri), rj);
-        let lgap = sub!(gap, g0);
-        // The linear part is closed where `!(lgap >= 0)`; a contact is open (no force, no
-        // history) where it is unbonded and not closed.
-        let apart = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(lgap, zero);
-        let closed = !apart & valid;
-        let open = apart & !bonded & valid;
-        let inv = _mm512_div_pd(one, d);
-        let nx = mul!(dx, inv);
-        let ny = mul!(dy, inv);
-        let ai = add!(ri, mul!(half, gap));
-        let aj = add!(rj, mul!(half, gap));
-        let dvx = sub!(vxj, vxi);
-        let dvy = sub!(vyj, vyi);
-        let dt = table!(&t.dt);
-        let dn = mul!(add!(mul!(dvx, nx), mul!(dvy, ny)), dt);
-        let ds = mul!(
-            sub!(
-                sub!(add!(mul!(neg!(dvx), ny), mul!(dvy, nx)), mul!(wj, aj)),
-                mul!(wi, ai)
-            ),
-            dt
-        );
-        let dth = mul!(sub!(wj, wi), dt);
-        let r_min = _mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(ri, rj), rj, ri);
-        let inv_sum = _mm512_div_pd(one, add!(ri, rj));
-        let kn = mul!(mul!(table!(&t.k2), r_min), inv_sum);
-        let ks = mul!(kn, table!(&t.inv_kappa_lin));
-        // contact::linear::update
-        let fn_lin = _mm512_maskz_mov_pd(closed, mul!(neg!(kn), lgap));
-        let trial = sub!(fs0, mul!(ks, ds));
-        let limit = mul!(table!(&t.friction), fn_lin);
-        let slip = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(_mm512_abs_pd(trial), limit);
-        let fs_lin = _mm512_maskz_mov_pd(
-            closed,
-            _mm512_mask_blend_pd(slip, trial, copysign!(limit, trial)),
-        );
-        // contact::parallel_bond (BondGeometry::with_reciprocals, update)
-        let radius = mul!(table!(&t.radius_multiplier), r_min);
-        let area = mul!(mul!(_mm512_set1_pd(2.0), radius), thick);
-        let inertia = mul!(
-            mul!(
-                mul!(mul!(_mm512_set1_pd(2.0 / 3.0), radius), radius),
-                radius
-            ),
-            thick
-        );
-        let knb = mul!(table!(&t.bond_modulus), inv_sum);
-        let ksb = mul!(knb, table!(&t.inv_kappa_bond));
-        let bfn = sub!(bfn0, mul!(mul!(knb, area), dn));
-        let bfs = sub!(bfs0, mul!(mul!(ksb, area), ds));
-        let bm = sub!(bm0, mul!(mul!(knb, inertia), dth));
-        let s = if SCATTER {
-            _mm512_mask_loadu_pd(one, valid, inp.strength.as_ptr().add(c0 + k0))
-        } else {
-            one
-        };
-        let sigma_c = mul!(table!(&t.tensile), s);
-        let tension = _mm512_mask_cmp_pd_mask::<_CMP_GE_OQ>(
-            bonded,
-            add!(
-                mul!(neg!(bfn), radius),
-                mul!(table!(&t.beta3), _mm512_abs_pd(bm))
-            ),
-            mul!(mul!(sigma_c, area), radius),
-        );
-        let compression = neg!(bfn);
-        let cap = mul!(sigma_c, area);
-        let capped = _mm512_mask_blend_pd(
-            _mm512_cmp_pd_mask::<_CMP_LT_OQ>(compression, cap),
-            cap,
-            compression,
-        );
-        let shear = _mm512_mask_cmp_pd_mask::<_CMP_GE_OQ>(
-            bonded,
-            _mm512_abs_pd(bfs),
-            sub!(
-                mul!(mul!(table!(&t.cohesion), s), area),
-                mul!(capped, table!(&t.tan_phi))
-            ),
-        );
-        let broken = tension | shear;
-        if broken != 0 {
-            record_breaks(
-                c0 + k0,
-                broken,
-                tension,
-                [bfn, bfs, bm, radius, area, inertia],
-                cls,
-                inp,
-                breaks,
-            );
-        }
-        // A broken bond's forces are zero from this step on and add +0.
-        let bfn = _mm512_mask_mov_pd(bfn, broken, zero);
-        let bfs = _mm512_mask_mov_pd(bfs, broken, zero);
-        let bm = _mm512_mask_mov_pd(bm, broken, zero);
-        let fn_t = _mm512_mask_add_pd(fn_lin, bonded, fn_lin, bfn);
-        let fs_t = _mm512_mask_add_pd(fs_lin, bonded, fs_lin, bfs);
-        let m = _mm512_maskz_mov_pd(bonded, bm);
-        // Force on j: fn n + fs t; i gets the reaction. An open contact gives +0 to j and
-        // nothing to i (-0 added to its torque, +0 taken from its force).
-        let keep = !open;
-        let fxj = _mm512_maskz_mov_pd(keep, sub!(mul!(fn_t, nx), mul!(fs_t, ny)));
-        let fyj = _mm512_maskz_mov_pd(keep, add!(mul!(fn_t, ny), mul!(fs_t, nx)));
-        let tj = _mm512_maskz_mov_pd(keep, add!(mul!(neg!(aj), fs_t), m));
-        let ti = _mm512_mask_mov_pd(_mm512_set1_pd(-0.0), keep, sub!(mul!(neg!(ai), fs_t), m));
-        // The fields back (a bond field keeps its old value in an unbonded lane), transposed
-        // to the 4 vectors of the eight histories.
-        let w1 = _mm512_mask_mov_pd(bfn0, bonded, bfn);
-        let w2 = _mm512_mask_mov_pd(bfs0, bonded, bfs);
-        let w3 = _mm512_mask_mov_pd(bm0, bonded, bm);
-        macro_rules! store {
-            ($r:expr) => {{
-                let idx = _mm512_loadu_epi64(TO_HISTORY[$r].as_ptr());
-                _mm512_mask_storeu_pd(
-                    hbase.add(8 * $r),
-                    reg_mask($r),
-                    _mm512_mask_blend_pd(
-                        HIGH_FIELDS,
-                        _mm512_permutex2var_pd(fs_lin, idx, w1),
-                        _mm512_permutex2var_pd(w2, idx, w3),
-                    ),
-                )
-            }};
-        }
-        store!(0);
-        store!(1);
-        store!(2);
-        store!(3);
-        let mut out = BatchOut {
-            fxj: [0.0; LANES],
-            fyj: [0.0; LANES],
-            tj: [0.0; LANES],
-            ti: [0.0; LANES],
-            j: [0; LANES],
-            i: [0; LANES],
-        };
-        _mm512_storeu_pd(out.fxj.as_mut_ptr(), fxj);
-        _mm512_storeu_pd(out.fyj.as_mut_ptr(), fyj);
-        _mm512_storeu_pd(out.tj.as_mut_ptr(), tj);
-        _mm512_storeu_pd(out.ti.as_mut_ptr(), ti);
-        _mm256_storeu_si256(out.j.as_mut_ptr() as *mut __m256i, jv);
-        _mm256_storeu_si256(out.i.as_mut_ptr() as *mut __m256i, iv);
-        add_to_sums(sums, &out, n_valid);
     }
+    // The batch's particles i are a few consecutive ones: one load of the N from the first
+    // and a permute per array, instead of a gather, where they fit in N.
+    let first = pairs[k0][0] as usize;
+    let span = pairs[k0 + n - 1][0] as usize - first;
+    // The window stays in the chunk: in a fused pass another thread may be advancing the
+    // next chunk's particles meanwhile.
+    let (xi, yi, vxi, vyi, wi, ri) = if span < S::N && first + S::N <= sums.p1 {
+        let rel = s.rel(iv, first as u32);
+        // SAFETY: first + N <= p1 <= n and the arrays are n long. The contacts are sorted by
+        // i, so each valid lane's i - first lies in 0..=span < N (the others read any of the
+        // window).
+        macro_rules! window {
+            ($a:expr) => {
+                unsafe { s.window($a.as_ptr().add(first), rel) }
+            };
+        }
+        (
+            window!(inp.x),
+            window!(inp.y),
+            window!(inp.vx),
+            window!(inp.vy),
+            window!(inp.w),
+            window!(inp.r),
+        )
+    } else {
+        (
+            gather!(inp.x, iv),
+            gather!(inp.y, iv),
+            gather!(inp.vx, iv),
+            gather!(inp.vy, iv),
+            gather!(inp.w, iv),
+            gather!(inp.r, iv),
+        )
+    };
+    let (xj, yj, vxj, vyj, wj, rj) = (
+        gather!(inp.x, jv),
+        gather!(inp.y, jv),
+        gather!(inp.vx, jv),
+        gather!(inp.vy, jv),
+        gather!(inp.w, jv),
+        gather!(inp.r, jv),
+    );
+    let hbase = hist.as_mut_ptr().wrapping_add(k0);
+    // SAFETY: histories k0..k0 + n lie in `hist` (checked above).
+    let [fs0, bfn0, bfs0, bm0] = unsafe { s.load_hist(hbase, n) };
+    let zero = s.splat(0.0);
+    let one = s.splat(1.0);
+    // SAFETY: contacts c0 + k0.. c0 + k0 + n lie in `g0` and, with SCATTER, in `strength`
+    // (`chunk_with`'s check).
+    let g0 = unsafe { s.load_or(inp.g0.as_ptr().add(c0 + k0), n, zero) };
+    let half = s.splat(0.5);
+    let thick = s.splat(THICKNESS);
+    // Macros rather than closures, so that every operation is expanded inside the shell's
+    // `target_feature` function, whatever the inliner does with closures.
+    macro_rules! table {
+        ($tab:expr) => {
+            s.table($tab, cls)
+        };
+    }
+    macro_rules! add {
+        ($a:expr, $b:expr $(,)?) => {
+            s.add($a, $b)
+        };
+    }
+    macro_rules! sub {
+        ($a:expr, $b:expr $(,)?) => {
+            s.sub($a, $b)
+        };
+    }
+    macro_rules! mul {
+        ($a:expr, $b:expr $(,)?) => {
+            s.mul($a, $b)
+        };
+    }
+
+    let dx = sub!(xj, xi);
+    let dy = sub!(yj, yi);
+    let d = s.sqrt(add!(mul!(dx, dx), mul!(dy, dy)));
+    let gap = sub!(sub!(d, ri), rj);
+    let lgap = sub!(gap, g0);
+    // The linear part is closed where `!(lgap >= 0)`; a contact is open (no force, no
+    // history) where it is unbonded and not closed.
+    let apart = s.ge(lgap, zero);
+    let closed = s.and_not(valid, apart);
+    let open = s.and(s.and_not(apart, bonded), valid);
+    let inv = s.div(one, d);
+    let nx = mul!(dx, inv);
+    let ny = mul!(dy, inv);
+    let ai = add!(ri, mul!(half, gap));
+    let aj = add!(rj, mul!(half, gap));
+    let dvx = sub!(vxj, vxi);
+    let dvy = sub!(vyj, vyi);
+    let dt = table!(&t.dt);
+    let dn = mul!(add!(mul!(dvx, nx), mul!(dvy, ny)), dt);
+    let ds = mul!(
+        sub!(
+            sub!(add!(mul!(s.neg(dvx), ny), mul!(dvy, nx)), mul!(wj, aj)),
+            mul!(wi, ai),
+        ),
+        dt,
+    );
+    let dth = mul!(sub!(wj, wi), dt);
+    let r_min = s.select(s.lt(ri, rj), rj, ri);
+    let inv_sum = s.div(one, add!(ri, rj));
+    let kn = mul!(mul!(table!(&t.k2), r_min), inv_sum);
+    let ks = mul!(kn, table!(&t.inv_kappa_lin));
+    // contact::linear::update
+    let fn_lin = s.zero_unless(closed, mul!(s.neg(kn), lgap));
+    let trial = sub!(fs0, mul!(ks, ds));
+    let limit = mul!(table!(&t.friction), fn_lin);
+    let slip = s.gt(s.abs(trial), limit);
+    let fs_lin = s.zero_unless(closed, s.select(slip, trial, s.copysign(limit, trial)));
+    // contact::parallel_bond (BondGeometry::with_reciprocals, update)
+    let radius = mul!(table!(&t.radius_multiplier), r_min);
+    let area = mul!(mul!(s.splat(2.0), radius), thick);
+    let inertia = mul!(
+        mul!(mul!(mul!(s.splat(2.0 / 3.0), radius), radius), radius),
+        thick,
+    );
+    let knb = mul!(table!(&t.bond_modulus), inv_sum);
+    let ksb = mul!(knb, table!(&t.inv_kappa_bond));
+    let bfn = sub!(bfn0, mul!(mul!(knb, area), dn));
+    let bfs = sub!(bfs0, mul!(mul!(ksb, area), ds));
+    let bm = sub!(bm0, mul!(mul!(knb, inertia), dth));
+    let strength = if SCATTER {
+        // SAFETY: as `g0`.
+        unsafe { s.load_or(inp.strength.as_ptr().add(c0 + k0), n, one) }
+    } else {
+        one
+    };
+    let sigma_c = mul!(table!(&t.tensile), strength);
+    let tension = s.and(
+        bonded,
+        s.ge(
+            add!(mul!(s.neg(bfn), radius), mul!(table!(&t.beta3), s.abs(bm))),
+            mul!(mul!(sigma_c, area), radius),
+        ),
+    );
+    let compression = s.neg(bfn);
+    let cap = mul!(sigma_c, area);
+    let capped = s.select(s.lt(compression, cap), cap, compression);
+    let shear = s.and(
+        bonded,
+        s.ge(
+            s.abs(bfs),
+            sub!(
+                mul!(mul!(table!(&t.cohesion), strength), area),
+                mul!(capped, table!(&t.tan_phi)),
+            ),
+        ),
+    );
+    let broken = s.or(tension, shear);
+    let broken_bits = s.bits(broken) & ((1 << n) - 1);
+    if broken_bits != 0 {
+        let mut lanes = [[0.0; MAX_LANES]; 6];
+        for (dst, v) in lanes.iter_mut().zip([bfn, bfs, bm, radius, area, inertia]) {
+            s.store(v, dst);
+        }
+        record_breaks(
+            c0 + k0,
+            broken_bits,
+            s.bits(tension),
+            &lanes,
+            &cj[k0..k0 + n],
+            inp,
+            breaks,
+        );
+    }
+    // A broken bond's forces are zero from this step on and add +0.
+    let bfn = s.select(broken, bfn, zero);
+    let bfs = s.select(broken, bfs, zero);
+    let bm = s.select(broken, bm, zero);
+    let fn_t = s.add_where(bonded, fn_lin, bfn);
+    let fs_t = s.add_where(bonded, fs_lin, bfs);
+    let m = s.zero_unless(bonded, bm);
+    // Force on j: fn n + fs t; i gets the reaction. An open contact gives +0 to j and
+    // nothing to i (-0 added to its torque, +0 taken from its force).
+    let keep = s.not(open);
+    let fxj = s.zero_unless(keep, sub!(mul!(fn_t, nx), mul!(fs_t, ny)));
+    let fyj = s.zero_unless(keep, add!(mul!(fn_t, ny), mul!(fs_t, nx)));
+    let tj = s.zero_unless(keep, add!(mul!(s.neg(aj), fs_t), m));
+    let ti = s.select(keep, s.splat(-0.0), sub!(mul!(s.neg(ai), fs_t), m));
+    // The fields back (a bond field keeps its old value in an unbonded lane).
+    let w1 = s.select(bonded, bfn0, bfn);
+    let w2 = s.select(bonded, bfs0, bfs);
+    let w3 = s.select(bonded, bm0, bm);
+    // SAFETY: as the load of the histories.
+    unsafe { s.store_hist(hbase, n, [fs_lin, w1, w2, w3]) };
+    let mut out = BatchOut {
+        fxj: [0.0; MAX_LANES],
+        fyj: [0.0; MAX_LANES],
+        tj: [0.0; MAX_LANES],
+        ti: [0.0; MAX_LANES],
+        j: [0; MAX_LANES],
+        i: [0; MAX_LANES],
+    };
+    s.store(fxj, &mut out.fxj);
+    s.store(fyj, &mut out.fyj);
+    s.store(tj, &mut out.tj);
+    s.store(ti, &mut out.ti);
+    s.store_u(jv, &mut out.j);
+    s.store_u(iv, &mut out.i);
+    add_to_sums(sums, &out, n);
 }
 
 /// The sums of lanes `0..n`, in contact order, as the scalar loop adds them.
@@ -557,37 +578,25 @@ fn add_to_sums(s: &mut Sums, out: &BatchOut, n: usize) {
     }
 }
 
-/// Records the breaks of the lanes in `broken` (contact `c` is lane 0), in lane order, with
-/// the stresses [`contact::parallel_bond::update`] reports.
-///
-/// # Safety
-/// AVX-512 F (the vectors are stored with it).
+/// Records the breaks of the lanes in `broken` (contact `c` is lane 0, `words` the batch's
+/// j words), in lane order, with the stresses [`contact::parallel_bond::update`] reports, from
+/// the lanes' bond forces and geometry `v` (fn, fs, m, radius, area, inertia).
 #[cold]
 #[inline(never)]
-#[target_feature(enable = "avx2,avx512f,avx512vl")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn record_breaks(
+fn record_breaks(
     c: usize,
-    broken: __mmask8,
-    tension: __mmask8,
-    v: [__m512d; 6],
-    cls: __m512i,
+    broken: u32,
+    tension: u32,
+    v: &[[f64; MAX_LANES]; 6],
+    words: &[u32],
     inp: &Inputs,
     breaks: &mut Vec<RawBreak>,
 ) {
-    let mut lanes = [[0.0f64; LANES]; 6];
-    for (dst, src) in lanes.iter_mut().zip(v) {
-        // SAFETY: an unaligned store of one vector into an array of its size.
-        unsafe { _mm512_storeu_pd(dst.as_mut_ptr(), src) };
-    }
-    let mut class = [0i64; LANES];
-    // SAFETY: as above.
-    unsafe { _mm512_storeu_si512(class.as_mut_ptr() as *mut __m512i, cls) };
-    for l in 0..LANES {
+    for (l, word) in words.iter().enumerate() {
         if broken & (1 << l) == 0 {
             continue;
         }
-        let [fn_, fs, m, radius, area, inertia] = lanes.map(|a| a[l]);
+        let [fn_, fs, m, radius, area, inertia] = v.map(|a| a[l]);
         let g = BondGeometry {
             radius,
             area,
@@ -596,7 +605,8 @@ unsafe fn record_breaks(
             ks_a: 0.0,
             kn_i: 0.0,
         };
-        let beta = inp.classes[class[l] as usize].props.moment_factor;
+        let class = ((word >> J_CLASS_SHIFT) & 15) as usize;
+        let beta = inp.classes[class].props.moment_factor;
         let (sigma, tau) = contact::parallel_bond::stresses(&g, beta, &BondForces { fn_, fs, m });
         let mode = if tension & (1 << l) != 0 {
             FailureMode::Tensile
