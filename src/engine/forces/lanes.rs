@@ -323,11 +323,7 @@ fn batch<S: Simd, const SCATTER: bool>(
     let t = inp.tables;
     let n = n_valid;
     assert!(
-        n >= 1
-            && n <= S::N
-            && k0 + n <= cj.len()
-            && k0 + n <= hist.len()
-            && k0 + n <= pairs.len()
+        n >= 1 && n <= S::N && k0 + n <= cj.len() && k0 + n <= hist.len() && k0 + n <= pairs.len()
     );
     let valid = s.prefix(n);
     // SAFETY: contacts k0..k0 + n lie in `cj` and `pairs` (checked above).

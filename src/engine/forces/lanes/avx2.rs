@@ -169,7 +169,10 @@ impl Simd for Avx2 {
     }
     #[inline(always)]
     fn not(self, a: __m256d) -> __m256d {
-        v!(_mm256_xor_pd(a, _mm256_castsi256_pd(_mm256_set1_epi64x(-1))))
+        v!(_mm256_xor_pd(
+            a,
+            _mm256_castsi256_pd(_mm256_set1_epi64x(-1))
+        ))
     }
     #[inline(always)]
     fn bits(self, m: __m256d) -> u32 {
