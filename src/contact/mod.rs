@@ -11,6 +11,23 @@
 //! engine can call it from any thread in any order. Sign conventions: normal forces are
 //! compression-positive, the normal increment `dn` is opening-positive, the contact frame is
 //! `n` (from particle 1 to 2) and `t = (-n_y, n_x)`; bond stresses are tension-positive.
+//!
+//! # Changing a contact law
+//!
+//! The particle-particle law runs in two places, which must stay the same IEEE operations in
+//! the same order:
+//! 1. the scalar law: [`linear`] and [`parallel_bond`] here, as the scalar contact loop calls
+//!    them (`contact_pair` in `src/engine/forces.rs`);
+//! 2. its batched twin, the lanes core `batch` in `src/engine/forces/lanes.rs`, written once
+//!    over the vector operations of its `Simd` trait (the AVX-512, AVX2 and portable shells
+//!    in `src/engine/forces/lanes/` only map those operations to instructions; a new
+//!    operation needs a method in each shell).
+//!
+//! The unit test `engine::forces::lanes::tests::every_lanes_build_gives_the_scalar_laws_bits`
+//! (`cargo test --lib lanes`) ties them: it feeds random contact states to every lanes build
+//! the CPU runs and to the scalar loop and requires the same bits of forces, torques, new
+//! histories and break records; `tests/verification/determinism.rs` checks whole steps of
+//! every build. A change made in one place only fails it.
 
 pub mod linear;
 pub mod parallel_bond;
