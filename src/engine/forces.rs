@@ -6,9 +6,9 @@
 //! in a later chunk writes its j-side force and torque into a "cross" slot, which the gather
 //! adds later in a fixed order. No atomics, no shared accumulators, and the split never
 //! depends on the thread count. Bonds that fail are recorded per chunk; all of them are
-//! evaluated from the same particle state. On a CPU with AVX-512 the pass over every contact
-//! runs the same law eight contacts per vector ([`lanes`]), with the same bits; the subcycle
-//! substeps and the narrower builds run the scalar loop here.
+//! evaluated from the same particle state. In a `lanes` build the pass over every contact runs
+//! the same law several contacts per vector ([`lanes`]), with the same bits; the subcycle
+//! substeps and the `scalar` builds run the scalar loop here.
 use super::integrate::{Finisher, Partial, StatePtrs};
 use super::subcycle::{KIND_AGGREGATE, SubLists};
 use super::{BreakEvent, Engine, History, J_BONDED, J_INDEX, NO_BOND, PARTICLE_CHUNK, RawBreak};

@@ -301,11 +301,11 @@ impl Simd for Avx512 {
     #[inline(always)]
     unsafe fn store_hist(self, p: *mut History, n: usize, [f0, f1, f2, f3]: [__m512d; 4]) {
         let h = p as *mut f64;
-        for r in 0..4 {
+        for (r, idx) in TO_HISTORY.iter().enumerate() {
             // SAFETY: the masked store writes histories 0..n only, which are writable (the
             // caller's contract); the permutes and the blend touch registers only.
             unsafe {
-                let idx = _mm512_loadu_epi64(TO_HISTORY[r].as_ptr());
+                let idx = _mm512_loadu_epi64(idx.as_ptr());
                 _mm512_mask_storeu_pd(
                     h.wrapping_add(8 * r),
                     reg_mask(n, r),

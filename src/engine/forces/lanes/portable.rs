@@ -205,7 +205,9 @@ impl<const N: usize> Simd for Portable<N> {
         for l in 0..n {
             // SAFETY: p[0..n] is readable (the caller's contract).
             let h = unsafe { *p.add(l) };
-            [f[0][l], f[1][l], f[2][l], f[3][l]] = [h.fs, h.bond.fn_, h.bond.fs, h.bond.m];
+            for (field, v) in f.iter_mut().zip([h.fs, h.bond.fn_, h.bond.fs, h.bond.m]) {
+                field[l] = v;
+            }
         }
         f
     }
@@ -214,10 +216,7 @@ impl<const N: usize> Simd for Portable<N> {
         for l in 0..n {
             // SAFETY: p[0..n] is writable (the caller's contract).
             let h = unsafe { &mut *p.add(l) };
-            h.fs = f[0][l];
-            h.bond.fn_ = f[1][l];
-            h.bond.fs = f[2][l];
-            h.bond.m = f[3][l];
+            [h.fs, h.bond.fn_, h.bond.fs, h.bond.m] = f.map(|field| field[l]);
         }
     }
     #[inline(always)]
