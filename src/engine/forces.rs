@@ -6,8 +6,8 @@
 //! in a later chunk writes its j-side force and torque into a "cross" slot, which the gather
 //! adds later in a fixed order. No atomics, no shared accumulators, and the split never
 //! depends on the thread count. Bonds that fail are recorded per chunk; all of them are
-//! evaluated from the same particle state. On a CPU with AVX-512 the pass over every contact
-//! runs the same law eight contacts per vector ([`lanes`]), with the same bits; the narrower
+//! evaluated from the same particle state. In a `lanes` build the pass over every contact runs
+//! the same law several contacts per vector ([`lanes`]), with the same bits; the `scalar`
 //! builds run the scalar loop here.
 use super::integrate::{Finisher, Partial, StatePtrs};
 use super::{BreakEvent, Engine, History, J_BONDED, J_INDEX, NO_BOND, PARTICLE_CHUNK, RawBreak};
@@ -16,7 +16,6 @@ use crate::contact::{self, BondGeometry, Increments};
 use crate::material::{ContactClass, ContactProps, N_CLASSES};
 use std::sync::atomic::Ordering;
 
-#[cfg(target_arch = "x86_64")]
 mod lanes;
 
 /// Read-only inputs of the contact phase.
@@ -36,7 +35,6 @@ struct Inputs<'a> {
     /// field indexes them without a bounds check.
     classes: &'a [ClassConsts; 16],
     /// The same per class as the lanes read them.
-    #[cfg(target_arch = "x86_64")]
     tables: &'a lanes::Tables,
     /// Per contact strength factor, empty without strength scatter.
     strength: &'a [f64],
@@ -44,8 +42,10 @@ struct Inputs<'a> {
     g0: &'a [f64],
     /// The particle count, the length of every particle array.
     n: usize,
-    /// Which build of [`chunk_body`] runs (the CPU has been checked).
+    /// Which build of [`chunk_body`] or [`lanes`] runs (the CPU has been checked).
     isa: Isa,
+    /// The pass over every contact runs in [`lanes`].
+    lanes: bool,
     /// Prefetch the j-side state of the contact [`PREFETCH_CONTACTS`] ahead.
     prefetch: bool,
 }
@@ -236,27 +236,18 @@ fn finish(inp: &Inputs, fin: &Finisher, q: usize, o: Outputs) {
 
 /// One particle chunk: all contacts whose i lies in it.
 fn chunk(inp: &Inputs, q: usize, o: Outputs) {
+    if inp.lanes {
+        return lanes::chunk(inp, q, o);
+    }
     #[cfg(target_arch = "x86_64")]
     match inp.isa {
-        // SAFETY: `lanes::chunk` needs AVX-512 F and VL, and `Isa::Lanes` is chosen only after
-        // `is_x86_feature_detected!` returned true for both on this CPU (`Kernel::isa`).
-        // Measured reason: at full scale the contact phase takes about 40 % less time than in
-        // the scalar AVX-512 loop, the same bits (README, "The contact loop in lanes").
-        Isa::Lanes => {
-            return unsafe {
-                if inp.strength.is_empty() {
-                    lanes::chunk::<false>(inp, q, o)
-                } else {
-                    lanes::chunk::<true>(inp, q, o)
-                }
-            };
-        }
-        // SAFETY: `chunk_avx512` needs AVX-512 F and VL, and `Isa::Avx512` is chosen only after
-        // `is_x86_feature_detected!` returned true for both on this CPU (`Kernel::isa`). Measured reason: its 16 extra vector registers keep the i-side
-        // values and the law's intermediates out of the stack (about 186 instead of 204
-        // instructions on the bonded path), and the contact phase takes 5-12 % less time than
-        // in the AVX2 build (`bench --compare`, 25k-259k particles, 1 and 2 threads; README,
-        // "The contact loop in AVX-512").
+        // SAFETY: `chunk_avx512` needs AVX-512 F and VL, and `Isa::Avx512` is chosen only
+        // after `is_x86_feature_detected!` returned true for both on this CPU (`Kernel::isa`).
+        // Measured reason: its 16 extra vector registers keep the i-side values and the law's
+        // intermediates out of the stack (about 186 instead of 204 instructions on the bonded
+        // path), and the contact phase takes 5-12 % less time than in the AVX2 build (`bench
+        // --compare`, 25k-259k particles, 1 and 2 threads; README, "The contact loop in
+        // AVX-512").
         Isa::Avx512 => return unsafe { chunk_avx512(inp, q, o) },
         // SAFETY: `chunk_avx2` needs only AVX2, and `Isa::Avx2` is chosen only after
         // `is_x86_feature_detected!("avx2")` returned true on this CPU. Measured reason for
@@ -539,7 +530,6 @@ impl Engine {
                 dt: self.dt,
             }
         });
-        #[cfg(target_arch = "x86_64")]
         let tables = lanes::Tables::of(&classes);
         let inp = Inputs {
             x,
@@ -552,12 +542,12 @@ impl Engine {
             pairs: &self.pairs,
             cross_start: &self.cross_start,
             classes: &classes,
-            #[cfg(target_arch = "x86_64")]
             tables: &tables,
             strength: &self.contact_strength,
             g0: &self.g0,
             n,
             isa: self.kernel.isa(),
+            lanes: self.kernel.lanes(),
             prefetch: self.prefetch,
         };
         let [qa, qb] = [0, n.div_ceil(PARTICLE_CHUNK)];
