@@ -119,6 +119,10 @@ fn python_decodes_every_channel() {
     assert_eq!(j["bonds"]["first"]["n"], w.specimen.bond_i.len() as u64);
     assert_eq!(j["run"]["end_reason"], "completed");
     assert_eq!(j["run"]["steps"], w.run.steps);
+    assert_eq!(
+        j["run"]["approximations"],
+        serde_json::json!(w.run.approximations)
+    );
 
     // The point cloud: stride, one point per particle, x/y as f32 of the specimen.
     let v = &j["viz_particles"];
@@ -213,4 +217,19 @@ fn python_decodes_a_fresh_real_run() {
     let rust_last = rust.stress().unwrap().last().unwrap().axial_stress_mpa;
     assert_eq!(py_last.to_bits(), rust_last.to_bits());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The archived sample log (written while field 4 of RunInfo was named `levers`) decodes in
+/// Python with its own embedded schema, and its approximations are the ones Rust reads.
+#[test]
+fn python_decodes_the_archived_sample_log() {
+    let log = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples/tiny/run.mcap");
+    let j = read_with_python(&log);
+    assert_eq!(j["reader"], "seeking");
+    let run = LogReader::open(&log).unwrap().run_info().unwrap();
+    assert_eq!(j["run"]["steps"], run.steps);
+    assert_eq!(
+        j["run"]["approximations"],
+        serde_json::json!(run.approximations)
+    );
 }

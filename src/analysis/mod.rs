@@ -80,8 +80,11 @@ pub struct RunData<'a> {
     pub truncated: Option<String>,
 }
 
-/// Report schema version (bump on incompatible change of report.json).
-pub const REPORT_VERSION: u32 = 1;
+/// Version of the report.json layout this build writes (bump on an incompatible change).
+/// 1: the key was `report_version` and the run's approximations were `run.levers`;
+/// 2: `schema_version`, `run.approximations`. Older reports still deserialize (aliases);
+/// a newer one is refused by [`report::read_report`].
+pub const REPORT_SCHEMA_VERSION: u32 = 2;
 
 /// Stage names in order.
 pub const STAGE_NAMES: [&str; 5] = ["I", "II", "III", "IV", "V"];
@@ -168,7 +171,9 @@ pub struct RunSummary {
     pub steps: u64,
     pub wall_seconds: f64,
     pub threads: u32,
-    pub levers: Vec<String>,
+    /// Approximations that were on, `name=value` (key `levers` in schema version 1).
+    #[serde(alias = "levers")]
+    pub approximations: Vec<String>,
     pub end_reason: String,
     pub timestep: f64,
     pub version: String,
@@ -188,7 +193,10 @@ pub struct SpecimenSummary {
 /// The analysis result; `report.json` is this, serialised (schemas/report.schema.json).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
-    pub report_version: u32,
+    /// [`REPORT_SCHEMA_VERSION`] when written; a report of schema version 1 has
+    /// `report_version: 1` instead, read as 1 (absent: 1 too).
+    #[serde(alias = "report_version", default = "report::schema_version_1")]
+    pub schema_version: u32,
     /// `null`, or why the record is incomplete (reader message and/or curve cut short).
     pub truncated: Option<String>,
     /// The maximum is confirmed by a later drop; if false, peak_* are the largest recorded.
@@ -457,19 +465,20 @@ pub fn analyze(
     }
 
     if let Some(r) = &data.run
-        && r.levers.iter().any(|l| l == "rigid_aggregates")
+        && r.approximations.iter().any(|l| l == "rigid_aggregates")
     {
+        // `aggregate_shell_layers=` is only in logs of older versions (since removed).
         let shell = r
-            .levers
+            .approximations
             .iter()
             .any(|l| l.starts_with("aggregate_shell_layers="));
         warnings.push(if shell {
-            "rigid aggregate cores (loading.rigid_aggregates with \
-             loading.aggregate_shell_layers): bonds inside each core were not computed, so \
-             aggregate cracks can occur only in the shell"
+            "rigid aggregate cores (rigid_aggregates with aggregate_shell_layers): bonds \
+             inside each core were not computed, so aggregate cracks can occur only in the \
+             shell"
                 .into()
         } else {
-            "rigid aggregates (loading.rigid_aggregates): bonds inside aggregates were not \
+            "rigid aggregates (solver.rigid_aggregates): bonds inside aggregates were not \
              computed, so aggregate cracks cannot occur in this run"
                 .into()
         });
@@ -478,14 +487,14 @@ pub fn analyze(
         steps: r.steps,
         wall_seconds: r.wall_seconds,
         threads: r.threads,
-        levers: r.levers.clone(),
+        approximations: r.approximations.clone(),
         end_reason: r.end_reason.clone(),
         timestep: r.timestep,
         version: r.version.clone(),
     });
 
     Ok(Report {
-        report_version: REPORT_VERSION,
+        schema_version: REPORT_SCHEMA_VERSION,
         truncated: (!truncated.is_empty()).then(|| truncated.join("; ")),
         peak_reached: curve.peak_reached,
         peak_stress_mpa: peak.stress_mpa,

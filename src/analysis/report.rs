@@ -7,7 +7,53 @@ use crate::error::{Error, Result};
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::Report;
+use super::{REPORT_SCHEMA_VERSION, Report};
+
+/// serde default of [`Report::schema_version`]: a report without the key predates it.
+pub(crate) fn schema_version_1() -> u32 {
+    1
+}
+
+/// The schema version a parsed report.json declares: `schema_version`, else the
+/// `report_version` of version 1, else 1.
+pub fn schema_version_of(report: &serde_json::Value) -> Option<u64> {
+    match report
+        .get("schema_version")
+        .or_else(|| report.get("report_version"))
+    {
+        None => Some(1),
+        Some(v) => v.as_u64(),
+    }
+}
+
+/// Refuses a parsed report.json (read from `path`) whose schema version is not a number or
+/// newer than [`REPORT_SCHEMA_VERSION`].
+pub fn check_schema_version(report: &serde_json::Value, path: &Path) -> Result<()> {
+    match schema_version_of(report) {
+        Some(v) if v <= u64::from(REPORT_SCHEMA_VERSION) => Ok(()),
+        Some(v) => Err(Error::Other(format!(
+            "{}: report schema_version {v} is newer than this build reads \
+             ({REPORT_SCHEMA_VERSION}); read it with a newer itzdem",
+            path.display()
+        ))),
+        None => Err(Error::Other(format!(
+            "{}: report schema_version is not a whole number",
+            path.display()
+        ))),
+    }
+}
+
+/// Read a report.json written by this or an older version (`levers` is read as
+/// `approximations`, `report_version` as `schema_version`). A report of a newer schema
+/// version, or one that does not parse, is an error naming the file.
+pub fn read_report(path: &Path) -> Result<Report> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let value: serde_json::Value = serde_json::from_slice(&bytes)
+        .map_err(|e| Error::Other(format!("{}: not JSON: {e}", path.display())))?;
+    check_schema_version(&value, path)?;
+    serde_json::from_value(value)
+        .map_err(|e| Error::Other(format!("{}: not an itzdem report: {e}", path.display())))
+}
 
 /// Write `report.json`, the PNG figures and `report.md` into `out_dir` (created if missing).
 pub fn write_outputs(report: &Report, data: &RunData, out_dir: &Path) -> Result<()> {
@@ -213,7 +259,7 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
         let _ = writeln!(s, "\n## Run\n");
         let _ = writeln!(
             s,
-            "| steps | wall (s) | threads | levers | end | timestep (s) | version |\n|---|---|---|---|---|---|---|"
+            "| steps | wall (s) | threads | approximations | end | timestep (s) | version |\n|---|---|---|---|---|---|---|"
         );
         let _ = writeln!(
             s,
@@ -221,10 +267,10 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
             run.steps,
             run.wall_seconds,
             run.threads,
-            if run.levers.is_empty() {
+            if run.approximations.is_empty() {
                 "-".into()
             } else {
-                run.levers.join(", ")
+                run.approximations.join(", ")
             },
             run.end_reason,
             run.timestep,

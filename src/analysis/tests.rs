@@ -371,6 +371,69 @@ fn report_json_matches_schema_required_keys() {
     assert_eq!(back, r);
 }
 
+/// A version 1 report (`report_version`, `run.levers`) reads as this version's; one of a newer
+/// version, or with a version that is not a number, is refused naming its file.
+#[test]
+fn report_json_of_older_versions_reads_and_newer_is_refused() {
+    let mut r = run_with(&curve::tests::synthetic(200, 200), &mut frames());
+    r.run = Some(RunSummary {
+        steps: 7,
+        wall_seconds: 1.5,
+        threads: 2,
+        approximations: vec!["rigid_aggregates".into()],
+        end_reason: "completed".into(),
+        timestep: 1e-8,
+        version: "test".into(),
+    });
+    let v2 = serde_json::to_value(&r).unwrap();
+    assert_eq!(v2["schema_version"], 2);
+    assert_eq!(v2["run"]["approximations"][0], "rigid_aggregates");
+    assert!(v2.get("report_version").is_none() && v2["run"].get("levers").is_none());
+    let dir = std::env::temp_dir().join(format!("itzdem-report-versions-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, v: &serde_json::Value| {
+        let p = dir.join(name);
+        std::fs::write(&p, serde_json::to_string_pretty(v).unwrap()).unwrap();
+        p
+    };
+    assert_eq!(report::read_report(&write("v2.json", &v2)).unwrap(), r);
+
+    let mut v1 = v2.clone();
+    let o = v1.as_object_mut().unwrap();
+    o.remove("schema_version");
+    o.insert("report_version".into(), 1.into());
+    let run = o["run"].as_object_mut().unwrap();
+    let a = run.remove("approximations").unwrap();
+    run.insert("levers".into(), a);
+    let old = report::read_report(&write("v1.json", &v1)).unwrap();
+    assert_eq!(old.schema_version, 1);
+    assert_eq!(
+        Report {
+            schema_version: 2,
+            ..old
+        },
+        r
+    );
+    // Without any version key: 1.
+    v1.as_object_mut().unwrap().remove("report_version");
+    assert_eq!(
+        report::read_report(&write("v0.json", &v1))
+            .unwrap()
+            .schema_version,
+        1
+    );
+
+    for (name, version) in [("v3.json", serde_json::json!(3)), ("vx.json", "2".into())] {
+        let mut v = v2.clone();
+        v["schema_version"] = version;
+        let p = write(name, &v);
+        let e = report::read_report(&p).unwrap_err().to_string();
+        assert!(e.starts_with(&p.display().to_string()), "{e}");
+        assert!(e.contains("schema_version") && !e.contains('\n'), "{e}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn write_outputs_writes_report_and_figures() {
     let sp = specimen();

@@ -74,7 +74,7 @@ fn close(
             steps: o.steps,
             wall_seconds: o.wall_seconds,
             threads: rayon::current_num_threads() as u32,
-            levers: lp.pipeline.levers(),
+            approximations: lp.pipeline.levers(),
             end_reason: o.end.label(),
             timestep: o.timestep,
             version: env!("CARGO_PKG_VERSION").into(),

@@ -129,6 +129,8 @@ fn read_report(path: &Path) -> std::result::Result<Report, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let v: serde_json::Value =
         serde_json::from_slice(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    // Reports of older schema versions have the same headline keys; a newer one may not.
+    crate::analysis::report::check_schema_version(&v, path).map_err(|e| e.to_string())?;
     let metrics = METRICS.map(|k| v.get(k).and_then(serde_json::Value::as_f64));
     let stage_cracks = v
         .get("stages")
@@ -314,7 +316,7 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
     Ok(table)
 }
 
-/// OUT/comparison.json, written when the sweep has a `mode` axis (a lever study): one object
+/// OUT/comparison.json, written when the sweep has a `mode` axis (a study of approximations): one object
 /// per finished run with its mode, seed, headline numbers, cumulative cracks at the end of
 /// each stage and wall time.
 pub const COMPARISON_JSON: &str = "comparison.json";
@@ -754,6 +756,42 @@ mod tests {
             serde_json::json!({"peak_stress_mpa": 30.0, "run": {"end_reason": "interrupted"}});
         std::fs::write(out.join("r/report.json"), rep.to_string()).unwrap();
         assert!(!super::super::is_finished(&out.join("r")));
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    /// A report of a newer schema version is not read as if it were known: the run is
+    /// listed missing, the reason naming the file; an older one (no schema_version) is read.
+    #[test]
+    fn a_report_of_a_newer_schema_version_is_missing_with_its_file() {
+        let out = tempdir("newer-report");
+        let run = |index: usize, id: &str| IndexedRun {
+            index,
+            id: id.into(),
+            values: [("seed".to_string(), serde_json::json!(index))]
+                .into_iter()
+                .collect(),
+        };
+        let idx = SweepIndex {
+            sweep: "s.toml".into(),
+            base: "b.toml".into(),
+            axes: vec!["seed".into()],
+            runs: vec![run(0, "old"), run(1, "new")],
+        };
+        std::fs::write(out.join("runs.json"), serde_json::to_string(&idx).unwrap()).unwrap();
+        fake_run(&out, "old", 30.0, 20.0, &[("peak", 10)]);
+        let rep = serde_json::json!({"schema_version": 99, "peak_stress_mpa": 1.0});
+        std::fs::create_dir_all(out.join("new")).unwrap();
+        std::fs::write(out.join("new/run.mcap"), b"mcap").unwrap();
+        std::fs::write(out.join("new/report.json"), rep.to_string()).unwrap();
+        let t = collect(&out).unwrap();
+        assert_eq!(t.rows.len(), 1);
+        assert_eq!(t.rows[0].id, "old");
+        assert_eq!(t.missing.len(), 1);
+        let reason = &t.missing[0].reason;
+        assert!(
+            reason.contains("new/report.json") && reason.contains("schema_version 99"),
+            "{reason}"
+        );
         std::fs::remove_dir_all(&out).unwrap();
     }
 

@@ -174,7 +174,7 @@ pub fn write_synthetic(path: &Path, n: usize, steps: u64, opts: RecorderOptions)
         steps,
         wall_seconds: 1.25,
         threads: 2,
-        levers: vec!["itz=table2".into()],
+        approximations: vec!["itz=table2".into()],
         end_reason: "completed".into(),
         timestep: dt,
         version: "test".into(),

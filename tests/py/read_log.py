@@ -56,7 +56,15 @@ def summarize(messages):
         elif topic == "/bonds":
             bonds.append({"step": m.step, "n": len(m.state), "n_force": len(m.normal_force)})
         elif topic == "/run":
-            out["run"] = {"steps": m.steps, "end_reason": m.end_reason, "threads": m.threads}
+            # Field 4 is `approximations`; logs of older versions name it `levers`.
+            names = {f.name for f in m.DESCRIPTOR.fields}
+            field = "approximations" if "approximations" in names else "levers"
+            out["run"] = {
+                "steps": m.steps,
+                "end_reason": m.end_reason,
+                "threads": m.threads,
+                "approximations": list(getattr(m, field)),
+            }
         elif topic == "/viz/particles":
             stride = m.point_stride
             npts = len(m.data) // stride if stride else 0
