@@ -2,18 +2,22 @@
 //! `data-samples/README.md`). They catch a change in how logs are read or analysed, and a
 //! change in the physics: re-running the sample's pipeline and seed must reproduce its
 //! crack stream and curve exactly.
-use itzdem::analysis::analyze_log;
+use itzdem::analysis::report::read_report;
+use itzdem::analysis::{REPORT_SCHEMA_VERSION, Report, analyze_log};
 use itzdem::config::LoadedPipeline;
 use itzdem::experiment::run_to_log;
 use itzdem::experiment::uniaxial::RunOptions;
 use itzdem::record::{LogReader, RecorderOptions};
 use itzdem::specimen;
+use serde_json::Value;
 use std::path::Path;
 
 const SAMPLE: &str = "data-samples/tiny/run.mcap";
+/// The report analyze wrote for the sample when it was made (schema version 1).
+const GOLDEN_REPORT: &str = "data-samples/tiny/report.json";
 
 fn golden() -> serde_json::Value {
-    let text = std::fs::read_to_string("data-samples/tiny/report.json").unwrap();
+    let text = std::fs::read_to_string(GOLDEN_REPORT).unwrap();
     serde_json::from_str(&text).unwrap()
 }
 
@@ -121,6 +125,90 @@ fn sample_report_is_reproduced_by_analyze() {
         "patterns_E.png",
     ] {
         assert!(out.join(name).is_file(), "{name} not written");
+    }
+}
+
+/// The committed report.json predates schema version 2 (`report_version: 1`, `run.levers`).
+/// Re-analysing the archived log must give it back in every key and every number, bit for
+/// bit (stages, states, crack counts, peak, E and nu, patterns, angles, warnings, settings);
+/// only the version key and the renamed `levers` may differ. The old file itself must still
+/// read as a [`Report`] through the aliases, equal to the fresh one but for its version.
+#[test]
+fn archived_sample_log_gives_its_archived_report_exactly() {
+    let out = tempdir("golden-exact");
+    let fresh = analyze_log(Path::new(SAMPLE), None, &out).unwrap();
+    assert_eq!(fresh.schema_version, REPORT_SCHEMA_VERSION);
+
+    // As text, as the two reports are stored: equal f64 give equal text.
+    let written: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let mut golden = golden();
+    assert_eq!(
+        golden["report_version"], 1,
+        "the sample is a version 1 report"
+    );
+    assert!(golden.get("schema_version").is_none());
+    assert!(golden["run"].get("levers").is_some());
+    let normalise = |v: &mut Value| {
+        let o = v.as_object_mut().unwrap();
+        o.remove("schema_version");
+        o.remove("report_version");
+        let run = o["run"].as_object_mut().unwrap();
+        if let Some(l) = run.remove("levers") {
+            run.insert("approximations".into(), l);
+        }
+    };
+    let mut fresh_json = written.clone();
+    normalise(&mut fresh_json);
+    normalise(&mut golden);
+    let mut diffs = Vec::new();
+    json_diff(&golden, &fresh_json, "report", &mut diffs);
+    assert!(
+        diffs.is_empty(),
+        "re-analysis differs from data-samples/tiny/report.json:\n{}",
+        diffs.join("\n")
+    );
+    assert_eq!(written["schema_version"], REPORT_SCHEMA_VERSION);
+    assert!(written["run"].get("approximations").is_some());
+
+    // The old file through the reader: aliases, version 1, the same numbers.
+    let old = read_report(Path::new(GOLDEN_REPORT)).unwrap();
+    assert_eq!(old.schema_version, 1);
+    assert_eq!(
+        old.run.as_ref().unwrap().approximations,
+        ["aggregate_mass_scaling=10"]
+    );
+    assert_eq!(
+        Report {
+            schema_version: REPORT_SCHEMA_VERSION,
+            ..old
+        },
+        fresh
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Every path at which `a` and `b` differ (values compared exactly), into `out`.
+fn json_diff(a: &Value, b: &Value, path: &str, out: &mut Vec<String>) {
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            for (k, va) in x {
+                match y.get(k) {
+                    Some(vb) => json_diff(va, vb, &format!("{path}.{k}"), out),
+                    None => out.push(format!("{path}.{k}: missing in the fresh report")),
+                }
+            }
+            for k in y.keys().filter(|k| !x.contains_key(*k)) {
+                out.push(format!("{path}.{k}: not in the archived report"));
+            }
+        }
+        (Value::Array(x), Value::Array(y)) if x.len() == y.len() => {
+            for (i, (va, vb)) in x.iter().zip(y).enumerate() {
+                json_diff(va, vb, &format!("{path}[{i}]"), out);
+            }
+        }
+        _ if a == b => {}
+        _ => out.push(format!("{path}: archived {a}, fresh {b}")),
     }
 }
 
