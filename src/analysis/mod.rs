@@ -315,8 +315,67 @@ pub fn analyze(
     cfg: &AnalysisConfig,
 ) -> Result<Report> {
     cfg.validate("analysis config")?;
+    // Warnings in the order the parts run: curve, specimen, cracks, frames, states, run.
     let mut warnings = Vec::new();
-    let curve = curve::Curve::new(data.stress, cfg.stages.peak_confirm_drop).ok_or_else(|| {
+    let curve = checked_curve(data.stress, cfg, &mut warnings)?;
+    let truncated = truncation_notes(data, &curve);
+    let facts = SpecimenFacts::check(data.specimen, &mut warnings);
+    let cracks = sorted_cracks(data.cracks, &mut warnings);
+    let b = curve::bounds(&curve, cfg);
+    let stages = stage_reports(&curve, &b, &cracks, &facts.extent, cfg);
+    let frame_list = frame_steps(frames, &mut warnings);
+    let inputs = StateInputs {
+        data,
+        frame_list: &frame_list,
+        curve: &curve,
+        cracks: &cracks,
+        cfg,
+    };
+    let states = state_reports(&inputs, &b, &facts, frames, &mut warnings);
+    warnings.extend(approximation_warning(data.run));
+
+    let peak = curve.peak_point();
+    let last = curve.last();
+    let elastic = curve::elastic(&curve, cfg);
+    let sp = data.specimen;
+    Ok(Report {
+        schema_version: REPORT_SCHEMA_VERSION,
+        truncated: (!truncated.is_empty()).then(|| truncated.join("; ")),
+        peak_reached: curve.peak_reached,
+        peak_stress_mpa: peak.stress_mpa,
+        peak_strain: peak.strain,
+        peak_step: peak.step,
+        youngs_modulus_gpa: elastic.map(|e| e.youngs_modulus_gpa),
+        poisson_ratio: elastic.map(|e| e.poisson_ratio),
+        modulus_strain_range: elastic.map(|e| [e.lo.strain, e.hi.strain]),
+        final_strain: last.strain,
+        final_stress_mpa: last.stress_mpa,
+        stress_samples: curve.pts.len() as u64,
+        particle_frames: frame_list.len() as u64,
+        cracks: CrackCounts::of(cracks.iter().copied()),
+        stages,
+        states,
+        run: data.run.map(RunSummary::of),
+        specimen: SpecimenSummary {
+            particles: sp.x.len() as u64,
+            bonds: sp.bond_i.len() as u64,
+            aggregates: sp.aggregates.len() as u64,
+            extent: facts.extent,
+            mean_diameter_m: facts.mean_d,
+        },
+        config: cfg.clone(),
+        warnings,
+    })
+}
+
+/// The stress curve without its non-finite samples (a warning counts them); an error when
+/// nothing usable is left.
+fn checked_curve(
+    stress: &[proto::StressSample],
+    cfg: &AnalysisConfig,
+    warnings: &mut Vec<String>,
+) -> Result<curve::Curve> {
+    let curve = curve::Curve::new(stress, cfg.stages.peak_confirm_drop).ok_or_else(|| {
         Error::Other("analysis: the log has no stress samples with finite strain and stress".into())
     })?;
     if curve.dropped > 0 {
@@ -325,53 +384,82 @@ pub fn analyze(
             curve.dropped
         ));
     }
-    let peak = curve.peak_point();
-    let last = curve.last();
-    let elastic = curve::elastic(&curve, cfg);
-    let b = curve::bounds(&curve, cfg);
+    Ok(curve)
+}
 
+/// Why the record is incomplete: the reader's note, and a curve that ends before its peak.
+fn truncation_notes(data: &RunData, curve: &curve::Curve) -> Vec<String> {
     let mut truncated: Vec<String> = data.truncated.iter().cloned().collect();
     if !curve.peak_reached {
+        let (peak, last) = (curve.peak_point(), curve.last());
         truncated.push(format!(
             "stress curve ends before a confirmed peak (largest {:.3} MPa at strain {:.3e}, last {:.3} MPa): \
              stage bounds are taken against the largest recorded stress, stages III-V and states A-E are not located",
             peak.stress_mpa, peak.strain, last.stress_mpa
         ));
     }
+    truncated
+}
 
-    // Specimen.
-    let sp = data.specimen;
-    let n = sp.x.len();
-    let particles_ok = sp.y.len() == n && sp.radius.len() == n && n > 0;
-    if !particles_ok {
-        warnings.push(format!(
-            "specimen particle arrays disagree or are empty (x {}, y {}, radius {}): displacement patterns skipped",
-            sp.x.len(),
-            sp.y.len(),
-            sp.radius.len()
-        ));
-    }
-    let extent = extent_of(sp);
-    let mean_d = {
-        let (s, k) = sp
-            .radius
-            .iter()
-            .filter(|r| r.is_finite() && **r > 0.0)
-            .fold((0.0, 0u64), |(s, k), r| (s + r, k + 1));
-        (k > 0).then(|| 2.0 * s / k as f64)
-    };
-    // Windows and clustering scale with D; a D comparable to the specimen (a foreign or broken
-    // log) would make every neighbour query visit everything, so patterns are skipped then.
-    let d_sane = mean_d.filter(|d| *d <= 0.05 * extent.width().min(extent.height()));
-    if mean_d.is_some() && d_sane.is_none() {
-        warnings.push(format!(
-            "mean particle diameter {:.3e} m exceeds 5 % of the specimen size: displacement patterns skipped",
-            mean_d.unwrap_or(0.0)
-        ));
-    }
+/// What the analysis takes from the specimen, after checking it.
+struct SpecimenFacts {
+    /// The particle arrays agree and are not empty (else no displacement patterns).
+    particles_ok: bool,
+    extent: Extent,
+    /// Mean particle diameter D (m).
+    mean_d: Option<f64>,
+    /// D when it is small against the specimen, the scale of the pattern windows (else no
+    /// displacement patterns).
+    pattern_d: Option<f64>,
+}
 
-    // Cracks sorted by step (stable: log order within a step).
-    let mut cracks: Vec<&proto::Crack> = data.cracks.iter().collect();
+impl SpecimenFacts {
+    fn check(sp: &proto::Specimen, warnings: &mut Vec<String>) -> SpecimenFacts {
+        let n = sp.x.len();
+        let particles_ok = sp.y.len() == n && sp.radius.len() == n && n > 0;
+        if !particles_ok {
+            warnings.push(format!(
+                "specimen particle arrays disagree or are empty (x {}, y {}, radius {}): displacement patterns skipped",
+                sp.x.len(),
+                sp.y.len(),
+                sp.radius.len()
+            ));
+        }
+        let extent = extent_of(sp);
+        let mean_d = {
+            let (s, k) = sp
+                .radius
+                .iter()
+                .filter(|r| r.is_finite() && **r > 0.0)
+                .fold((0.0, 0u64), |(s, k), r| (s + r, k + 1));
+            (k > 0).then(|| 2.0 * s / k as f64)
+        };
+        // Windows and clustering scale with D; a D comparable to the specimen (a foreign or
+        // broken log) would make every neighbour query visit everything, so patterns are
+        // skipped then.
+        let pattern_d = mean_d.filter(|d| *d <= 0.05 * extent.width().min(extent.height()));
+        if mean_d.is_some() && pattern_d.is_none() {
+            warnings.push(format!(
+                "mean particle diameter {:.3e} m exceeds 5 % of the specimen size: displacement patterns skipped",
+                mean_d.unwrap_or(0.0)
+            ));
+        }
+        SpecimenFacts {
+            particles_ok,
+            extent,
+            mean_d,
+            pattern_d,
+        }
+    }
+}
+
+/// Cracks sorted by step (stable: log order within a step); warnings count those whose class
+/// or mode is unknown (they count in the totals only).
+fn sorted_cracks<'a>(
+    cracks: &'a [proto::Crack],
+    warnings: &mut Vec<String>,
+) -> Vec<&'a proto::Crack> {
+    let mut cracks: Vec<&proto::Crack> = cracks.iter().collect();
     cracks.sort_by_key(|c| c.step);
     let bad_class = cracks.iter().filter(|c| c.contact_class > 6).count();
     if bad_class > 0 {
@@ -393,21 +481,75 @@ pub fn analyze(
             "{bad_mode} cracks with unspecified mode counted in totals only"
         ));
     }
+    cracks
+}
 
-    let stages = stage_reports(&curve, &b, &cracks, &extent, cfg);
-
-    // States and patterns.
+/// Steps of the recorded particle frames, sorted, without duplicates.
+fn frame_steps(frames: &dyn FrameSource, warnings: &mut Vec<String>) -> Vec<u64> {
     let mut frame_list = frames.frame_steps();
     frame_list.sort_unstable();
     frame_list.dedup();
     if frame_list.is_empty() {
         warnings.push("no particle frames: displacement patterns skipped".into());
     }
+    frame_list
+}
+
+/// What the measurement of every state reads.
+struct StateInputs<'a> {
+    data: &'a RunData<'a>,
+    /// Sorted steps of the particle frames.
+    frame_list: &'a [u64],
+    curve: &'a curve::Curve,
+    /// Sorted by step.
+    cracks: &'a [&'a proto::Crack],
+    cfg: &'a AnalysisConfig,
+}
+
+/// States A-E in order: each located on the curve and at its nearest frame, with the
+/// displacement patterns measured there (a failed measurement is a warning).
+fn state_reports(
+    inputs: &StateInputs,
+    b: &curve::Bounds,
+    facts: &SpecimenFacts,
+    frames: &mut dyn FrameSource,
+    warnings: &mut Vec<String>,
+) -> Vec<StateReport> {
+    let (curve, cracks, frame_list) = (inputs.curve, inputs.cracks, inputs.frame_list);
     let mut states = Vec::new();
+    // The previous state's frame, the start of a `SincePreviousState` window.
     let mut prev_frame: Option<(u64, proto::ParticleFrame)> = None;
     for (k, label) in STATE_LABELS.iter().enumerate() {
-        let definition = state_definition(k, cfg);
-        let mut st = StateReport {
+        let mut st = StateReport::unreached(label, state_definition(k, inputs.cfg));
+        if let Some(p) = b.states[k] {
+            st.reached = true;
+            st.strain = Some(p.strain);
+            st.stress_mpa = Some(p.stress_mpa);
+            st.step = Some(p.step);
+            st.cracks = cracks.iter().filter(|c| (c.step as f64) <= p.step).count() as u64;
+            if let Some(fi) = nearest_frame(frame_list, p.step) {
+                let fstep = frame_list[fi];
+                st.frame_step = Some(fstep);
+                // Replaced by the frame's own strain once it is loaded.
+                st.frame_strain = Some(curve.strain_at_step(fstep as f64));
+                st.cracks = cracks.iter().filter(|c| c.step <= fstep).count() as u64;
+                if facts.particles_ok
+                    && let Some(d) = facts.pattern_d
+                    && let Err(e) = state_patterns(inputs, frames, fi, &mut prev_frame, d, &mut st)
+                {
+                    warnings.push(format!("state {label}: patterns skipped: {e}"));
+                }
+            }
+        }
+        states.push(st);
+    }
+    states
+}
+
+impl StateReport {
+    /// A state not (yet) located: nothing measured.
+    fn unreached(label: &str, definition: String) -> StateReport {
+        StateReport {
             label: label.to_string(),
             definition,
             reached: false,
@@ -429,98 +571,46 @@ pub fn analyze(
             per_crack: None,
             angles_deg: Vec::new(),
             representative: Vec::new(),
-        };
-        if let Some(p) = b.states[k] {
-            st.reached = true;
-            st.strain = Some(p.strain);
-            st.stress_mpa = Some(p.stress_mpa);
-            st.step = Some(p.step);
-            st.cracks = cracks.iter().filter(|c| (c.step as f64) <= p.step).count() as u64;
-            if let Some(fi) = nearest_frame(&frame_list, p.step) {
-                let fstep = frame_list[fi];
-                st.frame_step = Some(fstep);
-                // Replaced by the frame's own strain once it is loaded.
-                st.frame_strain = Some(curve.strain_at_step(fstep as f64));
-                st.cracks = cracks.iter().filter(|c| c.step <= fstep).count() as u64;
-                if particles_ok && let Some(d) = d_sane {
-                    match state_patterns(
-                        data,
-                        frames,
-                        &frame_list,
-                        fi,
-                        &mut prev_frame,
-                        &curve,
-                        &cracks,
-                        d,
-                        cfg,
-                        &mut st,
-                    ) {
-                        Ok(()) => {}
-                        Err(e) => warnings.push(format!("state {label}: patterns skipped: {e}")),
-                    }
-                }
-            }
         }
-        states.push(st);
     }
+}
 
-    if let Some(r) = &data.run
-        && r.approximations.iter().any(|l| l == "rigid_aggregates")
-    {
-        // `aggregate_shell_layers=` is only in logs of older versions (since removed).
-        let shell = r
-            .approximations
-            .iter()
-            .any(|l| l.starts_with("aggregate_shell_layers="));
-        warnings.push(if shell {
-            "rigid aggregate cores (rigid_aggregates with aggregate_shell_layers): bonds \
-             inside each core were not computed, so aggregate cracks can occur only in the \
-             shell"
-                .into()
-        } else {
-            "rigid aggregates (solver.rigid_aggregates): bonds inside aggregates were not \
-             computed, so aggregate cracks cannot occur in this run"
-                .into()
-        });
+/// The warning a run with rigid aggregates gets: their inner bonds were never computed, so
+/// its aggregate crack counts mean something else.
+fn approximation_warning(run: Option<&proto::RunInfo>) -> Option<String> {
+    let r = run?;
+    if !r.approximations.iter().any(|l| l == "rigid_aggregates") {
+        return None;
     }
-    let run = data.run.map(|r| RunSummary {
-        steps: r.steps,
-        wall_seconds: r.wall_seconds,
-        threads: r.threads,
-        approximations: r.approximations.clone(),
-        end_reason: r.end_reason.clone(),
-        timestep: r.timestep,
-        version: r.version.clone(),
-    });
-
-    Ok(Report {
-        schema_version: REPORT_SCHEMA_VERSION,
-        truncated: (!truncated.is_empty()).then(|| truncated.join("; ")),
-        peak_reached: curve.peak_reached,
-        peak_stress_mpa: peak.stress_mpa,
-        peak_strain: peak.strain,
-        peak_step: peak.step,
-        youngs_modulus_gpa: elastic.map(|e| e.youngs_modulus_gpa),
-        poisson_ratio: elastic.map(|e| e.poisson_ratio),
-        modulus_strain_range: elastic.map(|e| [e.lo.strain, e.hi.strain]),
-        final_strain: last.strain,
-        final_stress_mpa: last.stress_mpa,
-        stress_samples: curve.pts.len() as u64,
-        particle_frames: frame_list.len() as u64,
-        cracks: CrackCounts::of(cracks.iter().copied()),
-        stages,
-        states,
-        run,
-        specimen: SpecimenSummary {
-            particles: n as u64,
-            bonds: sp.bond_i.len() as u64,
-            aggregates: sp.aggregates.len() as u64,
-            extent,
-            mean_diameter_m: mean_d,
-        },
-        config: cfg.clone(),
-        warnings,
+    // `aggregate_shell_layers=` is only in logs of older versions (since removed).
+    let shell = r
+        .approximations
+        .iter()
+        .any(|l| l.starts_with("aggregate_shell_layers="));
+    Some(if shell {
+        "rigid aggregate cores (rigid_aggregates with aggregate_shell_layers): bonds \
+         inside each core were not computed, so aggregate cracks can occur only in the \
+         shell"
+            .into()
+    } else {
+        "rigid aggregates (solver.rigid_aggregates): bonds inside aggregates were not \
+         computed, so aggregate cracks cannot occur in this run"
+            .into()
     })
+}
+
+impl RunSummary {
+    fn of(r: &proto::RunInfo) -> RunSummary {
+        RunSummary {
+            steps: r.steps,
+            wall_seconds: r.wall_seconds,
+            threads: r.threads,
+            approximations: r.approximations.clone(),
+            end_reason: r.end_reason.clone(),
+            timestep: r.timestep,
+            version: r.version.clone(),
+        }
+    }
 }
 
 fn state_definition(k: usize, cfg: &AnalysisConfig) -> String {
@@ -620,21 +710,69 @@ fn stage_reports(
     out
 }
 
-/// Measure the displacement patterns of one state into `st`.
-#[allow(clippy::too_many_arguments)]
+/// Measure the displacement patterns of one state (at frame `frame_list[fi]`, particle
+/// diameter `d`) into `st`. `prev_frame` is the previous state's frame; it becomes this one's.
 fn state_patterns(
-    data: &RunData,
+    inputs: &StateInputs,
     frames: &mut dyn FrameSource,
-    frame_list: &[u64],
     fi: usize,
     prev_frame: &mut Option<(u64, proto::ParticleFrame)>,
-    curve: &curve::Curve,
-    cracks: &[&proto::Crack],
     d: f64,
-    cfg: &AnalysisConfig,
     st: &mut StateReport,
 ) -> Result<()> {
-    let sp = data.specimen;
+    let cfg = inputs.cfg;
+    let fstep = inputs.frame_list[fi];
+    let (frame, field) = window_field(inputs, frames, fi, prev_frame, d, st)?;
+    let params = patterns::Params::new(&cfg.patterns, d);
+    let sites = StateSites::at(inputs, fstep, d, params.half_length);
+    let ms = patterns::measure_all(&field, &sites.sites, &params);
+    let sum = patterns::summarize(&ms);
+    st.clusters = sites.members.len() as u64;
+    st.segments = sites.sites.len() as u64;
+    st.largest_cluster = sites.members.iter().map(|m| m.len()).max().unwrap_or(0) as u64;
+    st.patterns = sum.patterns;
+    st.patterns_affine = sum.patterns_affine;
+    st.mean_angle_deg = sum.mean_angle_deg;
+    st.mean_angle_affine_deg = sum.mean_angle_affine_deg;
+    st.mean_mode_angle_deg = sum.mean_mode_angle_deg;
+    st.angles_deg = ms
+        .iter()
+        .flatten()
+        .filter(|m| m.pattern.is_some())
+        .filter_map(|m| m.theta_deg)
+        .collect();
+    st.representative = sites.representatives(
+        &ms,
+        params.half_length,
+        cfg.patterns.representative_per_state as usize,
+    );
+    if cfg.patterns.per_crack {
+        let per_crack: Vec<patterns::Site> = (0..sites.xs.len())
+            .map(|i| patterns::Site {
+                centre: [sites.xs[i], sites.ys[i]],
+                tangent: sites.tang[i],
+            })
+            .collect();
+        st.per_crack = Some(patterns::summarize(&patterns::measure_all(
+            &field, &per_crack, &params,
+        )));
+    }
+    *prev_frame = Some((fstep, frame));
+    Ok(())
+}
+
+/// The state's frame and the displacement field over its window (start per
+/// `cfg.patterns.window`), with the window start and the frame's strain noted in `st`.
+fn window_field<'a>(
+    inputs: &StateInputs<'a>,
+    frames: &mut dyn FrameSource,
+    fi: usize,
+    prev_frame: &mut Option<(u64, proto::ParticleFrame)>,
+    d: f64,
+    st: &mut StateReport,
+) -> Result<(proto::ParticleFrame, patterns::Field<'a>)> {
+    let sp = inputs.data.specimen;
+    let (curve, frame_list) = (inputs.curve, inputs.frame_list);
     let n = sp.x.len();
     let fstep = frame_list[fi];
     let frame = load_checked(frames, fstep, n)?;
@@ -642,7 +780,7 @@ fn state_patterns(
         st.frame_strain = Some(frame.axial_strain);
     }
     // Window start.
-    let start_step: Option<u64> = match cfg.patterns.window {
+    let start_step: Option<u64> = match inputs.cfg.patterns.window {
         DisplacementWindow::SinceStart => None,
         DisplacementWindow::SincePreviousState => prev_frame.as_ref().map(|p| p.0),
         DisplacementWindow::LastFrames(k) => fi.checked_sub(k as usize).map(|j| frame_list[j]),
@@ -670,110 +808,126 @@ fn state_patterns(
         (eps_l, eps_a),
         2.0 * d,
     );
-    let params = patterns::Params::new(&cfg.patterns, d);
+    Ok((frame, field))
+}
 
-    // Cracks formed by the frame, at their reference positions.
-    let at: Vec<&proto::Crack> = cracks.iter().copied().filter(|c| c.step <= fstep).collect();
-    let pos: Vec<[f64; 2]> = at.iter().map(|c| crack_position(c, &sp.x, &sp.y)).collect();
-    let xs: Vec<f64> = pos.iter().map(|p| p[0]).collect();
-    let ys: Vec<f64> = pos.iter().map(|p| p[1]).collect();
-    let tang: Vec<f64> = at
-        .iter()
-        .map(|c| cracks::tangent_angle(c.normal_angle))
-        .collect();
-    let labels = cracks::cluster(
-        &xs,
-        &ys,
-        &tang,
-        cfg.clustering.distance_diameters * d,
-        cfg.clustering.angle_deg.to_radians(),
-    );
-    let n_clusters = labels.iter().map(|l| *l as usize + 1).max().unwrap_or(0);
-    let mut members: Vec<Vec<usize>> = vec![Vec::new(); n_clusters];
-    for (i, l) in labels.iter().enumerate() {
-        members[*l as usize].push(i);
-    }
-    // Each cluster is cut into segments of the window length; each segment is one site.
-    let mut sites: Vec<patterns::Site> = Vec::new();
-    let mut site_cluster: Vec<usize> = Vec::new();
-    let mut site_local: Vec<u32> = Vec::new();
-    for (c, m) in members.iter().enumerate() {
-        for (site, local) in cluster_sites(m, &xs, &ys, &tang, params.half_length) {
-            sites.push(site);
-            site_cluster.push(c);
-            site_local.push(local);
-        }
-    }
-    let ms = patterns::measure_all(&field, &sites, &params);
-    let sum = patterns::summarize(&ms);
-    st.clusters = n_clusters as u64;
-    st.segments = sites.len() as u64;
-    st.largest_cluster = members.iter().map(|m| m.len()).max().unwrap_or(0) as u64;
-    st.patterns = sum.patterns;
-    st.patterns_affine = sum.patterns_affine;
-    st.mean_angle_deg = sum.mean_angle_deg;
-    st.mean_angle_affine_deg = sum.mean_angle_affine_deg;
-    st.mean_mode_angle_deg = sum.mean_mode_angle_deg;
-    st.angles_deg = ms
-        .iter()
-        .flatten()
-        .filter(|m| m.pattern.is_some())
-        .filter_map(|m| m.theta_deg)
-        .collect();
-    // Representatives: classified segments with the most cracks nearby, spread out by at
-    // least four window lengths so one macro-crack does not take every slot.
-    let mut order: Vec<usize> = (0..sites.len())
-        .filter(|&k| ms[k].is_some_and(|m| m.pattern.is_some()))
-        .collect();
-    order.sort_by(|&a, &b| {
-        site_local[b]
-            .cmp(&site_local[a])
-            .then(
-                members[site_cluster[b]]
-                    .len()
-                    .cmp(&members[site_cluster[a]].len()),
-            )
-            .then(a.cmp(&b))
-    });
-    let min_sep = 8.0 * params.half_length;
-    let mut chosen: Vec<usize> = Vec::new();
-    for &k in &order {
-        if chosen.len() >= cfg.patterns.representative_per_state as usize {
-            break;
-        }
-        let [x, y] = sites[k].centre;
-        if chosen.iter().all(|&j| {
-            let [xj, yj] = sites[j].centre;
-            (x - xj).hypot(y - yj) >= min_sep
-        }) {
-            chosen.push(k);
-        }
-    }
-    st.representative = chosen
-        .iter()
-        .enumerate()
-        .filter_map(|(n, &k)| {
-            ms[k].map(|m| Representative {
-                number: n as u32 + 1,
-                cluster_size: members[site_cluster[k]].len() as u32,
-                local_cracks: site_local[k],
-                measurement: m,
-            })
-        })
-        .collect();
-    if cfg.patterns.per_crack {
-        let sites: Vec<patterns::Site> = (0..at.len())
-            .map(|i| patterns::Site {
-                centre: [xs[i], ys[i]],
-                tangent: tang[i],
-            })
+/// The cracks formed by a state's frame, clustered, and the measuring sites cut from the
+/// clusters.
+struct StateSites {
+    /// Reference positions and crack-line angles of the cracks formed by the frame.
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    tang: Vec<f64>,
+    /// Crack indices of each cluster.
+    members: Vec<Vec<usize>>,
+    /// Each cluster cut into segments of the window length; each segment is one site.
+    sites: Vec<patterns::Site>,
+    /// Cluster of each site.
+    site_cluster: Vec<usize>,
+    /// Cluster cracks near each site.
+    site_local: Vec<u32>,
+}
+
+impl StateSites {
+    fn at(inputs: &StateInputs, fstep: u64, d: f64, half_length: f64) -> StateSites {
+        let (sp, cfg) = (inputs.data.specimen, inputs.cfg);
+        // Cracks formed by the frame, at their reference positions.
+        let at: Vec<&proto::Crack> = inputs
+            .cracks
+            .iter()
+            .copied()
+            .filter(|c| c.step <= fstep)
             .collect();
-        st.per_crack = Some(patterns::summarize(&patterns::measure_all(
-            &field, &sites, &params,
-        )));
+        let pos: Vec<[f64; 2]> = at.iter().map(|c| crack_position(c, &sp.x, &sp.y)).collect();
+        let xs: Vec<f64> = pos.iter().map(|p| p[0]).collect();
+        let ys: Vec<f64> = pos.iter().map(|p| p[1]).collect();
+        let tang: Vec<f64> = at
+            .iter()
+            .map(|c| cracks::tangent_angle(c.normal_angle))
+            .collect();
+        let labels = cracks::cluster(
+            &xs,
+            &ys,
+            &tang,
+            cfg.clustering.distance_diameters * d,
+            cfg.clustering.angle_deg.to_radians(),
+        );
+        let n_clusters = labels.iter().map(|l| *l as usize + 1).max().unwrap_or(0);
+        let mut members: Vec<Vec<usize>> = vec![Vec::new(); n_clusters];
+        for (i, l) in labels.iter().enumerate() {
+            members[*l as usize].push(i);
+        }
+        let mut sites: Vec<patterns::Site> = Vec::new();
+        let mut site_cluster: Vec<usize> = Vec::new();
+        let mut site_local: Vec<u32> = Vec::new();
+        for (c, m) in members.iter().enumerate() {
+            for (site, local) in cluster_sites(m, &xs, &ys, &tang, half_length) {
+                sites.push(site);
+                site_cluster.push(c);
+                site_local.push(local);
+            }
+        }
+        StateSites {
+            xs,
+            ys,
+            tang,
+            members,
+            sites,
+            site_cluster,
+            site_local,
+        }
     }
-    *prev_frame = Some((fstep, frame));
-    Ok(())
+
+    /// Up to `max` classified sites (measurements `ms`) with the most cracks nearby, spread
+    /// out by at least four window lengths so one macro-crack does not take every slot.
+    fn representatives(
+        &self,
+        ms: &[Option<Measurement>],
+        half_length: f64,
+        max: usize,
+    ) -> Vec<Representative> {
+        let (members, site_cluster, site_local) =
+            (&self.members, &self.site_cluster, &self.site_local);
+        let mut order: Vec<usize> = (0..self.sites.len())
+            .filter(|&k| ms[k].is_some_and(|m| m.pattern.is_some()))
+            .collect();
+        order.sort_by(|&a, &b| {
+            site_local[b]
+                .cmp(&site_local[a])
+                .then(
+                    members[site_cluster[b]]
+                        .len()
+                        .cmp(&members[site_cluster[a]].len()),
+                )
+                .then(a.cmp(&b))
+        });
+        let min_sep = 8.0 * half_length;
+        let mut chosen: Vec<usize> = Vec::new();
+        for &k in &order {
+            if chosen.len() >= max {
+                break;
+            }
+            let [x, y] = self.sites[k].centre;
+            if chosen.iter().all(|&j| {
+                let [xj, yj] = self.sites[j].centre;
+                (x - xj).hypot(y - yj) >= min_sep
+            }) {
+                chosen.push(k);
+            }
+        }
+        chosen
+            .iter()
+            .enumerate()
+            .filter_map(|(n, &k)| {
+                ms[k].map(|m| Representative {
+                    number: n as u32 + 1,
+                    cluster_size: members[site_cluster[k]].len() as u32,
+                    local_cracks: site_local[k],
+                    measurement: m,
+                })
+            })
+            .collect()
+    }
 }
 
 /// A cluster's measuring sites: seeds picked greedily from the member nearest the centroid
