@@ -254,63 +254,139 @@ pub fn solve(
     cfg: &SolverConfig,
     eval: &mut BatchEval<'_>,
 ) -> Solution {
-    let n = if targets.poisson_ratio.is_some() {
-        3
-    } else {
-        2
+    let st = State::new(targets);
+    if let Some(problem) = target_problem(&start, targets, st.n) {
+        return finish(Vec::new(), Some(problem), targets, cfg);
+    }
+    let kappa0 = start.stiffness_ratio;
+    let z0 = st.z(&start);
+    let (mut trials, mut rs) = match first_round(&st, start, cfg, eval) {
+        Ok(round) => round,
+        Err((trials, msg)) => return finish(trials, Some(msg), targets, cfg),
     };
-    let st = State {
-        targets: *targets,
-        n,
-        rt: [
-            targets.youngs_modulus_gpa.ln(),
-            targets.peak_stress_mpa.ln(),
-            targets.poisson_ratio.map_or(0.0, f64::ln),
-        ],
-    };
-    let mut trials: Vec<Trial> = Vec::new();
-    let finish = |trials: Vec<Trial>, stopped: Option<String>| {
-        let best = (0..trials.len())
-            .min_by(|&a, &b| {
-                worst(&trials[a].response, targets).total_cmp(&worst(&trials[b].response, targets))
-            })
-            .unwrap_or(0);
-        let converged = trials
-            .get(best)
-            .is_some_and(|t| worst(&t.response, targets) <= cfg.tolerance);
-        Solution {
-            trials,
-            best,
-            converged,
-            stopped: if converged { None } else { stopped },
+    let prior = first_jacobian(&rs, trials.len(), st.n, cfg);
+    let mut j = prior;
+    let mut cur_z = z0;
+    let mut cur_r = rs[0];
+    loop {
+        if trials
+            .iter()
+            .any(|t| worst(&t.response, targets) <= cfg.tolerance)
+        {
+            return finish(trials, None, targets, cfg);
         }
-    };
+        if trials.len() >= cfg.max_trials {
+            let msg = format!(
+                "calibrate: not converged within {} trials (tolerance {}); reachable so far: {}",
+                cfg.max_trials,
+                cfg.tolerance,
+                reachable_range(&trials)
+            );
+            return finish(trials, Some(msg), targets, cfg);
+        }
+        let f: [f64; 3] = std::array::from_fn(|i| if i < st.n { cur_r[i] - st.rt[i] } else { 0.0 });
+        if let Some(msg) = saturated_target(&st, &j, &f, cfg, &trials) {
+            return finish(trials, Some(msg), targets, cfg);
+        }
+        let dz = newton_step(&j, &f, st.n, cfg);
+        if let Some(msg) = step_out_of_range(&st, &cur_z, &dz, &z0, cfg, &trials) {
+            return finish(trials, Some(msg), targets, cfg);
+        }
+        let z_new = safeguarded_step(&st, &cur_z, &dz, &f, &trials, &rs, cfg);
+        let r_new = match evaluate_update(&st, st.point(&z_new, kappa0), eval, &mut trials) {
+            Ok(r) => r,
+            Err(msg) => return finish(trials, Some(msg), targets, cfg),
+        };
+        rs.push(r_new);
+        cur_z = z_new;
+        cur_r = r_new;
+        j = fit_jacobian(&trials, &rs, &st, &cur_z, &cur_r, &prior);
+    }
+}
+
+impl State {
+    fn new(targets: &Targets) -> State {
+        State {
+            targets: *targets,
+            n: if targets.poisson_ratio.is_some() {
+                3
+            } else {
+                2
+            },
+            rt: [
+                targets.youngs_modulus_gpa.ln(),
+                targets.peak_stress_mpa.ln(),
+                targets.poisson_ratio.map_or(0.0, f64::ln),
+            ],
+        }
+    }
+}
+
+/// The solution of `trials`: the best one, whether it converged, and why the solver stopped
+/// (only when it did not converge).
+fn finish(
+    trials: Vec<Trial>,
+    stopped: Option<String>,
+    targets: &Targets,
+    cfg: &SolverConfig,
+) -> Solution {
+    let best = (0..trials.len())
+        .min_by(|&a, &b| {
+            worst(&trials[a].response, targets).total_cmp(&worst(&trials[b].response, targets))
+        })
+        .unwrap_or(0);
+    let converged = trials
+        .get(best)
+        .is_some_and(|t| worst(&t.response, targets) <= cfg.tolerance);
+    Solution {
+        trials,
+        best,
+        converged,
+        stopped: if converged { None } else { stopped },
+    }
+}
+
+/// "calibrate: WHAT; reachable so far: ..." for a trial that failed after `trials`.
+fn failed(trials: &[Trial], what: String) -> String {
+    format!(
+        "calibrate: {what}; reachable so far: {}",
+        reachable_range(trials)
+    )
+}
+
+/// Why the targets (or the start's stiffness ratio for a Poisson's ratio target) cannot be
+/// calibrated to, if they cannot; `n` is the number of unknowns.
+fn target_problem(start: &Point, targets: &Targets, n: usize) -> Option<String> {
     let bad_target = |what: &str| format!("calibrate: {what}");
     if !(targets.youngs_modulus_gpa > 0.0 && targets.peak_stress_mpa > 0.0) {
-        return finish(trials, Some(bad_target("targets must be positive")));
+        return Some(bad_target("targets must be positive"));
     }
     if let Some(nu) = targets.poisson_ratio
         && !(nu > 0.0 && nu < G_MAX)
     {
-        return finish(
-            trials,
-            Some(bad_target(&format!(
-                "target Poisson's ratio {nu} is outside (0, {G_MAX}), the range a bonded disk packing reaches"
-            ))),
-        );
+        return Some(bad_target(&format!(
+            "target Poisson's ratio {nu} is outside (0, {G_MAX}), the range a bonded disk packing reaches"
+        )));
     }
     if n == 3 && start.stiffness_ratio <= 1.0 {
-        return finish(
-            trials,
-            Some(bad_target(
-                "stiffness_ratio must exceed 1 to calibrate Poisson's ratio (nu ~ (kappa-1)/(3 kappa+1))",
-            )),
-        );
+        return Some(bad_target(
+            "stiffness_ratio must exceed 1 to calibrate Poisson's ratio (nu ~ (kappa-1)/(3 kappa+1))",
+        ));
     }
-    let kappa0 = start.stiffness_ratio;
-    let z0 = st.z(&start);
+    None
+}
 
-    // Round 1: the start point, plus one probe per unknown when they run in parallel.
+/// Round 1: the start point, plus one probe per unknown when they run in parallel. Returns
+/// the trials and their log responses, or the trials so far and why the solver stops.
+#[allow(clippy::type_complexity)]
+fn first_round(
+    st: &State,
+    start: Point,
+    cfg: &SolverConfig,
+    eval: &mut BatchEval<'_>,
+) -> std::result::Result<(Vec<Trial>, Vec<[f64; 3]>), (Vec<Trial>, String)> {
+    let n = st.n;
+    let (kappa0, z0) = (start.stiffness_ratio, st.z(&start));
     let mut batch = vec![(TrialKind::Start, start)];
     if cfg.probes {
         for i in 0..n {
@@ -320,18 +396,13 @@ pub fn solve(
         }
     }
     let batch = &batch[..batch.len().min(cfg.max_trials.max(1))];
-    let failed = |trials: &[Trial], what: String| {
-        format!(
-            "calibrate: {what}; reachable so far: {}",
-            reachable_range(trials)
-        )
-    };
+    let mut trials: Vec<Trial> = Vec::new();
     let points: Vec<Point> = batch.iter().map(|b| b.1).collect();
     let results = match eval(&points) {
         Ok(r) => r,
         Err(e) => {
             let msg = failed(&trials, format!("trial 1 failed: {e}"));
-            return finish(trials, Some(msg));
+            return Err((trials, msg));
         }
     };
     for ((kind, point), (response, seconds)) in batch.iter().zip(results) {
@@ -359,12 +430,19 @@ pub fn solve(
                     t.response.peak_stress_mpa,
                     t.response.poisson_ratio
                 );
-                return finish(trials.clone(), Some(failed(&trials, msg)));
+                let msg = failed(&trials, msg);
+                return Err((trials, msg));
             }
         }
     }
+    Ok((trials, rs))
+}
+
+/// The Jacobian the solver starts from, and regularises towards: the identity, with the
+/// diagonal measured by the first round's probes when they ran.
+fn first_jacobian(rs: &[[f64; 3]], trials: usize, n: usize, cfg: &SolverConfig) -> [[f64; 3]; 3] {
     let mut j = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    if cfg.probes && trials.len() == n + 1 {
+    if cfg.probes && trials == n + 1 {
         let h = cfg.probe_factor.ln();
         // Only the diagonal: on a small specimen the cross terms of one probe are mostly
         // crack-sequence noise (tiny: moduli x1.25 moved the peak by +35 %).
@@ -372,148 +450,168 @@ pub fn solve(
             row[c] = ((rs[c + 1][c] - rs[0][c]) / h).clamp(cfg.min_slope, 3.0);
         }
     }
-    let prior = j;
-    let mut cur_z = z0;
-    let mut cur_r = rs[0];
+    j
+}
 
-    loop {
-        if trials
-            .iter()
-            .any(|t| worst(&t.response, targets) <= cfg.tolerance)
-        {
-            return finish(trials, None);
-        }
-        if trials.len() >= cfg.max_trials {
-            let msg = format!(
-                "calibrate: not converged within {} trials (tolerance {}); reachable so far: {}",
-                cfg.max_trials,
-                cfg.tolerance,
-                reachable_range(&trials)
-            );
-            return finish(trials, Some(msg));
-        }
-        let f: [f64; 3] = std::array::from_fn(|i| if i < n { cur_r[i] - st.rt[i] } else { 0.0 });
-        // A response that does not follow its own knob cannot be steered to the target.
-        for i in 0..n {
-            if j[i][i] < cfg.min_slope && f[i].abs() > cfg.tolerance {
-                let dir = if f[i] < 0.0 { "rise" } else { "fall" };
-                let msg = format!(
-                    "calibrate: target {} {} {} is out of reach: it does not {dir} with {} (log-log slope {:.2}, saturated); reachable so far: {}",
-                    NAMES[i],
-                    st.target(i),
-                    UNITS[i],
-                    KNOBS[i],
-                    j[i][i],
-                    reachable_range(&trials)
-                );
-                return finish(trials, Some(msg));
-            }
-        }
-        let neg_f = [-f[0], -f[1], -f[2]];
-        let dz = solve_linear(&j, &neg_f, n).unwrap_or_else(|| {
-            // Singular learned model: fall back to the diagonal (proportional) one.
-            std::array::from_fn(|i| {
-                if i < n {
-                    neg_f[i] / j[i][i].max(cfg.min_slope)
-                } else {
-                    0.0
-                }
-            })
-        });
-        // The full Newton point must stay within the sane range of factors.
-        for i in 0..n {
-            let z_new = cur_z[i] + dz[i];
-            let out = if i < 2 {
-                (z_new - z0[i]).abs() > cfg.max_factor.ln()
+/// A response that does not follow its own knob (log residuals `f`, Jacobian `j`) cannot
+/// be steered to the target: the message saying so, if one does not.
+fn saturated_target(
+    st: &State,
+    j: &[[f64; 3]; 3],
+    f: &[f64; 3],
+    cfg: &SolverConfig,
+    trials: &[Trial],
+) -> Option<String> {
+    let i = (0..st.n).find(|&i| j[i][i] < cfg.min_slope && f[i].abs() > cfg.tolerance)?;
+    let dir = if f[i] < 0.0 { "rise" } else { "fall" };
+    Some(format!(
+        "calibrate: target {} {} {} is out of reach: it does not {dir} with {} (log-log slope {:.2}, saturated); reachable so far: {}",
+        NAMES[i],
+        st.target(i),
+        UNITS[i],
+        KNOBS[i],
+        j[i][i],
+        reachable_range(trials)
+    ))
+}
+
+/// The full Newton step `j dz = -f` over the leading `n` unknowns.
+fn newton_step(j: &[[f64; 3]; 3], f: &[f64; 3], n: usize, cfg: &SolverConfig) -> [f64; 3] {
+    let neg_f = [-f[0], -f[1], -f[2]];
+    solve_linear(j, &neg_f, n).unwrap_or_else(|| {
+        // Singular learned model: fall back to the diagonal (proportional) one.
+        std::array::from_fn(|i| {
+            if i < n {
+                neg_f[i] / j[i][i].max(cfg.min_slope)
             } else {
-                z_new.exp() >= G_MAX
-            };
-            if out {
-                let need = if i < 2 {
-                    format!(
-                        "a factor of about {:.2} on {} (allowed 1/{}..{})",
-                        (z_new - z0[i]).exp(),
-                        KNOBS[i],
-                        cfg.max_factor,
-                        cfg.max_factor
-                    )
-                } else {
-                    format!("a stiffness ratio beyond {:.0}", kappa_of_g(G_MAX))
-                };
-                let msg = format!(
-                    "calibrate: target {} {} {} is out of reach: it needs {need}; reachable so far: {}",
-                    NAMES[i],
-                    st.target(i),
-                    UNITS[i],
-                    reachable_range(&trials)
-                );
-                return finish(trials, Some(msg));
+                0.0
             }
+        })
+    })
+}
+
+/// The full Newton point `cur_z + dz` must stay within the sane range of factors around
+/// the start `z0` (and below the largest lattice Poisson's ratio): the message saying what
+/// a target would need, if it does not.
+fn step_out_of_range(
+    st: &State,
+    cur_z: &[f64; 3],
+    dz: &[f64; 3],
+    z0: &[f64; 3],
+    cfg: &SolverConfig,
+    trials: &[Trial],
+) -> Option<String> {
+    let out = |i: usize| {
+        let z_new = cur_z[i] + dz[i];
+        if i < 2 {
+            (z_new - z0[i]).abs() > cfg.max_factor.ln()
+        } else {
+            z_new.exp() >= G_MAX
         }
-        let mut z_new = cur_z;
-        for i in 0..n {
-            let step = dz[i].clamp(-cfg.max_step_factor.ln(), cfg.max_step_factor.ln());
-            z_new[i] = cur_z[i] + step;
-            // Safeguard: once the residual of unknown i changed sign, stay between the two
-            // closest points on either side (bisect if the step leaves the bracket).
-            let lo = trials
-                .iter()
-                .zip(&rs)
-                .filter(|(_, r)| r[i] < st.rt[i])
-                .map(|(t, _)| st.z(&t.point)[i])
-                .fold(f64::NEG_INFINITY, f64::max);
-            let hi = trials
-                .iter()
-                .zip(&rs)
-                .filter(|(_, r)| r[i] > st.rt[i])
-                .map(|(t, _)| st.z(&t.point)[i])
-                .fold(f64::INFINITY, f64::min);
-            // A residual already within half the tolerance moves only to compensate the
-            // coupling; bisecting it would throw away a converged unknown.
-            let settled = f[i].abs() <= 0.5 * cfg.tolerance;
-            if !settled
-                && lo.is_finite()
-                && hi.is_finite()
-                && lo < hi
-                && !(z_new[i] > lo && z_new[i] < hi)
-            {
-                z_new[i] = 0.5 * (lo + hi);
-            }
+    };
+    let i = (0..st.n).find(|&i| out(i))?;
+    let z_new = cur_z[i] + dz[i];
+    let need = if i < 2 {
+        format!(
+            "a factor of about {:.2} on {} (allowed 1/{}..{})",
+            (z_new - z0[i]).exp(),
+            KNOBS[i],
+            cfg.max_factor,
+            cfg.max_factor
+        )
+    } else {
+        format!("a stiffness ratio beyond {:.0}", kappa_of_g(G_MAX))
+    };
+    Some(format!(
+        "calibrate: target {} {} {} is out of reach: it needs {need}; reachable so far: {}",
+        NAMES[i],
+        st.target(i),
+        UNITS[i],
+        reachable_range(trials)
+    ))
+}
+
+/// The next point: the Newton step clamped to a factor per trial, and kept between the
+/// closest trials on either side of an unknown's target once its residual changed sign.
+fn safeguarded_step(
+    st: &State,
+    cur_z: &[f64; 3],
+    dz: &[f64; 3],
+    f: &[f64; 3],
+    trials: &[Trial],
+    rs: &[[f64; 3]],
+    cfg: &SolverConfig,
+) -> [f64; 3] {
+    let mut z_new = *cur_z;
+    for i in 0..st.n {
+        let step = dz[i].clamp(-cfg.max_step_factor.ln(), cfg.max_step_factor.ln());
+        z_new[i] = cur_z[i] + step;
+        // Safeguard: once the residual of unknown i changed sign, stay between the two
+        // closest points on either side (bisect if the step leaves the bracket).
+        let lo = trials
+            .iter()
+            .zip(rs)
+            .filter(|(_, r)| r[i] < st.rt[i])
+            .map(|(t, _)| st.z(&t.point)[i])
+            .fold(f64::NEG_INFINITY, f64::max);
+        let hi = trials
+            .iter()
+            .zip(rs)
+            .filter(|(_, r)| r[i] > st.rt[i])
+            .map(|(t, _)| st.z(&t.point)[i])
+            .fold(f64::INFINITY, f64::min);
+        // A residual already within half the tolerance moves only to compensate the
+        // coupling; bisecting it would throw away a converged unknown.
+        let settled = f[i].abs() <= 0.5 * cfg.tolerance;
+        if !settled
+            && lo.is_finite()
+            && hi.is_finite()
+            && lo < hi
+            && !(z_new[i] > lo && z_new[i] < hi)
+        {
+            z_new[i] = 0.5 * (lo + hi);
         }
-        let point = st.point(&z_new, kappa0);
-        let result = eval(&[point]).and_then(|mut v| {
-            v.pop()
-                .ok_or_else(|| crate::Error::Other("no result".into()))
-        });
-        let (response, seconds) = match result {
-            Ok(r) => r,
-            Err(e) => {
-                let msg = failed(&trials, format!("trial {} failed: {e}", trials.len() + 1));
-                return finish(trials, Some(msg));
-            }
-        };
-        trials.push(Trial {
-            kind: TrialKind::Update,
-            point,
-            response,
-            seconds,
-        });
-        let Some(r_new) = st.r(&response) else {
-            let msg = failed(
-                &trials,
-                format!(
-                    "trial {} measured no positive E/peak{}",
-                    trials.len(),
-                    if n == 3 { "/nu" } else { "" }
-                ),
-            );
-            return finish(trials, Some(msg));
-        };
-        rs.push(r_new);
-        cur_z = z_new;
-        cur_r = r_new;
-        j = fit_jacobian(&trials, &rs, &st, &cur_z, &cur_r, &prior);
     }
+    z_new
+}
+
+/// Run one update trial at `point`, appended to `trials`; its log responses, or why the
+/// solver stops (the trial failed, or measured no positive response).
+fn evaluate_update(
+    st: &State,
+    point: Point,
+    eval: &mut BatchEval<'_>,
+    trials: &mut Vec<Trial>,
+) -> std::result::Result<[f64; 3], String> {
+    let result = eval(&[point]).and_then(|mut v| {
+        v.pop()
+            .ok_or_else(|| crate::Error::Other("no result".into()))
+    });
+    let (response, seconds) = match result {
+        Ok(r) => r,
+        Err(e) => {
+            return Err(failed(
+                trials,
+                format!("trial {} failed: {e}", trials.len() + 1),
+            ));
+        }
+    };
+    trials.push(Trial {
+        kind: TrialKind::Update,
+        point,
+        response,
+        seconds,
+    });
+    st.r(&response).ok_or_else(|| {
+        failed(
+            trials,
+            format!(
+                "trial {} measured no positive E/peak{}",
+                trials.len(),
+                if st.n == 3 { "/nu" } else { "" }
+            ),
+        )
+    })
 }
 
 /// Ridge weights pulling the fitted Jacobian towards the prior: weak on the diagonal
