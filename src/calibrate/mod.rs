@@ -186,62 +186,148 @@ pub fn calibrate(opts: &CalibrateOptions, progress: &mut dyn FnMut(&str)) -> Res
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let base = &opts.pipeline.pipeline;
     let recipe_lp = opts.specimen_pipeline.as_ref().unwrap_or(&opts.pipeline);
-    let recipe = &recipe_lp.pipeline;
     let start_mats = base.materials.clone();
+    let spec_file = trial_specimen(recipe_lp, out, progress)?;
+    let plan = TrialPlan::new(opts);
+    progress(&plan.describe());
 
-    // One specimen for every trial.
+    let sol = {
+        let mut trials = TrialRunner {
+            opts,
+            recipe: &recipe_lp.pipeline,
+            start_mats: &start_mats,
+            spec_file: &spec_file,
+            plan: &plan,
+            count: 0,
+        };
+        let mut eval = |pts: &[Point]| trials.run(pts, progress);
+        solver::solve(start_point(base), &opts.targets, &plan.cfg, &mut eval)
+    };
+    let mut cal = calibration_record(opts, recipe_lp, &plan, &sol, &start_mats);
+
+    if let Some(best) = sol.trials.get(sol.best) {
+        let mats = apply(&start_mats, &best.point);
+        write_calibrated(opts, &sol, mats.clone())?;
+        if let Some(tlp) = &opts.transfer {
+            cal.transfer = Some(transfer_run(opts, tlp, mats, best, plan.cores, progress)?);
+        }
+    }
+    cal.total_seconds = t0.elapsed().as_secs_f64();
+    write_json(&out.join("calibration.json"), &cal)?;
+    if !cal.trials.is_empty() {
+        plot::convergence(&out.join("convergence.png"), &cal)?;
+    }
+    Ok(cal)
+}
+
+/// Build the one specimen every trial runs (from the recipe pipeline and its seed) into
+/// OUT/specimen/; its saved file.
+fn trial_specimen(
+    recipe_lp: &LoadedPipeline,
+    out: &Path,
+    progress: &mut dyn FnMut(&str),
+) -> Result<PathBuf> {
     let spec_dir = out.join("specimen");
     let (spec, summary) = crate::specimen::build(recipe_lp)?;
     crate::specimen::write_outputs(&spec, &summary, &spec_dir)?;
-    let spec_file = spec_dir.join("specimen.pb.zst");
     progress(&format!(
         "calibrate: specimen from {} (seed {}): {} particles, {} bonds",
-        recipe_lp.source, recipe.seed, summary.particles, summary.contacts
+        recipe_lp.source, recipe_lp.pipeline.seed, summary.particles, summary.contacts
     ));
+    Ok(spec_dir.join("specimen.pb.zst"))
+}
 
-    let cores = opts
-        .cores
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let n_unknowns = if opts.targets.poisson_ratio.is_some() {
-        3
-    } else {
-        2
-    };
-    let mut cfg = opts.solver;
-    // Parallel trials exist only in the first round (start + probes); without probes every
-    // trial waits for the previous one, so it gets all the cores instead.
-    cfg.probes = cfg.probes || opts.jobs.min(cores) > n_unknowns;
-    let (jobs, threads) = if cfg.probes {
-        crate::sweep::local::share_cores(opts.jobs, cores)
-    } else {
-        (1, cores.max(1))
-    };
-    progress(&format!(
-        "calibrate: {jobs} trial(s) at a time x {threads} thread(s){}",
-        if cfg.probes {
-            ", first round: start + one probe per unknown in parallel"
+/// How the trials share the machine.
+struct TrialPlan {
+    /// The solver settings, with `probes` on when the first round can run in parallel.
+    cfg: SolverConfig,
+    cores: usize,
+    /// Trials at a time, and threads of each.
+    jobs: usize,
+    threads: usize,
+}
+
+impl TrialPlan {
+    fn new(opts: &CalibrateOptions) -> TrialPlan {
+        let cores = opts
+            .cores
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let n_unknowns = if opts.targets.poisson_ratio.is_some() {
+            3
         } else {
-            ""
+            2
+        };
+        let mut cfg = opts.solver;
+        // Parallel trials exist only in the first round (start + probes); without probes
+        // every trial waits for the previous one, so it gets all the cores instead.
+        cfg.probes = cfg.probes || opts.jobs.min(cores) > n_unknowns;
+        let (jobs, threads) = if cfg.probes {
+            crate::sweep::local::share_cores(opts.jobs, cores)
+        } else {
+            (1, cores.max(1))
+        };
+        TrialPlan {
+            cfg,
+            cores,
+            jobs,
+            threads,
         }
-    ));
+    }
 
-    let mut count = 0usize;
-    let mut eval = |pts: &[Point]| -> Result<Vec<(Response, f64)>> {
+    fn describe(&self) -> String {
+        format!(
+            "calibrate: {} trial(s) at a time x {} thread(s){}",
+            self.jobs,
+            self.threads,
+            if self.cfg.probes {
+                ", first round: start + one probe per unknown in parallel"
+            } else {
+                ""
+            }
+        )
+    }
+}
+
+/// Runs the solver's points as child runs in OUT/trial-N/, numbered in order.
+struct TrialRunner<'a> {
+    opts: &'a CalibrateOptions,
+    recipe: &'a Pipeline,
+    start_mats: &'a Materials,
+    spec_file: &'a Path,
+    plan: &'a TrialPlan,
+    /// Trials started so far.
+    count: usize,
+}
+
+impl TrialRunner<'_> {
+    /// Run `pts` (a batch, `plan.jobs` at a time) and report each result.
+    fn run(
+        &mut self,
+        pts: &[Point],
+        progress: &mut dyn FnMut(&str),
+    ) -> Result<Vec<(Response, f64)>> {
+        let base = &self.opts.pipeline.pipeline;
         let mut runs = Vec::new();
         for pt in pts {
-            count += 1;
+            self.count += 1;
             let header = format!(
-                "# itzdem calibrate trial {count}: modulus x{:.4}, strength x{:.4}, kappa {:.4}\n",
-                pt.modulus_factor, pt.strength_factor, pt.stiffness_ratio
+                "# itzdem calibrate trial {}: modulus x{:.4}, strength x{:.4}, kappa {:.4}\n",
+                self.count, pt.modulus_factor, pt.strength_factor, pt.stiffness_ratio
             );
             runs.push(runner::TrialRun {
-                dir: out.join(format!("trial-{count}")),
-                pipeline_toml: pipeline_text(recipe, base, apply(&start_mats, pt), &header, true)?,
-                specimen: Some(spec_file.clone()),
+                dir: self.opts.out.join(format!("trial-{}", self.count)),
+                pipeline_toml: pipeline_text(
+                    self.recipe,
+                    base,
+                    apply(self.start_mats, pt),
+                    &header,
+                    true,
+                )?,
+                specimen: Some(self.spec_file.to_path_buf()),
             });
         }
-        let first = count + 1 - pts.len();
-        let results = runner::run_batch(&opts.exe, &runs, jobs, threads);
+        let first = self.count + 1 - pts.len();
+        let results = runner::run_batch(&self.opts.exe, &runs, self.plan.jobs, self.plan.threads);
         let mut v = Vec::new();
         for (k, r) in results.into_iter().enumerate() {
             let (resp, secs) = r?;
@@ -257,20 +343,28 @@ pub fn calibrate(opts: &CalibrateOptions, progress: &mut dyn FnMut(&str)) -> Res
             v.push((resp, secs));
         }
         Ok(v)
-    };
-    let sol = solver::solve(start_point(base), &opts.targets, &cfg, &mut eval);
+    }
+}
 
-    let mut cal = Calibration {
+/// What calibration.json holds, but the transfer run and the total time.
+fn calibration_record(
+    opts: &CalibrateOptions,
+    recipe_lp: &LoadedPipeline,
+    plan: &TrialPlan,
+    sol: &Solution,
+    start_mats: &Materials,
+) -> Calibration {
+    Calibration {
         pipeline: opts.pipeline.source.clone(),
         specimen_pipeline: recipe_lp.source.clone(),
         targets: opts.targets,
-        tolerance: cfg.tolerance,
-        max_trials: cfg.max_trials,
+        tolerance: plan.cfg.tolerance,
+        max_trials: plan.cfg.max_trials,
         converged: sol.converged,
         best_trial: sol.best + 1,
         stopped: sol.stopped.clone(),
-        jobs,
-        threads_per_trial: threads,
+        jobs: plan.jobs,
+        threads_per_trial: plan.threads,
         total_seconds: 0.0,
         trials: sol
             .trials
@@ -279,7 +373,7 @@ pub fn calibrate(opts: &CalibrateOptions, progress: &mut dyn FnMut(&str)) -> Res
             .map(|(k, t)| TrialRecord {
                 trial: k + 1,
                 kind: t.kind,
-                parameters: parameters(&start_mats, &t.point),
+                parameters: parameters(start_mats, &t.point),
                 youngs_modulus_gpa: t.response.youngs_modulus_gpa,
                 poisson_ratio: t.response.poisson_ratio,
                 peak_stress_mpa: t.response.peak_stress_mpa,
@@ -288,73 +382,75 @@ pub fn calibrate(opts: &CalibrateOptions, progress: &mut dyn FnMut(&str)) -> Res
             })
             .collect(),
         transfer: None,
+    }
+}
+
+/// OUT/calibrated.toml: the base pipeline with the best trial's materials `mats`.
+fn write_calibrated(opts: &CalibrateOptions, sol: &Solution, mats: Materials) -> Result<()> {
+    let base = &opts.pipeline.pipeline;
+    let header = format!(
+        "# {} calibrated by `itzdem calibrate` (trial {} of {}; {}): target E {} GPa, peak {} MPa{}\n# start: {}\n",
+        base.name,
+        sol.best + 1,
+        sol.trials.len(),
+        if sol.converged {
+            "converged"
+        } else {
+            "NOT converged"
+        },
+        opts.targets.youngs_modulus_gpa,
+        opts.targets.peak_stress_mpa,
+        opts.targets
+            .poisson_ratio
+            .map_or(String::new(), |nu| format!(", nu {nu}")),
+        opts.pipeline.source
+    );
+    let text = pipeline_text(base, base, mats, &header, false)?;
+    let path = opts.out.join("calibrated.toml");
+    std::fs::write(&path, &text).map_err(|e| Error::io(&path, e))
+}
+
+/// Run the calibrated materials `mats` on the transfer pipeline `tlp` (its own specimen,
+/// every core) and compare with the best trial.
+fn transfer_run(
+    opts: &CalibrateOptions,
+    tlp: &LoadedPipeline,
+    mats: Materials,
+    best: &Trial,
+    cores: usize,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Transfer> {
+    let run = runner::TrialRun {
+        dir: opts.out.join("transfer"),
+        pipeline_toml: pipeline_text(
+            &tlp.pipeline,
+            &opts.pipeline.pipeline,
+            mats,
+            "# itzdem calibrate transfer run\n",
+            true,
+        )?,
+        specimen: None,
     };
-
-    if let Some(best) = sol.trials.get(sol.best) {
-        let header = format!(
-            "# {} calibrated by `itzdem calibrate` (trial {} of {}; {}): target E {} GPa, peak {} MPa{}\n# start: {}\n",
-            base.name,
-            sol.best + 1,
-            sol.trials.len(),
-            if sol.converged {
-                "converged"
-            } else {
-                "NOT converged"
-            },
-            opts.targets.youngs_modulus_gpa,
-            opts.targets.peak_stress_mpa,
-            opts.targets
-                .poisson_ratio
-                .map_or(String::new(), |nu| format!(", nu {nu}")),
-            opts.pipeline.source
-        );
-        let mats = apply(&start_mats, &best.point);
-        let text = pipeline_text(base, base, mats.clone(), &header, false)?;
-        let path = out.join("calibrated.toml");
-        std::fs::write(&path, &text).map_err(|e| Error::io(&path, e))?;
-
-        if let Some(tlp) = &opts.transfer {
-            let dir = out.join("transfer");
-            let run = runner::TrialRun {
-                dir: dir.clone(),
-                pipeline_toml: pipeline_text(
-                    &tlp.pipeline,
-                    base,
-                    mats,
-                    "# itzdem calibrate transfer run\n",
-                    true,
-                )?,
-                specimen: None,
-            };
-            progress(&format!("transfer: running on {}", tlp.source));
-            let (r, secs) = runner::run_one(&opts.exe, &run, cores)?;
-            let tr = Transfer {
-                pipeline: tlp.source.clone(),
-                youngs_modulus_gpa: r.youngs_modulus_gpa,
-                peak_stress_mpa: r.peak_stress_mpa,
-                poisson_ratio: r.poisson_ratio,
-                youngs_modulus_change: r.youngs_modulus_gpa / best.response.youngs_modulus_gpa
-                    - 1.0,
-                peak_stress_change: r.peak_stress_mpa / best.response.peak_stress_mpa - 1.0,
-                seconds: secs,
-            };
-            progress(&format!(
-                "transfer: E {:.3} GPa ({:+.1} %), peak {:.3} MPa ({:+.1} %) against the calibration specimen ({:.1} s)",
-                tr.youngs_modulus_gpa,
-                100.0 * tr.youngs_modulus_change,
-                tr.peak_stress_mpa,
-                100.0 * tr.peak_stress_change,
-                secs
-            ));
-            cal.transfer = Some(tr);
-        }
-    }
-    cal.total_seconds = t0.elapsed().as_secs_f64();
-    write_json(&out.join("calibration.json"), &cal)?;
-    if !cal.trials.is_empty() {
-        plot::convergence(&out.join("convergence.png"), &cal)?;
-    }
-    Ok(cal)
+    progress(&format!("transfer: running on {}", tlp.source));
+    let (r, secs) = runner::run_one(&opts.exe, &run, cores)?;
+    let tr = Transfer {
+        pipeline: tlp.source.clone(),
+        youngs_modulus_gpa: r.youngs_modulus_gpa,
+        peak_stress_mpa: r.peak_stress_mpa,
+        poisson_ratio: r.poisson_ratio,
+        youngs_modulus_change: r.youngs_modulus_gpa / best.response.youngs_modulus_gpa - 1.0,
+        peak_stress_change: r.peak_stress_mpa / best.response.peak_stress_mpa - 1.0,
+        seconds: secs,
+    };
+    progress(&format!(
+        "transfer: E {:.3} GPa ({:+.1} %), peak {:.3} MPa ({:+.1} %) against the calibration specimen ({:.1} s)",
+        tr.youngs_modulus_gpa,
+        100.0 * tr.youngs_modulus_change,
+        tr.peak_stress_mpa,
+        100.0 * tr.peak_stress_change,
+        secs
+    ));
+    Ok(tr)
 }
 
 fn write_json(path: &Path, cal: &Calibration) -> Result<()> {
