@@ -15,6 +15,17 @@ fn tmp(name: &str) -> PathBuf {
     dir.join(name)
 }
 
+/// What `analyze` prints for a log it cannot use: one line that starts with the file.
+#[track_caller]
+fn assert_one_line_naming(e: &Error, path: &std::path::Path, round: usize) {
+    let msg = e.to_string();
+    assert!(
+        msg.starts_with(&path.display().to_string()) && !msg.contains('\n') && msg.len() < 1000,
+        "round {round}: not one line naming {}: {msg:?} ({e:?})",
+        path.display()
+    );
+}
+
 #[test]
 fn round_trip_every_channel() {
     let path = tmp("round.mcap");
@@ -320,7 +331,10 @@ fn mutated_logs_never_panic() {
                     let _ = r.bond_frame(&fr);
                 }
             }
-            Err(_) => failed += 1,
+            Err(e) => {
+                assert_one_line_naming(&e, &p, round);
+                failed += 1;
+            }
         }
     }
     // Both outcomes must occur, or the mutations are not exercising anything.
@@ -423,7 +437,7 @@ fn mutated_sample_logs_analyse_or_fail_cleanly() {
         match itzdem::analysis::analyze_log(&p, None, &out) {
             Ok(_) => reports += 1,
             Err(e) => {
-                assert!(!e.to_string().is_empty());
+                assert_one_line_naming(&e, &p, round);
                 errors += 1;
             }
         }
@@ -437,4 +451,112 @@ fn mutated_sample_logs_analyse_or_fail_cleanly() {
         reports > 10 && errors > 10,
         "both outcomes must occur: {reports} reports, {errors} errors"
     );
+}
+
+/// Logs `analyze` cannot use: garbage, cut, a foreign MCAP file (valid MCAP, other
+/// channels), an itzdem log without stress samples, a folder without a log, and a chain
+/// whose second segment is garbage. Each is one error line naming the file, from the
+/// library and from the `analyze` binary (`analyze: error: <file>: ...`, exit 1).
+#[test]
+fn analyze_names_the_file_of_a_log_it_cannot_use() {
+    use std::collections::BTreeMap;
+    let sample = std::fs::read("data-samples/tiny/run.mcap").unwrap();
+    let out = tmp("unusable-out");
+    let mut cases: Vec<(&str, PathBuf)> = Vec::new();
+    let mut file = |name: &str, bytes: &[u8]| {
+        let p = tmp(&format!("unusable-{name}.mcap"));
+        std::fs::write(&p, bytes).unwrap();
+        p
+    };
+    cases.push(("empty", file("empty", b"")));
+    cases.push(("text", file("text", b"hello, not a log\n")));
+    cases.push(("cut-in-header", file("cut-in-header", &sample[..40])));
+    cases.push(("cut-early", file("cut-early", &sample[..sample.len() / 50])));
+    let garbage: Vec<u8> = (0..20_000u32)
+        .map(|i| (i.wrapping_mul(2_654_435_761) >> 11) as u8)
+        .collect();
+    cases.push(("garbage", file("garbage", &garbage)));
+
+    // A foreign MCAP file: JSON messages on a topic of its own.
+    let foreign = tmp("unusable-foreign.mcap");
+    {
+        let f = std::io::BufWriter::new(std::fs::File::create(&foreign).unwrap());
+        let mut w = mcap::Writer::new(f).unwrap();
+        let sid = w.add_schema("imu", "jsonschema", b"{}").unwrap();
+        let cid = w
+            .add_channel(sid, "/imu", "json", &BTreeMap::new())
+            .unwrap();
+        for k in 0..10u32 {
+            let header = mcap::records::MessageHeader {
+                channel_id: cid,
+                sequence: k,
+                log_time: u64::from(k) * 1000,
+                publish_time: u64::from(k) * 1000,
+            };
+            w.write_to_known_channel(&header, format!("{{\"ax\": {k}}}").as_bytes())
+                .unwrap();
+        }
+        w.finish().unwrap();
+    }
+    cases.push(("foreign", foreign));
+
+    // An itzdem log whose curve has no finite sample.
+    let nan = tmp("unusable-nan.mcap");
+    {
+        let mut rec = Recorder::create(&nan, RecorderOptions::default()).unwrap();
+        let specimen = itzdem::proto::Specimen {
+            x: vec![0.0; 4],
+            y: vec![0.0; 4],
+            radius: vec![1e-3; 4],
+            phase: vec![0; 4],
+            itz_layer: vec![4; 4],
+            aggregate_id: vec![-1; 4],
+            ..Default::default()
+        };
+        rec.write_specimen(&specimen).unwrap();
+        for k in 1..=3u64 {
+            rec.write_stress(&StressSample {
+                step: k,
+                axial_strain: f64::NAN,
+                axial_stress_mpa: f64::NAN,
+                ..Default::default()
+            })
+            .unwrap();
+        }
+        rec.finish().unwrap();
+    }
+    cases.push(("no-finite-stress", nan));
+
+    let empty_dir = tmp("unusable-folder");
+    std::fs::create_dir_all(&empty_dir).unwrap();
+    cases.push(("folder-without-log", empty_dir));
+
+    for (name, path) in &cases {
+        let e = itzdem::analysis::analyze_log(path, None, &out)
+            .map(|_| ())
+            .expect_err(name);
+        assert_one_line_naming(&e, path, 0);
+        let run = std::process::Command::new(env!("CARGO_BIN_EXE_analyze"))
+            .arg(path)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert_eq!(run.status.code(), Some(1), "{name}");
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        let want = format!("analyze: error: {}", path.display());
+        assert!(
+            stderr.starts_with(&want) && stderr.trim_end().lines().count() == 1,
+            "{name}: {stderr:?}"
+        );
+    }
+
+    // A chain: a good first segment, garbage as the second; the error names the second.
+    let first = tmp("unusable-chain-0.mcap");
+    std::fs::write(&first, &sample).unwrap();
+    let second = &cases.iter().find(|c| c.0 == "garbage").unwrap().1;
+    let e = itzdem::analysis::analyze_logs(&[first, second.clone()], None, &out)
+        .map(|_| ())
+        .unwrap_err();
+    assert_one_line_naming(&e, second, 0);
 }

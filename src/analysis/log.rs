@@ -89,8 +89,20 @@ fn analyze_chain(chain: &LogChain, config: Option<&Path>, out_dir: &Path) -> Res
         chain,
         index: chain.particle_frame_index(),
     };
-    let report = super::analyze(&data, &mut frames, &cfg)?;
+    let report = super::analyze(&data, &mut frames, &cfg).map_err(|e| of_log(first, e))?;
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
-    super::write_outputs(&report, &data, out_dir)?;
+    super::write_outputs(&report, &data, out_dir).map_err(|e| of_log(first, e))?;
     Ok(report)
+}
+
+/// An analysis failure caused by what the log holds (no usable curve, values a figure
+/// cannot draw), as an error naming the log; reading or writing a file keeps its own path.
+fn of_log(log: &Path, e: Error) -> Error {
+    match e {
+        Error::Other(message) => Error::Log {
+            path: log.to_path_buf(),
+            message,
+        },
+        e => e,
+    }
 }
