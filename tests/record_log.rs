@@ -463,7 +463,7 @@ fn analyze_names_the_file_of_a_log_it_cannot_use() {
     let sample = std::fs::read("data-samples/tiny/run.mcap").unwrap();
     let out = tmp("unusable-out");
     let mut cases: Vec<(&str, PathBuf)> = Vec::new();
-    let mut file = |name: &str, bytes: &[u8]| {
+    let file = |name: &str, bytes: &[u8]| {
         let p = tmp(&format!("unusable-{name}.mcap"));
         std::fs::write(&p, bytes).unwrap();
         p

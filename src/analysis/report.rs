@@ -107,6 +107,16 @@ fn header(s: &mut String, row: &str) {
 /// The Markdown report; `figures` are the PNG names written beside it.
 pub fn markdown(r: &Report, figures: &[String]) -> String {
     let mut s = String::new();
+    curve_table(&mut s, r);
+    stage_tables(&mut s, r);
+    state_tables(&mut s, r);
+    run_table(&mut s, r);
+    warnings_and_figures(&mut s, r, figures);
+    s
+}
+
+/// Title, the incomplete-record note and the curve's headline numbers.
+fn curve_table(s: &mut String, r: &Report) {
     let _ = writeln!(s, "# itzdem run analysis\n");
     if let Some(t) = &r.truncated {
         let _ = writeln!(s, "> **Incomplete record:** {t}\n");
@@ -153,11 +163,14 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
         "| cracks: total / tensile / shear | {} / {} / {} |\n",
         r.cracks.total, r.cracks.tensile, r.cracks.shear
     );
+}
 
+/// Stages I-V: cumulative cracks at each end, then the new cracks of each stage.
+fn stage_tables(s: &mut String, r: &Report) {
     let _ = writeln!(s, "## Stages (paper 4.1)\n");
     let _ = writeln!(s, "Cumulative cracks at the end of each stage:\n");
     header(
-        &mut s,
+        s,
         "| stage | bounds | end strain (%) | end stress (MPa) | total | tensile | shear | aggregate | itz1 | itz2 | itz3 | itz4 | itz5 | mortar |",
     );
     for st in &r.stages {
@@ -182,7 +195,7 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
         "\nNew cracks per stage, their zone and orientation (angle of the crack line to the loading axis y; 0 = parallel, isotropic = 45):\n"
     );
     header(
-        &mut s,
+        s,
         "| stage | total | tensile | shear | aggregate | itz1 | itz2 | itz3 | itz4 | itz5 | mortar | centre | near platens | elsewhere | mean angle (deg) | within 30 deg |",
     );
     for st in &r.stages {
@@ -198,7 +211,10 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
             opt(st.new_orientation.fraction_within_30deg_of_load, 2)
         );
     }
+}
 
+/// States A-E and their displacement patterns (per segment, then per crack).
+fn state_tables(s: &mut String, r: &Report) {
     let _ = writeln!(s, "\n## States A-E and displacement patterns (paper 4.2)\n");
     let p = &r.config.patterns;
     let _ = writeln!(
@@ -212,7 +228,7 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
         p.opening_sliding_split_deg
     );
     header(
-        &mut s,
+        s,
         "| state | definition | strain (%) | stress (MPa) | frame step | cracks | clusters | segments | TC | TO | M | SO | U | R | mean theta (deg) | affine TC | affine TO | affine M | affine SO | affine U | affine R | mean affine theta | mean psi |",
     );
     for st in &r.states {
@@ -238,7 +254,7 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
     if r.states.iter().any(|s| s.per_crack.is_some()) {
         let _ = writeln!(s, "\nThe same at every single crack:\n");
         header(
-            &mut s,
+            s,
             "| state | sites | TC | TO | M | SO | U | R | mean theta (deg) | mean psi (deg) |",
         );
         for st in &r.states {
@@ -255,6 +271,10 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
             }
         }
     }
+}
+
+/// The run's metadata, when the log has it.
+fn run_table(s: &mut String, r: &Report) {
     if let Some(run) = &r.run {
         let _ = writeln!(s, "\n## Run\n");
         let _ = writeln!(
@@ -277,6 +297,10 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
             run.version
         );
     }
+}
+
+/// The warnings, then the figures embedded.
+fn warnings_and_figures(s: &mut String, r: &Report, figures: &[String]) {
     if !r.warnings.is_empty() {
         let _ = writeln!(s, "\n## Warnings\n");
         for w in &r.warnings {
@@ -289,5 +313,4 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
             let _ = writeln!(s, "![{f}]({f})\n");
         }
     }
-    s
 }

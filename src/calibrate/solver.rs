@@ -376,15 +376,17 @@ fn target_problem(start: &Point, targets: &Targets, n: usize) -> Option<String> 
     None
 }
 
+/// Trials and their log responses, in order.
+type Round = (Vec<Trial>, Vec<[f64; 3]>);
+
 /// Round 1: the start point, plus one probe per unknown when they run in parallel. Returns
 /// the trials and their log responses, or the trials so far and why the solver stops.
-#[allow(clippy::type_complexity)]
 fn first_round(
     st: &State,
     start: Point,
     cfg: &SolverConfig,
     eval: &mut BatchEval<'_>,
-) -> std::result::Result<(Vec<Trial>, Vec<[f64; 3]>), (Vec<Trial>, String)> {
+) -> std::result::Result<Round, (Vec<Trial>, String)> {
     let n = st.n;
     let (kappa0, z0) = (start.stiffness_ratio, st.z(&start));
     let mut batch = vec![(TrialKind::Start, start)];
