@@ -7,7 +7,53 @@ use crate::error::{Error, Result};
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::Report;
+use super::{REPORT_SCHEMA_VERSION, Report};
+
+/// serde default of [`Report::schema_version`]: a report without the key predates it.
+pub(crate) fn schema_version_1() -> u32 {
+    1
+}
+
+/// The schema version a parsed report.json declares: `schema_version`, else the
+/// `report_version` of version 1, else 1.
+pub fn schema_version_of(report: &serde_json::Value) -> Option<u64> {
+    match report
+        .get("schema_version")
+        .or_else(|| report.get("report_version"))
+    {
+        None => Some(1),
+        Some(v) => v.as_u64(),
+    }
+}
+
+/// Refuses a parsed report.json (read from `path`) whose schema version is not a number or
+/// newer than [`REPORT_SCHEMA_VERSION`].
+pub fn check_schema_version(report: &serde_json::Value, path: &Path) -> Result<()> {
+    match schema_version_of(report) {
+        Some(v) if v <= u64::from(REPORT_SCHEMA_VERSION) => Ok(()),
+        Some(v) => Err(Error::Other(format!(
+            "{}: report schema_version {v} is newer than this build reads \
+             ({REPORT_SCHEMA_VERSION}); read it with a newer itzdem",
+            path.display()
+        ))),
+        None => Err(Error::Other(format!(
+            "{}: report schema_version is not a whole number",
+            path.display()
+        ))),
+    }
+}
+
+/// Read a report.json written by this or an older version (`levers` is read as
+/// `approximations`, `report_version` as `schema_version`). A report of a newer schema
+/// version, or one that does not parse, is an error naming the file.
+pub fn read_report(path: &Path) -> Result<Report> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let value: serde_json::Value = serde_json::from_slice(&bytes)
+        .map_err(|e| Error::Other(format!("{}: not JSON: {e}", path.display())))?;
+    check_schema_version(&value, path)?;
+    serde_json::from_value(value)
+        .map_err(|e| Error::Other(format!("{}: not an itzdem report: {e}", path.display())))
+}
 
 /// Write `report.json`, the PNG figures and `report.md` into `out_dir` (created if missing).
 pub fn write_outputs(report: &Report, data: &RunData, out_dir: &Path) -> Result<()> {
@@ -61,6 +107,16 @@ fn header(s: &mut String, row: &str) {
 /// The Markdown report; `figures` are the PNG names written beside it.
 pub fn markdown(r: &Report, figures: &[String]) -> String {
     let mut s = String::new();
+    curve_table(&mut s, r);
+    stage_tables(&mut s, r);
+    state_tables(&mut s, r);
+    run_table(&mut s, r);
+    warnings_and_figures(&mut s, r, figures);
+    s
+}
+
+/// Title, the incomplete-record note and the curve's headline numbers.
+fn curve_table(s: &mut String, r: &Report) {
     let _ = writeln!(s, "# itzdem run analysis\n");
     if let Some(t) = &r.truncated {
         let _ = writeln!(s, "> **Incomplete record:** {t}\n");
@@ -107,11 +163,14 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
         "| cracks: total / tensile / shear | {} / {} / {} |\n",
         r.cracks.total, r.cracks.tensile, r.cracks.shear
     );
+}
 
+/// Stages I-V: cumulative cracks at each end, then the new cracks of each stage.
+fn stage_tables(s: &mut String, r: &Report) {
     let _ = writeln!(s, "## Stages (paper 4.1)\n");
     let _ = writeln!(s, "Cumulative cracks at the end of each stage:\n");
     header(
-        &mut s,
+        s,
         "| stage | bounds | end strain (%) | end stress (MPa) | total | tensile | shear | aggregate | itz1 | itz2 | itz3 | itz4 | itz5 | mortar |",
     );
     for st in &r.stages {
@@ -136,7 +195,7 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
         "\nNew cracks per stage, their zone and orientation (angle of the crack line to the loading axis y; 0 = parallel, isotropic = 45):\n"
     );
     header(
-        &mut s,
+        s,
         "| stage | total | tensile | shear | aggregate | itz1 | itz2 | itz3 | itz4 | itz5 | mortar | centre | near platens | elsewhere | mean angle (deg) | within 30 deg |",
     );
     for st in &r.stages {
@@ -152,7 +211,10 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
             opt(st.new_orientation.fraction_within_30deg_of_load, 2)
         );
     }
+}
 
+/// States A-E and their displacement patterns (per segment, then per crack).
+fn state_tables(s: &mut String, r: &Report) {
     let _ = writeln!(s, "\n## States A-E and displacement patterns (paper 4.2)\n");
     let p = &r.config.patterns;
     let _ = writeln!(
@@ -166,7 +228,7 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
         p.opening_sliding_split_deg
     );
     header(
-        &mut s,
+        s,
         "| state | definition | strain (%) | stress (MPa) | frame step | cracks | clusters | segments | TC | TO | M | SO | U | R | mean theta (deg) | affine TC | affine TO | affine M | affine SO | affine U | affine R | mean affine theta | mean psi |",
     );
     for st in &r.states {
@@ -192,7 +254,7 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
     if r.states.iter().any(|s| s.per_crack.is_some()) {
         let _ = writeln!(s, "\nThe same at every single crack:\n");
         header(
-            &mut s,
+            s,
             "| state | sites | TC | TO | M | SO | U | R | mean theta (deg) | mean psi (deg) |",
         );
         for st in &r.states {
@@ -209,11 +271,15 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
             }
         }
     }
+}
+
+/// The run's metadata, when the log has it.
+fn run_table(s: &mut String, r: &Report) {
     if let Some(run) = &r.run {
         let _ = writeln!(s, "\n## Run\n");
         let _ = writeln!(
             s,
-            "| steps | wall (s) | threads | levers | end | timestep (s) | version |\n|---|---|---|---|---|---|---|"
+            "| steps | wall (s) | threads | approximations | end | timestep (s) | version |\n|---|---|---|---|---|---|---|"
         );
         let _ = writeln!(
             s,
@@ -221,16 +287,20 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
             run.steps,
             run.wall_seconds,
             run.threads,
-            if run.levers.is_empty() {
+            if run.approximations.is_empty() {
                 "-".into()
             } else {
-                run.levers.join(", ")
+                run.approximations.join(", ")
             },
             run.end_reason,
             run.timestep,
             run.version
         );
     }
+}
+
+/// The warnings, then the figures embedded.
+fn warnings_and_figures(s: &mut String, r: &Report, figures: &[String]) {
     if !r.warnings.is_empty() {
         let _ = writeln!(s, "\n## Warnings\n");
         for w in &r.warnings {
@@ -243,5 +313,4 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
             let _ = writeln!(s, "![{f}]({f})\n");
         }
     }
-    s
 }
