@@ -28,15 +28,19 @@ elif what == "specimen":
     p, b, a = run.particles, run.bonds, run.aggregates
     out["rows"] = [len(p), len(b), len(a)]
 elif what.startswith("particles:"):
-    steps = run.particle_steps
-    k = int(what.split(":")[1]) % len(steps)
+    n = run.particle_frame_count
+    k = int(what.split(":")[1]) % n
     f = run.particle_frame(k)
-    out["rows"] = [len(f["ux_m"]), len(steps)]
+    out["rows"] = [len(f["ux_m"]), n]
+elif what.startswith("particles-step:"):
+    # The step of frame k, known to the caller beforehand (as from an earlier listing).
+    f = run.particle_frame(step=int(what.split(":")[1]))
+    out["rows"] = [len(f["ux_m"]), f["step"]]
 elif what.startswith("bonds:"):
-    steps = run.bond_steps
-    k = int(what.split(":")[1]) % len(steps)
+    n = run.bond_frame_count
+    k = int(what.split(":")[1]) % n
     f = run.bond_frame(k)
-    out["rows"] = [len(f["state"]), len(steps)]
+    out["rows"] = [len(f["state"]), n]
 out["seconds"] = time.perf_counter() - t
 out["total_s"] = time.perf_counter() - t0
 out["maxrss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -76,10 +80,16 @@ def main():
         ("particle frame 0 (first)", "particles:0"),
         ("particle frame middle", "particles:15"),
         ("particle frame last", "particles:-1"),
+        ("particle frame by step (middle)", "particles-step:MID"),
         ("bond frame last", "bonds:-1"),
     ]
+    import itzdem
+
+    steps = itzdem.open(a.path).particle_steps
+    mid = int(steps[len(steps) // 2])
     worst_rss = 0.0
     for label, what in cases:
+        what = what.replace("MID", str(mid))
         times, rows, rss = [], None, 0.0
         for _ in range(a.repeat):
             r = subprocess.run(

@@ -34,7 +34,7 @@ class FrameRef:
     summary's chunk indexes) and offset in the uncompressed chunk, or its ordinal on its topic
     (a log without summary, reloaded by streaming)."""
 
-    step: int
+    step: int | None
     log_time: int
     chunk: int = -1
     offset: int = -1
@@ -106,6 +106,7 @@ class Segment:
         self._steps: dict[tuple[int, int], int] = {}
         self.topic_schema: dict[str, tuple[str, bytes]] = {}
         self.counts: dict[str, int] = {}
+        self._last_chunk = None
         with open(self.path, "rb") as f:
             self.size = f.seek(0, io.SEEK_END)
             f.seek(0)
@@ -274,7 +275,8 @@ class Segment:
         return [struct.unpack_from("<QQ", raw, 16 * i) for i in range(n // 16)]
 
     def frames(self, topic: str) -> list[FrameRef]:
-        """The frames of `topic` in file order, with their steps."""
+        """The frames of `topic` in file order; `step` is None where not known yet (see
+        `step_of`): listing them reads only the message indexes."""
         got = self._frames.get(topic)
         if got is not None:
             return got
@@ -285,28 +287,63 @@ class Segment:
                 for k, ci in enumerate(self.summary.chunk_indexes):
                     if cid not in ci.message_index_offsets:
                         continue
-                    entries = sorted(self._message_index(f, k, cid), key=lambda e: e[1])
-                    missing = [o for _t, o in entries if (k, o) not in self._steps]
-                    if missing:
-                        # The step is the first field: decompress up to it only.
-                        buf = self._read_chunk(f, k, prefix=max(missing) + 9 + _MSG.size + 11)
-                        for o in missing:
-                            a = o + 9 + _MSG.size
-                            self._steps[(k, o)] = _wire.first_uint_field(
-                                buf, a, min(len(buf), a + 11)
-                            )
-                    for t, o in entries:
-                        out.append(FrameRef(self._steps[(k, o)], t, chunk=k, offset=o))
+                    for t, o in sorted(self._message_index(f, k, cid), key=lambda e: e[1]):
+                        out.append(FrameRef(self._steps.get((k, o)), t, chunk=k, offset=o))
         self._frames[topic] = out
         return out
+
+    def step_of(self, topic: str, i: int) -> int:
+        """The step of frame `i` of `topic` (decompresses its chunk up to the step field the
+        first time; the chunk is kept for a following `frame_bytes`)."""
+        frames = self.frames(topic)
+        ref = frames[i]
+        if ref.step is None:
+            key = (ref.chunk, ref.offset)
+            if key not in self._steps:
+                need = ref.offset + 9 + _MSG.size + 11
+                buf = self._chunk_cached(ref.chunk, prefix=need)
+                a = ref.offset + 9 + _MSG.size
+                self._steps[key] = _wire.first_uint_field(buf, a, min(len(buf), a + 11))
+            ref = FrameRef(self._steps[key], ref.log_time, ref.chunk, ref.offset, ref.ordinal)
+            frames[i] = ref
+        return ref.step
+
+    def steps(self, topic: str) -> list[int]:
+        return [self.step_of(topic, i) for i in range(len(self.frames(topic)))]
+
+    def find_step(self, topic: str, step: int) -> list[int]:
+        """Indices of the frames of `topic` at `step` (steps rise in file order, so this
+        bisects: a few chunk reads, not one per frame)."""
+        lo, hi = 0, len(self.frames(topic))
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if self.step_of(topic, mid) < step:
+                lo = mid + 1
+            else:
+                hi = mid
+        out = []
+        n = len(self.frames(topic))
+        while lo < n and self.step_of(topic, lo) == step:
+            out.append(lo)
+            lo += 1
+        return out
+
+    def _chunk_cached(self, k: int, prefix: int | None = None) -> bytes:
+        c = self._last_chunk
+        if c is not None and c[0] == k and (c[2] or (prefix is not None and len(c[1]) >= prefix)):
+            return c[1]
+        with open(self.path, "rb") as f:
+            buf = self._read_chunk(f, k, prefix)
+        full = len(buf) >= self.summary.chunk_indexes[k].uncompressed_size
+        self._last_chunk = (k, buf, full)
+        return buf
 
     def frame_bytes(self, topic: str, ref: FrameRef):
         """(buffer, start, end) of one frame's message data."""
         if ref.ordinal >= 0:
             data = self._stream_frame(topic, ref.ordinal)
             return data, 0, len(data)
-        with open(self.path, "rb") as f:
-            buf = self._read_chunk(f, ref.chunk)
+        buf = self._chunk_cached(ref.chunk)
         _op, ln = _REC.unpack_from(buf, ref.offset)
         body = ref.offset + 9
         return buf, body + _MSG.size, body + ln

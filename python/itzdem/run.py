@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from . import _wire
-from ._mcap import FrameRef, Schemas, Segment
+from ._mcap import Schemas, Segment
 
 CLASS_NAMES = ("aggregate", "itz1", "itz2", "itz3", "itz4", "itz5", "mortar")
 _SEGMENT_NAME = re.compile(r"^run\.([1-9][0-9]*)\.mcap$")
@@ -508,19 +508,28 @@ class Run:
 
     # -- frames -----------------------------------------------------------------------------
 
-    def _frame_index(self, topic: str) -> list[tuple[int, FrameRef]]:
-        out = []
-        for k, seg in enumerate(self.segments):
-            c = self._cuts[k]
-            at_cut = 0
-            for f in seg.frames(topic):
-                if c is None or f.step < c.step:
-                    out.append((k, f))
-                elif f.step == c.step:
-                    at_cut += 1
-                    if topic != "/particles" or at_cut <= c.frames_at:
-                        out.append((k, f))
+    def _kept(self, k: int, topic: str) -> list[int]:
+        """Indices of the frames of segment `k` that the chain keeps (all of them in a segment
+        no later one takes over from, without reading any step)."""
+        seg, c = self.segments[k], self._cuts[k]
+        n = len(seg.frames(topic))
+        if c is None:
+            return list(range(n))
+        out, at_cut = [], 0
+        for i in range(n):
+            st = seg.step_of(topic, i)
+            if st < c.step:
+                out.append(i)
+            elif st == c.step:
+                at_cut += 1
+                if topic != "/particles" or at_cut <= c.frames_at:
+                    out.append(i)
+            else:
+                break
         return out
+
+    def _frame_index(self, topic: str) -> list[tuple[int, int]]:
+        return [(k, i) for k in range(len(self.segments)) for i in self._kept(k, topic)]
 
     @cached_property
     def _particle_index(self):
@@ -530,43 +539,69 @@ class Run:
     def _bond_index(self):
         return self._frame_index("/bonds")
 
+    def _steps(self, index, topic) -> np.ndarray:
+        return np.array([self.segments[k].step_of(topic, i) for k, i in index], np.int64)
+
     @property
     def particle_steps(self) -> np.ndarray:
-        """Steps of the `/particles` frames, in order (frame index = position here)."""
-        return np.array([f.step for _k, f in self._particle_index], np.int64)
+        """Steps of the `/particles` frames, in order (frame index = position here). The
+        first call reads each frame's chunk up to its step."""
+        return self._steps(self._particle_index, "/particles")
+
+    @property
+    def particle_frame_count(self) -> int:
+        """Number of `/particles` frames (from the indexes only, no step read)."""
+        return len(self._particle_index)
+
+    @property
+    def bond_frame_count(self) -> int:
+        return len(self._bond_index)
 
     @property
     def particle_times_s(self) -> np.ndarray:
-        """Log times of the `/particles` frames (simulation time, s)."""
-        return np.array([f.log_time for _k, f in self._particle_index], np.float64) * 1e-9
+        """Log times of the `/particles` frames (simulation time, s), from the indexes only."""
+        return np.array(
+            [self.segments[k].frames("/particles")[i].log_time for k, i in self._particle_index],
+            np.float64,
+        ) * 1e-9
 
     @property
     def bond_steps(self) -> np.ndarray:
         """Steps of the `/bonds` frames, in order."""
-        return np.array([f.step for _k, f in self._bond_index], np.int64)
+        return self._steps(self._bond_index, "/bonds")
 
-    def _pick(self, index_list, what: str, index, step):
+    def _pick(self, topic: str, index_list, what: str, index, step):
         if (index is None) == (step is None):
             raise TypeError(f"{what}: give exactly one of index= or step=")
         if step is not None:
-            for k, f in index_list:
-                if f.step == step:
-                    return k, f
-            steps = [f.step for _k, f in index_list]
-            raise KeyError(f"no {what} at step {step} (steps: {steps[:5]}...{steps[-3:]})")
+            kept = None
+            for k, seg in enumerate(self.segments):
+                hits = seg.find_step(topic, int(step))
+                if hits:
+                    if self._cuts[k] is not None:
+                        kept = set(self._kept(k, topic))
+                        hits = [i for i in hits if i in kept]
+                    if hits:
+                        return k, hits[0]
+            raise KeyError(f"no {what} at step {step}")
         n = len(index_list)
         if not -n <= index < n:
             raise IndexError(f"{what} {index} out of range ({n} frames)")
         return index_list[index]
 
-    def particle_frame(self, index: int | None = None, *, step: int | None = None) -> dict:
+    def particle_frame(
+        self, index: int | None = None, *, step: int | None = None, positions: bool = False
+    ) -> dict:
         """One `/particles` frame, by position in `particle_steps` (negative counts from the
         end) or by `step=`. Returns a dict: step, time_s, strain, and per particle (float32,
         the log's precision) ux_m, uy_m (displacement since the start of loading),
-        rotation_rad, vx_m_s, vy_m_s, plus x_m, y_m (float64: installed position plus the
-        displacement). Reads and decompresses only the chunk that holds the frame."""
-        k, ref = self._pick(self._particle_index, "particle frame", index, step)
+        rotation_rad, vx_m_s, vy_m_s; with `positions=True` also x_m, y_m (float64:
+        installed position plus displacement; reads the specimen once). By index it reads and
+        decompresses only the chunk that holds the frame; by step it bisects over the frames
+        (a few chunk reads)."""
+        k, i = self._pick("/particles", self._particle_index, "particle frame", index, step)
         seg = self.segments[k]
+        ref = seg.frames("/particles")[i]
         buf, a, b = seg.frame_bytes("/particles", ref)
         m = _wire.decode_columns(buf, seg.descriptor("/particles"), a, b)
         out = {
@@ -580,8 +615,8 @@ class Run:
         for proto, arr in m.items():
             if isinstance(arr, np.ndarray) and proto not in _PARTICLE_FRAME:
                 out[proto] = np.array(arr, copy=True)
-        s = self._specimen
-        if "ux_m" in out and len(out["ux_m"]) == len(s["x"]):
+        s = self._specimen if positions else None
+        if s is not None and "ux_m" in out and len(out["ux_m"]) == len(s["x"]):
             out["x_m"] = np.asarray(s["x"], np.float64) + out["ux_m"]
             out["y_m"] = np.asarray(s["y"], np.float64) + out["uy_m"]
         return out
@@ -590,8 +625,9 @@ class Run:
         """One `/bonds` frame, by position in `bond_steps` or by `step=`: step, time_s, and per
         bond (the order of `bonds`) state (uint8: 3 intact, 1 broken in tension, 2 in shear),
         normal_force_n (compression positive), shear_force_n, moment_n_m (float32)."""
-        k, ref = self._pick(self._bond_index, "bond frame", index, step)
+        k, i = self._pick("/bonds", self._bond_index, "bond frame", index, step)
         seg = self.segments[k]
+        ref = seg.frames("/bonds")[i]
         buf, a, b = seg.frame_bytes("/bonds", ref)
         m = _wire.decode_columns(buf, seg.descriptor("/bonds"), a, b)
         out = {
