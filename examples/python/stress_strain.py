@@ -57,7 +57,7 @@ def crack_map(run, out: Path) -> Path:
     """Cracks as short segments along the crack direction (the bond width long), coloured by
     mode, over the particles at the last frame (aggregate particles darker)."""
     p, c = run.particles, run.cracks
-    frame = run.particle_frame(-1)
+    frame = run.particle_frame(-1, positions=True)
     fig, ax = plt.subplots(figsize=(5, 9))
     agg = p["phase"].to_numpy() == 1
     r = p["radius_m"].to_numpy()
