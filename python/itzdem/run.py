@@ -265,7 +265,12 @@ class Run:
                 df = df[keep]
             parts.append(df)
         if not parts:
-            return pd.DataFrame()
+            # No message: the same columns, empty.
+            seg = next((g for g in self.segments if topic in g.topic_schema), None)
+            if seg is None:
+                return pd.DataFrame(columns=[c for c, _f in mapping.values()])
+            desc = seg.message_class(topic).DESCRIPTOR
+            parts.append(pd.DataFrame(_message_columns(desc, [], repeated_hook)))
         df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0]
         df = df.reset_index(drop=True)
         rename = {}
