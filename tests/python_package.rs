@@ -1,8 +1,8 @@
 //! The Python package (`python/`, `import itzdem`) against fresh runs: `itzdem run
-//! pipelines/tiny.toml` once left alone and once interrupted (SIGINT) and resumed (`run.mcap`
-//! + `run.1.mcap`); the Rust reader writes what it read into `expected.json` next to each log,
-//! and `python/tests/test_run.py` (pytest) checks every table and frame against it and against
-//! `report.json`.
+//! pipelines/tiny.toml` once left alone and once interrupted (SIGINT) and resumed, so that its
+//! folder holds `run.mcap` and `run.1.mcap`. The Rust reader writes what it read into
+//! `expected.json` next to each log, and `python/tests/test_run.py` (pytest) checks every table
+//! and frame against it and against `report.json`.
 //!
 //! Interpreter: `ITZDEM_PYTHON` if set, else `target/pyenv/bin/python` (created with
 //! `python3 -m venv` if missing); the package and pytest are installed into it with
