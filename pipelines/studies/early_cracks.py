@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Early cracking against the paper's milestones, one row per run (issue #7).
+"""Early cracking against the paper's milestones, one row per run.
 
     python3 pipelines/early_cracks.py [--mean] runs/scatter runs/itz-weak ...
 
