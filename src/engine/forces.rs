@@ -9,7 +9,7 @@
 //! evaluated from the same particle state. In a `lanes` build the pass over every contact runs
 //! the same law several contacts per vector ([`lanes`]), with the same bits; the `scalar`
 //! builds run the scalar loop here.
-use super::integrate::{Finisher, Partial, StatePtrs};
+use super::integrate::{Finisher, Partial, StateMut, StatePtrs, StateView};
 use super::{BreakEvent, Engine, History, J_BONDED, J_INDEX, NO_BOND, PARTICLE_CHUNK, RawBreak};
 use super::{FLAG_BONDED, Isa, J_CLASS_SHIFT, THICKNESS};
 use crate::contact::{self, BondGeometry, Increments};
@@ -20,11 +20,9 @@ mod lanes;
 
 /// Read-only inputs of the contact phase.
 struct Inputs<'a> {
-    x: &'a [f64],
-    y: &'a [f64],
-    vx: &'a [f64],
-    vy: &'a [f64],
-    w: &'a [f64],
+    /// x, y, vx, vy and omega, which a fused pass advances meanwhile (see [`StatePtrs`]).
+    state: StateView<'a>,
+    /// The radii, as long as the state.
     r: &'a [f64],
     contact_start: &'a [u32],
     /// Per contact (i, j), in contact order.
@@ -40,14 +38,20 @@ struct Inputs<'a> {
     strength: &'a [f64],
     /// Per contact reference gap of the linear part (`Engine::g0`).
     g0: &'a [f64],
-    /// The particle count, the length of every particle array.
-    n: usize,
     /// Which build of [`chunk_body`] or [`lanes`] runs (the CPU has been checked).
     isa: Isa,
     /// The pass over every contact runs in [`lanes`].
     lanes: bool,
     /// Prefetch the j-side state of the contact [`PREFETCH_CONTACTS`] ahead.
     prefetch: bool,
+}
+
+impl Inputs<'_> {
+    /// The particle count, the length of every particle array.
+    #[inline(always)]
+    fn n(&self) -> usize {
+        self.state.len()
+    }
 }
 
 /// One contact class as the contact loop reads it.
@@ -90,28 +94,30 @@ struct Outputs<'a> {
 
 /// All cross slots of the pass. Each chunk borrows its own range only while its contacts
 /// run, so that no borrow covers the slots of the chunks that the fused pass's finisher reads
-/// (those whose contacts are done).
+/// (part 4 of the invariant at [`StatePtrs`]).
 #[derive(Clone, Copy)]
 struct CrossSlots {
     ptr: *mut [f64; 3],
     n_cross: usize,
 }
 
-// SAFETY: each chunk's range is borrowed by that chunk alone, and read by the finisher only
-// after the chunk has marked its contacts done (release and acquire, see `Finisher`).
+// SAFETY: the threads of a pass access the slots only as part 4 of the invariant at
+// `StatePtrs` allows.
 unsafe impl Send for CrossSlots {}
+// SAFETY: as `Send`.
 unsafe impl Sync for CrossSlots {}
 
 impl CrossSlots {
     /// Chunk `q`'s slots.
     ///
     /// # Safety
-    /// Called once per chunk and pass, so that the ranges borrowed are disjoint.
+    /// Called once per chunk and pass, by the thread that runs its contacts, and the borrow
+    /// ends before the chunk's contacts are marked done (part 4 of the invariant at
+    /// [`StatePtrs`]).
     unsafe fn of_chunk<'a>(self, inp: &Inputs, q: usize) -> &'a mut [[f64; 3]] {
         let (a, b) = (inp.cross_start[q] as usize, inp.cross_start[q + 1] as usize);
         assert!(a <= b && b <= self.n_cross);
-        // SAFETY: a..b lies in the cross slots (checked), and no other borrow of it is live
-        // (the caller's contract).
+        // SAFETY: a..b lies in the cross slots (checked); exclusive, the caller's contract.
         unsafe { std::slice::from_raw_parts_mut(self.ptr.add(a), b - a) }
     }
 }
@@ -132,13 +138,12 @@ fn prefetch_j_side(inp: &Inputs, j: usize) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        for arr in [inp.x, inp.y, inp.vx, inp.vy, inp.w, inp.r] {
+        let [x, y, vx, vy, w] = inp.state.bases();
+        for arr in [x, y, vx, vy, w, inp.r.as_ptr()] {
             // SAFETY: a prefetch is a hint: it never faults and reads nothing into the
             // program, whatever the address. It is `unsafe` only as a `target_feature`
-            // function (SSE, part of baseline x86-64). Measured reason: the contact phase
-            // takes 13-16 % less time at full scale, on 1 and 2 threads (README, "Prefetching
-            // the j side").
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(arr.as_ptr().wrapping_add(j) as *const i8) };
+            // function (SSE, part of baseline x86-64).
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(arr.wrapping_add(j) as *const i8) };
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
@@ -164,7 +169,7 @@ impl<'a> Outputs<'a> {
     /// The outputs of chunks `q0..mid` and `mid..` of a run that starts at chunk `q0`.
     fn split(self, inp: &Inputs, q0: usize, mid: usize) -> (Outputs<'a>, Outputs<'a>) {
         let p0 = q0 * PARTICLE_CHUNK;
-        let pm = (mid * PARTICLE_CHUNK).min(inp.n);
+        let pm = (mid * PARTICLE_CHUNK).min(inp.n());
         let c0 = inp.contact_start[p0] as usize;
         let cm = inp.contact_start[pm] as usize - c0;
         let (fx_a, fx_b) = self.fx.split_at_mut(pm - p0);
@@ -230,7 +235,7 @@ fn run(
 /// state is still in cache (the deferred ones where they are ready, see [`Finisher`]).
 fn finish(inp: &Inputs, fin: &Finisher, q: usize, o: Outputs) {
     let p0 = q * PARTICLE_CHUNK;
-    let p1 = (p0 + PARTICLE_CHUNK).min(inp.n);
+    let p1 = (p0 + PARTICLE_CHUNK).min(inp.n());
     o.partials[0] = fin.chunk(q, p0, p1, [o.fx, o.fy, o.tq]);
 }
 
@@ -243,17 +248,9 @@ fn chunk(inp: &Inputs, q: usize, o: Outputs) {
     match inp.isa {
         // SAFETY: `chunk_avx512` needs AVX-512 F and VL, and `Isa::Avx512` is chosen only
         // after `is_x86_feature_detected!` returned true for both on this CPU (`Kernel::isa`).
-        // Measured reason: its 16 extra vector registers keep the i-side values and the law's
-        // intermediates out of the stack (about 186 instead of 204 instructions on the bonded
-        // path), and the contact phase takes 5-12 % less time than in the AVX2 build (`bench
-        // --compare`, 25k-259k particles, 1 and 2 threads; README, "The contact loop in
-        // AVX-512").
         Isa::Avx512 => return unsafe { chunk_avx512(inp, q, o) },
         // SAFETY: `chunk_avx2` needs only AVX2, and `Isa::Avx2` is chosen only after
-        // `is_x86_feature_detected!("avx2")` returned true on this CPU. Measured reason for
-        // the unsafe: in AVX2 (three-operand) encoding the contact loop runs 21 % fewer
-        // instructions (callgrind, `bench --particles 20000 --steps 30`, 1 thread) and the
-        // full-scale step takes 6-20 % less time (README, "The contact loop in AVX2 encoding").
+        // `is_x86_feature_detected!("avx2")` returned true on this CPU.
         Isa::Avx2 => return unsafe { chunk_avx2(inp, q, o) },
         Isa::Portable => {}
     }
@@ -295,12 +292,12 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: u
     let breaks = &mut o.breaks[0];
     breaks.clear();
     let p0 = q * PARTICLE_CHUNK;
-    let p1 = (p0 + PARTICLE_CHUNK).min(inp.n);
+    let p1 = (p0 + PARTICLE_CHUNK).min(inp.n());
     let c0 = inp.contact_start[p0] as usize;
     // Every particle array cut to the same length n: the six j-side loads then share one
     // bounds check (`j < n`) instead of one each.
     let side = JSide::of(inp);
-    let (x, y, vx, vy, w, r) = (side.x, side.y, side.vx, side.vy, side.w, side.r);
+    let (st, r) = (side.state, side.r);
     // j-side sums of in-chunk contacts arrive before their particle's own i-side contacts.
     // One interleaved local array (a power-of-two length, so the masked index needs no bounds
     // check) keeps each particle's three sums in one cache line.
@@ -315,7 +312,7 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: u
         let [fx0, fy0, tq0] = acc[li & MASK];
         let mut fi = [fx0, fy0];
         let mut ti = tq0;
-        let me = [x[i], y[i], vx[i], vy[i], w[i], r[i]];
+        let me = [st.x(i), st.y(i), st.vx(i), st.vy(i), st.w(i), r[i]];
         let a = inp.contact_start[i] as usize - c0;
         let b = inp.contact_start[i + 1] as usize - c0;
         for (k, (word, h)) in cj[a..b].iter().zip(&mut o.hist[a..b]).enumerate() {
@@ -360,36 +357,29 @@ fn locate_breaks(inp: &Inputs, breaks: &mut [RawBreak]) {
     for b in breaks {
         let [i, j] = inp.pairs[b.contact as usize];
         let (iu, ju) = (i as usize, j as usize);
-        let dx = inp.x[ju] - inp.x[iu];
-        let dy = inp.y[ju] - inp.y[iu];
+        let (st, r) = (&inp.state, inp.r);
+        let dx = st.x(ju) - st.x(iu);
+        let dy = st.y(ju) - st.y(iu);
         let d = dx.hypot(dy);
-        let gap = d - inp.r[iu] - inp.r[ju];
-        let s = (inp.r[iu] + 0.5 * gap) / d;
-        b.at = [inp.x[iu] + s * dx, inp.y[iu] + s * dy, dy.atan2(dx)];
+        let gap = d - r[iu] - r[ju];
+        let s = (r[iu] + 0.5 * gap) / d;
+        b.at = [st.x(iu) + s * dx, st.y(iu) + s * dy, dy.atan2(dx)];
     }
 }
 
-/// The j-side particle arrays of the contact loop, all cut to the same length n: the six
-/// j-side loads then share one bounds check (`j < n`) instead of one each.
+/// The j-side particle arrays of the contact loop, the radii cut to the state's length n: the
+/// six j-side loads then share one bounds check (`j < n`) instead of one each.
+#[derive(Clone, Copy)]
 struct JSide<'a> {
-    x: &'a [f64],
-    y: &'a [f64],
-    vx: &'a [f64],
-    vy: &'a [f64],
-    w: &'a [f64],
+    state: StateView<'a>,
     r: &'a [f64],
 }
 
 impl<'a> JSide<'a> {
     fn of(inp: &Inputs<'a>) -> JSide<'a> {
-        let n = inp.n;
         JSide {
-            x: &inp.x[..n],
-            y: &inp.y[..n],
-            vx: &inp.vx[..n],
-            vy: &inp.vy[..n],
-            w: &inp.w[..n],
-            r: &inp.r[..n],
+            state: inp.state,
+            r: &inp.r[..inp.n()],
         }
     }
 }
@@ -410,10 +400,10 @@ fn contact_pair<const SCATTER: bool>(
     breaks: &mut Vec<RawBreak>,
 ) -> (f64, f64, f64) {
     let [xi, yi, vxi, vyi, wi, ri] = *me;
-    let JSide { x, y, vx, vy, w, r } = *side;
+    let JSide { state: st, r } = *side;
     let j = (word & J_INDEX) as usize;
     let rj = r[j];
-    let (xj, yj) = (x[j], y[j]);
+    let (xj, yj) = (st.x(j), st.y(j));
     let dx = xj - xi;
     let dy = yj - yi;
     let d = (dx * dx + dy * dy).sqrt();
@@ -431,14 +421,13 @@ fn contact_pair<const SCATTER: bool>(
     let ny = dy * inv;
     let ai = ri + 0.5 * gap;
     let aj = rj + 0.5 * gap;
-    let dvx = vx[j] - vxi;
-    let dvy = vy[j] - vyi;
+    let (wj, dvx, dvy) = (st.w(j), st.vx(j) - vxi, st.vy(j) - vyi);
     let cls = &inp.classes[((word >> J_CLASS_SHIFT) & 15) as usize];
     let dt = cls.dt;
     let inc = Increments {
         dn: (dvx * nx + dvy * ny) * dt,
-        ds: (-dvx * ny + dvy * nx - w[j] * aj - wi * ai) * dt,
-        dtheta: (w[j] - wi) * dt,
+        ds: (-dvx * ny + dvy * nx - wj * aj - wi * ai) * dt,
+        dtheta: (wj - wi) * dt,
     };
     let p = &cls.props;
     // A compare and select: radii are never NaN, so this is `ri.min(rj)` without the NaN
@@ -496,29 +485,17 @@ impl Engine {
 
     fn contact_pass_with(&mut self, fuse: bool) {
         let n = self.x.len();
-        let state = StatePtrs {
-            x: self.x.as_mut_ptr(),
-            y: self.y.as_mut_ptr(),
-            th: self.theta.as_mut_ptr(),
-            vx: self.vx.as_mut_ptr(),
-            vy: self.vy.as_mut_ptr(),
-            w: self.omega.as_mut_ptr(),
-            n,
-        };
-        // SAFETY: each pointer is the start of its n-long array, borrowed mutably here for
-        // the pass (`state` is made from it). The contact loop reads these shared slices, and
-        // in a fused pass the chunks' integration writes through `state`: a particle is never
-        // read through them after it has been written in the pass (see `Finisher`).
-        let (x, y, vx, vy, w) = unsafe {
-            use std::slice::from_raw_parts as view;
-            (
-                view(state.x as *const f64, n),
-                view(state.y as *const f64, n),
-                view(state.vx as *const f64, n),
-                view(state.vy as *const f64, n),
-                view(state.w as *const f64, n),
-            )
-        };
+        let step = self.step_consts(self.dt);
+        // The state, borrowed mutably for the pass: read through views, and in a fused pass
+        // written by the chunks' integration (the invariant at `StatePtrs`).
+        let state = StatePtrs::new(StateMut {
+            x: &mut self.x,
+            y: &mut self.y,
+            th: &mut self.theta,
+            vx: &mut self.vx,
+            vy: &mut self.vy,
+            w: &mut self.omega,
+        });
         // Slots 7 to 15 (no class) repeat class 0; the packed class is always below
         // N_CLASSES.
         let classes = std::array::from_fn(|c| {
@@ -532,11 +509,7 @@ impl Engine {
         });
         let tables = lanes::Tables::of(&classes);
         let inp = Inputs {
-            x,
-            y,
-            vx,
-            vy,
-            w,
+            state: state.view(),
             r: &self.radius,
             contact_start: &self.contact_start,
             pairs: &self.pairs,
@@ -545,7 +518,6 @@ impl Engine {
             tables: &tables,
             strength: &self.contact_strength,
             g0: &self.g0,
-            n,
             isa: self.kernel.isa(),
             lanes: self.kernel.lanes(),
             prefetch: self.prefetch,
@@ -564,15 +536,14 @@ impl Engine {
             }
         }
         // The slots, borrowed mutably here for the pass: the chunks write their cross slots
-        // through `CrossSlots`, and the finisher reads only slots that are written and no
-        // longer written (see `Finisher`).
+        // through `CrossSlots`, and the finisher reads them (part 4 of the invariant at
+        // `StatePtrs`).
         let n_out = self.out.len();
         let out_ptr = self.out.as_mut_ptr();
         let slots = CrossSlots {
             ptr: out_ptr,
             n_cross: self.n_cross,
         };
-        let step = self.step_consts(self.dt);
         let fin = fuse.then_some(Finisher {
             state,
             inv_m: &self.inv_mass,

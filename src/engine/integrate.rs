@@ -4,6 +4,7 @@
 use super::{Engine, Isa, MAX_STEP_FRACTION, PARTICLE_CHUNK};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
+use std::marker::PhantomData;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Per-chunk reductions (max only, so the result is order-independent).
@@ -69,10 +70,7 @@ pub(super) fn advance(c: Chunk, s: &StepConsts, isa: Isa) -> Partial {
     #[cfg(target_arch = "x86_64")]
     if isa != Isa::Portable {
         // SAFETY: `advance_avx2` needs only AVX2, and both wider choices are made only where
-        // `is_x86_feature_detected!("avx2")` returned true (`Kernel::isa`). Measured
-        // reason: at full scale the integration phase takes 1.28-1.39 ms in this build against
-        // 1.66-1.86 ms in the portable one (`bench --steps 800 [--portable]`, two pairs;
-        // README, "Integration in vector lanes").
+        // `is_x86_feature_detected!("avx2")` returned true (`Kernel::isa`).
         return unsafe { advance_avx2(c, s) };
     }
     let _ = isa;
@@ -188,38 +186,231 @@ fn add_slots(
     }
 }
 
-/// The particle state the fused pass reads in the contact loop and writes in the chunks'
-/// integration, as raw pointers into the engine's arrays (each `n` long).
+/// The particle state of one contact pass (x, y, theta, vx, vy, omega, each `n` long), borrowed
+/// mutably for the pass and shared by its threads as raw pointers: the contact loops read it
+/// through [`StateView`]s while, in a fused pass, the chunks' integration writes it through
+/// [`StatePtrs::range_mut`]. No `&[f64]` of these arrays is alive during the pass.
+///
+/// # The invariant of the fused pass
+///
+/// Chunk q's particles are `q * PARTICLE_CHUNK..`; the contacts of chunk q are those whose i
+/// lies in it, and every contact has j > i.
+///
+/// 1. *Reads.* Particle p of chunk q is read (through a view) only by the contacts of chunks
+///    q' <= q and their `locate_breaks`: as i or j by chunk q, as j by an earlier chunk. A
+///    particle read by an earlier chunk is *deferred* (`Engine::deferred`, with the earliest
+///    chunk that reads it: the j of its cross slots).
+/// 2. *Writes.* Only [`Finisher::chunk`] writes, through `range_mut`, and only the particles of
+///    the chunk it finishes, after that chunk's contacts on the same thread (program order). It
+///    first stores `chunk_done[q]` with Release; it writes a deferred particle only if it loads
+///    `chunk_done` true with Acquire for every chunk from the particle's earliest reader to q - 1,
+///    so every read of the particle (1.) happens before the write. A deferred particle for which
+///    that fails is written only by `Engine::finish_deferred`, after the pass has joined.
+/// 3. *One writer.* Each particle is written at most once per pass, by the ranges of its own
+///    chunk's `Finisher::chunk`, which are disjoint.
+/// 4. *Slots.* The same schedule orders the slots: chunk q's cross slots are written only by its
+///    contacts, through the one `&mut` of them (`CrossSlots::of_chunk`), which ends before
+///    `chunk_done[q]` is stored; `Finisher` reads a cross slot only of a ready deferred particle,
+///    whose writers have all published `chunk_done` (2.), and the platen slots, written before
+///    the pass.
+///
+/// So no access races with a write, a `&mut` range overlaps no other access while it lives, and
+/// no value is read after it has been written in the pass (which keeps every bit independent of
+/// the schedule).
 #[derive(Clone, Copy)]
-pub(super) struct StatePtrs {
-    pub x: *mut f64,
-    pub y: *mut f64,
-    pub th: *mut f64,
-    pub vx: *mut f64,
-    pub vy: *mut f64,
-    pub w: *mut f64,
-    pub n: usize,
+pub(super) struct StatePtrs<'a> {
+    x: *mut f64,
+    y: *mut f64,
+    th: *mut f64,
+    vx: *mut f64,
+    vy: *mut f64,
+    w: *mut f64,
+    n: usize,
+    _state: PhantomData<&'a mut [f64]>,
 }
 
-// SAFETY: the pointers are shared between the threads of one fused pass, which write
-// disjoint particles and read a particle only before it is written (see `Finisher`).
-unsafe impl Send for StatePtrs {}
-unsafe impl Sync for StatePtrs {}
+// SAFETY: the threads of a pass access the state only as the invariant above allows.
+unsafe impl Send for StatePtrs<'_> {}
+// SAFETY: as `Send`.
+unsafe impl Sync for StatePtrs<'_> {}
+
+/// The six state arrays of a range of particles, mutably.
+pub(super) struct StateMut<'a> {
+    pub x: &'a mut [f64],
+    pub y: &'a mut [f64],
+    pub th: &'a mut [f64],
+    pub vx: &'a mut [f64],
+    pub vy: &'a mut [f64],
+    pub w: &'a mut [f64],
+}
+
+impl<'a> StatePtrs<'a> {
+    /// The state of a pass, from its six arrays (all of the same length).
+    pub fn new(s: StateMut<'a>) -> StatePtrs<'a> {
+        let n = s.x.len();
+        assert!(
+            [&s.y, &s.th, &s.vx, &s.vy, &s.w]
+                .iter()
+                .all(|a| a.len() == n)
+        );
+        StatePtrs {
+            x: s.x.as_mut_ptr(),
+            y: s.y.as_mut_ptr(),
+            th: s.th.as_mut_ptr(),
+            vx: s.vx.as_mut_ptr(),
+            vy: s.vy.as_mut_ptr(),
+            w: s.w.as_mut_ptr(),
+            n,
+            _state: PhantomData,
+        }
+    }
+
+    /// The contact loop's read-only view of the state.
+    pub fn view(&self) -> StateView<'a> {
+        StateView {
+            x: self.x,
+            y: self.y,
+            vx: self.vx,
+            vy: self.vy,
+            w: self.w,
+            n: self.n,
+            _state: PhantomData,
+        }
+    }
+
+    /// Particles `a..b`, mutably.
+    ///
+    /// # Safety
+    /// No other access to particles `a..b` happens while the slices live (parts 2 and 3 of the
+    /// invariant above).
+    unsafe fn range_mut(&self, a: usize, b: usize) -> StateMut<'_> {
+        assert!(a <= b && b <= self.n);
+        // SAFETY: a..b lies in the n-long arrays (checked); exclusive, the caller's contract.
+        unsafe {
+            use std::slice::from_raw_parts_mut as part;
+            StateMut {
+                x: part(self.x.add(a), b - a),
+                y: part(self.y.add(a), b - a),
+                th: part(self.th.add(a), b - a),
+                vx: part(self.vx.add(a), b - a),
+                vy: part(self.vy.add(a), b - a),
+                w: part(self.w.add(a), b - a),
+            }
+        }
+    }
+}
+
+/// The particle state (x, y, vx, vy, omega, each `n` long) as the contact loop reads it: raw
+/// pointers, so that no shared slice covers the particles that other threads of a fused pass
+/// advance meanwhile (the invariant at [`StatePtrs`] says which particle may be read when).
+/// The scalar loop reads it with bounds-checked accessors, the lanes gather from its base
+/// pointers.
+#[derive(Clone, Copy)]
+pub(super) struct StateView<'a> {
+    x: *const f64,
+    y: *const f64,
+    vx: *const f64,
+    vy: *const f64,
+    w: *const f64,
+    n: usize,
+    _state: PhantomData<&'a [f64]>,
+}
+
+// SAFETY: a view only reads; the writes that may run meanwhile keep the invariant at
+// `StatePtrs`.
+unsafe impl Send for StateView<'_> {}
+// SAFETY: as `Send`.
+unsafe impl Sync for StateView<'_> {}
+
+/// Out of the particles (cold, so that the accessors' bounds checks stay one compare).
+#[cold]
+#[inline(never)]
+#[track_caller]
+fn out_of_range(i: usize, n: usize) -> ! {
+    panic!("particle {i} beyond the {n} particles")
+}
+
+impl<'a> StateView<'a> {
+    /// A view of arrays that nothing writes while it lives (all of the same length).
+    #[cfg(test)]
+    pub fn of_slices(
+        x: &'a [f64],
+        y: &'a [f64],
+        vx: &'a [f64],
+        vy: &'a [f64],
+        w: &'a [f64],
+    ) -> Self {
+        let n = x.len();
+        assert!([y, vx, vy, w].iter().all(|a| a.len() == n));
+        StateView {
+            x: x.as_ptr(),
+            y: y.as_ptr(),
+            vx: vx.as_ptr(),
+            vy: vy.as_ptr(),
+            w: w.as_ptr(),
+            n,
+            _state: PhantomData,
+        }
+    }
+
+    /// The particle count, the length of every array.
+    #[inline(always)]
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    #[inline(always)]
+    fn at(&self, a: *const f64, i: usize) -> f64 {
+        if i >= self.n {
+            out_of_range(i, self.n);
+        }
+        // SAFETY: i < n (checked), and the arrays are n long; no write to particle i races
+        // with this read (part 1 of the invariant at `StatePtrs`).
+        unsafe { a.add(i).read() }
+    }
+
+    #[inline(always)]
+    pub fn x(&self, i: usize) -> f64 {
+        self.at(self.x, i)
+    }
+    #[inline(always)]
+    pub fn y(&self, i: usize) -> f64 {
+        self.at(self.y, i)
+    }
+    #[inline(always)]
+    pub fn vx(&self, i: usize) -> f64 {
+        self.at(self.vx, i)
+    }
+    #[inline(always)]
+    pub fn vy(&self, i: usize) -> f64 {
+        self.at(self.vy, i)
+    }
+    #[inline(always)]
+    pub fn w(&self, i: usize) -> f64 {
+        self.at(self.w, i)
+    }
+
+    /// The base pointers of x, y, vx, vy and omega, for the lanes' gathers and for prefetches:
+    /// each is readable at `0..len()`, at the particles that part 1 of the invariant at
+    /// [`StatePtrs`] lets the reader read.
+    #[inline(always)]
+    pub fn bases(&self) -> [*const f64; 5] {
+        [self.x, self.y, self.vx, self.vy, self.w]
+    }
+}
 
 /// What the fused pass needs to finish a chunk right after its contacts: add the slots its
 /// particles receive and advance them.
 ///
-/// The rule that makes this sound: a particle is read by the contact loop (as i or j) only in
-/// the contacts of its own chunk and of earlier chunks, and it receives cross slots only from
-/// those. A particle that a contact of an earlier chunk reads (it has a cross slot) is
-/// *deferred*: its chunk advances it only if every chunk from the earliest one that reads it
-/// on has done its contacts (`chunk_done`, set with release, read with acquire). On one
-/// thread, which runs its chunks in order, that always holds. Otherwise it is left untouched
-/// until the whole pass is done ([`Engine::finish_deferred`]). Every particle is advanced once,
-/// from the same sums in the same order as in the separate integration pass, so neither the
-/// thread count nor the schedule changes a bit.
+/// A particle that a contact of an earlier chunk reads (it has a cross slot) is *deferred*: its
+/// chunk advances it only if every chunk from the earliest one that reads it on has done its
+/// contacts (`chunk_done`). On one thread, which runs its chunks in order, that always holds.
+/// Otherwise it is left untouched until the whole pass is done ([`Engine::finish_deferred`]).
+/// Every particle is advanced once, from the same sums in the same order as in the separate
+/// integration pass, so neither the thread count nor the schedule changes a bit. Why that is
+/// sound: the invariant at [`StatePtrs`].
 pub(super) struct Finisher<'a> {
-    pub state: StatePtrs,
+    pub state: StatePtrs<'a>,
     pub inv_m: &'a [f64],
     pub inv_i: &'a [f64],
     pub r: &'a [f64],
@@ -241,8 +432,8 @@ pub(super) struct Finisher<'a> {
     pub isa: Isa,
 }
 
-// SAFETY: `out` is read only at slots that are written and no longer written (those of
-// chunks whose contacts are done, and the platen slots), see above.
+// SAFETY: `out` is read only as part 4 of the invariant at `StatePtrs` allows; the rest is
+// `Sync`.
 unsafe impl Sync for Finisher<'_> {}
 
 impl Finisher<'_> {
@@ -274,9 +465,8 @@ impl Finisher<'_> {
         };
         let slot = |s: usize| {
             assert!(s < self.n_out);
-            // SAFETY: in the slots (checked); this slot is written and no longer written: a
-            // platen slot (a particle that is not deferred has no other), or a cross slot of
-            // a ready particle, whose chunks are done.
+            // SAFETY: in the slots (checked); a slot that is no longer written (part 4 of the
+            // invariant at `StatePtrs`: the particle is not waiting).
             unsafe { *self.out.add(s) }
         };
         let index = [self.adj_start, self.adj, self.slotted];
@@ -295,22 +485,16 @@ impl Finisher<'_> {
         for b in gaps.chain([p1]) {
             if a < b {
                 let (ka, kb) = (a - p0, b - p0);
-                let s = self.state;
-                assert!(b <= s.n && self.inv_m.len() >= s.n && self.x_ref.len() >= s.n);
-                // SAFETY: particles a..b lie in the arrays (checked above) and in the chunk
-                // being finished, and no contact still to come reads them (the rule above),
-                // so no other thread touches them in this pass; these slices are the only
-                // access to them while they live.
-                let (x, y, th, vx, vy, w) = unsafe {
-                    (
-                        std::slice::from_raw_parts_mut(s.x.add(a), b - a),
-                        std::slice::from_raw_parts_mut(s.y.add(a), b - a),
-                        std::slice::from_raw_parts_mut(s.th.add(a), b - a),
-                        std::slice::from_raw_parts_mut(s.vx.add(a), b - a),
-                        std::slice::from_raw_parts_mut(s.vy.add(a), b - a),
-                        std::slice::from_raw_parts_mut(s.w.add(a), b - a),
-                    )
-                };
+                // SAFETY: particles a..b of chunk q, finished on the thread that ran its
+                // contacts, after them, and not waiting (parts 2 and 3 of the invariant).
+                let StateMut {
+                    x,
+                    y,
+                    th,
+                    vx,
+                    vy,
+                    w,
+                } = unsafe { self.state.range_mut(a, b) };
                 let c = Chunk {
                     x,
                     y,

@@ -246,21 +246,19 @@ pub(super) fn chunk_with<S: Simd, const SCATTER: bool>(s: S, inp: &Inputs, q: us
     let breaks = &mut o.breaks[0];
     breaks.clear();
     let p0 = q * PARTICLE_CHUNK;
-    let p1 = (p0 + PARTICLE_CHUNK).min(inp.n);
+    let p1 = (p0 + PARTICLE_CHUNK).min(inp.n());
     let c0 = inp.contact_start[p0] as usize;
     let nc = inp.contact_start[p1] as usize - c0;
-    let n = inp.n;
+    let n = inp.n();
     // What the batches' loads and gathers rely on: every contact of the chunk lies in its
-    // slices, every particle array is n long.
+    // slices, every particle array is n long (the state's are).
     assert!(
         nc <= o.cj.len()
             && nc <= o.hist.len()
             && c0 + nc <= inp.pairs.len()
             && c0 + nc <= inp.g0.len()
             && (!SCATTER || c0 + nc <= inp.strength.len())
-            && [inp.x, inp.y, inp.vx, inp.vy, inp.w, inp.r]
-                .iter()
-                .all(|a| a.len() == n)
+            && inp.r.len() == n
     );
     let mut sums = Sums {
         p0,
@@ -336,16 +334,19 @@ fn batch<S: Simd, const SCATTER: bool>(
     let jv = s.j_index(words);
     // Both particle indices are checked before any gather reads with them.
     assert!(
-        !s.any_at_least(n, jv, iv, inp.n as u32),
+        !s.any_at_least(n, jv, iv, inp.n() as u32),
         "contact particle beyond the particles"
     );
     let cls = s.class(words);
     let bonded = s.bonded(valid, words);
-    // SAFETY (the gathers): lanes 0..n index below n (checked), and every particle array of
-    // `inp` is n long (`chunk_with`'s check).
+    let [x, y, vx, vy, w] = inp.state.bases();
+    let r = inp.r.as_ptr();
+    // SAFETY (the gathers): lanes 0..n index below n (checked), every particle array is n
+    // long (`chunk_with`'s check), and they read particles i and j of the chunk's contacts
+    // (part 1 of the invariant at `StatePtrs`).
     macro_rules! gather {
         ($a:expr, $idx:expr) => {
-            unsafe { s.gather($a.as_ptr(), $idx, n) }
+            unsafe { s.gather($a, $idx, n) }
         };
     }
     // The batch's particles i are a few consecutive ones: one load of the N from the first
@@ -356,39 +357,40 @@ fn batch<S: Simd, const SCATTER: bool>(
     // next chunk's particles meanwhile.
     let (xi, yi, vxi, vyi, wi, ri) = if span < S::N && first + S::N <= sums.p1 {
         let rel = s.rel(iv, first as u32);
-        // SAFETY: first + N <= p1 <= n and the arrays are n long. The contacts are sorted by
+        // SAFETY: first + N <= p1 <= n and the arrays are n long; the window holds particles
+        // of this chunk (part 1 of the invariant at `StatePtrs`). The contacts are sorted by
         // i, so each valid lane's i - first lies in 0..=span < N (the others read any of the
         // window).
         macro_rules! window {
             ($a:expr) => {
-                unsafe { s.window($a.as_ptr().add(first), rel) }
+                unsafe { s.window($a.add(first), rel) }
             };
         }
         (
-            window!(inp.x),
-            window!(inp.y),
-            window!(inp.vx),
-            window!(inp.vy),
-            window!(inp.w),
-            window!(inp.r),
+            window!(x),
+            window!(y),
+            window!(vx),
+            window!(vy),
+            window!(w),
+            window!(r),
         )
     } else {
         (
-            gather!(inp.x, iv),
-            gather!(inp.y, iv),
-            gather!(inp.vx, iv),
-            gather!(inp.vy, iv),
-            gather!(inp.w, iv),
-            gather!(inp.r, iv),
+            gather!(x, iv),
+            gather!(y, iv),
+            gather!(vx, iv),
+            gather!(vy, iv),
+            gather!(w, iv),
+            gather!(r, iv),
         )
     };
     let (xj, yj, vxj, vyj, wj, rj) = (
-        gather!(inp.x, jv),
-        gather!(inp.y, jv),
-        gather!(inp.vx, jv),
-        gather!(inp.vy, jv),
-        gather!(inp.w, jv),
-        gather!(inp.r, jv),
+        gather!(x, jv),
+        gather!(y, jv),
+        gather!(vx, jv),
+        gather!(vy, jv),
+        gather!(w, jv),
+        gather!(r, jv),
     );
     let hbase = hist.as_mut_ptr().wrapping_add(k0);
     // SAFETY: histories k0..k0 + n lie in `hist` (checked above).

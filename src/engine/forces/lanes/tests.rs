@@ -11,6 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use super::portable;
 use crate::contact::BondForces;
 use crate::engine::forces::{ClassConsts, Inputs, Outputs, chunk};
+use crate::engine::integrate::StateView;
 use crate::engine::{History, Isa, J_BONDED, J_CLASS_SHIFT, Kernel, PARTICLE_CHUNK, RawBreak};
 use crate::material::{ContactProps, N_CLASSES};
 
@@ -205,11 +206,7 @@ impl Case {
         let n = self.x.len();
         let tables = super::Tables::of(&self.classes);
         let inp = Inputs {
-            x: &self.x,
-            y: &self.y,
-            vx: &self.vx,
-            vy: &self.vy,
-            w: &self.w,
+            state: StateView::of_slices(&self.x, &self.y, &self.vx, &self.vy, &self.w),
             r: &self.r,
             contact_start: &self.contact_start,
             pairs: &self.pairs,
@@ -218,7 +215,6 @@ impl Case {
             tables: &tables,
             strength: &self.strength,
             g0: &self.g0,
-            n,
             isa,
             lanes,
             prefetch,
