@@ -196,8 +196,9 @@ fn add_slots(
 /// Chunk q's particles are `q * PARTICLE_CHUNK..`; the contacts of chunk q are those whose i
 /// lies in it, and every contact has j > i.
 ///
-/// 1. *Reads.* Particle p of chunk q is read (through a view) only by the contacts of chunks
-///    q' <= q and their `locate_breaks`: as i or j by chunk q, as j by an earlier chunk. A
+/// 1. *Reads.* Particle p of chunk q is read (x, y, vx, vy and omega, through a view) only by
+///    the contacts of chunks q' <= q and their `locate_breaks`: as i or j by chunk q, as j by
+///    an earlier chunk. A
 ///    particle read by an earlier chunk is *deferred* (`Engine::deferred`, with the earliest
 ///    chunk that reads it: the j of its cross slots).
 /// 2. *Writes.* Only [`Finisher::chunk`] writes, through `range_mut`, and only the particles of
