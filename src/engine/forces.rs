@@ -294,8 +294,8 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: u
     let p0 = q * PARTICLE_CHUNK;
     let p1 = (p0 + PARTICLE_CHUNK).min(inp.n());
     let c0 = inp.contact_start[p0] as usize;
-    // Every particle array cut to the same length n: the six j-side loads then share one
-    // bounds check (`j < n`) instead of one each.
+    // The radii cut to the state's length n: the six j-side loads then share one bounds
+    // check (`j < n`) instead of one each.
     let side = JSide::of(inp);
     let (st, r) = (side.state, side.r);
     // j-side sums of in-chunk contacts arrive before their particle's own i-side contacts.
@@ -307,6 +307,8 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: u
     // The j words read-only in the loop, so it can read ahead of itself for the prefetch.
     let cj: &[u32] = o.cj;
     let last = cj.len().saturating_sub(1);
+    // i also reads the state view and `contact_start[i + 1]`, so a range it stays.
+    #[allow(clippy::needless_range_loop)]
     for i in p0..p1 {
         let li = i - p0;
         let [fx0, fy0, tq0] = acc[li & MASK];
