@@ -125,54 +125,68 @@ pub fn class_properties(p: &Pipeline) -> [ContactProps; N_CLASSES] {
     ]
 }
 
-/// Particle densities (kg/m^3) by phase: (mortar, aggregate), with the uniform density
-/// scaling and the aggregate-only mass scaling applied.
-pub fn densities(p: &Pipeline) -> (f64, f64) {
-    let s = p.solver.density_scaling;
-    (
-        p.materials.mortar.density_kg_m3 * s,
-        p.materials.aggregate.density_kg_m3 * s * p.solver.aggregate_mass_scaling,
-    )
-}
-
 /// Random stream of the master seed for the bond-strength factors; the specimen stages use
 /// streams 1 and 2 (`specimen::build`), so scatter never shifts the geometry.
 const STREAM_STRENGTH: u64 = 3;
 /// Factors below this are redrawn: a bond with no strength is not a bond.
 const MIN_STRENGTH_FACTOR: f64 = 0.1;
 
-/// Per-bond strength factors (bond order) for the materials' `strength_cov`: one Gaussian
-/// draw of mean 1 per bond, multiplying its class's tensile strength and cohesion. The ITZ
-/// and mortar classes take the mortar's scatter. Every bond draws from one seeded stream
-/// whatever its class, so the factors depend only on the seed and the bond order. Empty when
-/// neither material has scatter: every factor would be exactly 1.
-pub fn bond_strength_factors(p: &Pipeline, classes: &[ContactClass]) -> Vec<f64> {
-    use rand::SeedableRng;
-    use rand_distr::{Distribution, StandardNormal};
-    let cov_aggregate = p.materials.aggregate.strength_cov;
-    let cov_mortar = p.materials.mortar.strength_cov;
-    if cov_aggregate == 0.0 && cov_mortar == 0.0 {
-        return Vec::new();
+/// What the per-bond strength factors are drawn from: the master seed and each material's
+/// `strength_cov`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StrengthScatter {
+    pub seed: u64,
+    pub cov_mortar: f64,
+    pub cov_aggregate: f64,
+}
+
+impl StrengthScatter {
+    /// The scatter of pipeline `p`.
+    pub fn of(p: &Pipeline) -> StrengthScatter {
+        StrengthScatter {
+            seed: p.seed,
+            cov_mortar: p.materials.mortar.strength_cov,
+            cov_aggregate: p.materials.aggregate.strength_cov,
+        }
     }
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(p.seed);
-    rng.set_stream(STREAM_STRENGTH);
-    classes
-        .iter()
-        .map(|&c| {
-            let cov = if c == ContactClass::Aggregate {
-                cov_aggregate
-            } else {
-                cov_mortar
-            };
-            loop {
-                let z: f64 = StandardNormal.sample(&mut rng);
-                let f = 1.0 + cov * z;
-                if f >= MIN_STRENGTH_FACTOR {
-                    break f;
+
+    /// Per-bond strength factors (bond order): one Gaussian draw of mean 1 per bond,
+    /// multiplying its class's tensile strength and cohesion. The ITZ and mortar classes take
+    /// the mortar's scatter. Every bond draws from one seeded stream whatever its class, so
+    /// the factors depend only on the seed and the bond order. Empty when neither material
+    /// has scatter: every factor would be exactly 1.
+    pub fn factors(&self, classes: &[ContactClass]) -> Vec<f64> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let (cov_aggregate, cov_mortar) = (self.cov_aggregate, self.cov_mortar);
+        if cov_aggregate == 0.0 && cov_mortar == 0.0 {
+            return Vec::new();
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(STREAM_STRENGTH);
+        classes
+            .iter()
+            .map(|&c| {
+                let cov = if c == ContactClass::Aggregate {
+                    cov_aggregate
+                } else {
+                    cov_mortar
+                };
+                loop {
+                    let z: f64 = StandardNormal.sample(&mut rng);
+                    let f = 1.0 + cov * z;
+                    if f >= MIN_STRENGTH_FACTOR {
+                        break f;
+                    }
                 }
-            }
-        })
-        .collect()
+            })
+            .collect()
+    }
+}
+
+/// The per-bond strength factors of pipeline `p` ([`StrengthScatter::factors`]).
+pub fn bond_strength_factors(p: &Pipeline, classes: &[ContactClass]) -> Vec<f64> {
+    StrengthScatter::of(p).factors(classes)
 }
 
 #[cfg(test)]

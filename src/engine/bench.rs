@@ -9,7 +9,7 @@
 //! disk assembly with radii in [0.20, 0.25] mm, bonds at the smallest gaps (about 2.2 per
 //! particle), circular aggregates over ~40 % of the area and the ITZ layer-sum classes around
 //! them, so the contact mix resembles the real model.
-use super::{Engine, Kernel};
+use super::{Engine, EngineParams, Kernel};
 use crate::config::{LoadedPipeline, Pipeline};
 use crate::error::{Error, Result};
 use crate::material::ContactClass;
@@ -372,7 +372,7 @@ pub fn run_bench(
         e.set_prefetch(v.prefetch);
         e.set_fuse(v.fuse);
     };
-    let mut e = Engine::new(specimen, p)?;
+    let mut e = Engine::new(specimen, &EngineParams::from_pipeline(p))?;
     set(&mut e, variants[0]);
     e.install_platens();
     e.set_platen_velocity(p.experiment.platen_velocity_m_s);

@@ -9,8 +9,7 @@
 //! platen slots, scratch), and what comes from the specimen and pipeline (masses, radii,
 //! properties, domain). A restored
 //! engine therefore takes exactly the steps the saved one would have taken.
-use super::{Engine, FLAG_BONDED, History, NO_BOND, PlatenCap, Platens, WallContact};
-use crate::config::Pipeline;
+use super::{Engine, EngineParams, FLAG_BONDED, History, NO_BOND, PlatenCap, Platens, WallContact};
 use crate::contact::BondForces;
 use crate::error::{Error, Result};
 use crate::material::N_CLASSES;
@@ -104,7 +103,11 @@ impl Engine {
 
     /// An engine for `specimen` and `p` in the saved state `s`. Errors (never panics) when `s`
     /// does not fit the specimen: array lengths, indices, order.
-    pub fn restore(specimen: &Specimen, p: &Pipeline, s: &proto::EngineState) -> Result<Engine> {
+    pub fn restore(
+        specimen: &Specimen,
+        p: &EngineParams,
+        s: &proto::EngineState,
+    ) -> Result<Engine> {
         let mut e = Engine::new(specimen, p)?;
         let n = e.x.len();
         let nb = e.bond_state.len();
@@ -301,7 +304,7 @@ impl Engine {
 #[cfg(test)]
 mod tests {
     use crate::config::LoadedPipeline;
-    use crate::engine::Engine;
+    use crate::engine::{Engine, EngineParams};
     use crate::specimen::{Bonds, Particles, Phase, Specimen};
 
     /// A bonded 12 x 24 lattice of two materials, small enough for a unit test.
@@ -430,7 +433,7 @@ mod tests {
         p: &crate::config::Pipeline,
     ) -> (Engine, Engine, crate::proto::EngineState, u64) {
         use prost::Message;
-        let mut a = Engine::new(s, p).unwrap();
+        let mut a = Engine::new(s, &EngineParams::from_pipeline(p)).unwrap();
         run(&mut a, 50);
         a.install_platens();
         // Fast enough to break bonds and move past the skin within the test.
@@ -440,7 +443,7 @@ mod tests {
         let saved = a.save_state().encode_to_vec();
         let rebuilds = a.rebuild_count();
         let state = crate::proto::EngineState::decode(&saved[..]).unwrap();
-        let mut b = Engine::restore(s, p, &state).unwrap();
+        let mut b = Engine::restore(s, &EngineParams::from_pipeline(p), &state).unwrap();
         run(&mut a, 1500);
         run(&mut b, 1500);
         (a, b, state, rebuilds)
@@ -490,7 +493,12 @@ mod tests {
             };
         }
         lp.pipeline.solver.rigid_aggregates = true;
-        assert_eq!(Engine::new(&s, &lp.pipeline).unwrap().num_rigid_bodies(), 2);
+        assert_eq!(
+            Engine::new(&s, &EngineParams::from_pipeline(&lp.pipeline))
+                .unwrap()
+                .num_rigid_bodies(),
+            2
+        );
         let (a, b, state, _) = save_restore_continue(&s, &lp.pipeline);
         assert_eq!(state.body_x.len(), 2);
         assert!(
@@ -501,21 +509,27 @@ mod tests {
         // A body state does not restore into a pipeline without bodies.
         let mut off = lp.pipeline.clone();
         off.solver.rigid_aggregates = false;
-        let err = Engine::restore(&s, &off, &state).err().unwrap();
+        let err = Engine::restore(&s, &EngineParams::from_pipeline(&off), &state)
+            .err()
+            .unwrap();
         assert!(err.to_string().contains("rigid"), "{err}");
     }
 
     #[test]
     fn restore_rejects_a_state_of_another_specimen() {
         let (s, lp) = lattice();
-        let a = Engine::new(&s, &lp.pipeline).unwrap();
+        let a = Engine::new(&s, &EngineParams::from_pipeline(&lp.pipeline)).unwrap();
         let mut state = a.save_state();
         state.x.pop();
-        let err = Engine::restore(&s, &lp.pipeline, &state).err().unwrap();
+        let err = Engine::restore(&s, &EngineParams::from_pipeline(&lp.pipeline), &state)
+            .err()
+            .unwrap();
         assert!(err.to_string().contains("`x`"), "{err}");
         let mut state = a.save_state();
         state.pair_j[0] = u32::MAX;
-        let err = Engine::restore(&s, &lp.pipeline, &state).err().unwrap();
+        let err = Engine::restore(&s, &EngineParams::from_pipeline(&lp.pipeline), &state)
+            .err()
+            .unwrap();
         assert!(err.to_string().contains("contact 0"), "{err}");
     }
 }

@@ -26,19 +26,18 @@ mod checkpoint;
 mod forces;
 mod integrate;
 mod neighbors;
+mod params;
 mod rigid;
 mod timestep;
 
-use crate::config::Pipeline;
 use crate::contact::{self, BOND_INTACT, BondForces, BondGeometry};
 use crate::error::{Error, Result};
-use crate::material::{
-    ContactClass, ContactProps, N_CLASSES, bond_strength_factors, class_properties, densities,
-};
+use crate::material::{ContactClass, ContactProps, N_CLASSES};
 use crate::specimen::{Phase, Specimen};
 use std::time::Instant;
 
 pub use crate::contact::FailureMode;
+pub use params::EngineParams;
 
 /// Disk thickness (m): PFC2D's unit thickness.
 pub const THICKNESS: f64 = 1.0;
@@ -400,82 +399,40 @@ impl std::fmt::Display for Kernel {
 }
 
 impl Engine {
-    /// Builds the solver state from a specimen. Particle order = specimen order. Properties come
-    /// from `class_properties(p)`, `densities(p)` and `p.experiment`, `p.solver`.
-    pub fn new(specimen: &Specimen, p: &Pipeline) -> Result<Engine> {
-        let parts = &specimen.particles;
-        let n = parts.len();
-        if n == 0 {
-            return Err(Error::Specimen("no particles".into()));
-        }
-        if n > J_INDEX as usize {
-            return Err(Error::Specimen(format!("{n} particles is too many")));
-        }
-        for (k, field) in [
-            ("x", parts.x.len()),
-            ("y", parts.y.len()),
-            ("radius", parts.radius.len()),
-            ("phase", parts.phase.len()),
-        ] {
-            if field != n {
-                return Err(Error::Specimen(format!(
-                    "particle arrays differ in length: {k} has {field}, x has {n}"
-                )));
-            }
-        }
-        for k in 0..n {
-            let r = parts.radius[k];
-            if !(r > 0.0 && r.is_finite() && parts.x[k].is_finite() && parts.y[k].is_finite()) {
-                return Err(Error::Specimen(format!(
-                    "particle {k}: radius {r} at ({}, {}) is not a positive finite disk",
-                    parts.x[k], parts.y[k]
-                )));
-            }
-        }
-        let b = &specimen.bonds;
-        if b.j.len() != b.i.len() || b.class.len() != b.i.len() {
-            return Err(Error::Specimen("bond arrays differ in length".into()));
-        }
-        let mut bond_pairs = Vec::with_capacity(b.len());
-        for k in 0..b.len() {
-            let (i, j) = (b.i[k], b.j[k]);
-            if i == j || i as usize >= n || j as usize >= n {
-                return Err(Error::Specimen(format!(
-                    "bond {k} joins particles {i} and {j} of {n}"
-                )));
-            }
-            bond_pairs.push([i.min(j), i.max(j)]);
-        }
-        let mut bond_sorted: Vec<u32> = (0..b.len() as u32).collect();
-        bond_sorted.sort_by_key(|&k| bond_pairs[k as usize]);
-        for w in bond_sorted.windows(2) {
-            if bond_pairs[w[0] as usize] == bond_pairs[w[1] as usize] {
-                return Err(Error::Specimen(format!(
-                    "bonds {} and {} join the same pair {:?}",
-                    w[0], w[1], bond_pairs[w[0] as usize]
-                )));
-            }
-        }
-
-        let props = class_properties(p);
-        let (rho_mortar, rho_aggregate) = densities(p);
-        let mut mass = Vec::with_capacity(n);
-        let mut particle_class = Vec::with_capacity(n);
-        for k in 0..n {
-            let r = parts.radius[k];
-            let (rho, cls) = match parts.phase[k] {
-                Phase::Mortar => (rho_mortar, ContactClass::Mortar),
-                Phase::Aggregate => (rho_aggregate, ContactClass::Aggregate),
-            };
-            let m = rho * std::f64::consts::PI * r * r * THICKNESS;
-            mass.push(m);
-            particle_class.push(cls as u8);
-        }
+    /// Builds the solver state from a specimen. Particle order = specimen order. Properties,
+    /// densities, damping, the time step's safety and the approximations come from `p`.
+    pub fn new(specimen: &Specimen, p: &EngineParams) -> Result<Engine> {
+        check_particles(specimen)?;
+        let (bond_pairs, bond_sorted) = check_bonds(specimen)?;
+        let (mass, particle_class) = particle_masses(specimen, p);
         let bodies = p
-            .solver
             .rigid_aggregates
             .then(|| rigid::Bodies::new(specimen, &mass))
             .filter(|bd| bd.len() > 0);
+        let mut e = Engine::allocate(specimen, p, mass, particle_class, bond_pairs, bond_sorted);
+        e.set_bodies(bodies);
+        e.rebuild();
+        if p.packed_with_overlap {
+            e.reference_installed_overlaps();
+        }
+        e.set_initial_timestep(p)?;
+        Ok(e)
+    }
+
+    /// The engine at rest before its first neighbour search: particles where the specimen
+    /// has them, every bond intact, no contacts, no bodies, no time step.
+    fn allocate(
+        specimen: &Specimen,
+        p: &EngineParams,
+        mass: Vec<f64>,
+        particle_class: Vec<u8>,
+        bond_pairs: Vec<[u32; 2]>,
+        bond_sorted: Vec<u32>,
+    ) -> Engine {
+        let parts = &specimen.particles;
+        let b = &specimen.bonds;
+        let n = parts.len();
+        let props = p.props;
         let max_radius = parts.radius.iter().fold(0.0f64, |a, &r| a.max(r));
         let min_radius = parts.radius.iter().fold(f64::INFINITY, |a, &r| a.min(r));
         let (mut xmin, mut xmax, mut ymin, mut ymax) = bbox(&parts.x, &parts.y, &parts.radius);
@@ -485,8 +442,7 @@ impl Engine {
         xmax += reach;
         ymin -= reach;
         ymax += reach;
-
-        let mut e = Engine {
+        Engine {
             x: parts.x.clone(),
             y: parts.y.clone(),
             theta: vec![0.0; n],
@@ -525,7 +481,7 @@ impl Engine {
             adj: Vec::new(),
             bond_class: b.class.clone(),
             bond_state: vec![BOND_INTACT; b.len()],
-            bond_strength: bond_strength_factors(p, &b.class),
+            bond_strength: p.strength_scatter.factors(&b.class),
             bond_contact: vec![0; b.len()],
             bond_pairs,
             bond_sorted,
@@ -539,11 +495,11 @@ impl Engine {
                 ]
             }),
             props,
-            damping: p.solver.damping,
+            damping: p.damping,
             kernel: Kernel::Auto,
             prefetch: true,
-            platen_friction: p.experiment.platen_friction,
-            platen_cap: p.experiment.platen_cap_mm * 1e-3,
+            platen_friction: p.platen_friction,
+            platen_cap: p.platen_cap,
             caps: Vec::new(),
             dt: 0.0,
             dt_critical: 0.0,
@@ -561,31 +517,37 @@ impl Engine {
             partials: Vec::new(),
             pending: Vec::new(),
             grid: neighbors::Grid::default(),
-        };
-        e.set_bodies(bodies);
-        e.rebuild();
-        if p.particles.overlap > 0.0 {
-            for c in 0..e.pairs.len() {
-                if e.bond_of[c] != NO_BOND {
-                    let [i, j] = e.pairs[c];
-                    e.g0[c] = e.gap(i as usize, j as usize).min(0.0);
-                }
+        }
+    }
+
+    /// Every bond installed across an overlap takes that overlap as the reference gap of its
+    /// contact's linear part (PFC's `rgap`), so nothing is locked in.
+    fn reference_installed_overlaps(&mut self) {
+        for c in 0..self.pairs.len() {
+            if self.bond_of[c] != NO_BOND {
+                let [i, j] = self.pairs[c];
+                self.g0[c] = self.gap(i as usize, j as usize).min(0.0);
             }
         }
-        let [dt_mortar, mut dt_aggregate] = e.critical_timesteps();
-        if p.solver.selective_mass_scaling && dt_mortar.is_finite() && dt_aggregate < dt_mortar {
-            e.selective_mass = e.scale_aggregate_masses(dt_mortar);
-            dt_aggregate = e.critical_timesteps()[1];
+    }
+
+    /// The critical time step (after selective mass scaling, where it is on) and the step
+    /// `p.timestep_safety` times it.
+    fn set_initial_timestep(&mut self, p: &EngineParams) -> Result<()> {
+        let [dt_mortar, mut dt_aggregate] = self.critical_timesteps();
+        if p.selective_mass_scaling && dt_mortar.is_finite() && dt_aggregate < dt_mortar {
+            self.selective_mass = self.scale_aggregate_masses(dt_mortar);
+            dt_aggregate = self.critical_timesteps()[1];
         }
-        e.dt_critical = dt_mortar.min(dt_aggregate);
-        if !(e.dt_critical > 0.0 && e.dt_critical.is_finite()) {
+        self.dt_critical = dt_mortar.min(dt_aggregate);
+        if !(self.dt_critical > 0.0 && self.dt_critical.is_finite()) {
             return Err(Error::Specimen(format!(
                 "critical time step {} is not positive: check the moduli and densities",
-                e.dt_critical
+                self.dt_critical
             )));
         }
-        e.set_dt(p.solver.timestep_safety * e.dt_critical);
-        Ok(e)
+        self.set_dt(p.timestep_safety * self.dt_critical);
+        Ok(())
     }
 
     /// Installs the aggregate bodies: their members are moved by their body, not by their
@@ -1023,6 +985,94 @@ impl Engine {
         let [i, j] = self.pairs[c];
         self.gap(i as usize, j as usize) - self.g0[c]
     }
+}
+
+/// The specimen's particles: some, not too many for the packed contact word, every array of
+/// one length, every disk of positive finite radius at a finite place.
+fn check_particles(specimen: &Specimen) -> Result<()> {
+    let parts = &specimen.particles;
+    let n = parts.len();
+    if n == 0 {
+        return Err(Error::Specimen("no particles".into()));
+    }
+    if n > J_INDEX as usize {
+        return Err(Error::Specimen(format!("{n} particles is too many")));
+    }
+    for (k, field) in [
+        ("x", parts.x.len()),
+        ("y", parts.y.len()),
+        ("radius", parts.radius.len()),
+        ("phase", parts.phase.len()),
+    ] {
+        if field != n {
+            return Err(Error::Specimen(format!(
+                "particle arrays differ in length: {k} has {field}, x has {n}"
+            )));
+        }
+    }
+    for k in 0..n {
+        let r = parts.radius[k];
+        if !(r > 0.0 && r.is_finite() && parts.x[k].is_finite() && parts.y[k].is_finite()) {
+            return Err(Error::Specimen(format!(
+                "particle {k}: radius {r} at ({}, {}) is not a positive finite disk",
+                parts.x[k], parts.y[k]
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The specimen's bonds as (lower, higher) particle pairs, and the bond ids sorted by pair;
+/// refused when a bond joins a particle to itself or to one that does not exist, or two bonds
+/// join the same pair.
+fn check_bonds(specimen: &Specimen) -> Result<(Vec<[u32; 2]>, Vec<u32>)> {
+    let n = specimen.particles.len();
+    let b = &specimen.bonds;
+    if b.j.len() != b.i.len() || b.class.len() != b.i.len() {
+        return Err(Error::Specimen("bond arrays differ in length".into()));
+    }
+    let mut bond_pairs = Vec::with_capacity(b.len());
+    for k in 0..b.len() {
+        let (i, j) = (b.i[k], b.j[k]);
+        if i == j || i as usize >= n || j as usize >= n {
+            return Err(Error::Specimen(format!(
+                "bond {k} joins particles {i} and {j} of {n}"
+            )));
+        }
+        bond_pairs.push([i.min(j), i.max(j)]);
+    }
+    let mut bond_sorted: Vec<u32> = (0..b.len() as u32).collect();
+    bond_sorted.sort_by_key(|&k| bond_pairs[k as usize]);
+    for w in bond_sorted.windows(2) {
+        if bond_pairs[w[0] as usize] == bond_pairs[w[1] as usize] {
+            return Err(Error::Specimen(format!(
+                "bonds {} and {} join the same pair {:?}",
+                w[0], w[1], bond_pairs[w[0] as usize]
+            )));
+        }
+    }
+    Ok((bond_pairs, bond_sorted))
+}
+
+/// Per particle: its mass (`rho pi r^2 t`, the phase's scaled density) and the contact class
+/// of its own material (aggregate or mortar).
+fn particle_masses(specimen: &Specimen, p: &EngineParams) -> (Vec<f64>, Vec<u8>) {
+    let parts = &specimen.particles;
+    let n = parts.len();
+    let (rho_mortar, rho_aggregate) = p.densities();
+    let mut mass = Vec::with_capacity(n);
+    let mut particle_class = Vec::with_capacity(n);
+    for k in 0..n {
+        let r = parts.radius[k];
+        let (rho, cls) = match parts.phase[k] {
+            Phase::Mortar => (rho_mortar, ContactClass::Mortar),
+            Phase::Aggregate => (rho_aggregate, ContactClass::Aggregate),
+        };
+        let m = rho * std::f64::consts::PI * r * r * THICKNESS;
+        mass.push(m);
+        particle_class.push(cls as u8);
+    }
+    (mass, particle_class)
 }
 
 /// Bond `k` lies inside one rigid aggregate, so it is never a contact (`bond_rigid` is empty

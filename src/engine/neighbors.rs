@@ -493,6 +493,7 @@ fn merge_block(
 mod tests {
     use super::*;
     use crate::config::LoadedPipeline;
+    use crate::engine::EngineParams;
     use crate::engine::bench::bench_specimen;
 
     /// After rebuilds in a breaking, moving specimen of several rebuild blocks, the list is
@@ -505,7 +506,7 @@ mod tests {
         lp.pipeline.materials.mortar.tensile_strength_mpa = 0.5;
         lp.pipeline.materials.mortar.cohesion_mpa = 0.5;
         let s = bench_specimen(9000, 3);
-        let mut e = Engine::new(&s, &lp.pipeline).expect("engine");
+        let mut e = Engine::new(&s, &EngineParams::from_pipeline(&lp.pipeline)).expect("engine");
         assert!(
             e.x.len() > 3 * REBUILD_BLOCK,
             "the test needs several blocks"

@@ -2,6 +2,7 @@
 //! recorder; the engine knows nothing of logging, the recorder nothing of physics.
 pub mod checkpoint;
 pub mod measure;
+mod params;
 pub mod uniaxial;
 
 use crate::config::LoadedPipeline;

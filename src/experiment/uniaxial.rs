@@ -11,7 +11,7 @@
 use super::checkpoint;
 use super::measure::{LateralGauge, axial_strain, axial_stress};
 use crate::config::LoadedPipeline;
-use crate::engine::{BreakEvent, Engine, FailureMode};
+use crate::engine::{BreakEvent, Engine, EngineParams, FailureMode};
 use crate::error::{Error, Result};
 use crate::material::N_CLASSES;
 use crate::progress::{Progress, Status};
@@ -321,7 +321,7 @@ pub fn run(
     let p = &lp.pipeline;
     let load = &p.experiment;
     let started = Instant::now();
-    let mut engine = Engine::new(specimen, p)?;
+    let mut engine = Engine::new(specimen, &EngineParams::from_pipeline(p))?;
     let mut outcome = RunOutcome::new(&engine);
     let ctx = Ctx {
         specimen,
@@ -382,7 +382,7 @@ pub fn resume(
             "checkpoint without solver or loop state".into(),
         ));
     };
-    let mut engine = Engine::restore(specimen, p, saved_engine)?;
+    let mut engine = Engine::restore(specimen, &EngineParams::from_pipeline(p), saved_engine)?;
     let mut outcome = RunOutcome::new(&engine);
     let mut st = Loading::restore(saved_loop, specimen, &mut outcome)?;
     let step = engine.step_count();

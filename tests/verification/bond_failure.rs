@@ -6,7 +6,7 @@
 //!   `I = 2/3 R^3 t`, checked for beta = 1 and 0.5 (0.5 %).
 //! * After a shear break, the linear part slides at `|F_s| = mu F_n` (0.5 %).
 use crate::common::{mortar, pair, pipeline, rel};
-use itzdem::engine::{BreakEvent, Engine, FailureMode};
+use itzdem::engine::{BreakEvent, Engine, EngineParams, FailureMode};
 
 const R: f64 = 0.2e-3;
 
@@ -43,7 +43,7 @@ fn tension_test(
     strength: f64,
 ) -> (Engine, BreakEvent, itzdem::contact::BondForces, f64) {
     let m = mortar(p);
-    let mut e = Engine::new(&pair(R, R, 0.0), p).unwrap();
+    let mut e = Engine::new(&pair(R, R, 0.0), &EngineParams::from_pipeline(p)).unwrap();
     let area = 2.0 * R;
     let f_t = strength * m.tensile_strength * area;
     let kn_a = m.bond_modulus / (2.0 * R) * area;
@@ -97,7 +97,7 @@ fn tension_with_strength_scatter_breaks_at_the_bond_factor() {
 fn shear_test(sigma_n: f64) -> (Engine, BreakEvent, f64) {
     let p = pipeline();
     let m = mortar(&p);
-    let mut e = Engine::new(&pair(R, R, 0.0), &p).unwrap();
+    let mut e = Engine::new(&pair(R, R, 0.0), &EngineParams::from_pipeline(&p)).unwrap();
     let dt = e.dt();
     let delta = sigma_n * 2.0 * R / m.bond_modulus;
     let steps = 200;
@@ -171,7 +171,7 @@ fn bending_breaks_with_the_moment_term() {
         let mut p = pipeline();
         p.materials.mortar.moment_factor = beta;
         let m = mortar(&p);
-        let mut e = Engine::new(&pair(R, R, 0.0), &p).unwrap();
+        let mut e = Engine::new(&pair(R, R, 0.0), &EngineParams::from_pipeline(&p)).unwrap();
         let inertia = 2.0 / 3.0 * R * R * R;
         let m_break = m.tensile_strength * inertia / (beta * R);
         let kn_i = m.bond_modulus / (2.0 * R) * inertia;

@@ -2,7 +2,7 @@
 //! the Verlet skin and push with `k_n * overlap` (linear part, absolute mode; relative 1e-9);
 //! the linear shear force `-k_s delta_s` and the bond forces survive a neighbour rebuild.
 use crate::common::{mortar, pipeline, rel, specimen};
-use itzdem::engine::Engine;
+use itzdem::engine::{Engine, EngineParams};
 
 const R: f64 = 0.2e-3;
 
@@ -14,7 +14,7 @@ fn unbonded_contact_forms_when_particles_approach() {
     let gap0 = 0.5 * R;
     let mut e = Engine::new(
         &specimen(&[(0.0, 0.0), (2.0 * R + gap0, 0.0)], &[R, R], &[]),
-        &p,
+        &EngineParams::from_pipeline(&p),
     )
     .unwrap();
     assert_eq!(e.num_contacts(), 0);
@@ -56,7 +56,7 @@ fn history_survives_a_rebuild() {
         &[R; 4],
         &[(2, 3)],
     );
-    let mut e = Engine::new(&s, &p).unwrap();
+    let mut e = Engine::new(&s, &EngineParams::from_pipeline(&p)).unwrap();
     let delta = 1e-9;
     for k in 0..4 {
         e.fix_velocity(k, 0.0, 0.0, 0.0);

@@ -5,7 +5,7 @@
 //! integration (the lanes builds, also fused and unfused on 1, 2 and 4 threads).
 use crate::common::pipeline;
 use itzdem::config::ItzPreset;
-use itzdem::engine::{BreakEvent, Engine, Kernel, bench::bench_specimen};
+use itzdem::engine::{BreakEvent, Engine, EngineParams, Kernel, bench::bench_specimen};
 use itzdem::material::ContactClass;
 use itzdem::specimen::{Phase, Specimen};
 
@@ -78,7 +78,7 @@ fn run_opts(threads: usize, agg: Aggregates, scatter: f64, kernel: Kernel, fuse:
                 p.solver.selective_mass_scaling = true;
             }
         }
-        let mut e = Engine::new(&s, &p).unwrap();
+        let mut e = Engine::new(&s, &EngineParams::from_pipeline(&p)).unwrap();
         e.set_kernel(kernel);
         e.set_fuse(fuse);
         assert_eq!(e.selective_mass().0 > 0, agg == Aggregates::Selective);

@@ -3,12 +3,15 @@
 //! instead of returning garbage; the same run at the normal time step stays finite.
 use crate::common::{hex_patch, pipeline};
 use itzdem::Error;
-use itzdem::engine::Engine;
+use itzdem::engine::{Engine, EngineParams};
 
 fn loaded(dt_factor: f64) -> itzdem::Result<Engine> {
     let mut p = pipeline();
     p.solver.damping = 0.7;
-    let mut e = Engine::new(&hex_patch(8, 8, 0.2e-3, 0.4e-3), &p)?;
+    let mut e = Engine::new(
+        &hex_patch(8, 8, 0.2e-3, 0.4e-3),
+        &EngineParams::from_pipeline(&p),
+    )?;
     e.set_dt(dt_factor * e.critical_dt());
     e.install_platens();
     e.set_platen_velocity(0.05);

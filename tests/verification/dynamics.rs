@@ -10,7 +10,7 @@
 //!   `c = a sqrt(k/m)`; the half-velocity arrival times at particles 100 and 300 differ by
 //!   `200 / sqrt(k/m)` within 2 %.
 use crate::common::{chain, excite_randomly, hex_patch, mortar, pipeline, rel};
-use itzdem::engine::Engine;
+use itzdem::engine::{Engine, EngineParams};
 
 const R: f64 = 0.2e-3;
 
@@ -21,7 +21,7 @@ fn patch_energy_drift(safety: f64, steps: usize) -> (f64, f64, f64) {
     let mut p = pipeline();
     p.solver.timestep_safety = safety;
     let s = hex_patch(6, 6, R, 2.0 * R * (1.0 + 1e-3));
-    let mut e = Engine::new(&s, &p).unwrap();
+    let mut e = Engine::new(&s, &EngineParams::from_pipeline(&p)).unwrap();
     let n = e.num_particles();
     excite_randomly(&mut e);
     let inertia: Vec<f64> = (0..n).map(|k| 0.5 * e.mass()[k] * R * R).collect();
@@ -89,7 +89,7 @@ fn wave_front_travels_at_long_wave_speed() {
     let p = pipeline();
     let m = mortar(&p);
     let n = 420;
-    let mut e = Engine::new(&chain(n, R, 1e-3 * R), &p).unwrap();
+    let mut e = Engine::new(&chain(n, R, 1e-3 * R), &EngineParams::from_pipeline(&p)).unwrap();
     let mass = e.mass()[0];
     let omega0 = (m.bond_modulus / mass).sqrt();
     let v0 = 1e-4;

@@ -5,7 +5,7 @@
 //! pushes back only while the gap is below `g0`. Without the option the same geometry locks in
 //! `k_n |g0|`. Relative tolerance 1e-6 (one small increment).
 use crate::common::{mortar, pair, pipeline, rel};
-use itzdem::engine::Engine;
+use itzdem::engine::{Engine, EngineParams};
 
 const R1: f64 = 0.20e-3;
 const R2: f64 = 0.25e-3;
@@ -27,7 +27,7 @@ fn installed_overlap_is_force_free_and_stiffness_is_unchanged() {
     let kn_lin = 2.0 * m.linear_modulus * R1 / (R1 + R2);
     let kn_a = m.bond_modulus / (R1 + R2) * 2.0 * m.radius_multiplier * R1;
 
-    let mut e = Engine::new(&pair(R1, R2, G0), &p).unwrap();
+    let mut e = Engine::new(&pair(R1, R2, G0), &EngineParams::from_pipeline(&p)).unwrap();
     assert_eq!(
         settled_force(&mut e),
         0.0,
@@ -47,7 +47,7 @@ fn installed_overlap_is_force_free_and_stiffness_is_unchanged() {
     // Without the option the installed overlap loads the linear part.
     let mut q = pipeline();
     q.particles.overlap = 0.0;
-    let mut e = Engine::new(&pair(R1, R2, G0), &q).unwrap();
+    let mut e = Engine::new(&pair(R1, R2, G0), &EngineParams::from_pipeline(&q)).unwrap();
     let f = settled_force(&mut e);
     assert!(rel(f, -kn_lin * G0) < 1e-6, "locked-in {f} N");
 }
@@ -60,7 +60,7 @@ fn after_the_bond_breaks_the_linear_part_closes_at_its_reference() {
     p.materials.mortar.tensile_strength_mpa = 1e-3;
     let m = mortar(&p);
     let kn_lin = 2.0 * m.linear_modulus * R1 / (R1 + R2);
-    let mut e = Engine::new(&pair(R1, R2, G0), &p).unwrap();
+    let mut e = Engine::new(&pair(R1, R2, G0), &EngineParams::from_pipeline(&p)).unwrap();
     let pull = 1e-9;
     e.fix_velocity(0, 0.0, 0.0, 0.0);
     e.fix_velocity(1, pull / e.dt(), 0.0, 0.0);

@@ -23,7 +23,7 @@
 //! kappa 1.5 -> 0.0856, kappa 4 -> 0.2277), which is 6 % of the small paper value. On 64 x 96
 //! (ignored test) E is within 0.1 %.
 use crate::common::{hex_patch, mortar, pipeline, rel};
-use itzdem::engine::Engine;
+use itzdem::engine::{Engine, EngineParams};
 
 const R: f64 = 0.2e-3;
 
@@ -58,7 +58,7 @@ fn measure(cols: usize, rows: usize, kappa: f64) -> ((f64, f64), (f64, f64)) {
     // Small enough that the relaxed bond tension (k_n overlap / 2) stays far below sigma_c A.
     let overlap = 5e-7;
     let s = hex_patch(cols, rows, R, 2.0 * R - overlap);
-    let mut e = Engine::new(&s, &p).unwrap();
+    let mut e = Engine::new(&s, &EngineParams::from_pipeline(&p)).unwrap();
     relax(&mut e, 20_000, 1e-20);
     let x0 = e.x().to_vec();
     let y0 = e.y().to_vec();

@@ -4,7 +4,7 @@
 //! beyond the depth touches only when the platen has travelled its gap. Closed form, relative
 //! tolerance 1e-9 (the platen travel is exact, the particles are held).
 use crate::common::{mortar, pipeline, rel, specimen};
-use itzdem::engine::Engine;
+use itzdem::engine::{Engine, EngineParams};
 
 const R: f64 = 0.25e-3;
 /// Bottom gaps of the five lower disks above the lowest one (m); a sixth disk sets the top.
@@ -19,7 +19,11 @@ fn engine(cap_mm: f64) -> Engine {
     xy.push((2e-3, 5e-3));
     let mut p = pipeline();
     p.experiment.platen_cap_mm = cap_mm;
-    let mut e = Engine::new(&specimen(&xy, &[R; 6], &[]), &p).unwrap();
+    let mut e = Engine::new(
+        &specimen(&xy, &[R; 6], &[]),
+        &EngineParams::from_pipeline(&p),
+    )
+    .unwrap();
     for k in 0..6 {
         e.fix_velocity(k, 0.0, 0.0, 0.0);
     }

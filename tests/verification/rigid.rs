@@ -11,7 +11,7 @@
 //!   of a specimen whose aggregate bonds are 10x stiffer than its mortar bonds rises when the
 //!   aggregate is rigid (the aggregate springs no longer count).
 use crate::common::{hex_patch, pipeline, rel, specimen};
-use itzdem::engine::Engine;
+use itzdem::engine::{Engine, EngineParams};
 use itzdem::material::ContactClass;
 use itzdem::specimen::{Phase, Specimen};
 
@@ -99,7 +99,7 @@ fn struck_rigid_cluster_conserves_momentum_and_stays_rigid() {
     p.solver.aggregate_mass_scaling = 1.0;
     let (s, y0) = struck_cluster();
     let n0 = s.particles.len() - 1;
-    let mut e = Engine::new(&s, &p).unwrap();
+    let mut e = Engine::new(&s, &EngineParams::from_pipeline(&p)).unwrap();
     assert_eq!(e.num_rigid_bodies(), 1);
     assert_eq!(e.num_contacts(), 0, "no contact inside the rigid cluster");
     let striker = n0;
@@ -183,9 +183,9 @@ fn rigid_aggregates_drop_their_springs_from_the_time_step() {
     append_mortar_row(&mut s, 4, xmax + 2.0 * R);
     let n_row = 3;
     let mut p = stiff_aggregates();
-    let deformable = Engine::new(&s, &p).unwrap();
+    let deformable = Engine::new(&s, &EngineParams::from_pipeline(&p)).unwrap();
     p.solver.rigid_aggregates = true;
-    let rigid = Engine::new(&s, &p).unwrap();
+    let rigid = Engine::new(&s, &EngineParams::from_pipeline(&p)).unwrap();
     assert_eq!(
         rigid.num_contacts(),
         n_row,

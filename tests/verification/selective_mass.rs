@@ -9,7 +9,7 @@
 //! excited, keeps its energy: the mean of `KE + U` over the last 500 of 10,000 steps within 1 %
 //! of that over the first 500.
 use crate::common::{excite_randomly, hex_patch, pipeline, rel};
-use itzdem::engine::Engine;
+use itzdem::engine::{Engine, EngineParams};
 use itzdem::material::ContactClass;
 use itzdem::specimen::{Phase, Specimen};
 
@@ -36,7 +36,7 @@ fn two_phase_patch(p: &itzdem::config::Pipeline) -> (Specimen, Engine) {
             _ => ContactClass::Itz1,
         };
     }
-    let e = Engine::new(&s, p).unwrap();
+    let e = Engine::new(&s, &EngineParams::from_pipeline(p)).unwrap();
     (s, e)
 }
 

@@ -4,7 +4,7 @@
 //! `k_n = 2 E* t R_min/(R1+R2)`, and the particle-platen `k_n = 2 E* t`. Relative tolerance
 //! 1e-6 (one small increment, geometry change negligible).
 use crate::common::{mortar, pair, pipeline, rel};
-use itzdem::engine::Engine;
+use itzdem::engine::{Engine, EngineParams};
 
 const R1: f64 = 0.20e-3;
 const R2: f64 = 0.25e-3;
@@ -24,7 +24,7 @@ fn bond_and_linear_stiffness_match_formulas() {
     let delta = 1e-10;
 
     // Normal: compress by delta in one step; bond and linear part act in parallel.
-    let mut e = Engine::new(&pair(R1, R2, 0.0), &p).unwrap();
+    let mut e = Engine::new(&pair(R1, R2, 0.0), &EngineParams::from_pipeline(&p)).unwrap();
     let v = delta / e.dt();
     e.fix_velocity(0, 0.0, 0.0, 0.0);
     e.fix_velocity(1, -v, 0.0, 0.0);
@@ -45,7 +45,7 @@ fn bond_and_linear_stiffness_match_formulas() {
     );
 
     // Shear: move particle 2 along t = +y by delta (no rotation).
-    let mut e = Engine::new(&pair(R1, R2, 1e-9), &p).unwrap();
+    let mut e = Engine::new(&pair(R1, R2, 1e-9), &EngineParams::from_pipeline(&p)).unwrap();
     e.fix_velocity(0, 0.0, 0.0, 0.0);
     e.fix_velocity(1, 0.0, delta / e.dt(), 0.0);
     e.step().unwrap();
@@ -53,7 +53,7 @@ fn bond_and_linear_stiffness_match_formulas() {
     assert!(rel(-b.fs, ks_a * delta) < 1e-6, "bond shear {}", b.fs);
 
     // Rotation: relative rotation theta, torque = -kb_n I theta on particle 2.
-    let mut e = Engine::new(&pair(R1, R2, 1e-9), &p).unwrap();
+    let mut e = Engine::new(&pair(R1, R2, 1e-9), &EngineParams::from_pipeline(&p)).unwrap();
     let theta = 1e-7;
     // Spins with w1 a1 = -w2 a2 (a = R + gap/2): the contact points do not slide.
     let (a1, a2) = (R1 + 0.5e-9, R2 + 0.5e-9);
@@ -73,7 +73,7 @@ fn platen_stiffness_is_two_e_t() {
     let p = pipeline();
     let m = mortar(&p);
     let s = crate::common::specimen(&[(0.0, 0.0)], &[R1], &[]);
-    let mut e = Engine::new(&s, &p).unwrap();
+    let mut e = Engine::new(&s, &EngineParams::from_pipeline(&p)).unwrap();
     e.install_platens();
     assert_eq!(e.platen_positions(), (-R1, R1));
     let delta = 1e-10;
