@@ -1,6 +1,6 @@
 //! `cargo bench --bench step`: loaded solver steps on the real (paper pipeline) specimen at
 //! three sizes (the same kernel as `itzdem bench`), to show the cost per contact stays flat.
-use itzdem::engine::bench::{paper_specimen, run_bench};
+use itzdem::bench::{paper_specimen, run_bench};
 
 fn main() {
     // `cargo test --benches` passes no arguments worth honouring; keep that run short.

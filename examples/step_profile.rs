@@ -3,8 +3,8 @@
 //! particles, takes 20 warm-up and then S loaded steps, and prints a hash of the final state.
 //! Instructions per step under load: run it under `valgrind --tool=callgrind` with S = 0 and
 //! S = 40 and divide the difference of the totals by 40. Equal hashes = bit-identical results.
+use itzdem::bench::paper_specimen;
 use itzdem::engine::Engine;
-use itzdem::engine::bench::paper_specimen;
 use std::hash::Hasher;
 #[inline(never)]
 fn timed(e: &mut Engine, s: usize) {

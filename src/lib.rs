@@ -17,6 +17,7 @@
 //! message types only, never the engine.
 
 pub mod analysis;
+pub mod bench;
 pub mod calibrate;
 pub mod config;
 pub mod contact;

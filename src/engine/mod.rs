@@ -21,7 +21,6 @@
 //! `x(t+dt) = x(t) + dt v(t+dt/2)`, with local non-viscous damping `F_d = -alpha |F| sign(v)`
 //! per component (3.2). Disks have thickness `t = 1`: `m = rho pi R^2 t`, `I = m R^2 / 2`.
 
-pub mod bench;
 mod checkpoint;
 mod forces;
 mod integrate;

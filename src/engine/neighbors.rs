@@ -492,21 +492,25 @@ fn merge_block(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::LoadedPipeline;
-    use crate::engine::EngineParams;
-    use crate::engine::bench::bench_specimen;
+    use crate::bench::{bench_specimen, paper_params};
+    use crate::material::ContactClass;
 
     /// After rebuilds in a breaking, moving specimen of several rebuild blocks, the list is
     /// exactly the pairs within reach (by brute force over all pairs) and the intact bonds, in
     /// (i, j) order, and every pair that was listed before keeps its history bit for bit.
     #[test]
     fn rebuilt_list_is_every_pair_in_reach_and_every_intact_bond_with_its_history() {
-        let mut lp = LoadedPipeline::load(Some(std::path::Path::new("pipelines/tiny.toml")))
-            .expect("tiny pipeline");
-        lp.pipeline.materials.mortar.tensile_strength_mpa = 0.5;
-        lp.pipeline.materials.mortar.cohesion_mpa = 0.5;
+        // The paper's materials with weak mortar and ITZ bonds (0.5 MPa), bare platens.
+        let mut p = paper_params().expect("paper parameters");
+        for (k, c) in p.props.iter_mut().enumerate() {
+            if k != ContactClass::Aggregate as usize {
+                c.tensile_strength = 0.5e6;
+                c.cohesion = 0.5e6;
+            }
+        }
+        p.platen_cap = 0.0;
         let s = bench_specimen(9000, 3);
-        let mut e = Engine::new(&s, &EngineParams::from_pipeline(&lp.pipeline)).expect("engine");
+        let mut e = Engine::new(&s, &p).expect("engine");
         assert!(
             e.x.len() > 3 * REBUILD_BLOCK,
             "the test needs several blocks"

@@ -4,8 +4,9 @@
 //! scattered bond strengths; and the same with every build of the contact loop and the
 //! integration (the lanes builds, also fused and unfused on 1, 2 and 4 threads).
 use crate::common::pipeline;
+use itzdem::bench::bench_specimen;
 use itzdem::config::ItzPreset;
-use itzdem::engine::{BreakEvent, Engine, EngineParams, Kernel, bench::bench_specimen};
+use itzdem::engine::{BreakEvent, Engine, EngineParams, Kernel};
 use itzdem::material::ContactClass;
 use itzdem::specimen::{Phase, Specimen};
 

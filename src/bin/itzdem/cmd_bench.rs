@@ -1,8 +1,8 @@
 //! `itzdem bench`: time loaded solver steps on the real specimen (the builder's output for the
 //! paper pipeline, radii scaled to the requested particle count).
+use itzdem::bench::{ROUND_STEPS, Variant, paper_pipeline, run_bench, scale_pipeline};
 use itzdem::config::LoadedPipeline;
 use itzdem::engine::Kernel;
-use itzdem::engine::bench::{ROUND_STEPS, Variant, paper_pipeline, run_bench, scale_pipeline};
 use std::path::PathBuf;
 
 /// Arguments of `itzdem bench`.

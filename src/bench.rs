@@ -9,8 +9,8 @@
 //! disk assembly with radii in [0.20, 0.25] mm, bonds at the smallest gaps (about 2.2 per
 //! particle), circular aggregates over ~40 % of the area and the ITZ layer-sum classes around
 //! them, so the contact mix resembles the real model.
-use super::{Engine, EngineParams, Kernel};
 use crate::config::{LoadedPipeline, Pipeline};
+use crate::engine::{Engine, EngineParams, Kernel};
 use crate::error::{Error, Result};
 use crate::material::ContactClass;
 use crate::specimen::{Aggregate, Bonds, Particles, Phase, Specimen};
@@ -23,7 +23,7 @@ use std::time::Instant;
 const BONDS_PER_PARTICLE: f64 = 2.23;
 
 /// The paper's pipeline, the bench's default material and specimen recipe.
-pub const PAPER_PIPELINE: &str = include_str!("../../pipelines/paper.toml");
+pub const PAPER_PIPELINE: &str = include_str!("../pipelines/paper.toml");
 
 /// Solid fraction the non-overlapping packing reaches (pipelines/paper.toml), for the count.
 const PACKED_FRACTION: f64 = 0.825;
@@ -53,6 +53,12 @@ pub fn scale_pipeline(base: &LoadedPipeline, n: usize) -> Result<LoadedPipeline>
     p.particles.bond_gap_mm *= s;
     let text = toml::to_string(&p).map_err(|e| Error::Other(format!("bench pipeline: {e}")))?;
     LoadedPipeline::from_text(&text, &format!("{} scaled to ~{n} particles", base.source))
+}
+
+/// The solver parameters of the paper's pipeline (its materials, ITZ, solver and platens),
+/// the bench's default; unit tests of the engine build from these, not from a pipeline file.
+pub fn paper_params() -> Result<EngineParams> {
+    Ok(EngineParams::from_pipeline(&paper_pipeline(None)?.pipeline))
 }
 
 /// The real specimen of [`paper_pipeline`]`(n)` and that pipeline.
