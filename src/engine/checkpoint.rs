@@ -9,7 +9,9 @@
 //! platen slots, scratch), and what comes from the specimen and pipeline (masses, radii,
 //! properties, domain). A restored
 //! engine therefore takes exactly the steps the saved one would have taken.
-use super::{Engine, EngineParams, FLAG_BONDED, History, NO_BOND, PlatenCap, Platens, WallContact};
+use super::{
+    Engine, EngineParams, FLAG_BONDED, History, NO_BOND, PlatenCap, Platens, WallContact, cap_gap,
+};
 use crate::contact::BondForces;
 use crate::error::{Error, Result};
 use crate::material::N_CLASSES;
@@ -111,121 +113,28 @@ impl Engine {
         let mut e = Engine::new(specimen, p)?;
         let n = e.x.len();
         let nb = e.bond_state.len();
-        let per_particle = [
-            ("x", s.x.len()),
-            ("y", s.y.len()),
-            ("theta", s.theta.len()),
-            ("vx", s.vx.len()),
-            ("vy", s.vy.len()),
-            ("omega", s.omega.len()),
-            ("fx", s.fx.len()),
-            ("fy", s.fy.len()),
-            ("torque", s.torque.len()),
-            ("inv_mass", s.inv_mass.len()),
-            ("inv_inertia", s.inv_inertia.len()),
-            ("x_ref", s.x_ref.len()),
-            ("y_ref", s.y_ref.len()),
-        ];
-        for (name, len) in per_particle {
-            if len != n {
-                return Err(bad(format!(
-                    "`{name}` has {len} entries, the specimen {n} particles"
-                )));
-            }
-        }
-        if s.bond_state.len() != nb {
-            return Err(bad(format!(
-                "{} bond states, the specimen has {nb} bonds",
-                s.bond_state.len()
-            )));
-        }
-        let nc = s.pair_i.len();
-        for (name, len) in [
-            ("pair_j", s.pair_j.len()),
-            ("contact_class", s.contact_class.len()),
-            ("contact_flags", s.contact_flags.len()),
-            ("bond_of", s.bond_of.len()),
-            ("shear_force", s.shear_force.len()),
-            ("bond_normal", s.bond_normal.len()),
-            ("bond_shear", s.bond_shear.len()),
-            ("bond_moment", s.bond_moment.len()),
-        ] {
-            if len != nc {
-                return Err(bad(format!("`{name}` has {len} entries, pair_i {nc}")));
-            }
-        }
-        if !s.reference_gap.is_empty() && s.reference_gap.len() != nc {
-            return Err(bad(format!(
-                "`reference_gap` has {} entries, pair_i {nc}",
-                s.reference_gap.len()
-            )));
-        }
-        let mut pairs = Vec::with_capacity(nc);
-        for c in 0..nc {
-            let pair = [s.pair_i[c], s.pair_j[c]];
-            let sorted = pairs.last().is_none_or(|last: &[u32; 2]| *last < pair);
-            if pair[0] >= pair[1] || pair[1] as usize >= n || !sorted {
-                return Err(bad(format!(
-                    "contact {c} joins {} and {} ({n} particles, sorted pairs required)",
-                    pair[0], pair[1]
-                )));
-            }
-            let bond = s.bond_of[c];
-            if s.contact_class[c] as usize >= N_CLASSES
-                || (bond != NO_BOND && bond as usize >= nb)
-                || (s.contact_flags[c] & FLAG_BONDED != 0 && bond == NO_BOND)
-            {
-                return Err(bad(format!(
-                    "contact {c}: class, flags or bond out of range"
-                )));
-            }
-            pairs.push(pair);
-        }
-        let nw = s.wall_particle.len();
-        if s.wall_side.len() != nw || s.wall_shear.len() != nw || s.wall_normal.len() != nw {
-            return Err(bad("platen contact arrays differ in length"));
-        }
-        let ncap = s.cap_particle.len();
-        if s.cap_side.len() != ncap || s.cap_gap.len() != ncap {
-            return Err(bad("platen cap arrays differ in length"));
-        }
-        let mut caps: Vec<PlatenCap> = Vec::with_capacity(ncap);
-        for k in 0..ncap {
-            let cap = PlatenCap {
-                side: s.cap_side[k].min(255) as u8,
-                particle: s.cap_particle[k],
-                gap: s.cap_gap[k],
-            };
-            let sorted = caps
-                .last()
-                .is_none_or(|l| (l.side, l.particle) < (cap.side, cap.particle));
-            if cap.particle as usize >= n || cap.side > 1 || !sorted || !cap.gap.is_finite() {
-                return Err(bad(format!("platen cap {k} out of range or order")));
-            }
-            caps.push(cap);
-        }
-        e.caps = caps;
-        let mut walls: Vec<WallContact> = Vec::with_capacity(nw);
-        for w in 0..nw {
-            let wc = WallContact {
-                particle: s.wall_particle[w],
-                side: s.wall_side[w],
-                fs: s.wall_shear[w],
-                fn_: s.wall_normal[w],
-                cap: e.cap_gap(s.wall_side[w], s.wall_particle[w]),
-            };
-            let sorted = walls
-                .last()
-                .is_none_or(|l| (l.side, l.particle) < (wc.side, wc.particle));
-            if wc.particle as usize >= n || wc.side > 1 || !sorted {
-                return Err(bad(format!("platen contact {w} out of range or order")));
-            }
-            walls.push(wc);
-        }
+        check_lengths(s, n, nb)?;
+        let pairs = saved_pairs(s, n, nb)?;
+        e.caps = saved_caps(s, n)?;
+        let walls = saved_walls(s, n, &e.caps)?;
         if !(s.dt > 0.0 && s.dt.is_finite()) {
             return Err(bad(format!("time step {}", s.dt)));
         }
+        e.load_state(s, pairs, walls);
+        e.load_bodies(s)?;
+        e.index_contacts();
+        Ok(e)
+    }
 
+    /// Takes over the checked state `s` with its contact pairs and platen contacts.
+    fn load_state(
+        &mut self,
+        s: &proto::EngineState,
+        pairs: Vec<[u32; 2]>,
+        walls: Vec<WallContact>,
+    ) {
+        let e = self;
+        let nc = pairs.len();
         e.x.clone_from(&s.x);
         e.y.clone_from(&s.y);
         e.theta.clone_from(&s.theta);
@@ -277,6 +186,11 @@ impl Engine {
         e.step = s.step;
         e.max_disp = s.max_disp;
         e.rebuilds = s.rebuilds;
+    }
+
+    /// The rigid aggregates' saved state; refused when the state has bodies and the engine
+    /// none.
+    fn load_bodies(&mut self, s: &proto::EngineState) -> Result<()> {
         let body = [
             &s.body_x[..],
             &s.body_y[..],
@@ -287,16 +201,146 @@ impl Engine {
             &s.body_fx[..],
             &s.body_fy[..],
         ];
-        match &mut e.bodies {
-            Some(bd) => bd.set_state(body).map_err(bad)?,
-            None if body.iter().any(|v| !v.is_empty()) => {
-                return Err(bad(
-                    "the state has aggregate bodies, the pipeline has solver.rigid_aggregates off",
-                ));
-            }
-            None => {}
+        match &mut self.bodies {
+            Some(bd) => bd.set_state(body).map_err(bad),
+            None if body.iter().any(|v| !v.is_empty()) => Err(bad(
+                "the state has aggregate bodies, the pipeline has solver.rigid_aggregates off",
+            )),
+            None => Ok(()),
         }
-        e.index_contacts();
-        Ok(e)
     }
+}
+
+/// Every per-particle array has `n` entries, the bond states `nb`, and every per-contact
+/// array as many as `pair_i` (the reference gaps may be empty).
+fn check_lengths(s: &proto::EngineState, n: usize, nb: usize) -> Result<()> {
+    let per_particle = [
+        ("x", s.x.len()),
+        ("y", s.y.len()),
+        ("theta", s.theta.len()),
+        ("vx", s.vx.len()),
+        ("vy", s.vy.len()),
+        ("omega", s.omega.len()),
+        ("fx", s.fx.len()),
+        ("fy", s.fy.len()),
+        ("torque", s.torque.len()),
+        ("inv_mass", s.inv_mass.len()),
+        ("inv_inertia", s.inv_inertia.len()),
+        ("x_ref", s.x_ref.len()),
+        ("y_ref", s.y_ref.len()),
+    ];
+    for (name, len) in per_particle {
+        if len != n {
+            return Err(bad(format!(
+                "`{name}` has {len} entries, the specimen {n} particles"
+            )));
+        }
+    }
+    if s.bond_state.len() != nb {
+        return Err(bad(format!(
+            "{} bond states, the specimen has {nb} bonds",
+            s.bond_state.len()
+        )));
+    }
+    let nc = s.pair_i.len();
+    for (name, len) in [
+        ("pair_j", s.pair_j.len()),
+        ("contact_class", s.contact_class.len()),
+        ("contact_flags", s.contact_flags.len()),
+        ("bond_of", s.bond_of.len()),
+        ("shear_force", s.shear_force.len()),
+        ("bond_normal", s.bond_normal.len()),
+        ("bond_shear", s.bond_shear.len()),
+        ("bond_moment", s.bond_moment.len()),
+    ] {
+        if len != nc {
+            return Err(bad(format!("`{name}` has {len} entries, pair_i {nc}")));
+        }
+    }
+    if !s.reference_gap.is_empty() && s.reference_gap.len() != nc {
+        return Err(bad(format!(
+            "`reference_gap` has {} entries, pair_i {nc}",
+            s.reference_gap.len()
+        )));
+    }
+    Ok(())
+}
+
+/// The saved contact pairs, each (i < j) of existing particles, sorted, with a class, flags
+/// and bond in range.
+fn saved_pairs(s: &proto::EngineState, n: usize, nb: usize) -> Result<Vec<[u32; 2]>> {
+    let nc = s.pair_i.len();
+    let mut pairs = Vec::with_capacity(nc);
+    for c in 0..nc {
+        let pair = [s.pair_i[c], s.pair_j[c]];
+        let sorted = pairs.last().is_none_or(|last: &[u32; 2]| *last < pair);
+        if pair[0] >= pair[1] || pair[1] as usize >= n || !sorted {
+            return Err(bad(format!(
+                "contact {c} joins {} and {} ({n} particles, sorted pairs required)",
+                pair[0], pair[1]
+            )));
+        }
+        let bond = s.bond_of[c];
+        if s.contact_class[c] as usize >= N_CLASSES
+            || (bond != NO_BOND && bond as usize >= nb)
+            || (s.contact_flags[c] & FLAG_BONDED != 0 && bond == NO_BOND)
+        {
+            return Err(bad(format!(
+                "contact {c}: class, flags or bond out of range"
+            )));
+        }
+        pairs.push(pair);
+    }
+    Ok(pairs)
+}
+
+/// The saved capped particles, sorted by (side, particle), with finite gaps.
+fn saved_caps(s: &proto::EngineState, n: usize) -> Result<Vec<PlatenCap>> {
+    let ncap = s.cap_particle.len();
+    if s.cap_side.len() != ncap || s.cap_gap.len() != ncap {
+        return Err(bad("platen cap arrays differ in length"));
+    }
+    let mut caps: Vec<PlatenCap> = Vec::with_capacity(ncap);
+    for k in 0..ncap {
+        let cap = PlatenCap {
+            side: s.cap_side[k].min(255) as u8,
+            particle: s.cap_particle[k],
+            gap: s.cap_gap[k],
+        };
+        let sorted = caps
+            .last()
+            .is_none_or(|l| (l.side, l.particle) < (cap.side, cap.particle));
+        if cap.particle as usize >= n || cap.side > 1 || !sorted || !cap.gap.is_finite() {
+            return Err(bad(format!("platen cap {k} out of range or order")));
+        }
+        caps.push(cap);
+    }
+    Ok(caps)
+}
+
+/// The saved platen contacts, sorted by (side, particle), with the reference gaps of the
+/// capped particles `caps`.
+fn saved_walls(s: &proto::EngineState, n: usize, caps: &[PlatenCap]) -> Result<Vec<WallContact>> {
+    let nw = s.wall_particle.len();
+    if s.wall_side.len() != nw || s.wall_shear.len() != nw || s.wall_normal.len() != nw {
+        return Err(bad("platen contact arrays differ in length"));
+    }
+    let mut walls: Vec<WallContact> = Vec::with_capacity(nw);
+    for w in 0..nw {
+        let wc = WallContact {
+            particle: s.wall_particle[w],
+            side: s.wall_side[w],
+            fs: s.wall_shear[w],
+            fn_: s.wall_normal[w],
+            cap: cap_gap(caps, s.wall_side[w], s.wall_particle[w]),
+        };
+        let sorted = walls
+            .last()
+            .is_none_or(|l| (l.side, l.particle) < (wc.side, wc.particle));
+        if wc.particle as usize >= n || wc.side > 1 || !sorted {
+            return Err(bad(format!("platen contact {w} out of range or order")));
+        }
+        walls.push(wc);
+    }
+    Ok(walls)
 }

@@ -782,11 +782,6 @@ impl Engine {
         platen_gap(&self.platens, side, self.y[k], self.radius[k])
     }
 
-    /// The reference gap of particle `k`'s contact with platen `side` (0 if it is not capped).
-    fn cap_gap(&self, side: u8, k: u32) -> f64 {
-        cap_gap(&self.caps, side, k)
-    }
-
     /// Particles the platen cap touches from the start (0 with bare platens).
     pub fn capped_particles(&self) -> usize {
         self.caps.len()

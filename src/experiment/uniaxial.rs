@@ -453,6 +453,306 @@ fn write_checkpoint(
     Ok(())
 }
 
+/// The buffers the loading loop reuses from step to step, and what it derives once from the
+/// specimen for the viz channels.
+struct Scratch {
+    breaks: Vec<BreakEvent>,
+    frame: proto::ParticleFrame,
+    bond_frame: proto::BondFrame,
+    bf_normal: Vec<f32>,
+    bf_shear: Vec<f32>,
+    bf_moment: Vec<f32>,
+    /// Broken fraction of each particle's bonds (the viz damage field).
+    dmg: Vec<f32>,
+    bonds_per_particle: Vec<u32>,
+    phase_u8: Vec<u8>,
+}
+
+impl Scratch {
+    fn new(specimen: &Specimen) -> Scratch {
+        let n = specimen.particles.len();
+        let n_bonds = specimen.bonds.len();
+        let mut bonds_per_particle = vec![0u32; n];
+        for (&i, &j) in specimen.bonds.i.iter().zip(&specimen.bonds.j) {
+            bonds_per_particle[i as usize] += 1;
+            bonds_per_particle[j as usize] += 1;
+        }
+        Scratch {
+            breaks: Vec::new(),
+            frame: proto::ParticleFrame::default(),
+            bond_frame: proto::BondFrame::default(),
+            bf_normal: vec![0f32; n_bonds],
+            bf_shear: vec![0f32; n_bonds],
+            bf_moment: vec![0f32; n_bonds],
+            dmg: Vec::with_capacity(n),
+            bonds_per_particle,
+            phase_u8: specimen
+                .particles
+                .phase
+                .iter()
+                .map(|&ph| ph as u8)
+                .collect(),
+        }
+    }
+}
+
+/// Steps per wall-clock second for the progress line, measured over at least a second.
+struct StepRate {
+    since: Instant,
+    since_step: u64,
+    per_second: f64,
+}
+
+impl StepRate {
+    fn new(step: u64) -> StepRate {
+        StepRate {
+            since: Instant::now(),
+            since_step: step,
+            per_second: 0.0,
+        }
+    }
+
+    /// The rate at `step`, renewed when more than a second has passed.
+    fn at(&mut self, step: u64) -> f64 {
+        let dt_wall = self.since.elapsed().as_secs_f64();
+        if dt_wall > 1.0 {
+            self.per_second = (step - self.since_step) as f64 / dt_wall;
+            self.since = Instant::now();
+            self.since_step = step;
+        }
+        self.per_second
+    }
+}
+
+/// What one loading step measured, after the step.
+struct Sample {
+    /// Loading step index before the step.
+    k: u64,
+    step: u64,
+    time: f64,
+    strain: f64,
+    /// Axial stress (Pa and MPa) and the platen forces (bottom, top).
+    stress: f64,
+    stress_mpa: f64,
+    forces: (f64, f64),
+    velocity: f64,
+}
+
+/// The platen velocity of loading step `k`: the ramp, and the adaptive rate's factor, which
+/// is updated at each window boundary after the ramp.
+fn platen_velocity(engine: &Engine, st: &mut Loading, p: &crate::config::Pipeline, k: u64) -> f64 {
+    let load = &p.experiment;
+    let adaptive = &p.solver.adaptive_rate;
+    let ramp = if load.ramp_steps == 0 {
+        1.0
+    } else {
+        ((k + 1) as f64 / load.ramp_steps as f64).min(1.0)
+    };
+    if adaptive.enabled && k > load.ramp_steps && k.is_multiple_of(adaptive.window_steps) {
+        let quiet = st.counters.total == st.cracks_at_window_start;
+        let settled =
+            adaptive.base_after_breaks > 0 && st.counters.total >= adaptive.base_after_breaks;
+        st.rate_factor = if !quiet || settled {
+            1.0
+        } else if engine.unbalanced_force_ratio() < adaptive.unbalanced_max {
+            (st.rate_factor * adaptive.growth).min(adaptive.max_factor)
+        } else {
+            st.rate_factor
+        };
+        st.cracks_at_window_start = st.counters.total;
+    }
+    load.platen_velocity_m_s * ramp * st.rate_factor
+}
+
+/// Strain, stress and the peak after the step just taken.
+fn measure(
+    engine: &Engine,
+    st: &mut Loading,
+    outcome: &mut RunOutcome,
+    width: f64,
+    k: u64,
+    velocity: f64,
+) -> Sample {
+    let thickness = 1.0;
+    let (bot, top) = engine.platen_positions();
+    let strain = axial_strain(st.h0, top - bot);
+    let (fb, ft) = engine.platen_forces();
+    let stress = axial_stress(fb, ft, width, thickness);
+    let stress_mpa = stress * 1e-6;
+    if stress_mpa > st.peak {
+        st.peak = stress_mpa;
+        outcome.peak_stress_mpa = st.peak;
+        outcome.peak_strain = strain;
+    }
+    Sample {
+        k,
+        step: engine.step_count(),
+        time: engine.time(),
+        strain,
+        stress,
+        stress_mpa,
+        forces: (fb, ft),
+        velocity,
+    }
+}
+
+/// The step's bond breaks: counted, written to `/cracks`, added to the damage field and, with
+/// the viz channels, to the next `/viz/cracks` batch.
+fn record_breaks(
+    engine: &mut Engine,
+    st: &mut Loading,
+    rec: &mut Recorder,
+    breaks: &mut Vec<BreakEvent>,
+    s: &Sample,
+    viz: bool,
+) -> Result<()> {
+    engine.drain_breaks(breaks);
+    for b in breaks.drain(..) {
+        let counters = &mut st.counters;
+        counters.total += 1;
+        match b.mode {
+            FailureMode::Tensile => counters.tensile += 1,
+            FailureMode::Shear => counters.shear += 1,
+        }
+        counters.by_class[b.class as usize] += 1;
+        let crack = proto::Crack {
+            step: b.step,
+            time: b.time,
+            axial_strain: s.strain,
+            axial_stress: s.stress,
+            x: b.x,
+            y: b.y,
+            normal_angle: b.normal_angle,
+            width: b.width,
+            mode: match b.mode {
+                FailureMode::Tensile => proto::CrackMode::Tensile as i32,
+                FailureMode::Shear => proto::CrackMode::Shear as i32,
+            },
+            contact_class: b.class as u32,
+            particle_i: b.i,
+            particle_j: b.j,
+            bond: b.bond,
+            sigma: b.sigma,
+            tau: b.tau,
+        };
+        rec.write_crack(&crack)?;
+        st.damage[b.i as usize] += 1.0;
+        st.damage[b.j as usize] += 1.0;
+        if viz {
+            st.crack_batch.push(crack);
+        }
+    }
+    Ok(())
+}
+
+/// A `/stress` sample, and the progress line.
+fn record_stress(
+    engine: &Engine,
+    st: &Loading,
+    rec: &mut Recorder,
+    outcome: &mut RunOutcome,
+    s: &Sample,
+    rate: &mut StepRate,
+    progress: &mut Progress,
+) -> Result<()> {
+    let counters = &st.counters;
+    let (fb, ft) = s.forces;
+    rec.write_stress(&proto::StressSample {
+        step: s.step,
+        time: s.time,
+        axial_strain: s.strain,
+        axial_stress_mpa: s.stress_mpa,
+        top_force: ft,
+        bottom_force: fb,
+        lateral_strain: st.gauge.strain(engine.x()),
+        cracks_total: counters.total,
+        cracks_tensile: counters.tensile,
+        cracks_shear: counters.shear,
+        cracks_by_class: counters.by_class.to_vec(),
+        kinetic_energy: engine.kinetic_energy(),
+        unbalanced_force_ratio: engine.unbalanced_force_ratio(),
+        platen_velocity: s.velocity,
+    })?;
+    outcome.stress_samples += 1;
+    progress.update(&Status {
+        step: s.step,
+        strain: s.strain,
+        stress_mpa: s.stress_mpa,
+        peak_mpa: st.peak,
+        cracks: counters.total,
+        steps_per_second: rate.at(s.step),
+    });
+    Ok(())
+}
+
+/// A `/particles` frame and, with the viz channels, the viz particles and the crack batch.
+fn record_particles(
+    engine: &Engine,
+    st: &mut Loading,
+    rec: &mut Recorder,
+    outcome: &mut RunOutcome,
+    sc: &mut Scratch,
+    s: &Sample,
+    viz: bool,
+) -> Result<()> {
+    fill_particle_frame(&mut sc.frame, engine, st, s.step, s.time, s.strain);
+    rec.write_particles(&sc.frame, s.time)?;
+    outcome.particle_frames += 1;
+    if viz {
+        sc.dmg.clear();
+        sc.dmg.extend(
+            st.damage
+                .iter()
+                .zip(&sc.bonds_per_particle)
+                .map(|(&b, &t)| if t == 0 { 0.0 } else { b / t as f32 }),
+        );
+        rec.write_viz_particles(engine.x(), engine.y(), &sc.phase_u8, &sc.dmg, s.time)?;
+        rec.write_viz_cracks(&st.crack_batch, s.time)?;
+        st.crack_batch.clear();
+    }
+    Ok(())
+}
+
+/// A `/bonds` frame.
+fn record_bonds(
+    engine: &Engine,
+    rec: &mut Recorder,
+    outcome: &mut RunOutcome,
+    sc: &mut Scratch,
+    s: &Sample,
+) -> Result<()> {
+    engine.bond_forces(&mut sc.bf_normal, &mut sc.bf_shear, &mut sc.bf_moment);
+    let bf = &mut sc.bond_frame;
+    bf.step = s.step;
+    bf.time = s.time;
+    bf.state.clear();
+    bf.state.extend_from_slice(engine.bond_states());
+    bf.normal_force.clone_from(&sc.bf_normal);
+    bf.shear_force.clone_from(&sc.bf_shear);
+    bf.moment.clone_from(&sc.bf_moment);
+    rec.write_bonds(bf, s.time)?;
+    outcome.bond_frames += 1;
+    Ok(())
+}
+
+/// Why the run ends after this step, if it does: failed past the peak, the strain limit, or
+/// an interrupt.
+fn end_reason(st: &Loading, outcome: &RunOutcome, s: &Sample, ctx: &Ctx) -> Option<EndReason> {
+    let load = &ctx.lp.pipeline.experiment;
+    let post_peak_failed = st.counters.total > 0
+        && s.strain > outcome.peak_strain
+        && s.stress_mpa < load.stop_post_peak_fraction * st.peak;
+    if post_peak_failed {
+        Some(EndReason::Failed)
+    } else if s.strain >= load.max_strain {
+        Some(EndReason::MaxStrain)
+    } else if ctx.opts.interrupt.load(Ordering::Relaxed) {
+        Some(EndReason::Interrupted)
+    } else {
+        None
+    }
+}
+
 /// The loading loop, from the state `st` to the end of the run.
 fn loading(
     engine: &mut Engine,
@@ -463,192 +763,30 @@ fn loading(
     progress: &mut Progress,
     mut ck: Option<Checkpointer>,
 ) -> Result<RunOutcome> {
-    let specimen = ctx.specimen;
     let p = &ctx.lp.pipeline;
-    let load = &p.experiment;
     let recording = &p.recording;
-    let opts = ctx.opts;
-    let n = specimen.particles.len();
-    let thickness = 1.0;
-    let mut breaks: Vec<BreakEvent> = Vec::new();
-    let mut frame = proto::ParticleFrame::default();
-    let mut bond_frame = proto::BondFrame::default();
-    let n_bonds = specimen.bonds.len();
-    let mut bf_normal = vec![0f32; n_bonds];
-    let mut bf_shear = vec![0f32; n_bonds];
-    let mut bf_moment = vec![0f32; n_bonds];
-    let mut dmg: Vec<f32> = Vec::with_capacity(n);
-    let mut bonds_per_particle = vec![0u32; n];
-    for (&i, &j) in specimen.bonds.i.iter().zip(&specimen.bonds.j) {
-        bonds_per_particle[i as usize] += 1;
-        bonds_per_particle[j as usize] += 1;
-    }
-    let phase_u8: Vec<u8> = specimen
-        .particles
-        .phase
-        .iter()
-        .map(|&ph| ph as u8)
-        .collect();
-    let mut last_rate_t = Instant::now();
-    let mut last_rate_step = engine.step_count();
-    let mut steps_per_second = 0.0;
-
-    let adaptive = &p.solver.adaptive_rate;
-    let start_step = st.start_step;
-    let h0 = st.h0;
+    let mut sc = Scratch::new(ctx.specimen);
+    let mut rate = StepRate::new(engine.step_count());
     loop {
-        let k = engine.step_count() - start_step;
-        let ramp = if load.ramp_steps == 0 {
-            1.0
-        } else {
-            ((k + 1) as f64 / load.ramp_steps as f64).min(1.0)
-        };
-        if adaptive.enabled && k > load.ramp_steps && k.is_multiple_of(adaptive.window_steps) {
-            let quiet = st.counters.total == st.cracks_at_window_start;
-            let settled =
-                adaptive.base_after_breaks > 0 && st.counters.total >= adaptive.base_after_breaks;
-            st.rate_factor = if !quiet || settled {
-                1.0
-            } else if engine.unbalanced_force_ratio() < adaptive.unbalanced_max {
-                (st.rate_factor * adaptive.growth).min(adaptive.max_factor)
-            } else {
-                st.rate_factor
-            };
-            st.cracks_at_window_start = st.counters.total;
-        }
-        let velocity = load.platen_velocity_m_s * ramp * st.rate_factor;
+        let k = engine.step_count() - st.start_step;
+        let velocity = platen_velocity(engine, st, p, k);
         engine.set_platen_velocity(velocity);
         if let Err(e) = engine.step() {
             outcome.steps = engine.step_count();
             return finish_diverged(outcome, e, ctx, progress, ck.as_ref());
         }
-        let step = engine.step_count();
-        let (bot, top) = engine.platen_positions();
-        let strain = axial_strain(h0, top - bot);
-        let (fb, ft) = engine.platen_forces();
-        let stress = axial_stress(fb, ft, specimen.width, thickness);
-        let stress_mpa = stress * 1e-6;
-        if stress_mpa > st.peak {
-            st.peak = stress_mpa;
-            outcome.peak_stress_mpa = st.peak;
-            outcome.peak_strain = strain;
-        }
-
-        engine.drain_breaks(&mut breaks);
-        for b in breaks.drain(..) {
-            let counters = &mut st.counters;
-            counters.total += 1;
-            match b.mode {
-                FailureMode::Tensile => counters.tensile += 1,
-                FailureMode::Shear => counters.shear += 1,
-            }
-            counters.by_class[b.class as usize] += 1;
-            let crack = proto::Crack {
-                step: b.step,
-                time: b.time,
-                axial_strain: strain,
-                axial_stress: stress,
-                x: b.x,
-                y: b.y,
-                normal_angle: b.normal_angle,
-                width: b.width,
-                mode: match b.mode {
-                    FailureMode::Tensile => proto::CrackMode::Tensile as i32,
-                    FailureMode::Shear => proto::CrackMode::Shear as i32,
-                },
-                contact_class: b.class as u32,
-                particle_i: b.i,
-                particle_j: b.j,
-                bond: b.bond,
-                sigma: b.sigma,
-                tau: b.tau,
-            };
-            rec.write_crack(&crack)?;
-            st.damage[b.i as usize] += 1.0;
-            st.damage[b.j as usize] += 1.0;
-            if recording.viz {
-                st.crack_batch.push(crack);
-            }
-        }
-
-        let time = engine.time();
-        let counters = &st.counters;
+        let s = measure(engine, st, &mut outcome, ctx.specimen.width, k, velocity);
+        record_breaks(engine, st, rec, &mut sc.breaks, &s, recording.viz)?;
         if k.is_multiple_of(recording.stress_every) {
-            rec.write_stress(&proto::StressSample {
-                step,
-                time,
-                axial_strain: strain,
-                axial_stress_mpa: stress_mpa,
-                top_force: ft,
-                bottom_force: fb,
-                lateral_strain: st.gauge.strain(engine.x()),
-                cracks_total: counters.total,
-                cracks_tensile: counters.tensile,
-                cracks_shear: counters.shear,
-                cracks_by_class: counters.by_class.to_vec(),
-                kinetic_energy: engine.kinetic_energy(),
-                unbalanced_force_ratio: engine.unbalanced_force_ratio(),
-                platen_velocity: velocity,
-            })?;
-            outcome.stress_samples += 1;
-            let dt_wall = last_rate_t.elapsed().as_secs_f64();
-            if dt_wall > 1.0 {
-                steps_per_second = (step - last_rate_step) as f64 / dt_wall;
-                last_rate_t = Instant::now();
-                last_rate_step = step;
-            }
-            progress.update(&Status {
-                step,
-                strain,
-                stress_mpa,
-                peak_mpa: st.peak,
-                cracks: counters.total,
-                steps_per_second,
-            });
+            record_stress(engine, st, rec, &mut outcome, &s, &mut rate, progress)?;
         }
         if k.is_multiple_of(recording.particles_every) {
-            fill_particle_frame(&mut frame, engine, st, step, time, strain);
-            rec.write_particles(&frame, time)?;
-            outcome.particle_frames += 1;
-            if recording.viz {
-                dmg.clear();
-                dmg.extend(
-                    st.damage
-                        .iter()
-                        .zip(&bonds_per_particle)
-                        .map(|(&b, &t)| if t == 0 { 0.0 } else { b / t as f32 }),
-                );
-                rec.write_viz_particles(engine.x(), engine.y(), &phase_u8, &dmg, time)?;
-                rec.write_viz_cracks(&st.crack_batch, time)?;
-                st.crack_batch.clear();
-            }
+            record_particles(engine, st, rec, &mut outcome, &mut sc, &s, recording.viz)?;
         }
         if k.is_multiple_of(recording.bonds_every) {
-            engine.bond_forces(&mut bf_normal, &mut bf_shear, &mut bf_moment);
-            bond_frame.step = step;
-            bond_frame.time = time;
-            bond_frame.state.clear();
-            bond_frame.state.extend_from_slice(engine.bond_states());
-            bond_frame.normal_force.clone_from(&bf_normal);
-            bond_frame.shear_force.clone_from(&bf_shear);
-            bond_frame.moment.clone_from(&bf_moment);
-            rec.write_bonds(&bond_frame, time)?;
-            outcome.bond_frames += 1;
+            record_bonds(engine, rec, &mut outcome, &mut sc, &s)?;
         }
-
-        let post_peak_failed = st.counters.total > 0
-            && strain > outcome.peak_strain
-            && stress_mpa < load.stop_post_peak_fraction * st.peak;
-        let end = if post_peak_failed {
-            Some(EndReason::Failed)
-        } else if strain >= load.max_strain {
-            Some(EndReason::MaxStrain)
-        } else if opts.interrupt.load(Ordering::Relaxed) {
-            Some(EndReason::Interrupted)
-        } else {
-            None
-        };
-        if let Some(end) = end {
+        if let Some(end) = end_reason(st, &outcome, &s, ctx) {
             if let Some(c) = &mut ck {
                 if end == EndReason::Interrupted {
                     // Saved before the end frame below, which the continuation does not have.
@@ -659,14 +797,14 @@ fn loading(
                 }
             }
             // The last state is always in the log, whatever the periods are.
-            fill_particle_frame(&mut frame, engine, st, step, time, strain);
-            rec.write_particles(&frame, time)?;
+            fill_particle_frame(&mut sc.frame, engine, st, s.step, s.time, s.strain);
+            rec.write_particles(&sc.frame, s.time)?;
             outcome.particle_frames += 1;
             outcome.end = end;
             outcome.cracks = st.counters.total;
             return Ok(finish(outcome, engine, ctx, progress));
         }
-        if let Some(c) = ck.as_mut().filter(|c| c.due(k + 1)) {
+        if let Some(c) = ck.as_mut().filter(|c| c.due(s.k + 1)) {
             write_checkpoint(c, engine, st, &mut outcome, ctx, rec, progress)?;
         }
     }
