@@ -397,3 +397,32 @@ fn wall_clock_checkpoints_are_taken_and_removed_when_the_run_ends() {
     assert!(o.checkpoint_bytes > 0 && o.checkpoint_seconds > 0.0);
     assert!(!ck.exists(), "a finished run removes its checkpoint");
 }
+
+/// A real checkpoint of the format before this one (`tests/fixtures/checkpoint-v1.pb.zst`,
+/// written by itzdem at a4f1ba2 from pipelines/tiny.toml of then, with its `[loading]`
+/// section) is refused in one line that names the file, says it is of an older format and
+/// which versions, and that the run must be started again; nothing is written.
+#[test]
+fn checkpoint_of_an_older_format_is_refused_in_one_line() {
+    let dir = tempdir("old-format");
+    std::fs::copy(
+        "tests/fixtures/checkpoint-v1.pb.zst",
+        dir.join(checkpoint::FILE_NAME),
+    )
+    .unwrap();
+    let reads = format!("this build reads version {}", checkpoint::FORMAT_VERSION);
+    assert_one_line_error(
+        &dir,
+        &[
+            checkpoint::FILE_NAME,
+            "older format",
+            "version 1,",
+            &reads,
+            "start the run again",
+        ],
+    );
+    // The library refuses it the same way.
+    let e = checkpoint::read(&dir.join(checkpoint::FILE_NAME)).unwrap_err();
+    assert!(e.to_string().contains("older format"), "{e}");
+    assert!(!dir.join("run.1.mcap").exists());
+}

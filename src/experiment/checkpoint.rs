@@ -18,8 +18,9 @@ use std::time::Instant;
 
 /// File name of the checkpoint in a run folder.
 pub const FILE_NAME: &str = "checkpoint.pb.zst";
-/// Version written in `Checkpoint.version`.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version written in `Checkpoint.version`. 2: the settings split into `[experiment]` and
+/// `[solver]` (the stored pipeline and the solver state of format 1 are not resumed).
+pub const FORMAT_VERSION: u32 = 2;
 /// zstd level 1: float state compresses little, and the write should be quick.
 const ZSTD_LEVEL: i32 = 1;
 
@@ -99,6 +100,17 @@ pub fn read(path: &Path) -> Result<proto::Checkpoint> {
             format!("not an itzdem checkpoint ({e}); delete it and start the run again"),
         )
     })?;
+    if ck.version < FORMAT_VERSION {
+        return Err(err(
+            path,
+            format!(
+                "checkpoint of an older format (version {}, written by itzdem {}; this build \
+                 reads version {FORMAT_VERSION}): the checkpoint format changed, so the run \
+                 cannot be resumed; start the run again with `itzdem run`",
+                ck.version, ck.itzdem_version
+            ),
+        ));
+    }
     if ck.version != FORMAT_VERSION {
         return Err(err(
             path,
