@@ -4,7 +4,7 @@
 //! Instructions per step under load: run it under `valgrind --tool=callgrind` with S = 0 and
 //! S = 40 and divide the difference of the totals by 40. Equal hashes = bit-identical results.
 use itzdem::bench::paper_specimen;
-use itzdem::engine::Engine;
+use itzdem::engine::{Engine, EngineParams};
 use std::hash::Hasher;
 #[inline(never)]
 fn timed(e: &mut Engine, s: usize) {
@@ -19,7 +19,7 @@ fn main() {
         .collect();
     let (s, lp) = paper_specimen(Some(a[0])).unwrap();
     let p = &lp.pipeline;
-    let mut e = Engine::new(&s, p).unwrap();
+    let mut e = Engine::new(&s, &EngineParams::from_pipeline(p)).unwrap();
     e.install_platens();
     e.set_platen_velocity(p.experiment.platen_velocity_m_s);
     for _ in 0..20 {
