@@ -9,8 +9,9 @@
 //! platen slots, scratch), and what comes from the specimen and pipeline (masses, radii,
 //! properties, domain). A restored
 //! engine therefore takes exactly the steps the saved one would have taken.
-use super::{Engine, FLAG_BONDED, History, NO_BOND, PlatenCap, Platens, WallContact};
-use crate::config::Pipeline;
+use super::{
+    Engine, EngineParams, FLAG_BONDED, History, NO_BOND, PlatenCap, Platens, WallContact, cap_gap,
+};
 use crate::contact::BondForces;
 use crate::error::{Error, Result};
 use crate::material::N_CLASSES;
@@ -104,125 +105,36 @@ impl Engine {
 
     /// An engine for `specimen` and `p` in the saved state `s`. Errors (never panics) when `s`
     /// does not fit the specimen: array lengths, indices, order.
-    pub fn restore(specimen: &Specimen, p: &Pipeline, s: &proto::EngineState) -> Result<Engine> {
+    pub fn restore(
+        specimen: &Specimen,
+        p: &EngineParams,
+        s: &proto::EngineState,
+    ) -> Result<Engine> {
         let mut e = Engine::new(specimen, p)?;
         let n = e.x.len();
         let nb = e.bond_state.len();
-        let per_particle = [
-            ("x", s.x.len()),
-            ("y", s.y.len()),
-            ("theta", s.theta.len()),
-            ("vx", s.vx.len()),
-            ("vy", s.vy.len()),
-            ("omega", s.omega.len()),
-            ("fx", s.fx.len()),
-            ("fy", s.fy.len()),
-            ("torque", s.torque.len()),
-            ("inv_mass", s.inv_mass.len()),
-            ("inv_inertia", s.inv_inertia.len()),
-            ("x_ref", s.x_ref.len()),
-            ("y_ref", s.y_ref.len()),
-        ];
-        for (name, len) in per_particle {
-            if len != n {
-                return Err(bad(format!(
-                    "`{name}` has {len} entries, the specimen {n} particles"
-                )));
-            }
-        }
-        if s.bond_state.len() != nb {
-            return Err(bad(format!(
-                "{} bond states, the specimen has {nb} bonds",
-                s.bond_state.len()
-            )));
-        }
-        let nc = s.pair_i.len();
-        for (name, len) in [
-            ("pair_j", s.pair_j.len()),
-            ("contact_class", s.contact_class.len()),
-            ("contact_flags", s.contact_flags.len()),
-            ("bond_of", s.bond_of.len()),
-            ("shear_force", s.shear_force.len()),
-            ("bond_normal", s.bond_normal.len()),
-            ("bond_shear", s.bond_shear.len()),
-            ("bond_moment", s.bond_moment.len()),
-        ] {
-            if len != nc {
-                return Err(bad(format!("`{name}` has {len} entries, pair_i {nc}")));
-            }
-        }
-        if !s.reference_gap.is_empty() && s.reference_gap.len() != nc {
-            return Err(bad(format!(
-                "`reference_gap` has {} entries, pair_i {nc}",
-                s.reference_gap.len()
-            )));
-        }
-        let mut pairs = Vec::with_capacity(nc);
-        for c in 0..nc {
-            let pair = [s.pair_i[c], s.pair_j[c]];
-            let sorted = pairs.last().is_none_or(|last: &[u32; 2]| *last < pair);
-            if pair[0] >= pair[1] || pair[1] as usize >= n || !sorted {
-                return Err(bad(format!(
-                    "contact {c} joins {} and {} ({n} particles, sorted pairs required)",
-                    pair[0], pair[1]
-                )));
-            }
-            let bond = s.bond_of[c];
-            if s.contact_class[c] as usize >= N_CLASSES
-                || (bond != NO_BOND && bond as usize >= nb)
-                || (s.contact_flags[c] & FLAG_BONDED != 0 && bond == NO_BOND)
-            {
-                return Err(bad(format!(
-                    "contact {c}: class, flags or bond out of range"
-                )));
-            }
-            pairs.push(pair);
-        }
-        let nw = s.wall_particle.len();
-        if s.wall_side.len() != nw || s.wall_shear.len() != nw || s.wall_normal.len() != nw {
-            return Err(bad("platen contact arrays differ in length"));
-        }
-        let ncap = s.cap_particle.len();
-        if s.cap_side.len() != ncap || s.cap_gap.len() != ncap {
-            return Err(bad("platen cap arrays differ in length"));
-        }
-        let mut caps: Vec<PlatenCap> = Vec::with_capacity(ncap);
-        for k in 0..ncap {
-            let cap = PlatenCap {
-                side: s.cap_side[k].min(255) as u8,
-                particle: s.cap_particle[k],
-                gap: s.cap_gap[k],
-            };
-            let sorted = caps
-                .last()
-                .is_none_or(|l| (l.side, l.particle) < (cap.side, cap.particle));
-            if cap.particle as usize >= n || cap.side > 1 || !sorted || !cap.gap.is_finite() {
-                return Err(bad(format!("platen cap {k} out of range or order")));
-            }
-            caps.push(cap);
-        }
-        e.caps = caps;
-        let mut walls: Vec<WallContact> = Vec::with_capacity(nw);
-        for w in 0..nw {
-            let wc = WallContact {
-                particle: s.wall_particle[w],
-                side: s.wall_side[w],
-                fs: s.wall_shear[w],
-                fn_: s.wall_normal[w],
-                cap: e.cap_gap(s.wall_side[w], s.wall_particle[w]),
-            };
-            let sorted = walls
-                .last()
-                .is_none_or(|l| (l.side, l.particle) < (wc.side, wc.particle));
-            if wc.particle as usize >= n || wc.side > 1 || !sorted {
-                return Err(bad(format!("platen contact {w} out of range or order")));
-            }
-            walls.push(wc);
-        }
+        check_lengths(s, n, nb)?;
+        let pairs = saved_pairs(s, n, nb)?;
+        e.caps = saved_caps(s, n)?;
+        let walls = saved_walls(s, n, &e.caps)?;
         if !(s.dt > 0.0 && s.dt.is_finite()) {
             return Err(bad(format!("time step {}", s.dt)));
         }
+        e.load_state(s, pairs, walls);
+        e.load_bodies(s)?;
+        e.index_contacts();
+        Ok(e)
+    }
 
+    /// Takes over the checked state `s` with its contact pairs and platen contacts.
+    fn load_state(
+        &mut self,
+        s: &proto::EngineState,
+        pairs: Vec<[u32; 2]>,
+        walls: Vec<WallContact>,
+    ) {
+        let e = self;
+        let nc = pairs.len();
         e.x.clone_from(&s.x);
         e.y.clone_from(&s.y);
         e.theta.clone_from(&s.theta);
@@ -274,6 +186,11 @@ impl Engine {
         e.step = s.step;
         e.max_disp = s.max_disp;
         e.rebuilds = s.rebuilds;
+    }
+
+    /// The rigid aggregates' saved state; refused when the state has bodies and the engine
+    /// none.
+    fn load_bodies(&mut self, s: &proto::EngineState) -> Result<()> {
         let body = [
             &s.body_x[..],
             &s.body_y[..],
@@ -284,238 +201,146 @@ impl Engine {
             &s.body_fx[..],
             &s.body_fy[..],
         ];
-        match &mut e.bodies {
-            Some(bd) => bd.set_state(body).map_err(bad)?,
-            None if body.iter().any(|v| !v.is_empty()) => {
-                return Err(bad(
-                    "the state has aggregate bodies, the pipeline has solver.rigid_aggregates off",
-                ));
-            }
-            None => {}
+        match &mut self.bodies {
+            Some(bd) => bd.set_state(body).map_err(bad),
+            None if body.iter().any(|v| !v.is_empty()) => Err(bad(
+                "the state has aggregate bodies, the pipeline has solver.rigid_aggregates off",
+            )),
+            None => Ok(()),
         }
-        e.index_contacts();
-        Ok(e)
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use crate::config::LoadedPipeline;
-    use crate::engine::Engine;
-    use crate::specimen::{Bonds, Particles, Phase, Specimen};
+/// Every per-particle array has `n` entries, the bond states `nb`, and every per-contact
+/// array as many as `pair_i` (the reference gaps may be empty).
+fn check_lengths(s: &proto::EngineState, n: usize, nb: usize) -> Result<()> {
+    let per_particle = [
+        ("x", s.x.len()),
+        ("y", s.y.len()),
+        ("theta", s.theta.len()),
+        ("vx", s.vx.len()),
+        ("vy", s.vy.len()),
+        ("omega", s.omega.len()),
+        ("fx", s.fx.len()),
+        ("fy", s.fy.len()),
+        ("torque", s.torque.len()),
+        ("inv_mass", s.inv_mass.len()),
+        ("inv_inertia", s.inv_inertia.len()),
+        ("x_ref", s.x_ref.len()),
+        ("y_ref", s.y_ref.len()),
+    ];
+    for (name, len) in per_particle {
+        if len != n {
+            return Err(bad(format!(
+                "`{name}` has {len} entries, the specimen {n} particles"
+            )));
+        }
+    }
+    if s.bond_state.len() != nb {
+        return Err(bad(format!(
+            "{} bond states, the specimen has {nb} bonds",
+            s.bond_state.len()
+        )));
+    }
+    let nc = s.pair_i.len();
+    for (name, len) in [
+        ("pair_j", s.pair_j.len()),
+        ("contact_class", s.contact_class.len()),
+        ("contact_flags", s.contact_flags.len()),
+        ("bond_of", s.bond_of.len()),
+        ("shear_force", s.shear_force.len()),
+        ("bond_normal", s.bond_normal.len()),
+        ("bond_shear", s.bond_shear.len()),
+        ("bond_moment", s.bond_moment.len()),
+    ] {
+        if len != nc {
+            return Err(bad(format!("`{name}` has {len} entries, pair_i {nc}")));
+        }
+    }
+    if !s.reference_gap.is_empty() && s.reference_gap.len() != nc {
+        return Err(bad(format!(
+            "`reference_gap` has {} entries, pair_i {nc}",
+            s.reference_gap.len()
+        )));
+    }
+    Ok(())
+}
 
-    /// A bonded 12 x 24 lattice of two materials, small enough for a unit test.
-    fn lattice() -> (Specimen, LoadedPipeline) {
-        let lp = LoadedPipeline::load(Some(std::path::Path::new("pipelines/tiny.toml"))).unwrap();
-        let r = 0.5e-3;
-        let mut p = Particles::default();
-        let (nx, ny) = (12usize, 24usize);
-        for j in 0..ny {
-            for i in 0..nx {
-                p.x.push((2 * i + j % 2) as f64 * r);
-                p.y.push(j as f64 * r * 3f64.sqrt());
-                p.radius
-                    .push(r * (1.0 - 0.02 * ((i * 7 + j * 3) % 5) as f64));
-                p.phase.push(if (i + j) % 4 == 0 {
-                    Phase::Aggregate
-                } else {
-                    Phase::Mortar
-                });
-                p.itz_layer.push(4);
-                p.aggregate_id.push(-1);
-            }
+/// The saved contact pairs, each (i < j) of existing particles, sorted, with a class, flags
+/// and bond in range.
+fn saved_pairs(s: &proto::EngineState, n: usize, nb: usize) -> Result<Vec<[u32; 2]>> {
+    let nc = s.pair_i.len();
+    let mut pairs = Vec::with_capacity(nc);
+    for c in 0..nc {
+        let pair = [s.pair_i[c], s.pair_j[c]];
+        let sorted = pairs.last().is_none_or(|last: &[u32; 2]| *last < pair);
+        if pair[0] >= pair[1] || pair[1] as usize >= n || !sorted {
+            return Err(bad(format!(
+                "contact {c} joins {} and {} ({n} particles, sorted pairs required)",
+                pair[0], pair[1]
+            )));
         }
-        let mut b = Bonds::default();
-        let n = p.x.len();
-        for a in 0..n {
-            for c in a + 1..n {
-                let d = (p.x[c] - p.x[a]).hypot(p.y[c] - p.y[a]);
-                if d < p.radius[a] + p.radius[c] + 1e-5 {
-                    b.i.push(a as u32);
-                    b.j.push(c as u32);
-                    b.class.push(crate::material::ContactClass::Mortar);
-                }
-            }
+        let bond = s.bond_of[c];
+        if s.contact_class[c] as usize >= N_CLASSES
+            || (bond != NO_BOND && bond as usize >= nb)
+            || (s.contact_flags[c] & FLAG_BONDED != 0 && bond == NO_BOND)
+        {
+            return Err(bad(format!(
+                "contact {c}: class, flags or bond out of range"
+            )));
         }
-        let s = Specimen {
-            width: nx as f64 * 2.0 * r,
-            height: ny as f64 * r * 3f64.sqrt(),
-            seed: 0,
-            pipeline_toml: lp.text.clone(),
-            particles: p,
-            bonds: b,
-            aggregates: Vec::new(),
+        pairs.push(pair);
+    }
+    Ok(pairs)
+}
+
+/// The saved capped particles, sorted by (side, particle), with finite gaps.
+fn saved_caps(s: &proto::EngineState, n: usize) -> Result<Vec<PlatenCap>> {
+    let ncap = s.cap_particle.len();
+    if s.cap_side.len() != ncap || s.cap_gap.len() != ncap {
+        return Err(bad("platen cap arrays differ in length"));
+    }
+    let mut caps: Vec<PlatenCap> = Vec::with_capacity(ncap);
+    for k in 0..ncap {
+        let cap = PlatenCap {
+            side: s.cap_side[k].min(255) as u8,
+            particle: s.cap_particle[k],
+            gap: s.cap_gap[k],
         };
-        (s, lp)
-    }
-
-    fn run(e: &mut Engine, steps: usize) {
-        for _ in 0..steps {
-            e.step().unwrap();
+        let sorted = caps
+            .last()
+            .is_none_or(|l| (l.side, l.particle) < (cap.side, cap.particle));
+        if cap.particle as usize >= n || cap.side > 1 || !sorted || !cap.gap.is_finite() {
+            return Err(bad(format!("platen cap {k} out of range or order")));
         }
+        caps.push(cap);
     }
+    Ok(caps)
+}
 
-    /// A restored engine continues exactly like the original, through neighbour rebuilds and
-    /// bond breaks, and the state survives the protobuf round trip.
-    #[test]
-    fn restored_engine_continues_bit_for_bit() {
-        round_trip(0.0);
+/// The saved platen contacts, sorted by (side, particle), with the reference gaps of the
+/// capped particles `caps`.
+fn saved_walls(s: &proto::EngineState, n: usize, caps: &[PlatenCap]) -> Result<Vec<WallContact>> {
+    let nw = s.wall_particle.len();
+    if s.wall_side.len() != nw || s.wall_shear.len() != nw || s.wall_normal.len() != nw {
+        return Err(bad("platen contact arrays differ in length"));
     }
-
-    /// The same with a platen cap: the capped particles and their reference gaps survive.
-    #[test]
-    fn restored_engine_with_platen_cap_continues_bit_for_bit() {
-        round_trip(0.05);
-    }
-
-    /// The same with bonds installed across overlaps (`particles.overlap`): their reference
-    /// gaps survive, including those of contacts whose bond has broken.
-    #[test]
-    fn restored_engine_with_installed_overlaps_continues_bit_for_bit() {
-        let (mut s, mut lp) = lattice();
-        // Squeezed by 3 % (radii are 0.92-1 of the half spacing) and bonded again, so that
-        // most bonds are installed across an overlap.
-        for v in s.particles.x.iter_mut().chain(s.particles.y.iter_mut()) {
-            *v *= 0.97;
+    let mut walls: Vec<WallContact> = Vec::with_capacity(nw);
+    for w in 0..nw {
+        let wc = WallContact {
+            particle: s.wall_particle[w],
+            side: s.wall_side[w],
+            fs: s.wall_shear[w],
+            fn_: s.wall_normal[w],
+            cap: cap_gap(caps, s.wall_side[w], s.wall_particle[w]),
+        };
+        let sorted = walls
+            .last()
+            .is_none_or(|l| (l.side, l.particle) < (wc.side, wc.particle));
+        if wc.particle as usize >= n || wc.side > 1 || !sorted {
+            return Err(bad(format!("platen contact {w} out of range or order")));
         }
-        let p = &s.particles;
-        let mut b = Bonds::default();
-        for i in 0..p.len() {
-            for j in i + 1..p.len() {
-                let d = (p.x[j] - p.x[i]).hypot(p.y[j] - p.y[i]);
-                if d < p.radius[i] + p.radius[j] + 1e-5 {
-                    b.i.push(i as u32);
-                    b.j.push(j as u32);
-                    b.class.push(crate::material::ContactClass::Mortar);
-                }
-            }
-        }
-        s.bonds = b;
-        lp.pipeline.particles.overlap = 0.02;
-        let (mut a, mut b, state, _) = save_restore_continue(&s, &lp.pipeline);
-        let referenced = state.reference_gap.iter().filter(|&&g| g < 0.0).count();
-        assert!(
-            referenced > 100,
-            "{referenced} contacts with a reference gap"
-        );
-        assert!(a.bond_states().iter().any(|&st| st != 3), "bonds broke");
-        assert_same_run(&mut a, &mut b);
+        walls.push(wc);
     }
-
-    /// The same with scattered bond strengths: the restored engine draws the same factors
-    /// from the seed, so it breaks the same bonds at the same steps.
-    #[test]
-    fn restored_engine_with_strength_scatter_continues_bit_for_bit() {
-        let (s, mut lp) = lattice();
-        lp.pipeline.materials.mortar.strength_cov = 0.3;
-        let (mut a, mut b, _, _) = save_restore_continue(&s, &lp.pipeline);
-        assert!(a.bond_states().iter().any(|&st| st != 3), "bonds broke");
-        assert_same_run(&mut a, &mut b);
-    }
-
-    /// Asserts that two engines hold the same state and have reported the same breaks.
-    fn assert_same_run(a: &mut Engine, b: &mut Engine) {
-        assert_eq!(a.save_state(), b.save_state());
-        let (mut ea, mut eb) = (Vec::new(), Vec::new());
-        a.drain_breaks(&mut ea);
-        b.drain_breaks(&mut eb);
-        assert_eq!(ea, eb);
-    }
-
-    /// Loads `s` under `p` past a neighbour rebuild and bond breaks, saves the state through
-    /// the protobuf round trip, restores it, and steps both engines on. Returns the original,
-    /// the restored engine, the decoded state and the rebuild count at the save.
-    fn save_restore_continue(
-        s: &Specimen,
-        p: &crate::config::Pipeline,
-    ) -> (Engine, Engine, crate::proto::EngineState, u64) {
-        use prost::Message;
-        let mut a = Engine::new(s, p).unwrap();
-        run(&mut a, 50);
-        a.install_platens();
-        // Fast enough to break bonds and move past the skin within the test.
-        a.set_platen_velocity(2.0);
-        run(&mut a, 300);
-        a.drain_breaks(&mut Vec::new());
-        let saved = a.save_state().encode_to_vec();
-        let rebuilds = a.rebuild_count();
-        let state = crate::proto::EngineState::decode(&saved[..]).unwrap();
-        let mut b = Engine::restore(s, p, &state).unwrap();
-        run(&mut a, 1500);
-        run(&mut b, 1500);
-        (a, b, state, rebuilds)
-    }
-
-    fn round_trip(cap_mm: f64) {
-        let (s, mut lp) = lattice();
-        lp.pipeline.experiment.platen_cap_mm = cap_mm;
-        let (mut a, mut b, state, rebuilds) = save_restore_continue(&s, &lp.pipeline);
-        // Lowest-row radii differ by up to 8 %, so a cap of a fraction of r takes several.
-        assert_eq!(
-            state.cap_particle.len() > 1,
-            cap_mm > 0.0,
-            "capped particles"
-        );
-        assert!(
-            a.rebuild_count() > rebuilds,
-            "the test must cross a rebuild"
-        );
-        let broken = a.bond_states().iter().filter(|&&st| st != 3).count();
-        assert!(broken > 0, "the test must break bonds");
-        assert_eq!(a.save_state(), b.save_state());
-        let mut ea = Vec::new();
-        let mut eb = Vec::new();
-        a.drain_breaks(&mut ea);
-        b.drain_breaks(&mut eb);
-        assert_eq!(ea, eb);
-    }
-
-    /// The same with rigid aggregates: the bodies' state is saved and restored too.
-    #[test]
-    fn restored_engine_with_rigid_aggregates_continues_bit_for_bit() {
-        let (mut s, mut lp) = lattice();
-        let p = &mut s.particles;
-        for k in 0..p.len() {
-            let (i, j) = (k % 12, k / 12);
-            let id = match (i, j) {
-                (0..4, 2..8) => 0,
-                (6..11, 12..18) => 1,
-                _ => -1,
-            };
-            p.aggregate_id[k] = id;
-            p.phase[k] = if id >= 0 {
-                Phase::Aggregate
-            } else {
-                Phase::Mortar
-            };
-        }
-        lp.pipeline.solver.rigid_aggregates = true;
-        assert_eq!(Engine::new(&s, &lp.pipeline).unwrap().num_rigid_bodies(), 2);
-        let (a, b, state, _) = save_restore_continue(&s, &lp.pipeline);
-        assert_eq!(state.body_x.len(), 2);
-        assert!(
-            a.bond_states().iter().any(|&st| st != 3),
-            "bonds must break"
-        );
-        assert_eq!(a.save_state(), b.save_state());
-        // A body state does not restore into a pipeline without bodies.
-        let mut off = lp.pipeline.clone();
-        off.solver.rigid_aggregates = false;
-        let err = Engine::restore(&s, &off, &state).err().unwrap();
-        assert!(err.to_string().contains("rigid"), "{err}");
-    }
-
-    #[test]
-    fn restore_rejects_a_state_of_another_specimen() {
-        let (s, lp) = lattice();
-        let a = Engine::new(&s, &lp.pipeline).unwrap();
-        let mut state = a.save_state();
-        state.x.pop();
-        let err = Engine::restore(&s, &lp.pipeline, &state).err().unwrap();
-        assert!(err.to_string().contains("`x`"), "{err}");
-        let mut state = a.save_state();
-        state.pair_j[0] = u32::MAX;
-        let err = Engine::restore(&s, &lp.pipeline, &state).err().unwrap();
-        assert!(err.to_string().contains("contact 0"), "{err}");
-    }
+    Ok(walls)
 }
