@@ -10,9 +10,9 @@
 //! (bytes per step over that round's bandwidth), and the time per contact against that of the
 //! same specimen scaled to about SMALL particles (its arrays in L3; 0 = none), stepped in the
 //! same round. Bytes are counted as STREAM counts them: read plus written, no write-allocate.
+use itzdem::bench::scale_pipeline;
 use itzdem::config::LoadedPipeline;
-use itzdem::engine::Engine;
-use itzdem::engine::bench::scale_pipeline;
+use itzdem::engine::{Engine, EngineParams};
 use rayon::prelude::*;
 use std::path::Path;
 use std::time::Instant;
@@ -49,7 +49,7 @@ fn main() -> itzdem::Result<()> {
     let (specimen, _) = itzdem::specimen::build(&lp)?;
     let engine = |specimen: &itzdem::specimen::Specimen, lp: &LoadedPipeline| {
         let p = &lp.pipeline;
-        let mut e = Engine::new(specimen, p)?;
+        let mut e = Engine::new(specimen, &EngineParams::from_pipeline(p))?;
         e.install_platens();
         e.set_platen_velocity(p.experiment.platen_velocity_m_s);
         for _ in 0..20 {
