@@ -74,8 +74,8 @@ fn finite(name: &str, v: &[f64]) -> Result<()> {
     }
 }
 
-/// The specimen in a message, after checking it is self-consistent.
-pub fn from_proto(m: &proto::Specimen) -> Result<Specimen> {
+/// The format version and the box.
+fn check_header(m: &proto::Specimen) -> Result<()> {
     if m.version != FORMAT_VERSION {
         return Err(bad(format!(
             "version {} (this build reads {FORMAT_VERSION})",
@@ -85,6 +85,11 @@ pub fn from_proto(m: &proto::Specimen) -> Result<Specimen> {
     if !(m.width.is_finite() && m.width > 0.0 && m.height.is_finite() && m.height > 0.0) {
         return Err(bad(format!("box {} x {}", m.width, m.height)));
     }
+    Ok(())
+}
+
+/// The per-particle arrays: equal lengths, finite coordinates, positive radii.
+fn check_particle_arrays(m: &proto::Specimen) -> Result<()> {
     let n = m.x.len();
     for (name, len) in [
         ("y", m.y.len()),
@@ -106,8 +111,11 @@ pub fn from_proto(m: &proto::Specimen) -> Result<Specimen> {
     if let Some(k) = m.radius.iter().position(|&r| r <= 0.0) {
         return Err(bad(format!("radius[{k}] = {} <= 0", m.radius[k])));
     }
-    let phase = m
-        .phase
+    Ok(())
+}
+
+fn decode_phases(m: &proto::Specimen) -> Result<Vec<Phase>> {
+    m.phase
         .iter()
         .enumerate()
         .map(|(k, &f)| match f {
@@ -115,9 +123,11 @@ pub fn from_proto(m: &proto::Specimen) -> Result<Specimen> {
             1 => Ok(Phase::Aggregate),
             _ => Err(bad(format!("phase[{k}] = {f}"))),
         })
-        .collect::<Result<Vec<_>>>()?;
-    let itz_layer = m
-        .itz_layer
+        .collect::<Result<Vec<_>>>()
+}
+
+fn decode_itz_layers(m: &proto::Specimen) -> Result<Vec<u8>> {
+    m.itz_layer
         .iter()
         .enumerate()
         .map(|(k, &l)| {
@@ -127,7 +137,11 @@ pub fn from_proto(m: &proto::Specimen) -> Result<Specimen> {
                 Err(bad(format!("itz_layer[{k}] = {l} > 4")))
             }
         })
-        .collect::<Result<Vec<_>>>()?;
+        .collect::<Result<Vec<_>>>()
+}
+
+/// Every particle's aggregate id is -1 (mortar) or one of the message's aggregates.
+fn check_aggregate_ids(m: &proto::Specimen) -> Result<()> {
     let n_agg = m.aggregates.len();
     if let Some(k) = m
         .aggregate_id
@@ -139,6 +153,11 @@ pub fn from_proto(m: &proto::Specimen) -> Result<Specimen> {
             m.aggregate_id[k]
         )));
     }
+    Ok(())
+}
+
+/// The bond arrays have one length and every bond joins two particles `i < j < n`.
+fn check_bonds(m: &proto::Specimen, n: usize) -> Result<()> {
     let nb = m.bond_i.len();
     if m.bond_j.len() != nb || m.bond_class.len() != nb {
         return Err(bad(format!(
@@ -153,43 +172,57 @@ pub fn from_proto(m: &proto::Specimen) -> Result<Specimen> {
             return Err(bad(format!("bond {k} joins {i} and {j} of {n} particles")));
         }
     }
-    let class = m
-        .bond_class
+    Ok(())
+}
+
+fn decode_bond_classes(m: &proto::Specimen) -> Result<Vec<ContactClass>> {
+    m.bond_class
         .iter()
         .enumerate()
         .map(|(k, &c)| {
             ContactClass::from_index(c).ok_or_else(|| bad(format!("bond_class[{k}] = {c}")))
         })
-        .collect::<Result<Vec<_>>>()?;
+        .collect::<Result<Vec<_>>>()
+}
+
+/// Aggregate `k`: at least three finite vertices and a finite circumscribing circle.
+fn decode_aggregate(k: usize, a: &proto::Polygon) -> Result<Aggregate> {
+    if a.vx.len() != a.vy.len() || a.vx.len() < 3 {
+        return Err(bad(format!(
+            "aggregate {k} has {} x and {} y vertices",
+            a.vx.len(),
+            a.vy.len()
+        )));
+    }
+    finite("aggregate vertex x", &a.vx)?;
+    finite("aggregate vertex y", &a.vy)?;
+    if !(a.radius.is_finite() && a.radius > 0.0 && a.centre_x.is_finite() && a.centre_y.is_finite())
+    {
+        return Err(bad(format!("aggregate {k} circle")));
+    }
+    Ok(Aggregate {
+        id: a.id,
+        size_class: a.size_class,
+        centre: [a.centre_x, a.centre_y],
+        radius: a.radius,
+        vertices: a.vx.iter().zip(&a.vy).map(|(&x, &y)| [x, y]).collect(),
+    })
+}
+
+/// The specimen in a message, after checking it is self-consistent.
+pub fn from_proto(m: &proto::Specimen) -> Result<Specimen> {
+    check_header(m)?;
+    check_particle_arrays(m)?;
+    let phase = decode_phases(m)?;
+    let itz_layer = decode_itz_layers(m)?;
+    check_aggregate_ids(m)?;
+    check_bonds(m, m.x.len())?;
+    let class = decode_bond_classes(m)?;
     let aggregates = m
         .aggregates
         .iter()
         .enumerate()
-        .map(|(k, a)| {
-            if a.vx.len() != a.vy.len() || a.vx.len() < 3 {
-                return Err(bad(format!(
-                    "aggregate {k} has {} x and {} y vertices",
-                    a.vx.len(),
-                    a.vy.len()
-                )));
-            }
-            finite("aggregate vertex x", &a.vx)?;
-            finite("aggregate vertex y", &a.vy)?;
-            if !(a.radius.is_finite()
-                && a.radius > 0.0
-                && a.centre_x.is_finite()
-                && a.centre_y.is_finite())
-            {
-                return Err(bad(format!("aggregate {k} circle")));
-            }
-            Ok(Aggregate {
-                id: a.id,
-                size_class: a.size_class,
-                centre: [a.centre_x, a.centre_y],
-                radius: a.radius,
-                vertices: a.vx.iter().zip(&a.vy).map(|(&x, &y)| [x, y]).collect(),
-            })
-        })
+        .map(|(k, a)| decode_aggregate(k, a))
         .collect::<Result<Vec<_>>>()?;
     Ok(Specimen {
         width: m.width,
