@@ -127,28 +127,29 @@ pub fn class_shares(cfg: &AggregateConfig) -> Vec<f64> {
     }
 }
 
-/// Draws and places the aggregates in a `width` x `height` (m) specimen.
-pub fn generate(
+/// One drawn aggregate waiting for a centre: size class, radius (m), unit-circle shape and
+/// polygon area (m^2).
+struct Todo {
+    class: u32,
+    r: f64,
+    unit: Vec<[f64; 2]>,
+    area: f64,
+}
+
+/// Draws shapes and sizes class by class; a deficit or excess carries into the next class so
+/// the total lands within half a fine aggregate of the target. Sorted largest first; ties keep
+/// drawing order.
+fn draw_sizes(
     cfg: &AggregateConfig,
-    width: f64,
-    height: f64,
+    shares: &[f64],
+    area: f64,
     rng: &mut ChaCha8Rng,
-) -> Result<(Vec<Aggregate>, Vec<ClassReport>)> {
-    let area = width * height;
-    let shares = class_shares(cfg);
+) -> Result<Vec<Todo>> {
     let d_max = 2e-3 * cfg.class_radius_mm.iter().map(|c| c[1]).fold(0.0, f64::max);
-    // Draw shapes and sizes class by class; a deficit or excess carries into the next class
-    // so the total lands within half a fine aggregate of the target.
-    struct Todo {
-        class: u32,
-        r: f64,
-        unit: Vec<[f64; 2]>,
-        area: f64,
-    }
     let mut todo: Vec<Todo> = Vec::new();
     let mut cum_target = 0.0;
     let mut cum_drawn = 0.0;
-    for (k, ([lo, hi], share)) in cfg.class_radius_mm.iter().zip(&shares).enumerate() {
+    for (k, ([lo, hi], share)) in cfg.class_radius_mm.iter().zip(shares).enumerate() {
         cum_target += cfg.area_fraction * share * area;
         let sampler = ClassSampler::new(2e-3 * lo, 2e-3 * hi, d_max);
         loop {
@@ -167,76 +168,88 @@ pub fn generate(
             });
         }
     }
-    // Largest first; ties keep drawing order.
     todo.sort_by(|a, b| b.r.total_cmp(&a.r));
+    Ok(todo)
+}
 
-    let clear = cfg.boundary_clearance_mm * 1e-3;
-    let k = cfg.spacing_k;
-    let r_top = todo.first().map_or(1.0, |t| t.r);
-    // Cells of 2 k r_max hold every circle that can violate the spacing of any pair.
-    let cell = (2.0 * k * r_top).max(1e-9);
-    let mut hash: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
-    let key = |x: f64, y: f64| ((x / cell).floor() as i64, (y / cell).floor() as i64);
-    let mut placed: Vec<Aggregate> = Vec::with_capacity(todo.len());
-    let mut placed_area = vec![0.0; shares.len()];
-    let mut placed_count = vec![0usize; shares.len()];
-    for t in &todo {
+/// The aggregates placed so far, hashed into cells of `2 k r_max` so that every circle that
+/// can violate the spacing of a new one lies in the 3 x 3 cells around its centre.
+struct Placed {
+    k: f64,
+    cell: f64,
+    hash: HashMap<(i64, i64), Vec<usize>>,
+    list: Vec<Aggregate>,
+    /// Placed polygon area and count per size class.
+    area: Vec<f64>,
+    count: Vec<usize>,
+}
+
+impl Placed {
+    fn new(k: f64, r_top: f64, n_todo: usize, n_classes: usize) -> Self {
+        Self {
+            k,
+            cell: (2.0 * k * r_top).max(1e-9),
+            hash: HashMap::new(),
+            list: Vec::with_capacity(n_todo),
+            area: vec![0.0; n_classes],
+            count: vec![0usize; n_classes],
+        }
+    }
+
+    fn key(&self, x: f64, y: f64) -> (i64, i64) {
+        (
+            (x / self.cell).floor() as i64,
+            (y / self.cell).floor() as i64,
+        )
+    }
+
+    /// Whether a circle of radius `r` at `(x, y)` keeps the spacing rule with every placed one.
+    fn is_free(&self, x: f64, y: f64, r: f64) -> bool {
+        let (cx, cy) = self.key(x, y);
+        for gx in cx - 1..=cx + 1 {
+            for gy in cy - 1..=cy + 1 {
+                for &q in self.hash.get(&(gx, gy)).map_or(&[][..], |v| &v[..]) {
+                    let o = &self.list[q];
+                    let dist = (o.centre[0] - x).hypot(o.centre[1] - y);
+                    if dist <= self.k * (o.radius + r) {
+                        return false;
+                    }
+                }
+            }
+        }
+        true
+    }
+
+    /// Up to `max_attempts` uniform centres at least `clear` plus the radius from the edges;
+    /// the first free one.
+    fn find_spot(
+        &self,
+        cfg: &AggregateConfig,
+        t: &Todo,
+        (width, height, clear): (f64, f64, f64),
+        rng: &mut ChaCha8Rng,
+    ) -> Option<[f64; 2]> {
         let (x_lo, x_hi) = (t.r + clear, width - t.r - clear);
         let (y_lo, y_hi) = (t.r + clear, height - t.r - clear);
-        let mut spot = None;
         if x_hi >= x_lo && y_hi >= y_lo {
             for _ in 0..cfg.max_attempts {
                 let x = x_lo + (x_hi - x_lo) * rng.random::<f64>();
                 let y = y_lo + (y_hi - y_lo) * rng.random::<f64>();
-                let (cx, cy) = key(x, y);
-                let mut ok = true;
-                'scan: for gx in cx - 1..=cx + 1 {
-                    for gy in cy - 1..=cy + 1 {
-                        for &q in hash.get(&(gx, gy)).map_or(&[][..], |v| &v[..]) {
-                            let o = &placed[q];
-                            let dist = (o.centre[0] - x).hypot(o.centre[1] - y);
-                            if dist <= k * (o.radius + t.r) {
-                                ok = false;
-                                break 'scan;
-                            }
-                        }
-                    }
-                }
-                if ok {
-                    spot = Some([x, y]);
-                    break;
+                if self.is_free(x, y, t.r) {
+                    return Some([x, y]);
                 }
             }
         }
-        let Some(c) = spot else {
-            let reached: Vec<String> = cfg
-                .class_radius_mm
-                .iter()
-                .enumerate()
-                .map(|(s, [lo, hi])| {
-                    format!(
-                        "class {s} (r {lo}-{hi} mm): {} placed, {:.4} of {:.4}",
-                        placed_count[s],
-                        placed_area[s] / area,
-                        cfg.area_fraction * shares[s]
-                    )
-                })
-                .collect();
-            return Err(Error::Specimen(format!(
-                "aggregate area fraction {} not reachable: no free spot for an aggregate of \
-                 radius {:.2} mm after {} attempts; reached {:.4} ({})",
-                cfg.area_fraction,
-                t.r * 1e3,
-                cfg.max_attempts,
-                placed_area.iter().sum::<f64>() / area,
-                reached.join("; ")
-            )));
-        };
-        let id = placed.len();
-        hash.entry(key(c[0], c[1])).or_default().push(id);
-        placed_area[t.class as usize] += t.area;
-        placed_count[t.class as usize] += 1;
-        placed.push(Aggregate {
+        None
+    }
+
+    fn place(&mut self, t: &Todo, c: [f64; 2]) {
+        let id = self.list.len();
+        let key = self.key(c[0], c[1]);
+        self.hash.entry(key).or_default().push(id);
+        self.area[t.class as usize] += t.area;
+        self.count[t.class as usize] += 1;
+        self.list.push(Aggregate {
             id: id as u32,
             size_class: t.class,
             centre: c,
@@ -248,17 +261,67 @@ pub fn generate(
                 .collect(),
         });
     }
-    let report = cfg
-        .class_radius_mm
-        .iter()
-        .enumerate()
-        .map(|(s, r)| ClassReport {
-            class: s as u32,
-            radius_mm: *r,
-            count: placed_count[s],
-            target_fraction: cfg.area_fraction * shares[s],
-            area_fraction: placed_area[s] / area,
-        })
-        .collect();
-    Ok((placed, report))
+
+    /// The error for aggregate `t` finding no free spot, with what each class reached.
+    fn unreachable(&self, cfg: &AggregateConfig, shares: &[f64], area: f64, t: &Todo) -> Error {
+        let reached: Vec<String> = cfg
+            .class_radius_mm
+            .iter()
+            .enumerate()
+            .map(|(s, [lo, hi])| {
+                format!(
+                    "class {s} (r {lo}-{hi} mm): {} placed, {:.4} of {:.4}",
+                    self.count[s],
+                    self.area[s] / area,
+                    cfg.area_fraction * shares[s]
+                )
+            })
+            .collect();
+        Error::Specimen(format!(
+            "aggregate area fraction {} not reachable: no free spot for an aggregate of \
+             radius {:.2} mm after {} attempts; reached {:.4} ({})",
+            cfg.area_fraction,
+            t.r * 1e3,
+            cfg.max_attempts,
+            self.area.iter().sum::<f64>() / area,
+            reached.join("; ")
+        ))
+    }
+
+    fn report(&self, cfg: &AggregateConfig, shares: &[f64], area: f64) -> Vec<ClassReport> {
+        cfg.class_radius_mm
+            .iter()
+            .enumerate()
+            .map(|(s, r)| ClassReport {
+                class: s as u32,
+                radius_mm: *r,
+                count: self.count[s],
+                target_fraction: cfg.area_fraction * shares[s],
+                area_fraction: self.area[s] / area,
+            })
+            .collect()
+    }
+}
+
+/// Draws and places the aggregates in a `width` x `height` (m) specimen.
+pub fn generate(
+    cfg: &AggregateConfig,
+    width: f64,
+    height: f64,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Vec<Aggregate>, Vec<ClassReport>)> {
+    let area = width * height;
+    let shares = class_shares(cfg);
+    let todo = draw_sizes(cfg, &shares, area, rng)?;
+    let clear = cfg.boundary_clearance_mm * 1e-3;
+    let r_top = todo.first().map_or(1.0, |t| t.r);
+    let mut placed = Placed::new(cfg.spacing_k, r_top, todo.len(), shares.len());
+    for t in &todo {
+        let Some(c) = placed.find_spot(cfg, t, (width, height, clear), rng) else {
+            return Err(placed.unreachable(cfg, &shares, area, t));
+        };
+        placed.place(t, c);
+    }
+    let report = placed.report(cfg, &shares, area);
+    Ok((placed.list, report))
 }
