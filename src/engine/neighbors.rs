@@ -44,103 +44,73 @@ pub(super) struct Block {
 impl Engine {
     /// Rebuilds the contact list, the platen contacts and the CSR adjacency.
     pub(super) fn rebuild(&mut self) {
+        let h = 2.0 * self.max_radius + self.skin;
+        let cells = Cells::covering(&self.x, &self.y, h);
+        self.grid.bin(&cells, &self.x, &self.y);
+        self.rebuild_blocks(cells);
+        self.join_blocks();
+        self.rebuild_walls();
+        self.index_contacts();
+        self.x_ref.copy_from_slice(&self.x);
+        self.y_ref.copy_from_slice(&self.y);
+        self.max_disp = 0.0;
+        self.platens.travel = 0.0;
+        self.rebuilds += 1;
+    }
+
+    /// Each block: candidate pairs in (i, j) order, then the union with the intact bonds
+    /// (they stay contacts whatever their gap), carrying the history of the old list.
+    /// Reads the grid binned by [`Grid::bin`] and the old list; writes `grid.blocks`.
+    fn rebuild_blocks(&mut self, cells: Cells) {
+        use rayon::prelude::*;
         let n = self.x.len();
         let g = &mut self.grid;
-        let h = 2.0 * self.max_radius + self.skin;
-        let (mut xmin, mut xmax, mut ymin, mut ymax) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for k in 0..n {
-            xmin = xmin.min(self.x[k]);
-            xmax = xmax.max(self.x[k]);
-            ymin = ymin.min(self.y[k]);
-            ymax = ymax.max(self.y[k]);
-        }
-        // The guard keeps particles inside the domain, so the grid stays bounded.
-        let nx = (((xmax - xmin) / h) as usize + 1).max(1);
-        let ny = (((ymax - ymin) / h) as usize + 1).max(1);
-        let cells = Cells {
-            xmin,
-            ymin,
-            h,
-            nx,
-            ny,
-        };
-        g.cell_start.clear();
-        g.cell_start.resize(nx * ny + 1, 0);
-        g.cell_of.clear();
-        for k in 0..n {
-            let (cx, cy) = cells.of(self.x[k], self.y[k]);
-            let c = (cy * nx + cx) as u32;
-            g.cell_of.push(c);
-            g.cell_start[c as usize + 1] += 1;
-        }
-        for c in 0..nx * ny {
-            g.cell_start[c + 1] += g.cell_start[c];
-        }
-        g.items.clear();
-        g.items.resize(n, 0);
-        {
-            // Counting sort; particles inside a cell stay in index order.
-            g.fill.clear();
-            g.fill.extend_from_slice(&g.cell_start[..nx * ny]);
-            for k in 0..n {
-                let c = g.cell_of[k] as usize;
-                g.items[g.fill[c] as usize] = k as u32;
-                g.fill[c] += 1;
-            }
-        }
-
-        // Each block: candidate pairs in (i, j) order, then the union with the intact bonds
-        // (they stay contacts whatever their gap), carrying the history of the old list.
         g.blocks
             .resize_with(n.div_ceil(REBUILD_BLOCK), Block::default);
-        {
-            use rayon::prelude::*;
-            let grid = GridView {
-                cells,
-                cell_start: &g.cell_start,
-                items: &g.items,
-            };
-            let disks = Disks {
-                x: &self.x,
-                y: &self.y,
-                radius: &self.radius,
-                skin: self.skin,
-            };
-            let bodies = self.bodies.as_ref();
-            let old = OldList {
-                pairs: &self.pairs,
-                class: &self.class,
-                hist: &self.hist,
-                g0: &self.g0,
-            };
-            let bonds = Bonds {
-                sorted: &self.bond_sorted,
-                pairs: &self.bond_pairs,
-                state: &self.bond_state,
-                rigid: &self.bond_rigid,
-                class: &self.bond_class,
-            };
-            let particle_class = &self.particle_class[..];
-            g.blocks.par_iter_mut().enumerate().for_each(|(q, blk)| {
-                let p0 = q * REBUILD_BLOCK;
-                let p1 = (p0 + REBUILD_BLOCK).min(n);
-                find_block_pairs(blk, p0, p1, &grid, &disks, bodies);
-                merge_block(blk, p0 as u32, p1 as u32, &old, &bonds, particle_class);
-            });
-        }
-        // The old list has been read; the blocks' parts replace it.
+        let grid = GridView {
+            cells,
+            cell_start: &g.cell_start,
+            items: &g.items,
+        };
+        let disks = Disks {
+            x: &self.x,
+            y: &self.y,
+            radius: &self.radius,
+            skin: self.skin,
+        };
+        let bodies = self.bodies.as_ref();
+        let old = OldList {
+            pairs: &self.pairs,
+            class: &self.class,
+            hist: &self.hist,
+            g0: &self.g0,
+        };
+        let bonds = Bonds {
+            sorted: &self.bond_sorted,
+            pairs: &self.bond_pairs,
+            state: &self.bond_state,
+            rigid: &self.bond_rigid,
+            class: &self.bond_class,
+        };
+        let particle_class = &self.particle_class[..];
+        g.blocks.par_iter_mut().enumerate().for_each(|(q, blk)| {
+            let p0 = q * REBUILD_BLOCK;
+            let p1 = (p0 + REBUILD_BLOCK).min(n);
+            find_block_pairs(blk, p0, p1, &grid, &disks, bodies);
+            merge_block(blk, p0 as u32, p1 as u32, &old, &bonds, particle_class);
+        });
+    }
+
+    /// The old list has been read; the blocks' parts replace it, in block order. Points each
+    /// bond at its contact.
+    fn join_blocks(&mut self) {
         self.pairs.clear();
         self.class.clear();
         self.flags.clear();
         self.bond_of.clear();
         self.hist.clear();
         self.g0.clear();
-        for blk in &g.blocks {
+        for blk in &self.grid.blocks {
             self.pairs.extend_from_slice(&blk.pairs);
             self.class.extend_from_slice(&blk.class);
             self.flags.extend_from_slice(&blk.flags);
@@ -153,8 +123,13 @@ impl Engine {
                 self.bond_contact[self.bond_of[c] as usize] = c as u32;
             }
         }
+    }
 
-        // Platen contacts, (side, particle) order, history carried the same way.
+    /// Platen contacts, (side, particle) order, history carried over from the old list the
+    /// same way; they replace `walls`.
+    fn rebuild_walls(&mut self) {
+        let n = self.x.len();
+        let g = &mut self.grid;
         g.walls.clear();
         if self.platens.installed {
             for side in 0..2u8 {
@@ -181,12 +156,6 @@ impl Engine {
             }
         }
         std::mem::swap(&mut self.walls, &mut g.walls);
-        self.index_contacts();
-        self.x_ref.copy_from_slice(&self.x);
-        self.y_ref.copy_from_slice(&self.y);
-        self.max_disp = 0.0;
-        self.platens.travel = 0.0;
-        self.rebuilds += 1;
     }
 
     /// Derives everything the step reads from the contact and platen lists (contact runs,
@@ -319,12 +288,70 @@ struct Cells {
 }
 
 impl Cells {
+    /// Square cells of side `h` over the bounding box of the points.
+    fn covering(x: &[f64], y: &[f64], h: f64) -> Self {
+        let (mut xmin, mut xmax, mut ymin, mut ymax) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for k in 0..x.len() {
+            xmin = xmin.min(x[k]);
+            xmax = xmax.max(x[k]);
+            ymin = ymin.min(y[k]);
+            ymax = ymax.max(y[k]);
+        }
+        // The guard keeps particles inside the domain, so the grid stays bounded.
+        let nx = (((xmax - xmin) / h) as usize + 1).max(1);
+        let ny = (((ymax - ymin) / h) as usize + 1).max(1);
+        Self {
+            xmin,
+            ymin,
+            h,
+            nx,
+            ny,
+        }
+    }
+
     /// The cell of a point (clamped to the grid).
+    #[inline]
     fn of(&self, x: f64, y: f64) -> (usize, usize) {
         (
             (((x - self.xmin) / self.h) as usize).min(self.nx - 1),
             (((y - self.ymin) / self.h) as usize).min(self.ny - 1),
         )
+    }
+}
+
+impl Grid {
+    /// Counting-sorts the particles by cell: `cell_start` holds each cell's offset into
+    /// `items`, and particles inside a cell stay in index order.
+    fn bin(&mut self, cells: &Cells, x: &[f64], y: &[f64]) {
+        let n = x.len();
+        let nx = cells.nx;
+        let n_cells = nx * cells.ny;
+        self.cell_start.clear();
+        self.cell_start.resize(n_cells + 1, 0);
+        self.cell_of.clear();
+        for k in 0..n {
+            let (cx, cy) = cells.of(x[k], y[k]);
+            let c = (cy * nx + cx) as u32;
+            self.cell_of.push(c);
+            self.cell_start[c as usize + 1] += 1;
+        }
+        for c in 0..n_cells {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.items.clear();
+        self.items.resize(n, 0);
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.cell_start[..n_cells]);
+        for k in 0..n {
+            let c = self.cell_of[k] as usize;
+            self.items[self.fill[c] as usize] = k as u32;
+            self.fill[c] += 1;
+        }
     }
 }
 
