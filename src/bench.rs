@@ -70,128 +70,14 @@ pub fn paper_specimen(n: Option<usize>) -> Result<(Specimen, LoadedPipeline)> {
 
 /// A synthetic bonded specimen of about `n` particles (a fraction of a per cent fewer).
 pub fn bench_specimen(n: usize, seed: u64) -> Specimen {
-    let n = n.max(4);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (rmin, rmax) = (0.20e-3, 0.25e-3);
-    // Lattice spacing 2 R_max with a +-5 % jitter: overlaps stay rare and small.
-    let a = 2.0 * rmax;
-    let row = a * 3f64.sqrt() / 2.0;
-    let width = (n as f64 * a * row / 2.0).sqrt();
-    let cols = ((width / a).round() as usize).max(2);
-    let rows = n.div_ceil(cols);
-    let width = cols as f64 * a;
-    let height = rows as f64 * row + a;
-    let mut x = Vec::with_capacity(n);
-    let mut y = Vec::with_capacity(n);
-    'fill: for r in 0..rows {
-        for c in 0..cols {
-            if x.len() == n {
-                break 'fill;
-            }
-            let shift = if r % 2 == 1 { 0.5 * a } else { 0.0 };
-            x.push((c as f64 + 0.5) * a + shift + rng.random_range(-0.05..0.05) * a);
-            y.push((r as f64 + 0.5) * row + rng.random_range(-0.05..0.05) * a);
-        }
-    }
-    // Radii drawn in order, each capped so it does not overlap an earlier kept neighbour
-    // (lattice neighbours lie within cols + 3 indices); the rare site whose cap falls below
-    // R_min is dropped, so the assembly starts force-free.
-    let mut radius: Vec<f64> = Vec::with_capacity(n);
-    let mut kept = 0usize;
-    for k in 0..x.len() {
-        let mut r = rng.random_range(rmin..rmax);
-        for j in kept.saturating_sub(cols + 3)..kept {
-            let d = (x[k] - x[j]).hypot(y[k] - y[j]);
-            r = r.min(d - radius[j]);
-        }
-        if r >= rmin {
-            x[kept] = x[k];
-            y[kept] = y[k];
-            radius.push(r);
-            kept += 1;
-        }
-    }
-    x.truncate(kept);
-    y.truncate(kept);
-    let n = kept;
-    // Circular aggregates (non-overlapping, spacing 1.1) over about 40 % of the area.
-    let mut aggregates: Vec<Aggregate> = Vec::new();
-    let ra_max = (7.5e-3f64).min(width / 6.0);
-    let ra_min = (2.5e-3f64).min(ra_max);
-    let mut area = 0.0;
-    for _ in 0..20_000 {
-        if area > 0.4 * width * height {
-            break;
-        }
-        let ra = rng.random_range(ra_min..=ra_max);
-        let cx = rng.random_range(ra..(width - ra).max(ra + 1e-9));
-        let cy = rng.random_range(ra..(height - ra).max(ra + 1e-9));
-        let free = aggregates
-            .iter()
-            .all(|g| (g.centre[0] - cx).hypot(g.centre[1] - cy) > 1.1 * (g.radius + ra));
-        if free {
-            aggregates.push(Aggregate {
-                id: aggregates.len() as u32,
-                size_class: 0,
-                centre: [cx, cy],
-                radius: ra,
-                vertices: Vec::new(),
-            });
-            area += std::f64::consts::PI * ra * ra;
-        }
-    }
-    let mut aggregate_id = vec![-1i32; n];
-    for k in 0..n {
-        for g in &aggregates {
-            let (dx, dy) = (x[k] - g.centre[0], y[k] - g.centre[1]);
-            if dx * dx + dy * dy < g.radius * g.radius {
-                aggregate_id[k] = g.id as i32;
-            }
-        }
-    }
-
-    // Bond the pairs with the smallest gaps among lattice neighbours (index distance <= cols+1).
-    let mut cand: Vec<(f64, u32, u32)> = Vec::new();
-    for i in 0..n {
-        for j in i + 1..(i + cols + 2).min(n) {
-            let d = (x[j] - x[i]).hypot(y[j] - y[i]);
-            let gap = d - radius[i] - radius[j];
-            if d < 1.3 * a {
-                cand.push((gap, i as u32, j as u32));
-            }
-        }
-    }
-    cand.sort_by(|p, q| p.0.total_cmp(&q.0).then((p.1, p.2).cmp(&(q.1, q.2))));
-    cand.truncate((BONDS_PER_PARTICLE * n as f64) as usize);
-    let mut pairs: Vec<(u32, u32)> = cand.iter().map(|c| (c.1, c.2)).collect();
-    pairs.sort_unstable();
-
-    // ITZ particle layers: BFS from aggregate particles through mortar along bonds.
-    let mut nbr: Vec<Vec<u32>> = vec![Vec::new(); n];
-    for &(i, j) in &pairs {
-        nbr[i as usize].push(j);
-        nbr[j as usize].push(i);
-    }
-    let mut layer = vec![4u8; n];
-    let mut queue = VecDeque::new();
-    for k in 0..n {
-        if aggregate_id[k] >= 0 {
-            layer[k] = 0;
-            queue.push_back(k);
-        }
-    }
-    while let Some(k) = queue.pop_front() {
-        if layer[k] >= 3 {
-            continue;
-        }
-        for &q in &nbr[k] {
-            let q = q as usize;
-            if aggregate_id[q] < 0 && layer[q] > layer[k] + 1 {
-                layer[q] = layer[k] + 1;
-                queue.push_back(q);
-            }
-        }
-    }
+    let mut lat = JitteredLattice::new(n.max(4), &mut rng);
+    let radius = lat.draw_radii(&mut rng);
+    let n = radius.len();
+    let aggregates = place_aggregates(lat.width, lat.height, &mut rng);
+    let aggregate_id = aggregate_ids(&lat.x, &lat.y, &aggregates);
+    let pairs = smallest_gap_pairs(&lat, &radius);
+    let layer = itz_layers(n, &pairs, &aggregate_id);
     let bonds = Bonds {
         i: pairs.iter().map(|p| p.0).collect(),
         j: pairs.iter().map(|p| p.1).collect(),
@@ -200,6 +86,13 @@ pub fn bench_specimen(n: usize, seed: u64) -> Specimen {
             .map(|&(i, j)| ContactClass::from_layer_sum(layer[i as usize], layer[j as usize]))
             .collect(),
     };
+    let JitteredLattice {
+        x,
+        y,
+        width,
+        height,
+        ..
+    } = lat;
     Specimen {
         width,
         height,
@@ -225,6 +118,176 @@ pub fn bench_specimen(n: usize, seed: u64) -> Specimen {
         bonds,
         aggregates,
     }
+}
+
+/// Radius range of [`bench_specimen`]'s particles.
+const BENCH_RADII: (f64, f64) = (0.20e-3, 0.25e-3);
+
+/// The particle sites of [`bench_specimen`]: a triangular lattice of spacing `a`, jittered.
+struct JitteredLattice {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    /// Sites per lattice row.
+    cols: usize,
+    /// Lattice spacing.
+    a: f64,
+    width: f64,
+    height: f64,
+}
+
+impl JitteredLattice {
+    /// `n` sites at spacing 2 R_max with a +-5 % jitter: overlaps stay rare and small.
+    fn new(n: usize, rng: &mut ChaCha8Rng) -> Self {
+        let a = 2.0 * BENCH_RADII.1;
+        let row = a * 3f64.sqrt() / 2.0;
+        let width = (n as f64 * a * row / 2.0).sqrt();
+        let cols = ((width / a).round() as usize).max(2);
+        let rows = n.div_ceil(cols);
+        let width = cols as f64 * a;
+        let height = rows as f64 * row + a;
+        let mut x = Vec::with_capacity(n);
+        let mut y = Vec::with_capacity(n);
+        'fill: for r in 0..rows {
+            for c in 0..cols {
+                if x.len() == n {
+                    break 'fill;
+                }
+                let shift = if r % 2 == 1 { 0.5 * a } else { 0.0 };
+                x.push((c as f64 + 0.5) * a + shift + rng.random_range(-0.05..0.05) * a);
+                y.push((r as f64 + 0.5) * row + rng.random_range(-0.05..0.05) * a);
+            }
+        }
+        JitteredLattice {
+            x,
+            y,
+            cols,
+            a,
+            width,
+            height,
+        }
+    }
+
+    /// Radii drawn in order, each capped so it does not overlap an earlier kept neighbour
+    /// (lattice neighbours lie within cols + 3 indices); the rare site whose cap falls below
+    /// R_min is dropped (and removed from the sites), so the assembly starts force-free.
+    fn draw_radii(&mut self, rng: &mut ChaCha8Rng) -> Vec<f64> {
+        let (rmin, rmax) = BENCH_RADII;
+        let (x, y, cols) = (&mut self.x, &mut self.y, self.cols);
+        let mut radius: Vec<f64> = Vec::with_capacity(x.len());
+        let mut kept = 0usize;
+        for k in 0..x.len() {
+            let mut r = rng.random_range(rmin..rmax);
+            for j in kept.saturating_sub(cols + 3)..kept {
+                let d = (x[k] - x[j]).hypot(y[k] - y[j]);
+                r = r.min(d - radius[j]);
+            }
+            if r >= rmin {
+                x[kept] = x[k];
+                y[kept] = y[k];
+                radius.push(r);
+                kept += 1;
+            }
+        }
+        x.truncate(kept);
+        y.truncate(kept);
+        radius
+    }
+}
+
+/// Circular aggregates (non-overlapping, spacing 1.1) over about 40 % of the area.
+fn place_aggregates(width: f64, height: f64, rng: &mut ChaCha8Rng) -> Vec<Aggregate> {
+    let mut aggregates: Vec<Aggregate> = Vec::new();
+    let ra_max = (7.5e-3f64).min(width / 6.0);
+    let ra_min = (2.5e-3f64).min(ra_max);
+    let mut area = 0.0;
+    for _ in 0..20_000 {
+        if area > 0.4 * width * height {
+            break;
+        }
+        let ra = rng.random_range(ra_min..=ra_max);
+        let cx = rng.random_range(ra..(width - ra).max(ra + 1e-9));
+        let cy = rng.random_range(ra..(height - ra).max(ra + 1e-9));
+        let free = aggregates
+            .iter()
+            .all(|g| (g.centre[0] - cx).hypot(g.centre[1] - cy) > 1.1 * (g.radius + ra));
+        if free {
+            aggregates.push(Aggregate {
+                id: aggregates.len() as u32,
+                size_class: 0,
+                centre: [cx, cy],
+                radius: ra,
+                vertices: Vec::new(),
+            });
+            area += std::f64::consts::PI * ra * ra;
+        }
+    }
+    aggregates
+}
+
+/// Per particle the id of the (last) aggregate whose disk holds its centre, -1 for mortar.
+fn aggregate_ids(x: &[f64], y: &[f64], aggregates: &[Aggregate]) -> Vec<i32> {
+    let mut aggregate_id = vec![-1i32; x.len()];
+    for k in 0..x.len() {
+        for g in aggregates {
+            let (dx, dy) = (x[k] - g.centre[0], y[k] - g.centre[1]);
+            if dx * dx + dy * dy < g.radius * g.radius {
+                aggregate_id[k] = g.id as i32;
+            }
+        }
+    }
+    aggregate_id
+}
+
+/// The bonded pairs, sorted: those with the smallest gaps among lattice neighbours (index
+/// distance <= cols+1, centre distance < 1.3 a), [`BONDS_PER_PARTICLE`] per particle.
+fn smallest_gap_pairs(lat: &JitteredLattice, radius: &[f64]) -> Vec<(u32, u32)> {
+    let (x, y, n) = (&lat.x, &lat.y, radius.len());
+    let mut cand: Vec<(f64, u32, u32)> = Vec::new();
+    for i in 0..n {
+        for j in i + 1..(i + lat.cols + 2).min(n) {
+            let d = (x[j] - x[i]).hypot(y[j] - y[i]);
+            let gap = d - radius[i] - radius[j];
+            if d < 1.3 * lat.a {
+                cand.push((gap, i as u32, j as u32));
+            }
+        }
+    }
+    cand.sort_by(|p, q| p.0.total_cmp(&q.0).then((p.1, p.2).cmp(&(q.1, q.2))));
+    cand.truncate((BONDS_PER_PARTICLE * n as f64) as usize);
+    let mut pairs: Vec<(u32, u32)> = cand.iter().map(|c| (c.1, c.2)).collect();
+    pairs.sort_unstable();
+    pairs
+}
+
+/// ITZ particle layers: BFS from aggregate particles (layer 0) through mortar along bonds,
+/// up to layer 3; mortar farther away is layer 4.
+fn itz_layers(n: usize, pairs: &[(u32, u32)], aggregate_id: &[i32]) -> Vec<u8> {
+    let mut nbr: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for &(i, j) in pairs {
+        nbr[i as usize].push(j);
+        nbr[j as usize].push(i);
+    }
+    let mut layer = vec![4u8; n];
+    let mut queue = VecDeque::new();
+    for k in 0..n {
+        if aggregate_id[k] >= 0 {
+            layer[k] = 0;
+            queue.push_back(k);
+        }
+    }
+    while let Some(k) = queue.pop_front() {
+        if layer[k] >= 3 {
+            continue;
+        }
+        for &q in &nbr[k] {
+            let q = q as usize;
+            if aggregate_id[q] < 0 && layer[q] > layer[k] + 1 {
+                layer[q] = layer[k] + 1;
+                queue.push_back(q);
+            }
+        }
+    }
+    layer
 }
 
 /// One configuration of the contact loop that a bench run times; every configuration gives
