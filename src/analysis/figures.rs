@@ -12,6 +12,7 @@ use super::{Report, RunData, STAGE_NAMES};
 use crate::error::{Error, Result};
 use crate::proto::{self, CrackMode};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -263,6 +264,10 @@ fn draw_legend(
     Ok(())
 }
 
+/// The crack map's chart: specimen coordinates in mm.
+type MapChart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
 fn crack_map(
     path: &Path,
     r: &Report,
@@ -295,6 +300,21 @@ fn crack_map(
         .y_desc("y (mm)")
         .label_style((FONT, 14))
         .draw()?;
+    draw_aggregate_outlines(&mut chart, data)?;
+    let mm_per_px = h / plot_h as f64;
+    draw_crack_segments(&mut chart, cracks, mm_per_px, state.is_some())?;
+    if let Some(st) = state {
+        draw_site_arrows(&mut chart, st, h)?;
+        draw_site_legend(&right, st)?;
+    } else {
+        draw_legend(&right, &CRACK_LEGEND, 10, 60)?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// The aggregates as grey polygons with a darker outline.
+fn draw_aggregate_outlines(chart: &mut MapChart, data: &RunData) -> DynResult {
     let grey = RGBColor(225, 225, 225);
     for a in &data.specimen.aggregates {
         let n = a.vx.len().min(a.vy.len());
@@ -310,9 +330,17 @@ fn crack_map(
             RGBColor(150, 150, 150),
         )))?;
     }
-    // Crack segments: true length, at least ~3 px so single cracks stay visible.
-    let mm_per_px = h / plot_h as f64;
-    let dim = state.is_some();
+    Ok(())
+}
+
+/// Crack segments: true length, at least ~3 px so single cracks stay visible; coloured by
+/// phase and mode, or all grey when `dim` (under the pattern arrows).
+fn draw_crack_segments(
+    chart: &mut MapChart,
+    cracks: &[&proto::Crack],
+    mm_per_px: f64,
+    dim: bool,
+) -> DynResult {
     chart.draw_series(
         cracks
             .iter()
@@ -333,84 +361,105 @@ fn crack_map(
                 )
             }),
     )?;
-    if let Some(st) = state {
-        // Arrow scale: the longest mean vector becomes 6 % of the height.
-        let umax = st
-            .representative
-            .iter()
-            .flat_map(|r| [r.measurement.mean_a, r.measurement.mean_b])
-            .map(|u| u[0].hypot(u[1]))
-            .fold(0.0f64, f64::max);
-        let scale = if umax > 0.0 {
-            0.06 * h / (umax * 1e3)
-        } else {
-            0.0
-        };
-        for rep in &st.representative {
-            let m = &rep.measurement;
-            let col = m.pattern.map_or(BLACK, pattern_colour);
-            for (c, u) in [(m.centroid_a, m.mean_a), (m.centroid_b, m.mean_b)] {
-                let (x0, y0) = (c[0] * 1e3, c[1] * 1e3);
-                let (x1, y1) = (x0 + u[0] * 1e3 * scale, y0 + u[1] * 1e3 * scale);
-                chart.draw_series(std::iter::once(PathElement::new(
-                    vec![(x0, y0), (x1, y1)],
-                    col.stroke_width(3),
-                )))?;
-                // Arrow head.
-                let (ax, ay) = (x1 - x0, y1 - y0);
-                let l = ax.hypot(ay);
-                if l > 0.0 {
-                    let hl = (0.3 * l).min(0.015 * h);
-                    let (ux, uy) = (ax / l, ay / l);
-                    for s in [-1.0, 1.0] {
-                        let (hx, hy) = (
-                            x1 - hl * (ux * 0.866 - s * uy * 0.5),
-                            y1 - hl * (uy * 0.866 + s * ux * 0.5),
-                        );
-                        chart.draw_series(std::iter::once(PathElement::new(
-                            vec![(x1, y1), (hx, hy)],
-                            col.stroke_width(3),
-                        )))?;
-                    }
-                }
-            }
-            chart.draw_series(std::iter::once(
-                EmptyElement::at((m.centre[0] * 1e3, m.centre[1] * 1e3))
-                    + Circle::new((0, 0), 5, col.filled())
-                    + Text::new(
-                        rep.number.to_string(),
-                        (7, -18),
-                        (FONT, 18).into_font().color(&col),
-                    ),
-            ))?;
-        }
-        let items: Vec<(&str, RGBColor)> = Pattern::ALL
-            .iter()
-            .map(|p| (p.name(), pattern_colour(*p)))
-            .collect();
-        draw_legend(&right, &items, 10, 60)?;
-        let mut y = 60 + 22 * 5;
-        right.draw(&Text::new(
-            "sites (cluster/local cracks, theta):",
-            (10, y),
-            (FONT, 15).into_font(),
-        ))?;
-        for rep in &st.representative {
-            y += 20;
-            let m = &rep.measurement;
-            let txt = format!(
-                "{}: {}/{} {:.0} deg",
-                rep.number,
-                rep.cluster_size,
-                rep.local_cracks,
-                m.theta_deg.unwrap_or(f64::NAN)
-            );
-            right.draw(&Text::new(txt, (10, y), (FONT, 15).into_font()))?;
-        }
+    Ok(())
+}
+
+/// At each representative site the two sides' mean displacement arrows and a numbered dot,
+/// coloured by pattern; the longest mean vector becomes 6 % of the height `h` (mm).
+fn draw_site_arrows(chart: &mut MapChart, st: &super::StateReport, h: f64) -> DynResult {
+    let umax = st
+        .representative
+        .iter()
+        .flat_map(|r| [r.measurement.mean_a, r.measurement.mean_b])
+        .map(|u| u[0].hypot(u[1]))
+        .fold(0.0f64, f64::max);
+    let scale = if umax > 0.0 {
+        0.06 * h / (umax * 1e3)
     } else {
-        draw_legend(&right, &CRACK_LEGEND, 10, 60)?;
+        0.0
+    };
+    for rep in &st.representative {
+        let m = &rep.measurement;
+        let col = m.pattern.map_or(BLACK, pattern_colour);
+        for (c, u) in [(m.centroid_a, m.mean_a), (m.centroid_b, m.mean_b)] {
+            let (x0, y0) = (c[0] * 1e3, c[1] * 1e3);
+            let (x1, y1) = (x0 + u[0] * 1e3 * scale, y0 + u[1] * 1e3 * scale);
+            draw_arrow(chart, (x0, y0), (x1, y1), col, h)?;
+        }
+        chart.draw_series(std::iter::once(
+            EmptyElement::at((m.centre[0] * 1e3, m.centre[1] * 1e3))
+                + Circle::new((0, 0), 5, col.filled())
+                + Text::new(
+                    rep.number.to_string(),
+                    (7, -18),
+                    (FONT, 18).into_font().color(&col),
+                ),
+        ))?;
     }
-    root.present()?;
+    Ok(())
+}
+
+/// An arrow from `(x0, y0)` to `(x1, y1)`: the shaft and, if it has a length, a head of 30 %
+/// of it, at most 1.5 % of the height `h`.
+fn draw_arrow(
+    chart: &mut MapChart,
+    (x0, y0): (f64, f64),
+    (x1, y1): (f64, f64),
+    col: RGBColor,
+    h: f64,
+) -> DynResult {
+    chart.draw_series(std::iter::once(PathElement::new(
+        vec![(x0, y0), (x1, y1)],
+        col.stroke_width(3),
+    )))?;
+    let (ax, ay) = (x1 - x0, y1 - y0);
+    let l = ax.hypot(ay);
+    if l > 0.0 {
+        let hl = (0.3 * l).min(0.015 * h);
+        let (ux, uy) = (ax / l, ay / l);
+        for s in [-1.0, 1.0] {
+            let (hx, hy) = (
+                x1 - hl * (ux * 0.866 - s * uy * 0.5),
+                y1 - hl * (uy * 0.866 + s * ux * 0.5),
+            );
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(x1, y1), (hx, hy)],
+                col.stroke_width(3),
+            )))?;
+        }
+    }
+    Ok(())
+}
+
+/// The pattern colours and, per representative site, its cluster size, local crack count
+/// and angle.
+fn draw_site_legend(
+    right: &DrawingArea<BitMapBackend, Shift>,
+    st: &super::StateReport,
+) -> DynResult {
+    let items: Vec<(&str, RGBColor)> = Pattern::ALL
+        .iter()
+        .map(|p| (p.name(), pattern_colour(*p)))
+        .collect();
+    draw_legend(right, &items, 10, 60)?;
+    let mut y = 60 + 22 * 5;
+    right.draw(&Text::new(
+        "sites (cluster/local cracks, theta):",
+        (10, y),
+        (FONT, 15).into_font(),
+    ))?;
+    for rep in &st.representative {
+        y += 20;
+        let m = &rep.measurement;
+        let txt = format!(
+            "{}: {}/{} {:.0} deg",
+            rep.number,
+            rep.cluster_size,
+            rep.local_cracks,
+            m.theta_deg.unwrap_or(f64::NAN)
+        );
+        right.draw(&Text::new(txt, (10, y), (FONT, 15).into_font()))?;
+    }
     Ok(())
 }
 
