@@ -313,121 +313,160 @@ impl AnalysisConfig {
 
     /// Range and ordering checks; each failure names the key.
     pub fn validate(&self, source: &str) -> Result<()> {
-        let fail = |key: &str, got: String, allowed: &str| Error::Config {
-            file: source.to_string(),
+        let c = Checks { source };
+        self.modulus.validate(&c)?;
+        self.stages.validate(&c)?;
+        self.states.validate(&c)?;
+        self.zones.validate(&c)?;
+        self.clustering.validate(&c)?;
+        self.patterns.validate(&c)
+    }
+}
+
+/// The checks [`AnalysisConfig::validate`] runs per table; `source` names the file.
+struct Checks<'a> {
+    source: &'a str,
+}
+
+impl Checks<'_> {
+    /// The error for `analysis.{key}`.
+    fn fail(&self, key: &str, got: String, allowed: &str) -> Error {
+        Error::Config {
+            file: self.source.to_string(),
             key: format!("analysis.{key}"),
             got,
             allowed: allowed.to_string(),
-        };
-        let frac = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 && v < 1.0 {
-                Ok(())
-            } else {
-                Err(fail(key, v.to_string(), "must be in (0, 1)"))
-            }
-        };
-        let pos = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(fail(key, v.to_string(), "must be finite and > 0"))
-            }
-        };
-        let m = &self.modulus;
-        frac("modulus.lower_fraction", m.lower_fraction)?;
-        frac("modulus.upper_fraction", m.upper_fraction)?;
-        if m.lower_fraction >= m.upper_fraction {
-            return Err(fail(
+        }
+    }
+
+    /// `v` lies in (0, 1).
+    fn frac(&self, key: &str, v: f64) -> Result<()> {
+        if v.is_finite() && v > 0.0 && v < 1.0 {
+            Ok(())
+        } else {
+            Err(self.fail(key, v.to_string(), "must be in (0, 1)"))
+        }
+    }
+
+    /// `v` is finite and > 0.
+    fn pos(&self, key: &str, v: f64) -> Result<()> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.fail(key, v.to_string(), "must be finite and > 0"))
+        }
+    }
+}
+
+impl ModulusConfig {
+    fn validate(&self, c: &Checks) -> Result<()> {
+        c.frac("modulus.lower_fraction", self.lower_fraction)?;
+        c.frac("modulus.upper_fraction", self.upper_fraction)?;
+        if self.lower_fraction >= self.upper_fraction {
+            return Err(c.fail(
                 "modulus.upper_fraction",
-                m.upper_fraction.to_string(),
+                self.upper_fraction.to_string(),
                 "must exceed modulus.lower_fraction",
             ));
         }
-        let s = &self.stages;
-        frac("stages.stage1_end", s.stage1_end)?;
-        frac("stages.stage2_end", s.stage2_end)?;
-        frac("stages.post_peak_end", s.post_peak_end)?;
-        frac("stages.peak_confirm_drop", s.peak_confirm_drop)?;
-        if s.stage1_end >= s.stage2_end {
-            return Err(fail(
+        Ok(())
+    }
+}
+
+impl StageConfig {
+    fn validate(&self, c: &Checks) -> Result<()> {
+        c.frac("stages.stage1_end", self.stage1_end)?;
+        c.frac("stages.stage2_end", self.stage2_end)?;
+        c.frac("stages.post_peak_end", self.post_peak_end)?;
+        c.frac("stages.peak_confirm_drop", self.peak_confirm_drop)?;
+        if self.stage1_end >= self.stage2_end {
+            return Err(c.fail(
                 "stages.stage2_end",
-                s.stage2_end.to_string(),
+                self.stage2_end.to_string(),
                 "must exceed stages.stage1_end",
             ));
         }
-        let st = &self.states;
-        frac("states.pre_peak", st.pre_peak)?;
-        for (k, v) in st.post_peak.iter().enumerate() {
-            frac(&format!("states.post_peak[{k}]"), *v)?;
+        Ok(())
+    }
+}
+
+impl StateConfig {
+    fn validate(&self, c: &Checks) -> Result<()> {
+        c.frac("states.pre_peak", self.pre_peak)?;
+        for (k, v) in self.post_peak.iter().enumerate() {
+            c.frac(&format!("states.post_peak[{k}]"), *v)?;
         }
-        if !(st.post_peak[0] > st.post_peak[1] && st.post_peak[1] > st.post_peak[2]) {
-            return Err(fail(
+        let pp = self.post_peak;
+        if !(pp[0] > pp[1] && pp[1] > pp[2]) {
+            return Err(c.fail(
                 "states.post_peak",
-                format!("{:?}", st.post_peak),
+                format!("{pp:?}"),
                 "must be strictly decreasing",
             ));
         }
-        let z = &self.zones;
-        if !(z.platen_band_fraction.is_finite()
-            && z.platen_band_fraction > 0.0
-            && z.platen_band_fraction < 0.5)
-        {
-            return Err(fail(
+        Ok(())
+    }
+}
+
+impl ZoneConfig {
+    fn validate(&self, c: &Checks) -> Result<()> {
+        let b = self.platen_band_fraction;
+        if !(b.is_finite() && b > 0.0 && b < 0.5) {
+            return Err(c.fail(
                 "zones.platen_band_fraction",
-                z.platen_band_fraction.to_string(),
+                b.to_string(),
                 "must be in (0, 0.5)",
             ));
         }
-        frac("zones.centre_fraction", z.centre_fraction)?;
-        pos(
-            "clustering.distance_diameters",
-            self.clustering.distance_diameters,
-        )?;
-        let a = self.clustering.angle_deg;
+        c.frac("zones.centre_fraction", self.centre_fraction)
+    }
+}
+
+impl ClusterConfig {
+    fn validate(&self, c: &Checks) -> Result<()> {
+        c.pos("clustering.distance_diameters", self.distance_diameters)?;
+        let a = self.angle_deg;
         if !(a.is_finite() && a > 0.0 && a <= 90.0) {
-            return Err(fail(
-                "clustering.angle_deg",
-                a.to_string(),
-                "must be in (0, 90]",
-            ));
+            return Err(c.fail("clustering.angle_deg", a.to_string(), "must be in (0, 90]"));
         }
-        let p = &self.patterns;
-        pos("patterns.radius_diameters", p.radius_diameters)?;
-        pos(
+        Ok(())
+    }
+}
+
+impl PatternConfig {
+    fn validate(&self, c: &Checks) -> Result<()> {
+        c.pos("patterns.radius_diameters", self.radius_diameters)?;
+        c.pos(
             "patterns.segment_length_diameters",
-            p.segment_length_diameters,
+            self.segment_length_diameters,
         )?;
-        pos("patterns.min_jump_diameters", p.min_jump_diameters)?;
-        let t = p.angle_thresholds_deg;
+        c.pos("patterns.min_jump_diameters", self.min_jump_diameters)?;
+        let t = self.angle_thresholds_deg;
         if !(t.iter().all(|v| v.is_finite())
             && 0.0 < t[0]
             && t[0] < t[1]
             && t[1] < t[2]
             && t[2] < 180.0)
         {
-            return Err(fail(
+            return Err(c.fail(
                 "patterns.angle_thresholds_deg",
                 format!("{t:?}"),
                 "must be strictly increasing inside (0, 180)",
             ));
         }
-        let sp = p.opening_sliding_split_deg;
+        let sp = self.opening_sliding_split_deg;
         if !(sp.is_finite() && sp > 0.0 && sp < 180.0) {
-            return Err(fail(
+            return Err(c.fail(
                 "patterns.opening_sliding_split_deg",
                 sp.to_string(),
                 "must be in (0, 180)",
             ));
         }
-        if p.min_side_particles == 0 {
-            return Err(fail(
-                "patterns.min_side_particles",
-                "0".into(),
-                "must be >= 1",
-            ));
+        if self.min_side_particles == 0 {
+            return Err(c.fail("patterns.min_side_particles", "0".into(), "must be >= 1"));
         }
-        if let DisplacementWindow::LastFrames(0) = p.window {
-            return Err(fail(
+        if let DisplacementWindow::LastFrames(0) = self.window {
+            return Err(c.fail(
                 "patterns.window",
                 "{ last_frames = 0 }".into(),
                 "last_frames must be >= 1",
