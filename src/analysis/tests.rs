@@ -502,173 +502,238 @@ fn write_outputs_writes_report_and_figures() {
 #[test]
 #[ignore]
 fn full_scale_synthetic_run_is_fast() {
-    use rand::{Rng, SeedableRng};
     let t0 = std::time::Instant::now();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-    let (w, h, a) = (0.150, 0.300, 0.42e-3);
-    let (nx, ny) = ((w / a) as usize, (h / a) as usize);
-    let mut sp = Specimen {
-        width: w,
-        height: h,
-        thickness: 1.0,
-        ..Default::default()
-    };
-    for j in 0..ny {
-        for i in 0..nx {
-            sp.x.push((i as f64 + 0.5 + 0.1 * rng.random::<f64>()) * a);
-            sp.y.push((j as f64 + 0.5 + 0.1 * rng.random::<f64>()) * a);
-            sp.radius.push(0.2e-3 + 0.05e-3 * rng.random::<f64>());
-        }
-    }
-    let mut aggs = Vec::new();
-    for _ in 0..120 {
-        let (cx, cy, r) = (
-            0.015 + 0.12 * rng.random::<f64>(),
-            0.015 + 0.27 * rng.random::<f64>(),
-            0.004 + 0.008 * rng.random::<f64>(),
-        );
-        let k = 6 + (rng.random::<u32>() % 4) as usize;
-        let mut p = proto::Polygon {
-            centre_x: cx,
-            centre_y: cy,
-            radius: r,
-            ..Default::default()
-        };
-        for v in 0..k {
-            let th = v as f64 / k as f64 * std::f64::consts::TAU;
-            p.vx.push(cx + r * th.cos());
-            p.vy.push(cy + r * th.sin());
-        }
-        aggs.push((cx, cy, r));
-        sp.aggregates.push(p);
-    }
-    let stress: Vec<StressSample> = (0..1000)
-        .map(|k| {
-            let e = k as f64 * 5e-6;
-            let s = if e <= 0.0025 {
-                40.0 * (1.0 - (1.0 - e / 0.0025).powi(2))
-            } else {
-                40.0 * (-(e - 0.0025) / 0.0012).exp().max(0.1)
-            };
-            StressSample {
-                step: k * 1000,
-                axial_strain: e,
-                axial_stress_mpa: s,
-                lateral_strain: 0.18 * e,
-                ..Default::default()
-            }
-        })
-        .collect();
-    let nearest = |x: f64, y: f64| -> u32 {
-        let i = ((x / a) as usize).min(nx - 1);
-        let j = ((y / a) as usize).min(ny - 1);
-        (j * nx + i) as u32
-    };
-    let mut cr = Vec::with_capacity(100_000);
-    for k in 0..100_000u64 {
-        // 3000 cracks before the peak (step 500k), the rest spread over the softening branch.
-        let step = if k < 3000 {
-            k * 166
-        } else {
-            500_000 + (k - 3000) * 499_000 / 97_000
-        };
-        let (x, y, na, class) = if k < 3000 || rng.random::<f64>() < 0.3 {
-            let (cx, cy, r) = aggs[(rng.random::<u32>() % aggs.len() as u32) as usize];
-            let th = rng.random::<f64>() * std::f64::consts::TAU;
-            (
-                cx + r * th.cos(),
-                cy + r * th.sin(),
-                th,
-                1 + rng.random::<u32>() % 5,
-            )
-        } else {
-            // Two diagonal bands, top-left to bottom-right and top-right to bottom-left.
-            let s = rng.random::<f64>();
-            let off = 0.004 * (rng.random::<f64>() - 0.5);
-            // Crack lines follow their band (normal perpendicular to it), +-8.6 deg.
-            let jitter = 0.3 * (rng.random::<f64>() - 0.5);
-            let (x, y, na) = if rng.random::<f64>() < 0.6 {
-                (s * w + off, h - s * h, 1.0f64.atan2(2.0) + jitter)
-            } else {
-                (s * w + off, s * h, (-1.0f64).atan2(2.0) + jitter)
-            };
-            (x, y, na, 6)
-        };
-        let mode = if rng.random::<f64>() < 0.8 {
-            CrackMode::Tensile
-        } else {
-            CrackMode::Shear
-        };
-        let p = nearest(x, y);
-        cr.push(Crack {
-            step,
-            axial_strain: step as f64 * 5e-9,
-            x,
-            y,
-            normal_angle: na,
-            width: 0.45e-3,
-            mode: mode as i32,
-            contact_class: class,
-            particle_i: p,
-            particle_j: p + 1,
-            ..Default::default()
-        });
-    }
-    let n_frames = 40u64;
-    let frames_v: Vec<ParticleFrame> = (0..n_frames)
-        .map(|k| {
-            let step = k * 25_000;
-            let ea = step as f64 * 5e-9;
-            let post = (ea - 0.0025).max(0.0);
-            let mut f = ParticleFrame {
-                step,
-                axial_strain: ea,
-                ..Default::default()
-            };
-            for i in 0..sp.x.len() {
-                let (x, y) = (sp.x[i], sp.y[i]);
-                // Signed side of the band y = h - x h / w.
-                let side = (y - (h - x * h / w)).signum();
-                let slide = 0.5 * side * post * h;
-                f.ux.push((0.18 * ea * (x - w / 2.0) + slide * 0.447) as f32);
-                f.uy.push((-ea * y - slide * 0.894) as f32);
-            }
-            f
-        })
-        .collect();
-    let mut frames = MemoryFrames(frames_v);
+    let run = FullScaleRun::build();
     let t_build = t0.elapsed();
-    let data = RunData {
-        specimen: &sp,
-        stress: &stress,
-        cracks: &cr,
-        run: None,
-        truncated: None,
-    };
-    let t1 = std::time::Instant::now();
-    let r = analyze(&data, &mut frames, &AnalysisConfig::default()).unwrap();
-    let t_an = t1.elapsed();
-    let dir = std::env::temp_dir().join("itzdem-analysis-full-scale");
-    let t2 = std::time::Instant::now();
-    write_outputs(&r, &data, &dir).unwrap();
-    let t_out = t2.elapsed();
-    eprintln!(
-        "particles {}, cracks {}, samples {}, frames {}: build {:.2?}, analyze {:.2?}, outputs {:.2?} ({})",
-        sp.x.len(),
-        cr.len(),
-        stress.len(),
-        n_frames,
-        t_build,
-        t_an,
-        t_out,
-        dir.display()
-    );
-    for st in &r.states {
-        eprintln!(
-            "{} clusters {} patterns {:?}",
-            st.label, st.segments, st.patterns
-        );
+    run.check_fast(t_build);
+}
+
+/// Box width, height and lattice spacing of the full-scale synthetic run (m).
+const FULL_W: f64 = 0.150;
+const FULL_H: f64 = 0.300;
+const FULL_A: f64 = 0.42e-3;
+
+/// The synthetic run of [`full_scale_synthetic_run_is_fast`].
+struct FullScaleRun {
+    specimen: Specimen,
+    stress: Vec<StressSample>,
+    cracks: Vec<Crack>,
+    frames: Vec<ParticleFrame>,
+}
+
+impl FullScaleRun {
+    /// Lattice columns and rows.
+    fn grid() -> (usize, usize) {
+        ((FULL_W / FULL_A) as usize, (FULL_H / FULL_A) as usize)
     }
-    assert!(r.states.iter().all(|s| s.reached));
-    assert!(t_an.as_secs_f64() < 30.0);
+
+    fn build() -> Self {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (specimen, aggs) = Self::specimen(&mut rng);
+        let stress = Self::stress();
+        let cracks = Self::cracks(&mut rng, &aggs);
+        let frames = Self::frames(&specimen);
+        FullScaleRun {
+            specimen,
+            stress,
+            cracks,
+            frames,
+        }
+    }
+
+    /// A jittered square lattice and 120 polygonal aggregates, also given as (centre x,
+    /// centre y, radius).
+    fn specimen(rng: &mut rand_chacha::ChaCha8Rng) -> (Specimen, Vec<(f64, f64, f64)>) {
+        use rand::Rng;
+        let (w, h, a) = (FULL_W, FULL_H, FULL_A);
+        let (nx, ny) = Self::grid();
+        let mut sp = Specimen {
+            width: w,
+            height: h,
+            thickness: 1.0,
+            ..Default::default()
+        };
+        for j in 0..ny {
+            for i in 0..nx {
+                sp.x.push((i as f64 + 0.5 + 0.1 * rng.random::<f64>()) * a);
+                sp.y.push((j as f64 + 0.5 + 0.1 * rng.random::<f64>()) * a);
+                sp.radius.push(0.2e-3 + 0.05e-3 * rng.random::<f64>());
+            }
+        }
+        let mut aggs = Vec::new();
+        for _ in 0..120 {
+            let (cx, cy, r) = (
+                0.015 + 0.12 * rng.random::<f64>(),
+                0.015 + 0.27 * rng.random::<f64>(),
+                0.004 + 0.008 * rng.random::<f64>(),
+            );
+            let k = 6 + (rng.random::<u32>() % 4) as usize;
+            let mut p = proto::Polygon {
+                centre_x: cx,
+                centre_y: cy,
+                radius: r,
+                ..Default::default()
+            };
+            for v in 0..k {
+                let th = v as f64 / k as f64 * std::f64::consts::TAU;
+                p.vx.push(cx + r * th.cos());
+                p.vy.push(cy + r * th.sin());
+            }
+            aggs.push((cx, cy, r));
+            sp.aggregates.push(p);
+        }
+        (sp, aggs)
+    }
+
+    /// 1000 samples: a parabola to 40 MPa at strain 0.0025, then exponential softening.
+    fn stress() -> Vec<StressSample> {
+        (0..1000)
+            .map(|k| {
+                let e = k as f64 * 5e-6;
+                let s = if e <= 0.0025 {
+                    40.0 * (1.0 - (1.0 - e / 0.0025).powi(2))
+                } else {
+                    40.0 * (-(e - 0.0025) / 0.0012).exp().max(0.1)
+                };
+                StressSample {
+                    step: k * 1000,
+                    axial_strain: e,
+                    axial_stress_mpa: s,
+                    lateral_strain: 0.18 * e,
+                    ..Default::default()
+                }
+            })
+            .collect()
+    }
+
+    /// 10^5 cracks: on aggregate rims before the peak (and 30 % after it), otherwise on two
+    /// crossing diagonal bands.
+    fn cracks(rng: &mut rand_chacha::ChaCha8Rng, aggs: &[(f64, f64, f64)]) -> Vec<Crack> {
+        use rand::Rng;
+        let (w, h, a) = (FULL_W, FULL_H, FULL_A);
+        let (nx, ny) = Self::grid();
+        let nearest = |x: f64, y: f64| -> u32 {
+            let i = ((x / a) as usize).min(nx - 1);
+            let j = ((y / a) as usize).min(ny - 1);
+            (j * nx + i) as u32
+        };
+        let mut cr = Vec::with_capacity(100_000);
+        for k in 0..100_000u64 {
+            // 3000 cracks before the peak (step 500k), the rest spread over the softening branch.
+            let step = if k < 3000 {
+                k * 166
+            } else {
+                500_000 + (k - 3000) * 499_000 / 97_000
+            };
+            let (x, y, na, class) = if k < 3000 || rng.random::<f64>() < 0.3 {
+                let (cx, cy, r) = aggs[(rng.random::<u32>() % aggs.len() as u32) as usize];
+                let th = rng.random::<f64>() * std::f64::consts::TAU;
+                (
+                    cx + r * th.cos(),
+                    cy + r * th.sin(),
+                    th,
+                    1 + rng.random::<u32>() % 5,
+                )
+            } else {
+                // Two diagonal bands, top-left to bottom-right and top-right to bottom-left.
+                let s = rng.random::<f64>();
+                let off = 0.004 * (rng.random::<f64>() - 0.5);
+                // Crack lines follow their band (normal perpendicular to it), +-8.6 deg.
+                let jitter = 0.3 * (rng.random::<f64>() - 0.5);
+                let (x, y, na) = if rng.random::<f64>() < 0.6 {
+                    (s * w + off, h - s * h, 1.0f64.atan2(2.0) + jitter)
+                } else {
+                    (s * w + off, s * h, (-1.0f64).atan2(2.0) + jitter)
+                };
+                (x, y, na, 6)
+            };
+            let mode = if rng.random::<f64>() < 0.8 {
+                CrackMode::Tensile
+            } else {
+                CrackMode::Shear
+            };
+            let p = nearest(x, y);
+            cr.push(Crack {
+                step,
+                axial_strain: step as f64 * 5e-9,
+                x,
+                y,
+                normal_angle: na,
+                width: 0.45e-3,
+                mode: mode as i32,
+                contact_class: class,
+                particle_i: p,
+                particle_j: p + 1,
+                ..Default::default()
+            });
+        }
+        cr
+    }
+
+    /// 40 frames of compression plus sliding across the first band after the peak.
+    fn frames(sp: &Specimen) -> Vec<ParticleFrame> {
+        let (w, h) = (FULL_W, FULL_H);
+        (0..40u64)
+            .map(|k| {
+                let step = k * 25_000;
+                let ea = step as f64 * 5e-9;
+                let post = (ea - 0.0025).max(0.0);
+                let mut f = ParticleFrame {
+                    step,
+                    axial_strain: ea,
+                    ..Default::default()
+                };
+                for i in 0..sp.x.len() {
+                    let (x, y) = (sp.x[i], sp.y[i]);
+                    // Signed side of the band y = h - x h / w.
+                    let side = (y - (h - x * h / w)).signum();
+                    let slide = 0.5 * side * post * h;
+                    f.ux.push((0.18 * ea * (x - w / 2.0) + slide * 0.447) as f32);
+                    f.uy.push((-ea * y - slide * 0.894) as f32);
+                }
+                f
+            })
+            .collect()
+    }
+
+    /// Analyze and write the outputs, print the times and the states, and check that every
+    /// state is reached and the analysis takes under 30 s.
+    fn check_fast(self, t_build: std::time::Duration) {
+        let n_frames = self.frames.len();
+        let mut frames = MemoryFrames(self.frames);
+        let data = RunData {
+            specimen: &self.specimen,
+            stress: &self.stress,
+            cracks: &self.cracks,
+            run: None,
+            truncated: None,
+        };
+        let t1 = std::time::Instant::now();
+        let r = analyze(&data, &mut frames, &AnalysisConfig::default()).unwrap();
+        let t_an = t1.elapsed();
+        let dir = std::env::temp_dir().join("itzdem-analysis-full-scale");
+        let t2 = std::time::Instant::now();
+        write_outputs(&r, &data, &dir).unwrap();
+        let t_out = t2.elapsed();
+        eprintln!(
+            "particles {}, cracks {}, samples {}, frames {}: build {:.2?}, analyze {:.2?}, outputs {:.2?} ({})",
+            self.specimen.x.len(),
+            self.cracks.len(),
+            self.stress.len(),
+            n_frames,
+            t_build,
+            t_an,
+            t_out,
+            dir.display()
+        );
+        for st in &r.states {
+            eprintln!(
+                "{} clusters {} patterns {:?}",
+                st.label, st.segments, st.patterns
+            );
+        }
+        assert!(r.states.iter().all(|s| s.reached));
+        assert!(t_an.as_secs_f64() < 30.0);
+    }
 }
