@@ -104,13 +104,7 @@ pub fn bench_specimen(n: usize, seed: u64) -> Specimen {
             radius,
             phase: aggregate_id
                 .iter()
-                .map(|&a| {
-                    if a >= 0 {
-                        Phase::Aggregate
-                    } else {
-                        Phase::Mortar
-                    }
-                })
+                .map(|&a| Phase::of_aggregate_id(a))
                 .collect(),
             itz_layer: layer,
             aggregate_id,

@@ -34,6 +34,17 @@ pub enum Phase {
     Aggregate = 1,
 }
 
+impl Phase {
+    /// The phase of a particle whose aggregate id is `id` (negative: in no aggregate).
+    pub fn of_aggregate_id(id: i32) -> Phase {
+        if id >= 0 {
+            Phase::Aggregate
+        } else {
+            Phase::Mortar
+        }
+    }
+}
+
 /// One aggregate polygon.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Aggregate {

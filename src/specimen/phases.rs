@@ -91,16 +91,7 @@ pub fn assign_phases(
             })
             .collect();
     }
-    let phase = agg_id
-        .iter()
-        .map(|&a| {
-            if a >= 0 {
-                Phase::Aggregate
-            } else {
-                Phase::Mortar
-            }
-        })
-        .collect();
+    let phase = agg_id.iter().map(|&a| Phase::of_aggregate_id(a)).collect();
     Ok((phase, agg_id))
 }
 
