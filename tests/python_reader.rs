@@ -84,7 +84,7 @@ fn python_decodes_every_channel() {
     assert_eq!(counts["/bonds"], w.bonds.len() as u64);
     assert_eq!(counts["/cracks"], w.cracks.len() as u64);
     assert_eq!(counts["/viz/particles"], w.viz_particle_frames as u64);
-    assert_eq!(counts["/viz/cracks"], w.viz_crack_batches as u64);
+    assert_eq!(counts["/viz/cracks"], w.viz_crack_messages as u64);
     assert_eq!(j["schemas"]["/viz/particles"][0], "foxglove.PointCloud");
     assert_eq!(j["schemas"]["/viz/cracks"][0], "foxglove.SceneUpdate");
 
@@ -134,17 +134,12 @@ fn python_decodes_every_channel() {
     assert!(close(&v["x0"], f64::from(w.specimen.x[0] as f32)));
     assert!(close(&v["y0"], f64::from(w.specimen.y[0] as f32)));
     assert_eq!(v["stamp_ns"], (w.particles[0].time * 1e9).round() as u64);
-    // Crack scene: every crack exactly once, one entity per batch, distinct ids.
+    // Crack scene: one entity with a fixed id per message, holding every crack so far.
     let c = &j["viz_cracks"];
-    assert_eq!(c["segments"], w.cracks.len() as u64);
-    assert_eq!(c["entities"], w.viz_crack_batches as u64);
-    let ids: std::collections::BTreeSet<&str> = c["ids"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|i| i.as_str().unwrap())
-        .collect();
-    assert_eq!(ids.len(), w.viz_crack_batches);
+    assert_eq!(c["entities"], w.viz_crack_messages as u64);
+    assert_eq!(c["ids"], serde_json::json!(["cracks"]));
+    let so_far: Vec<u64> = w.viz_cracks_so_far.iter().map(|&k| k as u64).collect();
+    assert_eq!(c["segments"], serde_json::json!(so_far));
 
     // A cut copy: the Python streaming fallback still decodes a prefix.
     let bytes = std::fs::read(&log).unwrap();

@@ -41,7 +41,7 @@ fn round_trip_every_channel() {
     assert_eq!(counts["/particles"], 10);
     assert_eq!(counts["/bonds"], 5);
     assert_eq!(counts["/viz/particles"], 10);
-    assert_eq!(counts["/viz/cracks"] as usize, w.viz_crack_batches);
+    assert_eq!(counts["/viz/cracks"] as usize, w.viz_crack_messages);
     assert_eq!(counts["/run"], 1);
 
     assert_eq!(r.specimen().unwrap(), w.specimen);
@@ -66,6 +66,44 @@ fn round_trip_every_channel() {
     for (fr, f) in bidx.iter().zip(&w.bonds) {
         assert_eq!(&r.bond_frame(fr).unwrap(), f);
     }
+}
+
+/// Every `/viz/cracks` message is one entity with every crack logged up to its frame, so a
+/// viewer that rebuilds the scene after a seek from the latest message shows them all.
+#[test]
+fn viz_cracks_carry_every_crack_so_far() {
+    let path = tmp("vizcracks.mcap");
+    let w = write_synthetic(&path, 200, 95, RecorderOptions::default());
+    let msgs = common::viz_crack_messages(&path);
+    assert_eq!(msgs.len(), w.viz_crack_messages);
+    assert_eq!(msgs.len(), w.particles.len());
+    for ((t, u), (&so_far, frame)) in msgs
+        .iter()
+        .zip(w.viz_cracks_so_far.iter().zip(&w.particles))
+    {
+        assert_eq!(*t, (frame.time * 1e9).round() as u64);
+        let logged = &w.cracks[..so_far];
+        let tensile = logged.iter().filter(|c| c.mode == 1).count();
+        assert_eq!(
+            common::viz_crack_segments(u),
+            (tensile, so_far - tensile),
+            "frame at step {}",
+            frame.step
+        );
+        assert!(logged.iter().all(|c| c.step <= frame.step));
+    }
+    // The first crack's segment is centred on it, along the contact plane.
+    let c = &w.cracks[0];
+    let last = &msgs.last().unwrap().1.entities[0];
+    let line = last
+        .lines
+        .iter()
+        .find(|l| (l.color.as_ref().unwrap().r > 0.5) == (c.mode == 1));
+    let p = &line.unwrap().points;
+    assert!(((p[0].x + p[1].x) / 2.0 - c.x).abs() < 1e-12);
+    assert!(((p[0].y + p[1].y) / 2.0 - c.y).abs() < 1e-12);
+    let len = (p[1].x - p[0].x).hypot(p[1].y - p[0].y);
+    assert!((len - c.width).abs() < 1e-12);
 }
 
 #[test]

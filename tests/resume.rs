@@ -63,6 +63,8 @@ struct Recorded {
     stress: Vec<Vec<u8>>,
     frames: Vec<Vec<u8>>,
     bond_frames: Vec<Vec<u8>>,
+    /// The last `/viz/cracks` message of the last segment: every crack the run drew.
+    viz_cracks_last: Vec<u8>,
     steps: u64,
     end: String,
     report: serde_json::Value,
@@ -99,10 +101,23 @@ fn recorded(chain: &LogChain, report_dir: &Path) -> Recorded {
             .collect(),
         frames,
         bond_frames,
+        viz_cracks_last: last_viz_cracks(chain.segments().last().unwrap().path()),
         steps: run.steps,
         end: run.end_reason,
         report,
     }
+}
+
+fn last_viz_cracks(log: &Path) -> Vec<u8> {
+    let bytes = std::fs::read(log).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "/viz/cracks")
+        .last()
+        .expect("a /viz/cracks message")
+        .data
+        .into_owned()
 }
 
 /// Wall-clock time is the one number a resumed run cannot share.
@@ -196,6 +211,10 @@ fn assert_same(a: &Recorded, b: &Recorded) {
     for (k, (x, y)) in a.bond_frames.iter().zip(&b.bond_frames).enumerate() {
         assert!(x == y, "bond frame {k} differs");
     }
+    assert!(
+        a.viz_cracks_last == b.viz_cracks_last,
+        "the last /viz/cracks differs"
+    );
     assert_eq!(a.report, b.report, "report.json (wall_seconds aside)");
 }
 
@@ -244,6 +263,44 @@ fn run_killed_with_sigkill_resumes_bitwise() {
         recorded(&chain, &again).report,
         "analyze DIR"
     );
+}
+
+/// A checkpoint written before the recorder saved the cracks drawn in `/viz/cracks` (as
+/// one with them cleared): the resume redraws them from the earlier segment's `/cracks`.
+#[test]
+fn checkpoint_without_drawn_cracks_resumes_with_them_redrawn() {
+    let dir = tempdir("redraw");
+    let p = write_pipeline(&dir);
+    let out = dir.join("run");
+    let ck = out.join(checkpoint::FILE_NAME);
+    let mut child = spawn_run(&p, &out);
+    wait_for_checkpoint(&mut child, &ck);
+    // Wait for a checkpoint taken after cracks were drawn (checkpoints are renamed into place).
+    let t = Instant::now();
+    loop {
+        let drawn = checkpoint::read(&ck).ok().and_then(|c| {
+            let rs = c.run?.recorder?;
+            Some(rs.viz_tensile_xy.len() + rs.viz_shear_xy.len())
+        });
+        if drawn.is_some_and(|d| d > 0) {
+            break;
+        }
+        assert!(child.try_wait().unwrap().is_none(), "the run ended first");
+        assert!(t.elapsed() < Duration::from_secs(120), "no cracks drawn");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    signal(&child, "-KILL");
+    child.wait().unwrap();
+    let mut old = checkpoint::read(&ck).unwrap();
+    let rs = old.run.as_mut().unwrap().recorder.as_mut().unwrap();
+    assert!(rs.viz_drawn);
+    rs.viz_drawn = false;
+    rs.viz_tensile_xy.clear();
+    rs.viz_shear_xy.clear();
+    checkpoint::write(&ck, &old).unwrap();
+    run_ok(itzdem().arg("run").arg("--resume").arg(&out).arg("--quiet"));
+    let chain = LogChain::open_dir(&out).unwrap();
+    assert_same(uninterrupted(), &recorded(&chain, &out));
 }
 
 #[test]

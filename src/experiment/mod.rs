@@ -53,6 +53,7 @@ pub fn resume_to_log(
 ) -> Result<(uniaxial::RunOutcome, u64)> {
     let mut rec = Recorder::create(&r.segment_path, rec_opts)?;
     rec.write_specimen(&specimen_message(&r.specimen, &r.pipeline))?;
+    redraw_shown_cracks(&mut rec, r)?;
     let outcome = uniaxial::resume(
         &r.specimen,
         &r.pipeline,
@@ -62,6 +63,29 @@ pub fn resume_to_log(
         r.segment,
     );
     close(rec, &r.pipeline, outcome)
+}
+
+/// A checkpoint written before the recorder saved the cracks drawn in `/viz/cracks` (its
+/// `viz_drawn` is false): draws the ones the earlier segments had shown, i.e. every crack up
+/// to the checkpoint but the pending batch, from their `/cracks`.
+fn redraw_shown_cracks(rec: &mut Recorder, r: &checkpoint::Resume) -> Result<()> {
+    let Some(saved) = &r.checkpoint.run else {
+        return Ok(());
+    };
+    if !rec.viz_enabled() || saved.recorder.as_ref().is_some_and(|s| s.viz_drawn) {
+        return Ok(());
+    }
+    let step = r.checkpoint.engine.as_ref().map_or(0, |e| e.step);
+    let earlier = &r.chain[..r.chain.len().saturating_sub(1)];
+    let shown = (saved.cracks_total as usize).saturating_sub(saved.crack_batch.len());
+    let cracks = crate::record::LogChain::open(earlier)?.cracks()?;
+    let drawn: Vec<_> = cracks
+        .into_iter()
+        .filter(|c| c.step <= step)
+        .take(shown)
+        .collect();
+    rec.draw_cracks(&drawn);
+    Ok(())
 }
 
 /// Writes `/run` when the run got to an end, and finishes the log in any case.

@@ -146,7 +146,7 @@ struct Loading {
     counters: Counters,
     /// Broken bonds per particle, for the viz damage field.
     damage: Vec<f32>,
-    /// Cracks since the last `/viz/cracks` batch.
+    /// Cracks since the last `/viz/cracks` message.
     crack_batch: Vec<proto::Crack>,
     peak: f64,
     rate_factor: f64,
@@ -699,17 +699,30 @@ fn record_particles(
     rec.write_particles(&sc.frame, s.time)?;
     outcome.particle_frames += 1;
     if viz {
-        sc.dmg.clear();
-        sc.dmg.extend(
-            st.damage
-                .iter()
-                .zip(&sc.bonds_per_particle)
-                .map(|(&b, &t)| if t == 0 { 0.0 } else { b / t as f32 }),
-        );
-        rec.write_viz_particles(engine.x(), engine.y(), &sc.phase_u8, &sc.dmg, s.time)?;
-        rec.write_viz_cracks(&st.crack_batch, s.time)?;
-        st.crack_batch.clear();
+        record_viz(engine, st, rec, sc, s)?;
     }
+    Ok(())
+}
+
+/// The viz frame of a particle frame: the point cloud with the damage field, and every crack
+/// so far.
+fn record_viz(
+    engine: &Engine,
+    st: &mut Loading,
+    rec: &mut Recorder,
+    sc: &mut Scratch,
+    s: &Sample,
+) -> Result<()> {
+    sc.dmg.clear();
+    sc.dmg.extend(
+        st.damage
+            .iter()
+            .zip(&sc.bonds_per_particle)
+            .map(|(&b, &t)| if t == 0 { 0.0 } else { b / t as f32 }),
+    );
+    rec.write_viz_particles(engine.x(), engine.y(), &sc.phase_u8, &sc.dmg, s.time)?;
+    rec.write_viz_cracks(&st.crack_batch, s.time)?;
+    st.crack_batch.clear();
     Ok(())
 }
 
@@ -800,6 +813,9 @@ fn loading(
             fill_particle_frame(&mut sc.frame, engine, st, s.step, s.time, s.strain);
             rec.write_particles(&sc.frame, s.time)?;
             outcome.particle_frames += 1;
+            if recording.viz {
+                record_viz(engine, st, rec, &mut sc, &s)?;
+            }
             outcome.end = end;
             outcome.cracks = st.counters.total;
             return Ok(finish(outcome, engine, ctx, progress));

@@ -58,7 +58,9 @@ pub const VIZ_PARTICLES: ChannelSpec = ChannelSpec {
     schema: "foxglove.PointCloud",
     required: false,
 };
-/// `foxglove.SceneUpdate` with one entity per batch of new cracks, for viewers (optional).
+/// `foxglove.SceneUpdate` at each particle frame with one entity ([`VIZ_CRACKS_ENTITY`])
+/// holding every crack so far, for viewers (optional). Logs written before 2026-12-23 have one
+/// new entity per batch of new cracks instead (ids `cracks-<batch>`).
 pub const VIZ_CRACKS: ChannelSpec = ChannelSpec {
     topic: "/viz/cracks",
     schema: "foxglove.SceneUpdate",
@@ -88,6 +90,9 @@ pub const ALL: [ChannelSpec; 9] = [
 
 /// Frame of reference of the `/viz/*` channels.
 pub const VIZ_FRAME_ID: &str = "specimen";
+
+/// Id of the one `/viz/cracks` scene entity, replaced by every message.
+pub const VIZ_CRACKS_ENTITY: &str = "cracks";
 
 /// The spec of `topic`, if it is one of ours.
 pub fn by_topic(topic: &str) -> Option<&'static ChannelSpec> {

@@ -18,7 +18,8 @@
 //! rec.write_crack(&proto::Crack) -> Result<()>                              /cracks (t = crack.time)
 //! rec.write_stress(&proto::StressSample) -> Result<()>                      /stress (t = sample.time)
 //! rec.write_viz_particles(x: &[f64], y: &[f64], phase: &[u8], damage: &[f32], time_s) -> Result<()>
-//! rec.write_viz_cracks(&[proto::Crack], time_s: f64) -> Result<()>          /viz/cracks
+//! rec.write_viz_cracks(new: &[proto::Crack], time_s: f64) -> Result<()>     /viz/cracks (all so far)
+//! rec.draw_cracks(&[proto::Crack])   adds cracks to the /viz/cracks scene without writing it
 //! rec.write_run_info(&proto::RunInfo) -> Result<()>                         /run
 //! rec.write_segment(&proto::Segment) -> Result<()>                          /segment (resumed segments)
 //! rec.state() -> proto::RecorderState;  rec.continue_from(&proto::RecorderState);  rec.flush_to_disk()
@@ -95,7 +96,13 @@ pub struct Recorder {
     buf: Vec<u8>,
     /// The point cloud message; its `data` buffer is reused between frames.
     cloud: foxglove::PointCloud,
+    /// `/viz/cracks` messages written (kept in the checkpoint's recorder state).
     crack_batches: u64,
+    /// LINE_LIST end points of every crack drawn so far, tensile and shear: each `/viz/cracks`
+    /// message carries all of them, since viewers rebuild the scene after a seek from the
+    /// latest message of the topic.
+    viz_tensile: Vec<foxglove::Point3>,
+    viz_shear: Vec<foxglove::Point3>,
     messages: u64,
 }
 
@@ -191,6 +198,8 @@ impl Recorder {
             buf: Vec::new(),
             cloud,
             crack_batches: 0,
+            viz_tensile: Vec::new(),
+            viz_shear: Vec::new(),
             messages: 0,
         })
     }
@@ -250,17 +259,23 @@ impl Recorder {
     }
 
     /// The counters a resumed segment continues from (log time, sequence numbers, crack
-    /// batch ids), so a chain of segments reads as one stream.
+    /// batches, the cracks drawn so far), so a chain of segments reads as one stream.
     pub fn state(&self) -> proto::RecorderState {
+        let flat = |pts: &[foxglove::Point3]| pts.iter().flat_map(|p| [p.x, p.y]).collect();
         proto::RecorderState {
             last_log_time: self.last_log_time,
             crack_batches: self.crack_batches,
             topics: self.chans.keys().map(|t| t.to_string()).collect(),
             sequences: self.chans.values().map(|c| c.sequence).collect(),
+            viz_drawn: true,
+            viz_tensile_xy: flat(&self.viz_tensile),
+            viz_shear_xy: flat(&self.viz_shear),
         }
     }
 
-    /// Continues the counters of [`Recorder::state`] (unknown topics are ignored).
+    /// Continues the counters of [`Recorder::state`] (unknown topics are ignored). The drawn
+    /// cracks are taken only from a state that has them (`viz_drawn`); a checkpoint written
+    /// before they were saved leaves them to [`Recorder::draw_cracks`].
     pub fn continue_from(&mut self, s: &proto::RecorderState) {
         self.last_log_time = s.last_log_time;
         self.crack_batches = s.crack_batches;
@@ -268,6 +283,19 @@ impl Recorder {
             if let Some(c) = self.chans.get_mut(topic.as_str()) {
                 c.sequence = seq;
             }
+        }
+        if s.viz_drawn && self.viz {
+            let points = |xy: &[f64]| {
+                xy.chunks_exact(2)
+                    .map(|p| foxglove::Point3 {
+                        x: p[0],
+                        y: p[1],
+                        z: 0.0,
+                    })
+                    .collect()
+            };
+            self.viz_tensile = points(&s.viz_tensile_xy);
+            self.viz_shear = points(&s.viz_shear_xy);
         }
     }
 
@@ -388,17 +416,13 @@ impl Recorder {
         self.flush()
     }
 
-    /// `/viz/cracks`: a `foxglove.SceneUpdate` with one new entity (`cracks-<batch>`) holding the
-    /// given cracks as LINE_LIST segments of length `width` along the crack (perpendicular to
-    /// the contact normal), tensile red and shear blue. Earlier entities stay visible (zero
-    /// lifetime), so each crack is sent once. No-op when viz is off or `cracks` is empty.
-    pub fn write_viz_cracks(&mut self, cracks: &[proto::Crack], time_s: f64) -> Result<()> {
-        if !self.viz || cracks.is_empty() {
-            return Ok(());
+    /// Adds `cracks` to the `/viz/cracks` scene (written at the next [`Recorder::write_viz_cracks`])
+    /// as LINE_LIST segments of length `width` along the crack, i.e. perpendicular to the
+    /// contact normal. No-op when viz is off.
+    pub fn draw_cracks(&mut self, cracks: &[proto::Crack]) {
+        if !self.viz {
+            return;
         }
-        let t = self.log_time(time_s);
-        let mut tensile = Vec::new();
-        let mut shear = Vec::new();
         for c in cracks {
             let (s, co) = c.normal_angle.sin_cos();
             let h = 0.5 * c.width;
@@ -417,11 +441,25 @@ impl Recorder {
                 },
             ];
             if c.mode == proto::CrackMode::Shear as i32 {
-                shear.extend(seg);
+                self.viz_shear.extend(seg);
             } else {
-                tensile.extend(seg);
+                self.viz_tensile.extend(seg);
             }
         }
+    }
+
+    /// `/viz/cracks`: draws `new` (see [`Recorder::draw_cracks`]), then writes a
+    /// `foxglove.SceneUpdate` holding one entity, id [`channels::VIZ_CRACKS_ENTITY`], with
+    /// every crack drawn so far: a LINE_LIST of the tensile ones (red) and one of the shear ones
+    /// (blue), each omitted while empty. Each message replaces the entity, so a viewer that
+    /// shows only the latest message after a seek shows the same cracks as playing to that
+    /// point. Call it at every particle frame. No-op when viz is off.
+    pub fn write_viz_cracks(&mut self, new: &[proto::Crack], time_s: f64) -> Result<()> {
+        if !self.viz {
+            return Ok(());
+        }
+        self.draw_cracks(new);
+        let t = self.log_time(time_s);
         let line = |points: Vec<foxglove::Point3>, r: f64, b: f64| foxglove::LinePrimitive {
             r#type: foxglove::line_primitive::Type::LineList as i32,
             pose: None,
@@ -437,19 +475,21 @@ impl Recorder {
             colors: Vec::new(),
             indices: Vec::new(),
         };
+        // The point lists move into the message and back, so a frame copies nothing.
         let mut lines = Vec::new();
-        if !tensile.is_empty() {
-            lines.push(line(tensile, 0.9, 0.1));
+        let tensile = !self.viz_tensile.is_empty();
+        if tensile {
+            lines.push(line(std::mem::take(&mut self.viz_tensile), 0.9, 0.1));
         }
-        if !shear.is_empty() {
-            lines.push(line(shear, 0.1, 0.9));
+        if !self.viz_shear.is_empty() {
+            lines.push(line(std::mem::take(&mut self.viz_shear), 0.1, 0.9));
         }
-        let update = foxglove::SceneUpdate {
+        let mut update = foxglove::SceneUpdate {
             deletions: Vec::new(),
             entities: vec![foxglove::SceneEntity {
                 timestamp: Some(timestamp(t)),
                 frame_id: channels::VIZ_FRAME_ID.to_string(),
-                id: format!("cracks-{}", self.crack_batches),
+                id: channels::VIZ_CRACKS_ENTITY.to_string(),
                 lifetime: None,
                 frame_locked: false,
                 metadata: Vec::new(),
@@ -459,6 +499,13 @@ impl Recorder {
         };
         self.crack_batches += 1;
         self.encode(&update);
+        let mut lines = std::mem::take(&mut update.entities[0].lines).into_iter();
+        if tensile {
+            self.viz_tensile = lines.next().map(|l| l.points).unwrap_or_default();
+        }
+        if let Some(l) = lines.next() {
+            self.viz_shear = l.points;
+        }
         self.emit(channels::VIZ_CRACKS, t)
     }
 

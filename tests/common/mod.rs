@@ -13,7 +13,10 @@ pub struct Written {
     pub stress: Vec<StressSample>,
     pub cracks: Vec<Crack>,
     pub viz_particle_frames: usize,
-    pub viz_crack_batches: usize,
+    /// `/viz/cracks` messages, one per viz particle frame.
+    pub viz_crack_messages: usize,
+    /// Cracks logged up to each viz frame (what its `/viz/cracks` message must draw).
+    pub viz_cracks_so_far: Vec<usize>,
     pub run: RunInfo,
     pub bytes: u64,
 }
@@ -69,7 +72,8 @@ pub fn write_synthetic(path: &Path, n: usize, steps: u64, opts: RecorderOptions)
         stress: vec![],
         cracks: vec![],
         viz_particle_frames: 0,
-        viz_crack_batches: 0,
+        viz_crack_messages: 0,
+        viz_cracks_so_far: vec![],
         run: RunInfo::default(),
         bytes: 0,
     };
@@ -149,9 +153,8 @@ pub fn write_synthetic(path: &Path, n: usize, steps: u64, opts: RecorderOptions)
             rec.write_viz_cracks(&pending, t).unwrap();
             if opts_viz(&rec) {
                 w.viz_particle_frames += 1;
-                if !pending.is_empty() {
-                    w.viz_crack_batches += 1;
-                }
+                w.viz_crack_messages += 1;
+                w.viz_cracks_so_far.push(w.cracks.len());
             }
             pending.clear();
         }
@@ -186,4 +189,39 @@ pub fn write_synthetic(path: &Path, n: usize, steps: u64, opts: RecorderOptions)
 
 fn opts_viz(rec: &Recorder) -> bool {
     rec.viz_enabled()
+}
+
+/// Every `/viz/cracks` message of a log as (log time, decoded scene update), in file order,
+/// read with the `mcap` crate directly (the library reader skips the viz channels).
+pub fn viz_crack_messages(path: &Path) -> Vec<(u64, itzdem::proto::foxglove::SceneUpdate)> {
+    use prost::Message;
+    let bytes = std::fs::read(path).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "/viz/cracks")
+        .map(|m| {
+            let u = itzdem::proto::foxglove::SceneUpdate::decode(&m.data[..]).unwrap();
+            (m.log_time, u)
+        })
+        .collect()
+}
+
+/// Segments of each mode in one `/viz/cracks` message, checked to be the single
+/// fixed-id entity of LINE_LISTs: (tensile, shear) from the line colours.
+pub fn viz_crack_segments(u: &itzdem::proto::foxglove::SceneUpdate) -> (usize, usize) {
+    assert_eq!(u.entities.len(), 1, "one entity per /viz/cracks message");
+    let e = &u.entities[0];
+    assert_eq!(e.id, itzdem::record::channels::VIZ_CRACKS_ENTITY);
+    let (mut tensile, mut shear) = (0, 0);
+    for l in &e.lines {
+        assert_eq!(l.r#type, 2, "LINE_LIST");
+        let red = l.color.as_ref().unwrap().r > 0.5;
+        if red {
+            tensile += l.points.len() / 2;
+        } else {
+            shear += l.points.len() / 2;
+        }
+    }
+    (tensile, shear)
 }

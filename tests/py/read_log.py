@@ -22,7 +22,8 @@ def summarize(messages):
     stress, cracks, particles, bonds = [], 0, [], []
     crack_first = None
     viz = {"frames": 0}
-    viz_cracks = {"updates": 0, "entities": 0, "segments": 0, "ids": []}
+    # segments: per message, the crack segments it draws; ids: the distinct entity ids.
+    viz_cracks = {"updates": 0, "entities": 0, "segments": [], "ids": []}
     for schema, channel, _message, m in messages:
         topic = channel.topic
         out["counts"][topic] = out["counts"].get(topic, 0) + 1
@@ -86,12 +87,15 @@ def summarize(messages):
             viz["frames"] += 1
         elif topic == "/viz/cracks":
             viz_cracks["updates"] += 1
+            segments = 0
             for e in m.entities:
                 viz_cracks["entities"] += 1
-                viz_cracks["ids"].append(e.id)
+                if e.id not in viz_cracks["ids"]:
+                    viz_cracks["ids"].append(e.id)
                 for line in e.lines:
                     assert line.type == 2, "expected LINE_LIST"
-                    viz_cracks["segments"] += len(line.points) // 2
+                    segments += len(line.points) // 2
+            viz_cracks["segments"].append(segments)
     out["stress"] = {
         "count": len(stress),
         "first": stress[0] if stress else None,
