@@ -1,0 +1,172 @@
+//! The viewer-facing outputs of a fresh run log: the Foxglove/Lichtblick layout
+//! (`viewers/itzdem-layout.json`) names only topics and fields the log has, and the run's last
+//! frame has its `/viz/*` frame with every crack of the run.
+mod common;
+
+use itzdem::config::LoadedPipeline;
+use itzdem::experiment::run_to_log;
+use itzdem::experiment::uniaxial::RunOptions;
+use itzdem::proto::foxglove;
+use itzdem::record::{LogReader, RecorderOptions};
+use prost::Message;
+use serde_json::Value;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+const LAYOUT: &str = "viewers/itzdem-layout.json";
+
+/// A run of pipelines/tiny.toml with the default recorder (viz on), made once per binary.
+fn tiny_log() -> &'static Path {
+    static LOG: OnceLock<PathBuf> = OnceLock::new();
+    LOG.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("itzdem-viewers-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let log = dir.join("run.mcap");
+        let lp = LoadedPipeline::load(Some(Path::new("pipelines/tiny.toml"))).unwrap();
+        let (spec, _) = itzdem::specimen::build(&lp).unwrap();
+        let (o, _) = run_to_log(
+            &spec,
+            &lp,
+            &log,
+            RecorderOptions::default(),
+            &RunOptions::quiet(),
+        )
+        .unwrap();
+        assert!(o.cracks > 20, "the tiny run must crack");
+        log
+    })
+}
+
+/// Field names of every message type of every channel: topic -> (schema name, fields), from
+/// the FileDescriptorSet embedded in the log.
+fn schema_fields(log: &Path) -> BTreeMap<String, (String, BTreeSet<String>)> {
+    let bytes = std::fs::read(log).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    let mut out = BTreeMap::new();
+    for ch in summary.channels.values() {
+        let schema = ch.schema.as_ref().expect("a schema");
+        let fds = prost_types::FileDescriptorSet::decode(&schema.data[..]).unwrap();
+        let fields = fds
+            .file
+            .iter()
+            .flat_map(|f| {
+                let package = f.package().to_string();
+                f.message_type
+                    .iter()
+                    .map(move |m| (format!("{package}.{}", m.name()), m))
+            })
+            .find(|(name, _)| *name == schema.name)
+            .map(|(_, m)| m.field.iter().map(|f| f.name().to_string()).collect())
+            .unwrap_or_else(|| panic!("{}: no {} in its schema", ch.topic, schema.name));
+        out.insert(ch.topic.clone(), (schema.name.clone(), fields));
+    }
+    out
+}
+
+/// The first `/viz/particles` message of the log.
+fn first_cloud(log: &Path) -> foxglove::PointCloud {
+    let bytes = std::fs::read(log).unwrap();
+    let m = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .find(|m| m.channel.topic == "/viz/particles")
+        .expect("a /viz/particles message");
+    foxglove::PointCloud::decode(&m.data[..]).unwrap()
+}
+
+/// Panel ids at the leaves of the layout's mosaic tree.
+fn leaves(node: &Value, out: &mut Vec<String>) {
+    match node {
+        Value::String(id) => out.push(id.clone()),
+        Value::Object(m) => {
+            leaves(&m["first"], out);
+            leaves(&m["second"], out);
+        }
+        other => panic!("layout node {other}"),
+    }
+}
+
+/// A Plot message path `/topic.field` checked against the schemas.
+fn check_path(path: &str, schemas: &BTreeMap<String, (String, BTreeSet<String>)>) {
+    let (topic, field) = path.split_once('.').unwrap_or((path, ""));
+    let (schema, fields) = schemas
+        .get(topic)
+        .unwrap_or_else(|| panic!("{LAYOUT}: topic {topic} is not in a fresh log"));
+    let first = field.split(['.', '[']).next().unwrap();
+    assert!(
+        fields.contains(first),
+        "{LAYOUT}: {path}: {schema} has no field `{first}` ({fields:?})"
+    );
+}
+
+#[test]
+fn layout_names_only_topics_and_fields_of_a_fresh_log() {
+    let layout: Value = serde_json::from_str(&std::fs::read_to_string(LAYOUT).unwrap()).unwrap();
+    let log = tiny_log();
+    let schemas = schema_fields(log);
+    let cloud = first_cloud(log);
+    let cloud_fields: BTreeSet<&str> = cloud.fields.iter().map(|f| f.name.as_str()).collect();
+    let panels = layout["configById"].as_object().unwrap();
+    let mut ids = Vec::new();
+    leaves(&layout["layout"], &mut ids);
+    assert_eq!(
+        ids.iter().collect::<BTreeSet<_>>(),
+        panels.keys().collect::<BTreeSet<_>>(),
+        "every panel laid out once"
+    );
+    let (mut n3d, mut nplot) = (0, 0);
+    for (id, cfg) in panels {
+        if id.starts_with("3D!") {
+            n3d += 1;
+            assert_eq!(cfg["followTf"], cloud.frame_id.as_str(), "{id}: frame");
+            assert_eq!(cfg["cameraState"]["perspective"], false, "{id}: 2D");
+            for (topic, t) in cfg["topics"].as_object().unwrap() {
+                assert!(
+                    schemas.contains_key(topic),
+                    "{id}: no {topic} in a fresh log"
+                );
+                if let Some(f) = t.get("colorField") {
+                    let f = f.as_str().unwrap();
+                    assert!(cloud_fields.contains(f), "{id}: {topic} has no field {f}");
+                }
+            }
+            assert!(cfg["topics"]["/viz/particles"]["colorField"] == "damage");
+            assert!(cfg["topics"]["/viz/cracks"]["visible"] == true);
+        } else if id.starts_with("Plot!") {
+            nplot += 1;
+            for p in cfg["paths"].as_array().unwrap() {
+                check_path(p["value"].as_str().unwrap(), &schemas);
+            }
+            check_path(cfg["xAxisPath"]["value"].as_str().unwrap(), &schemas);
+        } else {
+            panic!("{LAYOUT}: unexpected panel {id}");
+        }
+    }
+    assert_eq!(n3d, 1);
+    assert!(nplot >= 1);
+    let stress = &panels["Plot!stress-strain"];
+    assert_eq!(stress["paths"][0]["value"], "/stress.axial_stress_mpa");
+    assert_eq!(stress["xAxisPath"]["value"], "/stress.axial_strain");
+}
+
+/// The run's last particle frame (the end state) has its viz frame, and the last
+/// `/viz/cracks` draws every crack of the run.
+#[test]
+fn the_last_frame_has_its_viz_frame_with_every_crack() {
+    let log = tiny_log();
+    let r = LogReader::open(log).unwrap();
+    let counts = r.message_counts();
+    assert_eq!(counts["/viz/particles"], counts["/particles"]);
+    assert_eq!(counts["/viz/cracks"], counts["/particles"]);
+    let cracks = r.cracks().unwrap();
+    let msgs = common::viz_crack_messages(log);
+    let last_frame = *r.particle_frame_index().last().unwrap();
+    let (t, u) = msgs.last().unwrap();
+    assert_eq!(*t, last_frame.log_time);
+    let tensile = cracks.iter().filter(|c| c.mode == 1).count();
+    assert_eq!(
+        common::viz_crack_segments(u),
+        (tensile, cracks.len() - tensile)
+    );
+}
