@@ -170,3 +170,69 @@ fn the_last_frame_has_its_viz_frame_with_every_crack() {
         (tensile, cracks.len() - tensile)
     );
 }
+
+/// `node` (`ITZDEM_NODE` if set) when it and the packages of tests/js (`npm ci --prefix
+/// tests/js`, done by .ci/run) are there; `None` (skip) otherwise, a failure under `CI=true`.
+fn node_with_packages() -> Option<PathBuf> {
+    let node = std::env::var_os("ITZDEM_NODE").map_or_else(|| PathBuf::from("node"), PathBuf::from);
+    let runs = std::process::Command::new(&node)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let installed = ["@mcap/core", "protobufjs", "fzstd"].iter().all(|p| {
+        Path::new("tests/js/node_modules")
+            .join(p)
+            .join("package.json")
+            .is_file()
+    });
+    if runs && installed {
+        return Some(node);
+    }
+    let why = if runs {
+        "tests/js/node_modules is incomplete (run `npm ci --prefix tests/js`)"
+    } else {
+        "node is not on PATH (or ITZDEM_NODE)"
+    };
+    assert!(
+        std::env::var("CI").as_deref() != Ok("true"),
+        "CI=true but {why}"
+    );
+    eprintln!("skipped: {why}");
+    None
+}
+
+/// The reader of the web viewers (@mcap/core, protobufjs types from the embedded schemas)
+/// decodes a fresh log and finds at each particle frame a `/viz/cracks` scene with every crack
+/// so far (tests/js/check_log.mjs checks each frame and exits non-zero on a mismatch).
+#[test]
+fn js_reader_finds_every_crack_so_far_at_each_frame() {
+    let Some(node) = node_with_packages() else {
+        return;
+    };
+    let log = tiny_log();
+    let out = std::process::Command::new(node)
+        .arg("tests/js/check_log.mjs")
+        .arg(log)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "check_log.mjs: {err}");
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = LogReader::open(log).unwrap();
+    let counts = r.message_counts();
+    assert_eq!(j["frames"].as_u64(), Some(counts["/particles"]));
+    assert_eq!(j["cracks"].as_u64(), Some(counts["/cracks"]));
+    for (topic, n) in counts {
+        assert_eq!(j["counts"][topic].as_u64(), Some(*n), "{topic}");
+    }
+    // The same script refuses a log written before /viz/cracks carried every crack so far.
+    let old = std::process::Command::new(node_with_packages().unwrap())
+        .arg("tests/js/check_log.mjs")
+        .arg("data-samples/golden/tiny/run.mcap")
+        .output()
+        .unwrap();
+    assert!(
+        !old.status.success(),
+        "the archived sample has per-batch scenes"
+    );
+}
