@@ -236,3 +236,148 @@ fn js_reader_finds_every_crack_so_far_at_each_frame() {
         "the archived sample has per-batch scenes"
     );
 }
+
+/// The Python that has the `vtk` package (`ITZDEM_PYTHON`, else target/pyenv); `None` (skip)
+/// when there is none, a failure under `CI=true` (.ci/run installs it).
+fn python_with_vtk() -> Option<PathBuf> {
+    let py = std::env::var_os("ITZDEM_PYTHON").map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pyenv/bin/python"),
+        PathBuf::from,
+    );
+    let has = std::process::Command::new(&py)
+        .args(["-c", "import vtk, numpy"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if has {
+        return Some(py);
+    }
+    let why = format!("{} cannot import vtk and numpy", py.display());
+    assert!(
+        std::env::var("CI").as_deref() != Ok("true"),
+        "CI=true but {why}"
+    );
+    eprintln!("skipped: {why}");
+    None
+}
+
+fn f32s(v: &Value) -> Vec<f32> {
+    v["values"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap() as f32)
+        .collect()
+}
+
+fn u64s(v: &Value) -> Vec<u64> {
+    v["values"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_i64().unwrap() as u64)
+        .collect()
+}
+
+/// `analyze --vtk` read back with VTK's own XML reader: the frames asked for, one point per
+/// particle with the specimen's and the frame's values, the cracks so far then the intact
+/// bonds as lines, damage = broken fraction of each particle's bonds.
+#[test]
+fn vtk_export_reads_back_with_the_vtk_package() {
+    let Some(py) = python_with_vtk() else {
+        return;
+    };
+    let log = tiny_log();
+    let dir = log.with_file_name("vtk");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_analyze"))
+        .arg(log)
+        .args(["--vtk-bonds", "--vtk-frames", "4", "--vtk"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read = std::process::Command::new(py)
+        .arg("tests/py/read_vtk.py")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        read.status.success(),
+        "{}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    let j: Value = serde_json::from_slice(&read.stdout).unwrap();
+    let r = LogReader::open(log).unwrap();
+    let sp = r.specimen().unwrap();
+    let cracks = r.cracks().unwrap();
+    let idx = r.particle_frame_index();
+    let sets = j["sets"].as_array().unwrap();
+    let picked = itzdem::analysis::vtk::pick_frames(idx.len(), Some(4));
+    assert_eq!(sets.len(), 4);
+    let (n, nb) = (sp.x.len(), sp.bond_i.len());
+    let mut bonds_of = vec![0f32; n];
+    for (&i, &k) in sp.bond_i.iter().zip(&sp.bond_j) {
+        bonds_of[i as usize] += 1.0;
+        bonds_of[k as usize] += 1.0;
+    }
+    let mut saw_damage = false;
+    for (set, &k) in sets.iter().zip(&picked) {
+        let f = r.particle_frame(&idx[k]).unwrap();
+        assert_eq!(set["timestep"].as_f64(), Some(f.time));
+        assert_eq!(u64s(&set["field_data"]["step"]), vec![f.step]);
+        assert_eq!(set["points"].as_u64(), Some(n as u64));
+        assert_eq!(set["verts"].as_u64(), Some(n as u64));
+        let pd = &set["point_data"];
+        let radius: Vec<f32> = sp.radius.iter().map(|&r| r as f32).collect();
+        assert_eq!(f32s(&pd["radius"]), radius);
+        let phase: Vec<u64> = sp.phase.iter().map(|&p| p.into()).collect();
+        assert_eq!(u64s(&pd["phase"]), phase);
+        let layer: Vec<u64> = sp.itz_layer.iter().map(|&p| p.into()).collect();
+        assert_eq!(u64s(&pd["itz_layer"]), layer);
+        let disp = f32s(&pd["displacement"]);
+        assert_eq!(pd["displacement"]["components"], 3);
+        for i in 0..n {
+            assert_eq!(
+                [disp[3 * i], disp[3 * i + 1], disp[3 * i + 2]],
+                [f.ux[i], f.uy[i], 0.0]
+            );
+        }
+        assert_eq!(f32s(&pd["rotation"]), f.rot);
+        let xy = f32s(&serde_json::json!({"values": set["xy"]}));
+        assert_eq!(xy[0], (sp.x[0] + f64::from(f.ux[0])) as f32);
+        assert_eq!(xy[1], (sp.y[0] + f64::from(f.uy[0])) as f32);
+        // Cracks so far, then every intact bond.
+        let so_far: Vec<_> = cracks.iter().filter(|c| c.step <= f.step).collect();
+        assert_eq!(
+            set["lines"].as_u64(),
+            Some(nb as u64),
+            "cracks + intact = bonds"
+        );
+        let cd = &set["cell_data"];
+        let (kind, mode, step) = (u64s(&cd["kind"]), u64s(&cd["mode"]), u64s(&cd["step"]));
+        assert!(kind[..n].iter().all(|&x| x == 0));
+        let lines = &set["line_points"];
+        let mut damage = vec![0f32; n];
+        for (c, cr) in so_far.iter().enumerate() {
+            assert_eq!(kind[n + c], 1);
+            assert_eq!(mode[n + c], cr.mode as u64);
+            assert_eq!(step[n + c], cr.step);
+            assert_eq!(lines[2 * c], cr.particle_i);
+            assert_eq!(lines[2 * c + 1], cr.particle_j);
+            damage[cr.particle_i as usize] += 1.0;
+            damage[cr.particle_j as usize] += 1.0;
+        }
+        assert!(kind[n + so_far.len()..].iter().all(|&x| x == 2));
+        let damage: Vec<f32> = damage
+            .iter()
+            .zip(&bonds_of)
+            .map(|(d, &b)| if b == 0.0 { 0.0 } else { d / b })
+            .collect();
+        assert_eq!(f32s(&pd["damage"]), damage);
+        saw_damage |= damage.iter().any(|&d| d > 0.0);
+    }
+    assert!(saw_damage, "the exported frames include cracked ones");
+}

@@ -19,6 +19,7 @@ pub mod grid;
 mod log;
 pub mod patterns;
 pub mod report;
+pub mod vtk;
 
 pub use config::{AnalysisConfig, DisplacementWindow};
 pub use log::{analyze_log, analyze_logs, config_from_pipeline_text};

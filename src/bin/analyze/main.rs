@@ -22,6 +22,46 @@ struct Cli {
     /// Output folder (default: the log's folder).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Write ParaView files instead of the analysis: DIR/run.pvd and one VTK PolyData file
+    /// per particle frame (particles with their fields, the cracks so far as lines).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "out"])]
+    vtk: Option<PathBuf>,
+    /// With --vtk: also write the intact bonds as lines.
+    #[arg(long, requires = "vtk")]
+    vtk_bonds: bool,
+    /// With --vtk: at most N frames, evenly spread over the run (first and last included).
+    #[arg(long, value_name = "N", requires = "vtk")]
+    vtk_frames: Option<usize>,
+}
+
+/// `analyze LOG --vtk DIR`: the ParaView export of the run.
+fn export_vtk(cli: &Cli, dir: &std::path::Path) -> ExitCode {
+    let opts = itzdem::analysis::vtk::VtkOptions {
+        bonds: cli.vtk_bonds,
+        max_frames: cli.vtk_frames,
+    };
+    let started = std::time::Instant::now();
+    let chain = match cli.log.as_slice() {
+        [one] if one.is_dir() => itzdem::record::LogChain::open_dir(one),
+        logs => itzdem::record::LogChain::open(logs),
+    };
+    match chain.and_then(|c| itzdem::analysis::vtk::export_vtk(&c, dir, &opts)) {
+        Ok(x) => {
+            println!(
+                "vtk: {} of {} frames, {:.1} MB, {} ({:.1} s)",
+                x.frames,
+                x.frames_in_log,
+                x.bytes as f64 / 1e6,
+                x.pvd.display(),
+                started.elapsed().as_secs_f64()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("analyze: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -46,6 +86,9 @@ fn main() -> ExitCode {
         eprintln!("analyze: error: give a run log or --sweep DIR");
         return ExitCode::FAILURE;
     };
+    if let Some(dir) = &cli.vtk {
+        return export_vtk(&cli, dir);
+    }
     let out = cli.out.clone().unwrap_or_else(|| {
         if log.is_dir() {
             return log.clone();
