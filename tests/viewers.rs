@@ -358,19 +358,36 @@ fn vtk_export_reads_back_with_the_vtk_package() {
         );
         let cd = &set["cell_data"];
         let (kind, mode, step) = (u64s(&cd["kind"]), u64s(&cd["mode"]), u64s(&cd["step"]));
+        let class: Vec<i64> = cd["class"]["values"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_i64().unwrap())
+            .collect();
         assert!(kind[..n].iter().all(|&x| x == 0));
+        assert!(class[..n].iter().all(|&x| x == -1));
         let lines = &set["line_points"];
         let mut damage = vec![0f32; n];
         for (c, cr) in so_far.iter().enumerate() {
             assert_eq!(kind[n + c], 1);
             assert_eq!(mode[n + c], cr.mode as u64);
             assert_eq!(step[n + c], cr.step);
+            assert_eq!(class[n + c], i64::from(cr.contact_class));
             assert_eq!(lines[2 * c], cr.particle_i);
             assert_eq!(lines[2 * c + 1], cr.particle_j);
             damage[cr.particle_i as usize] += 1.0;
             damage[cr.particle_j as usize] += 1.0;
         }
         assert!(kind[n + so_far.len()..].iter().all(|&x| x == 2));
+        let intact = (0..nb).filter(|b| so_far.iter().all(|c| c.bond as usize != *b));
+        for (line, b) in (n + so_far.len()..).zip(intact) {
+            assert_eq!(class[line], i64::from(sp.bond_class[b]));
+            let at = 2 * (line - n);
+            assert_eq!(
+                (&lines[at], &lines[at + 1]),
+                (&sp.bond_i[b].into(), &sp.bond_j[b].into())
+            );
+        }
         let damage: Vec<f32> = damage
             .iter()
             .zip(&bonds_of)
