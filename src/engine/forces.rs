@@ -29,9 +29,9 @@ struct Inputs<'a> {
     pairs: &'a [[u32; 2]],
     /// First cross slot of each chunk.
     cross_start: &'a [u32],
-    /// Class properties, 1/kappa and the time step per class, padded to 16 so the 4-bit class
-    /// field indexes them without a bounds check.
-    classes: &'a [ClassConsts; 16],
+    /// Class properties, 1/kappa and the time step per class, padded to 8 so the low 3 bits of
+    /// the class field index them without a bounds check.
+    classes: &'a [ClassConsts; 8],
     /// The same per class as the lanes read them.
     tables: &'a lanes::Tables,
     /// Per contact strength factor, empty without strength scatter.
@@ -123,6 +123,10 @@ impl CrossSlots {
 }
 
 const _: () = assert!(PARTICLE_CHUNK.is_power_of_two());
+const _: () = assert!(
+    N_CLASSES < 8,
+    "the low 3 bits of the class field index the classes"
+);
 
 /// How many contacts ahead the contact loop asks for the j-side state: about 16 particles'
 /// worth, enough to hide an L2 access, near enough that the lines are still in L1 when used
@@ -424,7 +428,7 @@ fn contact_pair<const SCATTER: bool>(
     let ai = ri + 0.5 * gap;
     let aj = rj + 0.5 * gap;
     let (wj, dvx, dvy) = (st.w(j), st.vx(j) - vxi, st.vy(j) - vyi);
-    let cls = &inp.classes[((word >> J_CLASS_SHIFT) & 15) as usize];
+    let cls = &inp.classes[((word >> J_CLASS_SHIFT) & 7) as usize];
     let dt = cls.dt;
     let inc = Increments {
         dn: (dvx * nx + dvy * ny) * dt,
@@ -498,10 +502,8 @@ impl Engine {
             vy: &mut self.vy,
             w: &mut self.omega,
         });
-        // Slots 7 to 15 (no class) repeat class 0; the packed class is always below
-        // N_CLASSES.
+        // Slot 7 (no class) repeats class 0; the packed class is always below N_CLASSES.
         let classes = std::array::from_fn(|c| {
-            let c = c & 7;
             let c = if c < N_CLASSES { c } else { 0 };
             ClassConsts {
                 props: self.props[c],

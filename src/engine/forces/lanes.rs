@@ -118,7 +118,7 @@ pub(super) trait Simd: Copy {
     /// Whether any of lanes `0..n` of `a` or `b` is `>= bound` (unsigned).
     fn any_at_least(self, n: usize, a: Self::U, b: Self::U, bound: u32) -> bool;
     /// `t[c]` for each lane's class `c`.
-    fn table(self, t: &[f64; 16], cls: Self::C) -> Self::F;
+    fn table(self, t: &[f64; 8], cls: Self::C) -> Self::F;
     /// `a[idx]` in lanes `0..n` (the rest 0).
     ///
     /// # Safety
@@ -164,28 +164,28 @@ pub(super) fn chunk(inp: &Inputs, q: usize, o: Outputs) {
     }
 }
 
-/// The class constants the lanes read, one 16-entry table per constant (indexed by the 4-bit
-/// class field of the j word, as [`Inputs::classes`]). The products the scalar code forms
+/// The class constants the lanes read, one 8-entry table per constant (indexed by the low 3
+/// bits of the class field of the j word, as [`Inputs::classes`]). The products the scalar code forms
 /// first are formed here once per class, the same operations in the same order: `2 E* t` and
 /// `3 beta`.
 pub(super) struct Tables {
     /// `2 E* t` of the linear normal stiffness.
-    k2: [f64; 16],
-    inv_kappa_lin: [f64; 16],
-    friction: [f64; 16],
-    dt: [f64; 16],
-    inv_kappa_bond: [f64; 16],
-    radius_multiplier: [f64; 16],
-    bond_modulus: [f64; 16],
-    tensile: [f64; 16],
-    cohesion: [f64; 16],
-    tan_phi: [f64; 16],
+    k2: [f64; 8],
+    inv_kappa_lin: [f64; 8],
+    friction: [f64; 8],
+    dt: [f64; 8],
+    inv_kappa_bond: [f64; 8],
+    radius_multiplier: [f64; 8],
+    bond_modulus: [f64; 8],
+    tensile: [f64; 8],
+    cohesion: [f64; 8],
+    tan_phi: [f64; 8],
     /// `3 beta` of the tension test.
-    beta3: [f64; 16],
+    beta3: [f64; 8],
 }
 
 impl Tables {
-    pub(super) fn of(classes: &[ClassConsts; 16]) -> Tables {
+    pub(super) fn of(classes: &[ClassConsts; 8]) -> Tables {
         let f = |g: &dyn Fn(&ClassConsts) -> f64| std::array::from_fn(|c| g(&classes[c]));
         Tables {
             k2: f(&|c| 2.0 * c.props.linear_modulus * THICKNESS),
@@ -603,7 +603,7 @@ fn record_breaks(
             ks_a: 0.0,
             kn_i: 0.0,
         };
-        let class = ((word >> J_CLASS_SHIFT) & 15) as usize;
+        let class = ((word >> J_CLASS_SHIFT) & 7) as usize;
         let beta = inp.classes[class].props.moment_factor;
         let (sigma, tau) = contact::parallel_bond::stresses(&g, beta, &BondForces { fn_, fs, m });
         let mode = if tension & (1 << l) != 0 {

@@ -44,6 +44,12 @@ macro_rules! v {
 
 const _: () = assert!(J_BONDED == 1 << 31, "the bond flag is the word's sign bit");
 
+/// Each lane's class as the table lookup uses it: the permute index of its f64 in a half table
+/// of four, and whether it is in the upper half: a table lookup is two permutes and a blend
+/// rather than a gather, which is microcoded on AMD's Zen cores.
+#[derive(Clone, Copy)]
+pub(in crate::engine::forces) struct Classes(__m256i, __m256d);
+
 #[inline(always)]
 fn sign() -> __m256d {
     v!(_mm256_set1_pd(-0.0))
@@ -81,7 +87,7 @@ impl Simd for Avx2 {
     /// All ones in a set lane.
     type M = __m256d;
     type U = __m128i;
-    type C = __m128i;
+    type C = Classes;
     type R = __m256i;
 
     #[inline(always)]
@@ -210,11 +216,22 @@ impl Simd for Avx2 {
         v!(_mm_and_si128(words, _mm_set1_epi32(J_INDEX as i32)))
     }
     #[inline(always)]
-    fn class(self, words: __m128i) -> __m128i {
-        v!(_mm_and_si128(
-            _mm_srli_epi32::<{ J_CLASS_SHIFT as i32 }>(words),
-            _mm_set1_epi32(15)
-        ))
+    fn class(self, words: __m128i) -> Classes {
+        v!({
+            let c = _mm256_cvtepu32_epi64(_mm_and_si128(
+                _mm_srli_epi32::<{ J_CLASS_SHIFT as i32 }>(words),
+                _mm_set1_epi32(7),
+            ));
+            // Lane l's f64 is 32-bit lanes 2 (c & 3) and 2 (c & 3) + 1 of a half table.
+            let lo = _mm256_slli_epi64::<1>(_mm256_and_si256(c, _mm256_set1_epi64x(3)));
+            let idx = _mm256_or_si256(
+                _mm256_or_si256(lo, _mm256_slli_epi64::<32>(lo)),
+                _mm256_set1_epi64x(1 << 32),
+            );
+            let four = _mm256_set1_epi64x(4);
+            let hi = _mm256_cmpeq_epi64(_mm256_and_si256(c, four), four);
+            Classes(idx, _mm256_castsi256_pd(hi))
+        })
     }
     #[inline(always)]
     fn bonded(self, valid: __m256d, words: __m128i) -> __m256d {
@@ -234,9 +251,19 @@ impl Simd for Avx2 {
         })
     }
     #[inline(always)]
-    fn table(self, t: &[f64; 16], cls: __m128i) -> __m256d {
-        // SAFETY: each index is cut to 0..16, inside `t`.
-        unsafe { _mm256_i32gather_pd::<8>(t.as_ptr(), _mm_and_si128(cls, _mm_set1_epi32(15))) }
+    fn table(self, t: &[f64; 8], Classes(idx, hi): Classes) -> __m256d {
+        // SAFETY: both loads lie in `t`.
+        let (a, b) = unsafe {
+            (
+                _mm256_loadu_pd(t.as_ptr()),
+                _mm256_loadu_pd(t.as_ptr().add(4)),
+            )
+        };
+        v!({
+            let a = _mm256_permutevar8x32_epi32(_mm256_castpd_si256(a), idx);
+            let b = _mm256_permutevar8x32_epi32(_mm256_castpd_si256(b), idx);
+            _mm256_blendv_pd(_mm256_castsi256_pd(a), _mm256_castsi256_pd(b), hi)
+        })
     }
     #[inline(always)]
     unsafe fn gather(self, a: *const f64, idx: __m128i, n: usize) -> __m256d {

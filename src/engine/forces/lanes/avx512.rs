@@ -215,7 +215,7 @@ impl Simd for Avx512 {
     fn class(self, words: __m256i) -> __m512i {
         v!(_mm512_cvtepu32_epi64(_mm256_and_si256(
             _mm256_srli_epi32::<{ J_CLASS_SHIFT as i32 }>(words),
-            _mm256_set1_epi32(15),
+            _mm256_set1_epi32(7),
         )))
     }
     #[inline(always)]
@@ -236,16 +236,9 @@ impl Simd for Avx512 {
         }) != 0
     }
     #[inline(always)]
-    fn table(self, t: &[f64; 16], cls: __m512i) -> __m512d {
-        // SAFETY: both loads lie in `t`; the permute reads the two vectors only (the low 4
-        // bits of each index).
-        unsafe {
-            _mm512_permutex2var_pd(
-                _mm512_loadu_pd(t.as_ptr()),
-                cls,
-                _mm512_loadu_pd(t.as_ptr().add(8)),
-            )
-        }
+    fn table(self, t: &[f64; 8], cls: __m512i) -> __m512d {
+        // SAFETY: the load lies in `t`; the permute reads the low 3 bits of each index.
+        unsafe { _mm512_permutexvar_pd(cls, _mm512_loadu_pd(t.as_ptr())) }
     }
     #[inline(always)]
     unsafe fn gather(self, a: *const f64, idx: __m256i, n: usize) -> __m512d {

@@ -159,7 +159,7 @@ impl<const N: usize> Simd for Portable<N> {
     }
     #[inline(always)]
     fn class(self, words: [u32; N]) -> [u32; N] {
-        words.map(|w| (w >> J_CLASS_SHIFT) & 15)
+        words.map(|w| (w >> J_CLASS_SHIFT) & 7)
     }
     #[inline(always)]
     fn bonded(self, valid: u32, words: [u32; N]) -> u32 {
@@ -170,8 +170,8 @@ impl<const N: usize> Simd for Portable<N> {
         (0..n).any(|l| a[l] >= bound || b[l] >= bound)
     }
     #[inline(always)]
-    fn table(self, t: &[f64; 16], cls: [u32; N]) -> [f64; N] {
-        cls.map(|c| t[c as usize & 15])
+    fn table(self, t: &[f64; 8], cls: [u32; N]) -> [f64; N] {
+        cls.map(|c| t[c as usize & 7])
     }
     #[inline(always)]
     unsafe fn gather(self, a: *const f64, idx: [u32; N], n: usize) -> [f64; N] {

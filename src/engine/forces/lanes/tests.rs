@@ -30,7 +30,7 @@ struct Case {
     hist: Vec<History>,
     g0: Vec<f64>,
     strength: Vec<f64>,
-    classes: [ClassConsts; 16],
+    classes: [ClassConsts; 8],
 }
 
 /// What a contact pass leaves: per particle force and torque, cross slots, histories, j
@@ -85,12 +85,12 @@ impl Case {
         let dt = 1e-7;
         let class_props: Vec<ContactProps> = (0..N_CLASSES).map(|c| props(&mut rng, c)).collect();
         let classes = std::array::from_fn(|c| {
-            let p = class_props[(c & 7) % N_CLASSES];
+            let p = class_props[c % N_CLASSES];
             let inv = |k: f64| if k > 0.0 { 1.0 / k } else { 0.0 };
             ClassConsts {
                 props: p,
                 inv_kappa: [inv(p.linear_stiffness_ratio), inv(p.bond_stiffness_ratio)],
-                dt: if c >= 8 { dt / 3.0 } else { dt },
+                dt: if c == 7 { dt / 3.0 } else { dt },
             }
         });
         // A jittered grid of spacing 2 R0, radii 0.8-1.2 R0: neighbours overlap or not.
@@ -156,7 +156,7 @@ impl Case {
                 });
                 // Bond forces about their strength limits (either side, either sign), so
                 // that some break in tension and some in shear.
-                let p = &classes[class as usize].props;
+                let p = &classes[class as usize & 7].props;
                 let area = 2.0 * p.radius_multiplier * R0;
                 let fs_scale = match rng.random_range(0..4) {
                     // Far beyond any friction limit: slides.
