@@ -162,8 +162,17 @@ fn stress_strain(path: &Path, r: &Report, c: &Curve, cracks: &[&proto::Crack]) -
         * 1.1;
     let ymin = c.pts.iter().map(|p| p.stress_mpa).fold(0.0f64, f64::min);
     let cmax = (cracks.len() as f64).max(1.0) * 1.1;
+    // A Brazilian test's curve is its splitting stress against the platen approach over D.
+    let (stress_name, strain_name) = match r.kind.as_deref() {
+        Some("brazilian") => ("splitting stress 2P/(pi D t)", "platen approach / D"),
+        Some("direct_tension") => ("tensile stress", "elongation / height"),
+        _ => ("axial stress", "axial strain"),
+    };
     let mut chart = ChartBuilder::on(&root)
-        .caption("Stress, cracks and stages vs axial strain", (FONT, 28))
+        .caption(
+            format!("Stress, cracks and stages vs {strain_name}"),
+            (FONT, 28),
+        )
         .margin(15)
         .x_label_area_size(55)
         .y_label_area_size(75)
@@ -175,8 +184,8 @@ fn stress_strain(path: &Path, r: &Report, c: &Curve, cracks: &[&proto::Crack]) -
         .set_secondary_coord(axis(xmin, xmax, "strain axis")?, 0.0..cmax);
     chart
         .configure_mesh()
-        .x_desc("axial strain (%)")
-        .y_desc("axial stress (MPa)")
+        .x_desc(format!("{strain_name} (%)"))
+        .y_desc(format!("{stress_name} (MPa)"))
         .label_style((FONT, 18))
         .axis_desc_style((FONT, 20))
         .draw()?;
@@ -208,7 +217,7 @@ fn stress_strain(path: &Path, r: &Report, c: &Curve, cracks: &[&proto::Crack]) -
             c.pts.iter().map(|p| (p.strain * 100.0, p.stress_mpa)),
             BLUE.stroke_width(2),
         ))?
-        .label("axial stress")
+        .label(stress_name)
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
     // Cumulative cracks as a step curve on crack strains.
     let mut cum = Vec::with_capacity(cracks.len() + 1);

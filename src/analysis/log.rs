@@ -75,7 +75,9 @@ fn analyze_chain(chain: &LogChain, config: Option<&Path>, out_dir: &Path) -> Res
             &format!("{} (stored pipeline)", first.display()),
         )?,
     };
-    let stress = chain.stress()?;
+    let all = chain.stress()?;
+    // The figures draw the test's own stress (the splitting stress of a Brazilian test).
+    let stress = super::brazilian::test_samples(&specimen, &all);
     let cracks = chain.cracks()?;
     let run = chain.run_info();
     let data = RunData {

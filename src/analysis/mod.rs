@@ -11,6 +11,7 @@
 //! Inputs may come from foreign logs: array lengths are checked against the specimen, bad
 //! values are dropped with a warning in the report, and nothing indexes unchecked.
 
+pub mod brazilian;
 pub mod config;
 pub mod cracks;
 pub mod curve;
@@ -224,6 +225,15 @@ pub struct Report {
     pub config: AnalysisConfig,
     /// Things skipped or dropped, one line each.
     pub warnings: Vec<String>,
+    /// The experiment, for kinds other than uniaxial compression (absent: uniaxial):
+    /// "brazilian" or "direct_tension"; its curve is then that kind's stress (see
+    /// [`brazilian`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kind: Option<String>,
+    /// That kind's strength (absent for uniaxial compression, whose strength is
+    /// `peak_stress_mpa`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub strength: Option<brazilian::Strength>,
 }
 
 fn extent_of(s: &proto::Specimen) -> Extent {
@@ -318,7 +328,9 @@ pub fn analyze(
     cfg.validate("analysis config")?;
     // Warnings in the order the parts run: curve, specimen, cracks, frames, states, run.
     let mut warnings = Vec::new();
-    let curve = checked_curve(data.stress, cfg, &mut warnings)?;
+    let kind = brazilian::kind_of(data.specimen);
+    let samples = brazilian::test_samples(data.specimen, data.stress);
+    let curve = checked_curve(&samples, cfg, &mut warnings)?;
     let truncated = truncation_notes(data, &curve);
     let facts = SpecimenFacts::check(data.specimen, &mut warnings);
     let cracks = sorted_cracks(data.cracks, &mut warnings);
@@ -339,6 +351,21 @@ pub fn analyze(
     let last = curve.last();
     let elastic = curve::elastic(&curve, cfg);
     let sp = data.specimen;
+    let strength = match kind {
+        Some("brazilian") => Some(brazilian::Strength::Brazilian(brazilian::strength(
+            sp,
+            peak.stress_mpa,
+            peak.step,
+            &cracks,
+            |c| crack_position(c, &sp.x, &sp.y),
+        ))),
+        Some(_) => Some(brazilian::Strength::Tension(brazilian::tension_strength(
+            &curve,
+            brazilian::free_length(sp),
+            elastic.map(|e| e.youngs_modulus_gpa),
+        ))),
+        None => None,
+    };
     Ok(Report {
         schema_version: REPORT_SCHEMA_VERSION,
         truncated: (!truncated.is_empty()).then(|| truncated.join("; ")),
@@ -366,6 +393,8 @@ pub fn analyze(
         },
         config: cfg.clone(),
         warnings,
+        kind: kind.map(str::to_string),
+        strength,
     })
 }
 

@@ -122,7 +122,59 @@ fn curve_table(s: &mut String, r: &Report) {
         let _ = writeln!(s, "> **Incomplete record:** {t}\n");
     }
     let _ = writeln!(s, "## Stress-strain curve\n");
+    use super::brazilian::Strength;
+    match &r.strength {
+        Some(Strength::Brazilian(b)) => {
+            let _ = writeln!(
+                s,
+                "Brazilian splitting test: the stress is 2P/(pi D t), the strain the platen \
+                 approach over D = {:.1} mm.\n",
+                b.diameter_m * 1e3
+            );
+        }
+        Some(Strength::Tension(_)) => {
+            let _ = writeln!(
+                s,
+                "Direct tension: the stress is the grips' mean pull over width x t, the strain \
+                 their separation change over the height.\n"
+            );
+        }
+        None => {}
+    }
     let _ = writeln!(s, "| quantity | value |\n|---|---|");
+    if let Some(Strength::Tension(t)) = &r.strength {
+        let opt =
+            |v: Option<f64>, scale: f64| v.map_or("-".to_string(), |v| format!("{:.3}", v * scale));
+        let _ = writeln!(
+            s,
+            "| tensile strength f_t (MPa) | {:.3} |\n| tensile E (GPa) | {} |\n\
+             | fracture energy G_F (N/m), after the peak | {:.2}, {:.2} |\n\
+             | characteristic length E G_F / f_t^2 (mm) | {} |\n\
+             | softening branch ends at (x peak) | {:.3} |",
+            t.tensile_strength_mpa,
+            opt(t.tensile_modulus_gpa, 1.0),
+            t.fracture_energy_n_per_m,
+            t.post_peak_energy_n_per_m,
+            opt(t.characteristic_length_m, 1e3),
+            t.final_fraction_of_peak
+        );
+    }
+    if let Some(Strength::Brazilian(b)) = &r.strength {
+        let _ = writeln!(
+            s,
+            "| splitting tensile strength f_t (MPa) | {:.3} |\n| peak load P (kN per m) | {:.1} |",
+            b.splitting_tensile_mpa,
+            b.peak_load_n_per_m * 1e-3
+        );
+        let share = b
+            .central_crack_share_to_peak
+            .map_or("-".to_string(), |v| format!("{:.1} %", v * 100.0));
+        let _ = writeln!(
+            s,
+            "| cracks up to the peak; within 0.1 D of the loaded diameter | {}; {share} |",
+            b.cracks_to_peak
+        );
+    }
     let _ = writeln!(
         s,
         "| peak stress (MPa) | {:.3}{} |",

@@ -63,6 +63,30 @@ pub struct SpecimenConfig {
     pub width_mm: f64,
     /// Height (mm), along y, the loading axis. Paper: 300.
     pub height_mm: f64,
+    /// Outline: the `width` x `height` rectangle (the default) or a disc cut from it.
+    #[serde(default, skip_serializing_if = "SpecimenShape::is_rectangle")]
+    pub shape: SpecimenShape,
+    /// Disc diameter (mm), with `shape = "disc"` only; the box must be diameter x diameter.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diameter_mm: Option<f64>,
+}
+
+/// The specimen outline.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum SpecimenShape {
+    /// The whole `width` x `height` box (uniaxial compression prisms).
+    #[default]
+    Rectangle,
+    /// A disc of `diameter_mm` centred in its box (Brazilian splitting test): aggregates are
+    /// placed inside it and the particles the disc does not hold entirely are dropped.
+    Disc,
+}
+
+impl SpecimenShape {
+    fn is_rectangle(&self) -> bool {
+        *self == SpecimenShape::Rectangle
+    }
 }
 
 /// The disk assembly.
@@ -252,9 +276,26 @@ impl Default for ItzConfig {
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum ExperimentKind {
-    /// Uniaxial compression between rigid platens (the default and only kind).
+    /// Uniaxial compression between rigid platens (the default).
     #[default]
     UniaxialCompression,
+    /// Brazilian splitting test: a disc specimen (`specimen.shape = "disc"`) compressed
+    /// along its vertical diameter between the platens, optionally through bearing strips.
+    Brazilian,
+    /// Direct tension: the prism's end bands (`grip_band_mm`) carried by the grips and pulled
+    /// apart at the platen velocity each.
+    DirectTension,
+}
+
+impl ExperimentKind {
+    /// The name used in pipelines and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            ExperimentKind::UniaxialCompression => "uniaxial_compression",
+            ExperimentKind::Brazilian => "brazilian",
+            ExperimentKind::DirectTension => "direct_tension",
+        }
+    }
 }
 
 /// The experiment: uniaxial compression between rigid platens, and when it stops.
@@ -289,6 +330,15 @@ pub struct ExperimentConfig {
     /// Stop at this axial strain in any case.
     #[serde(default = "default_max_strain")]
     pub max_strain: f64,
+    /// Bearing strip width (mm, 0 = the whole platen): each platen touches only particles
+    /// whose centre lies within this width about the specimen's vertical centre line, as
+    /// the strips of a Brazilian test. Not written when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub bearing_strip_mm: f64,
+    /// Direct tension: the depth (mm) of the end bands the grips carry, the particles whose
+    /// edge is within it of the bottom or the top. Not written when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub grip_band_mm: f64,
 }
 
 /// How the motion is integrated: damping, the time step and the approximations that buy
@@ -359,6 +409,8 @@ impl Default for ExperimentConfig {
             platen_cap_mm: 0.0,
             stop_post_peak_fraction: default_stop(),
             max_strain: default_max_strain(),
+            bearing_strip_mm: 0.0,
+            grip_band_mm: 0.0,
         }
     }
 }
@@ -582,6 +634,14 @@ impl Pipeline {
             });
         }
         v
+    }
+
+    /// Disc diameter (m) of a disc specimen, `None` for a rectangle.
+    pub fn disc_diameter_si(&self) -> Option<f64> {
+        match self.specimen.shape {
+            SpecimenShape::Rectangle => None,
+            SpecimenShape::Disc => self.specimen.diameter_mm.map(|d| d * 1e-3),
+        }
     }
 
     /// Mean particle radius (m).

@@ -169,6 +169,7 @@ fn specimen_and_particles(c: &Checker, p: &Pipeline) -> Result<()> {
         false,
         true,
     )?;
+    disc(c, p)?;
 
     let pt = &p.particles;
     c.positive("particles.radius_min_mm", pt.radius_min_mm)?;
@@ -215,6 +216,39 @@ fn specimen_and_particles(c: &Checker, p: &Pipeline) -> Result<()> {
         true,
     )?;
     c.range("particles.overlap", pt.overlap, 0.0, 0.1, true, false)?;
+    Ok(())
+}
+
+/// A disc specimen: its diameter, and the box it is cut from.
+fn disc(c: &Checker, p: &Pipeline) -> Result<()> {
+    use crate::config::{ExperimentKind, SpecimenShape};
+    let s = &p.specimen;
+    match (s.shape, s.diameter_mm) {
+        (SpecimenShape::Rectangle, Some(d)) => {
+            return Err(c.fail("specimen.diameter_mm", d, "is for shape = \"disc\" only"));
+        }
+        (SpecimenShape::Disc, None) => {
+            return Err(c.fail("specimen.shape", "disc", "needs specimen.diameter_mm"));
+        }
+        (SpecimenShape::Disc, Some(d)) => {
+            c.range("specimen.diameter_mm", d, 0.0, 10_000.0, false, true)?;
+            if s.width_mm != d || s.height_mm != d {
+                return Err(c.fail(
+                    "specimen.width_mm",
+                    format!("{} x {}", s.width_mm, s.height_mm),
+                    &format!("the box of a disc must be diameter x diameter ({d} x {d} mm)"),
+                ));
+            }
+        }
+        (SpecimenShape::Rectangle, None) => {}
+    }
+    if p.experiment.kind == ExperimentKind::Brazilian && s.shape != SpecimenShape::Disc {
+        return Err(c.fail(
+            "experiment.kind",
+            "brazilian",
+            "needs specimen.shape = \"disc\"",
+        ));
+    }
     Ok(())
 }
 
@@ -420,6 +454,37 @@ fn experiment(c: &Checker, p: &Pipeline) -> Result<()> {
         false,
     )?;
     c.range("experiment.max_strain", l.max_strain, 0.0, 0.5, false, true)?;
+    if l.kind == crate::config::ExperimentKind::DirectTension {
+        c.range(
+            "experiment.grip_band_mm",
+            l.grip_band_mm,
+            0.0,
+            0.25 * p.specimen.height_mm,
+            false,
+            true,
+        )?;
+        if p.specimen.shape != crate::config::SpecimenShape::Rectangle {
+            return Err(c.fail(
+                "experiment.kind",
+                "direct_tension",
+                "needs specimen.shape = \"rectangle\"",
+            ));
+        }
+    } else if l.grip_band_mm != 0.0 {
+        return Err(c.fail(
+            "experiment.grip_band_mm",
+            l.grip_band_mm,
+            "is for kind = \"direct_tension\" only",
+        ));
+    }
+    c.range(
+        "experiment.bearing_strip_mm",
+        l.bearing_strip_mm,
+        0.0,
+        p.specimen.width_mm,
+        true,
+        true,
+    )?;
     Ok(())
 }
 

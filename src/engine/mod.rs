@@ -27,6 +27,7 @@ mod integrate;
 mod neighbors;
 mod params;
 mod rigid;
+mod stress;
 mod timestep;
 
 use crate::contact::{self, BOND_INTACT, BondForces, BondGeometry};
@@ -242,6 +243,9 @@ pub struct Engine {
     /// particle); set when the platens are installed.
     platen_cap: f64,
     caps: Vec<PlatenCap>,
+    /// Bearing strips: the platens touch only particles whose centre x is within the half
+    /// width of the centre x, `(centre, half width)` (m); `None` = the whole platen.
+    strip: Option<(f64, f64)>,
     dt: f64,
     dt_critical: f64,
     time: f64,
@@ -500,6 +504,7 @@ impl Engine {
             platen_friction: p.platen_friction,
             platen_cap: p.platen_cap,
             caps: Vec::new(),
+            strip: p.bearing_strip,
             dt: 0.0,
             dt_critical: 0.0,
             time: 0.0,

@@ -138,6 +138,9 @@ impl Engine {
                     if gap >= self.skin + self.platen_cap {
                         continue;
                     }
+                    if self.strip.is_some_and(|(c, h)| (self.x[k] - c).abs() > h) {
+                        continue;
+                    }
                     let cap = super::cap_gap(&self.caps, side, k as u32);
                     if gap - cap < self.skin {
                         let fs = self

@@ -30,6 +30,10 @@ pub struct EngineParams {
     pub platen_friction: f64,
     /// Platen cap depth (m, 0 = bare platens).
     pub platen_cap: f64,
+    /// Bearing strips, `(centre x, half width)` (m): the platens touch only the particles
+    /// whose centre lies within the strip (checked at each contact-list rebuild); `None`,
+    /// the default, is the whole platen.
+    pub bearing_strip: Option<(f64, f64)>,
     /// The specimen was packed with overlap: bonds take their installed overlap as the
     /// force-free state of the linear part.
     pub packed_with_overlap: bool,

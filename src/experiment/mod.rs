@@ -1,8 +1,10 @@
 //! Stage 3, the scenario: what is done to a specimen. Plain functions over the engine and the
 //! recorder; the engine knows nothing of logging, the recorder nothing of physics.
+pub mod brazilian;
 pub mod checkpoint;
 pub mod measure;
 mod params;
+pub mod tension;
 pub mod uniaxial;
 
 use crate::config::LoadedPipeline;

@@ -8,10 +8,12 @@
 //! phase only (settling is short), after a complete step and its messages: the solver state
 //! plus the loop state below ([`Loading`], outcome counts, recorder counters). [`resume`]
 //! rebuilds both and enters the same loop, so the continuation is bitwise the same run.
+use super::brazilian::splitting_stress;
 use super::checkpoint;
 use super::measure::{LateralGauge, axial_strain, axial_stress};
-use crate::config::LoadedPipeline;
-use crate::engine::{BreakEvent, Engine, EngineParams, FailureMode};
+use super::tension::Grips;
+use crate::config::{ExperimentKind, LoadedPipeline, Pipeline};
+use crate::engine::{BreakEvent, Engine, EngineParams, FailureMode, THICKNESS};
 use crate::error::{Error, Result};
 use crate::material::N_CLASSES;
 use crate::progress::{Progress, Status};
@@ -143,6 +145,8 @@ struct Loading {
     rot_ref: Vec<f64>,
     /// Derived from `x_ref`, `y_ref` and the radii, so not saved.
     gauge: LateralGauge,
+    /// Direct tension: the particles the grips carry (derived from `y_ref`, not saved).
+    grips: Option<Grips>,
     counters: Counters,
     /// Broken bonds per particle, for the viz damage field.
     damage: Vec<f32>,
@@ -155,14 +159,18 @@ struct Loading {
 
 impl Loading {
     /// The state at the first loading step: references from the settled specimen.
-    fn start(engine: &Engine, specimen: &Specimen) -> Loading {
+    fn start(engine: &Engine, specimen: &Specimen, p: &Pipeline) -> Loading {
         let (b0, t0) = engine.platen_positions();
         let x_ref = engine.x().to_vec();
         let y_ref = engine.y().to_vec();
         let gauge = LateralGauge::new(&x_ref, &y_ref, &specimen.particles.radius, 5, 3);
+        let grips = grips_of(p, &y_ref, specimen);
         Loading {
             start_step: engine.step_count(),
-            h0: t0 - b0,
+            // Direct tension: the strain is the grips' separation change over the free
+            // length between them.
+            h0: grips.as_ref().map_or(t0 - b0, |g| g.free_length(&y_ref)),
+            grips,
             rot_ref: engine.rotation().to_vec(),
             x_ref,
             y_ref,
@@ -207,7 +215,12 @@ impl Loading {
     }
 
     /// The saved state, checked against the specimen; fills the outcome's running counts.
-    fn restore(s: &proto::LoopState, specimen: &Specimen, o: &mut RunOutcome) -> Result<Loading> {
+    fn restore(
+        s: &proto::LoopState,
+        specimen: &Specimen,
+        p: &Pipeline,
+        o: &mut RunOutcome,
+    ) -> Result<Loading> {
         let n = specimen.particles.len();
         for (name, len) in [
             ("x_ref", s.x_ref.len()),
@@ -238,6 +251,7 @@ impl Loading {
             start_step: s.start_step,
             h0: s.h0,
             gauge: LateralGauge::new(&s.x_ref, &s.y_ref, &specimen.particles.radius, 5, 3),
+            grips: grips_of(p, &s.y_ref, specimen),
             x_ref: s.x_ref.clone(),
             y_ref: s.y_ref.clone(),
             rot_ref: s.rot_ref.clone(),
@@ -254,6 +268,17 @@ impl Loading {
             cracks_at_window_start: s.cracks_at_window_start,
         })
     }
+}
+
+/// The grips of a direct tension test on `specimen` with reference heights `y_ref`.
+fn grips_of(p: &Pipeline, y_ref: &[f64], specimen: &Specimen) -> Option<Grips> {
+    (p.experiment.kind == ExperimentKind::DirectTension).then(|| {
+        Grips::new(
+            y_ref,
+            &specimen.particles.radius,
+            p.experiment.grip_band_mm * 1e-3,
+        )
+    })
 }
 
 /// When and where checkpoints go, and what identifies the run.
@@ -353,8 +378,11 @@ pub fn run(
         progress.println(&format!("{settle_breaks} bonds broke while settling"));
     }
 
-    engine.install_platens();
-    let mut st = Loading::start(&engine, specimen);
+    // Direct tension pulls on grips instead of pushing with platens.
+    if load.kind != ExperimentKind::DirectTension {
+        engine.install_platens();
+    }
+    let mut st = Loading::start(&engine, specimen, p);
     let identity = if opts.checkpoint.is_some() {
         run_identity(specimen, lp)
     } else {
@@ -384,7 +412,7 @@ pub fn resume(
     };
     let mut engine = Engine::restore(specimen, &EngineParams::from_pipeline(p), saved_engine)?;
     let mut outcome = RunOutcome::new(&engine);
-    let mut st = Loading::restore(saved_loop, specimen, &mut outcome)?;
+    let mut st = Loading::restore(saved_loop, specimen, p, &mut outcome)?;
     let step = engine.step_count();
     if step <= st.start_step {
         return Err(Error::Other(format!(
@@ -531,9 +559,14 @@ struct Sample {
     step: u64,
     time: f64,
     strain: f64,
-    /// Axial stress (Pa and MPa) and the platen forces (bottom, top).
+    /// Axial stress (Pa), the stress the loop follows (MPa; see [`measure`]), the axial and
+    /// the splitting stress (MPa, 0 but in the Brazilian test), and the platen forces
+    /// (bottom, top).
     stress: f64,
     stress_mpa: f64,
+    axial_mpa: f64,
+    splitting_mpa: f64,
+    tensile_mpa: f64,
     forces: (f64, f64),
     velocity: f64,
 }
@@ -564,21 +597,43 @@ fn platen_velocity(engine: &Engine, st: &mut Loading, p: &crate::config::Pipelin
     load.platen_velocity_m_s * ramp * st.rate_factor
 }
 
-/// Strain, stress and the peak after the step just taken.
+/// Strain, stress and the peak after the step just taken. The stress the loop follows (peak,
+/// stop rule, progress) is the axial stress, for the Brazilian test the splitting stress, in
+/// direct tension the tensile stress (with the elongation as the strain).
 fn measure(
     engine: &Engine,
     st: &mut Loading,
     outcome: &mut RunOutcome,
-    width: f64,
+    (width, kind): (f64, ExperimentKind),
     k: u64,
     velocity: f64,
 ) -> Sample {
-    let thickness = 1.0;
-    let (bot, top) = engine.platen_positions();
-    let strain = axial_strain(st.h0, top - bot);
-    let (fb, ft) = engine.platen_forces();
-    let stress = axial_stress(fb, ft, width, thickness);
-    let stress_mpa = stress * 1e-6;
+    let thickness = THICKNESS;
+    let (strain, (fb, ft)) = match &st.grips {
+        Some(g) => (g.elongation(engine, &st.y_ref) / st.h0, g.forces(engine)),
+        None => {
+            let (bot, top) = engine.platen_positions();
+            (axial_strain(st.h0, top - bot), engine.platen_forces())
+        }
+    };
+    let stress = match kind {
+        ExperimentKind::DirectTension => -0.5 * (fb + ft) / (width * thickness),
+        _ => axial_stress(fb, ft, width, thickness),
+    };
+    let axial_mpa = stress * 1e-6;
+    let splitting_mpa = match kind {
+        ExperimentKind::Brazilian => splitting_stress(fb, ft, width, thickness) * 1e-6,
+        _ => 0.0,
+    };
+    let tensile_mpa = match kind {
+        ExperimentKind::DirectTension => -axial_mpa,
+        _ => 0.0,
+    };
+    let stress_mpa = match kind {
+        ExperimentKind::Brazilian => splitting_mpa,
+        ExperimentKind::DirectTension => tensile_mpa,
+        ExperimentKind::UniaxialCompression => axial_mpa,
+    };
     if stress_mpa > st.peak {
         st.peak = stress_mpa;
         outcome.peak_stress_mpa = st.peak;
@@ -591,6 +646,9 @@ fn measure(
         strain,
         stress,
         stress_mpa,
+        axial_mpa,
+        splitting_mpa,
+        tensile_mpa,
         forces: (fb, ft),
         velocity,
     }
@@ -661,7 +719,7 @@ fn record_stress(
         step: s.step,
         time: s.time,
         axial_strain: s.strain,
-        axial_stress_mpa: s.stress_mpa,
+        axial_stress_mpa: s.axial_mpa,
         top_force: ft,
         bottom_force: fb,
         lateral_strain: st.gauge.strain(engine.x()),
@@ -672,6 +730,8 @@ fn record_stress(
         kinetic_energy: engine.kinetic_energy(),
         unbalanced_force_ratio: engine.unbalanced_force_ratio(),
         platen_velocity: s.velocity,
+        splitting_stress_mpa: s.splitting_mpa,
+        tensile_stress_mpa: s.tensile_mpa,
     })?;
     outcome.stress_samples += 1;
     progress.update(&Status {
@@ -784,11 +844,21 @@ fn loading(
         let k = engine.step_count() - st.start_step;
         let velocity = platen_velocity(engine, st, p, k);
         engine.set_platen_velocity(velocity);
+        if let Some(g) = &st.grips {
+            g.drive(engine, velocity);
+        }
         if let Err(e) = engine.step() {
             outcome.steps = engine.step_count();
             return finish_diverged(outcome, e, ctx, progress, ck.as_ref());
         }
-        let s = measure(engine, st, &mut outcome, ctx.specimen.width, k, velocity);
+        let s = measure(
+            engine,
+            st,
+            &mut outcome,
+            (ctx.specimen.width, p.experiment.kind),
+            k,
+            velocity,
+        );
         record_breaks(engine, st, rec, &mut sc.breaks, &s, recording.viz)?;
         if k.is_multiple_of(recording.stress_every) {
             record_stress(engine, st, rec, &mut outcome, &s, &mut rate, progress)?;

@@ -227,6 +227,7 @@ impl Placed {
         cfg: &AggregateConfig,
         t: &Todo,
         (width, height, clear): (f64, f64, f64),
+        disc: Option<f64>,
         rng: &mut ChaCha8Rng,
     ) -> Option<[f64; 2]> {
         let (x_lo, x_hi) = (t.r + clear, width - t.r - clear);
@@ -235,6 +236,9 @@ impl Placed {
             for _ in 0..cfg.max_attempts {
                 let x = x_lo + (x_hi - x_lo) * rng.random::<f64>();
                 let y = y_lo + (y_hi - y_lo) * rng.random::<f64>();
+                if disc.is_some_and(|d| !super::shape::circle_in_disc(d, x, y, t.r + clear)) {
+                    continue;
+                }
                 if self.is_free(x, y, t.r) {
                     return Some([x, y]);
                 }
@@ -310,14 +314,27 @@ pub fn generate(
     height: f64,
     rng: &mut ChaCha8Rng,
 ) -> Result<(Vec<Aggregate>, Vec<ClassReport>)> {
-    let area = width * height;
+    generate_in(cfg, width, height, None, rng)
+}
+
+/// [`generate`], in the disc of diameter `disc` (m) centred in the box when given: the area
+/// fraction is of the disc's area, and every aggregate's circle keeps the clearance from
+/// the disc's rim.
+pub fn generate_in(
+    cfg: &AggregateConfig,
+    width: f64,
+    height: f64,
+    disc: Option<f64>,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Vec<Aggregate>, Vec<ClassReport>)> {
+    let area = disc.map_or(width * height, super::shape::disc_area);
     let shares = class_shares(cfg);
     let todo = draw_sizes(cfg, &shares, area, rng)?;
     let clear = cfg.boundary_clearance_mm * 1e-3;
     let r_top = todo.first().map_or(1.0, |t| t.r);
     let mut placed = Placed::new(cfg.spacing_k, r_top, todo.len(), shares.len());
     for t in &todo {
-        let Some(c) = placed.find_spot(cfg, t, (width, height, clear), rng) else {
+        let Some(c) = placed.find_spot(cfg, t, (width, height, clear), disc, rng) else {
             return Err(placed.unreachable(cfg, &shares, area, t));
         };
         placed.place(t, c);

@@ -16,6 +16,7 @@ pub mod io;
 pub mod packing;
 pub mod phases;
 pub mod render;
+pub mod shape;
 mod summary;
 
 pub use summary::{BondsByPhase, SpecimenSummary};
@@ -138,13 +139,15 @@ pub fn build(lp: &LoadedPipeline) -> Result<(Specimen, SpecimenSummary)> {
     let p = &lp.pipeline;
     let width = p.specimen.width_mm * 1e-3;
     let height = p.specimen.height_mm * 1e-3;
-    let (aggs, class_report) = aggregates::generate(
+    let disc = p.disc_diameter_si();
+    let (aggs, class_report) = aggregates::generate_in(
         &p.aggregates,
         width,
         height,
+        disc,
         &mut stream(p.seed, STREAM_AGGREGATES),
     )?;
-    let disks = packing::pack(
+    let mut disks = packing::pack(
         &packing::PackingSpec {
             width,
             height,
@@ -155,6 +158,9 @@ pub fn build(lp: &LoadedPipeline) -> Result<(Specimen, SpecimenSummary)> {
         },
         &mut stream(p.seed, STREAM_PACKING),
     )?;
+    if let Some(d) = disc {
+        disks = shape::clip_to_disc(&disks, d);
+    }
     let order = phases::hilbert_order(&disks.x, &disks.y, width, height);
     let x = permuted(&disks.x, &order);
     let y = permuted(&disks.y, &order);

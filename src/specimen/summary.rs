@@ -111,7 +111,10 @@ impl SpecimenSummary {
         for &l in &pt.itz_layer {
             layers[(l as usize).min(4)] += 1;
         }
-        let area = s.width * s.height;
+        // A disc's fractions are of the disc.
+        let area = p
+            .disc_diameter_si()
+            .map_or(s.width * s.height, super::shape::disc_area);
         let agg_area: f64 = s
             .aggregates
             .iter()

@@ -5,6 +5,7 @@
 mod common;
 
 mod bond_failure;
+mod brazilian;
 mod checkpoint;
 mod contacts;
 mod determinism;
