@@ -20,6 +20,21 @@ pub const CENTRAL_BAND: f64 = 0.1;
 pub enum Strength {
     Brazilian(BrazilianStrength),
     Tension(TensionStrength),
+    Biaxial(BiaxialStrength),
+}
+
+/// Biaxial compression.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BiaxialStrength {
+    /// The peak axial stress sigma_1 (MPa) and the deviator sigma_1 - sigma_3 there.
+    pub peak_axial_mpa: f64,
+    pub peak_deviator_mpa: f64,
+    /// The set confining stress and the applied one at the peak (MPa).
+    pub confining_set_mpa: f64,
+    pub confining_at_peak_mpa: f64,
+    /// The largest |applied - set| over the samples up to the peak (MPa).
+    pub confining_max_deviation_to_peak_mpa: f64,
 }
 
 /// Direct tension.
@@ -62,7 +77,7 @@ pub struct BrazilianStrength {
 pub fn kind_of(specimen: &proto::Specimen) -> Option<&'static str> {
     let table = specimen.pipeline_toml.parse::<toml::Table>().ok()?;
     let kind = table.get("experiment")?.get("kind")?.as_str()?;
-    ["brazilian", "direct_tension"]
+    ["brazilian", "direct_tension", "biaxial"]
         .into_iter()
         .find(|k| *k == kind)
 }
@@ -75,7 +90,7 @@ pub fn test_samples<'a>(
     stress: &'a [proto::StressSample],
 ) -> Cow<'a, [proto::StressSample]> {
     let pick: fn(&proto::StressSample) -> f64 = match kind_of(specimen) {
-        None => return Cow::Borrowed(stress),
+        None | Some("biaxial") => return Cow::Borrowed(stress),
         Some("brazilian") => |s| s.splitting_stress_mpa,
         Some(_) => |s| s.tensile_stress_mpa,
     };
@@ -165,5 +180,36 @@ pub fn strength(
         cracks_to_peak: to_peak.len() as u64,
         central_crack_share_to_peak: (!to_peak.is_empty())
             .then(|| central as f64 / to_peak.len() as f64),
+    }
+}
+
+/// The biaxial strength of `curve` from the `/stress` samples (any order) and the set
+/// confining stress of the log's stored pipeline.
+pub fn biaxial_strength(
+    specimen: &proto::Specimen,
+    curve: &super::curve::Curve,
+    stress: &[proto::StressSample],
+) -> BiaxialStrength {
+    let set = crate::config::Pipeline::from_stored_toml(&specimen.pipeline_toml, "log")
+        .map_or(0.0, |p| p.experiment.confining_stress_mpa);
+    let peak = curve.peak_point();
+    let to_peak = stress.iter().filter(|s| s.step as f64 <= peak.step);
+    let max_dev = to_peak
+        .map(|s| (s.confining_stress_mpa - set).abs())
+        .fold(0.0, f64::max);
+    let at_peak = stress
+        .iter()
+        .min_by(|a, b| {
+            (a.step as f64 - peak.step)
+                .abs()
+                .total_cmp(&(b.step as f64 - peak.step).abs())
+        })
+        .map_or(0.0, |s| s.confining_stress_mpa);
+    BiaxialStrength {
+        peak_axial_mpa: peak.stress_mpa,
+        peak_deviator_mpa: peak.stress_mpa - at_peak,
+        confining_set_mpa: set,
+        confining_at_peak_mpa: at_peak,
+        confining_max_deviation_to_peak_mpa: max_dev,
     }
 }

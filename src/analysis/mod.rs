@@ -226,7 +226,7 @@ pub struct Report {
     /// Things skipped or dropped, one line each.
     pub warnings: Vec<String>,
     /// The experiment, for kinds other than uniaxial compression (absent: uniaxial):
-    /// "brazilian" or "direct_tension"; its curve is then that kind's stress (see
+    /// "brazilian", "direct_tension" or "biaxial"; its curve is then that kind's stress (see
     /// [`brazilian`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kind: Option<String>,
@@ -358,6 +358,11 @@ pub fn analyze(
             peak.step,
             &cracks,
             |c| crack_position(c, &sp.x, &sp.y),
+        ))),
+        Some("biaxial") => Some(brazilian::Strength::Biaxial(brazilian::biaxial_strength(
+            sp,
+            &curve,
+            data.stress,
         ))),
         Some(_) => Some(brazilian::Strength::Tension(brazilian::tension_strength(
             &curve,

@@ -132,11 +132,23 @@ fn curve_table(s: &mut String, r: &Report) {
                 b.diameter_m * 1e3
             );
         }
+        Some(Strength::Biaxial(b)) => {
+            let _ = writeln!(
+                s,
+                "Biaxial compression at a set confining stress of {:.3} MPa: the stress is \
+                 sigma_1; at the peak the walls applied {:.3} MPa (deviator {:.3} MPa), and up \
+                 to it at most {:.4} MPa off the set value.\n",
+                b.confining_set_mpa,
+                b.confining_at_peak_mpa,
+                b.peak_deviator_mpa,
+                b.confining_max_deviation_to_peak_mpa
+            );
+        }
         Some(Strength::Tension(_)) => {
             let _ = writeln!(
                 s,
                 "Direct tension: the stress is the grips' mean pull over width x t, the strain \
-                 their separation change over the height.\n"
+                 their separation change over the free length between them.\n"
             );
         }
         None => {}

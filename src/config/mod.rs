@@ -285,6 +285,9 @@ pub enum ExperimentKind {
     /// Direct tension: the prism's end bands (`grip_band_mm`) carried by the grips and pulled
     /// apart at the platen velocity each.
     DirectTension,
+    /// Biaxial compression: the prism between the platens and two lateral walls whose servo
+    /// holds `confining_stress_mpa`, loaded axially by the platens.
+    Biaxial,
 }
 
 impl ExperimentKind {
@@ -294,6 +297,7 @@ impl ExperimentKind {
             ExperimentKind::UniaxialCompression => "uniaxial_compression",
             ExperimentKind::Brazilian => "brazilian",
             ExperimentKind::DirectTension => "direct_tension",
+            ExperimentKind::Biaxial => "biaxial",
         }
     }
 }
@@ -339,6 +343,10 @@ pub struct ExperimentConfig {
     /// edge is within it of the bottom or the top. Not written when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub grip_band_mm: f64,
+    /// Biaxial: the confining stress the lateral walls' servo holds (MPa), applied to all
+    /// four walls before the axial loading. Not written when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub confining_stress_mpa: f64,
 }
 
 /// How the motion is integrated: damping, the time step and the approximations that buy
@@ -411,6 +419,7 @@ impl Default for ExperimentConfig {
             max_strain: default_max_strain(),
             bearing_strip_mm: 0.0,
             grip_band_mm: 0.0,
+            confining_stress_mpa: 0.0,
         }
     }
 }

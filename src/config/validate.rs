@@ -477,6 +477,29 @@ fn experiment(c: &Checker, p: &Pipeline) -> Result<()> {
             "is for kind = \"direct_tension\" only",
         ));
     }
+    if l.kind == crate::config::ExperimentKind::Biaxial {
+        c.range(
+            "experiment.confining_stress_mpa",
+            l.confining_stress_mpa,
+            0.0,
+            1000.0,
+            true,
+            true,
+        )?;
+        if p.specimen.shape != crate::config::SpecimenShape::Rectangle {
+            return Err(c.fail(
+                "experiment.kind",
+                "biaxial",
+                "needs specimen.shape = \"rectangle\"",
+            ));
+        }
+    } else if l.confining_stress_mpa != 0.0 {
+        return Err(c.fail(
+            "experiment.confining_stress_mpa",
+            l.confining_stress_mpa,
+            "is for kind = \"biaxial\" only",
+        ));
+    }
     c.range(
         "experiment.bearing_strip_mm",
         l.bearing_strip_mm,

@@ -80,6 +80,12 @@ impl Engine {
             cap_particle: self.caps.iter().map(|c| c.particle).collect(),
             cap_side: self.caps.iter().map(|c| c.side as u32).collect(),
             cap_gap: self.caps.iter().map(|c| c.gap).collect(),
+            sides_installed: self.sides.is_some(),
+            side_left: self.sides.map_or(0.0, |s| s.left),
+            side_right: self.sides.map_or(0.0, |s| s.right),
+            side_velocity: self.sides.map_or(0.0, |s| s.velocity),
+            side_force_left: self.sides.map_or(0.0, |s| s.force.0),
+            side_force_right: self.sides.map_or(0.0, |s| s.force.1),
             ..self.body_state()
         }
     }
@@ -180,6 +186,12 @@ impl Engine {
             force: (s.platen_force_bottom, s.platen_force_top),
             travel: s.platen_travel,
         };
+        e.sides = s.sides_installed.then_some(super::SideWalls {
+            left: s.side_left,
+            right: s.side_right,
+            velocity: s.side_velocity,
+            force: (s.side_force_left, s.side_force_right),
+        });
         e.set_dt(s.dt);
         e.dt_critical = s.dt_critical;
         e.time = s.time;
@@ -337,7 +349,8 @@ fn saved_walls(s: &proto::EngineState, n: usize, caps: &[PlatenCap]) -> Result<V
         let sorted = walls
             .last()
             .is_none_or(|l| (l.side, l.particle) < (wc.side, wc.particle));
-        if wc.particle as usize >= n || wc.side > 1 || !sorted {
+        let max_side = if s.sides_installed { 3 } else { 1 };
+        if wc.particle as usize >= n || wc.side > max_side || !sorted {
             return Err(bad(format!("platen contact {w} out of range or order")));
         }
         walls.push(wc);

@@ -590,12 +590,32 @@ impl Engine {
         let nc = self.n_cross;
         let mut fb = 0.0;
         let mut ft = 0.0;
+        let (mut fl, mut fr) = (0.0, 0.0);
         let dt = self.dt;
         for (k, wc) in self.walls.iter_mut().enumerate() {
             let p = wc.particle as usize;
             let props = &self.props[self.particle_class[p] as usize];
             let kn = contact::wall::normal_stiffness(props.linear_modulus, THICKNESS);
             let ks = contact::linear::shear_stiffness(kn, props.linear_stiffness_ratio);
+            if let (Some(sw), true) = (&self.sides, wc.side >= 2) {
+                // A lateral wall: n = (nx, 0) into the particle, t = (0, nx).
+                let (nx, dist) = if wc.side == 2 {
+                    (1.0, self.x[p] - sw.left)
+                } else {
+                    (-1.0, sw.right - self.x[p])
+                };
+                let gap = dist - self.radius[p];
+                let ds = (self.vy[p] * nx - self.omega[p] * dist) * dt;
+                let fn_ = contact::wall::update(kn, ks, self.platen_friction, gap, ds, &mut wc.fs);
+                wc.fn_ = fn_;
+                self.out[nc + k] = [fn_ * nx, wc.fs * nx, -dist * wc.fs];
+                if wc.side == 2 {
+                    fl += fn_;
+                } else {
+                    fr += fn_;
+                }
+                continue;
+            }
             // n points from the wall into the particle: +y at the bottom, -y at the top.
             let (ny, dist) = if wc.side == 0 {
                 (1.0, self.y[p] - self.platens.bottom)
@@ -619,6 +639,9 @@ impl Engine {
             }
         }
         self.platens.force = (fb, ft);
+        if let Some(sw) = &mut self.sides {
+            sw.force = (fl, fr);
+        }
     }
 
     /// Turns this step's raw breaks into events (contact order) and updates the bond states.

@@ -134,6 +134,16 @@ fn platen_gap(p: &Platens, side: u8, y: f64, r: f64) -> f64 {
     }
 }
 
+/// Surface gap between a particle at `x` with radius `r` and lateral wall `side` (2 left, 3
+/// right).
+fn side_gap(s: &SideWalls, side: u8, x: f64, r: f64) -> f64 {
+    if side == 2 {
+        x - r - s.left
+    } else {
+        s.right - x - r
+    }
+}
+
 /// The reference gap of particle `k`'s contact with platen `side` in `caps` (0 if absent).
 fn cap_gap(caps: &[PlatenCap], side: u8, k: u32) -> f64 {
     caps.binary_search_by_key(&(side, k), |c| (c.side, c.particle))
@@ -151,6 +161,16 @@ struct Platens {
     force: (f64, f64),
     /// Wall travel since the last neighbour rebuild.
     travel: f64,
+}
+
+/// Rigid lateral walls (the biaxial test's), moving inward at `velocity` each.
+#[derive(Debug, Clone, Copy, Default)]
+struct SideWalls {
+    left: f64,
+    right: f64,
+    velocity: f64,
+    /// Sum of normal forces on (left, right), compression positive.
+    force: (f64, f64),
 }
 
 /// The solver state and its scratch buffers.
@@ -255,6 +275,8 @@ pub struct Engine {
     /// Bounding box a particle must stay in (xmin, xmax, ymin, ymax).
     domain: [f64; 4],
     platens: Platens,
+    /// Lateral walls (biaxial test), `None` unless installed.
+    sides: Option<SideWalls>,
     /// Largest displacement since the last rebuild (from the last integration pass).
     max_disp: f64,
     rebuilds: u64,
@@ -514,6 +536,7 @@ impl Engine {
             max_radius,
             domain: [xmin, xmax, ymin, ymax],
             platens: Platens::default(),
+            sides: None,
             max_disp: 0.0,
             rebuilds: 0,
             stage_seconds: [0.0; 4],
@@ -743,6 +766,12 @@ impl Engine {
             self.platens.top -= d;
             self.platens.travel += d.abs();
         }
+        if let Some(sw) = &mut self.sides {
+            let d = sw.velocity * self.dt;
+            sw.left += d;
+            sw.right -= d;
+            self.platens.travel += d.abs();
+        }
         self.time += self.dt;
         self.step += 1;
         Ok(())
@@ -780,6 +809,63 @@ impl Engine {
             }
         }
         self.rebuild();
+    }
+
+    /// Installs rigid lateral walls at `x = min(x - r)` and `x = max(x + r)` of the current
+    /// particles (frictionless as the platens are `platen_friction`), for the biaxial test.
+    pub fn install_side_walls(&mut self) {
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for k in 0..self.x.len() {
+            lo = lo.min(self.x[k] - self.radius[k]);
+            hi = hi.max(self.x[k] + self.radius[k]);
+        }
+        self.sides = Some(SideWalls {
+            left: lo,
+            right: hi,
+            ..SideWalls::default()
+        });
+        self.rebuild();
+    }
+
+    /// Each lateral wall moves inward at `v` (m/s; negative: outward). No-op without them.
+    pub fn set_side_velocity(&mut self, v: f64) {
+        if let Some(s) = &mut self.sides {
+            s.velocity = v;
+        }
+    }
+
+    /// (left x, right x) of the lateral walls (m), if installed.
+    pub fn side_positions(&self) -> Option<(f64, f64)> {
+        self.sides.map(|s| (s.left, s.right))
+    }
+
+    /// x-force the particles exert on the (left, right) wall (N), compression positive, and
+    /// the sum of the normal stiffnesses of their contacts (N/m), for a servo's gain.
+    pub fn side_forces(&self) -> ((f64, f64), f64) {
+        let force = self.sides.map_or((0.0, 0.0), |s| s.force);
+        let k: f64 = self
+            .walls
+            .iter()
+            .filter(|w| w.side >= 2 && w.fn_ > 0.0)
+            .map(|w| {
+                let p = &self.props[self.particle_class[w.particle as usize] as usize];
+                contact::wall::normal_stiffness(p.linear_modulus, THICKNESS)
+            })
+            .sum();
+        (force, k)
+    }
+
+    /// The sum of the normal stiffnesses of both platens' loaded contacts (N/m), for a servo.
+    pub fn platen_stiffness(&self) -> f64 {
+        self.walls
+            .iter()
+            .filter(|w| w.side < 2 && w.fn_ > 0.0)
+            .map(|w| {
+                let p = &self.props[self.particle_class[w.particle as usize] as usize];
+                contact::wall::normal_stiffness(p.linear_modulus, THICKNESS)
+            })
+            .sum()
     }
 
     /// Surface gap between particle `k` and the bottom (side 0) or top (side 1) platen.

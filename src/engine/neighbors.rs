@@ -132,13 +132,19 @@ impl Engine {
         let g = &mut self.grid;
         g.walls.clear();
         if self.platens.installed {
-            for side in 0..2u8 {
+            let sides = if self.sides.is_some() { 4 } else { 2 };
+            for side in 0..sides {
                 for k in 0..n {
-                    let gap = super::platen_gap(&self.platens, side, self.y[k], self.radius[k]);
+                    let gap = match &self.sides {
+                        Some(sw) if side >= 2 => {
+                            super::side_gap(sw, side, self.x[k], self.radius[k])
+                        }
+                        _ => super::platen_gap(&self.platens, side, self.y[k], self.radius[k]),
+                    };
                     if gap >= self.skin + self.platen_cap {
                         continue;
                     }
-                    if self.strip.is_some_and(|(c, h)| (self.x[k] - c).abs() > h) {
+                    if side < 2 && self.strip.is_some_and(|(c, h)| (self.x[k] - c).abs() > h) {
                         continue;
                     }
                     let cap = super::cap_gap(&self.caps, side, k as u32);

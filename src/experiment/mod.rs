@@ -1,5 +1,6 @@
 //! Stage 3, the scenario: what is done to a specimen. Plain functions over the engine and the
 //! recorder; the engine knows nothing of logging, the recorder nothing of physics.
+pub mod biaxial;
 pub mod brazilian;
 pub mod checkpoint;
 pub mod measure;

@@ -2,12 +2,15 @@
 //! the pipeline's platen velocity (ramped from zero), record the run, and stop when the
 //! post-peak stress has fallen below a fraction of the peak, at the maximum strain, or when
 //! interrupted. The recorder is always left finishable: every error path returns after the
-//! last complete step so the caller can close the log.
+//! last complete step so the caller can close the log. The other kinds run this loop with
+//! their own boundary condition and stress: the Brazilian test ([`super::brazilian`]), direct
+//! tension ([`super::tension`]) and the biaxial test ([`super::biaxial`]).
 //!
 //! Checkpoints (`recording.checkpoint_every_*`, and on interrupt) are taken in the loading
 //! phase only (settling is short), after a complete step and its messages: the solver state
 //! plus the loop state below ([`Loading`], outcome counts, recorder counters). [`resume`]
 //! rebuilds both and enters the same loop, so the continuation is bitwise the same run.
+use super::biaxial;
 use super::brazilian::splitting_stress;
 use super::checkpoint;
 use super::measure::{LateralGauge, axial_strain, axial_stress};
@@ -270,6 +273,16 @@ impl Loading {
     }
 }
 
+/// Most steps of a biaxial test's isotropic confinement before its loading.
+const CONFINE_STEPS: u64 = 50_000;
+
+/// A biaxial test's confining stress (Pa) and its walls' largest servo velocity (m/s): ten
+/// times the platen velocity.
+fn biaxial_servo(p: &Pipeline) -> (f64, f64) {
+    let e = &p.experiment;
+    (e.confining_stress_mpa * 1e6, 10.0 * e.platen_velocity_m_s)
+}
+
 /// The grips of a direct tension test on `specimen` with reference heights `y_ref`.
 fn grips_of(p: &Pipeline, y_ref: &[f64], specimen: &Specimen) -> Option<Grips> {
     (p.experiment.kind == ExperimentKind::DirectTension).then(|| {
@@ -381,6 +394,14 @@ pub fn run(
     // Direct tension pulls on grips instead of pushing with platens.
     if load.kind != ExperimentKind::DirectTension {
         engine.install_platens();
+    }
+    if load.kind == ExperimentKind::Biaxial {
+        engine.install_side_walls();
+        let (sigma3, v_max) = biaxial_servo(p);
+        match biaxial::confine(&mut engine, sigma3, specimen.width, v_max, CONFINE_STEPS) {
+            Ok(n) => progress.println(&format!("confined to {} MPa in {n} steps", sigma3 * 1e-6)),
+            Err(e) => return finish_diverged(outcome, e, &ctx, &progress, None),
+        }
     }
     let mut st = Loading::start(&engine, specimen, p);
     let identity = if opts.checkpoint.is_some() {
@@ -567,6 +588,7 @@ struct Sample {
     axial_mpa: f64,
     splitting_mpa: f64,
     tensile_mpa: f64,
+    confining_mpa: f64,
     forces: (f64, f64),
     velocity: f64,
 }
@@ -629,10 +651,14 @@ fn measure(
         ExperimentKind::DirectTension => -axial_mpa,
         _ => 0.0,
     };
+    let confining_mpa = match kind {
+        ExperimentKind::Biaxial => biaxial::confinement(engine).1 * 1e-6,
+        _ => 0.0,
+    };
     let stress_mpa = match kind {
         ExperimentKind::Brazilian => splitting_mpa,
         ExperimentKind::DirectTension => tensile_mpa,
-        ExperimentKind::UniaxialCompression => axial_mpa,
+        ExperimentKind::UniaxialCompression | ExperimentKind::Biaxial => axial_mpa,
     };
     if stress_mpa > st.peak {
         st.peak = stress_mpa;
@@ -649,6 +675,7 @@ fn measure(
         axial_mpa,
         splitting_mpa,
         tensile_mpa,
+        confining_mpa,
         forces: (fb, ft),
         velocity,
     }
@@ -732,6 +759,7 @@ fn record_stress(
         platen_velocity: s.velocity,
         splitting_stress_mpa: s.splitting_mpa,
         tensile_stress_mpa: s.tensile_mpa,
+        confining_stress_mpa: s.confining_mpa,
     })?;
     outcome.stress_samples += 1;
     progress.update(&Status {
@@ -846,6 +874,10 @@ fn loading(
         engine.set_platen_velocity(velocity);
         if let Some(g) = &st.grips {
             g.drive(engine, velocity);
+        }
+        if p.experiment.kind == ExperimentKind::Biaxial {
+            let (sigma3, v_max) = biaxial_servo(p);
+            biaxial::servo_sides(engine, sigma3, v_max);
         }
         if let Err(e) = engine.step() {
             outcome.steps = engine.step_count();
