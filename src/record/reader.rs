@@ -590,9 +590,14 @@ fn check_channel(path: &Path, ch: &mcap::Channel<'_>) -> Result<()> {
     {
         return Err(log_err(
             path,
+            // A damaged log's names are escaped, so the message stays on one line.
             format!(
                 "channel {}: schema `{}` ({}), message encoding `{}`; expected `{}` (protobuf)",
-                ch.topic, schema.name, schema.encoding, ch.message_encoding, spec.schema
+                ch.topic,
+                schema.name.escape_debug(),
+                schema.encoding.escape_debug(),
+                ch.message_encoding.escape_debug(),
+                spec.schema
             ),
         ));
     }
