@@ -161,6 +161,12 @@ fn archived_sample_log_gives_its_archived_report_exactly() {
     };
     let mut fresh_json = written.clone();
     normalise(&mut fresh_json);
+    // Keys added after the archived report (additive, `null`-able): present in the fresh
+    // one, compared no further here (their own tests are in src/analysis/).
+    for key in ["thresholds", "failure_index"] {
+        assert!(fresh_json.get(key).is_some(), "fresh report lacks `{key}`");
+        fresh_json.as_object_mut().unwrap().remove(key);
+    }
     normalise(&mut golden);
     let mut diffs = Vec::new();
     json_diff(&golden, &fresh_json, "report", &mut diffs);
@@ -179,9 +185,12 @@ fn archived_sample_log_gives_its_archived_report_exactly() {
         old.run.as_ref().unwrap().approximations,
         ["aggregate_mass_scaling=10"]
     );
+    assert!(fresh.thresholds.is_some() && old.thresholds.is_none());
     assert_eq!(
         Report {
             schema_version: REPORT_SCHEMA_VERSION,
+            thresholds: fresh.thresholds.clone(),
+            failure_index: fresh.failure_index.clone(),
             ..old
         },
         fresh

@@ -5,7 +5,10 @@
 //!   coloured by phase and mode (Fig. 6);
 //! * `patterns_A.png` .. `patterns_E.png`: crack map with the two sides' mean displacement
 //!   arrows at the representative clusters, coloured by pattern (Figs. 7-8);
-//! * `angles.png`: histogram of the raw divergence angle per state.
+//! * `angles.png`: histogram of the raw divergence angle per state;
+//! * `volumetric.png`: stress vs axial, lateral and volumetric strain with sigma_ci, sigma_cd;
+//! * `failure_index.png`: log10(1 - CDF) of the bonds' failure index per class at the
+//!   frames nearest 50 % and 80 % of the peak and the last before it.
 use super::curve::Curve;
 use super::patterns::Pattern;
 use super::{Report, RunData, STAGE_NAMES};
@@ -98,6 +101,11 @@ pub fn write_all(report: &Report, data: &RunData, dir: &Path) -> Result<Vec<Stri
         let p = dir.join("stress_strain.png");
         wrap(&p, stress_strain(&p, report, curve, &cracks))?;
         written.push("stress_strain.png".to_string());
+        if report.thresholds.is_some() {
+            let p = dir.join("volumetric.png");
+            wrap(&p, volumetric(&p, report, curve))?;
+            written.push("volumetric.png".to_string());
+        }
     }
     for (k, st) in report.stages.iter().enumerate() {
         let Some(end) = st.end_step else { continue };
@@ -523,6 +531,185 @@ fn angles(path: &Path, r: &Report) -> DynResult {
             )))?;
         }
     }
+    root.present()?;
+    Ok(())
+}
+
+/// Colours of the contact classes in index order (aggregate, ITZ 1-5, mortar).
+const CLASS_COLOURS: [RGBColor; 7] = [
+    RGBColor(20, 140, 20),
+    RGBColor(220, 30, 30),
+    RGBColor(240, 110, 20),
+    RGBColor(230, 170, 0),
+    RGBColor(170, 90, 200),
+    RGBColor(120, 60, 30),
+    RGBColor(30, 80, 220),
+];
+
+/// `failure_index.png`: per drawn frame, log10 of the share of intact bonds of each class
+/// whose failure index is at least x (log10(1 - CDF)), against x.
+pub fn failure_index(path: &Path, frames: &[super::failure::Survival]) -> Result<()> {
+    ensure_font()?;
+    wrap(path, failure_index_panels(path, frames))
+}
+
+fn failure_index_panels(path: &Path, frames: &[super::failure::Survival]) -> DynResult {
+    let n = frames.len().max(1) as u32;
+    let root = BitMapBackend::new(path, (620 * n, 620)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let most = frames
+        .iter()
+        .flat_map(|f| f.sorted.iter().map(Vec::len))
+        .max()
+        .unwrap_or(1)
+        .max(2);
+    let ymin = -(most as f64).log10().ceil();
+    let xmax = frames
+        .iter()
+        .flat_map(|f| f.sorted.iter().filter_map(|v| v.last().copied()))
+        .filter(|x| x.is_finite())
+        .fold(1.0f64, f64::max);
+    for (panel, fr) in root.split_evenly((1, n as usize)).iter().zip(frames) {
+        let mut chart = ChartBuilder::on(panel)
+            .caption(
+                format!(
+                    "step {}: {:.0} % of peak",
+                    fr.step,
+                    fr.fraction_of_peak * 100.0
+                ),
+                (FONT, 22),
+            )
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(
+                axis(0.0, xmax, "failure index")?,
+                axis(ymin, 0.0, "log share")?,
+            )?;
+        chart
+            .configure_mesh()
+            .x_desc("failure index")
+            .y_desc("log10(1 - CDF)")
+            .label_style((FONT, 15))
+            .axis_desc_style((FONT, 17))
+            .draw()?;
+        for (k, v) in fr.sorted.iter().enumerate() {
+            if v.is_empty() {
+                continue;
+            }
+            let len = v.len();
+            // Every point of the last 2,000 (the tail), a thinned rest.
+            let stride = (len / 2000).max(1);
+            let pts = v
+                .iter()
+                .enumerate()
+                .filter(|(i, x)| x.is_finite() && (i % stride == 0 || i + 2000 >= len))
+                .map(|(i, &x)| (x, (((len - i) as f64) / len as f64).log10()));
+            let col = CLASS_COLOURS[k];
+            let name = crate::material::ContactClass::ALL[k].key();
+            chart
+                .draw_series(LineSeries::new(pts, col.stroke_width(2)))?
+                .label(format!("{name} ({len})"))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 15))
+            .draw()?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// A strain of a curve point.
+type StrainOf = fn(&super::curve::Point) -> f64;
+
+/// `volumetric.png`: axial stress against axial, lateral and volumetric strain (2D,
+/// `eps_v = eps_a - eps_l`, compaction positive) up to the end of the record, with sigma_ci
+/// and sigma_cd as horizontal lines.
+fn volumetric(path: &Path, r: &Report, c: &Curve) -> DynResult {
+    let Some(t) = &r.thresholds else {
+        return Ok(());
+    };
+    let root = BitMapBackend::new(path, (1200, 800)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let series: [(&str, RGBColor, StrainOf); 3] = [
+        ("axial", BLUE, |p| p.strain),
+        ("lateral", RGBColor(0, 150, 0), |p| p.lateral),
+        ("volumetric", RED, super::thresholds::volumetric),
+    ];
+    let xs = c
+        .pts
+        .iter()
+        .flat_map(|p| series.iter().map(move |s| (s.2)(p) * 100.0));
+    let (xmin, xmax) = xs.fold((0.0f64, 0.0f64), |m, x| (m.0.min(x), m.1.max(x)));
+    let ymax = c
+        .pts
+        .iter()
+        .map(|p| p.stress_mpa)
+        .fold(0.0f64, f64::max)
+        .max(1e-9)
+        * 1.1;
+    let ymin = c.pts.iter().map(|p| p.stress_mpa).fold(0.0f64, f64::min);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Axial stress vs axial, lateral and volumetric strain",
+            (FONT, 28),
+        )
+        .margin(15)
+        .x_label_area_size(55)
+        .y_label_area_size(75)
+        .build_cartesian_2d(
+            axis(xmin * 1.05, xmax * 1.05, "strain axis")?,
+            axis(ymin, ymax, "stress axis")?,
+        )?;
+    chart
+        .configure_mesh()
+        .x_desc("strain (%): axial shortening, lateral widening, volumetric compaction positive")
+        .y_desc("axial stress (MPa)")
+        .label_style((FONT, 18))
+        .axis_desc_style((FONT, 18))
+        .draw()?;
+    for (name, col, f) in series {
+        chart
+            .draw_series(LineSeries::new(
+                c.pts.iter().map(|p| (f(p) * 100.0, p.stress_mpa)),
+                col.stroke_width(2),
+            ))?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+    }
+    let marks = [
+        ("sigma_ci (vol)", t.sigma_ci_volumetric),
+        ("sigma_ci (lat)", t.sigma_ci_lateral),
+        ("sigma_cd", t.sigma_cd),
+        ("1 % cracks", t.one_percent_cracks),
+    ];
+    for (k, (name, th)) in marks.iter().enumerate() {
+        let Some(th) = th else { continue };
+        let col = [BLACK, RGBColor(110, 110, 110), MAGENTA, CYAN][k];
+        chart.draw_series(std::iter::once(PathElement::new(
+            vec![(xmin * 1.05, th.stress_mpa), (xmax * 1.05, th.stress_mpa)],
+            col.stroke_width(1),
+        )))?;
+        chart.draw_series(std::iter::once(Text::new(
+            format!("{name} {:.1} MPa", th.stress_mpa),
+            (xmin * 1.05 + 0.02 * (xmax - xmin), th.stress_mpa),
+            (FONT, 16).into_font().color(&col),
+        )))?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 18))
+        .draw()?;
     root.present()?;
     Ok(())
 }

@@ -1,6 +1,8 @@
 //! Glue between the log reader and the analysis: open a run log, pick the settings (the
 //! `[analysis]` table of the pipeline stored in the log, or `--config`), analyse, write the
 //! report and figures. Frames are loaded one at a time through the log's index.
+use super::curve::Curve;
+use super::failure::{BondModel, FailureIndexReport, Survival, failure_index};
 use super::{AnalysisConfig, FrameSource, Report, RunData};
 use crate::error::{Error, Result};
 use crate::proto;
@@ -89,10 +91,52 @@ fn analyze_chain(chain: &LogChain, config: Option<&Path>, out_dir: &Path) -> Res
         chain,
         index: chain.particle_frame_index(),
     };
-    let report = super::analyze(&data, &mut frames, &cfg).map_err(|e| of_log(first, e))?;
+    let mut report = super::analyze(&data, &mut frames, &cfg).map_err(|e| of_log(first, e))?;
+    let survival = match bond_diagnostics(chain, &specimen, &stress, &cfg) {
+        Ok(Some((f, s))) => {
+            report.failure_index = Some(f);
+            s
+        }
+        Ok(None) => Vec::new(),
+        Err(e) => {
+            report.warnings.push(format!("failure index skipped: {e}"));
+            Vec::new()
+        }
+    };
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
-    super::write_outputs(&report, &data, out_dir).map_err(|e| of_log(first, e))?;
+    super::report::write_outputs_with(&report, &data, out_dir, &survival)
+        .map_err(|e| of_log(first, e))?;
     Ok(report)
+}
+
+/// The failure-index distributions at the log's `/bonds` frames before the peak; `None`
+/// when there are no such frames.
+fn bond_diagnostics(
+    chain: &LogChain,
+    specimen: &proto::Specimen,
+    stress: &[proto::StressSample],
+    cfg: &AnalysisConfig,
+) -> Result<Option<(FailureIndexReport, Vec<Survival>)>> {
+    let Some(curve) = Curve::new(stress, cfg.stages.peak_confirm_drop) else {
+        return Ok(None);
+    };
+    let index = chain.bond_frame_index();
+    let peak = curve.peak_point().step;
+    let mut steps: Vec<u64> = index.iter().map(|f| f.1.step).collect();
+    steps.sort_unstable();
+    steps.dedup();
+    if !steps.iter().any(|&s| s as f64 <= peak) {
+        return Ok(None);
+    }
+    let model = BondModel::of_specimen(specimen)?;
+    let load = |step: u64| {
+        let (segment, frame) = index
+            .iter()
+            .find(|f| f.1.step == step)
+            .ok_or_else(|| Error::Other(format!("no /bonds frame at step {step}")))?;
+        chain.bond_frame(*segment, frame)
+    };
+    failure_index(&model, &curve, &steps, load).map(Some)
 }
 
 /// An analysis failure caused by what the log holds (no usable curve, values a figure

@@ -14,11 +14,13 @@
 pub mod config;
 pub mod cracks;
 pub mod curve;
+pub mod failure;
 pub mod figures;
 pub mod grid;
 mod log;
 pub mod patterns;
 pub mod report;
+pub mod thresholds;
 
 pub use config::{AnalysisConfig, DisplacementWindow};
 pub use log::{analyze_log, analyze_logs, config_from_pipeline_text};
@@ -223,6 +225,13 @@ pub struct Report {
     pub config: AnalysisConfig,
     /// Things skipped or dropped, one line each.
     pub warnings: Vec<String>,
+    /// Volumetric strain and the crack thresholds sigma_ci, sigma_cd (absent in older reports).
+    #[serde(default)]
+    pub thresholds: Option<thresholds::Thresholds>,
+    /// Failure-index distributions by class at the `/bonds` frames before the peak (`null`
+    /// without frames there, or when analysed without the log).
+    #[serde(default)]
+    pub failure_index: Option<failure::FailureIndexReport>,
 }
 
 fn extent_of(s: &proto::Specimen) -> Extent {
@@ -337,6 +346,7 @@ pub fn analyze(
     let peak = curve.peak_point();
     let last = curve.last();
     let elastic = curve::elastic(&curve, cfg);
+    let thresholds = thresholds::thresholds(&curve, &cracks, cfg);
     let sp = data.specimen;
     Ok(Report {
         schema_version: REPORT_SCHEMA_VERSION,
@@ -365,6 +375,8 @@ pub fn analyze(
         },
         config: cfg.clone(),
         warnings,
+        thresholds: Some(thresholds),
+        failure_index: None,
     })
 }
 

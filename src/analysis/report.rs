@@ -57,12 +57,26 @@ pub fn read_report(path: &Path) -> Result<Report> {
 
 /// Write `report.json`, the PNG figures and `report.md` into `out_dir` (created if missing).
 pub fn write_outputs(report: &Report, data: &RunData, out_dir: &Path) -> Result<()> {
+    write_outputs_with(report, data, out_dir, &[])
+}
+
+/// [`write_outputs`], and `failure_index.png` of the frames `survival` (none: no figure).
+pub fn write_outputs_with(
+    report: &Report,
+    data: &RunData,
+    out_dir: &Path,
+    survival: &[super::failure::Survival],
+) -> Result<()> {
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
     let json = serde_json::to_string_pretty(report)
         .map_err(|e| Error::Other(format!("report.json: {e}")))?;
     let p = out_dir.join("report.json");
     std::fs::write(&p, json + "\n").map_err(|e| Error::io(&p, e))?;
-    let figs = figures::write_all(report, data, out_dir)?;
+    let mut figs = figures::write_all(report, data, out_dir)?;
+    if !survival.is_empty() {
+        figures::failure_index(&out_dir.join("failure_index.png"), survival)?;
+        figs.push("failure_index.png".to_string());
+    }
     let p = out_dir.join("report.md");
     std::fs::write(&p, markdown(report, &figs)).map_err(|e| Error::io(&p, e))?;
     Ok(())
@@ -108,7 +122,9 @@ fn header(s: &mut String, row: &str) {
 pub fn markdown(r: &Report, figures: &[String]) -> String {
     let mut s = String::new();
     curve_table(&mut s, r);
+    threshold_table(&mut s, r);
     stage_tables(&mut s, r);
+    failure_index_tables(&mut s, r);
     state_tables(&mut s, r);
     run_table(&mut s, r);
     warnings_and_figures(&mut s, r, figures);
@@ -166,6 +182,82 @@ fn curve_table(s: &mut String, r: &Report) {
 }
 
 /// Stages I-V: cumulative cracks at each end, then the new cracks of each stage.
+/// sigma_ci, sigma_cd and the crack-count initiation.
+fn threshold_table(s: &mut String, r: &Report) {
+    let Some(t) = &r.thresholds else { return };
+    let _ = writeln!(s, "\n## Crack thresholds (Martin & Chandler 1994)\n");
+    header(
+        s,
+        "| threshold | stress (MPa) | of peak | axial strain (%) |",
+    );
+    let rows = [
+        ("sigma_ci, crack volumetric strain", t.sigma_ci_volumetric),
+        ("sigma_ci, lateral strain", t.sigma_ci_lateral),
+        ("sigma_cd, volumetric reversal", t.sigma_cd),
+        ("first crack", t.first_crack),
+        ("1 % of the cracks at the peak", t.one_percent_cracks),
+    ];
+    for (name, th) in rows {
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {} | {} |",
+            opt(th.map(|x| x.stress_mpa), 2),
+            opt(th.map(|x| x.fraction_of_peak), 3),
+            pct(th.map(|x| x.strain))
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nLargest volumetric strain before the peak: {} %. {}",
+        pct(t.max_volumetric_strain),
+        t.definition
+    );
+}
+
+/// The failure-index distributions of the frames [`super::failure::table_frames`] picks.
+fn failure_index_tables(s: &mut String, r: &Report) {
+    let Some(f) = &r.failure_index else { return };
+    let _ = writeln!(s, "\n## Bond failure index before the peak\n");
+    let _ = writeln!(
+        s,
+        "{} /bonds frames at or before the peak (all in report.json); shown: those bracketing \
+         50 % and 80 % of the peak and the last. {}.\n",
+        f.frames.len(),
+        f.definition
+    );
+    for k in super::failure::table_frames(f) {
+        let fr = &f.frames[k];
+        let _ = writeln!(
+            s,
+            "Step {}, {:.2} MPa = {:.3} of the peak:\n",
+            fr.step, fr.stress_mpa, fr.fraction_of_peak
+        );
+        header(
+            s,
+            "| class | intact | q0.5 | q0.9 | q0.99 | q0.999 | max | > 0.5 | > 0.8 | > 0.9 |",
+        );
+        for c in &fr.classes {
+            let q = |i: usize| opt(c.quantiles.get(i).copied(), 3);
+            let sh = |i: usize| format!("{:.2e}", c.share_above.get(i).copied().unwrap_or(0.0));
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                c.class,
+                c.intact_bonds,
+                q(0),
+                q(1),
+                q(2),
+                q(3),
+                opt(c.max, 3),
+                sh(0),
+                sh(1),
+                sh(2)
+            );
+        }
+        let _ = writeln!(s);
+    }
+}
+
 fn stage_tables(s: &mut String, r: &Report) {
     let _ = writeln!(s, "## Stages (paper 4.1)\n");
     let _ = writeln!(s, "Cumulative cracks at the end of each stage:\n");

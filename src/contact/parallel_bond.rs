@@ -95,6 +95,72 @@ pub fn shear_strength(p: &ContactProps, sigma_avg: f64) -> f64 {
     p.cohesion - sigma_avg.min(p.tensile_strength) * p.tan_friction_angle
 }
 
+/// The two failure tests of [`update`] as load and limit, multiplied through by A (and R) so
+/// the common, intact case divides nothing: R A / I = 3 / R, so `sigma >= sigma_c` is
+/// `-F_n R + 3 beta |M| >= sigma_c A R`, and `tau >= c - min(sigma, sigma_c) tan(phi)` is
+/// `|F_s| >= c A - min(-F_n, sigma_c A) tan(phi)`. Strengths are the class's times `strength`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BondLoads {
+    /// `-F_n R + 3 beta |M|` (N m).
+    pub tension: f64,
+    /// `sigma_c A R` (N m).
+    pub tension_limit: f64,
+    /// `|F_s|` (N).
+    pub shear: f64,
+    /// `c A - min(-F_n, sigma_c A) tan(phi)` (N).
+    pub shear_limit: f64,
+}
+
+impl BondLoads {
+    /// The bond fails (tension or shear): what [`update`] decides.
+    #[inline]
+    pub fn fails(&self) -> bool {
+        self.tension >= self.tension_limit || self.shear >= self.shear_limit
+    }
+
+    /// Failure index: the larger of load over limit of the two tests, so that the bond fails
+    /// when it reaches 1 (up to the rounding of the division). A limit at or below zero (only
+    /// the shear limit, in tension past the cap) counts as infinite use when it is reached.
+    #[inline]
+    pub fn index(&self) -> f64 {
+        let ratio = |load: f64, limit: f64| {
+            if limit > 0.0 {
+                load / limit
+            } else if load >= limit {
+                f64::INFINITY
+            } else {
+                0.0
+            }
+        };
+        ratio(self.tension, self.tension_limit).max(ratio(self.shear, self.shear_limit))
+    }
+}
+
+/// The failure loads and limits of an intact bond with forces `f` ([`BondLoads`]); the test
+/// [`update`] applies after every force update.
+#[inline]
+pub fn loads(p: &ContactProps, g: &BondGeometry, strength: f64, f: &BondForces) -> BondLoads {
+    let sigma_c = p.tensile_strength * strength;
+    // min(-F_n, sigma_c A) as a compare and select (`f64::min` adds a NaN fix-up; for a NaN
+    // force both give sigma_c A).
+    let compression = -f.fn_;
+    let cap = sigma_c * g.area;
+    let capped = if compression < cap { compression } else { cap };
+    BondLoads {
+        tension: -f.fn_ * g.radius + 3.0 * p.moment_factor * f.m.abs(),
+        tension_limit: sigma_c * g.area * g.radius,
+        shear: f.fs.abs(),
+        shear_limit: p.cohesion * strength * g.area - capped * p.tan_friction_angle,
+    }
+}
+
+/// Failure index of an intact bond ([`BondLoads::index`]): the engine's own criterion, for
+/// diagnostics.
+#[inline]
+pub fn failure_index(p: &ContactProps, g: &BondGeometry, strength: f64, f: &BondForces) -> f64 {
+    loads(p, g, strength, f).index()
+}
+
 /// Applies one step's increments to an intact bond and tests it against the class strengths
 /// times the bond's `strength` factor (1 without strength scatter; `x * 1.0 == x`, so the
 /// factor changes nothing then). On failure the forces are zeroed (the bond is gone) and the
@@ -110,17 +176,9 @@ pub fn update(
     f.fn_ -= g.kn_a * inc.dn;
     f.fs -= g.ks_a * inc.ds;
     f.m -= g.kn_i * inc.dtheta;
-    // The two tests multiplied through by A (and R) so the common, intact case divides
-    // nothing: R A / I = 3 / R, so sigma >= sigma_c  <=>  -F_n R + 3 beta |M| >= sigma_c A R.
-    let sigma_c = p.tensile_strength * strength;
-    let tension =
-        -f.fn_ * g.radius + 3.0 * p.moment_factor * f.m.abs() >= sigma_c * g.area * g.radius;
-    // min(-F_n, sigma_c A) as a compare and select (`f64::min` adds a NaN fix-up; for a NaN
-    // force both give sigma_c A).
-    let compression = -f.fn_;
-    let cap = sigma_c * g.area;
-    let capped = if compression < cap { compression } else { cap };
-    let shear = f.fs.abs() >= p.cohesion * strength * g.area - capped * p.tan_friction_angle;
+    let l = loads(p, g, strength, f);
+    let tension = l.tension >= l.tension_limit;
+    let shear = l.shear >= l.shear_limit;
     if !(tension || shear) {
         return None;
     }
