@@ -163,7 +163,7 @@ fn archived_sample_log_gives_its_archived_report_exactly() {
     normalise(&mut fresh_json);
     // Keys added after the archived report (additive, `null`-able): present in the fresh
     // one, compared no further here (their own tests are in src/analysis/).
-    for key in ["thresholds", "failure_index"] {
+    for key in ["thresholds", "failure_index", "energy"] {
         assert!(fresh_json.get(key).is_some(), "fresh report lacks `{key}`");
         fresh_json.as_object_mut().unwrap().remove(key);
     }
@@ -191,6 +191,7 @@ fn archived_sample_log_gives_its_archived_report_exactly() {
             schema_version: REPORT_SCHEMA_VERSION,
             thresholds: fresh.thresholds.clone(),
             failure_index: fresh.failure_index.clone(),
+            energy: fresh.energy.clone(),
             ..old
         },
         fresh

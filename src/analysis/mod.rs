@@ -14,6 +14,7 @@
 pub mod config;
 pub mod cracks;
 pub mod curve;
+pub mod energy;
 pub mod failure;
 pub mod figures;
 pub mod grid;
@@ -232,6 +233,9 @@ pub struct Report {
     /// without frames there, or when analysed without the log).
     #[serde(default)]
     pub failure_index: Option<failure::FailureIndexReport>,
+    /// The energy balance of a run recorded with `[recording] energy` (`null` otherwise).
+    #[serde(default)]
+    pub energy: Option<energy::EnergyBalance>,
 }
 
 fn extent_of(s: &proto::Specimen) -> Extent {
@@ -377,6 +381,7 @@ pub fn analyze(
         warnings,
         thresholds: Some(thresholds),
         failure_index: None,
+        energy: energy::balance(data.stress, peak.step),
     })
 }
 

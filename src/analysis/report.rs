@@ -125,6 +125,7 @@ pub fn markdown(r: &Report, figures: &[String]) -> String {
     threshold_table(&mut s, r);
     stage_tables(&mut s, r);
     failure_index_tables(&mut s, r);
+    energy_table(&mut s, r);
     state_tables(&mut s, r);
     run_table(&mut s, r);
     warnings_and_figures(&mut s, r, figures);
@@ -256,6 +257,38 @@ fn failure_index_tables(s: &mut String, r: &Report) {
         }
         let _ = writeln!(s);
     }
+}
+
+/// The energy balance at the peak and at the end.
+fn energy_table(s: &mut String, r: &Report) {
+    let Some(e) = &r.energy else { return };
+    let _ = writeln!(s, "\n## Energy balance (J for the thickness)\n");
+    header(
+        s,
+        "| at | step | W boundary | strain linear | strain bond | kinetic | damping | friction | bond breaks | residual |",
+    );
+    for (name, t) in [("peak", &e.at_peak), ("end", &e.at_end)] {
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {:.4e} | {:.4e} | {:.4e} | {:.4e} | {:.4e} | {:.4e} | {:.4e} | {:.3e} |",
+            t.step,
+            t.boundary_work,
+            t.strain_linear,
+            t.strain_bond,
+            t.kinetic,
+            t.damping,
+            t.friction,
+            t.released,
+            t.residual
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nStrain and kinetic energy at the start {:.4e} J; residual W - (dE_strain + dE_kin + \
+         D_damp + D_fric + E_released) at most {:.2e} of W over {} samples (those with W >= 1 % \
+         of the final W).",
+        e.initial, e.max_relative_residual, e.samples
+    );
 }
 
 fn stage_tables(s: &mut String, r: &Report) {

@@ -458,6 +458,10 @@ pub struct RecordingConfig {
     /// Also write it every this many loading steps (reproducible; for tests); 0 = off.
     #[serde(default)]
     pub checkpoint_every_steps: u64,
+    /// Track the energy terms (boundary work, strain, kinetic, damping, friction, bond
+    /// breaks) into `/stress`; accounting only, the run's bits do not change.
+    #[serde(default)]
+    pub energy: bool,
 }
 
 fn default_particles_every() -> u64 {
@@ -485,6 +489,7 @@ impl Default for RecordingConfig {
             viz: true,
             checkpoint_every_seconds: default_checkpoint_seconds(),
             checkpoint_every_steps: 0,
+            energy: false,
         }
     }
 }

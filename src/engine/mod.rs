@@ -22,6 +22,7 @@
 //! per component (3.2). Disks have thickness `t = 1`: `m = rho pi R^2 t`, `I = m R^2 / 2`.
 
 mod checkpoint;
+mod energy;
 mod forces;
 mod integrate;
 mod neighbors;
@@ -36,6 +37,7 @@ use crate::specimen::{Phase, Specimen};
 use std::time::Instant;
 
 pub use crate::contact::FailureMode;
+pub use energy::{EnergyReport, EnergyTotals};
 pub use params::EngineParams;
 
 /// Disk thickness (m): PFC2D's unit thickness.
@@ -255,6 +257,9 @@ pub struct Engine {
     max_disp: f64,
     rebuilds: u64,
     stage_seconds: [f64; 4],
+
+    /// Energy accounting (`[recording] energy`), off by default.
+    energy: Option<Box<energy::Tracker>>,
 
     // Scratch.
     break_bufs: Vec<Vec<RawBreak>>,
@@ -512,6 +517,7 @@ impl Engine {
             max_disp: 0.0,
             rebuilds: 0,
             stage_seconds: [0.0; 4],
+            energy: None,
             break_bufs: Vec::new(),
             partials: Vec::new(),
             pending: Vec::new(),
@@ -700,6 +706,9 @@ impl Engine {
         if self.max_disp + self.platens.travel > 0.5 * self.skin {
             self.rebuild();
         }
+        if self.energy.is_some() {
+            self.energy_before();
+        }
         let t1 = Instant::now();
         // Seconds in the contacts, platens and breaks, and integration stages.
         let [contacts, platens, integration] = if self.integration_fused() {
@@ -731,6 +740,9 @@ impl Engine {
             .zip([t1 - t0, contacts, platens, integration])
         {
             *acc += d.as_secs_f64();
+        }
+        if self.energy.is_some() {
+            self.energy_after();
         }
         if self.platens.installed {
             let d = self.platens.velocity * self.dt;

@@ -322,6 +322,7 @@ pub fn run(
     let load = &p.experiment;
     let started = Instant::now();
     let mut engine = Engine::new(specimen, &EngineParams::from_pipeline(p))?;
+    engine.set_energy_tracking(p.recording.energy);
     let mut outcome = RunOutcome::new(&engine);
     let ctx = Ctx {
         specimen,
@@ -383,6 +384,8 @@ pub fn resume(
         ));
     };
     let mut engine = Engine::restore(specimen, &EngineParams::from_pipeline(p), saved_engine)?;
+    // The cumulative terms start again at the resume (they are not in the checkpoint).
+    engine.set_energy_tracking(p.recording.energy);
     let mut outcome = RunOutcome::new(&engine);
     let mut st = Loading::restore(saved_loop, specimen, &mut outcome)?;
     let step = engine.step_count();
@@ -672,6 +675,7 @@ fn record_stress(
         kinetic_energy: engine.kinetic_energy(),
         unbalanced_force_ratio: engine.unbalanced_force_ratio(),
         platen_velocity: s.velocity,
+        ..energy_fields(engine)
     })?;
     outcome.stress_samples += 1;
     progress.update(&Status {
@@ -683,6 +687,26 @@ fn record_stress(
         steps_per_second: rate.at(s.step),
     });
     Ok(())
+}
+
+/// The energy fields of a `/stress` sample (all zero without tracking).
+fn energy_fields(engine: &Engine) -> proto::StressSample {
+    let Some(e) = engine.energy() else {
+        return proto::StressSample::default();
+    };
+    proto::StressSample {
+        energy_tracked: true,
+        boundary_work: e.totals.boundary_work,
+        strain_energy_linear: e.strain_linear,
+        strain_energy_bond: e.strain_bond,
+        kinetic_translational: e.kinetic_translational,
+        kinetic_rotational: e.kinetic_rotational,
+        damping_dissipation: e.totals.damping,
+        friction_dissipation: e.totals.friction,
+        bond_break_energy: e.totals.released,
+        energy_initial: e.initial,
+        ..Default::default()
+    }
 }
 
 /// A `/particles` frame and, with the viz channels, the viz particles and the crack batch.

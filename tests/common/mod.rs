@@ -121,6 +121,7 @@ pub fn write_synthetic(path: &Path, n: usize, steps: u64, opts: RecorderOptions)
             kinetic_energy: 1e-3 * step as f64,
             unbalanced_force_ratio: 1e-4,
             platen_velocity: 0.05,
+            ..Default::default()
         };
         rec.write_stress(&s).unwrap();
         w.stress.push(s);

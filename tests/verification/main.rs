@@ -10,6 +10,7 @@ mod contacts;
 mod determinism;
 mod divergence;
 mod dynamics;
+mod energy;
 mod failure_index;
 mod installed_overlap;
 mod lattice;
