@@ -14,11 +14,14 @@
 pub mod config;
 pub mod cracks;
 pub mod curve;
+pub mod energy;
+pub mod failure;
 pub mod figures;
 pub mod grid;
 mod log;
 pub mod patterns;
 pub mod report;
+pub mod thresholds;
 pub mod vtk;
 
 pub use config::{AnalysisConfig, DisplacementWindow};
@@ -224,6 +227,16 @@ pub struct Report {
     pub config: AnalysisConfig,
     /// Things skipped or dropped, one line each.
     pub warnings: Vec<String>,
+    /// Volumetric strain and the crack thresholds sigma_ci, sigma_cd (absent in older reports).
+    #[serde(default)]
+    pub thresholds: Option<thresholds::Thresholds>,
+    /// Failure-index distributions by class at the `/bonds` frames before the peak (`null`
+    /// without frames there, or when analysed without the log).
+    #[serde(default)]
+    pub failure_index: Option<failure::FailureIndexReport>,
+    /// The energy balance of a run recorded with `[recording] energy` (`null` otherwise).
+    #[serde(default)]
+    pub energy: Option<energy::EnergyBalance>,
 }
 
 fn extent_of(s: &proto::Specimen) -> Extent {
@@ -338,6 +351,7 @@ pub fn analyze(
     let peak = curve.peak_point();
     let last = curve.last();
     let elastic = curve::elastic(&curve, cfg);
+    let thresholds = thresholds::thresholds(&curve, &cracks, cfg);
     let sp = data.specimen;
     Ok(Report {
         schema_version: REPORT_SCHEMA_VERSION,
@@ -366,6 +380,9 @@ pub fn analyze(
         },
         config: cfg.clone(),
         warnings,
+        thresholds: Some(thresholds),
+        failure_index: None,
+        energy: energy::balance(data.stress, peak.step),
     })
 }
 
