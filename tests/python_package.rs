@@ -4,9 +4,12 @@
 //! `expected.json` next to each log, and `python/tests/test_run.py` (pytest) checks every table
 //! and frame against it and against `report.json`.
 //!
+//! The worked example `examples/python/stress_strain.py` then runs on the fresh log.
+//!
 //! Interpreter: `ITZDEM_PYTHON` if set, else `target/pyenv/bin/python` (created with
-//! `python3 -m venv` if missing); the package and pytest are installed into it with
-//! `pip install ./python pytest` when `import itzdem, pytest` fails (needs PyPI once).
+//! `python3 -m venv` if missing); the package with its plotting extra and pytest are installed
+//! into it with `pip install "./python[plot]" pytest` when `import itzdem, pytest, matplotlib`
+//! fails (needs PyPI once).
 use itzdem::record::LogChain;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -38,7 +41,7 @@ fn python() -> PathBuf {
         }
     };
     let importable = Command::new(&py)
-        .args(["-c", "import itzdem, pytest"])
+        .args(["-c", "import itzdem, pytest, matplotlib"])
         .current_dir(std::env::temp_dir())
         .status()
         .is_ok_and(|s| s.success());
@@ -51,7 +54,10 @@ fn python() -> PathBuf {
                 "--quiet",
                 "--disable-pip-version-check",
             ])
-            .arg(Path::new(ROOT).join("python"))
+            .arg(format!(
+                "{}[plot]",
+                Path::new(ROOT).join("python").display()
+            ))
             .arg("pytest"));
     }
     py
@@ -181,5 +187,20 @@ fn python_package_reads_fresh_runs() {
         out.contains(" passed") && !out.contains("skipped") && !out.contains("failed"),
         "{out}"
     );
+    let figures = base.join("figures");
+    std::fs::create_dir_all(&figures).unwrap();
+    ok(Command::new(&py)
+        .arg(Path::new(ROOT).join("examples/python/stress_strain.py"))
+        .arg(&fresh)
+        .arg(&figures)
+        .current_dir(&base));
+    for name in ["py_stress_strain.png", "py_crack_map.png"] {
+        let png = std::fs::read(figures.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(
+            png.len() > 10_000 && png.starts_with(b"\x89PNG\r\n\x1a\n"),
+            "{name}: not a PNG figure ({} bytes)",
+            png.len()
+        );
+    }
     let _ = std::fs::remove_dir_all(&base);
 }
