@@ -34,6 +34,9 @@ pub struct Pipeline {
     pub seed: u64,
     pub specimen: SpecimenConfig,
     pub particles: ParticleConfig,
+    /// How the disk assembly is made (`[packing]`); absent: the constructive packing.
+    #[serde(default, skip_serializing_if = "PackingConfig::is_default")]
+    pub packing: PackingConfig,
     pub aggregates: AggregateConfig,
     pub materials: Materials,
     #[serde(default)]
@@ -100,6 +103,78 @@ pub enum ParticleOrder {
     /// All particles along one Hilbert curve over the box (the default and only choice).
     #[default]
     Hilbert,
+}
+
+/// Specimen genesis (`[packing]`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PackingConfig {
+    /// `constructive` (default) or `relaxed`; see [`PackingMethod`].
+    #[serde(default)]
+    pub method: PackingMethod,
+    /// Relaxed: the isotropic stress installed before bonding (MPa), PFC's sigma_0.
+    #[serde(default = "default_installed_stress")]
+    pub installed_stress_mpa: f64,
+    /// Relaxed: relative tolerance on the installed stress.
+    #[serde(default = "default_stress_tolerance")]
+    pub stress_tolerance: f64,
+    /// Relaxed: equilibrium is a mean unbalanced-force ratio (mean net force over mean
+    /// contact force) below this, in the genesis and again before loading.
+    #[serde(default = "default_unbalanced_ratio")]
+    pub unbalanced_ratio: f64,
+    /// Relaxed: cycle limit of the genesis, and of the settling before loading.
+    #[serde(default = "default_max_cycles")]
+    pub max_cycles: u64,
+}
+
+/// How the disk assembly is made.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum PackingMethod {
+    /// Closed advancing front and void insertion (`specimen::packing`): no overlap, nothing
+    /// locked in.
+    #[default]
+    Constructive,
+    /// PFC-style genesis (`specimen::genesis`): a random assembly relaxed by radius expansion
+    /// in a frictionless box to `installed_stress_mpa`, floaters removed; the bonds are
+    /// installed force-free and the linear parts keep the contact forces (locked in).
+    Relaxed,
+}
+
+impl Default for PackingConfig {
+    fn default() -> PackingConfig {
+        PackingConfig {
+            method: PackingMethod::Constructive,
+            installed_stress_mpa: default_installed_stress(),
+            stress_tolerance: default_stress_tolerance(),
+            unbalanced_ratio: default_unbalanced_ratio(),
+            max_cycles: default_max_cycles(),
+        }
+    }
+}
+
+impl PackingConfig {
+    /// True when nothing differs from the defaults (then it is not serialised).
+    pub fn is_default(&self) -> bool {
+        *self == PackingConfig::default()
+    }
+    /// True for the relaxed genesis.
+    pub fn relaxed(&self) -> bool {
+        self.method == PackingMethod::Relaxed
+    }
+}
+
+fn default_installed_stress() -> f64 {
+    1.0
+}
+fn default_stress_tolerance() -> f64 {
+    0.02
+}
+fn default_unbalanced_ratio() -> f64 {
+    1e-3
+}
+fn default_max_cycles() -> u64 {
+    200_000
 }
 
 fn default_solid_fraction() -> f64 {

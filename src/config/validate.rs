@@ -215,6 +215,46 @@ fn specimen_and_particles(c: &Checker, p: &Pipeline) -> Result<()> {
         true,
     )?;
     c.range("particles.overlap", pt.overlap, 0.0, 0.1, true, false)?;
+    packing(c, p)
+}
+
+/// `[packing]`.
+fn packing(c: &Checker, p: &Pipeline) -> Result<()> {
+    let k = &p.packing;
+    c.range(
+        "packing.installed_stress_mpa",
+        k.installed_stress_mpa,
+        0.0,
+        100.0,
+        false,
+        true,
+    )?;
+    c.range(
+        "packing.stress_tolerance",
+        k.stress_tolerance,
+        0.0,
+        0.5,
+        false,
+        true,
+    )?;
+    c.range(
+        "packing.unbalanced_ratio",
+        k.unbalanced_ratio,
+        0.0,
+        0.5,
+        false,
+        true,
+    )?;
+    if !(1..=100_000_000).contains(&k.max_cycles) {
+        return Err(c.fail("packing.max_cycles", k.max_cycles, "must be in [1, 1e8]"));
+    }
+    if k.relaxed() && p.particles.overlap > 0.0 {
+        return Err(c.fail(
+            "particles.overlap",
+            p.particles.overlap,
+            "must be 0 with packing.method = \"relaxed\" (its overlaps are the relaxed ones)",
+        ));
+    }
     Ok(())
 }
 

@@ -95,6 +95,23 @@ pub fn shear_strength(p: &ContactProps, sigma_avg: f64) -> f64 {
     p.cohesion - sigma_avg.min(p.tensile_strength) * p.tan_friction_angle
 }
 
+/// Failure index of an intact bond with forces `f` and strength factor `strength`: the
+/// larger of sigma / sigma_c and tau / tau_c, with the stresses and the capped shear
+/// strength of [`update`]'s test, so the bond fails there exactly when this reaches 1
+/// (infinite where the shear strength is not positive).
+pub fn failure_index(p: &ContactProps, g: &BondGeometry, strength: f64, f: &BondForces) -> f64 {
+    let (sigma, tau) = stresses(g, p.moment_factor, f);
+    let sigma_c = p.tensile_strength * strength;
+    let capped = (-f.fn_ / g.area).min(sigma_c);
+    let tau_c = p.cohesion * strength - capped * p.tan_friction_angle;
+    let shear = if tau_c > 0.0 {
+        tau / tau_c
+    } else {
+        f64::INFINITY
+    };
+    (sigma / sigma_c).max(shear)
+}
+
 /// Applies one step's increments to an intact bond and tests it against the class strengths
 /// times the bond's `strength` factor (1 without strength scatter; `x * 1.0 == x`, so the
 /// factor changes nothing then). On failure the forces are zeroed (the bond is gone) and the
@@ -213,6 +230,42 @@ mod tests {
         // 10 MPa compression: shear strength 30 MPa with tan(phi) = 1.
         assert!((shear_strength(&p, -10e6) - 30e6).abs() < 1e-6);
         assert!((shear_strength(&p, 50e6) - 0.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn failure_index_reaches_one_where_update_breaks() {
+        let p = props();
+        let g = BondGeometry::new(&p, 1.0, 2e-4, 3e-4);
+        // Tension just below and at sigma_c; shear with 5 MPa compression (tau_c = 25 MPa).
+        for (frac, breaks) in [(0.999, false), (1.001, true)] {
+            let dn = frac * p.tensile_strength * g.area / g.kn_a;
+            let inc = Increments {
+                dn,
+                ..Default::default()
+            };
+            let mut f = BondForces::default();
+            let idx = {
+                let mut probe = f;
+                probe.fn_ -= g.kn_a * dn;
+                failure_index(&p, &g, 1.0, &probe)
+            };
+            // Past sigma_c the capped shear strength (c - sigma_c tan phi) is 0 here: infinite.
+            assert!(
+                if breaks {
+                    idx >= 1.0
+                } else {
+                    (idx - frac).abs() < 1e-9
+                },
+                "index {idx}"
+            );
+            assert_eq!(update(&p, &g, &inc, 1.0, &mut f).is_some(), breaks);
+        }
+        let f = BondForces {
+            fn_: 5e6 * g.area,
+            fs: 12.5e6 * g.area,
+            m: 0.0,
+        };
+        assert!((failure_index(&p, &g, 1.0, &f) - 0.5).abs() < 1e-12);
     }
 
     #[test]

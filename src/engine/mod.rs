@@ -24,6 +24,7 @@
 mod checkpoint;
 mod forces;
 mod integrate;
+mod locked;
 mod neighbors;
 mod params;
 mod rigid;
@@ -36,6 +37,7 @@ use crate::specimen::{Phase, Specimen};
 use std::time::Instant;
 
 pub use crate::contact::FailureMode;
+pub use locked::BondStressState;
 pub use params::EngineParams;
 
 /// Disk thickness (m): PFC2D's unit thickness.

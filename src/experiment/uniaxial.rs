@@ -104,6 +104,31 @@ impl RunOutcome {
     }
 }
 
+/// Steps between the unbalanced-ratio checks of the relaxed specimen's settling.
+const EQUILIBRIUM_CHECK_EVERY: u64 = 100;
+
+/// Steps `engine` until its unbalanced-force ratio is at most `ratio` (checked every
+/// `EQUILIBRIUM_CHECK_EVERY` steps), `max_steps` pass, or `interrupt` is set; returns the
+/// steps run. The relaxed specimen's settling before the platens.
+pub fn settle_to_ratio(
+    engine: &mut Engine,
+    ratio: f64,
+    max_steps: u64,
+    interrupt: &std::sync::atomic::AtomicBool,
+) -> Result<u64> {
+    let mut n = 0u64;
+    while n < max_steps && engine.unbalanced_force_ratio() > ratio {
+        for _ in 0..EQUILIBRIUM_CHECK_EVERY {
+            engine.step()?;
+        }
+        n += EQUILIBRIUM_CHECK_EVERY;
+        if interrupt.load(Ordering::Relaxed) {
+            break;
+        }
+    }
+    Ok(n)
+}
+
 /// Run options that are not part of the pipeline.
 pub struct RunOptions {
     pub quiet: bool,
@@ -344,6 +369,42 @@ pub fn run(
             return Ok(finish(outcome, &engine, &ctx, &progress));
         }
     }
+    if p.packing.relaxed() {
+        // The relaxed genesis leaves locked-in forces the released specimen has to settle
+        // against: on to equilibrium before the platens (`packing.unbalanced_ratio`).
+        let extra = match settle_to_ratio(
+            &mut engine,
+            p.packing.unbalanced_ratio,
+            p.packing.max_cycles,
+            &opts.interrupt,
+        ) {
+            Ok(n) => n,
+            Err(e) => return finish_diverged(outcome, e, &ctx, &progress, None),
+        };
+        if opts.interrupt.load(Ordering::Relaxed) {
+            outcome.end = EndReason::Interrupted;
+            return Ok(finish(outcome, &engine, &ctx, &progress));
+        }
+        progress.println(&format!(
+            "settled {} steps more to an unbalanced ratio of {:.2e}",
+            extra,
+            engine.unbalanced_force_ratio()
+        ));
+    }
+    let locked = engine.bond_stress_state();
+    progress.println(&format!(
+        "load start: unbalanced ratio {:.2e}; bond sigma {:.3} +- {:.3} MPa (mortar sigma_c \
+         {} MPa); failure index mean {:.3e} sd {:.3e} max {:.3e}, {} of {} bonds >= 0.5",
+        engine.unbalanced_force_ratio(),
+        locked.sigma_mean_pa * 1e-6,
+        locked.sigma_sd_pa * 1e-6,
+        p.materials.mortar.tensile_strength_mpa,
+        locked.index_mean,
+        locked.index_sd,
+        locked.index_max,
+        locked.index_above_half,
+        locked.intact_bonds
+    ));
     // Bonds that break while settling are part of the specimen, not of the test; drop them
     // from the crack stream but keep them out of the loading counts.
     engine.drain_breaks(&mut breaks);

@@ -11,8 +11,10 @@
 //! seed give the same specimen bit for bit.
 
 pub mod aggregates;
+pub mod genesis;
 pub mod grading;
 pub mod io;
+pub mod order;
 pub mod packing;
 pub mod phases;
 pub mod render;
@@ -144,17 +146,7 @@ pub fn build(lp: &LoadedPipeline) -> Result<(Specimen, SpecimenSummary)> {
         height,
         &mut stream(p.seed, STREAM_AGGREGATES),
     )?;
-    let disks = packing::pack(
-        &packing::PackingSpec {
-            width,
-            height,
-            r_min: p.particles.radius_min_mm * 1e-3,
-            r_max: p.particles.radius_max_mm * 1e-3,
-            target_solid_fraction: p.particles.target_solid_fraction,
-            overlap: p.particles.overlap,
-        },
-        &mut stream(p.seed, STREAM_PACKING),
-    )?;
+    let (disks, genesis) = assembly(p, width, height, &aggs)?;
     let order = phases::hilbert_order(&disks.x, &disks.y, width, height);
     let x = permuted(&disks.x, &order);
     let y = permuted(&disks.y, &order);
@@ -186,8 +178,57 @@ pub fn build(lp: &LoadedPipeline) -> Result<(Specimen, SpecimenSummary)> {
         bonds,
         aggregates: aggs,
     };
-    let summary = SpecimenSummary::new(&specimen, p, class_report, t0.elapsed().as_secs_f64());
+    let mut summary = SpecimenSummary::new(&specimen, p, class_report, t0.elapsed().as_secs_f64());
+    summary.genesis = genesis;
     Ok((specimen, summary))
+}
+
+/// The disk assembly of `[packing]`: the constructive packing, or the relaxed genesis (with
+/// its report).
+fn assembly(
+    p: &crate::config::Pipeline,
+    width: f64,
+    height: f64,
+    aggs: &[Aggregate],
+) -> Result<(packing::Disks, Option<genesis::GenesisReport>)> {
+    let (r_min, r_max) = (
+        p.particles.radius_min_mm * 1e-3,
+        p.particles.radius_max_mm * 1e-3,
+    );
+    let rng = &mut stream(p.seed, STREAM_PACKING);
+    if p.packing.relaxed() {
+        let props = crate::material::class_properties(p);
+        let k = &p.packing;
+        let (d, report) = genesis::relax(
+            &genesis::GenesisSpec {
+                width,
+                height,
+                r_min,
+                r_max,
+                installed_stress: k.installed_stress_mpa * 1e6,
+                stress_tolerance: k.stress_tolerance,
+                unbalanced_ratio: k.unbalanced_ratio,
+                max_cycles: k.max_cycles,
+                modulus_mortar: props[ContactClass::Mortar as usize].linear_modulus,
+                modulus_aggregate: props[ContactClass::Aggregate as usize].linear_modulus,
+                aggregates: aggs,
+            },
+            rng,
+        )?;
+        return Ok((d, Some(report)));
+    }
+    let d = packing::pack(
+        &packing::PackingSpec {
+            width,
+            height,
+            r_min,
+            r_max,
+            target_solid_fraction: p.particles.target_solid_fraction,
+            overlap: p.particles.overlap,
+        },
+        rng,
+    )?;
+    Ok((d, None))
 }
 
 /// Write `specimen.json`, `specimen.png` and the reloadable `specimen.pb.zst` into `dir`.

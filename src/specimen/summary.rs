@@ -66,6 +66,21 @@ pub struct SpecimenSummary {
     pub locked_in_stress_pa: f64,
     /// `locked_in_stress_pa` over the mortar bond tensile strength.
     pub locked_in_stress_ratio: f64,
+    /// Standard deviation over bonds of the same stress (Pa).
+    pub locked_in_stress_sd_pa: f64,
+    /// Mean and standard deviation over bonds of the linear parts' normal force at
+    /// installation, k_n overlap (N, thickness 1): the locked-in contact forces.
+    pub locked_in_force_mean_n: f64,
+    pub locked_in_force_sd_n: f64,
+    /// Hexatic order over the bonded contacts (`order::hexatic`): mean over particles of
+    /// |psi6| and the global |<psi6>|.
+    pub psi6_mean: f64,
+    pub psi6_global: f64,
+    /// `packing.method`: "constructive" or "relaxed".
+    pub packing_method: String,
+    /// How the relaxed genesis ended (absent for the constructive packing).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub genesis: Option<super::genesis::GenesisReport>,
     pub radius_min_mm: f64,
     pub radius_max_mm: f64,
     pub bond_gap_mm: f64,
@@ -73,6 +88,11 @@ pub struct SpecimenSummary {
     pub overlap: f64,
     /// Wall time of the build (not part of the deterministic output).
     pub seconds: f64,
+}
+
+/// Bond count, at least 1 (for means).
+fn nb_f(s: &Specimen) -> f64 {
+    s.bonds.len().max(1) as f64
 }
 
 impl SpecimenSummary {
@@ -88,6 +108,7 @@ impl SpecimenSummary {
         let props = class_properties(p);
         let mut by = [0usize; N_CLASSES];
         let (mut ov_sum, mut ov_max, mut stress_sum) = (0.0, 0.0f64, 0.0);
+        let (mut stress_sq, mut force_sum, mut force_sq) = (0.0, 0.0, 0.0);
         for k in 0..s.bonds.len() {
             let (i, j) = (s.bonds.i[k] as usize, s.bonds.j[k] as usize);
             let c = s.bonds.class[k];
@@ -104,8 +125,14 @@ impl SpecimenSummary {
             let r_bar = pr.radius_multiplier * rmin;
             // The linear part's reference gap (engine: `History::g0`) absorbs the overlap.
             let loaded = if p.particles.overlap > 0.0 { 0.0 } else { ov };
-            stress_sum += kn * loaded / (2.0 * r_bar);
+            let (force, stress) = (kn * loaded, kn * loaded / (2.0 * r_bar));
+            stress_sum += stress;
+            stress_sq += stress * stress;
+            force_sum += force;
+            force_sq += force * force;
         }
+        let sd = |sum: f64, sq: f64| (sq / nb_f(s) - (sum / nb_f(s)).powi(2)).max(0.0).sqrt();
+        let (psi6_mean, psi6_global) = super::order::hexatic(&pt.x, &pt.y, &s.bonds.i, &s.bonds.j);
         let nb = s.bonds.len().max(1) as f64;
         let mut layers = [0usize; 5];
         for &l in &pt.itz_layer {
@@ -157,6 +184,17 @@ impl SpecimenSummary {
             radius_max_mm: p.particles.radius_max_mm,
             bond_gap_mm: p.particles.bond_gap_mm,
             overlap: p.particles.overlap,
+            locked_in_stress_sd_pa: sd(stress_sum, stress_sq),
+            locked_in_force_mean_n: force_sum / nb,
+            locked_in_force_sd_n: sd(force_sum, force_sq),
+            psi6_mean,
+            psi6_global,
+            packing_method: if p.packing.relaxed() {
+                "relaxed".into()
+            } else {
+                "constructive".into()
+            },
+            genesis: None,
             seconds,
         }
     }

@@ -41,6 +41,32 @@ pub fn run(pipeline: Option<&Path>, set: &[String], out: &Path) -> Result<()> {
     );
     let _ = writeln!(
         out_txt,
+        "{} packing: locked-in contact force {:.3e} +- {:.3e} N, |psi6| mean {:.3}, global {:.3}",
+        summary.packing_method,
+        summary.locked_in_force_mean_n,
+        summary.locked_in_force_sd_n,
+        summary.psi6_mean,
+        summary.psi6_global
+    );
+    if let Some(g) = &summary.genesis {
+        let _ = writeln!(
+            out_txt,
+            "genesis: {} cycles, stress {:.4} MPa (xx {:.4}, yy {:.4}; installed {}), \
+             unbalanced ratio {:.2e}, radius scale {:.4}, {} placed, {} floaters removed, {} left",
+            g.cycles,
+            g.isotropic_stress_pa * 1e-6,
+            g.stress_xx_pa * 1e-6,
+            g.stress_yy_pa * 1e-6,
+            g.installed_stress_pa * 1e-6,
+            g.unbalanced_ratio,
+            g.radius_scale,
+            g.particles_placed,
+            g.floaters_removed,
+            g.floaters_left
+        );
+    }
+    let _ = writeln!(
+        out_txt,
         "built in {:.2} s, rendered in {:.2} s; wrote {}/specimen.{{json,png,pb.zst}}",
         summary.seconds,
         render_s,
