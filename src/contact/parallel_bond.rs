@@ -274,6 +274,42 @@ mod tests {
     }
 
     #[test]
+    fn failure_index_reaches_one_where_update_breaks() {
+        let p = props();
+        let g = BondGeometry::new(&p, 1.0, 2e-4, 3e-4);
+        // Tension just below and at sigma_c; shear with 5 MPa compression (tau_c = 25 MPa).
+        for (frac, breaks) in [(0.999, false), (1.001, true)] {
+            let dn = frac * p.tensile_strength * g.area / g.kn_a;
+            let inc = Increments {
+                dn,
+                ..Default::default()
+            };
+            let mut f = BondForces::default();
+            let idx = {
+                let mut probe = f;
+                probe.fn_ -= g.kn_a * dn;
+                failure_index(&p, &g, 1.0, &probe)
+            };
+            // Past sigma_c the capped shear strength (c - sigma_c tan phi) is 0 here: infinite.
+            assert!(
+                if breaks {
+                    idx >= 1.0
+                } else {
+                    (idx - frac).abs() < 1e-9
+                },
+                "index {idx}"
+            );
+            assert_eq!(update(&p, &g, &inc, 1.0, &mut f).is_some(), breaks);
+        }
+        let f = BondForces {
+            fn_: 5e6 * g.area,
+            fs: 12.5e6 * g.area,
+            m: 0.0,
+        };
+        assert!((failure_index(&p, &g, 1.0, &f) - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
     fn strength_factor_scales_both_failure_limits() {
         let p = props();
         let g = BondGeometry::new(&p, 1.0, 2e-4, 2e-4);

@@ -25,6 +25,7 @@ mod checkpoint;
 mod energy;
 mod forces;
 mod integrate;
+mod locked;
 mod neighbors;
 mod params;
 mod rigid;
@@ -38,6 +39,7 @@ use std::time::Instant;
 
 pub use crate::contact::FailureMode;
 pub use energy::{EnergyReport, EnergyTotals};
+pub use locked::BondStressState;
 pub use params::EngineParams;
 
 /// Disk thickness (m): PFC2D's unit thickness.
