@@ -125,9 +125,26 @@ fn log_error(path: &Path, what: &str, e: mcap::McapError) -> Error {
         mcap::McapError::Io(io) => Error::io(path, io),
         other => Error::Log {
             path: path.to_path_buf(),
-            message: format!("{what}: {other}"),
+            message: one_line(&format!("{what}: {other}")),
         },
     }
+}
+
+/// `s` with its control characters escaped: a message quotes names read from a foreign or
+/// damaged log, and must stay one line.
+fn one_line(s: &str) -> String {
+    if !s.chars().any(char::is_control) {
+        return s.to_string();
+    }
+    s.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_debug().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
 }
 
 fn timestamp(ns: u64) -> prost_types::Timestamp {
@@ -539,4 +556,15 @@ fn cloud_fields() -> Vec<foxglove::PackedElementField> {
         f("damage", 8, NumericType::Float32),
         f("phase", 12, NumericType::Uint8),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn foreign_names_stay_on_one_line() {
+        assert_eq!(super::one_line("schema `a`"), "schema `a`");
+        let s = super::one_line("schema `itzdem.ide\u{12}\u{17}\n\u{7}cFrame`");
+        assert!(!s.chars().any(char::is_control), "{s}");
+        assert_eq!(s, "schema `itzdem.ide\\u{12}\\u{17}\\n\\u{7}cFrame`");
+    }
 }

@@ -517,7 +517,7 @@ pub fn first_specimen_bytes(path: &Path) -> Result<Vec<u8>> {
 fn log_err(path: &Path, message: impl Into<String>) -> Error {
     Error::Log {
         path: path.to_path_buf(),
-        message: message.into(),
+        message: super::one_line(&message.into()),
     }
 }
 
