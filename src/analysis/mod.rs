@@ -15,11 +15,14 @@ pub mod brazilian;
 pub mod config;
 pub mod cracks;
 pub mod curve;
+pub mod energy;
+pub mod failure;
 pub mod figures;
 pub mod grid;
 mod log;
 pub mod patterns;
 pub mod report;
+pub mod thresholds;
 pub mod vtk;
 
 pub use config::{AnalysisConfig, DisplacementWindow};
@@ -234,6 +237,16 @@ pub struct Report {
     /// `peak_stress_mpa`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub strength: Option<brazilian::Strength>,
+    /// Volumetric strain and the crack thresholds sigma_ci, sigma_cd (absent in older reports).
+    #[serde(default)]
+    pub thresholds: Option<thresholds::Thresholds>,
+    /// Failure-index distributions by class at the `/bonds` frames before the peak (`null`
+    /// without frames there, or when analysed without the log).
+    #[serde(default)]
+    pub failure_index: Option<failure::FailureIndexReport>,
+    /// The energy balance of a run recorded with `[recording] energy` (`null` otherwise).
+    #[serde(default)]
+    pub energy: Option<energy::EnergyBalance>,
 }
 
 fn extent_of(s: &proto::Specimen) -> Extent {
@@ -350,6 +363,7 @@ pub fn analyze(
     let peak = curve.peak_point();
     let last = curve.last();
     let elastic = curve::elastic(&curve, cfg);
+    let thresholds = thresholds::thresholds(&curve, &cracks, cfg);
     let sp = data.specimen;
     let strength = match kind {
         Some("brazilian") => Some(brazilian::Strength::Brazilian(brazilian::strength(
@@ -400,6 +414,9 @@ pub fn analyze(
         warnings,
         kind: kind.map(str::to_string),
         strength,
+        thresholds: Some(thresholds),
+        failure_index: None,
+        energy: energy::balance(data.stress, peak.step),
     })
 }
 

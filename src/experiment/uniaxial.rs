@@ -109,6 +109,31 @@ impl RunOutcome {
     }
 }
 
+/// Steps between the unbalanced-ratio checks of the relaxed specimen's settling.
+const EQUILIBRIUM_CHECK_EVERY: u64 = 100;
+
+/// Steps `engine` until its unbalanced-force ratio is at most `ratio` (checked every
+/// `EQUILIBRIUM_CHECK_EVERY` steps), `max_steps` pass, or `interrupt` is set; returns the
+/// steps run. The relaxed specimen's settling before the platens.
+pub fn settle_to_ratio(
+    engine: &mut Engine,
+    ratio: f64,
+    max_steps: u64,
+    interrupt: &std::sync::atomic::AtomicBool,
+) -> Result<u64> {
+    let mut n = 0u64;
+    while n < max_steps && engine.unbalanced_force_ratio() > ratio {
+        for _ in 0..EQUILIBRIUM_CHECK_EVERY {
+            engine.step()?;
+        }
+        n += EQUILIBRIUM_CHECK_EVERY;
+        if interrupt.load(Ordering::Relaxed) {
+            break;
+        }
+    }
+    Ok(n)
+}
+
 /// Run options that are not part of the pipeline.
 pub struct RunOptions {
     pub quiet: bool,
@@ -360,6 +385,7 @@ pub fn run(
     let load = &p.experiment;
     let started = Instant::now();
     let mut engine = Engine::new(specimen, &EngineParams::from_pipeline(p))?;
+    engine.set_energy_tracking(p.recording.energy);
     let mut outcome = RunOutcome::new(&engine);
     let ctx = Ctx {
         specimen,
@@ -382,6 +408,42 @@ pub fn run(
             return Ok(finish(outcome, &engine, &ctx, &progress));
         }
     }
+    if p.packing.relaxed() {
+        // The relaxed genesis leaves locked-in forces the released specimen has to settle
+        // against: on to equilibrium before the platens (`packing.unbalanced_ratio`).
+        let extra = match settle_to_ratio(
+            &mut engine,
+            p.packing.unbalanced_ratio,
+            p.packing.max_cycles,
+            &opts.interrupt,
+        ) {
+            Ok(n) => n,
+            Err(e) => return finish_diverged(outcome, e, &ctx, &progress, None),
+        };
+        if opts.interrupt.load(Ordering::Relaxed) {
+            outcome.end = EndReason::Interrupted;
+            return Ok(finish(outcome, &engine, &ctx, &progress));
+        }
+        progress.println(&format!(
+            "settled {} steps more to an unbalanced ratio of {:.2e}",
+            extra,
+            engine.unbalanced_force_ratio()
+        ));
+    }
+    let locked = engine.bond_stress_state();
+    progress.println(&format!(
+        "load start: unbalanced ratio {:.2e}; bond sigma {:.3} +- {:.3} MPa (mortar sigma_c \
+         {} MPa); failure index mean {:.3e} sd {:.3e} max {:.3e}, {} of {} bonds >= 0.5",
+        engine.unbalanced_force_ratio(),
+        locked.sigma_mean_pa * 1e-6,
+        locked.sigma_sd_pa * 1e-6,
+        p.materials.mortar.tensile_strength_mpa,
+        locked.index_mean,
+        locked.index_sd,
+        locked.index_max,
+        locked.index_above_half,
+        locked.intact_bonds
+    ));
     // Bonds that break while settling are part of the specimen, not of the test; drop them
     // from the crack stream but keep them out of the loading counts.
     engine.drain_breaks(&mut breaks);
@@ -432,6 +494,8 @@ pub fn resume(
         ));
     };
     let mut engine = Engine::restore(specimen, &EngineParams::from_pipeline(p), saved_engine)?;
+    // The cumulative terms start again at the resume (they are not in the checkpoint).
+    engine.set_energy_tracking(p.recording.energy);
     let mut outcome = RunOutcome::new(&engine);
     let mut st = Loading::restore(saved_loop, specimen, p, &mut outcome)?;
     let step = engine.step_count();
@@ -760,6 +824,7 @@ fn record_stress(
         splitting_stress_mpa: s.splitting_mpa,
         tensile_stress_mpa: s.tensile_mpa,
         confining_stress_mpa: s.confining_mpa,
+        ..energy_fields(engine)
     })?;
     outcome.stress_samples += 1;
     progress.update(&Status {
@@ -771,6 +836,26 @@ fn record_stress(
         steps_per_second: rate.at(s.step),
     });
     Ok(())
+}
+
+/// The energy fields of a `/stress` sample (all zero without tracking).
+fn energy_fields(engine: &Engine) -> proto::StressSample {
+    let Some(e) = engine.energy() else {
+        return proto::StressSample::default();
+    };
+    proto::StressSample {
+        energy_tracked: true,
+        boundary_work: e.totals.boundary_work,
+        strain_energy_linear: e.strain_linear,
+        strain_energy_bond: e.strain_bond,
+        kinetic_translational: e.kinetic_translational,
+        kinetic_rotational: e.kinetic_rotational,
+        damping_dissipation: e.totals.damping,
+        friction_dissipation: e.totals.friction,
+        bond_break_energy: e.totals.released,
+        energy_initial: e.initial,
+        ..Default::default()
+    }
 }
 
 /// A `/particles` frame and, with the viz channels, the viz particles and the crack batch.

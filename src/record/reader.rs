@@ -517,7 +517,7 @@ pub fn first_specimen_bytes(path: &Path) -> Result<Vec<u8>> {
 fn log_err(path: &Path, message: impl Into<String>) -> Error {
     Error::Log {
         path: path.to_path_buf(),
-        message: message.into(),
+        message: super::one_line(&message.into()),
     }
 }
 
@@ -590,14 +590,9 @@ fn check_channel(path: &Path, ch: &mcap::Channel<'_>) -> Result<()> {
     {
         return Err(log_err(
             path,
-            // A damaged log's names are escaped, so the message stays on one line.
             format!(
                 "channel {}: schema `{}` ({}), message encoding `{}`; expected `{}` (protobuf)",
-                ch.topic,
-                schema.name.escape_debug(),
-                schema.encoding.escape_debug(),
-                ch.message_encoding.escape_debug(),
-                spec.schema
+                ch.topic, schema.name, schema.encoding, ch.message_encoding, spec.schema
             ),
         ));
     }

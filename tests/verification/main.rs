@@ -11,6 +11,8 @@ mod contacts;
 mod determinism;
 mod divergence;
 mod dynamics;
+mod energy;
+mod failure_index;
 mod installed_overlap;
 mod lattice;
 mod platen_cap;
