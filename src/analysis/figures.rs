@@ -252,14 +252,24 @@ fn stress_strain(path: &Path, r: &Report, c: &Curve, cracks: &[&proto::Crack]) -
                 + Text::new(st.label.clone(), (8, -24), (FONT, 22).into_font()),
         ))?;
     }
+    series_legend(&mut chart, SeriesLabelPosition::UpperLeft, 18)?;
+    root.present()?;
+    Ok(())
+}
+
+/// The legend of a chart's labelled series, on a light box.
+fn series_legend<'a, 'b: 'a>(
+    chart: &mut MapChart<'a, 'b>,
+    at: SeriesLabelPosition,
+    font_px: u32,
+) -> DynResult {
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
+        .position(at)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
-        .label_font((FONT, 18))
+        .label_font((FONT, font_px))
         .draw()?;
-    root.present()?;
     Ok(())
 }
 
@@ -623,13 +633,7 @@ fn failure_index_panels(path: &Path, frames: &[super::failure::Survival]) -> Dyn
                     PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
                 });
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 15))
-            .draw()?;
+        series_legend(&mut chart, SeriesLabelPosition::LowerLeft, 15)?;
     }
     root.present()?;
     Ok(())
@@ -712,13 +716,7 @@ fn volumetric(path: &Path, r: &Report, c: &Curve) -> DynResult {
             (FONT, 16).into_font().color(&col),
         )))?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 18))
-        .draw()?;
+    series_legend(&mut chart, SeriesLabelPosition::LowerRight, 18)?;
     root.present()?;
     Ok(())
 }

@@ -494,51 +494,38 @@ fn experiment(c: &Checker, p: &Pipeline) -> Result<()> {
         false,
     )?;
     c.range("experiment.max_strain", l.max_strain, 0.0, 0.5, false, true)?;
-    if l.kind == crate::config::ExperimentKind::DirectTension {
-        c.range(
+    // (kind, its name, the key only it takes, value, upper bound, lower bound included)
+    let rect_kinds = [
+        (
+            crate::config::ExperimentKind::DirectTension,
+            "direct_tension",
             "experiment.grip_band_mm",
             l.grip_band_mm,
-            0.0,
             0.25 * p.specimen.height_mm,
             false,
-            true,
-        )?;
-        if p.specimen.shape != crate::config::SpecimenShape::Rectangle {
-            return Err(c.fail(
-                "experiment.kind",
-                "direct_tension",
-                "needs specimen.shape = \"rectangle\"",
-            ));
-        }
-    } else if l.grip_band_mm != 0.0 {
-        return Err(c.fail(
-            "experiment.grip_band_mm",
-            l.grip_band_mm,
-            "is for kind = \"direct_tension\" only",
-        ));
-    }
-    if l.kind == crate::config::ExperimentKind::Biaxial {
-        c.range(
+        ),
+        (
+            crate::config::ExperimentKind::Biaxial,
+            "biaxial",
             "experiment.confining_stress_mpa",
             l.confining_stress_mpa,
-            0.0,
             1000.0,
             true,
-            true,
-        )?;
-        if p.specimen.shape != crate::config::SpecimenShape::Rectangle {
-            return Err(c.fail(
-                "experiment.kind",
-                "biaxial",
-                "needs specimen.shape = \"rectangle\"",
-            ));
+        ),
+    ];
+    for (kind, name, key, v, hi, lo_incl) in rect_kinds {
+        if l.kind == kind {
+            c.range(key, v, 0.0, hi, lo_incl, true)?;
+            if p.specimen.shape != crate::config::SpecimenShape::Rectangle {
+                return Err(c.fail(
+                    "experiment.kind",
+                    name,
+                    "needs specimen.shape = \"rectangle\"",
+                ));
+            }
+        } else if v != 0.0 {
+            return Err(c.fail(key, v, &format!("is for kind = \"{name}\" only")));
         }
-    } else if l.confining_stress_mpa != 0.0 {
-        return Err(c.fail(
-            "experiment.confining_stress_mpa",
-            l.confining_stress_mpa,
-            "is for kind = \"biaxial\" only",
-        ));
     }
     c.range(
         "experiment.bearing_strip_mm",

@@ -1031,29 +1031,7 @@ impl Engine {
             }
         };
         let contact_force = |c: usize| {
-            let [i, j] = self.pairs[c];
-            let (iu, ju) = (i as usize, j as usize);
-            let h = &self.hist[c];
-            let gap = norm(self.x[ju] - self.x[iu], self.y[ju] - self.y[iu])
-                - self.radius[iu]
-                - self.radius[ju]
-                - self.g0[c];
-            let (mut fn_, mut fs) = (0.0, 0.0);
-            if gap < 0.0 {
-                let p = &self.props[self.class[c] as usize];
-                let kn = contact::linear::normal_stiffness(
-                    p.linear_modulus,
-                    THICKNESS,
-                    self.radius[iu],
-                    self.radius[ju],
-                );
-                fn_ = -kn * gap;
-                fs = h.fs;
-            }
-            if self.flags[c] & FLAG_BONDED != 0 {
-                fn_ += h.bond.fn_;
-                fs += h.bond.fs;
-            }
+            let (fn_, fs) = self.contact_force_now(c);
             // Only loaded contacts count (a NaN force is left out, as before).
             let f = norm(fn_, fs);
             if f > 0.0 { f } else { 0.0 }

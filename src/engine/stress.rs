@@ -5,6 +5,36 @@ use super::{Engine, FLAG_BONDED, THICKNESS, norm};
 use crate::contact;
 
 impl Engine {
+    /// Contact `c`'s normal and shear force now (N; compression positive): the linear part's
+    /// at the current gap with its stored shear force, plus the bond's stored forces. The
+    /// unbalanced-force ratio and [`Engine::region_stress`] read contacts this way.
+    pub(super) fn contact_force_now(&self, c: usize) -> (f64, f64) {
+        let [i, j] = self.pairs[c];
+        let (iu, ju) = (i as usize, j as usize);
+        let h = &self.hist[c];
+        let gap = norm(self.x[ju] - self.x[iu], self.y[ju] - self.y[iu])
+            - self.radius[iu]
+            - self.radius[ju]
+            - self.g0[c];
+        let (mut fn_, mut fs) = (0.0, 0.0);
+        if gap < 0.0 {
+            let p = &self.props[self.class[c] as usize];
+            let kn = contact::linear::normal_stiffness(
+                p.linear_modulus,
+                THICKNESS,
+                self.radius[iu],
+                self.radius[ju],
+            );
+            fn_ = -kn * gap;
+            fs = h.fs;
+        }
+        if self.flags[c] & FLAG_BONDED != 0 {
+            fn_ += h.bond.fn_;
+            fs += h.bond.fs;
+        }
+        (fn_, fs)
+    }
+
     /// The mean stress (Pa, tension positive) `[xx, yy, xy]` over the circle of radius `a`
     /// (m) about `(cx, cy)`: every particle-particle contact whose midpoint of the two
     /// centres lies inside counts, over the circle's area times the thickness. The forces
@@ -25,24 +55,7 @@ impl Engine {
             let (lx, ly) = (self.x[ju] - self.x[iu], self.y[ju] - self.y[iu]);
             let d = norm(lx, ly);
             let (nx, ny) = (lx / d, ly / d);
-            let h = &self.hist[c];
-            let gap = self.linear_gap(c);
-            let (mut fn_, mut fs) = (0.0, 0.0);
-            if gap < 0.0 {
-                let p = &self.props[self.class[c] as usize];
-                let kn = contact::linear::normal_stiffness(
-                    p.linear_modulus,
-                    THICKNESS,
-                    self.radius[iu],
-                    self.radius[ju],
-                );
-                fn_ = -kn * gap;
-                fs = h.fs;
-            }
-            if self.flags[c] & FLAG_BONDED != 0 {
-                fn_ += h.bond.fn_;
-                fs += h.bond.fs;
-            }
+            let (fn_, fs) = self.contact_force_now(c);
             // Force on j: fn n + fs t, t = (-ny, nx); compression positive fn.
             let (fx, fy) = (fn_ * nx - fs * ny, fn_ * ny + fs * nx);
             s[0] += fx * lx;
