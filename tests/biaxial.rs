@@ -1,6 +1,8 @@
 //! The biaxial test: the lateral walls' servo holds the set confining stress within 2 % or
 //! 0.05 MPa (whichever is larger) on every /stress sample from the start of the axial
-//! loading through the peak, on tiny's specimen at 2 and 5 MPa; the report says the kind
+//! loading through the peak, on tiny's specimen at 0.5, 2 and 5 MPa (at 0.5 MPa the walls
+//! touch the tiny prism at one to a few particles each, whose vibrations after crack bursts
+//! the servo must follow); the report says the kind
 //! and the confinement it measured; `confining_stress_mpa` belongs to the biaxial kind.
 use itzdem::analysis::analyze_log;
 use itzdem::analysis::brazilian::Strength;
@@ -35,7 +37,7 @@ fn pipeline(sigma3: f64) -> LoadedPipeline {
 #[test]
 fn the_servo_holds_the_confining_stress_through_the_peak() {
     let dir = tempdir("servo");
-    for sigma3 in [2.0, 5.0] {
+    for sigma3 in [0.5, 2.0, 5.0] {
         let lp = pipeline(sigma3);
         let (s, _) = specimen::build(&lp).unwrap();
         let log = dir.join(format!("run-{sigma3}.mcap"));

@@ -129,6 +129,17 @@ struct RawBreak {
     at: [f64; 3],
 }
 
+/// What [`Engine::side_contact_motion`] returns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SideContactMotion {
+    /// Loaded contacts on both lateral walls.
+    pub count: usize,
+    /// Stiffness-weighted mean speed of their particles away from their wall (m/s).
+    pub contact_velocity: f64,
+    /// Each wall's inward speed during the last step (m/s).
+    pub wall_velocity: f64,
+}
+
 /// Surface gap between a particle at height `y` with radius `r` and platen `side`.
 fn platen_gap(p: &Platens, side: u8, y: f64, r: f64) -> f64 {
     if side == 0 {
@@ -868,6 +879,27 @@ impl Engine {
             })
             .sum();
         (force, k)
+    }
+
+    /// The lateral walls' loaded contacts for a servo: their count, and the stiffness-weighted
+    /// mean speed (m/s) at which their particles move away from their wall (the inward wall
+    /// speed that keeps the walls' force), with the walls' own inward speed.
+    pub fn side_contact_motion(&self) -> SideContactMotion {
+        let (mut kv, mut ks, mut count) = (0.0, 0.0, 0);
+        for w in self.walls.iter().filter(|w| w.side >= 2 && w.fn_ > 0.0) {
+            let p = &self.props[self.particle_class[w.particle as usize] as usize];
+            let k = contact::wall::normal_stiffness(p.linear_modulus, THICKNESS);
+            let vx = self.vx[w.particle as usize];
+            // Away from the left wall is +x, from the right one -x.
+            kv += k * if w.side == 2 { vx } else { -vx };
+            ks += k;
+            count += 1;
+        }
+        SideContactMotion {
+            count,
+            contact_velocity: if ks > 0.0 { kv / ks } else { 0.0 },
+            wall_velocity: self.sides.map_or(0.0, |s| s.velocity),
+        }
     }
 
     /// The sum of the normal stiffnesses of both platens' loaded contacts (N/m), for a servo.

@@ -30,12 +30,46 @@ pub fn confinement(engine: &Engine) -> (f64, f64) {
     (f, f / ((top - bot) * THICKNESS))
 }
 
-/// One servo step of the lateral walls towards `sigma3` (Pa).
+/// The inward velocity (m/s) of each lateral wall for the next step.
+///
+/// The wall's force `force` (N) was computed before the last step moved the wall (at
+/// `wall_v`) and its contacts' particles (at `contact_v` away from it), so it is first brought
+/// up to date: `force + k (wall_v - contact_v) dt`, `k` the wall's contact stiffness (N/m).
+/// The wall then follows its contacts (`contact_v`: a dilating or vibrating specimen does not
+/// unload it) and closes [`ALPHA`] of the remaining error, `alpha (target - force_now) /
+/// (k dt)`. That correction is limited to `v_max` or, if larger, to what changes one mean
+/// contact's force (`k_contact`) by alpha x the target in a step, so a contact the servo did
+/// not count gets no more. `v_max` inward while nothing touches.
+pub fn side_servo_velocity(
+    (target, force): (f64, f64),
+    (k, k_contact): (f64, f64),
+    (wall_v, contact_v): (f64, f64),
+    dt: f64,
+    v_max: f64,
+) -> f64 {
+    if k <= 0.0 || k_contact <= 0.0 {
+        return v_max;
+    }
+    let now = force + k * (wall_v - contact_v) * dt;
+    let v_lim = v_max.max(ALPHA * target.abs() / (k_contact * dt));
+    contact_v + (ALPHA * (target - now) / (k * dt)).clamp(-v_lim, v_lim)
+}
+
+/// One servo step of the lateral walls towards `sigma3` (Pa): [`side_servo_velocity`] on
+/// one wall's mean force and stiffness (half of both walls').
 pub fn servo_sides(engine: &mut Engine, sigma3: f64, v_max: f64) {
     let ((fl, fr), k) = engine.side_forces();
+    let m = engine.side_contact_motion();
     let (bot, top) = engine.platen_positions();
     let target = sigma3 * (top - bot) * THICKNESS;
-    let v = servo_velocity(target, 0.5 * (fl + fr), 0.5 * k, engine.dt(), v_max);
+    let k_contact = if m.count > 0 { k / m.count as f64 } else { 0.0 };
+    let v = side_servo_velocity(
+        (target, 0.5 * (fl + fr)),
+        (0.5 * k, k_contact),
+        (m.wall_velocity, m.contact_velocity),
+        engine.dt(),
+        v_max,
+    );
     engine.set_side_velocity(v);
 }
 
@@ -98,5 +132,30 @@ mod tests {
         assert_eq!(servo_velocity(110.0, 100.0, 1e6, 1e-6, 2.0), 2.0);
         assert_eq!(servo_velocity(90.0, 100.0, 1e6, 1e-6, 2.0), -2.0);
         assert_eq!(servo_velocity(90.0, 100.0, 0.0, 1e-6, 2.0), 2.0);
+    }
+
+    #[test]
+    fn the_side_servo_updates_the_force_follows_its_contacts_and_closes_half_the_error() {
+        let (k, dt) = (1e6, 1e-6);
+        // At rest, 10 N short: 0.5 x 10 / (1e6 x 1e-6) = 5 m/s inward.
+        let v = side_servo_velocity((110.0, 100.0), (k, k), (0.0, 0.0), dt, 1.0);
+        assert!((v - 5.0).abs() < 1e-12);
+        // The wall moved in at 3 m/s and its contacts away at 1 m/s since the force was
+        // computed: it is now 100 + 1e6 x 2 x 1e-6 = 102 N, so 0.5 x 8 = 4 N more, at 4 m/s,
+        // on top of following the contacts at 1 m/s.
+        let v = side_servo_velocity((110.0, 100.0), (k, k), (3.0, 1.0), dt, 1.0);
+        assert!((v - 5.0).abs() < 1e-12, "{v}");
+        // On target and up to date: the wall just follows its contacts.
+        let v = side_servo_velocity((100.0, 100.0), (k, k), (-2.0, -2.0), dt, 0.1);
+        assert!((v + 2.0).abs() < 1e-12);
+        // The correction is limited to max(v_max, 0.5 x target / (k_contact dt)): here
+        // 0.5 x 20 / (1e7 x 1e-6) = 1 m/s, however large the error.
+        let v = side_servo_velocity((20.0, 1e4), (k, 1e7), (0.0, 0.5), dt, 0.1);
+        assert!((v - (0.5 - 1.0)).abs() < 1e-12, "{v}");
+        // Nothing touches: v_max inward.
+        assert_eq!(
+            side_servo_velocity((20.0, 0.0), (0.0, 0.0), (0.3, 0.0), dt, 0.1),
+            0.1
+        );
     }
 }
