@@ -5,9 +5,12 @@
 //! Writes OUT/sweep.csv (one row per run), OUT/sweep.json (rows, groups, missing),
 //! OUT/sweep.md (group means and standard deviations) and OUT/sweep.png (one panel each for
 //! peak stress, Young's modulus and the cracks at each stage end: group means, error bars
-//! one standard deviation).
+//! one standard deviation). When every finished run is a biaxial test, also the failure
+//! envelope ([`super::envelope`]): in sweep.json, sweep.md and OUT/envelope.png.
 
+use super::envelope::{Envelope, EnvelopePoint};
 use super::spec::{MODE_AXIS, SEED_AXIS, SweepIndex};
+use crate::analysis::brazilian::BiaxialStrength;
 use crate::error::{Error, Result};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -81,6 +84,8 @@ pub struct SweepTable {
     /// Group means and standard deviations as a Markdown table.
     pub md: PathBuf,
     pub png: Option<PathBuf>,
+    /// The Mohr-Coulomb envelope, when every finished run is of kind `biaxial`.
+    pub envelope: Option<Envelope>,
 }
 
 impl SweepTable {
@@ -104,6 +109,9 @@ impl SweepTable {
                 fmt(g.std[0])
             ));
         }
+        if let Some(e) = &self.envelope {
+            s.push_str(&e.summary());
+        }
         for m in &self.missing {
             s.push_str(&format!(
                 "  missing {}: {}{}\n",
@@ -123,6 +131,8 @@ struct Report {
     stage_cracks: Vec<(String, Option<f64>)>,
     /// `run.wall_seconds`: the run's own wall time, from its log.
     wall_seconds: Option<f64>,
+    /// The strength of a run of `kind` `biaxial`.
+    biaxial: Option<BiaxialStrength>,
 }
 
 fn read_report(path: &Path) -> std::result::Result<Report, String> {
@@ -157,10 +167,21 @@ fn read_report(path: &Path) -> std::result::Result<Report, String> {
         .get("run")
         .and_then(|r| r.get("wall_seconds"))
         .and_then(serde_json::Value::as_f64);
+    let kind = v.get("kind").and_then(|k| k.as_str()).map(str::to_string);
+    let biaxial = if kind.as_deref() == Some("biaxial") {
+        let strength = v.get("strength").cloned().unwrap_or_default();
+        Some(
+            serde_json::from_value::<BiaxialStrength>(strength)
+                .map_err(|e| format!("{}: `strength` of a biaxial run: {e}", path.display()))?,
+        )
+    } else {
+        None
+    };
     Ok(Report {
         metrics,
         stage_cracks,
         wall_seconds,
+        biaxial,
     })
 }
 
@@ -292,7 +313,11 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
         plot(&p, &columns, &groups)?;
         Some(p)
     };
+    let envelope = biaxial_points(&found)
+        .map(|points| super::envelope::envelope(out, points))
+        .transpose()?;
     let table = SweepTable {
+        envelope,
         axes: index.axes.clone(),
         columns,
         rows,
@@ -314,6 +339,24 @@ pub fn collect(out: &Path) -> Result<SweepTable> {
     let text = serde_json::to_string_pretty(&table).map_err(|e| Error::Other(e.to_string()))?;
     std::fs::write(&table.json, text + "\n").map_err(|e| Error::io(&table.json, e))?;
     Ok(table)
+}
+
+/// The envelope points when every finished run is biaxial (None without runs or with others).
+fn biaxial_points(found: &[(&super::spec::IndexedRun, Report)]) -> Option<Vec<EnvelopePoint>> {
+    if found.is_empty() {
+        return None;
+    }
+    found
+        .iter()
+        .map(|(r, rep)| {
+            let b = rep.biaxial.as_ref()?;
+            let seed = r.values.get(SEED_AXIS).map(|v| match v {
+                serde_json::Value::String(s) => s.clone(),
+                other => other.to_string(),
+            });
+            Some(EnvelopePoint::new(&r.id, seed, b))
+        })
+        .collect()
 }
 
 /// OUT/comparison.json, written when the sweep has a `mode` axis (a study of approximations): one object
@@ -516,6 +559,9 @@ fn to_markdown(t: &SweepTable) -> String {
             s.push_str(&format!(" {cell} |"));
         }
         s.push('\n');
+    }
+    if let Some(e) = &t.envelope {
+        s.push_str(&e.markdown());
     }
     s
 }
@@ -724,6 +770,104 @@ mod tests {
         );
         assert_eq!(md[5], "| none (n=1) | 40.00 | 25.00 | - | 5.0 | - | 100 |");
         assert!(t.summary().contains("missing b2"));
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    /// A biaxial run's report: the peak and the confinement applied there.
+    fn fake_biaxial(out: &Path, id: &str, set: f64, applied: f64, peak: f64) {
+        fake_run(out, id, peak, 24.0, &[("peak", 10)]);
+        let path = out.join(id).join("report.json");
+        let mut rep: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+        rep["kind"] = "biaxial".into();
+        rep["strength"] = serde_json::json!({
+            "peak_axial_mpa": peak, "peak_deviator_mpa": peak - applied,
+            "confining_set_mpa": set, "confining_at_peak_mpa": applied,
+            "confining_max_deviation_to_peak_mpa": 0.004,
+        });
+        std::fs::write(&path, rep.to_string()).unwrap();
+    }
+
+    fn biaxial_index(out: &Path, sets: &[f64]) {
+        let runs = sets
+            .iter()
+            .enumerate()
+            .map(|(i, s)| IndexedRun {
+                index: i,
+                id: format!("r{i}"),
+                values: [
+                    ("seed".to_string(), serde_json::json!(1)),
+                    (
+                        "experiment.confining_stress_mpa".to_string(),
+                        serde_json::json!(s),
+                    ),
+                ]
+                .into_iter()
+                .collect(),
+            })
+            .collect();
+        let idx = SweepIndex {
+            sweep: "s.toml".into(),
+            base: "b.toml".into(),
+            axes: vec!["seed".into(), "experiment.confining_stress_mpa".into()],
+            runs,
+        };
+        std::fs::write(out.join("runs.json"), serde_json::to_string(&idx).unwrap()).unwrap();
+    }
+
+    /// A biaxial sweep gets the envelope: the fit of the applied confinements in sweep.json
+    /// and sweep.md, envelope.png; one confinement only says why there is no fit.
+    #[test]
+    fn a_biaxial_sweep_has_its_failure_envelope_and_figure() {
+        let out = tempdir("envelope");
+        biaxial_index(&out, &[0.0, 2.0, 5.0]);
+        // sigma_1 = 25 + 4 sigma_3 exactly at the applied values.
+        for (i, (set, applied)) in [(0.0, 0.001), (2.0, 2.002), (5.0, 4.99)]
+            .into_iter()
+            .enumerate()
+        {
+            fake_biaxial(&out, &format!("r{i}"), set, applied, 25.0 + 4.0 * applied);
+        }
+        let t = collect(&out).unwrap();
+        let env = t.envelope.as_ref().expect("an envelope");
+        let fit = env.fit.as_ref().unwrap();
+        assert!((fit.k - 4.0).abs() < 1e-9 && (fit.sigma_c0_mpa - 25.0).abs() < 1e-9);
+        // sin phi = 3/5: phi = 36.87 deg, c = 25 x 0.4 / (2 x 0.8) = 6.25 MPa.
+        assert!((fit.cohesion_mpa - 6.25).abs() < 1e-9, "{fit:?}");
+        let norm = env.normalised.as_ref().unwrap();
+        assert!((norm.fc_mpa - 25.004).abs() < 1e-9 && norm.fc_source.contains("0 MPa"));
+        let png = std::fs::read(out.join("envelope.png")).unwrap();
+        assert_eq!(&png[..4], b"\x89PNG");
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("sweep.json")).unwrap()).unwrap();
+        assert!((json["envelope"]["fit"]["k"].as_f64().unwrap() - 4.0).abs() < 1e-9);
+        let md = std::fs::read_to_string(out.join("sweep.md")).unwrap();
+        assert!(md.contains("## Failure envelope") && md.contains("cohesion 6.250 MPa"));
+        assert!(t.summary().contains("envelope (3 runs)"));
+        std::fs::remove_dir_all(&out).unwrap();
+
+        let out = tempdir("envelope-one");
+        biaxial_index(&out, &[2.0]);
+        fake_biaxial(&out, "r0", 2.0, 2.0, 33.0);
+        let t = collect(&out).unwrap();
+        let env = t.envelope.as_ref().unwrap();
+        assert!(env.fit.is_none() && env.fit_error.as_ref().unwrap().contains("at least 2"));
+        let md = std::fs::read_to_string(out.join("sweep.md")).unwrap();
+        assert!(
+            md.contains("No Mohr-Coulomb fit: 1 distinct set confinement"),
+            "{md}"
+        );
+        assert!(out.join("envelope.png").is_file());
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn a_uniaxial_sweep_has_no_envelope() {
+        let out = tempdir("no-envelope");
+        biaxial_index(&out, &[0.0]);
+        fake_run(&out, "r0", 30.0, 20.0, &[("peak", 10)]);
+        assert_eq!(collect(&out).unwrap().envelope, None);
+        assert!(!out.join("envelope.png").exists());
         std::fs::remove_dir_all(&out).unwrap();
     }
 

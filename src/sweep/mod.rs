@@ -14,6 +14,7 @@
 //! never started again.
 
 pub mod collect;
+pub mod envelope;
 pub mod local;
 pub mod slurm;
 pub mod spec;
