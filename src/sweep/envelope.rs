@@ -80,6 +80,8 @@ pub enum EnvelopeError {
         sigma1: f64,
         sigma3: f64,
     },
+    #[error("the {runs} runs applied the same sigma_3 at their peaks: no slope to fit")]
+    NoSpread { runs: usize },
     #[error("fitted slope k = {k} is below 1: no friction angle of 0 to 90 degrees")]
     SlopeBelowOne { k: f64 },
 }
@@ -125,13 +127,9 @@ pub fn fit(points: &[EnvelopePoint]) -> std::result::Result<MohrCoulomb, Envelop
         .map(|p| (p.sigma3_mpa - xm) * (p.sigma1_mpa - ym))
         .sum();
     let syy: f64 = points.iter().map(|p| (p.sigma1_mpa - ym).powi(2)).sum();
-    // Distinct set values with identical applied ones cannot happen with a working servo;
-    // it would leave the slope undefined.
+    // Distinct set values with identical applied ones would take a servo that does not work.
     if sxx <= 0.0 {
-        return Err(EnvelopeError::TooFewConfinements {
-            distinct: 1,
-            runs: points.len(),
-        });
+        return Err(EnvelopeError::NoSpread { runs: points.len() });
     }
     let k = sxy / sxx;
     let sigma_c0 = ym - k * xm;
@@ -536,6 +534,10 @@ mod tests {
             fit(&[point("a", 0.0, 0.0, 30.0), point("b", 2.0, 2.0, 29.0)]),
             Err(EnvelopeError::SlopeBelowOne { .. })
         ));
+        assert_eq!(
+            fit(&[point("a", 0.0, 1.0, 30.0), point("b", 2.0, 1.0, 31.0)]),
+            Err(EnvelopeError::NoSpread { runs: 2 })
+        );
         let e = fit(&[point("a", 0.0, 0.0, f64::NAN), point("b", 2.0, 2.0, 29.0)]);
         assert!(matches!(e, Err(EnvelopeError::NotFinite { .. })));
     }
