@@ -35,6 +35,14 @@ pub enum Error {
     /// A checkpoint that cannot be written, read, or used for this run (`run --resume`).
     #[error("{path}: {message}")]
     Checkpoint { path: PathBuf, message: String },
+    /// A calibration setting (an `itzdem calibrate` flag) out of range or inconsistent with
+    /// another, or with the pipeline it names.
+    #[error("calibrate: {setting} = {got}: {allowed}")]
+    Calibrate {
+        setting: String,
+        got: String,
+        allowed: String,
+    },
     /// Anything else, with context.
     #[error("{0}")]
     Other(String),

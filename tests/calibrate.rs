@@ -146,6 +146,7 @@ fn poisson_target_with_parallel_probes_on_tiny() {
             youngs_modulus_gpa: 9.9,
             peak_stress_mpa: 13.8,
             poisson_ratio: Some(0.1),
+            tensile: None,
         },
         solver: SolverConfig {
             tolerance: 0.05,
@@ -156,6 +157,9 @@ fn poisson_target_with_parallel_probes_on_tiny() {
         exe: PathBuf::from(env!("CARGO_BIN_EXE_itzdem")),
         out: out.clone(),
         transfer: None,
+        tensile_pipeline: None,
+        front_ratios: Vec::new(),
+        force_front: false,
     };
     let t0 = Instant::now();
     let cal = calibrate(&opts, &mut |s| eprintln!("{s}")).unwrap();
@@ -169,4 +173,185 @@ fn poisson_target_with_parallel_probes_on_tiny() {
     assert!(cal.converged, "{:?}", cal.stopped);
     let best = &cal.trials[cal.best_trial - 1];
     assert!(best.parameters.stiffness_ratio > 1.5, "nu rises with kappa");
+}
+
+fn brazilian_small() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/brazilian-small.toml")
+}
+
+/// `itzdem calibrate ARGS` on tiny: its exit status and its stderr.
+fn calibrate_tiny(args: &[&str], out: &Path) -> (bool, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_itzdem"))
+        .arg("calibrate")
+        .arg(tiny())
+        .args(["--target-e", "9.9", "--target-peak", "13.8"])
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn tensile_flags_are_checked_before_any_run() {
+    let dir = tempdir("tensile-flags");
+    let disc = brazilian_small();
+    let disc = disc.to_str().unwrap();
+    let tension = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/tension-small.toml");
+    let tension = tension.to_str().unwrap();
+    let tiny_path = tiny();
+    let tiny_str = tiny_path.to_str().unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        // clap: a tensile target needs the tensile pipeline; one tensile target at most.
+        (vec!["--splitting-mpa", "3.5"], "--tensile-pipeline"),
+        (
+            vec![
+                "--splitting-mpa",
+                "3.5",
+                "--tension-mpa",
+                "3",
+                "--tensile-pipeline",
+                disc,
+            ],
+            "cannot be used with",
+        ),
+        (
+            vec!["--splitting-mpa=-1", "--tensile-pipeline", disc],
+            "itzdem: error: calibrate: --splitting-mpa = -1: must be a positive MPa value",
+        ),
+        (
+            vec!["--tension-mpa", "0", "--tensile-pipeline", tension],
+            "itzdem: error: calibrate: --tension-mpa = 0: must be a positive MPa value",
+        ),
+        (
+            vec!["--splitting-mpa", "3.5", "--tensile-pipeline", tiny_str],
+            "`experiment.kind` = \"uniaxial_compression\": the tensile pipeline of a Splitting target must be \"brazilian\"",
+        ),
+        (
+            vec!["--tension-mpa", "3", "--tensile-pipeline", disc],
+            "`experiment.kind` = \"brazilian\": the tensile pipeline of a Direct target must be \"direct_tension\"",
+        ),
+        (
+            vec!["--tensile-pipeline", disc],
+            "needs a tensile target (--splitting-mpa or --tension-mpa)",
+        ),
+        (
+            vec![
+                "--splitting-mpa",
+                "3.5",
+                "--tensile-pipeline",
+                disc,
+                "--front",
+                "--no-front",
+            ],
+            "cannot be used with",
+        ),
+        (
+            vec![
+                "--splitting-mpa",
+                "3.5",
+                "--tensile-pipeline",
+                disc,
+                "--front-ratios",
+                "0.2,0",
+            ],
+            "itzdem: error: calibrate: --front-ratios = 0: each ratio must be positive",
+        ),
+    ];
+    for (k, (args, want)) in cases.iter().enumerate() {
+        let out = dir.join(format!("case-{k}"));
+        let (ok, stderr) = calibrate_tiny(args, &out);
+        assert!(!ok, "{args:?} succeeded");
+        assert!(stderr.contains(want), "{args:?}: {stderr}");
+        assert!(!out.exists(), "{args:?}: nothing is run or written");
+    }
+}
+
+/// tests/brazilian.rs's 30 mm disc with tiny's disks and aggregates, as a file.
+fn tiny_disc(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(brazilian_small())
+        .unwrap()
+        .replace("diameter_mm = 75.0", "diameter_mm = 30.0")
+        .replace("width_mm = 75.0", "width_mm = 30.0")
+        .replace("height_mm = 75.0", "height_mm = 30.0")
+        .replace("radius_min_mm = 0.40", "radius_min_mm = 0.50")
+        .replace("radius_max_mm = 0.50", "radius_max_mm = 0.60")
+        .replace("area_fraction = 0.40", "area_fraction = 0.30")
+        .replace(
+            "class_radius_mm = [[10.0, 15.0], [7.5, 10.0], [2.5, 7.5]]",
+            "class_radius_mm = [[4.0, 6.0], [3.0, 4.0], [1.5, 3.0]]",
+        )
+        .replace("bearing_strip_mm = 12.0", "bearing_strip_mm = 5.0")
+        .replace(
+            "platen_velocity_m_s = 0.006666666666666667",
+            "platen_velocity_m_s = 0.02",
+        );
+    assert!(text.contains("diameter_mm = 30.0") && text.contains("= 0.02"));
+    let p = dir.join("tiny-disc.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn a_splitting_target_runs_the_disc_beside_each_trial_and_maps_the_front() {
+    let out = tempdir("splitting");
+    let disc = tiny_disc(&out);
+    // One trial (out of budget at once), then the front at half the tensile strength, forced.
+    let (ok, stderr) = calibrate_tiny(
+        &[
+            "--splitting-mpa",
+            "1.0",
+            "--tensile-pipeline",
+            disc.to_str().unwrap(),
+            "--max-trials",
+            "1",
+            "--front-ratios",
+            "0.5",
+            "--front",
+        ],
+        &out.join("cal"),
+    );
+    assert!(!ok);
+    let last = stderr.lines().last().unwrap_or_default();
+    assert!(last.contains("not converged within 1 trials"), "{stderr}");
+    assert!(last.contains("peak/tensile "), "{last}");
+    let cal = out.join("cal");
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cal.join("calibration.json")).unwrap()).unwrap();
+    assert_eq!(j["targets"]["tensile"]["kind"], "splitting");
+    assert_eq!(j["targets"]["tensile"]["strength_mpa"], 1.0);
+    let t1 = &j["trials"][0];
+    assert_eq!(t1["parameters"]["tensile_factor"], 1.0);
+    assert_eq!(t1["relative_errors"].as_array().unwrap().len(), 3);
+    let ft1 = t1["tensile_strength_mpa"].as_f64().unwrap();
+    let peak1 = t1["peak_stress_mpa"].as_f64().unwrap();
+    assert!(ft1 > 0.5 && ft1 < peak1, "splitting {ft1}, peak {peak1}");
+    assert!(cal.join("trial-1-tensile/report.json").is_file());
+    // The front point: the same moduli and cohesion, half the bond tensile strength.
+    let f = &j["front"][0];
+    assert_eq!(f["tensile_to_cohesion"], 0.5);
+    assert_eq!(f["bond_tensile_strength_mpa"], 10.0);
+    assert_eq!(f["cohesion_mpa"], 20.0);
+    let ft_half = f["tensile_strength_mpa"].as_f64().unwrap();
+    assert!(
+        ft_half < ft1,
+        "half the bond tensile strength splits lower: {ft_half} vs {ft1}"
+    );
+    let ratio = f["compressive_to_tensile"].as_f64().unwrap();
+    let peak_half = f["peak_stress_mpa"].as_f64().unwrap();
+    assert!((ratio - peak_half / ft_half).abs() < 1e-9);
+    assert!(
+        j["front_summary"]
+            .as_str()
+            .unwrap()
+            .starts_with("front: peak/tensile ")
+    );
+    assert!(cal.join("front.png").is_file() && cal.join("front-1-tensile").is_dir());
+    // calibrated.toml keeps the untied strengths of the best (only) trial.
+    let toml = std::fs::read_to_string(cal.join("calibrated.toml")).unwrap();
+    assert!(toml.contains("Splitting tensile strength 1 MPa"), "{toml}");
 }

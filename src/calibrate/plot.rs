@@ -1,5 +1,6 @@
-//! convergence.png: |relative error| of E, peak (and nu) against the trial number, log scale,
-//! with the tolerance as a dashed line.
+//! convergence.png: |relative error| of E, peak (and nu, tensile strength) against the trial
+//! number, log scale, with the tolerance as a dashed line; front.png: the compressive-to-
+//! tensile strength ratio of the front scan against the bond tensile-to-cohesion ratio.
 use super::Calibration;
 use crate::error::{Error, Result};
 use std::path::Path;
@@ -15,11 +16,12 @@ pub fn convergence(path: &Path, cal: &Calibration) -> Result<()> {
     let err = |e: String| Error::Other(format!("{}: plot: {e}", path.display()));
     let floor = 1e-4;
     let n = cal.trials.len();
-    let series: Vec<Series> = ["E", "peak", "nu"]
+    let colors = [BLUE, RED, RGBColor(0, 140, 0), RGBColor(200, 120, 0)];
+    let names = super::solver::error_names(&cal.targets);
+    let series: Vec<Series> = names
         .iter()
-        .zip([BLUE, RED, RGBColor(0, 140, 0)])
+        .zip(colors)
         .enumerate()
-        .filter(|(i, _)| *i < 2 || cal.targets.poisson_ratio.is_some())
         .map(|(i, (name, color))| {
             let pts = cal
                 .trials
@@ -47,7 +49,11 @@ pub fn convergence(path: &Path, cal: &Calibration) -> Result<()> {
                 cal.targets.peak_stress_mpa,
                 cal.targets
                     .poisson_ratio
-                    .map_or(String::new(), |nu| format!(", nu {nu}")),
+                    .map_or(String::new(), |nu| format!(", nu {nu}"))
+                    + &cal
+                        .targets
+                        .tensile
+                        .map_or(String::new(), |t| format!(", f_t {}", t.strength_mpa)),
                 if cal.converged {
                     "converged"
                 } else {
@@ -90,6 +96,91 @@ pub fn convergence(path: &Path, cal: &Calibration) -> Result<()> {
             .draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
             .map_err(|e| err(e.to_string()))?;
     }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(())
+}
+
+/// Draw the front scan of `cal` into `path`: peak / tensile strength against the bond
+/// tensile-to-cohesion ratio (log scale), the target ratio dashed, concrete's 10-12 shaded.
+pub fn front(path: &Path, cal: &Calibration) -> Result<()> {
+    use plotters::prelude::*;
+    crate::plot::ensure_font();
+    let err = |e: String| Error::Other(format!("{}: plot: {e}", path.display()));
+    let pts: Vec<(f64, f64)> = cal
+        .front
+        .iter()
+        .filter(|p| p.compressive_to_tensile.is_finite())
+        .map(|p| (p.tensile_to_cohesion, p.compressive_to_tensile))
+        .collect();
+    if pts.is_empty() {
+        return Ok(());
+    }
+    let target = cal
+        .targets
+        .tensile
+        .map(|t| cal.targets.peak_stress_mpa / t.strength_mpa);
+    let (c_lo, c_hi) = super::front::CONCRETE_RATIO;
+    let x0 = pts.iter().map(|p| p.0).fold(f64::INFINITY, f64::min) / 1.3;
+    let x1 = pts.iter().map(|p| p.0).fold(0.0, f64::max) * 1.3;
+    let y1 = pts.iter().map(|p| p.1).chain(target).fold(c_hi, f64::max) * 1.15;
+    let root = BitMapBackend::new(path, (800, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Reachable compressive / tensile strength ratio",
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d((x0..x1).log_scale(), 0.0..y1)
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("mortar bond tensile strength / cohesion")
+        .y_desc("compressive peak / tensile strength")
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .draw_series(std::iter::once(Rectangle::new(
+            [(x0, c_lo), (x1, c_hi)],
+            RGBColor(200, 200, 200).mix(0.5).filled(),
+        )))
+        .map_err(|e| err(e.to_string()))?
+        .label(format!("concrete {c_lo}-{c_hi}"))
+        .legend(|(x, y)| {
+            Rectangle::new(
+                [(x, y - 5), (x + 20, y + 5)],
+                RGBColor(200, 200, 200).filled(),
+            )
+        });
+    if let Some(t) = target {
+        chart
+            .draw_series(DashedLineSeries::new(
+                vec![(x0, t), (x1, t)],
+                6,
+                4,
+                RED.stroke_width(1),
+            ))
+            .map_err(|e| err(e.to_string()))?
+            .label(format!("target {t:.2}"))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+    }
+    chart
+        .draw_series(LineSeries::new(pts.clone(), BLUE.stroke_width(2)))
+        .map_err(|e| err(e.to_string()))?
+        .label("front (model)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    chart
+        .draw_series(pts.iter().map(|&p| Circle::new(p, 4, BLUE.filled())))
+        .map_err(|e| err(e.to_string()))?;
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)

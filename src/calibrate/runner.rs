@@ -1,7 +1,8 @@
 //! Trial runs as child processes: `EXE run DIR/pipeline.toml --out DIR --quiet [--specimen F]`
 //! with stdout/stderr in DIR/run.log and RAYON_NUM_THREADS = cores / jobs, like the sweep's
 //! local runner; the peak is read back from DIR/report.json, E and nu from the log's stress
-//! curve over its first loading branch ([`super::measure`]).
+//! curve over its first loading branch ([`super::measure`]); a tensile run's strength from
+//! report.json's `strength` (splitting or direct tensile strength).
 use super::solver::Response;
 use crate::analysis::Report;
 use crate::error::{Error, Result};
@@ -17,6 +18,18 @@ pub struct TrialRun {
     pub pipeline_toml: String,
     /// A saved specimen every trial shares, so trials differ only by parameters.
     pub specimen: Option<PathBuf>,
+    /// What the run measures.
+    pub measure: Measure,
+}
+
+/// What a trial run measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Measure {
+    /// Uniaxial compression: E, peak, nu.
+    Compression,
+    /// A Brazilian or direct tension run: its tensile strength only (the other fields 0 /
+    /// None).
+    Tensile,
 }
 
 /// Run `runs`, `jobs` at a time, each with `threads` rayon threads; results in input order.
@@ -47,7 +60,7 @@ pub fn run_batch(
     out
 }
 
-/// Run one trial and read its E, peak and nu.
+/// Run one trial and read what it measures (E, peak and nu, or the tensile strength).
 pub fn run_one(exe: &Path, run: &TrialRun, threads: usize) -> Result<(Response, f64)> {
     let dir = &run.dir;
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -84,6 +97,36 @@ pub fn run_one(exe: &Path, run: &TrialRun, threads: usize) -> Result<(Response, 
     let bytes = std::fs::read(&report_path).map_err(|e| Error::io(&report_path, e))?;
     let report: Report = serde_json::from_slice(&bytes)
         .map_err(|e| Error::Other(format!("{}: {e}", report_path.display())))?;
+    match run.measure {
+        Measure::Compression => Ok((compression_response(dir, &report)?, seconds)),
+        Measure::Tensile => Ok((tensile_response(&report_path, &report)?, seconds)),
+    }
+}
+
+/// The tensile strength of a Brazilian or direct tension report.
+fn tensile_response(report_path: &Path, report: &Report) -> Result<Response> {
+    use crate::analysis::brazilian::Strength;
+    let ft = match &report.strength {
+        Some(Strength::Brazilian(b)) => b.splitting_tensile_mpa,
+        Some(Strength::Tension(t)) => t.tensile_strength_mpa,
+        _ => {
+            return Err(Error::Other(format!(
+                "{}: no splitting or direct tensile strength (kind {})",
+                report_path.display(),
+                report.kind.as_deref().unwrap_or("uniaxial_compression")
+            )));
+        }
+    };
+    Ok(Response {
+        youngs_modulus_gpa: 0.0,
+        peak_stress_mpa: 0.0,
+        poisson_ratio: None,
+        tensile_strength_mpa: Some(ft),
+    })
+}
+
+/// E and nu from the first loading branch of DIR/run.mcap, the peak from `report`.
+fn compression_response(dir: &Path, report: &Report) -> Result<Response> {
     let log_path = dir.join("run.mcap");
     let samples = crate::record::LogReader::open(&log_path)?.stress()?;
     let curve = crate::analysis::curve::Curve::new(&samples, 0.1)
@@ -101,14 +144,12 @@ pub fn run_one(exe: &Path, run: &TrialRun, threads: usize) -> Result<(Response, 
             log_path.display()
         ))
     })?;
-    Ok((
-        Response {
-            youngs_modulus_gpa: e,
-            peak_stress_mpa: report.peak_stress_mpa,
-            poisson_ratio: Some(nu),
-        },
-        seconds,
-    ))
+    Ok(Response {
+        youngs_modulus_gpa: e,
+        peak_stress_mpa: report.peak_stress_mpa,
+        poisson_ratio: Some(nu),
+        tensile_strength_mpa: None,
+    })
 }
 
 /// A stress drop of more than this fraction of the running maximum ends the first loading

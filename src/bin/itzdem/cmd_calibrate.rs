@@ -1,7 +1,10 @@
-//! `itzdem calibrate [PIPELINE] --target-e GPA --target-peak MPA [--target-poisson NU] --out
-//! DIR`: fit the mortar moduli, bond strengths (and stiffness ratio) to targets with short
-//! trial runs; writes DIR/calibrated.toml, calibration.json, convergence.png.
-use itzdem::calibrate::{self, CalibrateOptions, SolverConfig, Targets};
+//! `itzdem calibrate [PIPELINE] --target-e GPA --target-peak MPA [--target-poisson NU]
+//! [--splitting-mpa MPA | --tension-mpa MPA --tensile-pipeline FILE] --out DIR`: fit the
+//! mortar moduli, bond strengths (and stiffness ratio) to targets with short trial runs;
+//! writes DIR/calibrated.toml, calibration.json, convergence.png (and front.png).
+use itzdem::calibrate::{
+    self, CalibrateOptions, DEFAULT_FRONT_RATIOS, SolverConfig, Targets, TensileKind, TensileTarget,
+};
 use itzdem::config::LoadedPipeline;
 use itzdem::{Error, Result};
 use std::path::PathBuf;
@@ -19,6 +22,28 @@ pub struct CalibrateArgs {
     /// Target Poisson's ratio (also calibrates the stiffness ratio).
     #[arg(long)]
     pub target_poisson: Option<f64>,
+    /// Target splitting tensile strength 2P/(pi D t) (MPa), measured on --tensile-pipeline (a
+    /// Brazilian pipeline); fits the bond tensile strength apart from the cohesion.
+    #[arg(long, conflicts_with = "tension_mpa", requires = "tensile_pipeline")]
+    pub splitting_mpa: Option<f64>,
+    /// Target direct tensile strength (MPa), measured on --tensile-pipeline (a direct
+    /// tension pipeline); fits the bond tensile strength apart from the cohesion.
+    #[arg(long, requires = "tensile_pipeline")]
+    pub tension_mpa: Option<f64>,
+    /// The pipeline of the tensile target's test (its specimen, experiment and seed; the
+    /// calibrated materials replace its own), e.g. pipelines/brazilian-small.toml.
+    #[arg(long)]
+    pub tensile_pipeline: Option<PathBuf>,
+    /// Bond tensile-strength-to-cohesion ratios of the front scan run when a tensile target
+    /// is out of reach (comma-separated).
+    #[arg(long, value_delimiter = ',', default_values_t = DEFAULT_FRONT_RATIOS)]
+    pub front_ratios: Vec<f64>,
+    /// Run the front scan even when the calibration converges.
+    #[arg(long)]
+    pub front: bool,
+    /// Never run the front scan.
+    #[arg(long, conflicts_with = "front")]
+    pub no_front: bool,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
@@ -57,6 +82,29 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
             "calibrate: --max-trials must be at least 1".into(),
         ));
     }
+    let tensile = match (a.splitting_mpa, a.tension_mpa) {
+        (Some(v), _) => Some(TensileTarget {
+            kind: TensileKind::Splitting,
+            strength_mpa: v,
+        }),
+        (None, Some(v)) => Some(TensileTarget {
+            kind: TensileKind::Direct,
+            strength_mpa: v,
+        }),
+        (None, None) => None,
+    };
+    let targets = Targets {
+        youngs_modulus_gpa: a.target_e,
+        peak_stress_mpa: a.target_peak,
+        poisson_ratio: a.target_poisson,
+        tensile,
+    };
+    let tensile_pipeline = a
+        .tensile_pipeline
+        .as_deref()
+        .map(|p| LoadedPipeline::load(Some(p))?.with_overrides(&a.set))
+        .transpose()?;
+    calibrate::check_settings(&targets, tensile_pipeline.as_ref(), &a.front_ratios)?;
     let pipeline = LoadedPipeline::load(a.pipeline.as_deref())?.with_overrides(&a.set)?;
     let specimen_pipeline = a
         .specimen_pipeline
@@ -74,11 +122,7 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     let opts = CalibrateOptions {
         pipeline,
         specimen_pipeline,
-        targets: Targets {
-            youngs_modulus_gpa: a.target_e,
-            peak_stress_mpa: a.target_peak,
-            poisson_ratio: a.target_poisson,
-        },
+        targets,
         solver: SolverConfig {
             tolerance: a.tolerance,
             max_trials: a.max_trials,
@@ -89,6 +133,13 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         exe,
         out: a.out.clone(),
         transfer,
+        tensile_pipeline,
+        front_ratios: if a.no_front {
+            Vec::new()
+        } else {
+            a.front_ratios
+        },
+        force_front: a.front,
     };
     let cal = calibrate::calibrate(&opts, &mut |s| eprintln!("{s}"))?;
     println!(
@@ -107,6 +158,9 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         a.out.join("calibrated.toml").display()
     );
     println!("record: {}", a.out.join("calibration.json").display());
+    if let Some(f) = &cal.front_summary {
+        println!("{f}");
+    }
     match cal.stopped {
         Some(why) => Err(Error::Other(why)),
         None if !cal.converged => Err(Error::Other("calibrate: not converged".into())),
