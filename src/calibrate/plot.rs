@@ -146,6 +146,9 @@ pub fn front(path: &Path, cal: &Calibration) -> Result<()> {
         .configure_mesh()
         .x_desc("mortar bond tensile strength / cohesion")
         .y_desc("compressive peak / tensile strength")
+        .x_labels(6)
+        // Log-scale ticks come out as 0.30000000000000004 unformatted.
+        .x_label_formatter(&|x| format!("{x:.2}"))
         .draw()
         .map_err(|e| err(e.to_string()))?;
     chart
@@ -190,4 +193,65 @@ pub fn front(path: &Path, cal: &Calibration) -> Result<()> {
         .map_err(|e| err(e.to_string()))?;
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calibrate::{FrontPoint, Targets, TensileKind, TensileTarget};
+
+    fn calibration(front: Vec<FrontPoint>) -> Calibration {
+        Calibration {
+            pipeline: "p".into(),
+            specimen_pipeline: "p".into(),
+            targets: Targets {
+                youngs_modulus_gpa: 30.0,
+                peak_stress_mpa: 38.0,
+                poisson_ratio: None,
+                tensile: Some(TensileTarget {
+                    kind: TensileKind::Splitting,
+                    strength_mpa: 3.5,
+                }),
+            },
+            tolerance: 0.05,
+            max_trials: 6,
+            converged: false,
+            best_trial: 1,
+            stopped: None,
+            jobs: 1,
+            threads_per_trial: 1,
+            total_seconds: 0.0,
+            trials: Vec::new(),
+            transfer: None,
+            tensile_pipeline: None,
+            front,
+            front_failures: Vec::new(),
+            front_summary: None,
+        }
+    }
+
+    #[test]
+    fn the_front_figure_is_drawn_and_skips_points_without_a_ratio() {
+        let pt = |r: f64, q: f64| FrontPoint {
+            tensile_to_cohesion: r,
+            bond_tensile_strength_mpa: 30.0 * r,
+            cohesion_mpa: 30.0,
+            youngs_modulus_gpa: 30.0,
+            peak_stress_mpa: 4.0 * q,
+            tensile_strength_mpa: 4.0,
+            compressive_to_tensile: q,
+            seconds: 1.0,
+        };
+        let dir = std::env::temp_dir().join(format!("itzdem-front-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("front.png");
+        let cal = calibration(vec![pt(0.1, 5.4), pt(0.35, 5.1), pt(1.0, 3.9)]);
+        front(&path, &cal).unwrap();
+        assert!(std::fs::metadata(&path).unwrap().len() > 10_000);
+        // Only points without a finite ratio: nothing to draw, no file, no error.
+        let none = dir.join("none.png");
+        front(&none, &calibration(vec![pt(0.5, f64::NAN)])).unwrap();
+        assert!(!none.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
