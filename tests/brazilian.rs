@@ -3,6 +3,9 @@
 //! 2P/(pi D t) of its platen forces, the report says the kind and carries the strength under
 //! `strength.splitting_tensile_mpa` (the curve's peak), and the pipeline rules of the kind
 //! are one-line errors.
+#[path = "common/discs.rs"]
+mod discs;
+
 use itzdem::analysis::analyze_log;
 use itzdem::analysis::brazilian::Strength;
 use itzdem::config::LoadedPipeline;
@@ -18,28 +21,9 @@ fn tempdir(name: &str) -> PathBuf {
     d
 }
 
-/// pipelines/brazilian-small.toml on a 30 mm disc with tiny.toml's disks and aggregates.
+/// The tiny disc, recording stress more often.
 fn pipeline_text() -> String {
-    let text = std::fs::read_to_string("pipelines/brazilian-small.toml").unwrap();
-    let out = text
-        .replace("diameter_mm = 75.0", "diameter_mm = 30.0")
-        .replace("width_mm = 75.0", "width_mm = 30.0")
-        .replace("height_mm = 75.0", "height_mm = 30.0")
-        .replace("radius_min_mm = 0.40", "radius_min_mm = 0.50")
-        .replace("radius_max_mm = 0.50", "radius_max_mm = 0.60")
-        .replace("area_fraction = 0.40", "area_fraction = 0.30")
-        .replace(
-            "class_radius_mm = [[10.0, 15.0], [7.5, 10.0], [2.5, 7.5]]",
-            "class_radius_mm = [[4.0, 6.0], [3.0, 4.0], [1.5, 3.0]]",
-        )
-        .replace("bearing_strip_mm = 12.0", "bearing_strip_mm = 5.0")
-        .replace(
-            "platen_velocity_m_s = 0.006666666666666667",
-            "platen_velocity_m_s = 0.02",
-        )
-        .replace("stress_every = 100", "stress_every = 20");
-    assert!(out.contains("diameter_mm = 30.0") && out.contains("= 0.02"));
-    out
+    discs::tiny_disc_text().replace("stress_every = 100", "stress_every = 20")
 }
 
 #[test]

@@ -1,6 +1,9 @@
 //! `itzdem calibrate` end to end on pipelines/tiny.toml (E 7.61 GPa, peak 10.59 MPa at its
 //! defaults): targets 1.3x those reached within 10 %, the outputs, the transfer run, and a
 //! target out of reach stopping with the reachable range.
+#[path = "common/discs.rs"]
+mod discs;
+
 use itzdem::config::Pipeline;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -273,24 +276,7 @@ fn tensile_flags_are_checked_before_any_run() {
 
 /// tests/brazilian.rs's 30 mm disc with tiny's disks and aggregates, as a file.
 fn tiny_disc(dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(brazilian_small())
-        .unwrap()
-        .replace("diameter_mm = 75.0", "diameter_mm = 30.0")
-        .replace("width_mm = 75.0", "width_mm = 30.0")
-        .replace("height_mm = 75.0", "height_mm = 30.0")
-        .replace("radius_min_mm = 0.40", "radius_min_mm = 0.50")
-        .replace("radius_max_mm = 0.50", "radius_max_mm = 0.60")
-        .replace("area_fraction = 0.40", "area_fraction = 0.30")
-        .replace(
-            "class_radius_mm = [[10.0, 15.0], [7.5, 10.0], [2.5, 7.5]]",
-            "class_radius_mm = [[4.0, 6.0], [3.0, 4.0], [1.5, 3.0]]",
-        )
-        .replace("bearing_strip_mm = 12.0", "bearing_strip_mm = 5.0")
-        .replace(
-            "platen_velocity_m_s = 0.006666666666666667",
-            "platen_velocity_m_s = 0.02",
-        );
-    assert!(text.contains("diameter_mm = 30.0") && text.contains("= 0.02"));
+    let text = discs::tiny_disc_text();
     let p = dir.join("tiny-disc.toml");
     std::fs::write(&p, text).unwrap();
     p
