@@ -46,7 +46,7 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
-    /// Run the uniaxial compression test to failure, record run.mcap, analyse it.
+    /// Run the pipeline's test (its experiment kind) to failure, record run.mcap, analyse it.
     Run(cmd_run::RunArgs),
     /// Time loaded solver steps on a bonded specimen.
     Bench(cmd_bench::BenchArgs),
