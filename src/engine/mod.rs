@@ -110,7 +110,8 @@ struct WallContact {
     cap: f64,
 }
 
-/// A particle the platen cap touches from the start: its gap to that platen at installation.
+/// A particle the platen cap touches from the start, its gap to that platen at installation;
+/// or one that entered a bearing strip inside the platen, its gap then.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct PlatenCap {
     /// 0 bottom, 1 top.
@@ -163,6 +164,21 @@ fn side_gap(s: &SideWalls, side: u8, x: f64, r: f64) -> f64 {
 fn cap_gap(caps: &[PlatenCap], side: u8, k: u32) -> f64 {
     caps.binary_search_by_key(&(side, k), |c| (c.side, c.particle))
         .map_or(0.0, |i| caps[i].gap)
+}
+
+/// Sets particle `k`'s reference gap with platen `side` in `caps`, kept sorted.
+fn set_cap_gap(caps: &mut Vec<PlatenCap>, side: u8, k: u32, gap: f64) {
+    match caps.binary_search_by_key(&(side, k), |c| (c.side, c.particle)) {
+        Ok(i) => caps[i].gap = gap,
+        Err(i) => caps.insert(
+            i,
+            PlatenCap {
+                side,
+                particle: k,
+                gap,
+            },
+        ),
+    }
 }
 
 /// Rigid top and bottom walls.

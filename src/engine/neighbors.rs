@@ -147,12 +147,21 @@ impl Engine {
                     if side < 2 && self.strip.is_some_and(|(c, h)| (self.x[k] - c).abs() > h) {
                         continue;
                     }
-                    let cap = super::cap_gap(&self.caps, side, k as u32);
+                    let mut cap = super::cap_gap(&self.caps, side, k as u32);
                     if gap - cap < self.skin {
-                        let fs = self
+                        let old = self
                             .walls
-                            .binary_search_by_key(&(side, k as u32), |w| (w.side, w.particle))
-                            .map_or(0.0, |i| self.walls[i].fs);
+                            .binary_search_by_key(&(side, k as u32), |w| (w.side, w.particle));
+                        if side < 2 && self.strip.is_some() && old.is_err() && gap < cap {
+                            // A particle that entered a bearing strip sideways can be inside
+                            // the platen when its contact is new (the skin keeps every other
+                            // one listed before it closes): it starts force-free at that gap,
+                            // as a capped particle does, not at the full overlap the platen
+                            // made while it was outside, which would fling it out.
+                            cap = gap;
+                            super::set_cap_gap(&mut self.caps, side, k as u32, gap);
+                        }
+                        let fs = old.map_or(0.0, |i| self.walls[i].fs);
                         g.walls.push(WallContact {
                             particle: k as u32,
                             side,

@@ -31,7 +31,8 @@ pub struct EngineParams {
     /// Platen cap depth (m, 0 = bare platens).
     pub platen_cap: f64,
     /// Bearing strips, `(centre x, half width)` (m): the platens touch only the particles
-    /// whose centre lies within the strip (checked at each contact-list rebuild); `None`,
+    /// whose centre lies within the strip (checked at each contact-list rebuild; one that
+    /// enters it inside the platen starts force-free at its gap then, as a capped one); `None`,
     /// the default, is the whole platen.
     pub bearing_strip: Option<(f64, f64)>,
     /// The specimen was packed with overlap: bonds take their installed overlap as the

@@ -92,3 +92,57 @@ fn an_uncapped_particle_touches_after_its_gap() {
         kn * (capped + far)
     );
 }
+
+#[test]
+fn a_particle_entering_a_bearing_strip_starts_force_free() {
+    // A bearing strip 1 mm wide about x = 1 mm. The lowest disk starts outside it, so the
+    // bottom platen passes into it by `delta` without a force; moved sideways into the strip,
+    // it gets its contact at that overlap force-free (as a capped particle), then carries
+    // k_n x the platen's further travel. Without that, it would enter at k_n delta at once.
+    let mut p = pipeline();
+    p.specimen.width_mm = 2.0;
+    p.experiment.bearing_strip_mm = 1.0;
+    let kn = 2.0 * mortar(&p).linear_modulus;
+    let xy = [(0.2e-3, R), (3e-3, 5e-3)];
+    let mut e = Engine::new(
+        &specimen(&xy, &[R; 2], &[]),
+        &EngineParams::from_pipeline(&p),
+    )
+    .unwrap();
+    for k in 0..2 {
+        e.fix_velocity(k, 0.0, 0.0, 0.0);
+    }
+    e.install_platens();
+    let steps = 100;
+    let delta = 0.05e-3;
+    let v = delta / (steps as f64 * e.dt());
+    let f = bottom_force(&mut e, v, steps);
+    assert_eq!(f, 0.0, "outside the strip the disk carries nothing");
+    let inside = e.platen_positions().0;
+    assert!(inside > 0.9 * delta, "platen travel {inside}");
+    // Sideways into the strip (x 0.2 -> 0.8 mm), the platen held.
+    e.fix_velocity(0, 0.6e-3 / (steps as f64 * e.dt()), 0.0, 0.0);
+    for _ in 0..steps {
+        e.step().unwrap();
+    }
+    e.fix_velocity(0, 0.0, 0.0, 0.0);
+    let f = bottom_force(&mut e, 0.0, 1);
+    assert!(
+        (e.x()[0] - 0.8e-3).abs() < 1e-9,
+        "disk at x = {}, not in the strip",
+        e.x()[0]
+    );
+    assert!(
+        f.abs() < 1e-9 * kn * delta,
+        "entering force {f} N, against k_n delta = {} N",
+        kn * delta
+    );
+    let travel = 1e-9;
+    let v = travel / e.dt();
+    let f = bottom_force(&mut e, v, 1);
+    assert!(
+        rel(f, kn * travel) < 1e-9,
+        "bottom force {f} N, expected {} N",
+        kn * travel
+    );
+}
