@@ -267,9 +267,26 @@ impl Simd for Avx2 {
     }
     #[inline(always)]
     unsafe fn gather(self, a: *const f64, idx: __m128i, n: usize) -> __m256d {
-        // SAFETY: a[idx[l]] is readable for l < n (the caller's contract); the other lanes
-        // are masked off and read nothing.
-        unsafe { _mm256_mask_i32gather_pd::<8>(_mm256_setzero_pd(), a, idx, self.prefix(n)) }
+        // SAFETY: a[idx[l]] is readable for l < n (the caller's contract); a partial batch's
+        // other lanes are masked off and read nothing.
+        unsafe {
+            if n == 4 {
+                // Four loads and three shuffles: a gather is microcoded on AMD's Zen cores,
+                // and these take a fraction of its time there.
+                let at = |l: usize| a.add(l);
+                let lo = _mm_loadh_pd(
+                    _mm_load_sd(at(_mm_cvtsi128_si32(idx) as u32 as usize)),
+                    at(_mm_extract_epi32::<1>(idx) as u32 as usize),
+                );
+                let hi = _mm_loadh_pd(
+                    _mm_load_sd(at(_mm_extract_epi32::<2>(idx) as u32 as usize)),
+                    at(_mm_extract_epi32::<3>(idx) as u32 as usize),
+                );
+                _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(lo), hi)
+            } else {
+                _mm256_mask_i32gather_pd::<8>(_mm256_setzero_pd(), a, idx, self.prefix(n))
+            }
+        }
     }
     #[inline(always)]
     fn rel(self, idx: __m128i, first: u32) -> __m256i {
