@@ -208,7 +208,6 @@ impl Tables {
 /// first, then its own contacts' reactions (nothing is added to a particle after its own
 /// contacts, whose j all lie beyond it).
 struct Sums<'a> {
-    p0: usize,
     p1: usize,
     acc: [[f64; 3]; PARTICLE_CHUNK],
     slots: std::slice::IterMut<'a, [f64; 3]>,
@@ -261,7 +260,6 @@ pub(super) fn chunk_with<S: Simd, const SCATTER: bool>(s: S, inp: &Inputs, q: us
             && inp.r.len() == n
     );
     let mut sums = Sums {
-        p0,
         p1,
         acc: [[0.0; 3]; PARTICLE_CHUNK],
         slots: o.out.iter_mut(),
@@ -281,11 +279,13 @@ pub(super) fn chunk_with<S: Simd, const SCATTER: bool>(s: S, inp: &Inputs, q: us
                 prefetch(h.wrapping_add(64 * line));
             }
         }
-        batch::<S, SCATTER>(s, inp, cj, hist, pairs, c0, k0, S::N, &mut sums, breaks);
+        let g = geometry(s, inp, cj, pairs, c0, k0, S::N, p1);
+        law::<S, SCATTER>(s, inp, g, cj, hist, c0, &mut sums, breaks);
         k0 += S::N;
     }
     if k0 < nc {
-        batch::<S, SCATTER>(s, inp, cj, hist, pairs, c0, k0, nc - k0, &mut sums, breaks);
+        let g = geometry(s, inp, cj, pairs, c0, k0, nc - k0, p1);
+        law::<S, SCATTER>(s, inp, g, cj, hist, c0, &mut sums, breaks);
     }
     for (li, [fx, fy, tq]) in sums.acc[..p1 - p0].iter().enumerate() {
         o.fx[li] = *fx;
@@ -298,31 +298,47 @@ pub(super) fn chunk_with<S: Simd, const SCATTER: bool>(s: S, inp: &Inputs, q: us
     }
 }
 
-/// Contacts `k0..k0 + n_valid` of the chunk (`1 <= n_valid <= N`; the other lanes are not read
-/// nor written), their particles i and j from `pairs` and `cj`: the law in lanes, then the
-/// sums in contact order.
+/// A batch's particles and geometry, up to the square root and the divisions, as [`law`]
+/// reads them.
+struct Geometry<S: Simd> {
+    k0: usize,
+    n: usize,
+    valid: S::M,
+    bonded: S::M,
+    iv: S::U,
+    jv: S::U,
+    words: S::U,
+    lgap: S::F,
+    nx: S::F,
+    ny: S::F,
+    ai: S::F,
+    aj: S::F,
+    dvx: S::F,
+    dvy: S::F,
+    wi: S::F,
+    wj: S::F,
+    r_min: S::F,
+    inv_sum: S::F,
+}
+
+/// The geometry of contacts `k0..k0 + n` of the chunk (`1 <= n <= N`; the other lanes are
+/// not read), their particles i and j from `pairs` and `cj` (`p1`: the chunk's end).
 ///
-/// Inlined into [`chunk_with`] (a call per batch cost more than a quarter of the loop's time
-/// in AVX-512).
+/// Inlined into [`chunk_with`], as [`law`] and [`class_consts`] are (a call per batch cost
+/// more than a quarter of the loop's time in AVX-512).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn batch<S: Simd, const SCATTER: bool>(
+fn geometry<S: Simd>(
     s: S,
     inp: &Inputs,
     cj: &[u32],
-    hist: &mut [History],
     pairs: &[[u32; 2]],
     c0: usize,
     k0: usize,
-    n_valid: usize,
-    sums: &mut Sums,
-    breaks: &mut Vec<RawBreak>,
-) {
-    let t = inp.tables;
-    let n = n_valid;
-    assert!(
-        n >= 1 && n <= S::N && k0 + n <= cj.len() && k0 + n <= hist.len() && k0 + n <= pairs.len()
-    );
+    n: usize,
+    p1: usize,
+) -> Geometry<S> {
+    assert!(n >= 1 && n <= S::N && k0 + n <= cj.len() && k0 + n <= pairs.len());
     let valid = s.prefix(n);
     // SAFETY: contacts k0..k0 + n lie in `cj` and `pairs` (checked above).
     let (words, iv) = unsafe {
@@ -337,7 +353,6 @@ fn batch<S: Simd, const SCATTER: bool>(
         !s.any_at_least(n, jv, iv, inp.n() as u32),
         "contact particle beyond the particles"
     );
-    let cls = s.class(words);
     let bonded = s.bonded(valid, words);
     let [x, y, vx, vy, w] = inp.state.bases();
     let r = inp.r.as_ptr();
@@ -355,7 +370,7 @@ fn batch<S: Simd, const SCATTER: bool>(
     let span = pairs[k0 + n - 1][0] as usize - first;
     // The window stays in the chunk: in a fused pass another thread may be advancing the
     // next chunk's particles meanwhile.
-    let (xi, yi, vxi, vyi, wi, ri) = if span < S::N && first + S::N <= sums.p1 {
+    let (xi, yi, vxi, vyi, wi, ri) = if span < S::N && first + S::N <= p1 {
         let rel = s.rel(iv, first as u32);
         // SAFETY: first + N <= p1 <= n and the arrays are n long; the window holds particles
         // of this chunk (part 1 of the invariant at `StatePtrs`). The contacts are sorted by
@@ -384,31 +399,23 @@ fn batch<S: Simd, const SCATTER: bool>(
             gather!(r, iv),
         )
     };
-    let (xj, yj, vxj, vyj, wj, rj) = (
-        gather!(x, jv),
-        gather!(y, jv),
+    let (xj, yj) = (gather!(x, jv), gather!(y, jv));
+    let one = s.splat(1.0);
+    // The distance first: its square root and division are the longest chain of the law.
+    let dx = s.sub(xj, xi);
+    let dy = s.sub(yj, yi);
+    let d = s.sqrt(s.add(s.mul(dx, dx), s.mul(dy, dy)));
+    let inv = s.div(one, d);
+    let (vxj, vyj, wj, rj) = (
         gather!(vx, jv),
         gather!(vy, jv),
         gather!(w, jv),
         gather!(r, jv),
     );
-    let hbase = hist.as_mut_ptr().wrapping_add(k0);
-    // SAFETY: histories k0..k0 + n lie in `hist` (checked above).
-    let [fs0, bfn0, bfs0, bm0] = unsafe { s.load_hist(hbase, n) };
     let zero = s.splat(0.0);
-    let one = s.splat(1.0);
-    // SAFETY: contacts c0 + k0.. c0 + k0 + n lie in `g0` and, with SCATTER, in `strength`
-    // (`chunk_with`'s check).
+    // SAFETY: contacts c0 + k0.. c0 + k0 + n lie in `g0` (`chunk_with`'s check).
     let g0 = unsafe { s.load_or(inp.g0.as_ptr().add(c0 + k0), n, zero) };
     let half = s.splat(0.5);
-    let thick = s.splat(THICKNESS);
-    // Macros rather than closures, so that every operation is expanded inside the shell's
-    // `target_feature` function, whatever the inliner does with closures.
-    macro_rules! table {
-        ($tab:expr) => {
-            s.table($tab, cls)
-        };
-    }
     macro_rules! add {
         ($a:expr, $b:expr $(,)?) => {
             s.add($a, $b)
@@ -425,24 +432,115 @@ fn batch<S: Simd, const SCATTER: bool>(
         };
     }
 
-    let dx = sub!(xj, xi);
-    let dy = sub!(yj, yi);
-    let d = s.sqrt(add!(mul!(dx, dx), mul!(dy, dy)));
     let gap = sub!(sub!(d, ri), rj);
     let lgap = sub!(gap, g0);
-    // The linear part is closed where `!(lgap >= 0)`; a contact is open (no force, no
-    // history) where it is unbonded and not closed.
-    let apart = s.ge(lgap, zero);
-    let closed = s.and_not(valid, apart);
-    let open = s.and(s.and_not(apart, bonded), valid);
-    let inv = s.div(one, d);
     let nx = mul!(dx, inv);
     let ny = mul!(dy, inv);
     let ai = add!(ri, mul!(half, gap));
     let aj = add!(rj, mul!(half, gap));
     let dvx = sub!(vxj, vxi);
     let dvy = sub!(vyj, vyi);
-    let dt = table!(&t.dt);
+    let r_min = s.select(s.lt(ri, rj), rj, ri);
+    let inv_sum = s.div(one, add!(ri, rj));
+    Geometry {
+        k0,
+        n,
+        valid,
+        bonded,
+        iv,
+        jv,
+        words,
+        lgap,
+        nx,
+        ny,
+        ai,
+        aj,
+        dvx,
+        dvy,
+        wi,
+        wj,
+        r_min,
+        inv_sum,
+    }
+}
+
+/// The law of a batch (`g`: its geometry; its contacts' histories in `hist`), then the sums
+/// in contact order.
+#[inline(always)]
+fn law<S: Simd, const SCATTER: bool>(
+    s: S,
+    inp: &Inputs,
+    g: Geometry<S>,
+    cj: &[u32],
+    hist: &mut [History],
+    c0: usize,
+    sums: &mut Sums,
+    breaks: &mut Vec<RawBreak>,
+) {
+    let Geometry {
+        k0,
+        n,
+        valid,
+        bonded,
+        iv,
+        jv,
+        words,
+        lgap,
+        nx,
+        ny,
+        ai,
+        aj,
+        dvx,
+        dvy,
+        wi,
+        wj,
+        r_min,
+        inv_sum,
+    } = g;
+    assert!(k0 + n <= cj.len() && k0 + n <= hist.len());
+    let hbase = hist.as_mut_ptr().wrapping_add(k0);
+    // SAFETY: histories k0..k0 + n lie in `hist` (checked above).
+    let [fs0, bfn0, bfs0, bm0] = unsafe { s.load_hist(hbase, n) };
+    let zero = s.splat(0.0);
+    let one = s.splat(1.0);
+    let thick = s.splat(THICKNESS);
+    let [
+        c_dt,
+        c_k2,
+        c_inv_kappa_lin,
+        c_friction,
+        c_radius_multiplier,
+        c_bond_modulus,
+        c_inv_kappa_bond,
+        c_tensile,
+        c_beta3,
+        c_cohesion,
+        c_tan_phi,
+    ] = class_consts(s, inp.tables, &cj[k0..k0 + n], words);
+    // Macros rather than closures, so that every operation is expanded inside the shell's
+    // `target_feature` function, whatever the inliner does with closures.
+    macro_rules! add {
+        ($a:expr, $b:expr $(,)?) => {
+            s.add($a, $b)
+        };
+    }
+    macro_rules! sub {
+        ($a:expr, $b:expr $(,)?) => {
+            s.sub($a, $b)
+        };
+    }
+    macro_rules! mul {
+        ($a:expr, $b:expr $(,)?) => {
+            s.mul($a, $b)
+        };
+    }
+
+    // The linear part is closed where `!(lgap >= 0)`; a contact is open (no force, no
+    // history) where it is unbonded and not closed.
+    let apart = s.ge(lgap, zero);
+    let closed = s.and_not(valid, apart);
+    let open = s.and(s.and_not(apart, bonded), valid);
+    let dt = c_dt;
     let dn = mul!(add!(mul!(dvx, nx), mul!(dvy, ny)), dt);
     let ds = mul!(
         sub!(
@@ -452,39 +550,38 @@ fn batch<S: Simd, const SCATTER: bool>(
         dt,
     );
     let dth = mul!(sub!(wj, wi), dt);
-    let r_min = s.select(s.lt(ri, rj), rj, ri);
-    let inv_sum = s.div(one, add!(ri, rj));
-    let kn = mul!(mul!(table!(&t.k2), r_min), inv_sum);
-    let ks = mul!(kn, table!(&t.inv_kappa_lin));
+    let kn = mul!(mul!(c_k2, r_min), inv_sum);
+    let ks = mul!(kn, c_inv_kappa_lin);
     // contact::linear::update
     let fn_lin = s.zero_unless(closed, mul!(s.neg(kn), lgap));
     let trial = sub!(fs0, mul!(ks, ds));
-    let limit = mul!(table!(&t.friction), fn_lin);
+    let limit = mul!(c_friction, fn_lin);
     let slip = s.gt(s.abs(trial), limit);
     let fs_lin = s.zero_unless(closed, s.select(slip, trial, s.copysign(limit, trial)));
     // contact::parallel_bond (BondGeometry::with_reciprocals, update)
-    let radius = mul!(table!(&t.radius_multiplier), r_min);
+    let radius = mul!(c_radius_multiplier, r_min);
     let area = mul!(mul!(s.splat(2.0), radius), thick);
     let inertia = mul!(
         mul!(mul!(mul!(s.splat(2.0 / 3.0), radius), radius), radius),
         thick,
     );
-    let knb = mul!(table!(&t.bond_modulus), inv_sum);
-    let ksb = mul!(knb, table!(&t.inv_kappa_bond));
+    let knb = mul!(c_bond_modulus, inv_sum);
+    let ksb = mul!(knb, c_inv_kappa_bond);
     let bfn = sub!(bfn0, mul!(mul!(knb, area), dn));
     let bfs = sub!(bfs0, mul!(mul!(ksb, area), ds));
     let bm = sub!(bm0, mul!(mul!(knb, inertia), dth));
     let strength = if SCATTER {
-        // SAFETY: as `g0`.
+        // SAFETY: with SCATTER, contacts c0 + k0.. c0 + k0 + n lie in `strength`
+        // (`chunk_with`'s check).
         unsafe { s.load_or(inp.strength.as_ptr().add(c0 + k0), n, one) }
     } else {
         one
     };
-    let sigma_c = mul!(table!(&t.tensile), strength);
+    let sigma_c = mul!(c_tensile, strength);
     let tension = s.and(
         bonded,
         s.ge(
-            add!(mul!(s.neg(bfn), radius), mul!(table!(&t.beta3), s.abs(bm))),
+            add!(mul!(s.neg(bfn), radius), mul!(c_beta3, s.abs(bm))),
             mul!(mul!(sigma_c, area), radius),
         ),
     );
@@ -496,13 +593,14 @@ fn batch<S: Simd, const SCATTER: bool>(
         s.ge(
             s.abs(bfs),
             sub!(
-                mul!(mul!(table!(&t.cohesion), strength), area),
-                mul!(capped, table!(&t.tan_phi)),
+                mul!(mul!(c_cohesion, strength), area),
+                mul!(capped, c_tan_phi),
             ),
         ),
     );
     let broken = s.or(tension, shear);
     let broken_bits = s.bits(broken) & ((1 << n) - 1);
+    let (mut bfn, mut bfs, mut bm) = (bfn, bfs, bm);
     if broken_bits != 0 {
         let mut lanes = [[0.0; MAX_LANES]; 6];
         for (dst, v) in lanes.iter_mut().zip([bfn, bfs, bm, radius, area, inertia]) {
@@ -517,11 +615,11 @@ fn batch<S: Simd, const SCATTER: bool>(
             inp,
             breaks,
         );
+        // A broken bond's forces are zero from this step on and add +0.
+        bfn = s.select(broken, bfn, zero);
+        bfs = s.select(broken, bfs, zero);
+        bm = s.select(broken, bm, zero);
     }
-    // A broken bond's forces are zero from this step on and add +0.
-    let bfn = s.select(broken, bfn, zero);
-    let bfs = s.select(broken, bfs, zero);
-    let bm = s.select(broken, bm, zero);
     let fn_t = s.add_where(bonded, fn_lin, bfn);
     let fs_t = s.add_where(bonded, fs_lin, bfs);
     let m = s.zero_unless(bonded, bm);
@@ -555,18 +653,54 @@ fn batch<S: Simd, const SCATTER: bool>(
     add_to_sums(sums, &out, n);
 }
 
+/// The class constants of a batch (`words`: its j words, also in vector `v`), in the order
+/// of [`law`]'s use: dt, k2, 1/kappa (linear), friction, radius multiplier, bond modulus,
+/// 1/kappa (bond), tensile strength, 3 beta, cohesion, tan phi. Where every lane has the same
+/// class, as most batches do, each is one broadcast rather than a table lookup.
+#[inline(always)]
+fn class_consts<S: Simd>(s: S, t: &Tables, words: &[u32], v: S::U) -> [S::F; 11] {
+    let class_bits = 7 << J_CLASS_SHIFT;
+    let w0 = words[0] & class_bits;
+    let c = (w0 >> J_CLASS_SHIFT) as usize;
+    macro_rules! consts {
+        ($($tab:ident),*) => {
+            if words.iter().fold(0, |a, w| a | (w ^ w0)) & class_bits == 0 {
+                [$(s.splat(t.$tab[c])),*]
+            } else {
+                let cls = s.class(v);
+                [$(s.table(&t.$tab, cls)),*]
+            }
+        };
+    }
+    consts!(
+        dt,
+        k2,
+        inv_kappa_lin,
+        friction,
+        radius_multiplier,
+        bond_modulus,
+        inv_kappa_bond,
+        tensile,
+        beta3,
+        cohesion,
+        tan_phi
+    )
+}
+
 /// The sums of lanes `0..n`, in contact order, as the scalar loop adds them.
 #[inline(always)]
 fn add_to_sums(s: &mut Sums, out: &BatchOut, n: usize) {
+    // A chunk starts at a multiple of its power-of-two length, so a particle's slot is its
+    // index's low bits.
     const MASK: usize = PARTICLE_CHUNK - 1;
     for l in 0..n {
-        let own = &mut s.acc[(out.i[l] as usize - s.p0) & MASK];
+        let own = &mut s.acc[out.i[l] as usize & MASK];
         own[0] -= out.fxj[l];
         own[1] -= out.fyj[l];
         own[2] += out.ti[l];
         let j = out.j[l] as usize;
         if j < s.p1 {
-            let sum = &mut s.acc[(j - s.p0) & MASK];
+            let sum = &mut s.acc[j & MASK];
             sum[0] += out.fxj[l];
             sum[1] += out.fyj[l];
             sum[2] += out.tj[l];
