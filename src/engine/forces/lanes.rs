@@ -269,9 +269,18 @@ pub(super) fn chunk_with<S: Simd, const SCATTER: bool>(s: S, inp: &Inputs, q: us
     let mut k0 = 0;
     while k0 + S::N <= nc {
         if inp.prefetch {
-            let ahead = (k0 + super::PREFETCH_CONTACTS).min(nc - S::N);
-            for w in &cj[ahead..ahead + S::N] {
-                super::prefetch_j_side(inp, (w & J_INDEX) as usize);
+            // The last contacts of a chunk have no contacts ahead to ask for.
+            let a = k0 + super::PREFETCH_CONTACTS;
+            if let Some(ws) = cj.get(a..a + S::N) {
+                let mut js = [0; MAX_LANES];
+                // SAFETY: `ws` holds N words.
+                s.store_u(
+                    s.j_index(unsafe { s.load_words(ws.as_ptr(), S::N) }),
+                    &mut js,
+                );
+                for &j in &js[..S::N] {
+                    super::prefetch_j_side(inp, j as usize);
+                }
             }
             // The histories HIST_AHEAD contacts on, 32 bytes each.
             let h = hist.as_ptr().wrapping_add(k0 + HIST_AHEAD) as *const u8;
@@ -280,12 +289,12 @@ pub(super) fn chunk_with<S: Simd, const SCATTER: bool>(s: S, inp: &Inputs, q: us
             }
         }
         let g = geometry(s, inp, cj, pairs, c0, k0, S::N, p1);
-        law::<S, SCATTER>(s, inp, g, cj, hist, c0, &mut sums, breaks);
+        law::<S, SCATTER>(s, inp, g, cj, pairs, hist, c0, &mut sums, breaks);
         k0 += S::N;
     }
     if k0 < nc {
         let g = geometry(s, inp, cj, pairs, c0, k0, nc - k0, p1);
-        law::<S, SCATTER>(s, inp, g, cj, hist, c0, &mut sums, breaks);
+        law::<S, SCATTER>(s, inp, g, cj, pairs, hist, c0, &mut sums, breaks);
     }
     for (li, [fx, fy, tq]) in sums.acc[..p1 - p0].iter().enumerate() {
         o.fx[li] = *fx;
@@ -305,8 +314,6 @@ struct Geometry<S: Simd> {
     n: usize,
     valid: S::M,
     bonded: S::M,
-    iv: S::U,
-    jv: S::U,
     words: S::U,
     lgap: S::F,
     nx: S::F,
@@ -447,8 +454,6 @@ fn geometry<S: Simd>(
         n,
         valid,
         bonded,
-        iv,
-        jv,
         words,
         lgap,
         nx,
@@ -466,12 +471,14 @@ fn geometry<S: Simd>(
 
 /// The law of a batch (`g`: its geometry; its contacts' histories in `hist`), then the sums
 /// in contact order.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn law<S: Simd, const SCATTER: bool>(
     s: S,
     inp: &Inputs,
     g: Geometry<S>,
     cj: &[u32],
+    pairs: &[[u32; 2]],
     hist: &mut [History],
     c0: usize,
     sums: &mut Sums,
@@ -482,8 +489,6 @@ fn law<S: Simd, const SCATTER: bool>(
         n,
         valid,
         bonded,
-        iv,
-        jv,
         words,
         lgap,
         nx,
@@ -497,7 +502,7 @@ fn law<S: Simd, const SCATTER: bool>(
         r_min,
         inv_sum,
     } = g;
-    assert!(k0 + n <= cj.len() && k0 + n <= hist.len());
+    assert!(k0 + n <= cj.len() && k0 + n <= pairs.len() && k0 + n <= hist.len());
     let hbase = hist.as_mut_ptr().wrapping_add(k0);
     // SAFETY: histories k0..k0 + n lie in `hist` (checked above).
     let [fs0, bfn0, bfs0, bm0] = unsafe { s.load_hist(hbase, n) };
@@ -648,8 +653,11 @@ fn law<S: Simd, const SCATTER: bool>(
     s.store(fyj, &mut out.fyj);
     s.store(tj, &mut out.tj);
     s.store(ti, &mut out.ti);
-    s.store_u(jv, &mut out.j);
-    s.store_u(iv, &mut out.i);
+    // The particles again from memory, which is cheaper than keeping their vectors.
+    for l in 0..n {
+        out.i[l] = pairs[k0 + l][0];
+        out.j[l] = cj[k0 + l] & J_INDEX;
+    }
     add_to_sums(sums, &out, n);
 }
 
