@@ -20,18 +20,17 @@ fn tempdir(name: &str) -> PathBuf {
 }
 
 fn pipeline(sigma3: f64) -> LoadedPipeline {
-    let text = std::fs::read_to_string("pipelines/tiny.toml")
+    let sets = [
+        "experiment.kind=biaxial".to_string(),
+        format!("experiment.confining_stress_mpa={sigma3}"),
+        "experiment.max_strain=0.006".to_string(),
+    ];
+    let lp = LoadedPipeline::load(Some(std::path::Path::new("pipelines/tiny.toml")))
         .unwrap()
-        .replace(
-            "kind = \"uniaxial_compression\"      # the only kind (the default)",
-            &format!("kind = \"biaxial\"\nconfining_stress_mpa = {sigma3}"),
-        )
-        .replace(
-            "max_strain = 0.01                  # stop at this axial strain in any case",
-            "max_strain = 0.006",
-        );
-    assert!(text.contains("biaxial") && text.contains("max_strain = 0.006"));
-    LoadedPipeline::from_text(&text, "biaxial test pipeline").unwrap()
+        .with_overrides(&sets)
+        .unwrap();
+    assert_eq!(lp.pipeline.experiment.max_strain, 0.006);
+    lp
 }
 
 #[test]

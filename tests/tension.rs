@@ -156,17 +156,16 @@ fn tensile_e_of_a_lattice_patch_is_its_compressive_e() {
 #[test]
 fn a_tension_run_reports_strength_modulus_and_fracture_energy() {
     let dir = tempdir("run");
-    let text = std::fs::read_to_string("pipelines/tiny.toml")
+    let sets = [
+        "experiment.kind=direct_tension",
+        "experiment.grip_band_mm=2.0",
+        "experiment.stop_post_peak_fraction=0.1",
+    ]
+    .map(String::from);
+    let lp = LoadedPipeline::load(Some(std::path::Path::new("pipelines/tiny.toml")))
         .unwrap()
-        .replace(
-            "kind = \"uniaxial_compression\"      # the only kind (the default)",
-            "kind = \"direct_tension\"\ngrip_band_mm = 2.0",
-        )
-        .replace(
-            "stop_post_peak_fraction = 0.3      # stop when post-peak stress < this x peak",
-            "stop_post_peak_fraction = 0.1",
-        );
-    let lp = LoadedPipeline::from_text(&text, "tension run").unwrap();
+        .with_overrides(&sets)
+        .unwrap();
     let (s, _) = specimen::build(&lp).unwrap();
     let log = dir.join("run.mcap");
     let (outcome, _) = run_to_log(
