@@ -4,6 +4,7 @@
 //! beyond the depth touches only when the platen has travelled its gap. Closed form, relative
 //! tolerance 1e-9 (the platen travel is exact, the particles are held).
 use crate::common::{mortar, pipeline, rel, specimen};
+use itzdem::config::Pipeline;
 use itzdem::engine::{Engine, EngineParams};
 
 const R: f64 = 0.25e-3;
@@ -19,12 +20,14 @@ fn engine(cap_mm: f64) -> Engine {
     xy.push((2e-3, 5e-3));
     let mut p = pipeline();
     p.experiment.platen_cap_mm = cap_mm;
-    let mut e = Engine::new(
-        &specimen(&xy, &[R; 6], &[]),
-        &EngineParams::from_pipeline(&p),
-    )
-    .unwrap();
-    for k in 0..6 {
+    held_between_platens(&p, &xy)
+}
+
+/// Disks of radius R at `xy`, every one held still, between installed platens.
+fn held_between_platens(p: &Pipeline, xy: &[(f64, f64)]) -> Engine {
+    let r = vec![R; xy.len()];
+    let mut e = Engine::new(&specimen(xy, &r, &[]), &EngineParams::from_pipeline(p)).unwrap();
+    for k in 0..xy.len() {
         e.fix_velocity(k, 0.0, 0.0, 0.0);
     }
     e.install_platens();
@@ -103,16 +106,7 @@ fn a_particle_entering_a_bearing_strip_starts_force_free() {
     p.specimen.width_mm = 2.0;
     p.experiment.bearing_strip_mm = 1.0;
     let kn = 2.0 * mortar(&p).linear_modulus;
-    let xy = [(0.2e-3, R), (3e-3, 5e-3)];
-    let mut e = Engine::new(
-        &specimen(&xy, &[R; 2], &[]),
-        &EngineParams::from_pipeline(&p),
-    )
-    .unwrap();
-    for k in 0..2 {
-        e.fix_velocity(k, 0.0, 0.0, 0.0);
-    }
-    e.install_platens();
+    let mut e = held_between_platens(&p, &[(0.2e-3, R), (3e-3, 5e-3)]);
     let steps = 100;
     let delta = 0.05e-3;
     let v = delta / (steps as f64 * e.dt());
