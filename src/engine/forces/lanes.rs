@@ -150,6 +150,20 @@ pub(super) trait Simd: Copy {
     fn store(self, v: Self::F, out: &mut [f64; MAX_LANES]);
     /// The lanes to `out[0..N]`.
     fn store_u(self, v: Self::U, out: &mut [u32; MAX_LANES]);
+
+    /// Four f64 of one lane, in a vector where the build has one.
+    type Q: Copy;
+    /// Lane l of `a, b, c, d` as row l, `(a[l], b[l], c[l], d[l])`, for `l < N` (the other
+    /// rows are not read).
+    fn rows(self, v: [Self::F; 4]) -> [Self::Q; MAX_LANES];
+    /// `(q[0], q[1], q[3], q[2])`.
+    fn swap_last(self, q: Self::Q) -> Self::Q;
+    /// `acc[k] += q[k]` for each k, one IEEE addition each.
+    fn add_row(self, acc: &mut [f64; 4], q: Self::Q);
+    /// `acc[k] -= q[k]` for each k, one IEEE subtraction each.
+    fn sub_row(self, acc: &mut [f64; 4], q: Self::Q);
+    /// The row's four f64.
+    fn row(self, q: Self::Q) -> [f64; 4];
 }
 
 /// The lanes loop of chunk `q`, in the build of `inp.isa` (the CPU has been checked, and each
@@ -209,20 +223,14 @@ impl Tables {
 /// contacts, whose j all lie beyond it).
 struct Sums<'a> {
     p1: usize,
-    acc: [[f64; 3]; PARTICLE_CHUNK],
+    acc: Acc,
     slots: std::slice::IterMut<'a, [f64; 3]>,
 }
 
-/// Per-lane results of a batch that the sums read.
-struct BatchOut {
-    fxj: [f64; MAX_LANES],
-    fyj: [f64; MAX_LANES],
-    tj: [f64; MAX_LANES],
-    /// The torque added to i (`-0.0` for an open contact, which adds nothing).
-    ti: [f64; MAX_LANES],
-    j: [u32; MAX_LANES],
-    i: [u32; MAX_LANES],
-}
+/// Per particle of the chunk fx, fy, torque and a fourth f64 that is never read: a particle's
+/// three sums are one aligned vector, added to by one vector operation.
+#[repr(C, align(32))]
+struct Acc([[f64; 4]; PARTICLE_CHUNK]);
 
 /// Asks the cache for the line at `p` (a hint: it never faults, whatever the address).
 #[inline(always)]
@@ -261,7 +269,7 @@ pub(super) fn chunk_with<S: Simd, const SCATTER: bool>(s: S, inp: &Inputs, q: us
     );
     let mut sums = Sums {
         p1,
-        acc: [[0.0; 3]; PARTICLE_CHUNK],
+        acc: Acc([[0.0; 4]; PARTICLE_CHUNK]),
         slots: o.out.iter_mut(),
     };
     let (cj, hist) = (&o.cj[..nc], &mut o.hist[..nc]);
@@ -296,7 +304,7 @@ pub(super) fn chunk_with<S: Simd, const SCATTER: bool>(s: S, inp: &Inputs, q: us
         let g = geometry(s, inp, cj, pairs, c0, k0, nc - k0, p1);
         law::<S, SCATTER>(s, inp, g, cj, pairs, hist, c0, &mut sums, breaks);
     }
-    for (li, [fx, fy, tq]) in sums.acc[..p1 - p0].iter().enumerate() {
+    for (li, [fx, fy, tq, _]) in sums.acc.0[..p1 - p0].iter().enumerate() {
         o.fx[li] = *fx;
         o.fy[li] = *fy;
         o.tq[li] = *tq;
@@ -635,30 +643,16 @@ fn law<S: Simd, const SCATTER: bool>(
     let fyj = s.zero_unless(keep, add!(mul!(fn_t, ny), mul!(fs_t, nx)));
     let tj = s.zero_unless(keep, add!(mul!(s.neg(aj), fs_t), m));
     let ti = s.select(keep, s.splat(-0.0), sub!(mul!(s.neg(ai), fs_t), m));
+    // i's torque is added as `-(-ti)`, which is `+ ti` bit for bit (an IEEE subtraction is
+    // the addition of the negated operand).
+    let rows = s.rows([fxj, fyj, s.neg(ti), tj]);
     // The fields back (a bond field keeps its old value in an unbonded lane).
     let w1 = s.select(bonded, bfn0, bfn);
     let w2 = s.select(bonded, bfs0, bfs);
     let w3 = s.select(bonded, bm0, bm);
     // SAFETY: as the load of the histories.
     unsafe { s.store_hist(hbase, n, [fs_lin, w1, w2, w3]) };
-    let mut out = BatchOut {
-        fxj: [0.0; MAX_LANES],
-        fyj: [0.0; MAX_LANES],
-        tj: [0.0; MAX_LANES],
-        ti: [0.0; MAX_LANES],
-        j: [0; MAX_LANES],
-        i: [0; MAX_LANES],
-    };
-    s.store(fxj, &mut out.fxj);
-    s.store(fyj, &mut out.fyj);
-    s.store(tj, &mut out.tj);
-    s.store(ti, &mut out.ti);
-    // The particles again from memory, which is cheaper than keeping their vectors.
-    for l in 0..n {
-        out.i[l] = pairs[k0 + l][0];
-        out.j[l] = cj[k0 + l] & J_INDEX;
-    }
-    add_to_sums(sums, &out, n);
+    add_to_sums(s, sums, &rows, &pairs[k0..k0 + n], &cj[k0..k0 + n]);
 }
 
 /// The class constants of a batch (`words`: its j words, also in vector `v`), in the order
@@ -695,25 +689,30 @@ fn class_consts<S: Simd>(s: S, t: &Tables, words: &[u32], v: S::U) -> [S::F; 11]
     )
 }
 
-/// The sums of lanes `0..n`, in contact order, as the scalar loop adds them.
+/// The sums of a batch's lanes (`rows`: fx, fy, -(torque on i), torque on j of each lane;
+/// `pairs`, `cj`: its contacts), in contact order, as the scalar loop adds them. The particles
+/// are read again from memory, which is cheaper than keeping their vectors.
 #[inline(always)]
-fn add_to_sums(s: &mut Sums, out: &BatchOut, n: usize) {
+fn add_to_sums<S: Simd>(
+    s: S,
+    sums: &mut Sums,
+    rows: &[S::Q; MAX_LANES],
+    pairs: &[[u32; 2]],
+    cj: &[u32],
+) {
     // A chunk starts at a multiple of its power-of-two length, so a particle's slot is its
     // index's low bits.
     const MASK: usize = PARTICLE_CHUNK - 1;
-    for l in 0..n {
-        let own = &mut s.acc[out.i[l] as usize & MASK];
-        own[0] -= out.fxj[l];
-        own[1] -= out.fyj[l];
-        own[2] += out.ti[l];
-        let j = out.j[l] as usize;
-        if j < s.p1 {
-            let sum = &mut s.acc[j & MASK];
-            sum[0] += out.fxj[l];
-            sum[1] += out.fyj[l];
-            sum[2] += out.tj[l];
-        } else if let Some(slot) = s.slots.next() {
-            *slot = [out.fxj[l], out.fyj[l], out.tj[l]];
+    for ((&q, [i, _]), word) in rows.iter().zip(pairs).zip(cj) {
+        // fx - fxj, fy - fyj, torque + ti (the fourth is never read).
+        s.sub_row(&mut sums.acc.0[*i as usize & MASK], q);
+        let j = (word & J_INDEX) as usize;
+        let q = s.swap_last(q);
+        if j < sums.p1 {
+            s.add_row(&mut sums.acc.0[j & MASK], q);
+        } else if let Some(slot) = sums.slots.next() {
+            let [fx, fy, tq, _] = s.row(q);
+            *slot = [fx, fy, tq];
         }
     }
 }

@@ -64,9 +64,10 @@ fn prefix32(n: usize) -> __m128i {
     ))
 }
 
-/// The 4 x 4 transpose: lane l of vector f is lane f of vector l.
+/// The 4 x 4 transpose: lane l of vector f is lane f of vector l (the AVX-512 lanes use it
+/// too, on the halves of their vectors).
 #[inline(always)]
-fn transpose([a, b, c, d]: [__m256d; 4]) -> [__m256d; 4] {
+pub(super) fn transpose([a, b, c, d]: [__m256d; 4]) -> [__m256d; 4] {
     v!({
         let t0 = _mm256_unpacklo_pd(a, b);
         let t1 = _mm256_unpackhi_pd(a, b);
@@ -348,5 +349,44 @@ impl Simd for Avx2 {
     fn store_u(self, a: __m128i, out: &mut [u32; MAX_LANES]) {
         // SAFETY: `out` holds at least four u32.
         unsafe { _mm_storeu_si128(out.as_mut_ptr() as *mut __m128i, a) }
+    }
+
+    type Q = __m256d;
+    #[inline(always)]
+    fn rows(self, v: [__m256d; 4]) -> [__m256d; MAX_LANES] {
+        let [r0, r1, r2, r3] = transpose(v);
+        let z = self.splat(0.0);
+        [r0, r1, r2, r3, z, z, z, z]
+    }
+    #[inline(always)]
+    fn swap_last(self, q: __m256d) -> __m256d {
+        v!(_mm256_permute_pd::<0b0110>(q))
+    }
+    #[inline(always)]
+    fn add_row(self, acc: &mut [f64; 4], q: __m256d) {
+        // SAFETY: `acc` holds four f64.
+        unsafe {
+            _mm256_storeu_pd(
+                acc.as_mut_ptr(),
+                _mm256_add_pd(_mm256_loadu_pd(acc.as_ptr()), q),
+            )
+        }
+    }
+    #[inline(always)]
+    fn sub_row(self, acc: &mut [f64; 4], q: __m256d) {
+        // SAFETY: `acc` holds four f64.
+        unsafe {
+            _mm256_storeu_pd(
+                acc.as_mut_ptr(),
+                _mm256_sub_pd(_mm256_loadu_pd(acc.as_ptr()), q),
+            )
+        }
+    }
+    #[inline(always)]
+    fn row(self, q: __m256d) -> [f64; 4] {
+        let mut r = [0.0; 4];
+        // SAFETY: `r` holds four f64.
+        unsafe { _mm256_storeu_pd(r.as_mut_ptr(), q) };
+        r
     }
 }

@@ -2,6 +2,7 @@
 //! registers, the histories transposed with two-vector permutes.
 use std::arch::x86_64::*;
 
+use super::avx2::transpose;
 use super::{MAX_LANES, Simd};
 use crate::engine::forces::{Inputs, Outputs};
 use crate::engine::{History, J_BONDED, J_CLASS_SHIFT, J_INDEX};
@@ -320,5 +321,56 @@ impl Simd for Avx512 {
     fn store_u(self, a: __m256i, out: &mut [u32; MAX_LANES]) {
         // SAFETY: `out` holds eight u32.
         unsafe { _mm256_storeu_si256(out.as_mut_ptr() as *mut __m256i, a) }
+    }
+
+    type Q = __m256d;
+    #[inline(always)]
+    fn rows(self, [a, b, c, d]: [__m512d; 4]) -> [__m256d; MAX_LANES] {
+        v!({
+            let [r0, r1, r2, r3] = transpose([
+                _mm512_castpd512_pd256(a),
+                _mm512_castpd512_pd256(b),
+                _mm512_castpd512_pd256(c),
+                _mm512_castpd512_pd256(d),
+            ]);
+            let [r4, r5, r6, r7] = transpose([
+                _mm512_extractf64x4_pd::<1>(a),
+                _mm512_extractf64x4_pd::<1>(b),
+                _mm512_extractf64x4_pd::<1>(c),
+                _mm512_extractf64x4_pd::<1>(d),
+            ]);
+            [r0, r1, r2, r3, r4, r5, r6, r7]
+        })
+    }
+    #[inline(always)]
+    fn swap_last(self, q: __m256d) -> __m256d {
+        v!(_mm256_permute_pd::<0b0110>(q))
+    }
+    #[inline(always)]
+    fn add_row(self, acc: &mut [f64; 4], q: __m256d) {
+        // SAFETY: `acc` holds four f64.
+        unsafe {
+            _mm256_storeu_pd(
+                acc.as_mut_ptr(),
+                _mm256_add_pd(_mm256_loadu_pd(acc.as_ptr()), q),
+            )
+        }
+    }
+    #[inline(always)]
+    fn sub_row(self, acc: &mut [f64; 4], q: __m256d) {
+        // SAFETY: `acc` holds four f64.
+        unsafe {
+            _mm256_storeu_pd(
+                acc.as_mut_ptr(),
+                _mm256_sub_pd(_mm256_loadu_pd(acc.as_ptr()), q),
+            )
+        }
+    }
+    #[inline(always)]
+    fn row(self, q: __m256d) -> [f64; 4] {
+        let mut r = [0.0; 4];
+        // SAFETY: `r` holds four f64.
+        unsafe { _mm256_storeu_pd(r.as_mut_ptr(), q) };
+        r
     }
 }

@@ -227,4 +227,36 @@ impl<const N: usize> Simd for Portable<N> {
     fn store_u(self, v: [u32; N], out: &mut [u32; MAX_LANES]) {
         out[..N].copy_from_slice(&v);
     }
+
+    type Q = [f64; 4];
+    #[inline(always)]
+    fn rows(self, [a, b, c, d]: [[f64; N]; 4]) -> [[f64; 4]; MAX_LANES] {
+        std::array::from_fn(|l| {
+            if l < N {
+                [a[l], b[l], c[l], d[l]]
+            } else {
+                [0.0; 4]
+            }
+        })
+    }
+    #[inline(always)]
+    fn swap_last(self, [a, b, c, d]: [f64; 4]) -> [f64; 4] {
+        [a, b, d, c]
+    }
+    #[inline(always)]
+    fn add_row(self, acc: &mut [f64; 4], q: [f64; 4]) {
+        for (a, q) in acc.iter_mut().zip(q) {
+            *a += q;
+        }
+    }
+    #[inline(always)]
+    fn sub_row(self, acc: &mut [f64; 4], q: [f64; 4]) {
+        for (a, q) in acc.iter_mut().zip(q) {
+            *a -= q;
+        }
+    }
+    #[inline(always)]
+    fn row(self, q: [f64; 4]) -> [f64; 4] {
+        q
+    }
 }
