@@ -84,3 +84,75 @@ fn relaxed_genesis_reaches_the_installed_stress_and_locks_it_in() {
     assert!(st.sigma_sd_pa > 0.0 && st.index_max > 0.0, "{st:?}");
     assert!(st.index_max < 1.0, "a bond at failure at rest: {st:?}");
 }
+
+/// `lock_in = false` keeps the same relaxed packing but takes each bonded overlap as the
+/// linear part's force-free state: nothing is locked in, in the summary or in the engine.
+#[test]
+fn released_relaxed_packing_is_the_same_packing_with_no_locked_in_force() {
+    let locked = relaxed(1.0);
+    let released =
+        LoadedPipeline::from_text(&(locked.text.clone() + "lock_in = false\n"), "<released>")
+            .unwrap();
+    let (a, sa) = specimen::build(&locked).unwrap();
+    let (b, sb) = specimen::build(&released).unwrap();
+    assert_eq!(
+        a.particles, b.particles,
+        "the genesis does not depend on lock_in"
+    );
+    assert_eq!(a.bonds, b.bonds);
+    assert!(sa.locked_in_stress_pa > 0.3e6, "{}", sa.locked_in_stress_pa);
+    assert_eq!(sb.locked_in_stress_pa, 0.0);
+    let p = &released.pipeline;
+    let mut e = Engine::new(&b, &EngineParams::from_pipeline(p)).unwrap();
+    let st = e.bond_stress_state();
+    assert!(st.index_max < 1e-9, "released bonds loaded at rest: {st:?}");
+    for _ in 0..100 {
+        e.step().unwrap();
+    }
+    // Nothing to release: the linear parts' forces are zero at the start, so the bonds stay
+    // (to rounding) unloaded.
+    let st = e.bond_stress_state();
+    assert!(st.index_max < 1e-9, "{st:?}");
+}
+
+/// With friction the genesis reaches the installed stress in equilibrium as well, and its
+/// floaters are enlarged: every disk ends with at least 3 bonds (walls touched counted), but
+/// for the neighbours of the few removed at the end.
+#[test]
+fn frictional_genesis_reaches_the_installed_stress_without_floaters() {
+    let lp = LoadedPipeline::from_text(&(relaxed(1.0).text + "friction = 0.3\n"), "<frictional>")
+        .unwrap();
+    let (spec, summary) = specimen::build(&lp).unwrap();
+    let g = summary.genesis.as_ref().expect("relaxed genesis report");
+    assert!(
+        (g.isotropic_stress_pa / 1e6 - 1.0).abs() <= 0.02,
+        "isotropic stress {} Pa",
+        g.isotropic_stress_pa
+    );
+    assert!(g.unbalanced_ratio <= 1e-3, "ratio {}", g.unbalanced_ratio);
+    assert!(
+        g.floaters_enlarged > 0 && g.max_enlargement <= 1.2 + 1e-12,
+        "{g:?}"
+    );
+    let pt = &spec.particles;
+    let mut bonds = vec![0usize; pt.len()];
+    for k in 0..spec.bonds.len() {
+        bonds[spec.bonds.i[k] as usize] += 1;
+        bonds[spec.bonds.j[k] as usize] += 1;
+    }
+    let short = (0..pt.len())
+        .filter(|&k| {
+            let r = pt.radius[k];
+            let wall = pt.x[k] <= r
+                || pt.x[k] + r >= spec.width
+                || pt.y[k] <= r
+                || pt.y[k] + r >= spec.height;
+            bonds[k] + usize::from(wall) < 3
+        })
+        .count();
+    assert!(
+        short <= 3 * g.floaters_removed,
+        "{short} disks with fewer than 3 bonds, {} floaters removed",
+        g.floaters_removed
+    );
+}

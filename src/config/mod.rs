@@ -149,6 +149,18 @@ pub struct PackingConfig {
     /// Relaxed: cycle limit of the genesis, and of the settling before loading.
     #[serde(default = "default_max_cycles")]
     pub max_cycles: u64,
+    /// Relaxed: Coulomb friction of the disk contacts while the assembly is cycled (0, the
+    /// default: frictionless, which densifies; near-monodisperse disks then order as they
+    /// relax). The shear forces it leaves are not kept: the linear parts start from the
+    /// normal forces only, and the settling before loading takes up the difference.
+    #[serde(default)]
+    pub friction: f64,
+    /// Relaxed: `true` (default) installs the bonds force-free while the linear parts keep
+    /// the packing's contact forces (PFC's `linearpbond`); `false` takes each bonded
+    /// contact's relaxed overlap as its force-free reference, as the constructive packing
+    /// does, so the same packing carries nothing locked in.
+    #[serde(default = "default_true")]
+    pub lock_in: bool,
 }
 
 /// How the disk assembly is made.
@@ -173,6 +185,8 @@ impl Default for PackingConfig {
             stress_tolerance: default_stress_tolerance(),
             unbalanced_ratio: default_unbalanced_ratio(),
             max_cycles: default_max_cycles(),
+            friction: 0.0,
+            lock_in: true,
         }
     }
 }
@@ -199,6 +213,9 @@ fn default_unbalanced_ratio() -> f64 {
 }
 fn default_max_cycles() -> u64 {
     200_000
+}
+fn default_true() -> bool {
+    true
 }
 
 fn default_solid_fraction() -> f64 {
@@ -641,6 +658,13 @@ pub struct LoadedPipeline {
 }
 
 impl Pipeline {
+    /// Whether each bond's installed overlap is its linear part's force-free reference (the
+    /// constructive packing with `particles.overlap`, or a relaxed packing with
+    /// `packing.lock_in = false`), so the specimen starts with no locked-in force.
+    pub fn overlaps_force_free(&self) -> bool {
+        self.particles.overlap > 0.0 || (self.packing.relaxed() && !self.packing.lock_in)
+    }
+
     /// Parse and validate TOML text; `source` names it in errors.
     pub fn from_toml(text: &str, source: &str) -> Result<Pipeline> {
         let parse_err = |message: String| Error::ConfigParse {

@@ -249,6 +249,22 @@ fn packing(c: &Checker, p: &Pipeline) -> Result<()> {
     if !(1..=100_000_000).contains(&k.max_cycles) {
         return Err(c.fail("packing.max_cycles", k.max_cycles, "must be in [1, 1e8]"));
     }
+    c.range("packing.friction", k.friction, 0.0, 10.0, true, true)?;
+    if (!k.lock_in || k.friction > 0.0) && !k.relaxed() {
+        return Err(c.fail(
+            if k.lock_in {
+                "packing.friction"
+            } else {
+                "packing.lock_in"
+            },
+            if k.lock_in {
+                k.friction.to_string()
+            } else {
+                k.lock_in.to_string()
+            },
+            "is for packing.method = \"relaxed\" only",
+        ));
+    }
     if k.relaxed() && p.particles.overlap > 0.0 {
         return Err(c.fail(
             "particles.overlap",

@@ -23,7 +23,7 @@ impl EngineParams {
             platen_cap: e.platen_cap_mm * 1e-3,
             bearing_strip: (e.bearing_strip_mm > 0.0)
                 .then_some((0.5e-3 * p.specimen.width_mm, 0.5e-3 * e.bearing_strip_mm)),
-            packed_with_overlap: p.particles.overlap > 0.0,
+            packed_with_overlap: p.overlaps_force_free(),
         }
     }
 }

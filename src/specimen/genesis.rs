@@ -6,11 +6,12 @@
 //! frictionless walls with frictionless linear contacts (`k_n = 2 E* t r_min / (R1 + R2)`,
 //! walls `2 E* t`, the same law as the engine's linear part, so the contact forces it leaves
 //! are the ones the engine computes from the same overlaps). Every radius is scaled by one
-//! factor (PFC's radius expansion), in stages: at each scale the assembly is cycled to
-//! equilibrium (FIRE, see `settle`), its mean wall stress measured, and the scale grown or
-//! bracketed until that stress is the installed isotropic stress within the tolerance with
-//! the mean unbalanced-force ratio below the set one; floaters (fewer than 3 contacts,
-//! walls counted) are then removed and the stages repeat until there are none.
+//! factor (PFC's radius expansion) under a servo: the assembly grows as a gas until it
+//! carries load, then every cycle the scale moves in proportion to the gap between the mean
+//! wall stress and the installed isotropic stress (`servo`), while FIRE (`Fire`) damps the
+//! motion, until that stress is the installed one within the tolerance with the mean
+//! unbalanced-force ratio below the set one and no floater left: near sigma_0 each disk with
+//! fewer than 3 contacts (walls counted) grows on its own until it has 3 (P&C 2004).
 //! The solid fraction is what results. A contact's E* is the aggregate's when both particles
 //! lie in one aggregate polygon (phases as `phases::assign_phases` gives them, refreshed at
 //! every neighbour rebuild), else the mortar's; the ITZ layers' 0.80-0.98 scaling of E* is
@@ -19,6 +20,7 @@
 use super::Aggregate;
 use super::packing::{Disks, Grid};
 use super::phases::assign_phases;
+use crate::contact::linear;
 use crate::error::{Error, Result};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -45,19 +47,30 @@ const MAX_STEP: f64 = 0.005;
 const FIRE_ALPHA: f64 = 0.1;
 const FIRE_N_MIN: u32 = 5;
 const FIRE_DT_MAX: f64 = 1.5;
-/// Radius growth per stage until a stage ends above sigma_0.
-const GROWTH: f64 = 0.01;
-/// Cycles per stage at most (a stage runs to equilibrium at fixed radii).
-const STAGE_CYCLES: u64 = 4000;
+/// Radius growth per cycle while the assembly is a gas (below a tenth of sigma_0): about
+/// 2,000 cycles from the random start to jamming.
+const GROWTH_RATE: f64 = 2e-4;
+/// Servo gain: the scale's relative change per cycle over (sigma_0 - sigma) / E*. Radius
+/// expansion loads every contact at once (no wave has to cross the box), and the affine
+/// stress of a disk packing rises by about 2 E* per unit of scale, so 0.1 takes about a
+/// fifth of the error out per cycle, far from the 1 that would overshoot.
+const SERVO_GAIN: f64 = 0.1;
+/// At most this relative change of the scale per cycle under the servo (an overshoot at
+/// jamming is taken back at about 2 E* times this per cycle).
+const SERVO_CAP: f64 = 2e-5;
 /// Verlet skin of the genesis pair list, over r_min.
 const SKIN: f64 = 0.2;
-/// Floater rounds (removal, then cycling back to equilibrium at sigma_0); the floaters the
-/// last equilibrium still has are reported (`floaters_left`), not removed: each removal
-/// unloads some neighbours, so removing to none can cascade.
-const FLOATER_ROUNDS: usize = 3;
-/// More floaters than this fraction at sigma_0 means the assembly is not jammed: an error.
-const MAX_FLOATER_FRACTION: f64 = 0.25;
-/// A floater has fewer contacts than this (P&C 2004's n_f).
+/// Floaters are eliminated by enlargement (P&C 2004; removing them instead unloads their
+/// neighbours and can cascade): each time the assembly is in equilibrium at sigma_0, every
+/// disk with fewer than `MIN_CONTACTS` neighbours within the bonding gap (the bonds it will
+/// get; walls touched counted) grows by this factor on its own, and the cycling goes on to
+/// the next equilibrium.
+const FLOATER_STEP: f64 = 0.01;
+/// A floater grows to at most this factor of its drawn radius; one that has no 3 neighbours
+/// even so sits in a void and is removed at the end (it carries almost no force).
+const FLOATER_MAX_GROWTH: f64 = 1.2;
+/// A floater has fewer neighbours than this (P&C 2004's n_f); a settled assembly has at
+/// least this mean coordination.
 const MIN_CONTACTS: u32 = 3;
 
 /// What the genesis needs (SI units).
@@ -74,6 +87,12 @@ pub struct GenesisSpec<'a> {
     /// Equilibrium: mean unbalanced-force ratio below this.
     pub unbalanced_ratio: f64,
     pub max_cycles: u64,
+    /// Coulomb friction of the disk-disk contacts while cycling (0: frictionless, PFC's
+    /// densifying choice) and the linear parts' k_n / k_s.
+    pub friction: f64,
+    pub stiffness_ratio: f64,
+    /// Bonding gap (m): a floater is a disk with fewer than 3 neighbours within it.
+    pub bond_gap: f64,
     /// Linear-part moduli E* of the mortar and of the aggregate (Pa).
     pub modulus_mortar: f64,
     pub modulus_aggregate: f64,
@@ -94,9 +113,12 @@ pub struct GenesisReport {
     /// Final radii over the drawn ones (one factor for all).
     pub radius_scale: f64,
     pub particles_placed: usize,
+    /// Disks enlarged to at least 3 contacts, and the largest enlargement (final radius
+    /// over the drawn one times `radius_scale`).
+    pub floaters_enlarged: usize,
+    pub max_enlargement: f64,
+    /// Floaters still without 3 contacts at `FLOATER_MAX_GROWTH`, removed at the end.
     pub floaters_removed: usize,
-    /// Floaters at the end (after `FLOATER_ROUNDS` removals).
-    pub floaters_left: usize,
     /// Mean contacts per particle at the end, walls counted.
     pub coordination: f64,
 }
@@ -165,15 +187,28 @@ struct Relax {
     r0: Vec<f64>,
     inv_m: Vec<f64>,
     s: f64,
-    /// Pair list (i < j) with each pair's E*, and where it was built.
+    /// Spin, torque and inverse moment of inertia (disks: I = m r^2 / 2); used with
+    /// friction only.
+    omega: Vec<f64>,
+    torque: Vec<f64>,
+    inv_i: Vec<f64>,
+    /// Time step of the last cycle (the shear increment is the relative motion over it).
+    dt_last: f64,
+    /// Pair list (i < j) with each pair's E*, its shear force, and where it was built.
     pairs: Vec<(u32, u32, f64)>,
+    shear: Vec<f64>,
     x_build: Vec<f64>,
     y_build: Vec<f64>,
-    s_build: f64,
     /// Per particle: E* of its wall contacts; aggregate id (-1 mortar).
     e_wall: Vec<f64>,
     agg: Vec<i32>,
     contacts: Vec<u32>,
+    /// Per disk: neighbours within the bonding gap (walls touched counted).
+    partners: Vec<u32>,
+    /// Per disk: the drawn radius (`r0` grows for floaters), and the radius at the last
+    /// rebuild.
+    r_drawn: Vec<f64>,
+    r_build: Vec<f64>,
 }
 
 /// One cycle's measurements.
@@ -184,8 +219,6 @@ struct Measure {
     syy: f64,
     ratio: f64,
     coordination: f64,
-    /// Loaded contacts (walls included).
-    loaded: usize,
 }
 
 impl Measure {
@@ -207,6 +240,7 @@ impl Relax {
         }
         let s = (PHI_START / PHI_NOMINAL).sqrt();
         let (r0, x, y) = place(spec, n, s, rng)?;
+        let r_drawn = r0.clone();
         // Unit density (reset per phase at each rebuild).
         let inv_m = r0
             .iter()
@@ -224,11 +258,18 @@ impl Relax {
             r0,
             inv_m,
             s,
+            omega: vec![0.0; n],
+            torque: vec![0.0; n],
+            inv_i: vec![0.0; n],
+            dt_last: 0.0,
             pairs: Vec::new(),
-            s_build: 0.0,
+            shear: Vec::new(),
             e_wall: vec![spec.modulus_mortar; n],
             agg: vec![-1; n],
             contacts: vec![0; n],
+            partners: vec![0; n],
+            r_drawn,
+            r_build: vec![0.0; n],
         })
     }
 
@@ -238,9 +279,12 @@ impl Relax {
 
     /// Rebuilds the pair list (and the phases that set each pair's E*).
     fn rebuild(&mut self, spec: &GenesisSpec) -> Result<()> {
-        let skin = SKIN * spec.r_min;
+        // Pairs within the bonding gap are listed too (they count as a floater's partners).
+        let skin = SKIN * spec.r_min + spec.bond_gap;
         let (_, agg) = assign_phases(&self.x, &self.y, spec.aggregates, spec.width, spec.height)?;
-        let reach = 2.0 * self.s * spec.r_max + skin;
+        // Enlarged floaters may exceed r_max.
+        let r_big = self.r0.iter().fold(spec.r_max, |a, &r| a.max(r));
+        let reach = 2.0 * self.s * r_big + skin;
         let mut grid = Grid::new(
             -reach,
             -reach,
@@ -251,7 +295,8 @@ impl Relax {
         for i in 0..self.len() {
             grid.insert(i as u32, self.x[i], self.y[i]);
         }
-        self.pairs.clear();
+        let old_pairs = std::mem::take(&mut self.pairs);
+        let old_shear = std::mem::take(&mut self.shear);
         for i in 0..self.len() {
             let (xi, yi, ri) = (self.x[i], self.y[i], self.s * self.r0[i]);
             grid.for_near(xi, yi, |j| {
@@ -272,6 +317,17 @@ impl Relax {
         }
         // Deterministic order whatever the grid's cell order.
         self.pairs.sort_unstable_by_key(|p| (p.0, p.1));
+        // A pair that stays in the list keeps its shear force (both lists are sorted).
+        self.shear = vec![0.0; self.pairs.len()];
+        let mut k = 0;
+        for (c, p) in self.pairs.iter().enumerate() {
+            while k < old_pairs.len() && (old_pairs[k].0, old_pairs[k].1) < (p.0, p.1) {
+                k += 1;
+            }
+            if k < old_pairs.len() && (old_pairs[k].0, old_pairs[k].1) == (p.0, p.1) {
+                self.shear[c] = old_shear[k];
+            }
+        }
         for (e, &a) in self.e_wall.iter_mut().zip(&agg) {
             *e = if a >= 0 {
                 spec.modulus_aggregate
@@ -285,23 +341,26 @@ impl Relax {
         for i in 0..self.len() {
             let m = std::f64::consts::PI * self.r0[i] * self.r0[i];
             self.inv_m[i] = spec.modulus_mortar / (m * self.e_wall[i]);
+            self.inv_i[i] = 2.0 * self.inv_m[i] / (self.s * self.r0[i]).powi(2);
         }
         self.agg = agg;
         self.x_build.clone_from(&self.x);
         self.y_build.clone_from(&self.y);
-        self.s_build = self.s;
+        for (rb, &r) in self.r_build.iter_mut().zip(&self.r0) {
+            *rb = self.s * r;
+        }
         Ok(())
     }
 
     /// Whether motion or growth since the last rebuild may have brought a new pair in reach.
     fn needs_rebuild(&self, spec: &GenesisSpec) -> bool {
-        let mut d2 = 0.0f64;
+        let (mut d2, mut grow) = (0.0f64, 0.0f64);
         for i in 0..self.len() {
             let (dx, dy) = (self.x[i] - self.x_build[i], self.y[i] - self.y_build[i]);
             d2 = d2.max(dx * dx + dy * dy);
+            grow = grow.max(self.s * self.r0[i] - self.r_build[i]);
         }
-        let grow = 2.0 * spec.r_max * (self.s - self.s_build).max(0.0);
-        2.0 * d2.sqrt() + grow > SKIN * spec.r_min
+        2.0 * (d2.sqrt() + grow) > SKIN * spec.r_min
     }
 
     /// Contact and wall forces of the current state into `fx, fy` and `contacts`; returns
@@ -310,22 +369,46 @@ impl Relax {
         self.fx.iter_mut().for_each(|f| *f = 0.0);
         self.fy.iter_mut().for_each(|f| *f = 0.0);
         self.contacts.iter_mut().for_each(|c| *c = 0);
+        self.partners.iter_mut().for_each(|c| *c = 0);
+        self.torque.iter_mut().for_each(|t| *t = 0.0);
         let (mut fsum, mut nc) = (0.0, 0usize);
-        for &(i, j, e) in &self.pairs {
+        for (c, &(i, j, e)) in self.pairs.iter().enumerate() {
             let (i, j) = (i as usize, j as usize);
             let (dx, dy) = (self.x[j] - self.x[i], self.y[j] - self.y[i]);
             let d = (dx * dx + dy * dy).sqrt();
             let (ri, rj) = (self.s * self.r0[i], self.s * self.r0[j]);
             let ov = ri + rj - d;
+            if ov > -spec.bond_gap {
+                self.partners[i] += 1;
+                self.partners[j] += 1;
+            }
             if ov <= 0.0 || d == 0.0 {
+                self.shear[c] = 0.0;
                 continue;
             }
-            let f = crate::contact::linear::normal_stiffness(e, 1.0, ri, rj) * ov;
+            // The engine's linear part (physics reference 1.2), the shear increment being
+            // the contact points' relative motion along t = (-n_y, n_x), j against i, over
+            // the last cycle (none without friction).
+            let kn = linear::normal_stiffness(e, 1.0, ri, rj);
             let (ux, uy) = (dx / d, dy / d);
-            self.fx[j] += f * ux;
-            self.fy[j] += f * uy;
-            self.fx[i] -= f * ux;
-            self.fy[i] -= f * uy;
+            let ds = if spec.friction > 0.0 {
+                ((self.vx[j] - self.vx[i]) * -uy + (self.vy[j] - self.vy[i]) * ux
+                    - self.omega[j] * rj
+                    - self.omega[i] * ri)
+                    * self.dt_last
+            } else {
+                0.0
+            };
+            let ks = linear::shear_stiffness(kn, spec.stiffness_ratio);
+            let f = linear::update(kn, ks, spec.friction, -ov, ds, &mut self.shear[c]);
+            let fs = self.shear[c];
+            self.torque[i] -= ri * fs;
+            self.torque[j] -= rj * fs;
+            let (gx, gy) = (f * ux - fs * uy, f * uy + fs * ux);
+            self.fx[j] += gx;
+            self.fy[j] += gy;
+            self.fx[i] -= gx;
+            self.fy[i] -= gy;
             self.contacts[i] += 1;
             self.contacts[j] += 1;
             fsum += f;
@@ -352,13 +435,14 @@ impl Relax {
                         wy += f;
                     }
                     self.contacts[i] += 1;
+                    self.partners[i] += 1;
                     fsum += f;
                     nc += 1;
                 }
             }
         }
         let unbalanced: f64 = (0..self.len())
-            .map(|i| self.fx[i].hypot(self.fy[i]))
+            .map(|i| (self.fx[i] * self.fx[i] + self.fy[i] * self.fy[i]).sqrt())
             .sum::<f64>()
             / self.len() as f64;
         Measure {
@@ -371,12 +455,50 @@ impl Relax {
                 f64::INFINITY
             },
             coordination: self.contacts.iter().map(|&c| c as f64).sum::<f64>() / self.len() as f64,
-            loaded: nc,
         }
+    }
+
+    /// Grows every disk with fewer than `MIN_CONTACTS` contacts by `FLOATER_STEP`;
+    /// returns how many there were.
+    fn enlarge_floaters(&mut self) -> usize {
+        let mut n = 0;
+        for ((r, &d), &c) in self.r0.iter_mut().zip(&self.r_drawn).zip(&self.partners) {
+            if c < MIN_CONTACTS && *r < FLOATER_MAX_GROWTH * d {
+                *r = (*r * (1.0 + FLOATER_STEP)).min(FLOATER_MAX_GROWTH * d);
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// Drops the floaters that reached `FLOATER_MAX_GROWTH`; returns how many.
+    fn remove_stuck_floaters(&mut self) -> usize {
+        let keep: Vec<bool> = (0..self.len())
+            .map(|i| {
+                self.partners[i] >= MIN_CONTACTS
+                    || self.r0[i] < FLOATER_MAX_GROWTH * self.r_drawn[i]
+            })
+            .collect();
+        let removed = keep.iter().filter(|&&k| !k).count();
+        for v in [&mut self.x, &mut self.y, &mut self.r0, &mut self.r_drawn] {
+            let mut k = 0;
+            v.retain(|_| {
+                k += 1;
+                keep[k - 1]
+            });
+        }
+        removed
     }
 
     /// Semi-implicit Euler step of time step `dt`, velocity components capped at `v_max`.
     fn integrate(&mut self, dt: f64, v_max: f64) {
+        self.dt_last = dt;
+        for i in 0..self.len() {
+            // Spin capped as the velocity is, at the rim.
+            let w_max = v_max / (self.s * self.r0[i]);
+            self.omega[i] =
+                (self.omega[i] + dt * self.torque[i] * self.inv_i[i]).clamp(-w_max, w_max);
+        }
         for i in 0..self.len() {
             for (f, v, x) in [
                 (self.fx[i], &mut self.vx[i], &mut self.x[i]),
@@ -387,57 +509,33 @@ impl Relax {
             }
         }
     }
-
-    /// Drops the particles with fewer than `MIN_CONTACTS` contacts; returns how many.
-    fn remove_floaters(&mut self) -> usize {
-        let keep: Vec<bool> = self.contacts.iter().map(|&c| c >= MIN_CONTACTS).collect();
-        let removed = keep.iter().filter(|&&k| !k).count();
-        if removed == 0 {
-            return 0;
-        }
-        for v in [
-            &mut self.x,
-            &mut self.y,
-            &mut self.vx,
-            &mut self.vy,
-            &mut self.r0,
-            &mut self.inv_m,
-        ] {
-            let mut k = 0;
-            v.retain(|_| {
-                k += 1;
-                keep[k - 1]
-            });
-        }
-        let n = self.len();
-        for v in [&mut self.fx, &mut self.fy, &mut self.e_wall] {
-            v.truncate(n);
-        }
-        self.contacts.truncate(n);
-        removed
-    }
 }
 
-/// Cycles `st` at fixed radii until it is in equilibrium (unbalanced ratio at most the set
-/// one, or no contact loaded) or `budget` cycles pass; returns the last measurements and
-/// the cycles run. The cycling is FIRE (Bitzek et al. 2006, PRL 97:170201), a damped
-/// dynamics that reaches static equilibrium near jamming orders of magnitude faster than
-/// local damping: a frictionless assembly at 1e-4 strain past jamming is fragile and creeps
-/// for 1e5 cycles under local damping. The statics it ends in are the same.
-fn settle(st: &mut Relax, spec: &GenesisSpec, dt0: f64, budget: u64) -> Result<(Measure, u64)> {
-    let v_max = MAX_STEP * spec.r_min / dt0;
-    let (mut dt, mut alpha, mut n_pos) = (dt0, FIRE_ALPHA, 0u32);
-    st.vx.iter_mut().for_each(|v| *v = 0.0);
-    st.vy.iter_mut().for_each(|v| *v = 0.0);
-    let mut k = 0u64;
-    loop {
-        if st.needs_rebuild(spec) {
-            st.rebuild(spec)?;
+/// FIRE (Bitzek et al. 2006, PRL 97:170201): a damped dynamics that reaches static
+/// equilibrium near jamming orders of magnitude faster than local damping (a frictionless
+/// assembly at 1e-4 strain past jamming creeps for 1e5 cycles under local damping). The
+/// statics it ends in are the same.
+struct Fire {
+    dt0: f64,
+    dt: f64,
+    alpha: f64,
+    n_pos: u32,
+    v_max: f64,
+}
+
+impl Fire {
+    fn new(dt0: f64, spec: &GenesisSpec) -> Fire {
+        Fire {
+            dt0,
+            dt: dt0,
+            alpha: FIRE_ALPHA,
+            n_pos: 0,
+            v_max: MAX_STEP * spec.r_min / dt0,
         }
-        let m = st.forces(spec);
-        if m.loaded == 0 || m.ratio <= spec.unbalanced_ratio || k >= budget {
-            return Ok((m, k));
-        }
+    }
+
+    /// One cycle on the forces `st.fx, st.fy` already computed.
+    fn step(&mut self, st: &mut Relax) {
         let n = st.len();
         let (mut p, mut vv, mut ff) = (0.0, 0.0, 0.0);
         for i in 0..n {
@@ -445,48 +543,52 @@ fn settle(st: &mut Relax, spec: &GenesisSpec, dt0: f64, budget: u64) -> Result<(
             vv += st.vx[i] * st.vx[i] + st.vy[i] * st.vy[i];
             ff += st.fx[i] * st.fx[i] + st.fy[i] * st.fy[i];
         }
+        // Spin counts as the rim's speed, torque as the rim's force (zero without friction).
+        for i in 0..n {
+            let r = st.s * st.r0[i];
+            p += st.torque[i] * st.omega[i];
+            vv += (st.omega[i] * r).powi(2);
+            ff += (st.torque[i] / r).powi(2);
+        }
         if p > 0.0 {
             let mix = if ff > 0.0 {
-                alpha * (vv / ff).sqrt()
+                self.alpha * (vv / ff).sqrt()
             } else {
                 0.0
             };
             for i in 0..n {
-                st.vx[i] = (1.0 - alpha) * st.vx[i] + mix * st.fx[i];
-                st.vy[i] = (1.0 - alpha) * st.vy[i] + mix * st.fy[i];
+                st.vx[i] = (1.0 - self.alpha) * st.vx[i] + mix * st.fx[i];
+                st.vy[i] = (1.0 - self.alpha) * st.vy[i] + mix * st.fy[i];
+                let r = st.s * st.r0[i];
+                st.omega[i] = (1.0 - self.alpha) * st.omega[i] + mix * st.torque[i] / (r * r);
             }
-            n_pos += 1;
-            if n_pos > FIRE_N_MIN {
-                dt = (dt * 1.1).min(FIRE_DT_MAX * dt0);
-                alpha *= 0.99;
+            self.n_pos += 1;
+            if self.n_pos > FIRE_N_MIN {
+                self.dt = (self.dt * 1.1).min(FIRE_DT_MAX * self.dt0);
+                self.alpha *= 0.99;
             }
         } else {
             st.vx.iter_mut().for_each(|v| *v = 0.0);
             st.vy.iter_mut().for_each(|v| *v = 0.0);
-            dt *= 0.5;
-            alpha = FIRE_ALPHA;
-            n_pos = 0;
+            st.omega.iter_mut().for_each(|w| *w = 0.0);
+            self.dt *= 0.5;
+            self.alpha = FIRE_ALPHA;
+            self.n_pos = 0;
         }
-        st.integrate(dt, v_max);
-        k += 1;
+        st.integrate(self.dt, self.v_max);
     }
 }
 
-/// The next radius scale: grow (by `GROWTH` while nothing is loaded) until a stage ends
-/// above sigma_0, then regula falsi on the bracket [lo, hi] of (scale, stress), kept off
-/// its ends.
-fn next_scale(lo: (f64, f64), hi: Option<(f64, f64)>, sigma0: f64, modulus: f64) -> f64 {
-    match hi {
-        // Carrying load (a contact network) but below sigma_0: the strain the missing stress needs at half the modulus
-        // (an assembly near jamming is softer, so this undershoots rather than jumps).
-        None if lo.1 > 0.1 * sigma0 => {
-            lo.0 * (1.0 + (2.0 * (sigma0 - lo.1) / modulus).clamp(1e-7, GROWTH))
-        }
-        None => lo.0 * (1.0 + GROWTH),
-        Some(hi) => {
-            let t = ((sigma0 - lo.1) / (hi.1 - lo.1)).clamp(0.2, 0.8);
-            lo.0 + t * (hi.0 - lo.0)
-        }
+/// The radius servo (PFC's isotropic-stress installation by uniform radius scaling): the
+/// relative change of the scale this cycle. Below a tenth of sigma_0 the assembly is a gas
+/// and grows at `GROWTH_RATE`; above, the change is proportional to the stress error over
+/// the modulus, so an overshoot at jamming is taken back and the slow stress loss of a
+/// rearranging packing is made up as it happens, without waiting for each stage to settle.
+fn servo(iso: f64, sigma0: f64, modulus: f64) -> f64 {
+    if iso < 0.1 * sigma0 {
+        GROWTH_RATE
+    } else {
+        (SERVO_GAIN * (sigma0 - iso) / modulus).clamp(-SERVO_CAP, SERVO_CAP)
     }
 }
 
@@ -507,57 +609,53 @@ pub fn relax(spec: &GenesisSpec, rng: &mut ChaCha8Rng) -> Result<(Disks, Genesis
     let mut st = Relax::new(spec, rng)?;
     let placed = st.len();
     let m_min = std::f64::consts::PI * spec.r_min * spec.r_min;
-    let dt = DT_FACTOR * (m_min / spec.modulus_mortar).sqrt();
+    let mut fire = Fire::new(DT_FACTOR * (m_min / spec.modulus_mortar).sqrt(), spec);
     let (sigma0, tol) = (
         spec.installed_stress,
         spec.stress_tolerance * spec.installed_stress,
     );
-    let (mut removed, mut rounds, mut cycle) = (0usize, 0usize, 0u64);
-    let (mut lo, mut hi) = ((st.s, 0.0), None::<(f64, f64)>);
     st.rebuild(spec)?;
-    loop {
-        let budget = STAGE_CYCLES.min(spec.max_cycles.saturating_sub(cycle));
-        let (m, k) = settle(&mut st, spec, dt, budget)?;
-        cycle += k;
+    for cycle in 0..spec.max_cycles {
+        if st.needs_rebuild(spec) {
+            st.rebuild(spec)?;
+        }
+        let m = st.forces(spec);
+        let floaters = (0..st.len())
+            .filter(|&i| {
+                st.partners[i] < MIN_CONTACTS && st.r0[i] < FLOATER_MAX_GROWTH * st.r_drawn[i]
+            })
+            .count();
         // The ratio divides the mean net force over all disks by the mean over loaded
         // contacts only, so a few disks pressed on a wall would pass it: a settled assembly
         // is also a contact network (mean coordination at least 3).
         let settled = m.ratio <= spec.unbalanced_ratio && m.coordination >= f64::from(MIN_CONTACTS);
-        if settled && (m.iso() - sigma0).abs() <= tol {
-            let floaters = st.contacts.iter().filter(|&&c| c < MIN_CONTACTS).count();
-            if floaters == 0 || rounds >= FLOATER_ROUNDS {
-                let report = GenesisReport {
-                    cycles: cycle,
-                    installed_stress_pa: sigma0,
-                    isotropic_stress_pa: m.iso(),
-                    stress_xx_pa: m.sxx,
-                    stress_yy_pa: m.syy,
-                    unbalanced_ratio: m.ratio,
-                    radius_scale: st.s,
-                    particles_placed: placed,
-                    floaters_removed: removed,
-                    floaters_left: floaters,
-                    coordination: m.coordination,
-                };
-                return Ok((disks(&st), report));
-            }
-            if floaters as f64 > MAX_FLOATER_FRACTION * st.len() as f64 {
-                return Err(Error::Specimen(format!(
-                    "relaxed genesis: {floaters} of {} disks have fewer than {MIN_CONTACTS} \
-                     contacts at the installed stress: not a jammed assembly (raise \
-                     packing.installed_stress_mpa or lower packing.unbalanced_ratio)",
-                    st.len()
-                )));
-            }
-            removed += st.remove_floaters();
-            rounds += 1;
-            // Removing disks moves the stress: bracket afresh around the current scale.
-            st.rebuild(spec)?;
-            hi = None;
-            lo = (st.s, 0.0);
-            continue;
+        if settled && floaters > 0 && (m.iso() - sigma0).abs() <= tol {
+            st.enlarge_floaters();
+        } else if settled && (m.iso() - sigma0).abs() <= tol {
+            let removed = st.remove_stuck_floaters();
+            let enlarged = st.r0.iter().zip(&st.r_drawn).filter(|(r, d)| r > d).count();
+            let max_enlargement = st
+                .r0
+                .iter()
+                .zip(&st.r_drawn)
+                .fold(1.0f64, |a, (r, d)| a.max(r / d));
+            let report = GenesisReport {
+                cycles: cycle,
+                installed_stress_pa: sigma0,
+                isotropic_stress_pa: m.iso(),
+                stress_xx_pa: m.sxx,
+                stress_yy_pa: m.syy,
+                unbalanced_ratio: m.ratio,
+                radius_scale: st.s,
+                particles_placed: placed,
+                floaters_enlarged: enlarged,
+                max_enlargement,
+                floaters_removed: removed,
+                coordination: m.coordination,
+            };
+            return Ok((disks(&st), report));
         }
-        if cycle >= spec.max_cycles {
+        if cycle + 1 == spec.max_cycles {
             return Err(Error::Specimen(format!(
                 "relaxed genesis: packing.max_cycles = {} passed before equilibrium (stress \
                  {:.4} of {:.4} MPa, unbalanced ratio {:.2e} against {:.2e})",
@@ -568,17 +666,12 @@ pub fn relax(spec: &GenesisSpec, rng: &mut ChaCha8Rng) -> Result<(Disks, Genesis
                 spec.unbalanced_ratio
             )));
         }
-        // Below sigma_0 it has to grow, settled or not (an unsettled assembly below jamming
-        // only creeps apart); above it, only a settled stress bounds the scale (an unsettled
-        // one may still relax below), so an unsettled one cycles on.
-        if m.iso() < sigma0 - tol {
-            lo = (st.s, m.iso());
-            st.s = next_scale(lo, hi, sigma0, spec.modulus_mortar);
-        } else if settled && m.iso() > sigma0 + tol {
-            hi = Some((st.s, m.iso()));
-            st.s = next_scale(lo, hi, sigma0, spec.modulus_mortar);
-        }
+        fire.step(&mut st);
+        st.s *= 1.0 + servo(m.iso(), sigma0, spec.modulus_mortar);
     }
+    Err(Error::Specimen(
+        "relaxed genesis: packing.max_cycles must be at least 1".into(),
+    ))
 }
 
 fn disks(st: &Relax) -> Disks {

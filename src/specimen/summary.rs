@@ -109,6 +109,7 @@ impl SpecimenSummary {
         let mut by = [0usize; N_CLASSES];
         let (mut ov_sum, mut ov_max, mut stress_sum) = (0.0, 0.0f64, 0.0);
         let (mut stress_sq, mut force_sum, mut force_sq) = (0.0, 0.0, 0.0);
+        let released = p.overlaps_force_free();
         for k in 0..s.bonds.len() {
             let (i, j) = (s.bonds.i[k] as usize, s.bonds.j[k] as usize);
             let c = s.bonds.class[k];
@@ -124,7 +125,7 @@ impl SpecimenSummary {
             let kn = 2.0 * pr.linear_modulus * rmin / (ri + rj);
             let r_bar = pr.radius_multiplier * rmin;
             // The linear part's reference gap (engine: `History::g0`) absorbs the overlap.
-            let loaded = if p.particles.overlap > 0.0 { 0.0 } else { ov };
+            let loaded = if released { 0.0 } else { ov };
             let (force, stress) = (kn * loaded, kn * loaded / (2.0 * r_bar));
             stress_sum += stress;
             stress_sq += stress * stress;

@@ -52,7 +52,7 @@ pub fn run(pipeline: Option<&Path>, set: &[String], out: &Path) -> Result<()> {
         let _ = writeln!(
             out_txt,
             "genesis: {} cycles, stress {:.4} MPa (xx {:.4}, yy {:.4}; installed {}), \
-             unbalanced ratio {:.2e}, radius scale {:.4}, {} placed, {} floaters removed, {} left",
+             unbalanced ratio {:.2e}, radius scale {:.4}, {} placed, {} floaters enlarged (at most {:.3}x), {} removed",
             g.cycles,
             g.isotropic_stress_pa * 1e-6,
             g.stress_xx_pa * 1e-6,
@@ -61,8 +61,9 @@ pub fn run(pipeline: Option<&Path>, set: &[String], out: &Path) -> Result<()> {
             g.unbalanced_ratio,
             g.radius_scale,
             g.particles_placed,
-            g.floaters_removed,
-            g.floaters_left
+            g.floaters_enlarged,
+            g.max_enlargement,
+            g.floaters_removed
         );
     }
     let _ = writeln!(
