@@ -156,3 +156,25 @@ fn frictional_genesis_reaches_the_installed_stress_without_floaters() {
         g.floaters_removed
     );
 }
+
+#[test]
+fn genesis_settings_of_the_constructive_packing_are_refused_by_name() {
+    for (line, key) in [
+        ("lock_in = false", "packing.lock_in"),
+        ("friction = 0.3", "packing.friction"),
+    ] {
+        let text = format!("{}\n[packing]\n{line}\n", itzdem::config::SMALL_PIPELINE);
+        let msg = LoadedPipeline::from_text(&text, "<constructive>")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains(key) && msg.contains("relaxed"), "{msg}");
+    }
+    let text = relaxed(1.0).text + "friction = -0.1\n";
+    let msg = LoadedPipeline::from_text(&text, "<relaxed>")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("packing.friction") && msg.contains("[0, 10]"),
+        "{msg}"
+    );
+}
