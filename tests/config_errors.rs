@@ -533,3 +533,27 @@ fn stored_text_of_the_old_layout_is_migrated() {
         assert!(msg.contains("docs/approximations.md"), "{on}: {msg}");
     }
 }
+
+#[test]
+fn more_particles_than_the_engine_indexes_are_refused_by_name() {
+    // The paper's box with disks of 0.008-0.01 mm: about 160 million, past the 2^27 - 1 the
+    // engine's contact word indexes; paper-fine.toml's 21 million pass.
+    let text = SMALL_PIPELINE
+        .replace("width_mm = 75.0", "width_mm = 150.0")
+        .replace("height_mm = 150.0", "height_mm = 300.0");
+    let lp = LoadedPipeline::from_text(&text, "big").unwrap();
+    let msg = lp
+        .with_overrides(&[
+            "particles.radius_min_mm=0.008".into(),
+            "particles.radius_max_mm=0.01".into(),
+            "particles.bond_gap_mm=0.0004".into(),
+            "experiment.platen_cap_mm=0.01".into(),
+        ])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("particles.radius_min_mm") && msg.contains("at most 134217727"),
+        "{msg}"
+    );
+    LoadedPipeline::load(Some(Path::new("pipelines/paper-fine.toml"))).unwrap();
+}

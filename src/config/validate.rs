@@ -3,6 +3,10 @@
 use super::{ItzPreset, Material, Pipeline};
 use crate::error::{Error, Result};
 
+/// The most particles a specimen may have: the engine's packed contact word holds a particle
+/// index in 27 bits.
+const MAX_PARTICLES: f64 = crate::engine::MAX_PARTICLES as f64;
+
 /// Largest `solver.timestep_safety`. The per-particle estimate `sqrt(m / K)` sits below the
 /// stability limit of central differences (Gershgorin guarantees `sqrt(2)` times it; an undamped
 /// hexagonal patch holds up to 2.2, `tests/verification/dynamics.rs`), but a loaded specimen
@@ -189,14 +193,13 @@ fn specimen_and_particles(c: &Checker, p: &Pipeline) -> Result<()> {
             &format!("must be at most 1/20 of the specimen's short side ({short_side} mm)"),
         ));
     }
-    // Each particle in the 2D specimen costs memory and time; refuse what cannot fit a run.
-    let mean_r = 0.5 * (pt.radius_min_mm + pt.radius_max_mm);
-    let est_n = s.width_mm * s.height_mm / (std::f64::consts::PI * mean_r * mean_r);
-    if est_n > 2.0e7 {
+    // Whether the memory holds the specimen is the specimen stage's check.
+    let est_n = crate::specimen::estimated_particles(p);
+    if est_n > MAX_PARTICLES {
         return Err(c.fail(
             "particles.radius_min_mm",
             pt.radius_min_mm,
-            &format!("gives about {est_n:.0} particles; at most 20 million are supported"),
+            &format!("gives about {est_n:.0} particles; at most {MAX_PARTICLES:.0} are supported"),
         ));
     }
     c.range(

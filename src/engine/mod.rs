@@ -57,6 +57,8 @@ const FLAG_BONDED: u8 = 1;
 /// next 3, the intact-bond flag in the top bit (one 4-byte stream instead of pair, class,
 /// flags).
 const J_INDEX: u32 = (1 << 27) - 1;
+/// The most particles the engine takes (j must fit `J_INDEX`).
+pub const MAX_PARTICLES: usize = J_INDEX as usize;
 const J_CLASS_SHIFT: u32 = 27;
 const J_BONDED: u32 = 1 << 31;
 /// Marker for "no bond" in `bond_of`.

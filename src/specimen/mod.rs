@@ -24,7 +24,7 @@ mod summary;
 pub use summary::{BondsByPhase, SpecimenSummary};
 
 use crate::config::LoadedPipeline;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::material::ContactClass;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -135,10 +135,56 @@ fn permuted<T: Copy>(v: &[T], order: &[usize]) -> Vec<T> {
     order.iter().map(|&k| v[k]).collect()
 }
 
+/// About how many disks the pipeline's box packs: the target solid fraction of the box over
+/// the mean disk area of the uniform radius distribution (258,811 for `paper.toml` against
+/// 259,300 from this).
+pub fn estimated_particles(p: &crate::config::Pipeline) -> f64 {
+    let (a, b) = (p.particles.radius_min_mm, p.particles.radius_max_mm);
+    let mean_r2 = (a * a + a * b + b * b) / 3.0;
+    p.particles.target_solid_fraction * p.specimen.width_mm * p.specimen.height_mm
+        / (std::f64::consts::PI * mean_r2)
+}
+
+/// Peak memory of the specimen stage per particle (bytes; the packing's front and grid, the
+/// phases and bonds): the measured peak, rounded up (docs/performance.md).
+const SPECIMEN_BYTES_PER_PARTICLE: f64 = 240.0;
+
+/// Refuses a specimen whose build would not fit the memory available now (`MemAvailable` of
+/// `/proc/meminfo`; no check where that cannot be read).
+fn check_memory(p: &crate::config::Pipeline) -> Result<()> {
+    match available_memory() {
+        Some(avail) => check_memory_against(p, avail),
+        None => Ok(()),
+    }
+}
+
+fn check_memory_against(p: &crate::config::Pipeline, avail: f64) -> Result<()> {
+    let n = estimated_particles(p);
+    let need = n * SPECIMEN_BYTES_PER_PARTICLE;
+    if need > avail {
+        return Err(Error::Specimen(format!(
+            "about {n:.0} particles need about {:.1} GB to build, {:.1} GB are available \
+             (particles.radius_min_mm, particles.radius_max_mm)",
+            need * 1e-9,
+            avail * 1e-9
+        )));
+    }
+    Ok(())
+}
+
+/// `MemAvailable` (bytes), where the system says it.
+pub fn available_memory() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
+}
+
 /// Builds the specimen a pipeline describes, and its summary (`specimen.json`).
 pub fn build(lp: &LoadedPipeline) -> Result<(Specimen, SpecimenSummary)> {
     let t0 = std::time::Instant::now();
     let p = &lp.pipeline;
+    check_memory(p)?;
     let width = p.specimen.width_mm * 1e-3;
     let height = p.specimen.height_mm * 1e-3;
     let disc = p.disc_diameter_si();
@@ -254,4 +300,40 @@ pub fn write_outputs(
     let render_s = t.elapsed().as_secs_f64();
     io::save(s, &dir.join("specimen.pb.zst"))?;
     Ok(render_s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper() -> crate::config::Pipeline {
+        let text = std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/paper.toml"),
+        )
+        .unwrap();
+        LoadedPipeline::from_text(&text, "paper.toml")
+            .unwrap()
+            .pipeline
+    }
+
+    #[test]
+    fn the_estimate_is_within_a_per_cent_of_the_papers_packing() {
+        // pipelines/paper.toml packs 258,811 disks (data-samples/reference/paper-fast/).
+        let n = estimated_particles(&paper());
+        assert!((n / 258_811.0 - 1.0).abs() < 0.01, "{n}");
+    }
+
+    #[test]
+    fn a_specimen_that_does_not_fit_the_memory_is_refused_before_it_is_built() {
+        let p = paper();
+        let need = estimated_particles(&p) * SPECIMEN_BYTES_PER_PARTICLE;
+        assert!(check_memory_against(&p, 1.01 * need).is_ok());
+        let e = check_memory_against(&p, 0.99 * need)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("GB are available") && e.contains("radius_min_mm"),
+            "{e}"
+        );
+    }
 }
