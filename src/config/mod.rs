@@ -665,6 +665,16 @@ impl Pipeline {
         self.particles.overlap > 0.0 || (self.packing.relaxed() && !self.packing.lock_in)
     }
 
+    /// About how many disks the box packs: the target solid fraction of the box over the mean
+    /// disk area of the uniform radius distribution (258,811 for `paper.toml` against 259,300
+    /// from this).
+    pub fn estimated_particles(&self) -> f64 {
+        let (a, b) = (self.particles.radius_min_mm, self.particles.radius_max_mm);
+        let mean_r2 = (a * a + a * b + b * b) / 3.0;
+        self.particles.target_solid_fraction * self.specimen.width_mm * self.specimen.height_mm
+            / (std::f64::consts::PI * mean_r2)
+    }
+
     /// Parse and validate TOML text; `source` names it in errors.
     pub fn from_toml(text: &str, source: &str) -> Result<Pipeline> {
         let parse_err = |message: String| Error::ConfigParse {

@@ -194,7 +194,7 @@ fn specimen_and_particles(c: &Checker, p: &Pipeline) -> Result<()> {
         ));
     }
     // Whether the memory holds the specimen is the specimen stage's check.
-    let est_n = crate::specimen::estimated_particles(p);
+    let est_n = p.estimated_particles();
     if est_n > MAX_PARTICLES {
         return Err(c.fail(
             "particles.radius_min_mm",

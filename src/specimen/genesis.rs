@@ -458,26 +458,27 @@ impl Relax {
         }
     }
 
-    /// Grows every disk with fewer than `MIN_CONTACTS` contacts by `FLOATER_STEP`;
-    /// returns how many there were.
-    fn enlarge_floaters(&mut self) -> usize {
-        let mut n = 0;
-        for ((r, &d), &c) in self.r0.iter_mut().zip(&self.r_drawn).zip(&self.partners) {
-            if c < MIN_CONTACTS && *r < FLOATER_MAX_GROWTH * d {
-                *r = (*r * (1.0 + FLOATER_STEP)).min(FLOATER_MAX_GROWTH * d);
-                n += 1;
+    /// Disk `i` is a floater (fewer than `MIN_CONTACTS` neighbours within the bonding gap);
+    /// `growable`: one that has not reached `FLOATER_MAX_GROWTH` yet.
+    fn floater(&self, i: usize, growable: bool) -> bool {
+        self.partners[i] < MIN_CONTACTS
+            && (!growable || self.r0[i] < FLOATER_MAX_GROWTH * self.r_drawn[i])
+    }
+
+    /// Grows every growable floater by `FLOATER_STEP`.
+    fn enlarge_floaters(&mut self) {
+        for i in 0..self.len() {
+            if self.floater(i, true) {
+                self.r0[i] =
+                    (self.r0[i] * (1.0 + FLOATER_STEP)).min(FLOATER_MAX_GROWTH * self.r_drawn[i]);
             }
         }
-        n
     }
 
     /// Drops the floaters that reached `FLOATER_MAX_GROWTH`; returns how many.
     fn remove_stuck_floaters(&mut self) -> usize {
         let keep: Vec<bool> = (0..self.len())
-            .map(|i| {
-                self.partners[i] >= MIN_CONTACTS
-                    || self.r0[i] < FLOATER_MAX_GROWTH * self.r_drawn[i]
-            })
+            .map(|i| !self.floater(i, false) || self.floater(i, true))
             .collect();
         let removed = keep.iter().filter(|&&k| !k).count();
         for v in [&mut self.x, &mut self.y, &mut self.r0, &mut self.r_drawn] {
@@ -620,11 +621,7 @@ pub fn relax(spec: &GenesisSpec, rng: &mut ChaCha8Rng) -> Result<(Disks, Genesis
             st.rebuild(spec)?;
         }
         let m = st.forces(spec);
-        let floaters = (0..st.len())
-            .filter(|&i| {
-                st.partners[i] < MIN_CONTACTS && st.r0[i] < FLOATER_MAX_GROWTH * st.r_drawn[i]
-            })
-            .count();
+        let floaters = (0..st.len()).filter(|&i| st.floater(i, true)).count();
         // The ratio divides the mean net force over all disks by the mean over loaded
         // contacts only, so a few disks pressed on a wall would pass it: a settled assembly
         // is also a contact network (mean coordination at least 3).

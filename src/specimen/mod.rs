@@ -135,16 +135,6 @@ fn permuted<T: Copy>(v: &[T], order: &[usize]) -> Vec<T> {
     order.iter().map(|&k| v[k]).collect()
 }
 
-/// About how many disks the pipeline's box packs: the target solid fraction of the box over
-/// the mean disk area of the uniform radius distribution (258,811 for `paper.toml` against
-/// 259,300 from this).
-pub fn estimated_particles(p: &crate::config::Pipeline) -> f64 {
-    let (a, b) = (p.particles.radius_min_mm, p.particles.radius_max_mm);
-    let mean_r2 = (a * a + a * b + b * b) / 3.0;
-    p.particles.target_solid_fraction * p.specimen.width_mm * p.specimen.height_mm
-        / (std::f64::consts::PI * mean_r2)
-}
-
 /// Peak memory of the specimen stage per particle (bytes; the packing's front and grid, the
 /// phases and bonds): the measured peak, rounded up (docs/performance.md).
 const SPECIMEN_BYTES_PER_PARTICLE: f64 = 240.0;
@@ -159,7 +149,7 @@ fn check_memory(p: &crate::config::Pipeline) -> Result<()> {
 }
 
 fn check_memory_against(p: &crate::config::Pipeline, avail: f64) -> Result<()> {
-    let n = estimated_particles(p);
+    let n = p.estimated_particles();
     let need = n * SPECIMEN_BYTES_PER_PARTICLE;
     if need > avail {
         return Err(Error::Specimen(format!(
@@ -322,14 +312,14 @@ mod tests {
     #[test]
     fn the_estimate_is_within_a_per_cent_of_the_papers_packing() {
         // pipelines/paper.toml packs 258,811 disks (data-samples/reference/paper-fast/).
-        let n = estimated_particles(&paper());
+        let n = paper().estimated_particles();
         assert!((n / 258_811.0 - 1.0).abs() < 0.01, "{n}");
     }
 
     #[test]
     fn a_specimen_that_does_not_fit_the_memory_is_refused_before_it_is_built() {
         let p = paper();
-        let need = estimated_particles(&p) * SPECIMEN_BYTES_PER_PARTICLE;
+        let need = p.estimated_particles() * SPECIMEN_BYTES_PER_PARTICLE;
         assert!(check_memory_against(&p, 1.01 * need).is_ok());
         let e = check_memory_against(&p, 0.99 * need)
             .unwrap_err()
