@@ -13,6 +13,7 @@ use crate::config::{LoadedPipeline, Pipeline};
 use crate::engine::{Engine, EngineParams, Kernel};
 use crate::error::{Error, Result};
 use crate::material::ContactClass;
+use crate::ranks::World;
 use crate::specimen::{Aggregate, Bonds, Particles, Phase, Specimen};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -392,6 +393,12 @@ pub struct BenchReport {
     /// FNV-1a digest of the final state's bits (see [`state_digest`]): equal digests mean
     /// two builds or thread counts gave the same run.
     pub state_digest: u64,
+    /// Ranks the run spans (1 without MPI).
+    pub ranks: usize,
+    /// Per step on this rank: milliseconds in the exchanges between ranks (halo, cross slots,
+    /// breaks, reductions) and the bytes it sent in them.
+    pub exchange_ms: f64,
+    pub exchange_bytes: u64,
 }
 
 /// FNV-1a over the bits of every particle's position, rotation, velocity and spin and every
@@ -423,6 +430,7 @@ pub fn run_bench(
     warmup: u64,
     steps: u64,
     variants: &[Variant],
+    ranks: &World,
 ) -> Result<BenchReport> {
     let default = [Variant::default()];
     let variants = if variants.is_empty() {
@@ -436,6 +444,9 @@ pub fn run_bench(
         e.set_fuse(v.fuse);
     };
     let mut e = Engine::new(specimen, &EngineParams::from_pipeline(p))?;
+    if let Some(c) = ranks {
+        e.distribute(c.clone())?;
+    }
     set(&mut e, variants[0]);
     e.install_platens();
     e.set_platen_velocity(p.experiment.platen_velocity_m_s);
@@ -453,6 +464,7 @@ pub fn run_bench(
         .collect();
     let mut contact_updates = 0u64;
     let stages0 = e.stage_seconds();
+    let exchange0 = e.exchange_stats();
     let cpu0 = cpu_seconds();
     let t0 = Instant::now();
     let mut done = 0u64;
@@ -483,6 +495,8 @@ pub fn run_bench(
         t.contact_ms /= n;
     }
     let per = |k: usize| 1e3 * (stages[k] - stages0[k]) / steps.max(1) as f64;
+    let exchange = e.exchange_stats();
+    e.synchronize();
     Ok(BenchReport {
         particles: e.num_particles(),
         contacts: e.num_contacts(),
@@ -499,6 +513,9 @@ pub fn run_bench(
         fused: variants[0].fuse && e.integration_fused(),
         variants: timings,
         state_digest: state_digest(&e),
+        ranks: e.ranks(),
+        exchange_ms: 1e3 * (exchange.0 - exchange0.0) / steps.max(1) as f64,
+        exchange_bytes: (exchange.1 - exchange0.1) / steps.max(1),
     })
 }
 

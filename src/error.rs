@@ -43,6 +43,14 @@ pub enum Error {
         got: String,
         allowed: String,
     },
+    /// A setting a run over several ranks does not support (`mpirun -n N itzdem run`).
+    #[error("a run on {ranks} ranks: `{key}` = {got}: {allowed}")]
+    Ranks {
+        ranks: usize,
+        key: String,
+        got: String,
+        allowed: String,
+    },
     /// Anything else, with context.
     #[error("{0}")]
     Other(String),

@@ -28,6 +28,7 @@ pub mod material;
 pub mod plot;
 pub mod progress;
 pub mod proto;
+pub mod ranks;
 pub mod record;
 pub mod specimen;
 pub mod sweep;

@@ -490,7 +490,8 @@ impl Engine {
     }
 
     fn contact_pass_with(&mut self, fuse: bool) {
-        let n = self.x.len();
+        // This rank's chunks (all of them on one).
+        let [qa, qb] = self.own_chunks();
         let step = self.step_consts(self.dt);
         // The state, borrowed mutably for the pass: read through views, and in a fused pass
         // written by the chunks' integration (the invariant at `StatePtrs`).
@@ -526,7 +527,6 @@ impl Engine {
             lanes: self.kernel.lanes(),
             prefetch: self.prefetch,
         };
-        let [qa, qb] = [0, n.div_ceil(PARTICLE_CHUNK)];
         if qa == qb {
             return;
         }
@@ -646,36 +646,46 @@ impl Engine {
 
     /// Turns this step's raw breaks into events (contact order) and updates the bond states.
     pub(super) fn resolve_breaks(&mut self) {
+        if let Some(all) = self.gather_breaks() {
+            for &raw in &all {
+                self.resolve_break(raw);
+            }
+            self.return_breaks(all);
+            return;
+        }
         for b in 0..self.break_bufs.len() {
             for k in 0..self.break_bufs[b].len() {
                 let raw = self.break_bufs[b][k];
-                let c = raw.contact as usize;
-                let bond = self.bond_of[c];
-                debug_assert_ne!(bond, NO_BOND);
-                self.flags[c] &= !FLAG_BONDED;
-                self.bond_state[bond as usize] = raw.failure.mode.state_code();
-                let [i, j] = self.pairs[c];
-                let (iu, ju) = (i as usize, j as usize);
-                let p = &self.props[self.class[c] as usize];
-                let rbar = p.radius_multiplier * self.radius[iu].min(self.radius[ju]);
-                let spec = self.bond_pairs[bond as usize];
-                self.pending.push(BreakEvent {
-                    step: self.step,
-                    time: self.time,
-                    bond,
-                    i: spec[0],
-                    j: spec[1],
-                    class: ContactClass::from_index(self.class[c] as u32)
-                        .unwrap_or(ContactClass::Mortar),
-                    mode: raw.failure.mode,
-                    x: raw.at[0],
-                    y: raw.at[1],
-                    normal_angle: raw.at[2],
-                    width: 2.0 * rbar,
-                    sigma: raw.failure.sigma,
-                    tau: raw.failure.tau,
-                });
+                self.resolve_break(raw);
             }
         }
+    }
+
+    fn resolve_break(&mut self, raw: RawBreak) {
+        let c = raw.contact as usize;
+        let bond = self.bond_of[c];
+        debug_assert_ne!(bond, NO_BOND);
+        self.flags[c] &= !FLAG_BONDED;
+        self.bond_state[bond as usize] = raw.failure.mode.state_code();
+        let [i, j] = self.pairs[c];
+        let (iu, ju) = (i as usize, j as usize);
+        let p = &self.props[self.class[c] as usize];
+        let rbar = p.radius_multiplier * self.radius[iu].min(self.radius[ju]);
+        let spec = self.bond_pairs[bond as usize];
+        self.pending.push(BreakEvent {
+            step: self.step,
+            time: self.time,
+            bond,
+            i: spec[0],
+            j: spec[1],
+            class: ContactClass::from_index(self.class[c] as u32).unwrap_or(ContactClass::Mortar),
+            mode: raw.failure.mode,
+            x: raw.at[0],
+            y: raw.at[1],
+            normal_angle: raw.at[2],
+            width: 2.0 * rbar,
+            sigma: raw.failure.sigma,
+            tau: raw.failure.tau,
+        });
     }
 }

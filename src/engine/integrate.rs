@@ -531,12 +531,14 @@ pub(super) struct ChunkMut<'a> {
     pub tq: &'a mut [f64],
 }
 
-/// Runs `pass(q, chunk q)` over the fixed particle chunks in parallel and reduces their
-/// partials: the largest squared displacement since the rebuild, and whether any particle was
-/// bad or too fast (maxima and ors only, so the result never depends on the thread count).
-pub(super) fn chunk_pass(
+/// Runs `pass(q, chunk q)` over the fixed particle chunks from chunk `first` on (`s` and
+/// `partials` start there) in parallel and reduces their partials: the largest squared
+/// displacement since the rebuild, and whether any particle was bad or too fast (maxima and
+/// ors only, so the result never depends on the thread count).
+fn chunk_pass(
     s: ChunkMut,
     partials: &mut [Partial],
+    first: usize,
     pass: impl Fn(usize, ChunkMut) -> Partial + Sync + Send,
 ) -> (f64, bool) {
     const C: usize = PARTICLE_CHUNK;
@@ -570,7 +572,7 @@ pub(super) fn chunk_pass(
                 fy,
                 tq,
             };
-            *part = pass(q, c);
+            *part = pass(first + q, c);
         });
     let mut max_disp2 = 0.0f64;
     let mut bad = false;
@@ -608,19 +610,24 @@ impl Engine {
         const C: usize = PARTICLE_CHUNK;
         let step = self.step_consts(self.dt);
         let isa = self.kernel.isa();
+        // This rank's chunks (all of them on one).
+        let [qa, qb] = self.own_chunks();
+        let n = self.x.len();
+        let (pa, pb) = ((qa * C).min(n), (qb * C).min(n));
         let (max_disp2, bad) = chunk_pass(
             ChunkMut {
-                x: &mut self.x,
-                y: &mut self.y,
-                th: &mut self.theta,
-                vx: &mut self.vx,
-                vy: &mut self.vy,
-                w: &mut self.omega,
-                fx: &mut self.fx,
-                fy: &mut self.fy,
-                tq: &mut self.torque,
+                x: &mut self.x[pa..pb],
+                y: &mut self.y[pa..pb],
+                th: &mut self.theta[pa..pb],
+                vx: &mut self.vx[pa..pb],
+                vy: &mut self.vy[pa..pb],
+                w: &mut self.omega[pa..pb],
+                fx: &mut self.fx[pa..pb],
+                fy: &mut self.fy[pa..pb],
+                tq: &mut self.torque[pa..pb],
             },
-            &mut self.partials,
+            &mut self.partials[qa..qb],
+            qa,
             |chunk, c| {
                 let ChunkMut {
                     x,
@@ -654,8 +661,12 @@ impl Engine {
                 advance(arrays, &step, isa)
             },
         );
+        let (max_disp2, bad) = self.reduce_step(max_disp2, bad);
         self.max_disp = max_disp2.sqrt();
         if bad {
+            // Every rank saw the flag: together they gather the state the diagnosis reads.
+            self.exchange_halo();
+            self.synchronize();
             return Err(self.diagnose());
         }
         Ok(())

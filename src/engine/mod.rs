@@ -29,6 +29,7 @@ mod locked;
 mod neighbors;
 mod params;
 mod rigid;
+mod split;
 mod stress;
 mod timestep;
 
@@ -317,6 +318,8 @@ pub struct Engine {
 
     /// Energy accounting (`[recording] energy`), off by default.
     energy: Option<Box<energy::Tracker>>,
+    /// The run's split over several ranks ([`Engine::distribute`]); `None` on one.
+    split: Option<Box<split::Split>>,
 
     // Scratch.
     break_bufs: Vec<Vec<RawBreak>>,
@@ -577,6 +580,7 @@ impl Engine {
             rebuilds: 0,
             stage_seconds: [0.0; 4],
             energy: None,
+            split: None,
             break_bufs: Vec::new(),
             partials: Vec::new(),
             pending: Vec::new(),
@@ -664,7 +668,7 @@ impl Engine {
     /// aggregate bodies (then `stage_seconds`' contact stage holds most of the integration,
     /// and its integration stage the deferred particles).
     pub fn integration_fused(&self) -> bool {
-        self.fuse && self.bodies.is_none()
+        self.fuse && self.bodies.is_none() && self.split.is_none()
     }
 
     /// Time step (s).
@@ -782,11 +786,13 @@ impl Engine {
             [t3 - t2, (t2 - t1) + (t4 - t3), t4.elapsed()]
         } else {
             self.contact_forces();
+            self.exchange_slots();
             let t2 = Instant::now();
             self.wall_forces();
             self.resolve_breaks();
             let t3 = Instant::now();
             self.gather_integrate()?;
+            self.exchange_halo();
             if self.bodies.is_some() {
                 let members_max2 = self.integrate_bodies();
                 self.max_disp = self.max_disp.max(members_max2.sqrt());
@@ -822,6 +828,7 @@ impl Engine {
 
     /// Installs rigid walls at `y = min(y - r)` and `y = max(y + r)` of the current particles.
     pub fn install_platens(&mut self) {
+        self.synchronize();
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
         for k in 0..self.x.len() {
@@ -857,6 +864,7 @@ impl Engine {
     /// Installs rigid lateral walls at `x = min(x - r)` and `x = max(x + r)` of the current
     /// particles (frictionless as the platens are `platen_friction`), for the biaxial test.
     pub fn install_side_walls(&mut self) {
+        self.synchronize();
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
         for k in 0..self.x.len() {
@@ -963,22 +971,28 @@ impl Engine {
     }
 
     pub fn x(&self) -> &[f64] {
+        self.assert_synced();
         &self.x
     }
     pub fn y(&self) -> &[f64] {
+        self.assert_synced();
         &self.y
     }
     pub fn rotation(&self) -> &[f64] {
+        self.assert_synced();
         &self.theta
     }
     /// Half-step velocities v(t - dt/2) of the last step.
     pub fn vx(&self) -> &[f64] {
+        self.assert_synced();
         &self.vx
     }
     pub fn vy(&self) -> &[f64] {
+        self.assert_synced();
         &self.vy
     }
     pub fn omega(&self) -> &[f64] {
+        self.assert_synced();
         &self.omega
     }
     pub fn radius(&self) -> &[f64] {
@@ -989,6 +1003,7 @@ impl Engine {
     }
     /// Unbalanced (undamped) force and moment on each particle in the last step.
     pub fn forces(&self) -> (&[f64], &[f64], &[f64]) {
+        self.assert_synced();
         (&self.fx, &self.fy, &self.torque)
     }
 
@@ -1016,6 +1031,7 @@ impl Engine {
 
     /// Bond `k`'s forces in f64 (zeros if broken).
     pub fn bond_force(&self, k: usize) -> BondForces {
+        self.assert_synced();
         if self.bond_state[k] == BOND_INTACT && !is_rigid_bond(&self.bond_rigid, k) {
             self.hist[self.bond_contact[k] as usize].bond
         } else {
@@ -1025,6 +1041,7 @@ impl Engine {
 
     /// Kinetic energy from the half-step velocities (J for thickness t).
     pub fn kinetic_energy(&self) -> f64 {
+        self.assert_synced();
         let mut e = 0.0;
         for k in 0..self.x.len() {
             let r = self.radius[k];
@@ -1037,6 +1054,7 @@ impl Engine {
 
     /// Strain energy in all contact springs: linear parts, bonds and platen contacts (J).
     pub fn strain_energy(&self) -> f64 {
+        self.assert_synced();
         let mut e = 0.0;
         for c in 0..self.pairs.len() {
             let [i, j] = self.pairs[c];
@@ -1065,6 +1083,7 @@ impl Engine {
     /// (PFC's mechanical ratio); 0 when no contact carries force. Contact forces are the
     /// stored bond and shear forces with the linear normal force at the current gap.
     pub fn unbalanced_force_ratio(&self) -> f64 {
+        self.assert_synced();
         let n = self.x.len();
         // A rigid aggregate counts once, with its net force; its members' own forces are not
         // out of balance.

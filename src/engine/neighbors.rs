@@ -44,6 +44,8 @@ pub(super) struct Block {
 impl Engine {
     /// Rebuilds the contact list, the platen contacts and the CSR adjacency.
     pub(super) fn rebuild(&mut self) {
+        // On several ranks the search reads every particle and the old list's history.
+        self.synchronize();
         let h = 2.0 * self.max_radius + self.skin;
         let cells = Cells::covering(&self.x, &self.y, h);
         self.grid.bin(&cells, &self.x, &self.y);
@@ -56,6 +58,7 @@ impl Engine {
         self.max_disp = 0.0;
         self.platens.travel = 0.0;
         self.rebuilds += 1;
+        self.plan_split();
     }
 
     /// Each block: candidate pairs in (i, j) order, then the union with the intact bonds

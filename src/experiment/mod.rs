@@ -24,10 +24,23 @@ pub fn run_to_log(
     rec_opts: RecorderOptions,
     opts: &uniaxial::RunOptions,
 ) -> Result<(uniaxial::RunOutcome, u64)> {
-    let mut rec = Recorder::create(path, rec_opts)?;
+    let mut rec = recorder(path, rec_opts, opts)?;
     rec.write_specimen(&specimen_message(specimen, lp))?;
     let outcome = uniaxial::run(specimen, lp, &mut rec, opts);
     close(rec, lp, outcome)
+}
+
+/// The run's log at `path`; on several ranks, rank 0's only (the others take the same steps
+/// and write nothing).
+fn recorder(
+    path: &Path,
+    rec_opts: RecorderOptions,
+    opts: &uniaxial::RunOptions,
+) -> Result<Recorder> {
+    match &opts.ranks {
+        Some(c) if c.rank() != 0 => Recorder::discard(rec_opts),
+        _ => Recorder::create(path, rec_opts),
+    }
 }
 
 /// The `/specimen` message of a run: the specimen with the run's pipeline text and seed.
@@ -54,7 +67,7 @@ pub fn resume_to_log(
     rec_opts: RecorderOptions,
     opts: &uniaxial::RunOptions,
 ) -> Result<(uniaxial::RunOutcome, u64)> {
-    let mut rec = Recorder::create(&r.segment_path, rec_opts)?;
+    let mut rec = recorder(&r.segment_path, rec_opts, opts)?;
     rec.write_specimen(&specimen_message(&r.specimen, &r.pipeline))?;
     redraw_shown_cracks(&mut rec, r)?;
     let outcome = uniaxial::resume(

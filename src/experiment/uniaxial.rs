@@ -21,6 +21,7 @@ use crate::error::{Error, Result};
 use crate::material::N_CLASSES;
 use crate::progress::{Progress, Status};
 use crate::proto;
+use crate::ranks::World;
 use crate::record::Recorder;
 use crate::specimen::Specimen;
 use std::path::PathBuf;
@@ -122,16 +123,44 @@ pub fn settle_to_ratio(
     interrupt: &std::sync::atomic::AtomicBool,
 ) -> Result<u64> {
     let mut n = 0u64;
-    while n < max_steps && engine.unbalanced_force_ratio() > ratio {
+    loop {
+        engine.synchronize();
+        if n >= max_steps || engine.unbalanced_force_ratio() <= ratio {
+            break;
+        }
         for _ in 0..EQUILIBRIUM_CHECK_EVERY {
             engine.step()?;
         }
         n += EQUILIBRIUM_CHECK_EVERY;
-        if interrupt.load(Ordering::Relaxed) {
+        if interrupted(engine, interrupt) {
             break;
         }
     }
     Ok(n)
+}
+
+/// Whether any rank's signal handler has set its flag: every rank gets the same answer at the
+/// same step (on one rank, the flag).
+fn interrupted(engine: &mut Engine, interrupt: &AtomicBool) -> bool {
+    let [any] = engine.agree([interrupt.load(Ordering::Relaxed)]);
+    any
+}
+
+/// Splits the run over `opts.ranks` where it spans several; refused for the direct tension
+/// test, whose grips read particles every step that a rank does not hold.
+fn split_over_ranks(engine: &mut Engine, p: &Pipeline, opts: &RunOptions) -> Result<()> {
+    let Some(comm) = &opts.ranks else {
+        return Ok(());
+    };
+    if p.experiment.kind == ExperimentKind::DirectTension {
+        return Err(Error::Ranks {
+            ranks: comm.size(),
+            key: "experiment.kind".into(),
+            got: "\"direct_tension\"".into(),
+            allowed: "the grips run on one rank only".into(),
+        });
+    }
+    engine.distribute(comm.clone())
 }
 
 /// Run options that are not part of the pipeline.
@@ -140,8 +169,11 @@ pub struct RunOptions {
     /// Set by the signal handler; checked after every step.
     pub interrupt: Arc<AtomicBool>,
     /// Where to write the checkpoint (`recording.checkpoint_every_*` say when, and on
-    /// interrupt); `None` writes none whatever the pipeline says.
+    /// interrupt); `None` writes none whatever the pipeline says (on several ranks, all but
+    /// rank 0: its checkpoint holds the whole state).
     pub checkpoint: Option<PathBuf>,
+    /// The ranks the run spans (`mpirun -n N`); `None` on one process.
+    pub ranks: World,
 }
 
 impl RunOptions {
@@ -151,6 +183,7 @@ impl RunOptions {
             quiet: true,
             interrupt: Arc::new(AtomicBool::new(false)),
             checkpoint: None,
+            ranks: None,
         }
     }
 }
@@ -386,6 +419,7 @@ pub fn run(
     let started = Instant::now();
     let mut engine = Engine::new(specimen, &EngineParams::from_pipeline(p))?;
     engine.set_energy_tracking(p.recording.energy);
+    split_over_ranks(&mut engine, p, opts)?;
     let mut outcome = RunOutcome::new(&engine);
     let ctx = Ctx {
         specimen,
@@ -403,7 +437,7 @@ pub fn run(
         if let Err(e) = engine.step() {
             return finish_diverged(outcome, e, &ctx, &progress, None);
         }
-        if opts.interrupt.load(Ordering::Relaxed) {
+        if interrupted(&mut engine, &opts.interrupt) {
             outcome.end = EndReason::Interrupted;
             return Ok(finish(outcome, &engine, &ctx, &progress));
         }
@@ -420,7 +454,7 @@ pub fn run(
             Ok(n) => n,
             Err(e) => return finish_diverged(outcome, e, &ctx, &progress, None),
         };
-        if opts.interrupt.load(Ordering::Relaxed) {
+        if interrupted(&mut engine, &opts.interrupt) {
             outcome.end = EndReason::Interrupted;
             return Ok(finish(outcome, &engine, &ctx, &progress));
         }
@@ -430,6 +464,7 @@ pub fn run(
             engine.unbalanced_force_ratio()
         ));
     }
+    engine.synchronize();
     let locked = engine.bond_stress_state();
     progress.println(&format!(
         "load start: unbalanced ratio {:.2e}; bond sigma {:.3} +- {:.3} MPa (mortar sigma_c \
@@ -465,6 +500,7 @@ pub fn run(
             Err(e) => return finish_diverged(outcome, e, &ctx, &progress, None),
         }
     }
+    engine.synchronize();
     let mut st = Loading::start(&engine, specimen, p);
     let identity = if opts.checkpoint.is_some() {
         run_identity(specimen, lp)
@@ -496,6 +532,8 @@ pub fn resume(
     let mut engine = Engine::restore(specimen, &EngineParams::from_pipeline(p), saved_engine)?;
     // The cumulative terms start again at the resume (they are not in the checkpoint).
     engine.set_energy_tracking(p.recording.energy);
+    // Any rank count: every rank restores the whole state, then takes its share.
+    split_over_ranks(&mut engine, p, opts)?;
     let mut outcome = RunOutcome::new(&engine);
     let mut st = Loading::restore(saved_loop, specimen, p, &mut outcome)?;
     let step = engine.step_count();
@@ -659,7 +697,12 @@ struct Sample {
 
 /// The platen velocity of loading step `k`: the ramp, and the adaptive rate's factor, which
 /// is updated at each window boundary after the ramp.
-fn platen_velocity(engine: &Engine, st: &mut Loading, p: &crate::config::Pipeline, k: u64) -> f64 {
+fn platen_velocity(
+    engine: &mut Engine,
+    st: &mut Loading,
+    p: &crate::config::Pipeline,
+    k: u64,
+) -> f64 {
     let load = &p.experiment;
     let adaptive = &p.solver.adaptive_rate;
     let ramp = if load.ramp_steps == 0 {
@@ -671,6 +714,9 @@ fn platen_velocity(engine: &Engine, st: &mut Loading, p: &crate::config::Pipelin
         let quiet = st.counters.total == st.cracks_at_window_start;
         let settled =
             adaptive.base_after_breaks > 0 && st.counters.total >= adaptive.base_after_breaks;
+        if quiet && !settled {
+            engine.synchronize();
+        }
         st.rate_factor = if !quiet || settled {
             1.0
         } else if engine.unbalanced_force_ratio() < adaptive.unbalanced_max {
@@ -923,7 +969,13 @@ fn record_bonds(
 
 /// Why the run ends after this step, if it does: failed past the peak, the strain limit, or
 /// an interrupt.
-fn end_reason(st: &Loading, outcome: &RunOutcome, s: &Sample, ctx: &Ctx) -> Option<EndReason> {
+fn end_reason(
+    st: &Loading,
+    outcome: &RunOutcome,
+    s: &Sample,
+    ctx: &Ctx,
+    interrupted: bool,
+) -> Option<EndReason> {
     let load = &ctx.lp.pipeline.experiment;
     let post_peak_failed = st.counters.total > 0
         && s.strain > outcome.peak_strain
@@ -932,7 +984,7 @@ fn end_reason(st: &Loading, outcome: &RunOutcome, s: &Sample, ctx: &Ctx) -> Opti
         Some(EndReason::Failed)
     } else if s.strain >= load.max_strain {
         Some(EndReason::MaxStrain)
-    } else if ctx.opts.interrupt.load(Ordering::Relaxed) {
+    } else if interrupted {
         Some(EndReason::Interrupted)
     } else {
         None
@@ -977,16 +1029,29 @@ fn loading(
             velocity,
         );
         record_breaks(engine, st, rec, &mut sc.breaks, &s, recording.viz)?;
-        if k.is_multiple_of(recording.stress_every) {
+        let [stress_due, particles_due, bonds_due] = [
+            recording.stress_every,
+            recording.particles_every,
+            recording.bonds_every,
+        ]
+        .map(|every| k.is_multiple_of(every));
+        if stress_due || particles_due || bonds_due {
+            engine.synchronize();
+        }
+        if stress_due {
             record_stress(engine, st, rec, &mut outcome, &s, &mut rate, progress)?;
         }
-        if k.is_multiple_of(recording.particles_every) {
+        if particles_due {
             record_particles(engine, st, rec, &mut outcome, &mut sc, &s, recording.viz)?;
         }
-        if k.is_multiple_of(recording.bonds_every) {
+        if bonds_due {
             record_bonds(engine, rec, &mut outcome, &mut sc, &s)?;
         }
-        if let Some(end) = end_reason(st, &outcome, &s, ctx) {
+        let local_due = ck.as_ref().is_some_and(|c| c.due(s.k + 1));
+        let [interrupt, checkpoint_due] =
+            engine.agree([ctx.opts.interrupt.load(Ordering::Relaxed), local_due]);
+        if let Some(end) = end_reason(st, &outcome, &s, ctx, interrupt) {
+            engine.synchronize();
             if let Some(c) = &mut ck {
                 if end == EndReason::Interrupted {
                     // Saved before the end frame below, which the continuation does not have.
@@ -1007,8 +1072,12 @@ fn loading(
             outcome.cracks = st.counters.total;
             return Ok(finish(outcome, engine, ctx, progress));
         }
-        if let Some(c) = ck.as_mut().filter(|c| c.due(s.k + 1)) {
-            write_checkpoint(c, engine, st, &mut outcome, ctx, rec, progress)?;
+        if checkpoint_due {
+            // On several ranks only rank 0 has a checkpointer; all hold the state it saves.
+            engine.synchronize();
+            if let Some(c) = &mut ck {
+                write_checkpoint(c, engine, st, &mut outcome, ctx, rec, progress)?;
+            }
         }
     }
 }

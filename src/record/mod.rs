@@ -88,7 +88,9 @@ struct Chan {
 /// order, then [`Recorder::finish`] (dropping it also finishes the file but hides errors).
 pub struct Recorder {
     path: PathBuf,
-    writer: mcap::Writer<BufWriter<File>>,
+    writer: mcap::Writer<BufWriter<Sink>>,
+    /// The log goes to `path` (else nowhere, see [`Recorder::discard`]).
+    to_file: bool,
     chans: BTreeMap<&'static str, Chan>,
     viz: bool,
     last_log_time: u64,
@@ -104,6 +106,53 @@ pub struct Recorder {
     viz_tensile: Vec<foxglove::Point3>,
     viz_shear: Vec<foxglove::Point3>,
     messages: u64,
+}
+
+/// Where a recorder's bytes go: its log file, or nowhere (every rank of a run but rank 0: they
+/// take the same steps, and rank 0 writes the log).
+enum Sink {
+    File(File),
+    Discard { at: u64, len: u64 },
+}
+
+impl std::io::Write for Sink {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        match self {
+            Sink::File(f) => f.write(buf),
+            Sink::Discard { at, len } => {
+                *at += buf.len() as u64;
+                *len = (*len).max(*at);
+                Ok(buf.len())
+            }
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        match self {
+            Sink::File(f) => f.flush(),
+            Sink::Discard { .. } => Ok(()),
+        }
+    }
+}
+
+impl std::io::Seek for Sink {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        use std::io::SeekFrom;
+        match self {
+            Sink::File(f) => f.seek(pos),
+            Sink::Discard { at, len } => {
+                let to = match pos {
+                    SeekFrom::Start(n) => Some(n),
+                    SeekFrom::Current(d) => at.checked_add_signed(d),
+                    SeekFrom::End(d) => len.checked_add_signed(d),
+                };
+                *at = to.ok_or_else(|| {
+                    std::io::Error::new(std::io::ErrorKind::InvalidInput, "seek before the start")
+                })?;
+                Ok(*at)
+            }
+        }
+    }
 }
 
 impl std::fmt::Debug for Recorder {
@@ -159,6 +208,17 @@ impl Recorder {
     /// the path, if the file cannot be created (missing or read-only folder).
     pub fn create(path: &Path, opts: RecorderOptions) -> Result<Recorder> {
         let file = File::create(path).map_err(|e| Error::io(path, e))?;
+        Recorder::with_sink(path, Sink::File(file), opts)
+    }
+
+    /// A recorder that writes nothing: the same calls, for the ranks of a run but rank 0.
+    pub fn discard(opts: RecorderOptions) -> Result<Recorder> {
+        let sink = Sink::Discard { at: 0, len: 0 };
+        Recorder::with_sink(Path::new("(not written on this rank)"), sink, opts)
+    }
+
+    fn with_sink(path: &Path, file: Sink, opts: RecorderOptions) -> Result<Recorder> {
+        let to_file = matches!(file, Sink::File(_));
         let write_opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(opts.zstd_level)
@@ -209,6 +269,7 @@ impl Recorder {
         Ok(Recorder {
             path: path.to_path_buf(),
             writer,
+            to_file,
             chans,
             viz: opts.viz,
             last_log_time: 0,
@@ -322,6 +383,9 @@ impl Recorder {
     /// second handle; it is best effort, as not every platform syncs a read-only handle.
     pub fn flush_to_disk(&mut self) -> Result<()> {
         self.flush()?;
+        if !self.to_file {
+            return Ok(());
+        }
         if let Ok(f) = File::open(&self.path) {
             let _ = f.sync_data();
         }
@@ -537,9 +601,13 @@ impl Recorder {
             .into_inner()
             .into_inner()
             .map_err(|e| Error::io(&path, e.into_error()))?;
-        file.sync_all().map_err(|e| Error::io(&path, e))?;
-        let len = file.metadata().map_err(|e| Error::io(&path, e))?.len();
-        Ok(len)
+        match file {
+            Sink::File(file) => {
+                file.sync_all().map_err(|e| Error::io(&path, e))?;
+                Ok(file.metadata().map_err(|e| Error::io(&path, e))?.len())
+            }
+            Sink::Discard { len, .. } => Ok(len),
+        }
     }
 }
 

@@ -55,7 +55,8 @@ fn parse_kernel(s: &str) -> Result<Kernel, String> {
 }
 
 /// Runs the benchmark and prints the report.
-pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
+pub fn run(a: &BenchArgs, ranks: &itzdem::ranks::World) -> itzdem::Result<()> {
+    let root = ranks.as_ref().is_none_or(|c| c.rank() == 0);
     let mut lp = match &a.pipeline {
         None => paper_pipeline(None)?,
         Some(path) => LoadedPipeline::load(Some(path))?,
@@ -66,7 +67,7 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
     }
     let t = std::time::Instant::now();
     let (specimen, _) = itzdem::specimen::build(&lp)?;
-    if !a.json {
+    if !a.json && root {
         println!(
             "specimen: {} particles, {} bonds, built in {:.1} s ({})",
             specimen.particles.len(),
@@ -84,7 +85,10 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             fuse: !a.no_fuse,
         }]
     };
-    let r = run_bench(&specimen, &lp.pipeline, 20, a.steps, &variants)?;
+    let r = run_bench(&specimen, &lp.pipeline, 20, a.steps, &variants, ranks)?;
+    if !root {
+        return Ok(());
+    }
     if a.json {
         let mut v = serde_json::json!({
             "particles": r.particles,
@@ -102,6 +106,9 @@ pub fn run(a: &BenchArgs) -> itzdem::Result<()> {
             "prefetch": variants[0].prefetch,
             "fused": variants[0].fuse,
             "state_digest": format!("{:016x}", r.state_digest),
+            "ranks": r.ranks,
+            "exchange_ms_per_step": r.exchange_ms,
+            "exchange_bytes_per_step": r.exchange_bytes,
         });
         if a.compare {
             v["round_steps"] = ROUND_STEPS.into();

@@ -5,6 +5,7 @@
 use itzdem::config::LoadedPipeline;
 use itzdem::experiment::checkpoint;
 use itzdem::experiment::{self, uniaxial::EndReason, uniaxial::RunOptions};
+use itzdem::ranks::World;
 use itzdem::record::{RecorderOptions, chain};
 use itzdem::{Error, Result, specimen};
 use std::path::{Path, PathBuf};
@@ -121,10 +122,18 @@ fn report_run(o: &experiment::uniaxial::RunOutcome, quiet: bool) {
 }
 
 /// `itzdem run --resume DIR`.
-fn resume(dir: &Path, args: &RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
+fn resume(dir: &Path, args: &RunArgs, interrupt: Arc<AtomicBool>, ranks: &World) -> Result<bool> {
+    let root = is_root(ranks);
     let r = checkpoint::prepare_resume(dir)?;
-    prepare_out_dir(dir)?;
-    if !args.quiet {
+    if let Some(c) = ranks {
+        // Every rank has read the chain before rank 0 starts the new segment.
+        c.barrier();
+    }
+    if root {
+        prepare_out_dir(dir)?;
+    }
+    let quiet = args.quiet || !root;
+    if !quiet {
         eprintln!(
             "resume: {} from step {} into {}",
             dir.display(),
@@ -137,11 +146,16 @@ fn resume(dir: &Path, args: &RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool
         ..RecorderOptions::default()
     };
     let opts = RunOptions {
-        quiet: args.quiet,
+        quiet,
         interrupt,
-        checkpoint: Some(dir.join(checkpoint::FILE_NAME)),
+        checkpoint: root.then(|| dir.join(checkpoint::FILE_NAME)),
+        ranks: ranks.clone(),
     };
     let (o, bytes) = experiment::resume_to_log(&r, rec_opts, &opts)?;
+    let done = matches!(o.end, EndReason::Failed | EndReason::MaxStrain);
+    if !root {
+        return Ok(done);
+    }
     report_run(&o, args.quiet);
     println!(
         "log: {} ({:.1} MB), segment {} of {}",
@@ -155,18 +169,27 @@ fn resume(dir: &Path, args: &RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool
         println!("report: {}", dir.join("report.md").display());
         println!("figures: {}", dir.display());
     }
-    Ok(matches!(o.end, EndReason::Failed | EndReason::MaxStrain))
+    Ok(done)
 }
 
-pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
+/// Whether this process writes the run's files and speaks: the only one, or rank 0.
+fn is_root(ranks: &World) -> bool {
+    ranks.as_ref().is_none_or(|c| c.rank() == 0)
+}
+
+pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>, ranks: &World) -> Result<bool> {
     if let Some(dir) = args.resume.clone() {
-        return resume(&dir, &args, interrupt);
+        return resume(&dir, &args, interrupt, ranks);
     }
+    let root = is_root(ranks);
     let lp = LoadedPipeline::load(args.pipeline.as_deref())?
         .with_overrides(&with_seed(&args.set, args.seed))?;
-    prepare_out_dir(&args.out)?;
-    remove_stale_run_files(&args.out)?;
-    let quiet = args.quiet;
+    if root {
+        prepare_out_dir(&args.out)?;
+        remove_stale_run_files(&args.out)?;
+    }
+    // Every rank builds the same specimen and takes the same steps; rank 0 alone writes.
+    let quiet = args.quiet || !root;
     let say = |s: &str| {
         if !quiet {
             eprintln!("{s}");
@@ -196,7 +219,9 @@ pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
         }
         None => {
             let (s, summary) = specimen::build(&lp)?;
-            specimen::write_outputs(&s, &summary, &args.out)?;
+            if root {
+                specimen::write_outputs(&s, &summary, &args.out)?;
+            }
             say(&format!(
                 "specimen: {} particles, {} bonds, aggregate fraction {:.3} ({:.1} s)",
                 summary.particles,
@@ -216,9 +241,14 @@ pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
     let opts = RunOptions {
         quiet,
         interrupt,
-        checkpoint: Some(args.out.join(checkpoint::FILE_NAME)),
+        checkpoint: root.then(|| args.out.join(checkpoint::FILE_NAME)),
+        ranks: ranks.clone(),
     };
     let (o, bytes) = experiment::run_to_log(&spec, &lp, &log_path, rec_opts, &opts)?;
+    let done = matches!(o.end, EndReason::Failed | EndReason::MaxStrain);
+    if !root {
+        return Ok(done);
+    }
     report_run(&o, quiet);
     println!("log: {} ({:.1} MB)", log_path.display(), bytes as f64 / 1e6);
 
@@ -228,5 +258,5 @@ pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>) -> Result<bool> {
         println!("figures: {}", args.out.display());
         let _ = report;
     }
-    Ok(matches!(o.end, EndReason::Failed | EndReason::MaxStrain))
+    Ok(done)
 }

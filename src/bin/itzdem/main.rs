@@ -8,6 +8,7 @@ mod cmd_specimen;
 mod cmd_sweep;
 
 use clap::{Parser, Subcommand};
+use itzdem::ranks::World;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -58,6 +59,17 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // MPI ends when the universe is dropped, at the end of main.
+    #[cfg(feature = "mpi")]
+    let (_universe, ranks) = match itzdem::ranks::mpi::start() {
+        Ok(started) => started,
+        Err(e) => {
+            eprintln!("itzdem: error: MPI: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    #[cfg(not(feature = "mpi"))]
+    let ranks: World = None;
     let interrupt = Arc::new(AtomicBool::new(false));
     {
         let flag = interrupt.clone();
@@ -72,8 +84,8 @@ fn main() -> ExitCode {
     // that the solver's parallel loops start on a worker instead of waking one from the main
     // thread twice per step.
     match rayon::ThreadPoolBuilder::new().build() {
-        Ok(pool) => pool.install(|| dispatch(cli, interrupt)),
-        Err(_) => dispatch(cli, interrupt),
+        Ok(pool) => pool.install(|| dispatch(cli, interrupt, ranks)),
+        Err(_) => dispatch(cli, interrupt, ranks),
     }
 }
 
@@ -101,35 +113,50 @@ fn check(path: Option<&std::path::Path>, set: &[String]) -> itzdem::error::Resul
     Ok(())
 }
 
-fn dispatch(cli: Cli, interrupt: Arc<AtomicBool>) -> ExitCode {
-    let result = match cli.command {
-        Command::Check { pipeline, set } => check(pipeline.as_deref(), &set),
-        Command::Specimen { pipeline, out, set } => {
-            cmd_specimen::run(pipeline.as_deref(), &set, &out)
-        }
-        Command::Run(a) => match cmd_run::run(a, interrupt.clone()) {
-            Ok(true) => Ok(()),
-            Ok(false) => {
-                eprintln!(
-                    "itzdem: run ended early (see the end reason above); the log is complete up to there"
-                );
-                return ExitCode::from(if interrupt.load(Ordering::SeqCst) {
-                    130
-                } else {
-                    2
-                });
-            }
-            Err(e) => Err(e),
-        },
-        Command::Bench(a) => cmd_bench::run(&a),
-        Command::Sweep(a) => cmd_sweep::run(a),
-        Command::Calibrate(a) => cmd_calibrate::run(a),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
+fn dispatch(cli: Cli, interrupt: Arc<AtomicBool>, ranks: World) -> ExitCode {
+    match run_command(cli, interrupt, &ranks) {
+        Ok(code) => code,
         Err(e) => {
             eprintln!("itzdem: error: {e}");
+            // The other ranks would wait for this one in their next collective: end them all.
+            if let Some(c) = &ranks {
+                c.abort(1);
+            }
             ExitCode::FAILURE
         }
     }
+}
+
+fn run_command(
+    cli: Cli,
+    interrupt: Arc<AtomicBool>,
+    ranks: &World,
+) -> itzdem::error::Result<ExitCode> {
+    if ranks.is_some() && !matches!(cli.command, Command::Run(_) | Command::Bench(_)) {
+        return Err(itzdem::Error::Other(
+            "only `itzdem run` and `itzdem bench` run over several ranks".into(),
+        ));
+    }
+    match cli.command {
+        Command::Check { pipeline, set } => check(pipeline.as_deref(), &set)?,
+        Command::Specimen { pipeline, out, set } => {
+            cmd_specimen::run(pipeline.as_deref(), &set, &out)?
+        }
+        Command::Run(a) => {
+            if !cmd_run::run(a, interrupt.clone(), ranks)? {
+                eprintln!(
+                    "itzdem: run ended early (see the end reason above); the log is complete up to there"
+                );
+                return Ok(ExitCode::from(if interrupt.load(Ordering::SeqCst) {
+                    130
+                } else {
+                    2
+                }));
+            }
+        }
+        Command::Bench(a) => cmd_bench::run(&a, ranks)?,
+        Command::Sweep(a) => cmd_sweep::run(a)?,
+        Command::Calibrate(a) => cmd_calibrate::run(a)?,
+    }
+    Ok(ExitCode::SUCCESS)
 }

@@ -1,0 +1,560 @@
+//! One run over several ranks (MPI): each rank owns a run of whole particle chunks and does
+//! their contacts and integration, so every particle's sums are formed exactly as on one
+//! process (same chunks, same cross slots, same slot order) and the state is the same bits
+//! whatever the rank count.
+//!
+//! Every rank holds every array at full size. After a step only its own particles, their
+//! halo (the j of its contacts that other ranks own, and every platen particle) and the
+//! replicated quantities (bond states, breaks, platen contacts and forces, the largest
+//! displacement) are current; [`Engine::synchronize`] makes the rest current (particle state
+//! and forces, contact history) before anything reads all of it: a neighbour rebuild, a log
+//! frame, a checkpoint. Ownership is balanced by contact count at each rebuild.
+//!
+//! Per step: the cross slots a contact of one rank writes for a j another rank owns go to
+//! that rank before the gather; the breaks are gathered in rank order, which is contact
+//! order; the per-chunk maxima and the ranks' signals are reduced; after the integration
+//! each rank sends the halo particles it owns to the ranks that read them.
+use super::{Engine, PARTICLE_CHUNK, RawBreak};
+use crate::contact::{Failure, FailureMode};
+use crate::error::{Error, Result};
+use crate::ranks::Comm;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Values per particle in the halo: x, y, vx, vy, omega.
+const HALO: usize = 5;
+/// Values per particle in a full synchronisation: the halo's, theta, fx, fy, torque.
+const FULL: usize = 9;
+/// Values per contact history: the linear shear force and the bond's fn, fs, m.
+const HIST: usize = 4;
+/// Values per raw break: contact, mode, sigma, tau, x, y, angle.
+const BREAK: usize = 7;
+
+/// The split of a run over its ranks.
+pub(super) struct Split {
+    comm: Arc<dyn Comm>,
+    rank: usize,
+    /// Rank r owns chunks `bounds[r]..bounds[r + 1]`.
+    bounds: Vec<usize>,
+    /// Every array is current on this rank (set by a synchronisation, cleared by a step).
+    pub synced: bool,
+    /// The halo: own particles sent to each rank (by destination), and the particles received
+    /// from each (by source), with the value counts per rank.
+    halo_send: Vec<u32>,
+    halo_send_n: Vec<usize>,
+    halo_recv: Vec<u32>,
+    halo_recv_n: Vec<usize>,
+    /// Cross slots written here for a j another rank owns (by destination), and the slots
+    /// received (by source), in slot order, with the value counts per rank.
+    slot_send: Vec<u32>,
+    slot_send_n: Vec<usize>,
+    slot_recv: Vec<u32>,
+    slot_recv_n: Vec<usize>,
+    /// Message buffers, reused from step to step.
+    send: Vec<f64>,
+    recv: Vec<f64>,
+    counts: Vec<usize>,
+    /// The step's breaks of every rank, in rank order.
+    breaks: Vec<RawBreak>,
+    /// Seconds in the per-step exchanges and reductions, and the bytes this rank sent in
+    /// them (the halo, the cross slots, the breaks; not the synchronisations).
+    pub exchange_seconds: f64,
+    pub exchange_bytes: u64,
+    /// Seconds in the synchronisations (rebuilds, log frames, checkpoints).
+    pub sync_seconds: f64,
+}
+
+impl Split {
+    pub fn new(comm: Arc<dyn Comm>) -> Split {
+        let rank = comm.rank();
+        Split {
+            comm,
+            rank,
+            bounds: Vec::new(),
+            synced: true,
+            halo_send: Vec::new(),
+            halo_send_n: Vec::new(),
+            halo_recv: Vec::new(),
+            halo_recv_n: Vec::new(),
+            slot_send: Vec::new(),
+            slot_send_n: Vec::new(),
+            slot_recv: Vec::new(),
+            slot_recv_n: Vec::new(),
+            send: Vec::new(),
+            recv: Vec::new(),
+            counts: Vec::new(),
+            breaks: Vec::new(),
+            exchange_seconds: 0.0,
+            exchange_bytes: 0,
+            sync_seconds: 0.0,
+        }
+    }
+
+    fn size(&self) -> usize {
+        self.comm.size()
+    }
+
+    /// Adds an exchange that started at `t` and sent `send`.
+    fn count(&mut self, t: Instant) {
+        self.exchange_seconds += t.elapsed().as_secs_f64();
+        self.exchange_bytes += 8 * self.send.len() as u64;
+    }
+
+    /// Chunks `[first, end)` of rank `r`.
+    fn chunks_of(&self, r: usize) -> [usize; 2] {
+        [self.bounds[r], self.bounds[r + 1]]
+    }
+
+    /// The particle range of rank `r`.
+    fn particles_of(&self, r: usize, n: usize) -> [usize; 2] {
+        let [a, b] = self.chunks_of(r);
+        [(a * PARTICLE_CHUNK).min(n), (b * PARTICLE_CHUNK).min(n)]
+    }
+
+    /// The rank that owns particle `p`.
+    fn owner(&self, p: usize) -> usize {
+        let q = p / PARTICLE_CHUNK;
+        self.bounds.partition_point(|&b| b <= q) - 1
+    }
+}
+
+impl Engine {
+    /// Splits this engine's work over the ranks of `comm` (a run on more than one rank). Every
+    /// rank must have built the same engine; every rank then takes the same steps. Refused
+    /// for what the split does not carry: rigid aggregates, energy tracking.
+    pub fn distribute(&mut self, comm: Arc<dyn Comm>) -> Result<()> {
+        let refuse = |key: &str, allowed: &str| Error::Ranks {
+            ranks: comm.size(),
+            key: key.into(),
+            got: "true".into(),
+            allowed: allowed.into(),
+        };
+        if self.bodies.is_some() {
+            return Err(refuse(
+                "solver.rigid_aggregates",
+                "the aggregates stay deformable on more than one rank (set it to false)",
+            ));
+        }
+        if self.energy.is_some() {
+            return Err(refuse(
+                "recording.energy",
+                "energy is tracked on one rank only (set it to false)",
+            ));
+        }
+        self.fuse = false;
+        self.split = Some(Box::new(Split::new(comm)));
+        self.plan_split();
+        Ok(())
+    }
+
+    /// Whether this process writes the run's files: the only one, or rank 0.
+    pub fn is_root(&self) -> bool {
+        self.split.as_ref().is_none_or(|s| s.rank == 0)
+    }
+
+    /// The number of ranks the run spans.
+    pub fn ranks(&self) -> usize {
+        self.split.as_ref().map_or(1, |s| s.size())
+    }
+
+    /// On several ranks: seconds in the per-step exchanges, the bytes this rank sent in them,
+    /// and seconds in the synchronisations, since the start; zeros on one rank.
+    pub fn exchange_stats(&self) -> (f64, u64, f64) {
+        self.split.as_ref().map_or((0.0, 0, 0.0), |s| {
+            (s.exchange_seconds, s.exchange_bytes, s.sync_seconds)
+        })
+    }
+
+    /// Each flag OR-ed over the ranks (an interrupt one rank saw, a checkpoint one rank's
+    /// clock found due), so that every rank takes the same decision; `local` on one rank.
+    pub fn agree<const K: usize>(&mut self, local: [bool; K]) -> [bool; K] {
+        let Some(s) = &self.split else {
+            return local;
+        };
+        let mut v = local.map(u64::from);
+        s.comm.max_u64(&mut v);
+        v.map(|b| b != 0)
+    }
+
+    /// The chunks this rank computes: all of them on one rank.
+    pub(super) fn own_chunks(&self) -> [usize; 2] {
+        let n = self.x.len();
+        match &self.split {
+            None => [0, n.div_ceil(PARTICLE_CHUNK)],
+            Some(s) => s.chunks_of(s.rank),
+        }
+    }
+
+    /// Panics when a rank reads state it does not hold: the loading loop synchronises before
+    /// every read of the whole state, so this is a program error, never user input.
+    pub(super) fn assert_synced(&self) {
+        if let Some(s) = &self.split {
+            assert!(
+                s.synced,
+                "engine state read on rank {} without Engine::synchronize",
+                s.rank
+            );
+        }
+    }
+
+    /// Makes every array current on every rank: particle state and forces, contact history
+    /// (a collective: every rank calls it at the same point). Nothing to do on one rank or
+    /// when nothing moved since the last one.
+    pub fn synchronize(&mut self) {
+        let Some(mut s) = self.split.take() else {
+            return;
+        };
+        if !s.synced {
+            let t = Instant::now();
+            self.gather_particles(&mut s);
+            self.gather_history(&mut s);
+            s.synced = true;
+            s.sync_seconds += t.elapsed().as_secs_f64();
+        }
+        self.split = Some(s);
+    }
+
+    fn gather_particles(&mut self, s: &mut Split) {
+        let n = self.x.len();
+        let ranges: Vec<[usize; 2]> = (0..s.size()).map(|r| s.particles_of(r, n)).collect();
+        let counts: Vec<usize> = ranges.iter().map(|[a, b]| FULL * (b - a)).collect();
+        let [a, b] = ranges[s.rank];
+        s.send.clear();
+        for arr in [
+            &self.x,
+            &self.y,
+            &self.vx,
+            &self.vy,
+            &self.omega,
+            &self.theta,
+            &self.fx,
+            &self.fy,
+            &self.torque,
+        ] {
+            s.send.extend_from_slice(&arr[a..b]);
+        }
+        s.recv.resize(counts.iter().sum(), 0.0);
+        s.comm.all_gather_f64(&s.send, &counts, &mut s.recv);
+        let mut at = 0;
+        for &[a, b] in &ranges {
+            let m = b - a;
+            for arr in [
+                &mut self.x,
+                &mut self.y,
+                &mut self.vx,
+                &mut self.vy,
+                &mut self.omega,
+                &mut self.theta,
+                &mut self.fx,
+                &mut self.fy,
+                &mut self.torque,
+            ] {
+                arr[a..b].copy_from_slice(&s.recv[at..at + m]);
+                at += m;
+            }
+        }
+    }
+
+    fn gather_history(&mut self, s: &mut Split) {
+        let n = self.x.len();
+        let ranges: Vec<[usize; 2]> = (0..s.size())
+            .map(|r| {
+                let [a, b] = s.particles_of(r, n);
+                [
+                    self.contact_start[a] as usize,
+                    self.contact_start[b] as usize,
+                ]
+            })
+            .collect();
+        let counts: Vec<usize> = ranges.iter().map(|[a, b]| HIST * (b - a)).collect();
+        let [a, b] = ranges[s.rank];
+        s.send.clear();
+        for h in &self.hist[a..b] {
+            s.send
+                .extend_from_slice(&[h.fs, h.bond.fn_, h.bond.fs, h.bond.m]);
+        }
+        s.recv.resize(counts.iter().sum(), 0.0);
+        s.comm.all_gather_f64(&s.send, &counts, &mut s.recv);
+        for (h, v) in self.hist.iter_mut().zip(s.recv.chunks_exact(HIST)) {
+            h.fs = v[0];
+            h.bond.fn_ = v[1];
+            h.bond.fs = v[2];
+            h.bond.m = v[3];
+        }
+    }
+
+    /// After a rebuild (every rank holds the same list): the chunks of each rank, the halo and
+    /// the cross slots that cross ranks.
+    pub(super) fn plan_split(&mut self) {
+        let Some(mut s) = self.split.take() else {
+            return;
+        };
+        s.bounds = balanced_bounds(&self.contact_start, s.size());
+        self.plan_halo(&mut s);
+        self.plan_slots(&mut s);
+        s.synced = true;
+        self.split = Some(s);
+    }
+
+    fn plan_halo(&self, s: &mut Split) {
+        let (size, me, n) = (s.size(), s.rank, self.x.len());
+        // needs[r]: the particles rank r reads and does not own.
+        let mut needs: Vec<Vec<u32>> = vec![Vec::new(); size];
+        for (r, need) in needs.iter_mut().enumerate() {
+            let [a, b] = s.particles_of(r, n);
+            let (ca, cb) = (
+                self.contact_start[a] as usize,
+                self.contact_start[b] as usize,
+            );
+            need.extend(
+                self.pairs[ca..cb]
+                    .iter()
+                    .map(|p| p[1])
+                    .filter(|&j| j as usize >= b),
+            );
+            need.extend(
+                self.walls
+                    .iter()
+                    .map(|w| w.particle)
+                    .filter(|&p| !(a..b).contains(&(p as usize))),
+            );
+            need.sort_unstable();
+            need.dedup();
+        }
+        s.halo_send.clear();
+        s.halo_send_n.clear();
+        s.halo_recv.clear();
+        s.halo_recv_n.clear();
+        for (r, need) in needs.iter().enumerate() {
+            let before = s.halo_send.len();
+            if r != me {
+                let mine = need.iter().filter(|&&p| s.owner(p as usize) == me);
+                let mine: Vec<u32> = mine.copied().collect();
+                s.halo_send.extend_from_slice(&mine);
+            }
+            s.halo_send_n.push(HALO * (s.halo_send.len() - before));
+        }
+        for src in 0..size {
+            let before = s.halo_recv.len();
+            if src != me {
+                let theirs = needs[me].iter().filter(|&&p| s.owner(p as usize) == src);
+                let theirs: Vec<u32> = theirs.copied().collect();
+                s.halo_recv.extend_from_slice(&theirs);
+            }
+            s.halo_recv_n.push(HALO * (s.halo_recv.len() - before));
+        }
+    }
+
+    fn plan_slots(&self, s: &mut Split) {
+        let (size, me, n) = (s.size(), s.rank, self.x.len());
+        let mut send: Vec<Vec<u32>> = vec![Vec::new(); size];
+        let mut recv: Vec<Vec<u32>> = vec![Vec::new(); size];
+        let chunks = n.div_ceil(PARTICLE_CHUNK);
+        let mut e = 0u32;
+        for q in 0..chunks {
+            let p0 = q * PARTICLE_CHUNK;
+            let p1 = (p0 + PARTICLE_CHUNK).min(n);
+            let from = s.owner(p0);
+            let (c0, c1) = (self.contact_start[p0], self.contact_start[p1]);
+            for c in c0 as usize..c1 as usize {
+                let j = self.pairs[c][1] as usize;
+                if j < p1 {
+                    continue;
+                }
+                let to = s.owner(j);
+                if to != from {
+                    if from == me {
+                        send[to].push(e);
+                    } else if to == me {
+                        recv[from].push(e);
+                    }
+                }
+                e += 1;
+            }
+        }
+        debug_assert_eq!(e as usize, self.n_cross);
+        s.slot_send = send.concat();
+        s.slot_send_n = send.iter().map(|v| 3 * v.len()).collect();
+        s.slot_recv = recv.concat();
+        s.slot_recv_n = recv.iter().map(|v| 3 * v.len()).collect();
+    }
+
+    /// Sends the cross slots this rank wrote for other ranks' particles and receives theirs.
+    pub(super) fn exchange_slots(&mut self) {
+        let Some(s) = self.split.as_mut() else {
+            return;
+        };
+        let t = Instant::now();
+        s.send.clear();
+        for &e in &s.slot_send {
+            s.send.extend_from_slice(&self.out[e as usize]);
+        }
+        s.recv.resize(3 * s.slot_recv.len(), 0.0);
+        s.comm
+            .exchange_f64(&s.send, &s.slot_send_n, &mut s.recv, &s.slot_recv_n);
+        for (&e, v) in s.slot_recv.iter().zip(s.recv.chunks_exact(3)) {
+            self.out[e as usize] = [v[0], v[1], v[2]];
+        }
+        s.count(t);
+    }
+
+    /// Sends the own particles other ranks read and receives theirs (after the integration).
+    pub(super) fn exchange_halo(&mut self) {
+        let Some(s) = self.split.as_mut() else {
+            return;
+        };
+        let t = Instant::now();
+        s.send.clear();
+        for &p in &s.halo_send {
+            let p = p as usize;
+            s.send.extend_from_slice(&[
+                self.x[p],
+                self.y[p],
+                self.vx[p],
+                self.vy[p],
+                self.omega[p],
+            ]);
+        }
+        s.recv.resize(HALO * s.halo_recv.len(), 0.0);
+        s.comm
+            .exchange_f64(&s.send, &s.halo_send_n, &mut s.recv, &s.halo_recv_n);
+        for (&p, v) in s.halo_recv.iter().zip(s.recv.chunks_exact(HALO)) {
+            let p = p as usize;
+            self.x[p] = v[0];
+            self.y[p] = v[1];
+            self.vx[p] = v[2];
+            self.vy[p] = v[3];
+            self.omega[p] = v[4];
+        }
+        s.count(t);
+        // The state moved: only the own and halo particles are current now.
+        s.synced = false;
+    }
+
+    /// Gathers the step's raw breaks of every rank, in rank order (= contact order), into the
+    /// split's buffer and hands it out (`None` on one rank: the chunks' buffers hold them).
+    pub(super) fn gather_breaks(&mut self) -> Option<Vec<RawBreak>> {
+        let s = self.split.as_mut()?;
+        let t = Instant::now();
+        let [qa, qb] = s.chunks_of(s.rank);
+        s.send.clear();
+        for buf in &mut self.break_bufs[qa..qb] {
+            for b in buf.drain(..) {
+                s.send.extend_from_slice(&[
+                    f64::from(b.contact),
+                    f64::from(b.failure.mode.state_code()),
+                    b.failure.sigma,
+                    b.failure.tau,
+                    b.at[0],
+                    b.at[1],
+                    b.at[2],
+                ]);
+            }
+        }
+        s.comm.all_gather_len(s.send.len(), &mut s.counts);
+        s.recv.resize(s.counts.iter().sum(), 0.0);
+        s.comm.all_gather_f64(&s.send, &s.counts, &mut s.recv);
+        let mut out = std::mem::take(&mut s.breaks);
+        out.clear();
+        out.extend(s.recv.chunks_exact(BREAK).map(|v| RawBreak {
+            contact: v[0] as u32,
+            failure: Failure {
+                mode: if v[1] == f64::from(FailureMode::Tensile.state_code()) {
+                    FailureMode::Tensile
+                } else {
+                    FailureMode::Shear
+                },
+                sigma: v[2],
+                tau: v[3],
+            },
+            at: [v[4], v[5], v[6]],
+        }));
+        s.count(t);
+        Some(out)
+    }
+
+    /// Gives the buffer of [`Engine::gather_breaks`] back for the next step.
+    pub(super) fn return_breaks(&mut self, buf: Vec<RawBreak>) {
+        if let Some(s) = self.split.as_mut() {
+            s.breaks = buf;
+        }
+    }
+
+    /// The largest squared displacement, the bad flag and the signals, over the ranks: the
+    /// maximum of the displacement's bits (values >= 0 order as their bits do) and of 0/1 flags.
+    pub(super) fn reduce_step(&mut self, max_disp2: f64, bad: bool) -> (f64, bool) {
+        let Some(s) = self.split.as_mut() else {
+            return (max_disp2, bad);
+        };
+        let t = Instant::now();
+        let mut v = [max_disp2.to_bits(), u64::from(bad)];
+        s.comm.max_u64(&mut v);
+        s.send.clear();
+        s.count(t);
+        (f64::from_bits(v[0]), v[1] != 0)
+    }
+}
+
+/// The first chunk of each rank and the end, so that each gets about the same number of
+/// contacts plus particles (the two passes' work), every rank at least one chunk where there
+/// are enough.
+fn balanced_bounds(contact_start: &[u32], ranks: usize) -> Vec<usize> {
+    let n = contact_start.len() - 1;
+    let chunks = n.div_ceil(PARTICLE_CHUNK);
+    let work = |q: usize| {
+        let (a, b) = (q * PARTICLE_CHUNK, ((q + 1) * PARTICLE_CHUNK).min(n));
+        (contact_start[b] - contact_start[a]) as u64 + (b - a) as u64
+    };
+    let total: u64 = (0..chunks).map(work).sum();
+    let mut bounds = vec![0usize];
+    let mut acc = 0u64;
+    let mut q = 0;
+    for r in 1..ranks {
+        let target = total * r as u64 / ranks as u64;
+        // Leave at least one chunk for each later rank.
+        let last = chunks.saturating_sub(ranks - r);
+        while q < last && acc + work(q) / 2 < target {
+            acc += work(q);
+            q += 1;
+        }
+        // At least one chunk per rank while chunks remain.
+        if q == *bounds.last().unwrap_or(&0) && q < last {
+            acc += work(q);
+            q += 1;
+        }
+        bounds.push(q);
+    }
+    bounds.push(chunks);
+    bounds
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bounds_cover_every_chunk_once_in_order_and_balance_the_work() {
+        // 8 chunks of 2048 particles, 10 contacts each, but chunk 0 has 1000.
+        let n = 8 * PARTICLE_CHUNK;
+        let mut cs = vec![0u32; n + 1];
+        for p in 0..n {
+            let c = if p < PARTICLE_CHUNK { 1000 } else { 10 };
+            cs[p + 1] = cs[p] + c;
+        }
+        for ranks in 1..=4 {
+            let b = balanced_bounds(&cs, ranks);
+            assert_eq!(b.len(), ranks + 1);
+            assert_eq!((b[0], b[ranks]), (0, 8));
+            assert!(b.windows(2).all(|w| w[0] < w[1]), "{b:?}");
+        }
+        // Chunk 0 holds most of the work: rank 0 gets it alone.
+        assert_eq!(balanced_bounds(&cs, 2), vec![0, 1, 8]);
+    }
+
+    #[test]
+    fn more_ranks_than_chunks_leave_the_last_ones_empty() {
+        let n = 2 * PARTICLE_CHUNK;
+        let cs: Vec<u32> = (0..=n as u32).collect();
+        assert_eq!(balanced_bounds(&cs, 4), vec![0, 1, 2, 2, 2]);
+    }
+}
