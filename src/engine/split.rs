@@ -496,8 +496,8 @@ impl Engine {
 }
 
 /// The first chunk of each rank and the end, so that each gets about the same number of
-/// contacts plus particles (the two passes' work), every rank at least one chunk where there
-/// are enough.
+/// contacts plus particles (the two passes' work), and every rank at least one chunk while
+/// there are chunks left.
 fn balanced_bounds(contact_start: &[u32], ranks: usize) -> Vec<usize> {
     let n = contact_start.len() - 1;
     let chunks = n.div_ceil(PARTICLE_CHUNK);
@@ -511,14 +511,13 @@ fn balanced_bounds(contact_start: &[u32], ranks: usize) -> Vec<usize> {
     let mut q = 0;
     for r in 1..ranks {
         let target = total * r as u64 / ranks as u64;
-        // Leave at least one chunk for each later rank.
-        let last = chunks.saturating_sub(ranks - r);
-        while q < last && acc + work(q) / 2 < target {
+        let first = q;
+        while q < chunks && acc + work(q) / 2 < target {
             acc += work(q);
             q += 1;
         }
         // At least one chunk per rank while chunks remain.
-        if q == *bounds.last().unwrap_or(&0) && q < last {
+        if q == first && q < chunks {
             acc += work(q);
             q += 1;
         }

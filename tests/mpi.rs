@@ -1,0 +1,274 @@
+//! One run over several MPI ranks (`--features mpi`, launched with `mpirun`): on 2, 3 and 4
+//! ranks (oversubscribed on a 2-core machine) the state, the crack stream, the stress samples,
+//! the particle and bond frames and the report are bitwise those of the single process; an
+//! interrupted run resumes on another rank count with the same bits.
+//!
+//!   cargo test --release --features mpi --test mpi
+#![cfg(feature = "mpi")]
+
+use itzdem::record::LogChain;
+use prost::Message;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+const EXE: &str = env!("CARGO_BIN_EXE_itzdem");
+
+/// pipelines/tiny.toml at four times the area (about 6,100 disks: three full particle chunks
+/// and a part, so that four ranks each own some), loaded fast so that it cracks within 1,700
+/// steps, with frames and checkpoints every few hundred steps.
+const SETTINGS: [&str; 10] = [
+    "specimen.width_mm=60",
+    "specimen.height_mm=120",
+    "experiment.platen_velocity_m_s=2",
+    "experiment.ramp_steps=100",
+    "experiment.max_strain=0.003",
+    "recording.particles_every=300",
+    "recording.bonds_every=400",
+    "recording.stress_every=20",
+    "recording.checkpoint_every_steps=500",
+    "recording.checkpoint_every_seconds=0",
+];
+
+fn tempdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("itzdem-mpi-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// `itzdem ARGS` on one process (`ranks` = 1) or under `mpirun -n ranks`, one thread each.
+fn itzdem(ranks: usize) -> Command {
+    let mut c = if ranks == 1 {
+        Command::new(EXE)
+    } else {
+        let mut c = Command::new("mpirun");
+        c.args(["-n", &ranks.to_string(), EXE]);
+        c
+    };
+    c.env("RAYON_NUM_THREADS", "1");
+    c
+}
+
+fn with_settings(c: &mut Command) -> &mut Command {
+    for s in SETTINGS {
+        c.args(["--set", s]);
+    }
+    c
+}
+
+fn output_ok(c: &mut Command) -> String {
+    let out = c
+        .output()
+        .expect("mpirun (MPICH's or Open MPI's) must be on PATH for the mpi tests");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{:?}: {err}", out.status);
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The bench report's JSON line.
+fn bench(ranks: usize) -> serde_json::Value {
+    let mut c = itzdem(ranks);
+    c.args([
+        "bench",
+        "--pipeline",
+        "pipelines/tiny.toml",
+        "--steps",
+        "120",
+    ]);
+    c.args(["--json", "--set", "solver.adaptive_rate.enabled=false"]);
+    let out = output_ok(with_settings(&mut c));
+    let line = out
+        .lines()
+        .find(|l| l.starts_with('{'))
+        .expect("a JSON line");
+    serde_json::from_str(line).unwrap()
+}
+
+#[test]
+fn bench_state_is_the_same_bits_on_one_to_four_ranks() {
+    let one = bench(1);
+    assert_eq!(one["ranks"], 1);
+    for ranks in 2..=4 {
+        let r = bench(ranks);
+        assert_eq!(r["ranks"], ranks, "the bench ran on {ranks} ranks");
+        assert!(
+            r["exchange_bytes_per_step"].as_u64().unwrap() > 0,
+            "{ranks} ranks exchange a halo"
+        );
+        assert_eq!(
+            r["state_digest"], one["state_digest"],
+            "state digest on {ranks} ranks"
+        );
+    }
+}
+
+/// Everything compared between runs, as encoded protobuf bytes (bitwise).
+#[derive(Debug, PartialEq)]
+struct Recorded {
+    cracks: Vec<Vec<u8>>,
+    stress: Vec<Vec<u8>>,
+    frames: Vec<Vec<u8>>,
+    bond_frames: Vec<Vec<u8>>,
+    steps: u64,
+    end: String,
+    report: serde_json::Value,
+}
+
+fn recorded(dir: &Path) -> Recorded {
+    let chain = LogChain::open_dir(dir).unwrap();
+    let run = chain.run_info().expect("the run's end is recorded");
+    let mut report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    drop_wall_seconds(&mut report);
+    Recorded {
+        cracks: chain
+            .cracks()
+            .unwrap()
+            .iter()
+            .map(|c| c.encode_to_vec())
+            .collect(),
+        stress: chain
+            .stress()
+            .unwrap()
+            .iter()
+            .map(|s| s.encode_to_vec())
+            .collect(),
+        frames: chain
+            .particle_frame_index()
+            .iter()
+            .map(|(seg, f)| chain.particle_frame(*seg, f).unwrap().encode_to_vec())
+            .collect(),
+        bond_frames: chain
+            .bond_frame_index()
+            .iter()
+            .map(|(seg, f)| chain.bond_frame(*seg, f).unwrap().encode_to_vec())
+            .collect(),
+        steps: run.steps,
+        end: run.end_reason,
+        report,
+    }
+}
+
+/// Wall-clock time is the one number runs on different rank counts cannot share.
+fn drop_wall_seconds(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(m) => {
+            m.remove("wall_seconds");
+            m.values_mut().for_each(drop_wall_seconds);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(drop_wall_seconds),
+        _ => {}
+    }
+}
+
+fn run(ranks: usize, out: &Path) -> Recorded {
+    let mut c = itzdem(ranks);
+    c.args(["run", "pipelines/tiny.toml", "--quiet", "--out"])
+        .arg(out);
+    output_ok(with_settings(&mut c));
+    recorded(out)
+}
+
+/// The single-process run (computed once per test binary).
+fn single() -> &'static Recorded {
+    static R: OnceLock<Recorded> = OnceLock::new();
+    R.get_or_init(|| {
+        let r = run(1, &tempdir("single").join("run"));
+        assert_eq!(r.end, "max_strain");
+        assert!(r.cracks.len() > 100, "the test run must crack");
+        let n = (r.frames.len(), r.bond_frames.len());
+        assert!(n.0 >= 4 && n.1 >= 3, "frames: {n:?}");
+        r
+    })
+}
+
+fn assert_same(a: &Recorded, b: &Recorded, what: &str) {
+    assert_eq!(a.steps, b.steps, "{what}: steps");
+    assert_eq!(a.end, b.end, "{what}: end reason");
+    assert_eq!(a.cracks.len(), b.cracks.len(), "{what}: crack count");
+    assert!(a.cracks == b.cracks, "{what}: the crack stream differs");
+    assert!(a.stress == b.stress, "{what}: the stress samples differ");
+    assert!(a.frames == b.frames, "{what}: the particle frames differ");
+    assert!(
+        a.bond_frames == b.bond_frames,
+        "{what}: the bond frames differ"
+    );
+    assert_eq!(
+        a.report, b.report,
+        "{what}: report.json (wall_seconds aside)"
+    );
+}
+
+#[test]
+fn runs_on_two_to_four_ranks_record_the_single_process_run() {
+    let one = single();
+    for ranks in 2..=4 {
+        let dir = tempdir(&format!("run{ranks}"));
+        let r = run(ranks, &dir.join("run"));
+        assert_same(one, &r, &format!("{ranks} ranks"));
+        // Only rank 0 writes: one log, no stray files of the other ranks.
+        let names: Vec<String> = std::fs::read_dir(dir.join("run"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".mcap"))
+            .collect();
+        assert_eq!(names, ["run.mcap"], "{ranks} ranks");
+    }
+}
+
+#[test]
+fn interrupted_two_rank_run_resumes_on_three_ranks_bitwise() {
+    let dir = tempdir("resume");
+    let out = dir.join("run");
+    let mut c = itzdem(2);
+    c.args([
+        "run",
+        "pipelines/tiny.toml",
+        "--quiet",
+        "--no-analyze",
+        "--out",
+    ])
+    .arg(&out);
+    let mut child = with_settings(&mut c)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("mpirun");
+    let ck = out.join("checkpoint.pb.zst");
+    let t = Instant::now();
+    while !ck.exists() {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("the run ended ({status}) before its first checkpoint");
+        }
+        assert!(t.elapsed() < Duration::from_secs(120), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // mpirun passes SIGINT on to every rank; they agree on the step to stop at.
+    let ok = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -INT");
+    let status = child.wait().unwrap();
+    assert!(
+        !status.success(),
+        "an interrupted run exits non-zero (checkpoint seen after {:?})",
+        t.elapsed()
+    );
+    let mut resume = itzdem(3);
+    resume.args(["run", "--quiet", "--resume"]).arg(&out);
+    output_ok(&mut resume);
+    let chain = LogChain::open_dir(&out).unwrap();
+    assert!(
+        chain.segments().len() >= 2,
+        "the resumed run is a second segment"
+    );
+    assert_same(
+        single(),
+        &recorded(&out),
+        "2 ranks, then 3 after the interrupt",
+    );
+}
