@@ -238,4 +238,60 @@ mod tests {
         assert!(!out.join(SBATCH_FILE).exists());
         std::fs::remove_dir_all(&out).unwrap();
     }
+
+    /// A sweep of three seeds with every `[slurm]` key of the one-task script set; `extra` adds
+    /// lines to the table.
+    fn sweep_with(extra: &str) -> Sweep {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("pipelines");
+        let text = format!(
+            "base = \"small.toml\"\n[axes]\nseeds = [1, 2, 3]\n[slurm]\ncpus_per_task = 4\n\
+             time = \"02:00:00\"\npartition = \"short\"\naccount = \"proj42\"\n\
+             extra_sbatch = [\"--mem=4G\"]\nmodules = [\"gcc/13\"]\n{extra}"
+        );
+        Sweep::from_toml(&text, "s.toml", &dir).unwrap()
+    }
+
+    /// The one-task script, byte for byte: runs without `ntasks` must not change.
+    #[test]
+    fn one_task_script_is_pinned() {
+        let expected = r#"#!/bin/bash
+# Written by `itzdem sweep --slurm` from s.toml.
+# Submit with: sbatch /scratch/sw/sweep.sbatch
+#SBATCH --job-name=itzdem-sweep
+#SBATCH --array=0-2
+#SBATCH --cpus-per-task=4
+#SBATCH --ntasks=1
+#SBATCH --time=02:00:00
+#SBATCH --partition=short
+#SBATCH --account=proj42
+#SBATCH --mem=4G
+#SBATCH --output=/scratch/sw/slurm-%A_%a.out
+set -euo pipefail
+module load gcc/13
+OUT='/scratch/sw'
+EXE='/opt/bin/itzdem'
+ID="$(sed -n "$((SLURM_ARRAY_TASK_ID + 1))p" "$OUT/runs.txt")"
+if [ -z "$ID" ]; then
+  echo "itzdem sweep: no run at index $SLURM_ARRAY_TASK_ID in $OUT/runs.txt" >&2
+  exit 2
+fi
+cd "$OUT/$ID"
+exec >"slurm-${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}.out" 2>&1
+early="$OUT/slurm-${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}.out"
+[ -s "$early" ] || rm -f "$early"
+export RAYON_NUM_THREADS="${SLURM_CPUS_PER_TASK:-1}"
+echo "itzdem sweep: run $ID (task $SLURM_ARRAY_TASK_ID of job $SLURM_ARRAY_JOB_ID) on $(hostname)"
+start=$(date +%s)
+set +e
+"$EXE" run "$OUT/$ID/pipeline.toml" --out "$OUT/$ID" --quiet 2>&1 | tee run.log
+code=${PIPESTATUS[0]}
+set -e
+echo "itzdem sweep: run $ID exit code $code after $(( $(date +%s) - start )) s"
+exit "$code"
+"#;
+        let out = Path::new("/scratch/sw");
+        let script =
+            |extra: &str| sbatch_script(&sweep_with(extra), out, &[0, 1, 2], "/opt/bin/itzdem");
+        assert_eq!(script(""), expected);
+    }
 }
