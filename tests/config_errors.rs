@@ -557,3 +557,69 @@ fn more_particles_than_the_engine_indexes_are_refused_by_name() {
     );
     LoadedPipeline::load(Some(Path::new("pipelines/paper-fine.toml"))).unwrap();
 }
+
+/// `[slurm]` tasks and nodes per run: each refused value gives one line naming the sweep file,
+/// the key and the value, before any run folder is written.
+#[test]
+fn slurm_tasks_and_nodes_per_run_are_refused_by_name() {
+    use itzdem::{Error, sweep::Sweep};
+    let load = |slurm: &str| {
+        let text = format!("base = \"small.toml\"\n[axes]\nseeds = [1, 2]\n[slurm]\n{slurm}");
+        Sweep::from_toml(&text, "case-sweep.toml", Path::new("pipelines"))
+    };
+    // ([slurm] lines, fragments the message must contain); a bad count is a parse error with
+    // its line, nodes above ntasks a range error.
+    let parse_cases: &[(&str, &[&str])] = &[
+        (
+            "ntasks = 0",
+            &["line 5", "`slurm.ntasks` = 0", "[1, 4294967295]"],
+        ),
+        ("ntasks = -2", &["`slurm.ntasks` = -2", "integer"]),
+        ("ntasks = 2.5", &["`slurm.ntasks` = 2.5", "integer"]),
+        ("ntasks = \"4\"", &["`slurm.ntasks` = \"4\"", "integer"]),
+        ("ntasks = 4294967296", &["`slurm.ntasks` = 4294967296"]),
+        (
+            "ntasks = 4\nnodes = 0",
+            &["line 6", "`slurm.nodes` = 0", "[1, 4294967295]"],
+        ),
+        ("nodes = true", &["`slurm.nodes` = true", "integer"]),
+    ];
+    for (slurm, wants) in parse_cases {
+        let e = load(slurm).expect_err(slurm);
+        let msg = e.to_string();
+        assert!(matches!(e, Error::ConfigParse { .. }), "{slurm}: {e:?}");
+        assert!(!msg.contains('\n'), "{slurm}: {msg}");
+        for w in wants.iter().chain(&["case-sweep.toml"]) {
+            assert!(msg.contains(w), "{slurm}: message `{msg}` lacks `{w}`");
+        }
+    }
+    for (slurm, nodes, ntasks) in [("ntasks = 2\nnodes = 3", 3, 2), ("nodes = 2", 2, 1)] {
+        let e = load(slurm).expect_err(slurm);
+        let Error::Config {
+            key, got, allowed, ..
+        } = &e
+        else {
+            panic!("{slurm}: {e:?}");
+        };
+        assert_eq!(
+            (key.as_str(), got.as_str()),
+            ("slurm.nodes", nodes.to_string().as_str())
+        );
+        assert!(allowed.contains(&format!("slurm.ntasks ({ntasks})")), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("case-sweep.toml: `slurm.nodes` = "),
+            "{e}"
+        );
+    }
+    let ok = load("ntasks = 8\nnodes = 2").unwrap();
+    assert_eq!((ok.slurm.ntasks, ok.slurm.nodes), (Some(8), Some(2)));
+    assert_eq!(ok.slurm.tasks_per_run(), 8);
+    let ok = load("ntasks = 3\nnodes = 3").unwrap();
+    assert_eq!(ok.slurm.nodes, Some(3));
+    let default = load("").unwrap();
+    assert_eq!(
+        (default.slurm.tasks_per_run(), default.slurm.nodes),
+        (1, None)
+    );
+}

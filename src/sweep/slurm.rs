@@ -1,7 +1,9 @@
 //! Slurm job arrays: OUT/sweep.sbatch with one array task per unfinished run. Task i reads
 //! line i+1 of OUT/runs.txt (the run ids in runs.json order), `cd`s into OUT/<id>, sends its
 //! own output to OUT/<id>/slurm-%A_%a.out and runs the same command as the local runner,
-//! with the run's output also in OUT/<id>/run.log.
+//! with the run's output also in OUT/<id>/run.log. With `[slurm] ntasks` above 1 each array
+//! task holds that many tasks and launches its run with `srun` (one run over several MPI
+//! processes); with one task the run is the bare command, as in a local sweep.
 
 use super::spec::Sweep;
 use crate::error::{Error, Result};
@@ -50,6 +52,8 @@ fn sh_quote(s: &str) -> String {
 /// may differ); `exe` is an absolute path or a name looked up on PATH.
 pub fn sbatch_script(sweep: &Sweep, out: &Path, indices: &[usize], exe: &str) -> String {
     let c = &sweep.slurm;
+    let cpus = c.cpus_per_task.unwrap_or(1);
+    let ntasks = c.tasks_per_run();
     let mut s = String::from("#!/bin/bash\n");
     let _ = writeln!(
         s,
@@ -63,12 +67,11 @@ pub fn sbatch_script(sweep: &Sweep, out: &Path, indices: &[usize], exe: &str) ->
     );
     let _ = writeln!(s, "#SBATCH --job-name=itzdem-sweep");
     let _ = writeln!(s, "#SBATCH --array={}", array_spec(indices));
-    let _ = writeln!(
-        s,
-        "#SBATCH --cpus-per-task={}",
-        c.cpus_per_task.unwrap_or(1)
-    );
-    let _ = writeln!(s, "#SBATCH --ntasks=1");
+    let _ = writeln!(s, "#SBATCH --cpus-per-task={cpus}");
+    let _ = writeln!(s, "#SBATCH --ntasks={ntasks}");
+    if let Some(n) = c.nodes {
+        let _ = writeln!(s, "#SBATCH --nodes={n}");
+    }
     if let Some(t) = &c.time {
         let _ = writeln!(s, "#SBATCH --time={t}");
     }
@@ -107,7 +110,14 @@ export RAYON_NUM_THREADS="${SLURM_CPUS_PER_TASK:-1}"
 echo "itzdem sweep: run $ID (task $SLURM_ARRAY_TASK_ID of job $SLURM_ARRAY_JOB_ID) on $(hostname)"
 start=$(date +%s)
 set +e
-"$EXE" run "$OUT/$ID/pipeline.toml" --out "$OUT/$ID" --quiet 2>&1 | tee run.log
+"#,
+    );
+    // srun does not inherit --cpus-per-task from sbatch since Slurm 22.05: name it again.
+    if ntasks > 1 {
+        let _ = write!(s, "srun --ntasks={ntasks} --cpus-per-task={cpus} ");
+    }
+    s.push_str(
+        r#""$EXE" run "$OUT/$ID/pipeline.toml" --out "$OUT/$ID" --quiet 2>&1 | tee run.log
 code=${PIPESTATUS[0]}
 set -e
 echo "itzdem sweep: run $ID exit code $code after $(( $(date +%s) - start )) s"
@@ -293,5 +303,162 @@ exit "$code"
         let script =
             |extra: &str| sbatch_script(&sweep_with(extra), out, &[0, 1, 2], "/opt/bin/itzdem");
         assert_eq!(script(""), expected);
+        assert_eq!(script("ntasks = 1\n"), expected);
+    }
+
+    /// The lines of `text` that start with `prefix`.
+    fn lines_with<'a>(text: &'a str, prefix: &str) -> Vec<&'a str> {
+        text.lines().filter(|l| l.starts_with(prefix)).collect()
+    }
+
+    /// The line that starts the run, and the script's other lines.
+    fn split_launch(text: &str) -> (&str, Vec<&str>) {
+        let launch: Vec<&str> = text
+            .lines()
+            .filter(|l| l.contains(r#" run "$OUT/$ID/pipeline.toml""#))
+            .collect();
+        assert_eq!(launch.len(), 1, "one launch line expected in\n{text}");
+        let rest = text.lines().filter(|l| *l != launch[0]).collect();
+        (launch[0], rest)
+    }
+
+    #[test]
+    fn several_tasks_per_run_launch_with_srun() {
+        let out = crate::sweep::tempdir("sbatch-ntasks");
+        let sweep = sweep_with("ntasks = 8\nnodes = 2\n");
+        sweep.write_layout(&out).unwrap();
+        let s = write_sbatch(&sweep, &out, "/opt/bin/itzdem")
+            .unwrap()
+            .unwrap();
+        let text = std::fs::read_to_string(&s.path).unwrap();
+        assert_eq!(
+            lines_with(&text, "#SBATCH --ntasks"),
+            ["#SBATCH --ntasks=8"]
+        );
+        assert_eq!(lines_with(&text, "#SBATCH --nodes"), ["#SBATCH --nodes=2"]);
+        // Per task, not per run.
+        assert_eq!(
+            lines_with(&text, "#SBATCH --cpus-per-task"),
+            ["#SBATCH --cpus-per-task=4"]
+        );
+        let (launch, rest) = split_launch(&text);
+        assert_eq!(
+            launch,
+            r#"srun --ntasks=8 --cpus-per-task=4 "$EXE" run "$OUT/$ID/pipeline.toml" --out "$OUT/$ID" --quiet 2>&1 | tee run.log"#
+        );
+        assert!(
+            rest.contains(&r#"export RAYON_NUM_THREADS="${SLURM_CPUS_PER_TASK:-1}""#),
+            "{text}"
+        );
+        // Everything else is the one-task script's, in its order.
+        let one = sbatch_script(&sweep_with(""), &out, &s.indices, "/opt/bin/itzdem");
+        let (one_launch, one_rest) = split_launch(&one);
+        assert_eq!(
+            format!("srun --ntasks=8 --cpus-per-task=4 {one_launch}"),
+            launch
+        );
+        let without_nodes: Vec<&str> = rest
+            .iter()
+            .copied()
+            .filter(|l| *l != "#SBATCH --nodes=2")
+            .map(|l| {
+                if l == "#SBATCH --ntasks=8" {
+                    "#SBATCH --ntasks=1"
+                } else {
+                    l
+                }
+            })
+            .collect();
+        assert_eq!(without_nodes, one_rest);
+        // #SBATCH lines must precede the first command or sbatch ignores them.
+        let lines: Vec<&str> = text.lines().collect();
+        let first_cmd = lines.iter().position(|l| l.starts_with("set ")).unwrap();
+        let last_sbatch = lines
+            .iter()
+            .rposition(|l| l.starts_with("#SBATCH"))
+            .unwrap();
+        assert!(last_sbatch < first_cmd);
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn nodes_only_when_set() {
+        let out = Path::new("/scratch/sw");
+        let script = |extra: &str| sbatch_script(&sweep_with(extra), out, &[0], "itzdem");
+        let text = script("ntasks = 3\n");
+        assert_eq!(
+            lines_with(&text, "#SBATCH --ntasks"),
+            ["#SBATCH --ntasks=3"]
+        );
+        assert!(lines_with(&text, "#SBATCH --nodes").is_empty(), "{text}");
+        assert!(
+            split_launch(&text)
+                .0
+                .starts_with("srun --ntasks=3 --cpus-per-task=4 \"$EXE\" run ")
+        );
+        // One task on the one node asked for: the bare command still.
+        let text = script("ntasks = 1\nnodes = 1\n");
+        assert_eq!(lines_with(&text, "#SBATCH --nodes"), ["#SBATCH --nodes=1"]);
+        assert!(split_launch(&text).0.starts_with("\"$EXE\" run "), "{text}");
+        assert!(!text.contains("srun"), "{text}");
+    }
+
+    /// Runs the written script with stand-ins for `srun` and the executable: the run gets the
+    /// same arguments under srun as without, and the task's exit code is the run's.
+    #[cfg(unix)]
+    #[test]
+    fn written_script_runs_its_run_through_srun() {
+        use std::os::unix::fs::PermissionsExt;
+        let exec = |path: &Path, body: &str| {
+            std::fs::write(path, format!("#!/bin/bash\n{body}")).unwrap();
+            std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o755)).unwrap();
+        };
+        for (extra, srun_args) in [
+            ("", None),
+            ("ntasks = 2\n", Some("--ntasks=2 --cpus-per-task=4")),
+        ] {
+            let out = crate::sweep::tempdir(&format!("sbatch-exec{}", extra.len()));
+            let bin = out.join("bin");
+            std::fs::create_dir_all(&bin).unwrap();
+            // srun: note its options, run the command after them.
+            exec(
+                &bin.join("srun"),
+                "opts=()\nwhile [[ $1 == --* ]]; do opts+=(\"$1\"); shift; done\n\
+                 echo \"${opts[*]}\" > srun.args\nexec \"$@\"\n",
+            );
+            exec(&bin.join("module"), "exit 0\n");
+            let exe = out.join("fake-run");
+            exec(
+                &exe,
+                "echo \"$* threads=$RAYON_NUM_THREADS\" > run.args\nexit 3\n",
+            );
+            let sweep = sweep_with(extra);
+            sweep.write_layout(&out).unwrap();
+            let s = write_sbatch(&sweep, &out, &exe.display().to_string())
+                .unwrap()
+                .unwrap();
+            let path = std::env::var("PATH").unwrap_or_default();
+            let status = std::process::Command::new("bash")
+                .arg(&s.path)
+                .env("PATH", format!("{}:{path}", bin.display()))
+                .env("SLURM_ARRAY_TASK_ID", "1")
+                .env("SLURM_ARRAY_JOB_ID", "77")
+                .env("SLURM_CPUS_PER_TASK", "4")
+                .status()
+                .unwrap();
+            assert_eq!(status.code(), Some(3), "{extra}");
+            let dir = out.join(&sweep.runs[1].id);
+            let read = |f: &str| std::fs::read_to_string(dir.join(f)).ok();
+            let d = dir.display();
+            assert_eq!(
+                read("run.args").as_deref(),
+                Some(format!("run {d}/pipeline.toml --out {d} --quiet threads=4\n").as_str()),
+                "{extra}"
+            );
+            assert_eq!(read("srun.args"), srun_args.map(|a| format!("{a}\n")));
+            let log = read("slurm-77_1.out").unwrap();
+            assert!(log.contains("exit code 3"), "{log}");
+            std::fs::remove_dir_all(&out).unwrap();
+        }
     }
 }

@@ -15,7 +15,9 @@
 //! name = "rigid"
 //! set = { "solver.rigid_aggregates" = true }
 //! [slurm]                                 # all optional
-//! cpus_per_task = 2
+//! cpus_per_task = 2                       # per task
+//! ntasks = 1                              # tasks (MPI processes) per run
+//! nodes = 1                               # at most ntasks; unset: Slurm's choice
 //! time = "01:00:00"
 //! partition = "debug"
 //! account = "proj"
@@ -34,7 +36,7 @@
 use crate::config::Pipeline;
 use crate::config::overrides::{display_value, set_dotted};
 use crate::error::{Error, Result};
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Axis name of the seed axis (the pipeline key it sets).
@@ -106,8 +108,15 @@ struct ParamAxis {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SlurmConfig {
-    /// `--cpus-per-task`; also each run's RAYON_NUM_THREADS. Default 1.
+    /// `--cpus-per-task`, per task; also each task's RAYON_NUM_THREADS. Default 1.
     pub cpus_per_task: Option<u32>,
+    /// `--ntasks`: processes per run; above 1 the run is launched by `srun` (an MPI build
+    /// of itzdem). Default 1.
+    #[serde(default, deserialize_with = "ntasks_value")]
+    pub ntasks: Option<u32>,
+    /// `--nodes` per run, at most `ntasks`; unset leaves it to Slurm.
+    #[serde(default, deserialize_with = "nodes_value")]
+    pub nodes: Option<u32>,
     /// `--time`, "HH:MM:SS" (or "D-HH:MM:SS").
     pub time: Option<String>,
     pub partition: Option<String>,
@@ -118,6 +127,34 @@ pub struct SlurmConfig {
     /// `module load` lines run before each task.
     #[serde(default)]
     pub modules: Vec<String>,
+}
+
+impl SlurmConfig {
+    /// Tasks per run: `ntasks`, else 1.
+    pub fn tasks_per_run(&self) -> u32 {
+        self.ntasks.unwrap_or(1)
+    }
+}
+
+/// A `[slurm]` count, refused at parse time with its key and value as written (the parse
+/// error also carries the line).
+fn count<'de, D: Deserializer<'de>>(d: D, key: &str) -> Result<Option<u32>, D::Error> {
+    let v = toml::Value::deserialize(d)?;
+    match v.as_integer().map(u32::try_from) {
+        Some(Ok(n)) if n >= 1 => Ok(Some(n)),
+        _ => Err(serde::de::Error::custom(format!(
+            "`{key}` = {v}: must be an integer in [1, {}]",
+            u32::MAX
+        ))),
+    }
+}
+
+fn ntasks_value<'de, D: Deserializer<'de>>(d: D) -> Result<Option<u32>, D::Error> {
+    count(d, "slurm.ntasks")
+}
+
+fn nodes_value<'de, D: Deserializer<'de>>(d: D) -> Result<Option<u32>, D::Error> {
+    count(d, "slurm.nodes")
 }
 
 /// `[local]`: local runner settings.
@@ -257,6 +294,19 @@ impl Sweep {
                 got: t.clone(),
                 allowed,
             })?;
+        }
+        let ntasks = file.slurm.tasks_per_run();
+        if let Some(nodes) = file.slurm.nodes
+            && nodes > ntasks
+        {
+            return Err(Error::Config {
+                file: source.to_string(),
+                key: "slurm.nodes".into(),
+                got: nodes.to_string(),
+                allowed: format!(
+                    "must be at most slurm.ntasks ({ntasks}): every node runs at least one task"
+                ),
+            });
         }
         if file.slurm.cpus_per_task == Some(0) || file.local.jobs == Some(0) {
             return Err(parse_err(
