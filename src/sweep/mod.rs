@@ -9,7 +9,8 @@
 //! ```
 //!
 //! Every run, local or on Slurm, is the same command, `itzdem run OUT/<id>/pipeline.toml --out
-//! OUT/<id> --quiet`, so the folders a finished array leaves are the same as a local sweep's.
+//! OUT/<id> --quiet` (on Slurm under `srun` when `[slurm] ntasks` is above 1), so the folders a
+//! finished array leaves are the same as a local sweep's.
 //! A run is finished when `run.mcap` is a file and `report.json` parses; finished runs are
 //! never started again.
 
