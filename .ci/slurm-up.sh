@@ -54,7 +54,8 @@ SelectType=select/cons_tres
 SelectTypeParameters=CR_CPU
 JobAcctGatherType=jobacct_gather/none
 AccountingStorageType=accounting_storage/none
-MpiDefault=none
+# srun starts the ranks of an MPI run (`[slurm] ntasks`) through PMI-2, which MPICH speaks.
+MpiDefault=pmi2
 ReturnToService=2
 SchedulerType=sched/backfill
 MaxArraySize=10001

@@ -39,5 +39,15 @@ pub trait Comm: Send + Sync {
 /// The ranks of this process: `None` on one (the default build, or an MPI launch of one).
 pub type World = Option<Arc<dyn Comm>>;
 
+/// The process count of the MPI launcher or Slurm job step this process was started in, when
+/// it is more than one (MPICH's Hydra and PMI set PMI_SIZE, Open MPI OMPI_COMM_WORLD_SIZE,
+/// srun SLURM_STEP_NUM_TASKS): a run that finds no ranks then refuses to start.
+pub fn launched_ranks() -> Option<usize> {
+    ["PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "SLURM_STEP_NUM_TASKS"]
+        .iter()
+        .filter_map(|k| std::env::var(k).ok()?.parse::<usize>().ok())
+        .find(|&n| n > 1)
+}
+
 #[cfg(feature = "mpi")]
 pub mod mpi;

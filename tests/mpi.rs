@@ -272,3 +272,72 @@ fn interrupted_two_rank_run_resumes_on_three_ranks_bitwise() {
         "2 ranks, then 3 after the interrupt",
     );
 }
+
+/// `itzdem sweep --slurm --submit` of the same run as one array task of 2 ranks (`[slurm]
+/// ntasks = 2`, launched by `srun`) under the real single-node Slurm of .ci/slurm-up.sh:
+///   bash .ci/slurm-up.sh && ITZDEM_SLURM=1 cargo test --release --features mpi --test mpi -- --ignored
+#[test]
+#[ignore = "needs a running Slurm (.ci/slurm-up.sh) and ITZDEM_SLURM=1"]
+fn slurm_array_task_of_two_ranks_records_the_single_process_run() {
+    assert_eq!(
+        std::env::var("ITZDEM_SLURM").as_deref(),
+        Ok("1"),
+        "set ITZDEM_SLURM=1 after .ci/slurm-up.sh to run the Slurm tests"
+    );
+    let dir = tempdir("slurm");
+    let base = std::fs::canonicalize("pipelines/tiny.toml").unwrap();
+    let sets: Vec<String> = SETTINGS
+        .iter()
+        .map(|kv| {
+            let (k, v) = kv.split_once('=').unwrap();
+            format!("\"{k}\" = {v}")
+        })
+        .collect();
+    let spec = dir.join("sweep.toml");
+    std::fs::write(
+        &spec,
+        format!(
+            "base = {base:?}\n[axes]\nseeds = [1]\n[[axes.mode]]\nname = \"fast\"\nset = {{ {} }}\n\
+             [slurm]\nntasks = 2\ncpus_per_task = 1\ntime = \"00:10:00\"\n",
+            sets.join(", ")
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let submitted = output_ok(
+        Command::new(EXE)
+            .args(["sweep", "--slurm", "--submit", "--out"])
+            .arg(&out)
+            .arg(&spec),
+    );
+    let job = submitted.lines().last().unwrap_or("").trim().to_string();
+    assert!(
+        job.chars().all(|c| c.is_ascii_digit()) && !job.is_empty(),
+        "{submitted}"
+    );
+    let t = Instant::now();
+    loop {
+        let q = Command::new("squeue")
+            .args(["-h", "-j", &job, "-o", "%T"])
+            .output()
+            .expect("squeue");
+        if q.status.success() && q.stdout.iter().all(u8::is_ascii_whitespace) {
+            break;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(600),
+            "job {job} still queued"
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let id = std::fs::read_to_string(out.join("runs.txt")).unwrap();
+    let run_dir = out.join(id.lines().next().unwrap().trim());
+    let log = std::fs::read_to_string(run_dir.join("run.log")).unwrap_or_default();
+    let r = recorded(&run_dir);
+    let one = single();
+    assert_eq!((r.steps, &r.end), (one.steps, &one.end), "{log}");
+    assert!(r.cracks == one.cracks, "the crack stream differs");
+    assert!(r.stress == one.stress, "the stress samples differ");
+    assert!(r.frames == one.frames, "the particle frames differ");
+    assert!(r.bond_frames == one.bond_frames, "the bond frames differ");
+}

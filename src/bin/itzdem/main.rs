@@ -70,13 +70,15 @@ fn main() -> ExitCode {
     };
     #[cfg(not(feature = "mpi"))]
     let ranks: World = None;
-    #[cfg(not(feature = "mpi"))]
-    if let Some(n) = launched_ranks() {
-        // Without MPI each process would run the whole test on its own, into the same files.
-        eprintln!(
-            "itzdem: error: launched as one of {n} processes (mpirun or srun), but this build has \
-             no MPI: build it with `cargo build --release --features mpi`"
-        );
+    // Each process would otherwise run the whole test on its own, into the same files.
+    if let (None, Some(n)) = (&ranks, itzdem::ranks::launched_ranks()) {
+        let why = if cfg!(feature = "mpi") {
+            "MPI sees one: under srun, the cluster's MPI plugin must match the MPI library \
+             (`srun --mpi=pmi2` for MPICH, or MpiDefault in slurm.conf)"
+        } else {
+            "this build has no MPI: build it with `cargo build --release --features mpi`"
+        };
+        eprintln!("itzdem: error: launched as one of {n} processes (mpirun or srun), but {why}");
         return ExitCode::FAILURE;
     }
     let interrupt = Arc::new(AtomicBool::new(false));
@@ -120,17 +122,6 @@ fn check(path: Option<&std::path::Path>, set: &[String]) -> itzdem::error::Resul
     let p = itzdem::config::LoadedPipeline::load(path)?.with_overrides(set)?;
     println!("{}: ok ({})", p.source, p.pipeline.name);
     Ok(())
-}
-
-/// The process count of the MPI launcher or Slurm job step this process was started in, when
-/// it is more than one (MPICH/Hydra and PMI set PMI_SIZE, Open MPI OMPI_COMM_WORLD_SIZE, srun
-/// SLURM_STEP_NUM_TASKS).
-#[cfg(not(feature = "mpi"))]
-fn launched_ranks() -> Option<usize> {
-    ["PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "SLURM_STEP_NUM_TASKS"]
-        .iter()
-        .filter_map(|k| std::env::var(k).ok()?.parse::<usize>().ok())
-        .find(|&n| n > 1)
 }
 
 fn dispatch(cli: Cli, interrupt: Arc<AtomicBool>, ranks: World) -> ExitCode {
