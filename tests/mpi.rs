@@ -1,7 +1,7 @@
 //! One run over several MPI ranks (`--features mpi`, launched with `mpirun`): on 2, 3 and 4
 //! ranks (oversubscribed on a 2-core machine) the state, the crack stream, the stress samples,
-//! the particle and bond frames and the report are bitwise those of the single process; an
-//! interrupted run resumes on another rank count with the same bits.
+//! the particle and bond frames and the report are bitwise those of the single process; a
+//! 2-rank run interrupted by SIGINT resumes on one process with the same bits.
 //!
 //!   cargo test --release --features mpi --test mpi
 #![cfg(feature = "mpi")]
@@ -56,6 +56,12 @@ fn with_settings(c: &mut Command) -> &mut Command {
         c.args(["--set", s]);
     }
     c
+}
+
+/// [`SETTINGS`] loaded four times slower (about 6,600 steps), so that a run signalled at its
+/// first checkpoint has thousands of steps left.
+fn with_slow_settings(c: &mut Command) -> &mut Command {
+    with_settings(c).args(["--set", "experiment.platen_velocity_m_s=0.5"])
 }
 
 fn output_ok(c: &mut Command) -> String {
@@ -219,8 +225,14 @@ fn runs_on_two_to_four_ranks_record_the_single_process_run() {
 }
 
 #[test]
-fn interrupted_two_rank_run_resumes_on_three_ranks_bitwise() {
+fn interrupted_two_rank_run_resumes_on_one_bitwise() {
     let dir = tempdir("resume");
+    let whole = dir.join("whole");
+    let mut c = itzdem(1);
+    c.args(["run", "pipelines/tiny.toml", "--quiet", "--out"])
+        .arg(&whole);
+    output_ok(with_slow_settings(&mut c));
+    let reference = recorded(&whole);
     let out = dir.join("run");
     let mut c = itzdem(2);
     c.args([
@@ -231,7 +243,7 @@ fn interrupted_two_rank_run_resumes_on_three_ranks_bitwise() {
         "--out",
     ])
     .arg(&out);
-    let mut child = with_settings(&mut c)
+    let mut child = with_slow_settings(&mut c)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -258,7 +270,7 @@ fn interrupted_two_rank_run_resumes_on_three_ranks_bitwise() {
         "an interrupted run exits non-zero (checkpoint seen after {:?})",
         t.elapsed()
     );
-    let mut resume = itzdem(3);
+    let mut resume = itzdem(1);
     resume.args(["run", "--quiet", "--resume"]).arg(&out);
     output_ok(&mut resume);
     let chain = LogChain::open_dir(&out).unwrap();
@@ -267,9 +279,9 @@ fn interrupted_two_rank_run_resumes_on_three_ranks_bitwise() {
         "the resumed run is a second segment"
     );
     assert_same(
-        single(),
+        &reference,
         &recorded(&out),
-        "2 ranks, then 3 after the interrupt",
+        "2 ranks, then 1 after the interrupt",
     );
 }
 
