@@ -1,7 +1,7 @@
 //! One run over several MPI ranks (`--features mpi`, launched with `mpirun`): on 2, 3 and 4
 //! ranks (oversubscribed on a 2-core machine) the state, the crack stream, the stress samples,
 //! the particle and bond frames and the report are bitwise those of the single process; a
-//! 2-rank run interrupted by SIGINT resumes on one process with the same bits.
+//! 2-rank run stopped by SIGTERM to one of its ranks resumes on one process with the same bits.
 //!
 //!   cargo test --release --features mpi --test mpi
 #![cfg(feature = "mpi")]
@@ -257,13 +257,24 @@ fn interrupted_two_rank_run_resumes_on_one_bitwise() {
         assert!(t.elapsed() < Duration::from_secs(120), "no checkpoint");
         std::thread::sleep(Duration::from_millis(10));
     }
-    // mpirun passes SIGINT on to every rank; they agree on the step to stop at.
+    // SIGTERM to one rank's process only (not to mpirun): the ranks agree every step on any
+    // rank's signal, so all stop at the same step with the log closed.
+    let ranks = Command::new("pgrep")
+        .args(["-f", out.to_str().unwrap()])
+        .output()
+        .expect("pgrep");
+    let pids: Vec<u32> = String::from_utf8_lossy(&ranks.stdout)
+        .lines()
+        .filter_map(|l| l.trim().parse().ok())
+        .filter(|&p| p != child.id())
+        .collect();
+    assert_eq!(pids.len(), 2, "two rank processes: {pids:?}");
     let ok = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args(["-TERM", &pids.iter().max().unwrap().to_string()])
         .status()
         .unwrap()
         .success();
-    assert!(ok, "kill -INT");
+    assert!(ok, "kill -TERM");
     let status = child.wait().unwrap();
     assert!(
         !status.success(),
