@@ -6,8 +6,10 @@
 //!   cargo test --release --features mpi --test mpi
 #![cfg(feature = "mpi")]
 
+mod common;
+
+use common::runs::Recorded;
 use itzdem::record::LogChain;
-use prost::Message;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::OnceLock;
@@ -110,63 +112,9 @@ fn bench_state_is_the_same_bits_on_one_to_four_ranks() {
     }
 }
 
-/// Everything compared between runs, as encoded protobuf bytes (bitwise).
-#[derive(Debug, PartialEq)]
-struct Recorded {
-    cracks: Vec<Vec<u8>>,
-    stress: Vec<Vec<u8>>,
-    frames: Vec<Vec<u8>>,
-    bond_frames: Vec<Vec<u8>>,
-    steps: u64,
-    end: String,
-    report: serde_json::Value,
-}
-
-fn recorded(dir: &Path) -> Recorded {
-    let chain = LogChain::open_dir(dir).unwrap();
-    let run = chain.run_info().expect("the run's end is recorded");
-    let mut report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
-    drop_wall_seconds(&mut report);
-    Recorded {
-        cracks: chain
-            .cracks()
-            .unwrap()
-            .iter()
-            .map(|c| c.encode_to_vec())
-            .collect(),
-        stress: chain
-            .stress()
-            .unwrap()
-            .iter()
-            .map(|s| s.encode_to_vec())
-            .collect(),
-        frames: chain
-            .particle_frame_index()
-            .iter()
-            .map(|(seg, f)| chain.particle_frame(*seg, f).unwrap().encode_to_vec())
-            .collect(),
-        bond_frames: chain
-            .bond_frame_index()
-            .iter()
-            .map(|(seg, f)| chain.bond_frame(*seg, f).unwrap().encode_to_vec())
-            .collect(),
-        steps: run.steps,
-        end: run.end_reason,
-        report,
-    }
-}
-
-/// Wall-clock time is the one number runs on different rank counts cannot share.
-fn drop_wall_seconds(v: &mut serde_json::Value) {
-    match v {
-        serde_json::Value::Object(m) => {
-            m.remove("wall_seconds");
-            m.values_mut().for_each(drop_wall_seconds);
-        }
-        serde_json::Value::Array(a) => a.iter_mut().for_each(drop_wall_seconds),
-        _ => {}
-    }
+/// `out`'s log chain and report (`common::runs`).
+fn recorded(out: &Path) -> Recorded {
+    common::runs::recorded(&LogChain::open_dir(out).unwrap(), out)
 }
 
 fn run(ranks: usize, out: &Path) -> Recorded {

@@ -3,10 +3,11 @@
 //! continued with `itzdem run --resume DIR` gives bitwise the cracks, stress samples,
 //! particle and bond frames of the same run left alone, and the same report; a resume with a missing,
 //! damaged or foreign checkpoint is a one-line error, never a panic.
+mod common;
+
 use itzdem::config::LoadedPipeline;
 use itzdem::experiment::{checkpoint, run_to_log, uniaxial::RunOptions};
 use itzdem::record::{LogChain, LogReader, RecorderOptions};
-use prost::Message;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;
@@ -57,54 +58,17 @@ fn run_ok(cmd: &mut Command) -> String {
     err
 }
 
-/// Everything compared between runs, as encoded protobuf bytes (bitwise).
+/// What the runs share (`common::runs`), with the last `/viz/cracks` message of the last
+/// segment: every crack the run drew.
 struct Recorded {
-    cracks: Vec<Vec<u8>>,
-    stress: Vec<Vec<u8>>,
-    frames: Vec<Vec<u8>>,
-    bond_frames: Vec<Vec<u8>>,
-    /// The last `/viz/cracks` message of the last segment: every crack the run drew.
+    run: common::runs::Recorded,
     viz_cracks_last: Vec<u8>,
-    steps: u64,
-    end: String,
-    report: serde_json::Value,
 }
 
 fn recorded(chain: &LogChain, report_dir: &Path) -> Recorded {
-    let run = chain.run_info().expect("the run's end is recorded");
-    let frames = chain
-        .particle_frame_index()
-        .iter()
-        .map(|(seg, f)| chain.particle_frame(*seg, f).unwrap().encode_to_vec())
-        .collect();
-    let bond_frames = chain
-        .bond_frame_index()
-        .iter()
-        .map(|(seg, f)| chain.bond_frame(*seg, f).unwrap().encode_to_vec())
-        .collect();
-    let mut report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(report_dir.join("report.json")).unwrap())
-            .unwrap();
-    drop_wall_seconds(&mut report);
     Recorded {
-        cracks: chain
-            .cracks()
-            .unwrap()
-            .iter()
-            .map(|c| c.encode_to_vec())
-            .collect(),
-        stress: chain
-            .stress()
-            .unwrap()
-            .iter()
-            .map(|s| s.encode_to_vec())
-            .collect(),
-        frames,
-        bond_frames,
+        run: common::runs::recorded(chain, report_dir),
         viz_cracks_last: last_viz_cracks(chain.segments().last().unwrap().path()),
-        steps: run.steps,
-        end: run.end_reason,
-        report,
     }
 }
 
@@ -118,18 +82,6 @@ fn last_viz_cracks(log: &Path) -> Vec<u8> {
         .expect("a /viz/cracks message")
         .data
         .into_owned()
-}
-
-/// Wall-clock time is the one number a resumed run cannot share.
-fn drop_wall_seconds(v: &mut serde_json::Value) {
-    match v {
-        serde_json::Value::Object(m) => {
-            m.remove("wall_seconds");
-            m.values_mut().for_each(drop_wall_seconds);
-        }
-        serde_json::Value::Array(a) => a.iter_mut().for_each(drop_wall_seconds),
-        _ => {}
-    }
 }
 
 /// The same pipeline run to the end without interruption (computed once per test binary).
@@ -152,9 +104,12 @@ fn uninterrupted() -> &'static Recorded {
             "a finished run removes its checkpoint"
         );
         let r = recorded(&LogChain::open_dir(&out).unwrap(), &out);
-        assert_eq!(r.end, "completed");
-        assert!(r.cracks.len() > 20, "the test run must crack");
-        assert!(r.bond_frames.len() > 5 && r.frames.len() > 5, "frames");
+        assert_eq!(r.run.end, "completed");
+        assert!(r.run.cracks.len() > 20, "the test run must crack");
+        assert!(
+            r.run.bond_frames.len() > 5 && r.run.frames.len() > 5,
+            "frames"
+        );
         r
     })
 }
@@ -192,7 +147,8 @@ fn signal(child: &Child, sig: &str) {
     assert!(ok, "kill {sig}");
 }
 
-fn assert_same(a: &Recorded, b: &Recorded) {
+fn assert_same(whole_a: &Recorded, whole_b: &Recorded) {
+    let (a, b) = (&whole_a.run, &whole_b.run);
     assert_eq!(a.steps, b.steps, "steps");
     assert_eq!(a.end, b.end, "end reason");
     assert_eq!(a.cracks.len(), b.cracks.len(), "crack count");
@@ -212,7 +168,7 @@ fn assert_same(a: &Recorded, b: &Recorded) {
         assert!(x == y, "bond frame {k} differs");
     }
     assert!(
-        a.viz_cracks_last == b.viz_cracks_last,
+        whole_a.viz_cracks_last == whole_b.viz_cracks_last,
         "the last /viz/cracks differs"
     );
     assert_eq!(a.report, b.report, "report.json (wall_seconds aside)");
@@ -259,8 +215,8 @@ fn run_killed_with_sigkill_resumes_bitwise() {
         .unwrap();
     assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
     assert_eq!(
-        uninterrupted().report,
-        recorded(&chain, &again).report,
+        uninterrupted().run.report,
+        recorded(&chain, &again).run.report,
         "analyze DIR"
     );
 }

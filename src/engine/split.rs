@@ -147,11 +147,6 @@ impl Engine {
         Ok(())
     }
 
-    /// Whether this process writes the run's files: the only one, or rank 0.
-    pub fn is_root(&self) -> bool {
-        self.split.as_ref().is_none_or(|s| s.rank == 0)
-    }
-
     /// The number of ranks the run spans.
     pub fn ranks(&self) -> usize {
         self.split.as_ref().map_or(1, |s| s.size())

@@ -1,6 +1,8 @@
 //! A small synthetic run log with every channel, shared by the recorder/reader tests.
 #![allow(dead_code)]
 
+pub mod runs;
+
 use itzdem::proto::{BondFrame, Crack, CrackMode, ParticleFrame, RunInfo, Specimen, StressSample};
 use itzdem::record::{Recorder, RecorderOptions};
 use std::path::Path;

@@ -1,0 +1,64 @@
+//! What two runs of the same pipeline must share, read back from their logs and reports.
+use itzdem::record::LogChain;
+use prost::Message;
+use std::path::Path;
+
+/// Everything compared between runs, as encoded protobuf bytes (bitwise).
+#[derive(Debug, PartialEq)]
+pub struct Recorded {
+    pub cracks: Vec<Vec<u8>>,
+    pub stress: Vec<Vec<u8>>,
+    pub frames: Vec<Vec<u8>>,
+    pub bond_frames: Vec<Vec<u8>>,
+    pub steps: u64,
+    pub end: String,
+    pub report: serde_json::Value,
+}
+
+/// The messages of `chain` and the report in `report_dir`, its wall-clock times left out.
+pub fn recorded(chain: &LogChain, report_dir: &Path) -> Recorded {
+    let run = chain.run_info().expect("the run's end is recorded");
+    let mut report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report_dir.join("report.json")).unwrap())
+            .unwrap();
+    drop_wall_seconds(&mut report);
+    Recorded {
+        cracks: chain
+            .cracks()
+            .unwrap()
+            .iter()
+            .map(|c| c.encode_to_vec())
+            .collect(),
+        stress: chain
+            .stress()
+            .unwrap()
+            .iter()
+            .map(|s| s.encode_to_vec())
+            .collect(),
+        frames: chain
+            .particle_frame_index()
+            .iter()
+            .map(|(seg, f)| chain.particle_frame(*seg, f).unwrap().encode_to_vec())
+            .collect(),
+        bond_frames: chain
+            .bond_frame_index()
+            .iter()
+            .map(|(seg, f)| chain.bond_frame(*seg, f).unwrap().encode_to_vec())
+            .collect(),
+        steps: run.steps,
+        end: run.end_reason,
+        report,
+    }
+}
+
+/// Wall-clock time is the one number two runs of the same pipeline cannot share.
+pub fn drop_wall_seconds(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(m) => {
+            m.remove("wall_seconds");
+            m.values_mut().for_each(drop_wall_seconds);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(drop_wall_seconds),
+        _ => {}
+    }
+}
