@@ -122,6 +122,9 @@ fn run(ranks: usize, out: &Path) -> Recorded {
     c.args(["run", "pipelines/tiny.toml", "--quiet", "--out"])
         .arg(out);
     output_ok(with_settings(&mut c));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["run"]["ranks"], ranks, "report.json run.ranks");
     recorded(out)
 }
 
@@ -151,7 +154,7 @@ fn assert_same(a: &Recorded, b: &Recorded, what: &str) {
     );
     assert_eq!(
         a.report, b.report,
-        "{what}: report.json (wall_seconds aside)"
+        "{what}: report.json (wall_seconds and ranks aside)"
     );
 }
 

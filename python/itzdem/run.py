@@ -92,6 +92,12 @@ def _field_value(descriptor, msg, number: int, default=None):
     return getattr(msg, f.name) if f is not None else default
 
 
+def _has_field(descriptor, msg, number: int) -> bool:
+    """Whether the (optional) field `number` is in the schema and set in `msg`."""
+    f = descriptor.fields_by_number.get(number)
+    return f is not None and msg.HasField(f.name)
+
+
 @contextlib.contextmanager
 def _no_gc():
     """Pauses the cyclic garbage collector while many short-lived objects are made (it
@@ -335,7 +341,8 @@ class Run:
     @cached_property
     def info(self) -> dict | None:
         """The `/run` message of the last segment (written when the run ends): steps,
-        wall_seconds, threads, approximations, end_reason, timestep_s, version."""
+        wall_seconds, threads, approximations, end_reason, timestep_s, version, ranks (None
+        where the log predates it)."""
         seg = self.segments[-1]
         msgs = seg.small_messages("/run")
         if not msgs:
@@ -352,6 +359,7 @@ class Run:
             "end_reason": _field_value(d, m, 5, ""),
             "timestep_s": float(_field_value(d, m, 6, 0.0)),
             "version": _field_value(d, m, 7, ""),
+            "ranks": int(m.ranks) if _has_field(d, m, 8) else None,
         }
 
     # -- the specimen -----------------------------------------------------------------------

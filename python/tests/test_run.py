@@ -77,6 +77,7 @@ def test_against_report(run):
     assert run.report["run"]["approximations"] == run.info["approximations"]
     assert run.info["steps"] == r["run"]["steps"]
     assert run.info["end_reason"] == r["run"]["end_reason"]
+    assert run.info["ranks"] == r["run"].get("ranks")
 
 
 def test_against_the_rust_reader(run):

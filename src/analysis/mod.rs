@@ -182,6 +182,9 @@ pub struct RunSummary {
     pub end_reason: String,
     pub timestep: f64,
     pub version: String,
+    /// MPI ranks of the run (1: one process); `None` (no key) where the log predates the field.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ranks: Option<u32>,
 }
 
 /// Specimen facts the analysis used.
@@ -661,6 +664,7 @@ impl RunSummary {
             end_reason: r.end_reason.clone(),
             timestep: r.timestep,
             version: r.version.clone(),
+            ranks: r.ranks,
         }
     }
 }

@@ -475,7 +475,10 @@ fn run_table(s: &mut String, r: &Report) {
             "| {} | {:.1} | {} | {} | {} | {:.3e} | {} |",
             run.steps,
             run.wall_seconds,
-            run.threads,
+            match run.ranks {
+                Some(n) if n > 1 => format!("{n} ranks x {}", run.threads),
+                _ => run.threads.to_string(),
+            },
             if run.approximations.is_empty() {
                 "-".into()
             } else {

@@ -384,6 +384,7 @@ fn report_json_of_older_versions_reads_and_newer_is_refused() {
         end_reason: "completed".into(),
         timestep: 1e-8,
         version: "test".into(),
+        ranks: Some(2),
     });
     let v2 = serde_json::to_value(&r).unwrap();
     assert_eq!(v2["schema_version"], 2);

@@ -27,7 +27,7 @@ pub fn run_to_log(
     let mut rec = recorder(path, rec_opts, opts)?;
     rec.write_specimen(&specimen_message(specimen, lp))?;
     let outcome = uniaxial::run(specimen, lp, &mut rec, opts);
-    close(rec, lp, outcome)
+    close(rec, lp, opts, outcome)
 }
 
 /// The run's log at `path`; on several ranks, rank 0's only (the others take the same steps
@@ -78,7 +78,7 @@ pub fn resume_to_log(
         &r.checkpoint,
         r.segment,
     );
-    close(rec, &r.pipeline, outcome)
+    close(rec, &r.pipeline, opts, outcome)
 }
 
 /// A checkpoint written before the recorder saved the cracks drawn in `/viz/cracks` (its
@@ -108,6 +108,7 @@ fn redraw_shown_cracks(rec: &mut Recorder, r: &checkpoint::Resume) -> Result<()>
 fn close(
     mut rec: Recorder,
     lp: &LoadedPipeline,
+    opts: &uniaxial::RunOptions,
     outcome: Result<uniaxial::RunOutcome>,
 ) -> Result<(uniaxial::RunOutcome, u64)> {
     let info = match &outcome {
@@ -119,6 +120,7 @@ fn close(
             end_reason: o.end.label(),
             timestep: o.timestep,
             version: env!("CARGO_PKG_VERSION").into(),
+            ranks: Some(opts.ranks.as_ref().map_or(1, |c| c.size() as u32)),
         }),
         Err(_) => Ok(()),
     };

@@ -184,6 +184,7 @@ pub fn write_synthetic(path: &Path, n: usize, steps: u64, opts: RecorderOptions)
         end_reason: "completed".into(),
         timestep: dt,
         version: "test".into(),
+        ranks: Some(1),
     };
     rec.write_run_info(&w.run).unwrap();
     w.bytes = rec.finish().unwrap();

@@ -21,7 +21,7 @@ pub fn recorded(chain: &LogChain, report_dir: &Path) -> Recorded {
     let mut report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(report_dir.join("report.json")).unwrap())
             .unwrap();
-    drop_wall_seconds(&mut report);
+    drop_host_fields(&mut report);
     Recorded {
         cracks: chain
             .cracks()
@@ -51,14 +51,16 @@ pub fn recorded(chain: &LogChain, report_dir: &Path) -> Recorded {
     }
 }
 
-/// Wall-clock time is the one number two runs of the same pipeline cannot share.
-pub fn drop_wall_seconds(v: &mut serde_json::Value) {
+/// Wall-clock time and the rank count are the numbers two runs of the same pipeline on
+/// different ranks cannot share.
+pub fn drop_host_fields(v: &mut serde_json::Value) {
     match v {
         serde_json::Value::Object(m) => {
             m.remove("wall_seconds");
-            m.values_mut().for_each(drop_wall_seconds);
+            m.remove("ranks");
+            m.values_mut().for_each(drop_host_fields);
         }
-        serde_json::Value::Array(a) => a.iter_mut().for_each(drop_wall_seconds),
+        serde_json::Value::Array(a) => a.iter_mut().for_each(drop_host_fields),
         _ => {}
     }
 }
