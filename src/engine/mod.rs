@@ -320,6 +320,9 @@ pub struct Engine {
     energy: Option<Box<energy::Tracker>>,
     /// The run's split over several ranks ([`Engine::distribute`]); `None` on one.
     split: Option<Box<split::Split>>,
+    /// The run's signals (interrupt, checkpoint due) posted for the next step, and after it
+    /// OR-ed over the ranks by the step's own reduction.
+    signals: [bool; 2],
 
     // Scratch.
     break_bufs: Vec<Vec<RawBreak>>,
@@ -581,6 +584,7 @@ impl Engine {
             stage_seconds: [0.0; 4],
             energy: None,
             split: None,
+            signals: [false; 2],
             break_bufs: Vec::new(),
             partials: Vec::new(),
             pending: Vec::new(),

@@ -171,6 +171,19 @@ impl Engine {
         v.map(|b| b != 0)
     }
 
+    /// Posts this rank's signals (an interrupt its handler saw, a checkpoint its clock finds
+    /// due) for the next step, whose reduction OR-s them over the ranks with no collective of
+    /// their own; [`Engine::signals`] reads the outcome after the step.
+    pub fn post_signals(&mut self, local: [bool; 2]) {
+        self.signals = local;
+    }
+
+    /// The signals of the last step, OR-ed over the ranks (the posted ones on one rank), so that
+    /// every rank takes the same decision at the same step.
+    pub fn signals(&self) -> [bool; 2] {
+        self.signals
+    }
+
     /// The chunks this rank computes: all of them on one rank.
     pub(super) fn own_chunks(&self) -> [usize; 2] {
         let n = self.x.len();
@@ -475,17 +488,20 @@ impl Engine {
         }
     }
 
-    /// The largest squared displacement, the bad flag and the signals, over the ranks: the
-    /// maximum of the displacement's bits (values >= 0 order as their bits do) and of 0/1 flags.
+    /// The largest squared displacement, the bad flag and the posted signals, over the ranks:
+    /// the maximum of the displacement's bits (values >= 0 order as their bits do) and of 0/1
+    /// flags, in one collective.
     pub(super) fn reduce_step(&mut self, max_disp2: f64, bad: bool) -> (f64, bool) {
         let Some(s) = self.split.as_mut() else {
             return (max_disp2, bad);
         };
         let t = Instant::now();
-        let mut v = [max_disp2.to_bits(), u64::from(bad)];
+        let [a, b] = self.signals.map(u64::from);
+        let mut v = [max_disp2.to_bits(), u64::from(bad), a, b];
         s.comm.max_u64(&mut v);
         s.send.clear();
         s.count(t);
+        self.signals = [v[2] != 0, v[3] != 0];
         (f64::from_bits(v[0]), v[1] != 0)
     }
 }

@@ -677,8 +677,6 @@ impl StepRate {
 
 /// What one loading step measured, after the step.
 struct Sample {
-    /// Loading step index before the step.
-    k: u64,
     step: u64,
     time: f64,
     strain: f64,
@@ -737,7 +735,6 @@ fn measure(
     st: &mut Loading,
     outcome: &mut RunOutcome,
     (width, kind): (f64, ExperimentKind),
-    k: u64,
     velocity: f64,
 ) -> Sample {
     let thickness = THICKNESS;
@@ -776,7 +773,6 @@ fn measure(
         outcome.peak_strain = strain;
     }
     Sample {
-        k,
         step: engine.step_count(),
         time: engine.time(),
         strain,
@@ -1016,6 +1012,9 @@ fn loading(
             let (sigma3, v_max) = biaxial_servo(p);
             biaxial::servo_sides(engine, sigma3, v_max);
         }
+        // Agreed over the ranks by the step's own reduction.
+        let local_due = ck.as_ref().is_some_and(|c| c.due(k + 1));
+        engine.post_signals([ctx.opts.interrupt.load(Ordering::Relaxed), local_due]);
         if let Err(e) = engine.step() {
             outcome.steps = engine.step_count();
             return finish_diverged(outcome, e, ctx, progress, ck.as_ref());
@@ -1025,7 +1024,6 @@ fn loading(
             st,
             &mut outcome,
             (ctx.specimen.width, p.experiment.kind),
-            k,
             velocity,
         );
         record_breaks(engine, st, rec, &mut sc.breaks, &s, recording.viz)?;
@@ -1047,9 +1045,7 @@ fn loading(
         if bonds_due {
             record_bonds(engine, rec, &mut outcome, &mut sc, &s)?;
         }
-        let local_due = ck.as_ref().is_some_and(|c| c.due(s.k + 1));
-        let [interrupt, checkpoint_due] =
-            engine.agree([ctx.opts.interrupt.load(Ordering::Relaxed), local_due]);
+        let [interrupt, checkpoint_due] = engine.signals();
         if let Some(end) = end_reason(st, &outcome, &s, ctx, interrupt) {
             engine.synchronize();
             if let Some(c) = &mut ck {
