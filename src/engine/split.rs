@@ -45,7 +45,8 @@ pub(super) struct Split {
     halo_recv: Vec<u32>,
     halo_recv_n: Vec<usize>,
     /// Cross slots written here for a j another rank owns (by destination), and the slots
-    /// received (by source), in slot order, with the value counts per rank.
+    /// received (by source), in slot order, with the value counts per rank (not counting the
+    /// break count that ends every message to another rank).
     slot_send: Vec<u32>,
     slot_send_n: Vec<usize>,
     slot_recv: Vec<u32>,
@@ -54,6 +55,10 @@ pub(super) struct Split {
     send: Vec<f64>,
     recv: Vec<f64>,
     counts: Vec<usize>,
+    /// Per rank, the values of its breaks this step, as the slot exchange brought them (so
+    /// the break gather needs no count exchange of its own), and whether they are this step's.
+    break_counts: Vec<usize>,
+    break_counts_fresh: bool,
     /// The step's breaks of every rank, in rank order.
     breaks: Vec<RawBreak>,
     /// Seconds in the per-step exchanges and reductions, and the bytes this rank sent in
@@ -83,6 +88,8 @@ impl Split {
             send: Vec::new(),
             recv: Vec::new(),
             counts: Vec::new(),
+            break_counts: Vec::new(),
+            break_counts_fresh: false,
             breaks: Vec::new(),
             exchange_seconds: 0.0,
             exchange_bytes: 0,
@@ -387,22 +394,53 @@ impl Engine {
         s.slot_recv_n = recv.iter().map(|v| 3 * v.len()).collect();
     }
 
-    /// Sends the cross slots this rank wrote for other ranks' particles and receives theirs.
+    /// Sends the cross slots this rank wrote for other ranks' particles and receives theirs;
+    /// every message to another rank ends with the value count of this rank's breaks.
     pub(super) fn exchange_slots(&mut self) {
         let Some(s) = self.split.as_mut() else {
             return;
         };
         let t = Instant::now();
+        let (size, me) = (s.size(), s.rank);
+        let [qa, qb] = s.chunks_of(me);
+        let mine = BREAK * self.break_bufs[qa..qb].iter().map(Vec::len).sum::<usize>();
+        let ended = |n: &[usize], r: usize| n[r] + usize::from(r != me);
+        let to: Vec<usize> = (0..size).map(|r| ended(&s.slot_send_n, r)).collect();
+        let from: Vec<usize> = (0..size).map(|r| ended(&s.slot_recv_n, r)).collect();
         s.send.clear();
-        for &e in &s.slot_send {
-            s.send.extend_from_slice(&self.out[e as usize]);
+        let mut at = 0;
+        for r in 0..size {
+            let m = s.slot_send_n[r] / 3;
+            for &e in &s.slot_send[at..at + m] {
+                s.send.extend_from_slice(&self.out[e as usize]);
+            }
+            at += m;
+            if r != me {
+                s.send.push(mine as f64);
+            }
         }
-        s.recv.resize(3 * s.slot_recv.len(), 0.0);
-        s.comm
-            .exchange_f64(&s.send, &s.slot_send_n, &mut s.recv, &s.slot_recv_n);
-        for (&e, v) in s.slot_recv.iter().zip(s.recv.chunks_exact(3)) {
-            self.out[e as usize] = [v[0], v[1], v[2]];
+        s.recv.resize(from.iter().sum(), 0.0);
+        s.comm.exchange_f64(&s.send, &to, &mut s.recv, &from);
+        s.break_counts.clear();
+        let (mut at, mut e) = (0, 0);
+        for r in 0..size {
+            let m = s.slot_recv_n[r] / 3;
+            for (&slot, v) in s.slot_recv[e..e + m]
+                .iter()
+                .zip(s.recv[at..at + 3 * m].chunks_exact(3))
+            {
+                self.out[slot as usize] = [v[0], v[1], v[2]];
+            }
+            e += m;
+            at += 3 * m;
+            if r == me {
+                s.break_counts.push(mine);
+            } else {
+                s.break_counts.push(s.recv[at] as usize);
+                at += 1;
+            }
         }
+        s.break_counts_fresh = true;
         s.count(t);
     }
 
@@ -459,7 +497,13 @@ impl Engine {
                 ]);
             }
         }
-        s.comm.all_gather_len(s.send.len(), &mut s.counts);
+        if s.break_counts_fresh {
+            debug_assert_eq!(s.break_counts[s.rank], s.send.len());
+            std::mem::swap(&mut s.counts, &mut s.break_counts);
+            s.break_counts_fresh = false;
+        } else {
+            s.comm.all_gather_len(s.send.len(), &mut s.counts);
+        }
         s.recv.resize(s.counts.iter().sum(), 0.0);
         s.comm.all_gather_f64(&s.send, &s.counts, &mut s.recv);
         let mut out = std::mem::take(&mut s.breaks);
