@@ -646,13 +646,6 @@ impl Engine {
 
     /// Turns this step's raw breaks into events (contact order) and updates the bond states.
     pub(super) fn resolve_breaks(&mut self) {
-        if let Some(all) = self.gather_breaks() {
-            for &raw in &all {
-                self.resolve_break(raw);
-            }
-            self.return_breaks(all);
-            return;
-        }
         for b in 0..self.break_bufs.len() {
             for k in 0..self.break_bufs[b].len() {
                 let raw = self.break_bufs[b][k];
@@ -661,7 +654,7 @@ impl Engine {
         }
     }
 
-    fn resolve_break(&mut self, raw: RawBreak) {
+    pub(super) fn resolve_break(&mut self, raw: RawBreak) {
         let c = raw.contact as usize;
         let bond = self.bond_of[c];
         debug_assert_ne!(bond, NO_BOND);

@@ -661,11 +661,11 @@ impl Engine {
                 advance(arrays, &step, isa)
             },
         );
-        let (max_disp2, bad) = self.reduce_step(max_disp2, bad);
+        // On several ranks: the halo, the breaks and this reduction in one exchange.
+        let (max_disp2, bad) = self.exchange_after(max_disp2, bad);
         self.max_disp = max_disp2.sqrt();
         if bad {
             // Every rank saw the flag: together they gather the state the diagnosis reads.
-            self.exchange_halo();
             self.synchronize();
             return Err(self.diagnose());
         }

@@ -793,10 +793,12 @@ impl Engine {
             self.exchange_slots();
             let t2 = Instant::now();
             self.wall_forces();
-            self.resolve_breaks();
+            if self.split.is_none() {
+                // On several ranks the breaks travel with the exchange after the integration.
+                self.resolve_breaks();
+            }
             let t3 = Instant::now();
             self.gather_integrate()?;
-            self.exchange_halo();
             if self.bodies.is_some() {
                 let members_max2 = self.integrate_bodies();
                 self.max_disp = self.max_disp.max(members_max2.sqrt());

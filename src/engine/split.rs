@@ -10,10 +10,11 @@
 //! and forces, contact history) before anything reads all of it: a neighbour rebuild, a log
 //! frame, a checkpoint. Ownership is balanced by contact count at each rebuild.
 //!
-//! Per step: the cross slots a contact of one rank writes for a j another rank owns go to
-//! that rank before the gather; the breaks are gathered in rank order, which is contact
-//! order; the per-chunk maxima and the ranks' signals are reduced; after the integration
-//! each rank sends the halo particles it owns to the ranks that read them.
+//! Two exchanges per step, each one all-to-all: before the gather, the cross slots a contact
+//! of one rank writes for a j another rank owns go to that rank, with each rank's break
+//! count; after the integration, each rank sends the halo particles it owns to the ranks that
+//! read them, and to every rank its breaks (gathered in rank order, which is contact order),
+//! its largest displacement, divergence flag and signals, which every rank reduces alike.
 use super::{Engine, PARTICLE_CHUNK, RawBreak};
 use crate::contact::{Failure, FailureMode};
 use crate::error::{Error, Result};
@@ -29,6 +30,8 @@ const FULL: usize = 9;
 const HIST: usize = 4;
 /// Values per raw break: contact, mode, sigma, tau, x, y, angle.
 const BREAK: usize = 7;
+/// Values reduced after a step: the largest squared displacement, the bad flag, two signals.
+const REDUCED: usize = 4;
 
 /// The split of a run over its ranks.
 pub(super) struct Split {
@@ -54,12 +57,13 @@ pub(super) struct Split {
     /// Message buffers, reused from step to step.
     send: Vec<f64>,
     recv: Vec<f64>,
-    counts: Vec<usize>,
     /// Per rank, the values of its breaks this step, as the slot exchange brought them (so
     /// the break gather needs no count exchange of its own), and whether they are this step's.
     break_counts: Vec<usize>,
     break_counts_fresh: bool,
-    /// The step's breaks of every rank, in rank order.
+    /// This rank's breaks of the step as sent, and every rank's as received, reused from step
+    /// to step.
+    own_breaks: Vec<f64>,
     breaks: Vec<RawBreak>,
     /// Seconds in the per-step exchanges and reductions, and the bytes this rank sent in
     /// them (the halo, the cross slots, the breaks; not the synchronisations).
@@ -87,9 +91,9 @@ impl Split {
             slot_recv_n: Vec::new(),
             send: Vec::new(),
             recv: Vec::new(),
-            counts: Vec::new(),
             break_counts: Vec::new(),
             break_counts_fresh: false,
+            own_breaks: Vec::new(),
             breaks: Vec::new(),
             exchange_seconds: 0.0,
             exchange_bytes: 0,
@@ -444,109 +448,142 @@ impl Engine {
         s.count(t);
     }
 
-    /// Sends the own particles other ranks read and receives theirs (after the integration).
-    pub(super) fn exchange_halo(&mut self) {
-        let Some(s) = self.split.as_mut() else {
-            return;
-        };
-        let t = Instant::now();
-        s.send.clear();
-        for &p in &s.halo_send {
-            let p = p as usize;
-            s.send.extend_from_slice(&[
-                self.x[p],
-                self.y[p],
-                self.vx[p],
-                self.vy[p],
-                self.omega[p],
-            ]);
-        }
-        s.recv.resize(HALO * s.halo_recv.len(), 0.0);
-        s.comm
-            .exchange_f64(&s.send, &s.halo_send_n, &mut s.recv, &s.halo_recv_n);
-        for (&p, v) in s.halo_recv.iter().zip(s.recv.chunks_exact(HALO)) {
-            let p = p as usize;
-            self.x[p] = v[0];
-            self.y[p] = v[1];
-            self.vx[p] = v[2];
-            self.vy[p] = v[3];
-            self.omega[p] = v[4];
-        }
-        s.count(t);
-        // The state moved: only the own and halo particles are current now.
-        s.synced = false;
-    }
-
-    /// Gathers the step's raw breaks of every rank, in rank order (= contact order), into the
-    /// split's buffer and hands it out (`None` on one rank: the chunks' buffers hold them).
-    pub(super) fn gather_breaks(&mut self) -> Option<Vec<RawBreak>> {
-        let s = self.split.as_mut()?;
-        let t = Instant::now();
-        let [qa, qb] = s.chunks_of(s.rank);
-        s.send.clear();
-        for buf in &mut self.break_bufs[qa..qb] {
-            for b in buf.drain(..) {
-                s.send.extend_from_slice(&[
-                    f64::from(b.contact),
-                    f64::from(b.failure.mode.state_code()),
-                    b.failure.sigma,
-                    b.failure.tau,
-                    b.at[0],
-                    b.at[1],
-                    b.at[2],
-                ]);
-            }
-        }
-        if s.break_counts_fresh {
-            debug_assert_eq!(s.break_counts[s.rank], s.send.len());
-            std::mem::swap(&mut s.counts, &mut s.break_counts);
-            s.break_counts_fresh = false;
-        } else {
-            s.comm.all_gather_len(s.send.len(), &mut s.counts);
-        }
-        s.recv.resize(s.counts.iter().sum(), 0.0);
-        s.comm.all_gather_f64(&s.send, &s.counts, &mut s.recv);
-        let mut out = std::mem::take(&mut s.breaks);
-        out.clear();
-        out.extend(s.recv.chunks_exact(BREAK).map(|v| RawBreak {
-            contact: v[0] as u32,
-            failure: Failure {
-                mode: if v[1] == f64::from(FailureMode::Tensile.state_code()) {
-                    FailureMode::Tensile
-                } else {
-                    FailureMode::Shear
-                },
-                sigma: v[2],
-                tau: v[3],
-            },
-            at: [v[4], v[5], v[6]],
-        }));
-        s.count(t);
-        Some(out)
-    }
-
-    /// Gives the buffer of [`Engine::gather_breaks`] back for the next step.
-    pub(super) fn return_breaks(&mut self, buf: Vec<RawBreak>) {
-        if let Some(s) = self.split.as_mut() {
-            s.breaks = buf;
-        }
-    }
-
-    /// The largest squared displacement, the bad flag and the posted signals, over the ranks:
-    /// the maximum of the displacement's bits (values >= 0 order as their bits do) and of 0/1
-    /// flags, in one collective.
-    pub(super) fn reduce_step(&mut self, max_disp2: f64, bad: bool) -> (f64, bool) {
-        let Some(s) = self.split.as_mut() else {
+    /// The one exchange after the integration: to every other rank, the own halo particles it
+    /// reads, this rank's breaks of the step (their counts came with the cross slots) and its
+    /// largest squared displacement, bad flag and posted signals. Returns the displacement
+    /// and the flag over the ranks (the maximum of the displacement's bits, as values >= 0
+    /// order as their bits do) and sets the signals; then resolves the breaks of every rank,
+    /// in rank order (contact order). Nothing is done on one rank.
+    pub(super) fn exchange_after(&mut self, max_disp2: f64, bad: bool) -> (f64, bool) {
+        let Some(mut s) = self.split.take() else {
             return (max_disp2, bad);
         };
         let t = Instant::now();
-        let [a, b] = self.signals.map(u64::from);
-        let mut v = [max_disp2.to_bits(), u64::from(bad), a, b];
-        s.comm.max_u64(&mut v);
+        let (size, me) = (s.size(), s.rank);
+        let [qa, qb] = s.chunks_of(me);
+        let mut own = std::mem::take(&mut s.own_breaks);
+        own.clear();
+        for buf in &mut self.break_bufs[qa..qb] {
+            for b in buf.drain(..) {
+                own.extend_from_slice(&encode_break(&b));
+            }
+        }
+        if !s.break_counts_fresh {
+            // A step always exchanges its cross slots first; this would be a program error.
+            s.comm.all_gather_len(own.len(), &mut s.break_counts);
+        }
+        s.break_counts_fresh = false;
+        let tail = [
+            max_disp2,
+            f64::from(u8::from(bad)),
+            f64::from(u8::from(self.signals[0])),
+            f64::from(u8::from(self.signals[1])),
+        ];
+        let extra = |n: usize, r: usize| if r == me { 0 } else { n + REDUCED };
+        let to: Vec<usize> = (0..size)
+            .map(|r| s.halo_send_n[r] + extra(own.len(), r))
+            .collect();
+        let from: Vec<usize> = (0..size)
+            .map(|r| s.halo_recv_n[r] + extra(s.break_counts[r], r))
+            .collect();
         s.send.clear();
+        let mut at = 0;
+        for r in 0..size {
+            let m = s.halo_send_n[r] / HALO;
+            for &p in &s.halo_send[at..at + m] {
+                let p = p as usize;
+                s.send.extend_from_slice(&[
+                    self.x[p],
+                    self.y[p],
+                    self.vx[p],
+                    self.vy[p],
+                    self.omega[p],
+                ]);
+            }
+            at += m;
+            if r != me {
+                s.send.extend_from_slice(&own);
+                s.send.extend_from_slice(&tail);
+            }
+        }
+        s.recv.resize(from.iter().sum(), 0.0);
+        s.comm.exchange_f64(&s.send, &to, &mut s.recv, &from);
+        let mut breaks = std::mem::take(&mut s.breaks);
+        breaks.clear();
+        let (mut disp_bits, mut any_bad) = (max_disp2.to_bits(), bad);
+        let mut signals = self.signals;
+        let (mut at, mut e) = (0, 0);
+        for r in 0..size {
+            let m = s.halo_recv_n[r] / HALO;
+            for (&p, v) in s.halo_recv[e..e + m]
+                .iter()
+                .zip(s.recv[at..at + HALO * m].chunks_exact(HALO))
+            {
+                let p = p as usize;
+                self.x[p] = v[0];
+                self.y[p] = v[1];
+                self.vx[p] = v[2];
+                self.vy[p] = v[3];
+                self.omega[p] = v[4];
+            }
+            e += m;
+            at += HALO * m;
+            if r == me {
+                breaks.extend(own.chunks_exact(BREAK).map(decode_break));
+                continue;
+            }
+            let nb = s.break_counts[r];
+            breaks.extend(s.recv[at..at + nb].chunks_exact(BREAK).map(decode_break));
+            at += nb;
+            let v = &s.recv[at..at + REDUCED];
+            disp_bits = disp_bits.max(v[0].to_bits());
+            any_bad |= v[1] != 0.0;
+            signals[0] |= v[2] != 0.0;
+            signals[1] |= v[3] != 0.0;
+            at += REDUCED;
+        }
+        s.own_breaks = own;
+        self.signals = signals;
         s.count(t);
-        self.signals = [v[2] != 0, v[3] != 0];
-        (f64::from_bits(v[0]), v[1] != 0)
+        // The state moved: only the own and halo particles are current now.
+        s.synced = false;
+        self.split = Some(s);
+        for &raw in &breaks {
+            self.resolve_break(raw);
+        }
+        if let Some(s) = self.split.as_mut() {
+            s.breaks = breaks;
+        }
+        (f64::from_bits(disp_bits), any_bad)
+    }
+}
+
+/// A raw break as the values it travels as.
+fn encode_break(b: &RawBreak) -> [f64; BREAK] {
+    [
+        f64::from(b.contact),
+        f64::from(b.failure.mode.state_code()),
+        b.failure.sigma,
+        b.failure.tau,
+        b.at[0],
+        b.at[1],
+        b.at[2],
+    ]
+}
+
+fn decode_break(v: &[f64]) -> RawBreak {
+    RawBreak {
+        contact: v[0] as u32,
+        failure: Failure {
+            mode: if v[1] == f64::from(FailureMode::Tensile.state_code()) {
+                FailureMode::Tensile
+            } else {
+                FailureMode::Shear
+            },
+            sigma: v[2],
+            tau: v[3],
+        },
+        at: [v[4], v[5], v[6]],
     }
 }
 
