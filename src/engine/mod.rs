@@ -37,6 +37,7 @@ use crate::contact::{self, BOND_INTACT, BondForces, BondGeometry};
 use crate::error::{Error, Result};
 use crate::material::{ContactClass, ContactProps, N_CLASSES};
 use crate::specimen::{Phase, Specimen};
+use split::Over;
 use std::time::Instant;
 
 pub use crate::contact::FailureMode;
@@ -323,6 +324,8 @@ pub struct Engine {
     /// The run's signals (interrupt, checkpoint due) posted for the next step, and after it
     /// OR-ed over the ranks by the step's own reduction.
     signals: [bool; 2],
+    /// Particles every rank keeps current every step (the lateral gauge's), increasing.
+    watched: Vec<u32>,
 
     // Scratch.
     break_bufs: Vec<Vec<RawBreak>>,
@@ -585,6 +588,7 @@ impl Engine {
             energy: None,
             split: None,
             signals: [false; 2],
+            watched: Vec::new(),
             break_bufs: Vec::new(),
             partials: Vec::new(),
             pending: Vec::new(),
@@ -1046,16 +1050,20 @@ impl Engine {
     }
 
     /// Kinetic energy from the half-step velocities (J for thickness t).
+    /// Summed in fixed chunks in chunk order, so that several ranks form it from their own
+    /// particles with the same bits, without a synchronisation.
     pub fn kinetic_energy(&self) -> f64 {
-        self.assert_synced();
-        let mut e = 0.0;
-        for k in 0..self.x.len() {
+        let term = |k: usize| {
             let r = self.radius[k];
             let inertia = 0.5 * self.mass[k] * r * r;
-            e += 0.5 * self.mass[k] * (self.vx[k] * self.vx[k] + self.vy[k] * self.vy[k])
-                + 0.5 * inertia * self.omega[k] * self.omega[k];
+            0.5 * self.mass[k] * (self.vx[k] * self.vx[k] + self.vy[k] * self.vy[k])
+                + 0.5 * inertia * self.omega[k] * self.omega[k]
+        };
+        let n = self.x.len();
+        if let Some([(e, _)]) = self.split_sums([(Over::Particles, &term)]) {
+            return e;
         }
-        e
+        in_order_sum(n, RATIO_CHUNK, term).0
     }
 
     /// Strain energy in all contact springs: linear parts, bonds and platen contacts (J).
@@ -1088,13 +1096,23 @@ impl Engine {
     /// Mean |unbalanced force| over particles / mean |contact force| over loaded contacts
     /// (PFC's mechanical ratio); 0 when no contact carries force. Contact forces are the
     /// stored bond and shear forces with the linear normal force at the current gap.
+    /// On several ranks each forms its own particles' and contacts' part, with the same bits.
     pub fn unbalanced_force_ratio(&self) -> f64 {
-        self.assert_synced();
         let n = self.x.len();
+        let force = |k: usize| norm(self.fx[k], self.fy[k]);
+        let contact_force = |c: usize| {
+            let (fn_, fs) = self.contact_force_now(c);
+            // Only loaded contacts count (a NaN force is left out, as before).
+            let f = norm(fn_, fs);
+            if f > 0.0 { f } else { 0.0 }
+        };
+        let split = self.split_sums([(Over::Particles, &force), (Over::Contacts, &contact_force)]);
         // A rigid aggregate counts once, with its net force; its members' own forces are not
         // out of balance.
         let unbalanced: f64 = match &self.bodies {
-            None => in_order_sum(n, RATIO_CHUNK, |k| norm(self.fx[k], self.fy[k])).0 / n as f64,
+            None => {
+                split.map_or_else(|| in_order_sum(n, RATIO_CHUNK, force).0, |s| s[0].0) / n as f64
+            }
             Some(bd) => {
                 let free: f64 = (0..n)
                     .filter(|&k| bd.body_of[k] == rigid::NO_BODY)
@@ -1105,13 +1123,10 @@ impl Engine {
                 (free + bodies) / (n_free + bd.len()).max(1) as f64
             }
         };
-        let contact_force = |c: usize| {
-            let (fn_, fs) = self.contact_force_now(c);
-            // Only loaded contacts count (a NaN force is left out, as before).
-            let f = norm(fn_, fs);
-            if f > 0.0 { f } else { 0.0 }
-        };
-        let (mut sum, mut count) = in_order_sum(self.pairs.len(), RATIO_CHUNK, contact_force);
+        let (mut sum, mut count) = split.map_or_else(
+            || in_order_sum(self.pairs.len(), RATIO_CHUNK, contact_force),
+            |s| s[1],
+        );
         for w in &self.walls {
             let f = w.fn_.hypot(w.fs);
             if f > 0.0 {
@@ -1235,7 +1250,7 @@ fn is_rigid_bond(bond_rigid: &[bool], k: usize) -> bool {
 
 /// Items per rayon task in [`Engine::unbalanced_force_ratio`]: it runs every stress sample
 /// and was a serial pass over every particle and contact (about 3 % of a full-scale run).
-const RATIO_CHUNK: usize = 8192;
+pub(super) const RATIO_CHUNK: usize = 8192;
 
 /// |(a, b)| without `hypot`'s guard against overflow, which forces and lengths here never
 /// come near; `hypot` is a library call that took most of the ratio's time.
@@ -1247,7 +1262,11 @@ fn norm(a: f64, b: f64) -> f64 {
 /// The sum of `f(k)` for `k < n` and how many are positive, in parallel over fixed chunks of
 /// `chunk` items whose partial sums are added in chunk order: the same bits whatever the
 /// thread count.
-fn in_order_sum(n: usize, chunk: usize, f: impl Fn(usize) -> f64 + Sync) -> (f64, usize) {
+pub(super) fn in_order_sum(
+    n: usize,
+    chunk: usize,
+    f: impl Fn(usize) -> f64 + Sync,
+) -> (f64, usize) {
     use rayon::prelude::*;
     let partials: Vec<(f64, usize)> = (0..n.div_ceil(chunk))
         .into_par_iter()

@@ -15,7 +15,7 @@
 //! count; after the integration, each rank sends the halo particles it owns to the ranks that
 //! read them, and to every rank its breaks (gathered in rank order, which is contact order),
 //! its largest displacement, divergence flag and signals, which every rank reduces alike.
-use super::{Engine, PARTICLE_CHUNK, RawBreak};
+use super::{Engine, PARTICLE_CHUNK, RATIO_CHUNK, RawBreak};
 use crate::contact::{Failure, FailureMode};
 use crate::error::{Error, Result};
 use crate::ranks::Comm;
@@ -195,6 +195,108 @@ impl Engine {
         self.signals
     }
 
+    /// Keeps `particles` current on every rank after every step, as the platen particles are
+    /// (for a measurement that reads a few particles every sample, as the lateral gauge).
+    pub fn watch(&mut self, particles: impl IntoIterator<Item = u32>) {
+        self.watched.extend(particles);
+        self.watched.sort_unstable();
+        self.watched.dedup();
+        if let Some(mut s) = self.split.take() {
+            self.plan_halo(&mut s);
+            self.split = Some(s);
+        }
+    }
+
+    /// The x positions, current on this rank for its own particles, its halo and the watched
+    /// particles ([`Engine::watch`]), and for all after a synchronisation: for reading
+    /// watched particles between synchronisations.
+    pub fn x_watched(&self) -> &[f64] {
+        &self.x
+    }
+
+    /// Sums of `f` over the particles or the contacts, formed as `in_order_sum` forms them
+    /// on one process, in [`RATIO_CHUNK`] chunks, with the same bits, each rank evaluating `f`
+    /// on its own particles or contacts only, in one gather: a chunk inside one rank's range
+    /// travels as its partial sum and count, a chunk across ranks as its values, summed in
+    /// order by every rank. `None` on one rank or when every array is current (the caller
+    /// then sums itself); every rank must call it at the same point.
+    pub(super) fn split_sums<const K: usize>(
+        &self,
+        sums: [(Over, &(dyn Fn(usize) -> f64 + Sync)); K],
+    ) -> Option<[(f64, usize); K]> {
+        let s = self.split.as_ref()?;
+        if s.synced {
+            return None;
+        }
+        let n = self.x.len();
+        let ranges = |over: Over, r: usize| {
+            let [a, b] = s.particles_of(r, n);
+            match over {
+                Over::Particles => [a, b],
+                Over::Contacts => [
+                    self.contact_start[a] as usize,
+                    self.contact_start[b] as usize,
+                ],
+            }
+        };
+        let len = |over: Over| match over {
+            Over::Particles => n,
+            Over::Contacts => self.pairs.len(),
+        };
+        let mut send = Vec::new();
+        for (over, f) in &sums {
+            let [a, b] = ranges(*over, s.rank);
+            for_chunks(a, b, len(*over), |[c0, c1], whole| {
+                if whole {
+                    let (sum, count) = chunk_sum((c0..c1).map(f));
+                    send.extend_from_slice(&[sum, count as f64]);
+                } else {
+                    send.extend((c0..c1).map(f));
+                }
+            });
+        }
+        let mut counts = Vec::new();
+        s.comm.all_gather_len(send.len(), &mut counts);
+        let mut recv = vec![0.0; counts.iter().sum()];
+        s.comm.all_gather_f64(&send, &counts, &mut recv);
+        // Each rank's message, split at the same places it was built.
+        let mut at: Vec<usize> = counts
+            .iter()
+            .scan(0, |acc, &c| {
+                let start = *acc;
+                *acc += c;
+                Some(start)
+            })
+            .collect();
+        let mut out = [(0.0, 0usize); K];
+        for (k, (over, _)) in sums.iter().enumerate() {
+            let total = len(*over);
+            let chunks = total.div_ceil(RATIO_CHUNK);
+            // Per chunk: its partial once whole, or the values so far, in rank order.
+            let mut partial: Vec<Option<(f64, usize)>> = vec![None; chunks];
+            let mut values: Vec<Vec<f64>> = vec![Vec::new(); chunks];
+            for (r, p) in at.iter_mut().enumerate() {
+                let [a, b] = ranges(*over, r);
+                for_chunks(a, b, total, |[c0, c1], whole| {
+                    let q = c0 / RATIO_CHUNK;
+                    if whole {
+                        partial[q] = Some((recv[*p], recv[*p + 1] as usize));
+                        *p += 2;
+                    } else {
+                        values[q].extend_from_slice(&recv[*p..*p + (c1 - c0)]);
+                        *p += c1 - c0;
+                    }
+                });
+            }
+            out[k] = partial
+                .iter()
+                .zip(&values)
+                .map(|(whole, v)| whole.unwrap_or_else(|| chunk_sum(v.iter().copied())))
+                .fold((0.0, 0), |(s, c), (ps, pc)| (s + ps, c + pc));
+        }
+        Some(out)
+    }
+
     /// The chunks this rank computes: all of them on one rank.
     pub(super) fn own_chunks(&self) -> [usize; 2] {
         let n = self.x.len();
@@ -335,6 +437,7 @@ impl Engine {
                 self.walls
                     .iter()
                     .map(|w| w.particle)
+                    .chain(self.watched.iter().copied())
                     .filter(|&p| !(a..b).contains(&(p as usize))),
             );
             need.sort_unstable();
@@ -556,6 +659,32 @@ impl Engine {
         }
         (f64::from_bits(disp_bits), any_bad)
     }
+}
+
+/// What a split sum runs over.
+#[derive(Clone, Copy)]
+pub(super) enum Over {
+    Particles,
+    Contacts,
+}
+
+/// Calls `f([c0, c1], whole)` for each [`RATIO_CHUNK`] chunk of `0..total` that meets `a..b`,
+/// in order, with the part of it inside `a..b` and whether that is the whole chunk.
+fn for_chunks(a: usize, b: usize, total: usize, mut f: impl FnMut([usize; 2], bool)) {
+    let mut c = a;
+    while c < b {
+        let q = c / RATIO_CHUNK;
+        let (q0, q1) = (q * RATIO_CHUNK, ((q + 1) * RATIO_CHUNK).min(total));
+        let end = q1.min(b);
+        f([c, end], c == q0 && end == q1);
+        c = end;
+    }
+}
+
+/// A chunk's sum in order from zero and how many values are positive, as `in_order_sum`
+/// forms each chunk's.
+fn chunk_sum(values: impl Iterator<Item = f64>) -> (f64, usize) {
+    values.fold((0.0, 0), |(s, c), v| (s + v, c + usize::from(v > 0.0)))
 }
 
 /// A raw break as the values it travels as.

@@ -65,6 +65,11 @@ impl LateralGauge {
         g
     }
 
+    /// The gauge particles, left then right.
+    pub fn particles(&self) -> impl Iterator<Item = u32> + '_ {
+        self.left.iter().chain(&self.right).copied()
+    }
+
     /// Current gauge width.
     pub fn width(&self, x: &[f64]) -> f64 {
         let mean = |ids: &[u32]| {

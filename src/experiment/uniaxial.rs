@@ -502,6 +502,8 @@ pub fn run(
     }
     engine.synchronize();
     let mut st = Loading::start(&engine, specimen, p);
+    // Its particles are read every stress sample, which needs no synchronisation.
+    engine.watch(st.gauge.particles());
     let identity = if opts.checkpoint.is_some() {
         run_identity(specimen, lp)
     } else {
@@ -536,6 +538,7 @@ pub fn resume(
     split_over_ranks(&mut engine, p, opts)?;
     let mut outcome = RunOutcome::new(&engine);
     let mut st = Loading::restore(saved_loop, specimen, p, &mut outcome)?;
+    engine.watch(st.gauge.particles());
     let step = engine.step_count();
     if step <= st.start_step {
         return Err(Error::Other(format!(
@@ -712,9 +715,6 @@ fn platen_velocity(
         let quiet = st.counters.total == st.cracks_at_window_start;
         let settled =
             adaptive.base_after_breaks > 0 && st.counters.total >= adaptive.base_after_breaks;
-        if quiet && !settled {
-            engine.synchronize();
-        }
         st.rate_factor = if !quiet || settled {
             1.0
         } else if engine.unbalanced_force_ratio() < adaptive.unbalanced_max {
@@ -855,7 +855,7 @@ fn record_stress(
         axial_stress_mpa: s.axial_mpa,
         top_force: ft,
         bottom_force: fb,
-        lateral_strain: st.gauge.strain(engine.x()),
+        lateral_strain: st.gauge.strain(engine.x_watched()),
         cracks_total: counters.total,
         cracks_tensile: counters.tensile,
         cracks_shear: counters.shear,
@@ -1033,7 +1033,8 @@ fn loading(
             recording.bonds_every,
         ]
         .map(|every| k.is_multiple_of(every));
-        if stress_due || particles_due || bonds_due {
+        // A stress sample reads only the watched gauge particles and sums each rank forms.
+        if particles_due || bonds_due {
             engine.synchronize();
         }
         if stress_due {
