@@ -25,15 +25,29 @@ ALLTOALLS_PER_STEP = 2  # the cross slots; the halo with the breaks and the redu
 LAMMPS_EFFICIENCY = 0.8
 LAMMPS_HALO_US = 20.0
 
+CONTACTS_PER_PARTICLE = 2.3
+RATIO_CHUNK = 8192  # src/engine/mod.rs: the chunks of the sample's sums
 SPECIMENS = [
-    # name, particles, steps to stage V, steps between stress samples (a synchronisation each)
-    ("full scale", 258_811, 207_296, 100),  # pipelines/paper-fast.toml
-    ("fine", 21_034_366, round(207_296 * 9.1), 900),  # pipelines/paper-fine.toml
+    # name, particles, steps to stage V, steps between stress samples, between particle frames
+    ("full scale", 258_811, 207_296, 100, 4_000),  # pipelines/paper-fast.toml
+    ("fine", 21_034_366, round(207_296 * 9.1), 900, 200_000),  # pipelines/paper-fine.toml
 ]
 NODES = [1, 8, 64, 512]
 
 
-def itzdem_ms(n, nodes, sample_every):
+def sample_values(n, ranks):
+    """Values every rank receives in a stress sample's gather: per rank and sum (the kinetic
+    energy and the forces over the particles, the forces over the contacts), two per chunk
+    inside its range and the values of the chunks it shares with a neighbour (on average one
+    chunk's worth)."""
+    total = 0.0
+    for length in (n, n, CONTACTS_PER_PARTICLE * n):
+        own = length / ranks
+        total += ranks * (2 * own / RATIO_CHUNK + min(own, RATIO_CHUNK))
+    return total
+
+
+def itzdem_ms(n, nodes, sample_every, frame_every):
     ranks = nodes * CORES_PER_NODE // THREADS_PER_RANK
     cores = nodes * CORES_PER_NODE
     compute = NS_PER_PARTICLE_STEP * 1e-6 * n / (cores * THREAD_EFFICIENCY)
@@ -41,11 +55,14 @@ def itzdem_ms(n, nodes, sample_every):
     # Every rank rebuilds the whole list on its own threads.
     rebuild_ms = REBUILD_MS_ONE_CORE * n / 258_811 / (THREADS_PER_RANK * THREAD_EFFICIENCY)
     rebuild = rebuild_ms / REBUILD_EVERY
-    # Every rank of a node receives the whole state through the node's link, before each
-    # rebuild and each stress sample.
+    # Every rank of a node receives the whole state through the node's link before each
+    # rebuild and each particle frame; a stress sample gathers its sums' partials (two more
+    # collectives).
     ranks_per_node = CORES_PER_NODE // THREADS_PER_RANK
     sync_ms = 1e3 * ranks_per_node * SYNC_BYTES_PER_PARTICLE * n / NODE_BANDWIDTH
-    sync = sync_ms * (1.0 / REBUILD_EVERY + 1.0 / sample_every)
+    sample_ms = 1e3 * ranks_per_node * 8 * sample_values(n, ranks) / NODE_BANDWIDTH
+    sample_ms += 2 * ALLTOALL_US_PER_RANK * ranks * 1e-3
+    sync = sync_ms * (1.0 / REBUILD_EVERY + 1.0 / frame_every) + sample_ms / sample_every
     return compute, collectives, rebuild, sync
 
 
@@ -62,11 +79,11 @@ def span(ms, steps):
 
 def main():
     print("| specimen | nodes | itzdem ms per step (compute / collectives / rebuild /"
-          " synchronisation) | itzdem to stage V | LAMMPS to stage V |")
+          " synchronisation and samples) | itzdem to stage V | LAMMPS to stage V |")
     print("|---|---|---|---|---|")
-    for name, n, steps, every in SPECIMENS:
+    for name, n, steps, every, frames in SPECIMENS:
         for k, nodes in enumerate(NODES):
-            parts = itzdem_ms(n, nodes, every)
+            parts = itzdem_ms(n, nodes, every, frames)
             total = sum(parts)
             detail = " / ".join(f"{p:.3g}" for p in parts)
             label = f"{name}, {n:,}" if k == 0 else ""
