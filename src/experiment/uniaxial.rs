@@ -1058,7 +1058,11 @@ fn loading(
                     checkpoint::remove(&c.path)?;
                 }
             }
-            // The last state is always in the log, whatever the periods are.
+            // The last state is always in the log, whatever the periods are; so is the curve's
+            // last point, where the stop rule ended the run (an interrupted run goes on).
+            if end != EndReason::Interrupted && !stress_due {
+                record_stress(engine, st, rec, &mut outcome, &s, &mut rate, progress)?;
+            }
             fill_particle_frame(&mut sc.frame, engine, st, s.step, s.time, s.strain);
             rec.write_particles(&sc.frame, s.time)?;
             outcome.particle_frames += 1;
