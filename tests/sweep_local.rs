@@ -120,6 +120,50 @@ fn failed_run_reported_with_log_and_only_it_reruns() {
 }
 
 #[test]
+fn run_finished_elsewhere_after_the_start_is_skipped() {
+    let tmp = tempdir("elsewhere");
+    let exe = fake_run_exe(&tmp);
+    // A double whose first call also finishes every other run, as a second sweep over the
+    // same folder would.
+    let text = std::fs::read_to_string(&exe).unwrap();
+    let text = text.replacen(
+        "set -euo pipefail\n",
+        "set -euo pipefail\nif [ -z \"${NESTED:-}\" ]; then for d in \"$(dirname \"$4\")\"/*/; do \
+         d=${d%/}; [ \"$d\" = \"$4\" ] || [ -f \"$d/report.json\" ] || NESTED=1 \"$0\" run \
+         \"$d/pipeline.toml\" --out \"$d\" --quiet > /dev/null; done; fi\n",
+        1,
+    );
+    assert!(text.contains("NESTED=1"));
+    let elsewhere = tmp.join("fake-elsewhere.sh");
+    std::fs::write(&elsewhere, text).unwrap();
+    assert!(
+        std::process::Command::new("chmod")
+            .arg("+x")
+            .arg(&elsewhere)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let spec = tiny_sweep(&tmp);
+    let out = tmp.join("out");
+    let (s, o, e) = (
+        spec.to_str().unwrap(),
+        out.to_str().unwrap(),
+        elsewhere.to_str().unwrap(),
+    );
+    let r = sweep(&[s, "--out", o, "--local", "--jobs", "1", "--exe", e]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    // Each run once: the first by the sweep, the other three by the double, not again.
+    let mut sorted = ids(&out);
+    sorted.sort();
+    assert_eq!(calls(&out), sorted);
+    assert_eq!(stdout.matches(" started").count(), 1, "{stdout}");
+    assert_eq!(stdout.matches(" skipped").count(), 3, "{stdout}");
+    assert_eq!(collect_ok(&out).rows.len(), 4);
+}
+
+#[test]
 fn bad_sweep_rejected_up_front() {
     let tmp = tempdir("local-bad");
     let base = repo().join("pipelines/tiny.toml");

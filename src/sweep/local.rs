@@ -105,6 +105,11 @@ pub fn run_local(
                     let next = queue.lock().map(|mut q| q.pop()).unwrap_or(None);
                     let Some(index) = next else { break };
                     let dir = out.join(&ids[index]);
+                    // Another sweep or a run by hand may have finished it since the start.
+                    if super::is_finished(&dir) {
+                        let _ = tx.send(Event::Done(index, Outcome::Skipped));
+                        continue;
+                    }
                     let _ = tx.send(Event::Started(index));
                     let t0 = Instant::now();
                     let outcome = run_one(&exe, &dir, threads);
