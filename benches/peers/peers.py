@@ -486,6 +486,8 @@ def run_itzdem(args, extra_sets: list[str]) -> dict:
     base = [str(args.itzdem), "bench", "--pipeline", str(args.pipeline), "--steps", str(args.steps), "--json"]
     if args.particles:
         base += ["--particles", str(args.particles)]
+    if args.itzdem_kernel:
+        base += ["--kernel", args.itzdem_kernel]
     keys = [args.adaptive_key] if args.adaptive_key else ADAPTIVE_KEYS
     last = ""
     for key in keys:
@@ -575,6 +577,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=400, help="timed steps per run, both codes (default 400)")
     ap.add_argument("--lammps-warmup", type=int, default=50, help="untimed LAMMPS steps before the timed ones (itzdem's bench warms up 20)")
     ap.add_argument("--pipeline", type=Path, default=ROOT / "pipelines" / "paper-fast.toml")
+    ap.add_argument("--itzdem-kernel", default=None,
+                    help="itzdem's --kernel (default auto; e.g. lanes-avx2 for the AVX2 figure on an AVX-512 CPU)")
     ap.add_argument("--itzdem", type=Path, default=ROOT / "target" / "release" / "itzdem")
     ap.add_argument("--venv", type=Path, default=ROOT / "target" / "peers-venv")
     ap.add_argument("--create-venv", action="store_true", help="create the venv and install requirements.txt if it is missing")
