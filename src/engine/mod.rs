@@ -1270,19 +1270,17 @@ pub(super) fn in_order_sum(
     use rayon::prelude::*;
     let partials: Vec<(f64, usize)> = (0..n.div_ceil(chunk))
         .into_par_iter()
-        .map(|q| {
-            let (mut sum, mut count) = (0.0, 0);
-            for k in q * chunk..((q + 1) * chunk).min(n) {
-                let v = f(k);
-                sum += v;
-                count += usize::from(v > 0.0);
-            }
-            (sum, count)
-        })
+        .map(|q| chunk_sum((q * chunk..((q + 1) * chunk).min(n)).map(&f)))
         .collect();
     partials
         .iter()
         .fold((0.0, 0), |(s, c), &(ps, pc)| (s + ps, c + pc))
+}
+
+/// One chunk's sum in order from zero and how many of its values are positive: the partial
+/// of [`in_order_sum`], and what a rank forms of a chunk it holds whole (`split.rs`).
+pub(super) fn chunk_sum(values: impl Iterator<Item = f64>) -> (f64, usize) {
+    values.fold((0.0, 0), |(s, c), v| (s + v, c + usize::from(v > 0.0)))
 }
 
 /// Bounding box of the disks (xmin, xmax, ymin, ymax).

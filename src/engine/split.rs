@@ -15,7 +15,7 @@
 //! count; after the integration, each rank sends the halo particles it owns to the ranks that
 //! read them, and to every rank its breaks (gathered in rank order, which is contact order),
 //! its largest displacement, divergence flag and signals, which every rank reduces alike.
-use super::{Engine, PARTICLE_CHUNK, RATIO_CHUNK, RawBreak};
+use super::{Engine, PARTICLE_CHUNK, RATIO_CHUNK, RawBreak, chunk_sum};
 use crate::contact::{Failure, FailureMode};
 use crate::error::{Error, Result};
 use crate::ranks::Comm;
@@ -571,10 +571,8 @@ impl Engine {
                 own.extend_from_slice(&encode_break(&b));
             }
         }
-        if !s.break_counts_fresh {
-            // A step always exchanges its cross slots first; this would be a program error.
-            s.comm.all_gather_len(own.len(), &mut s.break_counts);
-        }
+        // The counts came with this step's cross-slot exchange, which every step makes first.
+        assert!(s.break_counts_fresh, "break counts of an earlier step");
         s.break_counts_fresh = false;
         let tail = [
             max_disp2,
@@ -679,12 +677,6 @@ fn for_chunks(a: usize, b: usize, total: usize, mut f: impl FnMut([usize; 2], bo
         f([c, end], c == q0 && end == q1);
         c = end;
     }
-}
-
-/// A chunk's sum in order from zero and how many values are positive, as `in_order_sum`
-/// forms each chunk's.
-fn chunk_sum(values: impl Iterator<Item = f64>) -> (f64, usize) {
-    values.fold((0.0, 0), |(s, c), v| (s + v, c + usize::from(v > 0.0)))
 }
 
 /// A raw break as the values it travels as.
