@@ -307,9 +307,32 @@ fn bench_json_reports_the_same_state_with_every_kernel() {
     assert_eq!(plain["kernel"], run("auto")["kernel"]);
 }
 
+/// Too few steps for every variant to get a turn is refused, not reported as 0 ms/step.
+#[test]
+fn bench_compare_refuses_steps_that_leave_a_variant_without_a_turn() {
+    let out = itzdem()
+        .args([
+            "bench",
+            "--pipeline",
+            "pipelines/tiny.toml",
+            "--steps",
+            "20",
+            "--compare",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--steps 20") && err.contains("give at least"),
+        "{err}"
+    );
+}
+
 #[test]
 fn bench_compare_times_the_variants_on_one_run_with_the_same_state() {
-    let run = |extra: &[&str]| bench_json("130", extra);
+    // 170 steps: every one of the at most eight variants (an AVX-512 CPU's) gets a round.
+    let run = |extra: &[&str]| bench_json("170", extra);
     let compare = run(&["--compare"]);
     let plain = run(&[]);
     let no_prefetch = run(&["--no-prefetch"]);
@@ -345,13 +368,13 @@ fn bench_compare_times_the_variants_on_one_run_with_the_same_state() {
     };
     expected.extend(others.iter().map(|k| format!("{k}-unfused")));
     assert_eq!(labels, expected);
-    // 130 steps in rounds of 20, turn by turn; the last round is 10 steps.
+    // 170 steps in rounds of 20, turn by turn; the last round is 10 steps.
     let steps: Vec<u64> = variants
         .iter()
         .map(|v| v["steps"].as_u64().unwrap())
         .collect();
     let mut want = vec![0u64; variants.len()];
-    let mut left = 130;
+    let mut left = 170;
     for turn in (0..variants.len()).cycle() {
         if left == 0 {
             break;
