@@ -432,6 +432,14 @@ pub fn run_bench(
     variants: &[Variant],
     ranks: &World,
 ) -> Result<BenchReport> {
+    let turns = ROUND_STEPS * variants.len() as u64;
+    if variants.len() > 1 && steps < turns {
+        return Err(Error::Other(format!(
+            "bench: --steps {steps} leaves some of the {} variants --compare times on this CPU \
+             without a turn of {ROUND_STEPS} steps; give at least {turns}",
+            variants.len()
+        )));
+    }
     let default = [Variant::default()];
     let variants = if variants.is_empty() {
         &default[..]

@@ -251,19 +251,25 @@ fn interrupted_run_closes_its_log_and_exits_non_zero() {
 }
 
 /// `itzdem bench --json` on tiny.toml for `steps` steps with `extra` flags.
-fn bench_json(steps: &str, extra: &[&str]) -> serde_json::Value {
-    let out = itzdem()
+/// `itzdem bench` on the tiny specimen for `steps` steps, with `extra` arguments.
+fn bench(steps: &str, extra: &[&str]) -> std::process::Output {
+    itzdem()
         .args([
             "bench",
             "--pipeline",
             "pipelines/tiny.toml",
             "--steps",
             steps,
-            "--json",
         ])
         .args(extra)
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+fn bench_json(steps: &str, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec!["--json"];
+    args.extend_from_slice(extra);
+    let out = bench(steps, &args);
     assert!(
         out.status.success(),
         "{}",
@@ -310,17 +316,7 @@ fn bench_json_reports_the_same_state_with_every_kernel() {
 /// Too few steps for every variant to get a turn is refused, not reported as 0 ms/step.
 #[test]
 fn bench_compare_refuses_steps_that_leave_a_variant_without_a_turn() {
-    let out = itzdem()
-        .args([
-            "bench",
-            "--pipeline",
-            "pipelines/tiny.toml",
-            "--steps",
-            "20",
-            "--compare",
-        ])
-        .output()
-        .unwrap();
+    let out = bench("20", &["--compare"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(

@@ -85,15 +85,6 @@ pub fn run(a: &BenchArgs, ranks: &itzdem::ranks::World) -> itzdem::Result<()> {
             fuse: !a.no_fuse,
         }]
     };
-    let turns = ROUND_STEPS * variants.len() as u64;
-    if a.compare && a.steps < turns {
-        return Err(itzdem::Error::Other(format!(
-            "bench: --steps {} leaves some of the {} variants --compare times on this CPU without \
-             a turn of {ROUND_STEPS} steps; give at least {turns}",
-            a.steps,
-            variants.len()
-        )));
-    }
     let r = run_bench(&specimen, &lp.pipeline, 20, a.steps, &variants, ranks)?;
     if !root {
         return Ok(());
