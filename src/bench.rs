@@ -10,7 +10,7 @@
 //! particle), circular aggregates over ~40 % of the area and the ITZ layer-sum classes around
 //! them, so the contact mix resembles the real model.
 use crate::config::{LoadedPipeline, Pipeline};
-use crate::engine::{Engine, EngineParams, Kernel};
+use crate::engine::{Engine, EngineParams, Kernel, Memory};
 use crate::error::{Error, Result};
 use crate::material::ContactClass;
 use crate::ranks::World;
@@ -399,6 +399,8 @@ pub struct BenchReport {
     /// breaks, reductions) and the bytes it sent in them.
     pub exchange_ms: f64,
     pub exchange_bytes: u64,
+    /// What the engine's arrays held at the end, on this rank.
+    pub memory: Memory,
 }
 
 /// FNV-1a over the bits of every particle's position, rotation, velocity and spin and every
@@ -524,6 +526,7 @@ pub fn run_bench(
         ranks: e.ranks(),
         exchange_ms: 1e3 * (exchange.0 - exchange0.0) / steps.max(1) as f64,
         exchange_bytes: (exchange.1 - exchange0.1) / steps.max(1),
+        memory: e.memory(),
     })
 }
 

@@ -26,6 +26,7 @@ mod energy;
 mod forces;
 mod integrate;
 mod locked;
+mod memory;
 mod neighbors;
 mod params;
 mod rigid;
@@ -43,6 +44,7 @@ use std::time::Instant;
 pub use crate::contact::FailureMode;
 pub use energy::{EnergyReport, EnergyTotals};
 pub use locked::BondStressState;
+pub use memory::Memory;
 pub use params::EngineParams;
 
 /// Disk thickness (m): PFC2D's unit thickness.

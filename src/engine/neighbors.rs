@@ -20,6 +20,37 @@ pub(super) struct Grid {
     /// Per block of [`REBUILD_BLOCK`] particles: its part of the new list.
     blocks: Vec<Block>,
     walls: Vec<WallContact>,
+    /// Per contact of the new list: its index in the old one, or [`NEW`].
+    src: Vec<u32>,
+}
+
+impl Grid {
+    /// Bytes the grid and the blocks hold.
+    pub(super) fn held(&self) -> u64 {
+        use super::memory::held;
+        let blocks: u64 = self
+            .blocks
+            .iter()
+            .map(|b| {
+                held(&b.near)
+                    + held(&b.new_pairs)
+                    + held(&b.pairs)
+                    + held(&b.class)
+                    + held(&b.flags)
+                    + held(&b.bond_of)
+                    + held(&b.src)
+            })
+            .sum();
+        held(&self.cell_start)
+            + held(&self.items)
+            + held(&self.fill)
+            + held(&self.cell_of)
+            + held(&self.near)
+            + held(&self.blocks)
+            + blocks
+            + held(&self.walls)
+            + held(&self.src)
+    }
 }
 
 /// Particles per rayon task of the rebuild. Each block finds its particles' pairs and merges
@@ -28,7 +59,9 @@ pub(super) struct Grid {
 /// at full scale, every 40 steps after the peak (about 15 % of the run there).
 const REBUILD_BLOCK: usize = PARTICLE_CHUNK;
 
-/// One block's part of the rebuilt list, in (i, j) order, and its scratch.
+/// One block's part of the rebuilt list, in (i, j) order, and its scratch. A contact that
+/// was listed before keeps its history and reference gap by the index it had (`src`), which
+/// [`join_blocks`](Engine::join_blocks) follows in place: the blocks hold no copy of them.
 #[derive(Default)]
 pub(super) struct Block {
     near: Vec<u32>,
@@ -37,9 +70,11 @@ pub(super) struct Block {
     class: Vec<u8>,
     flags: Vec<u8>,
     bond_of: Vec<u32>,
-    hist: Vec<History>,
-    g0: Vec<f64>,
+    src: Vec<u32>,
 }
+
+/// `src` of a contact the old list did not have.
+const NEW: u32 = u32::MAX;
 
 impl Engine {
     /// Rebuilds the contact list, the platen contacts and the CSR adjacency.
@@ -85,8 +120,6 @@ impl Engine {
         let old = OldList {
             pairs: &self.pairs,
             class: &self.class,
-            hist: &self.hist,
-            g0: &self.g0,
         };
         let bonds = Bonds {
             sorted: &self.bond_sorted,
@@ -104,23 +137,25 @@ impl Engine {
         });
     }
 
-    /// The old list has been read; the blocks' parts replace it, in block order. Points each
-    /// bond at its contact.
+    /// The old list has been read; the blocks' parts replace it, in block order, and the
+    /// histories and reference gaps move to their contacts' new places. Points each bond at
+    /// its contact.
     fn join_blocks(&mut self) {
         self.pairs.clear();
         self.class.clear();
         self.flags.clear();
         self.bond_of.clear();
-        self.hist.clear();
-        self.g0.clear();
-        for blk in &self.grid.blocks {
+        let g = &mut self.grid;
+        g.src.clear();
+        for blk in &g.blocks {
             self.pairs.extend_from_slice(&blk.pairs);
             self.class.extend_from_slice(&blk.class);
             self.flags.extend_from_slice(&blk.flags);
             self.bond_of.extend_from_slice(&blk.bond_of);
-            self.hist.extend_from_slice(&blk.hist);
-            self.g0.extend_from_slice(&blk.g0);
+            g.src.extend_from_slice(&blk.src);
         }
+        move_kept(&mut self.hist, &g.src, History::default());
+        move_kept(&mut self.g0, &g.src, 0.0);
         for c in 0..self.pairs.len() {
             if self.bond_of[c] != NO_BOND {
                 self.bond_contact[self.bond_of[c] as usize] = c as u32;
@@ -435,8 +470,36 @@ fn find_block_pairs(
 struct OldList<'a> {
     pairs: &'a [[u32; 2]],
     class: &'a [u8],
-    hist: &'a [History],
-    g0: &'a [f64],
+}
+
+/// Rearranges `v`, one value per contact of the old list, into one per contact of the new:
+/// entry c takes the old `v[src[c]]`, or `fresh` where `src[c]` is [`NEW`]. In place, so a
+/// rebuild holds one copy of the histories, not two. Both lists are sorted by pair, so the
+/// kept entries keep their order (`src` increases over them); moving those that go down in
+/// increasing order, then those that go up in decreasing order, reads every value before
+/// its place is written.
+fn move_kept<T: Copy>(v: &mut Vec<T>, src: &[u32], fresh: T) {
+    let len = src.len();
+    if len > v.len() {
+        v.reserve_exact(len - v.len());
+        v.resize(len, fresh);
+    }
+    for (c, &s) in src.iter().enumerate() {
+        if s != NEW && s as usize > c {
+            v[c] = v[s as usize];
+        }
+    }
+    for (c, &s) in src.iter().enumerate().rev() {
+        if s != NEW && (s as usize) < c {
+            v[c] = v[s as usize];
+        }
+    }
+    for (c, &s) in src.iter().enumerate() {
+        if s == NEW {
+            v[c] = fresh;
+        }
+    }
+    v.truncate(len);
 }
 
 /// The specimen's bonds: `sorted` lists them by particle pair.
@@ -462,8 +525,7 @@ fn merge_block(
     blk.class.clear();
     blk.flags.clear();
     blk.bond_of.clear();
-    blk.hist.clear();
-    blk.g0.clear();
+    blk.src.clear();
     let mut a = 0;
     let bond_end = bonds
         .sorted
@@ -515,11 +577,6 @@ fn merge_block(
             old += 1;
         }
         let same = old < old_pairs.len() && old_pairs[old] == pair;
-        let (hist, g0) = if same {
-            (old_list.hist[old], old_list.g0[old])
-        } else {
-            (History::default(), 0.0)
-        };
         let class = if bond != NO_BOND {
             bonds.class[bond as usize] as u8
         } else if same {
@@ -532,14 +589,45 @@ fn merge_block(
         blk.flags
             .push(if bond != NO_BOND { FLAG_BONDED } else { 0 });
         blk.bond_of.push(bond);
-        blk.hist.push(hist);
-        blk.g0.push(g0);
+        blk.src.push(if same { old as u32 } else { NEW });
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `move_kept` gives what a second array would, for old and new lists of every kind: kept
+    /// entries moving up, down and in place, dropped ones, new ones, longer and shorter lists.
+    #[test]
+    fn moving_kept_entries_in_place_matches_a_copy() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for case in 0..2000 {
+            let old_len = rng.random_range(0..60);
+            let old: Vec<u64> = (0..old_len).map(|k| 1000 + k as u64).collect();
+            let (p_keep, p_new) = (rng.random_range(0.0..1.0), rng.random_range(0.0..1.0));
+            let mut src = Vec::new();
+            for k in 0..old_len {
+                while rng.random_bool(p_new) {
+                    src.push(NEW);
+                }
+                if rng.random_bool(p_keep) {
+                    src.push(k as u32);
+                }
+            }
+            while rng.random_bool(p_new) {
+                src.push(NEW);
+            }
+            let expected: Vec<u64> = src
+                .iter()
+                .map(|&s| if s == NEW { 7 } else { old[s as usize] })
+                .collect();
+            let mut v = old.clone();
+            move_kept(&mut v, &src, 7);
+            assert_eq!(v, expected, "case {case}: src {src:?}");
+        }
+    }
     use crate::bench::{bench_specimen, paper_params};
     use crate::material::ContactClass;
 

@@ -28,6 +28,8 @@ const HALO: usize = 5;
 const FULL: usize = 9;
 /// Values per contact history: the linear shear force and the bond's fn, fs, m.
 const HIST: usize = 4;
+/// Items per rank in one collective of a synchronisation.
+const SYNC_PIECE: usize = 1 << 16;
 /// Values per raw break: contact, mode, sigma, tau, x, y, angle.
 const BREAK: usize = 7;
 /// Values reduced after a step: the largest squared displacement, the bad flag, two signals.
@@ -101,8 +103,76 @@ impl Split {
         }
     }
 
+    /// Bytes the split's index lists and message buffers hold.
+    pub fn held(&self) -> u64 {
+        use super::memory::held;
+        held(&self.bounds)
+            + held(&self.halo_send)
+            + held(&self.halo_send_n)
+            + held(&self.halo_recv)
+            + held(&self.halo_recv_n)
+            + held(&self.slot_send)
+            + held(&self.slot_send_n)
+            + held(&self.slot_recv)
+            + held(&self.slot_recv_n)
+            + held(&self.send)
+            + held(&self.recv)
+            + held(&self.break_counts)
+            + held(&self.own_breaks)
+            + held(&self.breaks)
+    }
+
     fn size(&self) -> usize {
         self.comm.size()
+    }
+
+    /// Gathers to every rank what each rank r holds of items `ranges[r]` of `state`, `width`
+    /// values each, packed by `pack(state, item, out)` and stored by `unpack(state, item,
+    /// values)`. In pieces of at most `piece` items per rank, so a synchronisation needs no
+    /// buffer the size of the whole state (a second copy of it on every rank).
+    fn gather_pieces<S: ?Sized>(
+        &mut self,
+        ranges: &[[usize; 2]],
+        width: usize,
+        piece: usize,
+        state: &mut S,
+        pack: impl Fn(&S, usize, &mut Vec<f64>),
+        unpack: impl Fn(&mut S, usize, &[f64]),
+    ) {
+        let rounds = ranges
+            .iter()
+            .map(|[a, b]| (b - a).div_ceil(piece))
+            .max()
+            .unwrap_or(0);
+        let piece = |r: usize, k: usize| {
+            let [a, b] = ranges[r];
+            [(a + k * piece).min(b), (a + (k + 1) * piece).min(b)]
+        };
+        let mut counts = vec![0; ranges.len()];
+        for k in 0..rounds {
+            for (r, c) in counts.iter_mut().enumerate() {
+                let [a, b] = piece(r, k);
+                *c = width * (b - a);
+            }
+            let [a, b] = piece(self.rank, k);
+            self.send.clear();
+            for item in a..b {
+                pack(state, item, &mut self.send);
+            }
+            self.recv.resize(counts.iter().sum(), 0.0);
+            self.comm
+                .all_gather_f64(&self.send, &counts, &mut self.recv);
+            let mut at = 0;
+            for r in 0..ranges.len() {
+                let [a, b] = piece(r, k);
+                if r != self.rank {
+                    for (item, v) in (a..b).zip(self.recv[at..].chunks_exact(width)) {
+                        unpack(state, item, v);
+                    }
+                }
+                at += width * (b - a);
+            }
+        }
     }
 
     /// Adds an exchange that started at `t` and sent `send`.
@@ -338,42 +408,36 @@ impl Engine {
     fn gather_particles(&mut self, s: &mut Split) {
         let n = self.x.len();
         let ranges: Vec<[usize; 2]> = (0..s.size()).map(|r| s.particles_of(r, n)).collect();
-        let counts: Vec<usize> = ranges.iter().map(|[a, b]| FULL * (b - a)).collect();
-        let [a, b] = ranges[s.rank];
-        s.send.clear();
-        for arr in [
-            &self.x,
-            &self.y,
-            &self.vx,
-            &self.vy,
-            &self.omega,
-            &self.theta,
-            &self.fx,
-            &self.fy,
-            &self.torque,
-        ] {
-            s.send.extend_from_slice(&arr[a..b]);
-        }
-        s.recv.resize(counts.iter().sum(), 0.0);
-        s.comm.all_gather_f64(&s.send, &counts, &mut s.recv);
-        let mut at = 0;
-        for &[a, b] in &ranges {
-            let m = b - a;
-            for arr in [
-                &mut self.x,
-                &mut self.y,
-                &mut self.vx,
-                &mut self.vy,
-                &mut self.omega,
-                &mut self.theta,
-                &mut self.fx,
-                &mut self.fy,
-                &mut self.torque,
-            ] {
-                arr[a..b].copy_from_slice(&s.recv[at..at + m]);
-                at += m;
-            }
-        }
+        s.gather_pieces(
+            &ranges,
+            FULL,
+            SYNC_PIECE,
+            self,
+            |e, p, out| {
+                out.extend_from_slice(&[
+                    e.x[p],
+                    e.y[p],
+                    e.vx[p],
+                    e.vy[p],
+                    e.omega[p],
+                    e.theta[p],
+                    e.fx[p],
+                    e.fy[p],
+                    e.torque[p],
+                ])
+            },
+            |e, p, v| {
+                e.x[p] = v[0];
+                e.y[p] = v[1];
+                e.vx[p] = v[2];
+                e.vy[p] = v[3];
+                e.omega[p] = v[4];
+                e.theta[p] = v[5];
+                e.fx[p] = v[6];
+                e.fy[p] = v[7];
+                e.torque[p] = v[8];
+            },
+        );
     }
 
     fn gather_history(&mut self, s: &mut Split) {
@@ -387,21 +451,23 @@ impl Engine {
                 ]
             })
             .collect();
-        let counts: Vec<usize> = ranges.iter().map(|[a, b]| HIST * (b - a)).collect();
-        let [a, b] = ranges[s.rank];
-        s.send.clear();
-        for h in &self.hist[a..b] {
-            s.send
-                .extend_from_slice(&[h.fs, h.bond.fn_, h.bond.fs, h.bond.m]);
-        }
-        s.recv.resize(counts.iter().sum(), 0.0);
-        s.comm.all_gather_f64(&s.send, &counts, &mut s.recv);
-        for (h, v) in self.hist.iter_mut().zip(s.recv.chunks_exact(HIST)) {
-            h.fs = v[0];
-            h.bond.fn_ = v[1];
-            h.bond.fs = v[2];
-            h.bond.m = v[3];
-        }
+        s.gather_pieces(
+            &ranges,
+            HIST,
+            SYNC_PIECE,
+            &mut self.hist[..],
+            |hist, c, out| {
+                let h = hist[c];
+                out.extend_from_slice(&[h.fs, h.bond.fn_, h.bond.fs, h.bond.m]);
+            },
+            |hist, c, v| {
+                let h = &mut hist[c];
+                h.fs = v[0];
+                h.bond.fn_ = v[1];
+                h.bond.fs = v[2];
+                h.bond.m = v[3];
+            },
+        );
     }
 
     /// After a rebuild (every rank holds the same list): the chunks of each rank, the halo and
@@ -761,6 +827,119 @@ mod tests {
         }
         // Chunk 0 holds most of the work: rank 0 gets it alone.
         assert_eq!(balanced_bounds(&cs, 2), vec![0, 1, 8]);
+    }
+
+    /// Ranks as threads of one process, for the collectives' tests.
+    struct ThreadComm {
+        rank: usize,
+        size: usize,
+        slots: Arc<std::sync::Mutex<Vec<Vec<f64>>>>,
+        barrier: Arc<std::sync::Barrier>,
+    }
+
+    impl ThreadComm {
+        fn world(size: usize) -> Vec<ThreadComm> {
+            let slots = Arc::new(std::sync::Mutex::new(vec![Vec::new(); size]));
+            let barrier = Arc::new(std::sync::Barrier::new(size));
+            (0..size)
+                .map(|rank| ThreadComm {
+                    rank,
+                    size,
+                    slots: slots.clone(),
+                    barrier: barrier.clone(),
+                })
+                .collect()
+        }
+
+        /// Every rank's `v`, in rank order.
+        fn share(&self, v: &[f64]) -> Vec<Vec<f64>> {
+            self.slots.lock().unwrap()[self.rank] = v.to_vec();
+            self.barrier.wait();
+            let all = self.slots.lock().unwrap().clone();
+            self.barrier.wait();
+            all
+        }
+    }
+
+    impl Comm for ThreadComm {
+        fn rank(&self) -> usize {
+            self.rank
+        }
+        fn size(&self) -> usize {
+            self.size
+        }
+        fn all_gather_f64(&self, send: &[f64], counts: &[usize], recv: &mut [f64]) {
+            assert_eq!(send.len(), counts[self.rank]);
+            let all = self.share(send);
+            recv.copy_from_slice(&all.concat());
+        }
+        fn all_gather_len(&self, n: usize, out: &mut Vec<usize>) {
+            out.clear();
+            out.extend(self.share(&[n as f64]).iter().map(|v| v[0] as usize));
+        }
+        fn exchange_f64(&self, send: &[f64], to: &[usize], recv: &mut [f64], from: &[usize]) {
+            let sends = self.share(send);
+            let tos = self.share(&to.iter().map(|&c| c as f64).collect::<Vec<_>>());
+            let mut at = 0;
+            for ((s, t), &m) in sends.iter().zip(&tos).zip(from) {
+                let start = t[..self.rank].iter().sum::<f64>() as usize;
+                recv[at..at + m].copy_from_slice(&s[start..start + m]);
+                at += m;
+            }
+        }
+        fn max_u64(&self, v: &mut [u64]) {
+            let f: Vec<f64> = v.iter().map(|&x| x as f64).collect();
+            for other in self.share(&f) {
+                for (a, b) in v.iter_mut().zip(other) {
+                    *a = (*a).max(b as u64);
+                }
+            }
+        }
+        fn barrier(&self) {
+            self.barrier.wait();
+        }
+        fn abort(&self, code: i32) -> ! {
+            panic!("rank {} aborted with {code}", self.rank)
+        }
+    }
+
+    /// A synchronisation in pieces: every rank ends with every rank's items, whatever the
+    /// piece size (one item, a few, more than any rank holds) and with empty ranks.
+    #[test]
+    fn pieces_of_a_gather_bring_every_ranks_items_to_every_rank() {
+        let ranges = [[0, 7], [7, 7], [7, 30], [30, 31]];
+        for piece in [1, 3, 8, 100] {
+            std::thread::scope(|sc| {
+                for comm in ThreadComm::world(ranges.len()) {
+                    sc.spawn(move || {
+                        let rank = comm.rank;
+                        let mut split = Split::new(Arc::new(comm));
+                        // Rank r knows its own items (2 values each); the rest is stale.
+                        let mut v = vec![-1.0; 2 * 31];
+                        let [a, b] = ranges[rank];
+                        for k in a..b {
+                            v[2 * k] = k as f64;
+                            v[2 * k + 1] = 0.5 + k as f64;
+                        }
+                        split.gather_pieces(
+                            &ranges,
+                            2,
+                            piece,
+                            &mut v[..],
+                            |v, k, out| out.extend_from_slice(&v[2 * k..2 * k + 2]),
+                            |v, k, x| v[2 * k..2 * k + 2].copy_from_slice(x),
+                        );
+                        for k in 0..31 {
+                            assert_eq!(
+                                (v[2 * k], v[2 * k + 1]),
+                                (k as f64, 0.5 + k as f64),
+                                "piece {piece}, rank {rank}, item {k}"
+                            );
+                        }
+                    });
+                }
+            });
+        }
     }
 
     #[test]

@@ -89,6 +89,7 @@ pub fn run(a: &BenchArgs, ranks: &itzdem::ranks::World) -> itzdem::Result<()> {
     if !root {
         return Ok(());
     }
+    let m = r.memory;
     if a.json {
         let mut v = serde_json::json!({
             "particles": r.particles,
@@ -109,6 +110,15 @@ pub fn run(a: &BenchArgs, ranks: &itzdem::ranks::World) -> itzdem::Result<()> {
             "ranks": r.ranks,
             "exchange_ms_per_step": r.exchange_ms,
             "exchange_bytes_per_step": r.exchange_bytes,
+            "engine_bytes": {
+                "particles": m.particles,
+                "contacts": m.contacts,
+                "slots": m.slots,
+                "bonds": m.bonds,
+                "scratch": m.scratch,
+                "total": m.total(),
+                "per_particle": m.total() as f64 / r.particles.max(1) as f64,
+            },
         });
         if a.compare {
             v["round_steps"] = ROUND_STEPS.into();
@@ -159,6 +169,18 @@ pub fn run(a: &BenchArgs, ranks: &itzdem::ranks::World) -> itzdem::Result<()> {
             r.rigid_bodies,
             1e6 * r.timestep / (1e-3 * r.ms_per_step),
             r.state_digest
+        );
+        let gb = |b: u64| b as f64 / 1e9;
+        println!(
+            "engine arrays {:.3} GB ({:.0} bytes per particle): particles {:.3}  contacts {:.3}  \
+             slots {:.3}  bonds {:.3}  scratch {:.3}",
+            gb(m.total()),
+            m.total() as f64 / r.particles.max(1) as f64,
+            gb(m.particles),
+            gb(m.contacts),
+            gb(m.slots),
+            gb(m.bonds),
+            gb(m.scratch)
         );
         if a.compare {
             println!("variants, taking turns every {ROUND_STEPS} steps on this run:");
