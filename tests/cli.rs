@@ -313,6 +313,30 @@ fn bench_json_reports_the_same_state_with_every_kernel() {
     assert_eq!(plain["kernel"], run("auto")["kernel"]);
 }
 
+/// `itzdem bench --json` reports what the engine's arrays hold: the parts add up to the total,
+/// and each holds at least what the state needs (15 f64 per particle; per contact the pair,
+/// class, flags, bond id, history, reference gap and packed word).
+#[test]
+fn bench_json_reports_the_engine_memory_by_part() {
+    let r = bench_json("20", &[]);
+    let m = &r["engine_bytes"];
+    let part = |k: &str| {
+        m[k].as_u64()
+            .unwrap_or_else(|| panic!("engine_bytes.{k}: {m}"))
+    };
+    let parts = ["particles", "contacts", "slots", "bonds", "scratch"];
+    assert_eq!(parts.iter().map(|k| part(k)).sum::<u64>(), part("total"));
+    let (n, nc) = (
+        r["particles"].as_u64().unwrap(),
+        r["contacts"].as_u64().unwrap(),
+    );
+    assert!(part("particles") >= 15 * 8 * n, "{m}");
+    assert!(part("contacts") >= (8 + 1 + 1 + 4 + 32 + 8 + 4) * nc, "{m}");
+    assert!(part("bonds") > 0 && part("scratch") > 0, "{m}");
+    let per = m["per_particle"].as_f64().unwrap();
+    assert!((part("total") as f64 / n as f64 - per).abs() < 1e-9, "{m}");
+}
+
 /// Too few steps for every variant to get a turn is refused, not reported as 0 ms/step.
 #[test]
 fn bench_compare_refuses_steps_that_leave_a_variant_without_a_turn() {
