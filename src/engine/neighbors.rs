@@ -21,7 +21,7 @@ pub(super) struct Grid {
     blocks: Vec<Block>,
     walls: Vec<WallContact>,
     /// Per contact of the new list: its index in the old one, or [`NEW`].
-    src: Vec<u32>,
+    pub(super) src: Vec<u32>,
 }
 
 impl Grid {
@@ -84,8 +84,10 @@ impl Engine {
         let h = 2.0 * self.max_radius + self.skin;
         let cells = Cells::covering(&self.x, &self.y, h);
         self.grid.bin(&cells, &self.x, &self.y);
-        self.rebuild_blocks(cells);
-        self.join_blocks();
+        // On several ranks each finds the contacts of its own chunks, and they swap them.
+        let own = self.own_chunks();
+        self.rebuild_blocks(cells, own);
+        self.join_blocks(own);
         self.rebuild_walls();
         self.index_contacts();
         self.x_ref.copy_from_slice(&self.x);
@@ -98,13 +100,19 @@ impl Engine {
 
     /// Each block: candidate pairs in (i, j) order, then the union with the intact bonds
     /// (they stay contacts whatever their gap), carrying the history of the old list.
-    /// Reads the grid binned by [`Grid::bin`] and the old list; writes `grid.blocks`.
-    fn rebuild_blocks(&mut self, cells: Cells) {
+    /// Reads the grid binned by [`Grid::bin`] and the old list; writes blocks `q0..q1` of
+    /// `grid.blocks` and empties the others.
+    fn rebuild_blocks(&mut self, cells: Cells, [q0, q1]: [usize; 2]) {
         use rayon::prelude::*;
         let n = self.x.len();
         let g = &mut self.grid;
         g.blocks
             .resize_with(n.div_ceil(REBUILD_BLOCK), Block::default);
+        for (q, blk) in g.blocks.iter_mut().enumerate() {
+            if !(q0..q1).contains(&q) {
+                *blk = Block::default();
+            }
+        }
         let grid = GridView {
             cells,
             cell_start: &g.cell_start,
@@ -129,33 +137,36 @@ impl Engine {
             class: &self.bond_class,
         };
         let particle_class = &self.particle_class[..];
-        g.blocks.par_iter_mut().enumerate().for_each(|(q, blk)| {
-            let p0 = q * REBUILD_BLOCK;
-            let p1 = (p0 + REBUILD_BLOCK).min(n);
-            find_block_pairs(blk, p0, p1, &grid, &disks, bodies);
-            merge_block(blk, p0 as u32, p1 as u32, &old, &bonds, particle_class);
-        });
+        g.blocks[q0..q1]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(k, blk)| {
+                let p0 = (q0 + k) * REBUILD_BLOCK;
+                let p1 = (p0 + REBUILD_BLOCK).min(n);
+                find_block_pairs(blk, p0, p1, &grid, &disks, bodies);
+                merge_block(blk, p0 as u32, p1 as u32, &old, &bonds, particle_class);
+            });
     }
 
-    /// The old list has been read; the blocks' parts replace it, in block order, and the
-    /// histories and reference gaps move to their contacts' new places. Points each bond at
-    /// its contact.
-    fn join_blocks(&mut self) {
+    /// The old list has been read; the parts of blocks `q0..q1` replace it, in block order,
+    /// with the other ranks' parts on several ranks, and the histories and reference gaps
+    /// move to their contacts' new places. Points each bond at its contact.
+    fn join_blocks(&mut self, [q0, q1]: [usize; 2]) {
         self.pairs.clear();
         self.class.clear();
         self.flags.clear();
         self.bond_of.clear();
-        let g = &mut self.grid;
-        g.src.clear();
-        for blk in &g.blocks {
+        self.grid.src.clear();
+        for blk in &self.grid.blocks[q0..q1] {
             self.pairs.extend_from_slice(&blk.pairs);
             self.class.extend_from_slice(&blk.class);
             self.flags.extend_from_slice(&blk.flags);
             self.bond_of.extend_from_slice(&blk.bond_of);
-            g.src.extend_from_slice(&blk.src);
+            self.grid.src.extend_from_slice(&blk.src);
         }
-        move_kept(&mut self.hist, &g.src, History::default());
-        move_kept(&mut self.g0, &g.src, 0.0);
+        self.gather_rebuilt();
+        move_kept(&mut self.hist, &self.grid.src, History::default());
+        move_kept(&mut self.g0, &self.grid.src, 0.0);
         for c in 0..self.pairs.len() {
             if self.bond_of[c] != NO_BOND {
                 self.bond_contact[self.bond_of[c] as usize] = c as u32;

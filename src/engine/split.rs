@@ -28,6 +28,8 @@ const HALO: usize = 5;
 const FULL: usize = 9;
 /// Values per contact history: the linear shear force and the bond's fn, fs, m.
 const HIST: usize = 4;
+/// Values per contact of a rebuilt list: i, j, class and flags, bond, old index.
+const REBUILT: usize = 5;
 /// Items per rank in one collective of a synchronisation.
 const SYNC_PIECE: usize = 1 << 16;
 /// Values per raw break: contact, mode, sigma, tau, x, y, angle.
@@ -438,6 +440,62 @@ impl Engine {
                 e.torque[p] = v[8];
             },
         );
+    }
+
+    /// In a rebuild on several ranks: the new list holds this rank's part (the contacts of
+    /// its chunks); every rank's part goes to every rank, in rank order, which is the list's
+    /// order. Nothing to do on one rank.
+    pub(super) fn gather_rebuilt(&mut self) {
+        let Some(mut s) = self.split.take() else {
+            return;
+        };
+        let t = Instant::now();
+        let own = self.pairs.len();
+        let mut counts = Vec::new();
+        s.comm.all_gather_len(own, &mut counts);
+        let mut ranges = Vec::with_capacity(counts.len());
+        let mut total = 0;
+        for &c in &counts {
+            ranges.push([total, total + c]);
+            total += c;
+        }
+        let at = ranges[s.rank][0];
+        self.pairs.resize(total, [0; 2]);
+        self.class.resize(total, 0);
+        self.flags.resize(total, 0);
+        self.bond_of.resize(total, 0);
+        self.grid.src.resize(total, 0);
+        self.pairs.copy_within(0..own, at);
+        self.class.copy_within(0..own, at);
+        self.flags.copy_within(0..own, at);
+        self.bond_of.copy_within(0..own, at);
+        self.grid.src.copy_within(0..own, at);
+        // Every value is a u32 or a u8, exact in an f64.
+        s.gather_pieces(
+            &ranges,
+            REBUILT,
+            SYNC_PIECE,
+            self,
+            |e, c, out| {
+                out.extend_from_slice(&[
+                    f64::from(e.pairs[c][0]),
+                    f64::from(e.pairs[c][1]),
+                    f64::from(u32::from(e.class[c]) | u32::from(e.flags[c]) << 8),
+                    f64::from(e.bond_of[c]),
+                    f64::from(e.grid.src[c]),
+                ])
+            },
+            |e, c, v| {
+                e.pairs[c] = [v[0] as u32, v[1] as u32];
+                let cf = v[2] as u32;
+                e.class[c] = cf as u8;
+                e.flags[c] = (cf >> 8) as u8;
+                e.bond_of[c] = v[3] as u32;
+                e.grid.src[c] = v[4] as u32;
+            },
+        );
+        s.sync_seconds += t.elapsed().as_secs_f64();
+        self.split = Some(s);
     }
 
     fn gather_history(&mut self, s: &mut Split) {
@@ -940,6 +998,74 @@ mod tests {
                 }
             });
         }
+    }
+
+    /// After rebuilds in a breaking, moving specimen of five chunks split over two ranks (each
+    /// finding its own chunks' contacts), every rank holds the list, the histories and the
+    /// state the single process has, every array of it, as a synchronised split claims.
+    #[test]
+    fn a_rebuild_on_two_ranks_leaves_every_rank_the_single_process_arrays() {
+        use crate::bench::{bench_specimen, paper_params};
+        use crate::material::ContactClass;
+        let mut p = paper_params().expect("paper parameters");
+        for (k, c) in p.props.iter_mut().enumerate() {
+            if k != ContactClass::Aggregate as usize {
+                c.tensile_strength = 0.5e6;
+                c.cohesion = 0.5e6;
+            }
+        }
+        p.platen_cap = 0.0;
+        let s = bench_specimen(9000, 3);
+        let run = |comm: Option<ThreadComm>| {
+            let mut e = Engine::new(&s, &p).expect("engine");
+            if let Some(c) = comm {
+                e.distribute(Arc::new(c)).expect("split");
+            }
+            e.install_platens();
+            e.set_platen_velocity(2.0);
+            let first = e.rebuild_count();
+            while e.rebuild_count() < first + 3 {
+                e.step().expect("step");
+            }
+            e.rebuild();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let hist: Vec<[u64; 4]> = e
+                .hist
+                .iter()
+                .map(|h| [h.fs, h.bond.fn_, h.bond.fs, h.bond.m].map(f64::to_bits))
+                .collect();
+            let broken = e
+                .bond_state
+                .iter()
+                .filter(|&&b| b != crate::contact::BOND_INTACT)
+                .count();
+            (
+                (
+                    e.pairs.clone(),
+                    e.class.clone(),
+                    e.flags.clone(),
+                    e.bond_of.clone(),
+                ),
+                (hist, bits(&e.g0), e.bond_contact.clone()),
+                (bits(&e.x), bits(&e.vx), bits(&e.torque)),
+                (e.step_count(), broken),
+            )
+        };
+        let single = run(None);
+        assert!(single.3.1 > 0, "bonds must break");
+        std::thread::scope(|sc| {
+            let ranks: Vec<_> = ThreadComm::world(2)
+                .into_iter()
+                .map(|comm| sc.spawn(|| run(Some(comm))))
+                .collect();
+            for (r, h) in ranks.into_iter().enumerate() {
+                let got = h.join().expect("rank");
+                assert_eq!(got.3, single.3, "rank {r}: steps and breaks");
+                assert!(got.0 == single.0, "rank {r}: the list differs");
+                assert!(got.1 == single.1, "rank {r}: histories differ");
+                assert!(got.2 == single.2, "rank {r}: particle state differs");
+            }
+        });
     }
 
     #[test]
