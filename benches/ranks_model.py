@@ -13,6 +13,10 @@ constants below; change them to project another machine. Standard library only.
 NS_PER_PARTICLE_STEP = 41.0  # one thread, full-scale bench
 THREAD_EFFICIENCY = 0.86  # 10.61 ms on one thread against 6.2 ms on two
 REBUILD_MS_ONE_CORE = 80.0  # a full-scale neighbour rebuild on one core
+# Measured on machine C: the share of a rebuild every rank still does for the whole specimen
+# (binning, platen contacts, indexing, moving the histories, the halo plan, the swap of the
+# new lists); the contact search and merge of its own chunks, the rest, divides by the ranks.
+REBUILD_SERIAL = 0.42
 REBUILD_EVERY = 460  # steps per rebuild at 0.01 m/s (451 rebuilds in 207,295 steps)
 SYNC_BYTES_PER_PARTICLE = 146.0  # 9 values per particle, 4 per contact, 2.3 contacts each
 LAMMPS_OVER_ITZDEM = 15.0  # benches/peers, time per particle-step
@@ -52,8 +56,10 @@ def itzdem_ms(n, nodes, sample_every, frame_every):
     cores = nodes * CORES_PER_NODE
     compute = NS_PER_PARTICLE_STEP * 1e-6 * n / (cores * THREAD_EFFICIENCY)
     collectives = ALLTOALLS_PER_STEP * ALLTOALL_US_PER_RANK * ranks * 1e-3
-    # Every rank rebuilds the whole list on its own threads.
-    rebuild_ms = REBUILD_MS_ONE_CORE * n / 258_811 / (THREADS_PER_RANK * THREAD_EFFICIENCY)
+    # Every rank finds its own chunks' contacts and does the rest of the rebuild for all.
+    share = REBUILD_SERIAL + (1.0 - REBUILD_SERIAL) / ranks
+    rebuild_ms = (REBUILD_MS_ONE_CORE * share * n / 258_811
+                  / (THREADS_PER_RANK * THREAD_EFFICIENCY))
     rebuild = rebuild_ms / REBUILD_EVERY
     # Every rank of a node receives the whole state through the node's link before each
     # rebuild and each particle frame; a stress sample gathers its sums' partials (two more

@@ -8,7 +8,8 @@
 //! replicated quantities (bond states, breaks, platen contacts and forces, the largest
 //! displacement) are current; [`Engine::synchronize`] makes the rest current (particle state
 //! and forces, contact history) before anything reads all of it: a neighbour rebuild, a log
-//! frame, a checkpoint. Ownership is balanced by contact count at each rebuild.
+//! frame, a checkpoint. At a rebuild each rank finds its own chunks' contacts and the ranks
+//! swap them ([`Engine::gather_rebuilt`]); ownership is then balanced by contact count.
 //!
 //! Two exchanges per step, each one all-to-all: before the gather, the cross slots a contact
 //! of one rank writes for a j another rank owns go to that rank, with each rank's break
