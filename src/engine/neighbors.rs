@@ -33,7 +33,6 @@ impl Grid {
             .iter()
             .map(|b| {
                 held(&b.near)
-                    + held(&b.new_pairs)
                     + held(&b.pairs)
                     + held(&b.class)
                     + held(&b.flags)
@@ -65,7 +64,6 @@ const REBUILD_BLOCK: usize = PARTICLE_CHUNK;
 #[derive(Default)]
 pub(super) struct Block {
     near: Vec<u32>,
-    new_pairs: Vec<[u32; 2]>,
     pairs: Vec<[u32; 2]>,
     class: Vec<u8>,
     flags: Vec<u8>,
@@ -143,8 +141,27 @@ impl Engine {
             .for_each(|(k, blk)| {
                 let p0 = (q0 + k) * REBUILD_BLOCK;
                 let p1 = (p0 + REBUILD_BLOCK).min(n);
-                find_block_pairs(blk, p0, p1, &grid, &disks, bodies);
-                merge_block(blk, p0 as u32, p1 as u32, &old, &bonds, particle_class);
+                let mut cand = Candidates {
+                    i: p0,
+                    near: std::mem::take(&mut blk.near),
+                    k: 0,
+                    next: p0,
+                    p1,
+                    grid: &grid,
+                    d: &disks,
+                    bodies,
+                };
+                cand.near.clear();
+                merge_block(
+                    blk,
+                    &mut cand,
+                    p0 as u32,
+                    p1 as u32,
+                    &old,
+                    &bonds,
+                    particle_class,
+                );
+                blk.near = cand.near;
             });
     }
 
@@ -437,43 +454,66 @@ struct Disks<'a> {
     skin: f64,
 }
 
-/// Every pair (i, j > i) with i in `[p0, p1)` closer than `R_i + R_j + skin`, in (i, j) order,
-/// into `blk.new_pairs` (pairs inside one rigid body left out).
-fn find_block_pairs(
-    blk: &mut Block,
-    p0: usize,
+/// The pairs (i, j > i) with i in `[p0, p1)` closer than `R_i + R_j + skin`, in (i, j) order
+/// (pairs inside one rigid body left out), found one particle at a time as the merge reads
+/// them: a block holds one particle's candidates, not all of its own.
+struct Candidates<'a> {
+    /// The particle whose candidates `near` holds (sorted), the next one to read, and the
+    /// next particle to search.
+    i: usize,
+    near: Vec<u32>,
+    k: usize,
+    next: usize,
     p1: usize,
-    grid: &GridView,
-    d: &Disks,
-    bodies: Option<&super::rigid::Bodies>,
-) {
-    let Cells { nx, ny, .. } = grid.cells;
-    blk.new_pairs.clear();
-    for i in p0..p1 {
+    grid: &'a GridView<'a>,
+    d: &'a Disks<'a>,
+    bodies: Option<&'a super::rigid::Bodies>,
+}
+
+impl Candidates<'_> {
+    /// The next pair, not consumed.
+    fn peek(&mut self) -> Option<[u32; 2]> {
+        while self.k == self.near.len() {
+            if self.next >= self.p1 {
+                return None;
+            }
+            self.search(self.next);
+            self.next += 1;
+        }
+        Some([self.i as u32, self.near[self.k]])
+    }
+
+    /// Consumes the pair [`peek`](Self::peek) gave.
+    fn advance(&mut self) {
+        self.k += 1;
+    }
+
+    fn search(&mut self, i: usize) {
+        let (grid, d) = (self.grid, self.d);
+        let Cells { nx, ny, .. } = grid.cells;
         let (cx, cy) = grid.cells.of(d.x[i], d.y[i]);
-        blk.near.clear();
+        self.near.clear();
         for yy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
             for xx in cx.saturating_sub(1)..=(cx + 1).min(nx - 1) {
                 let c = yy * nx + xx;
                 let cell = grid.cell_start[c] as usize..grid.cell_start[c + 1] as usize;
                 for &j in &grid.items[cell] {
                     let j_ = j as usize;
-                    if j_ <= i || bodies.is_some_and(|b| b.skips(i, j_)) {
+                    if j_ <= i || self.bodies.is_some_and(|b| b.skips(i, j_)) {
                         continue;
                     }
                     let reach = d.radius[i] + d.radius[j_] + d.skin;
                     let dx = d.x[j_] - d.x[i];
                     let dy = d.y[j_] - d.y[i];
                     if dx * dx + dy * dy < reach * reach {
-                        blk.near.push(j);
+                        self.near.push(j);
                     }
                 }
             }
         }
-        blk.near.sort_unstable();
-        for &j in &blk.near {
-            blk.new_pairs.push([i as u32, j]);
-        }
+        self.near.sort_unstable();
+        self.i = i;
+        self.k = 0;
     }
 }
 
@@ -522,10 +562,12 @@ struct Bonds<'a> {
     class: &'a [crate::material::ContactClass],
 }
 
-/// Block `[p0, p1)`'s part of the new list: the union of its candidate pairs with its intact
-/// bonds, each with the history and class of the same pair in the old list.
+/// Block `[p0, p1)`'s part of the new list: the union of its candidate pairs (`cand`, over the
+/// same particles) with its intact bonds, each with the class and old index of the same pair
+/// in the old list.
 fn merge_block(
     blk: &mut Block,
+    cand: &mut Candidates,
     p0: u32,
     p1: u32,
     old_list: &OldList,
@@ -537,7 +579,6 @@ fn merge_block(
     blk.flags.clear();
     blk.bond_of.clear();
     blk.src.clear();
-    let mut a = 0;
     let bond_end = bonds
         .sorted
         .partition_point(|&k| bonds.pairs[k as usize][0] < p1);
@@ -553,7 +594,7 @@ fn merge_block(
         {
             b += 1;
         }
-        let pa = blk.new_pairs.get(a).copied();
+        let pa = cand.peek();
         let pb = if b < bond_end {
             Some(bonds.pairs[bonds.sorted[b] as usize])
         } else {
@@ -562,7 +603,7 @@ fn merge_block(
         let (pair, bond) = match (pa, pb) {
             (None, None) => break,
             (Some(p), None) => {
-                a += 1;
+                cand.advance();
                 (p, NO_BOND)
             }
             (None, Some(p)) => {
@@ -571,13 +612,13 @@ fn merge_block(
             }
             (Some(p), Some(q)) => {
                 if p < q {
-                    a += 1;
+                    cand.advance();
                     (p, NO_BOND)
                 } else if q < p {
                     b += 1;
                     (q, bonds.sorted[b - 1])
                 } else {
-                    a += 1;
+                    cand.advance();
                     b += 1;
                     (p, bonds.sorted[b - 1])
                 }
