@@ -96,8 +96,8 @@ impl Engine {
         self.plan_split();
     }
 
-    /// Each block: candidate pairs in (i, j) order, then the union with the intact bonds
-    /// (they stay contacts whatever their gap), carrying the history of the old list.
+    /// Each block: candidate pairs in (i, j) order, merged with the intact bonds (they stay
+    /// contacts whatever their gap), each pair with its index in the old list if it had one.
     /// Reads the grid binned by [`Grid::bin`] and the old list; writes blocks `q0..q1` of
     /// `grid.blocks` and empties the others.
     fn rebuild_blocks(&mut self, cells: Cells, [q0, q1]: [usize; 2]) {
