@@ -1003,7 +1003,8 @@ mod tests {
 
     /// After rebuilds in a breaking, moving specimen of five chunks split over two ranks (each
     /// finding its own chunks' contacts), every rank holds the list, the histories and the
-    /// state the single process has, every array of it, as a synchronised split claims.
+    /// state the single process has, every array of it, as a synchronised split claims; also
+    /// after a chunk changes hands (forced here: this run's balance never moves a bound).
     #[test]
     fn a_rebuild_on_two_ranks_leaves_every_rank_the_single_process_arrays() {
         use crate::bench::{bench_specimen, paper_params};
@@ -1026,6 +1027,17 @@ mod tests {
             e.set_platen_velocity(2.0);
             let first = e.rebuild_count();
             while e.rebuild_count() < first + 3 {
+                e.step().expect("step");
+            }
+            e.rebuild();
+            if let Some(mut sp) = e.split.take() {
+                assert_eq!(sp.bounds, [0, 2, 5], "the balance this test starts from");
+                sp.bounds = vec![0, 3, 5];
+                e.plan_halo(&mut sp);
+                e.plan_slots(&mut sp);
+                e.split = Some(sp);
+            }
+            while e.rebuild_count() < first + 6 {
                 e.step().expect("step");
             }
             e.rebuild();
