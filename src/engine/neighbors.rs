@@ -645,6 +645,22 @@ fn merge_block(
     }
 }
 
+/// The rebuild tests' case: the paper's materials with weak mortar and ITZ bonds (0.5 MPa),
+/// bare platens, 9,000 disks (five rebuild blocks), so that bonds break and pairs come and go.
+#[cfg(test)]
+pub(super) fn breaking_case() -> (super::EngineParams, crate::specimen::Specimen) {
+    use crate::material::ContactClass;
+    let mut p = crate::bench::paper_params().expect("paper parameters");
+    for (k, c) in p.props.iter_mut().enumerate() {
+        if k != ContactClass::Aggregate as usize {
+            c.tensile_strength = 0.5e6;
+            c.cohesion = 0.5e6;
+        }
+    }
+    p.platen_cap = 0.0;
+    (p, crate::bench::bench_specimen(9000, 3))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -680,24 +696,13 @@ mod tests {
             assert_eq!(v, expected, "case {case}: src {src:?}");
         }
     }
-    use crate::bench::{bench_specimen, paper_params};
-    use crate::material::ContactClass;
 
     /// After rebuilds in a breaking, moving specimen of several rebuild blocks, the list is
     /// exactly the pairs within reach (by brute force over all pairs) and the intact bonds, in
     /// (i, j) order, and every pair that was listed before keeps its history bit for bit.
     #[test]
     fn rebuilt_list_is_every_pair_in_reach_and_every_intact_bond_with_its_history() {
-        // The paper's materials with weak mortar and ITZ bonds (0.5 MPa), bare platens.
-        let mut p = paper_params().expect("paper parameters");
-        for (k, c) in p.props.iter_mut().enumerate() {
-            if k != ContactClass::Aggregate as usize {
-                c.tensile_strength = 0.5e6;
-                c.cohesion = 0.5e6;
-            }
-        }
-        p.platen_cap = 0.0;
-        let s = bench_specimen(9000, 3);
+        let (p, s) = breaking_case();
         let mut e = Engine::new(&s, &p).expect("engine");
         assert!(
             e.x.len() > 3 * REBUILD_BLOCK,

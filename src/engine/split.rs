@@ -1007,17 +1007,7 @@ mod tests {
     /// after a chunk changes hands (forced here: this run's balance never moves a bound).
     #[test]
     fn a_rebuild_on_two_ranks_leaves_every_rank_the_single_process_arrays() {
-        use crate::bench::{bench_specimen, paper_params};
-        use crate::material::ContactClass;
-        let mut p = paper_params().expect("paper parameters");
-        for (k, c) in p.props.iter_mut().enumerate() {
-            if k != ContactClass::Aggregate as usize {
-                c.tensile_strength = 0.5e6;
-                c.cohesion = 0.5e6;
-            }
-        }
-        p.platen_cap = 0.0;
-        let s = bench_specimen(9000, 3);
+        let (p, s) = super::super::neighbors::breaking_case();
         let run = |comm: Option<ThreadComm>| {
             let mut e = Engine::new(&s, &p).expect("engine");
             if let Some(c) = comm {
