@@ -24,17 +24,26 @@ LAMMPS_OVER_ITZDEM = 15.0  # benches/peers, time per particle-step
 CORES_PER_NODE = 128
 THREADS_PER_RANK = 8
 NODE_BANDWIDTH = 25e9  # B/s, InfiniBand
-ALLTOALL_US_PER_RANK = 0.5  # an all-to-all over every rank, per rank
-ALLTOALLS_PER_STEP = 2  # the cross slots; the halo with the breaks and the reduction
+ALLTOALL_US_PER_RANK = 0.5  # a gather of the stress sample's partials, per rank
+P2P_US = 2.0  # one exchange with the neighbouring ranks, its messages in flight together
+P2P_PER_STEP = 2  # the cross slots; the halo
+COLLECTIVE_US_PER_STAGE = 1.0  # a gather or reduction of a few values, log2(ranks) stages
+# The reduction every step (with the platen particles), and on the steps with a break (at
+# most 10,372 cracks in 207,295 steps) the two of the breaks' gather.
+COLLECTIVES_PER_STEP = 1 + 2 * 0.05
+HALO_BYTES_PER_BOUNDARY_PARTICLE = 77.0  # measured: 25,584 bytes over 333 particles
+SHARED_BYTES_PER_PARTICLE = 40.0  # x, y, vx, vy, omega of each platen particle, in the reduction
 LAMMPS_EFFICIENCY = 0.8
 LAMMPS_HALO_US = 20.0
 
 CONTACTS_PER_PARTICLE = 2.3
 RATIO_CHUNK = 8192  # src/engine/mod.rs: the chunks of the sample's sums
 SPECIMENS = [
-    # name, particles, steps to stage V, steps between stress samples, between particle frames
-    ("full scale", 258_811, 207_296, 100, 4_000),  # pipelines/paper-fast.toml
-    ("fine", 21_034_366, round(207_296 * 9.1), 900, 200_000),  # pipelines/paper-fine.toml
+    # name, particles, steps to stage V, steps between stress samples, between particle
+    # frames, platen particles (555 at full scale; nine times as many at a nine times smaller
+    # diameter)
+    ("full scale", 258_811, 207_296, 100, 4_000, 555),  # pipelines/paper-fast.toml
+    ("fine", 21_034_366, round(207_296 * 9.1), 900, 200_000, 9 * 555),  # paper-fine.toml
 ]
 NODES = [1, 8, 64, 512]
 
@@ -51,11 +60,23 @@ def sample_values(n, ranks):
     return total
 
 
-def itzdem_ms(n, nodes, sample_every, frame_every):
+def itzdem_ms(n, nodes, sample_every, frame_every, platen):
     ranks = nodes * CORES_PER_NODE // THREADS_PER_RANK
+    ranks_per_node = CORES_PER_NODE // THREADS_PER_RANK
     cores = nodes * CORES_PER_NODE
     compute = NS_PER_PARTICLE_STEP * 1e-6 * n / (cores * THREAD_EFFICIENCY)
-    collectives = ALLTOALLS_PER_STEP * ALLTOALL_US_PER_RANK * ranks * 1e-3
+    # Point-to-point exchanges with the neighbours (none on one rank), and the collectives.
+    # A rank's particles along the space-filling curve form a compact patch with about
+    # 4 sqrt(n / ranks) particles on its boundary; every rank of a node receives its halo and
+    # all the shared particles through the node's link.
+    stages = (ranks - 1).bit_length()
+    split = ranks > 1
+    latency = (P2P_PER_STEP * P2P_US * split
+               + COLLECTIVES_PER_STEP * stages * COLLECTIVE_US_PER_STAGE)
+    boundary = 4 * (n / ranks) ** 0.5 if split else 0.0
+    halo = (HALO_BYTES_PER_BOUNDARY_PARTICLE * boundary
+            + SHARED_BYTES_PER_PARTICLE * platen * split)
+    collectives = latency * 1e-3 + 1e3 * ranks_per_node * halo / NODE_BANDWIDTH
     # Every rank finds its own chunks' contacts and does the rest of the rebuild for all.
     share = REBUILD_SERIAL + (1.0 - REBUILD_SERIAL) / ranks
     rebuild_ms = (REBUILD_MS_ONE_CORE * share * n / 258_811
@@ -64,7 +85,6 @@ def itzdem_ms(n, nodes, sample_every, frame_every):
     # Every rank of a node receives the whole state through the node's link before each
     # rebuild and each particle frame; a stress sample gathers its sums' partials (two more
     # collectives).
-    ranks_per_node = CORES_PER_NODE // THREADS_PER_RANK
     sync_ms = 1e3 * ranks_per_node * SYNC_BYTES_PER_PARTICLE * n / NODE_BANDWIDTH
     sample_ms = 1e3 * ranks_per_node * 8 * sample_values(n, ranks) / NODE_BANDWIDTH
     sample_ms += 2 * ALLTOALL_US_PER_RANK * ranks * 1e-3
@@ -87,9 +107,9 @@ def main():
     print("| specimen | nodes | itzdem ms per step (compute / collectives / rebuild /"
           " synchronisation and samples) | itzdem to stage V | LAMMPS to stage V |")
     print("|---|---|---|---|---|")
-    for name, n, steps, every, frames in SPECIMENS:
+    for name, n, steps, every, frames, platen in SPECIMENS:
         for k, nodes in enumerate(NODES):
-            parts = itzdem_ms(n, nodes, every, frames)
+            parts = itzdem_ms(n, nodes, every, frames, platen)
             total = sum(parts)
             detail = " / ".join(f"{p:.3g}" for p in parts)
             label = f"{name}, {n:,}" if k == 0 else ""

@@ -20,7 +20,8 @@ pub trait Comm: Send + Sync {
     fn all_gather_len(&self, n: usize, out: &mut Vec<usize>);
     /// Sends `send` piecewise, the first `to_counts[0]` values to rank 0, the next
     /// `to_counts[1]` to rank 1 and so on, and receives `from_counts[r]` values from each rank
-    /// r into `recv`, in rank order (both sides agree on the counts).
+    /// r into `recv`, in rank order (both sides agree on the counts). Point to point: only
+    /// the pairs of ranks with a count above zero exchange a message.
     fn exchange_f64(
         &self,
         send: &[f64],

@@ -11,11 +11,13 @@
 //! frame, a checkpoint. At a rebuild each rank finds its own chunks' contacts and the ranks
 //! swap them ([`Engine::gather_rebuilt`]); ownership is then balanced by contact count.
 //!
-//! Two exchanges per step, each one all-to-all: before the gather, the cross slots a contact
-//! of one rank writes for a j another rank owns go to that rank, with each rank's break
-//! count; after the integration, each rank sends the halo particles it owns to the ranks that
-//! read them, and to every rank its breaks (gathered in rank order, which is contact order),
-//! its largest displacement, divergence flag and signals, which every rank reduces alike.
+//! Per step, two exchanges between neighbouring ranks only (point to point) and one
+//! collective: before the gather, the cross slots a contact of one rank writes for a j
+//! another rank owns go to that rank; after the integration, each rank sends the halo
+//! particles it owns to the ranks that read them, and one reduction gives every rank the
+//! particles every rank reads (the platen particles and the watched ones), the largest
+//! displacement, the divergence flag, the signals and whether any rank broke a bond; on a
+//! step with breaks, a gather brings every rank's (in rank order, which is contact order).
 use super::{Engine, PARTICLE_CHUNK, RATIO_CHUNK, RawBreak, chunk_sum};
 use crate::contact::{Failure, FailureMode};
 use crate::error::{Error, Result};
@@ -35,8 +37,9 @@ const REBUILT: usize = 5;
 const SYNC_PIECE: usize = 1 << 16;
 /// Values per raw break: contact, mode, sigma, tau, x, y, angle.
 const BREAK: usize = 7;
-/// Values reduced after a step: the largest squared displacement, the bad flag, two signals.
-const REDUCED: usize = 4;
+/// Values reduced after a step: the largest squared displacement, the bad flag, two signals,
+/// the rank's break count.
+const REDUCED: usize = 5;
 
 /// The split of a run over its ranks.
 pub(super) struct Split {
@@ -52,9 +55,14 @@ pub(super) struct Split {
     halo_send_n: Vec<usize>,
     halo_recv: Vec<u32>,
     halo_recv_n: Vec<usize>,
+    /// The particles every rank reads (platen and watched), in order; rank r owns
+    /// `shared[shared_at[r]..shared_at[r + 1]]`.
+    shared: Vec<u32>,
+    shared_at: Vec<usize>,
+    /// The reduction after a step, reused from step to step.
+    reduced: Vec<u64>,
     /// Cross slots written here for a j another rank owns (by destination), and the slots
-    /// received (by source), in slot order, with the value counts per rank (not counting the
-    /// break count that ends every message to another rank).
+    /// received (by source), in slot order, with the value counts per rank.
     slot_send: Vec<u32>,
     slot_send_n: Vec<usize>,
     slot_recv: Vec<u32>,
@@ -62,10 +70,8 @@ pub(super) struct Split {
     /// Message buffers, reused from step to step.
     send: Vec<f64>,
     recv: Vec<f64>,
-    /// Per rank, the values of its breaks this step, as the slot exchange brought them (so
-    /// the break gather needs no count exchange of its own), and whether they are this step's.
+    /// Per rank, the values of its breaks this step.
     break_counts: Vec<usize>,
-    break_counts_fresh: bool,
     /// This rank's breaks of the step as sent, and every rank's as received, reused from step
     /// to step.
     own_breaks: Vec<f64>,
@@ -90,6 +96,9 @@ impl Split {
             halo_send_n: Vec::new(),
             halo_recv: Vec::new(),
             halo_recv_n: Vec::new(),
+            shared: Vec::new(),
+            shared_at: Vec::new(),
+            reduced: Vec::new(),
             slot_send: Vec::new(),
             slot_send_n: Vec::new(),
             slot_recv: Vec::new(),
@@ -97,7 +106,6 @@ impl Split {
             send: Vec::new(),
             recv: Vec::new(),
             break_counts: Vec::new(),
-            break_counts_fresh: false,
             own_breaks: Vec::new(),
             breaks: Vec::new(),
             exchange_seconds: 0.0,
@@ -114,6 +122,9 @@ impl Split {
             + held(&self.halo_send_n)
             + held(&self.halo_recv)
             + held(&self.halo_recv_n)
+            + held(&self.shared)
+            + held(&self.shared_at)
+            + held(&self.reduced)
             + held(&self.slot_send)
             + held(&self.slot_send_n)
             + held(&self.slot_recv)
@@ -178,10 +189,10 @@ impl Split {
         }
     }
 
-    /// Adds an exchange that started at `t` and sent `send`.
-    fn count(&mut self, t: Instant) {
+    /// Adds an exchange that started at `t` and sent `values`.
+    fn count(&mut self, t: Instant, values: usize) {
         self.exchange_seconds += t.elapsed().as_secs_f64();
-        self.exchange_bytes += 8 * self.send.len() as u64;
+        self.exchange_bytes += 8 * values as u64;
     }
 
     /// Chunks `[first, end)` of rank `r`.
@@ -544,7 +555,19 @@ impl Engine {
 
     fn plan_halo(&self, s: &mut Split) {
         let (size, me, n) = (s.size(), s.rank, self.x.len());
-        // needs[r]: the particles rank r reads and does not own.
+        let mut shared: Vec<u32> = self.walls.iter().map(|w| w.particle).collect();
+        shared.extend_from_slice(&self.watched);
+        shared.sort_unstable();
+        shared.dedup();
+        let mut at: Vec<usize> = (0..size)
+            .map(|r| {
+                let a = s.particles_of(r, n)[0];
+                shared.partition_point(|&p| (p as usize) < a)
+            })
+            .collect();
+        at.push(shared.len());
+        s.shared_at = at;
+        // needs[r]: the particles rank r reads, does not own, and does not get as shared.
         let mut needs: Vec<Vec<u32>> = vec![Vec::new(); size];
         for (r, need) in needs.iter_mut().enumerate() {
             let [a, b] = s.particles_of(r, n);
@@ -556,18 +579,12 @@ impl Engine {
                 self.pairs[ca..cb]
                     .iter()
                     .map(|p| p[1])
-                    .filter(|&j| j as usize >= b),
-            );
-            need.extend(
-                self.walls
-                    .iter()
-                    .map(|w| w.particle)
-                    .chain(self.watched.iter().copied())
-                    .filter(|&p| !(a..b).contains(&(p as usize))),
+                    .filter(|&j| j as usize >= b && shared.binary_search(&j).is_err()),
             );
             need.sort_unstable();
             need.dedup();
         }
+        s.shared = shared;
         s.halo_send.clear();
         s.halo_send_n.clear();
         s.halo_recv.clear();
@@ -626,68 +643,57 @@ impl Engine {
         s.slot_recv_n = recv.iter().map(|v| 3 * v.len()).collect();
     }
 
-    /// Sends the cross slots this rank wrote for other ranks' particles and receives theirs;
-    /// every message to another rank ends with the value count of this rank's breaks.
+    /// Sends the cross slots this rank wrote for other ranks' particles and receives theirs.
     pub(super) fn exchange_slots(&mut self) {
         let Some(s) = self.split.as_mut() else {
             return;
         };
         let t = Instant::now();
-        let (size, me) = (s.size(), s.rank);
-        let [qa, qb] = s.chunks_of(me);
-        let mine = BREAK * self.break_bufs[qa..qb].iter().map(Vec::len).sum::<usize>();
-        let ended = |n: &[usize], r: usize| n[r] + usize::from(r != me);
-        let to: Vec<usize> = (0..size).map(|r| ended(&s.slot_send_n, r)).collect();
-        let from: Vec<usize> = (0..size).map(|r| ended(&s.slot_recv_n, r)).collect();
         s.send.clear();
-        let mut at = 0;
-        for r in 0..size {
-            let m = s.slot_send_n[r] / 3;
-            for &e in &s.slot_send[at..at + m] {
-                s.send.extend_from_slice(&self.out[e as usize]);
-            }
-            at += m;
-            if r != me {
-                s.send.push(mine as f64);
-            }
+        for &e in &s.slot_send {
+            s.send.extend_from_slice(&self.out[e as usize]);
         }
-        s.recv.resize(from.iter().sum(), 0.0);
-        s.comm.exchange_f64(&s.send, &to, &mut s.recv, &from);
-        s.break_counts.clear();
-        let (mut at, mut e) = (0, 0);
-        for r in 0..size {
-            let m = s.slot_recv_n[r] / 3;
-            for (&slot, v) in s.slot_recv[e..e + m]
-                .iter()
-                .zip(s.recv[at..at + 3 * m].chunks_exact(3))
-            {
-                self.out[slot as usize] = [v[0], v[1], v[2]];
-            }
-            e += m;
-            at += 3 * m;
-            if r == me {
-                s.break_counts.push(mine);
-            } else {
-                s.break_counts.push(s.recv[at] as usize);
-                at += 1;
-            }
+        s.recv.resize(3 * s.slot_recv.len(), 0.0);
+        s.comm
+            .exchange_f64(&s.send, &s.slot_send_n, &mut s.recv, &s.slot_recv_n);
+        for (&slot, v) in s.slot_recv.iter().zip(s.recv.chunks_exact(3)) {
+            self.out[slot as usize] = [v[0], v[1], v[2]];
         }
-        s.break_counts_fresh = true;
-        s.count(t);
+        let sent = s.send.len();
+        s.count(t, sent);
     }
 
-    /// The one exchange after the integration: to every other rank, the own halo particles it
-    /// reads, this rank's breaks of the step (their counts came with the cross slots) and its
-    /// largest squared displacement, bad flag and posted signals. Returns the displacement
-    /// and the flag over the ranks (the maximum of the displacement's bits, as values >= 0
-    /// order as their bits do) and sets the signals; then resolves the breaks of every rank,
-    /// in rank order (contact order). Nothing is done on one rank.
+    /// The exchanges after the integration: the own halo particles to the ranks that read
+    /// them; in one reduction, the shared particles, the largest squared displacement (the
+    /// maximum of its bits, as values >= 0 order as their bits do), the bad flag, the posted
+    /// signals and the break count, which sets the signals;
+    /// then, where any rank broke a bond, every rank's breaks, resolved in rank order (contact
+    /// order). Returns the displacement and the flag. Nothing is done on one rank.
     pub(super) fn exchange_after(&mut self, max_disp2: f64, bad: bool) -> (f64, bool) {
         let Some(mut s) = self.split.take() else {
             return (max_disp2, bad);
         };
         let t = Instant::now();
-        let (size, me) = (s.size(), s.rank);
+        let me = s.rank;
+        let state = |e: &Engine, p: u32, out: &mut Vec<f64>| {
+            let p = p as usize;
+            out.extend_from_slice(&[e.x[p], e.y[p], e.vx[p], e.vy[p], e.omega[p]]);
+        };
+        let set = |e: &mut Engine, p: u32, v: &[f64]| {
+            let p = p as usize;
+            [e.x[p], e.y[p], e.vx[p], e.vy[p], e.omega[p]] = [v[0], v[1], v[2], v[3], v[4]];
+        };
+        s.send.clear();
+        for &p in &s.halo_send {
+            state(self, p, &mut s.send);
+        }
+        s.recv.resize(HALO * s.halo_recv.len(), 0.0);
+        s.comm
+            .exchange_f64(&s.send, &s.halo_send_n, &mut s.recv, &s.halo_recv_n);
+        for (&p, v) in s.halo_recv.iter().zip(s.recv.chunks_exact(HALO)) {
+            set(self, p, v);
+        }
+        let mut sent = s.send.len();
         let [qa, qb] = s.chunks_of(me);
         let mut own = std::mem::take(&mut s.own_breaks);
         own.clear();
@@ -696,82 +702,54 @@ impl Engine {
                 own.extend_from_slice(&encode_break(&b));
             }
         }
-        // The counts came with this step's cross-slot exchange, which every step makes first.
-        assert!(s.break_counts_fresh, "break counts of an earlier step");
-        s.break_counts_fresh = false;
-        let tail = [
-            max_disp2,
-            f64::from(u8::from(bad)),
-            f64::from(u8::from(self.signals[0])),
-            f64::from(u8::from(self.signals[1])),
-        ];
-        let extra = |n: usize, r: usize| if r == me { 0 } else { n + REDUCED };
-        let to: Vec<usize> = (0..size)
-            .map(|r| s.halo_send_n[r] + extra(own.len(), r))
-            .collect();
-        let from: Vec<usize> = (0..size)
-            .map(|r| s.halo_recv_n[r] + extra(s.break_counts[r], r))
-            .collect();
-        s.send.clear();
-        let mut at = 0;
-        for r in 0..size {
-            let m = s.halo_send_n[r] / HALO;
-            for &p in &s.halo_send[at..at + m] {
-                let p = p as usize;
-                s.send.extend_from_slice(&[
-                    self.x[p],
-                    self.y[p],
-                    self.vx[p],
-                    self.vy[p],
-                    self.omega[p],
-                ]);
-            }
-            at += m;
-            if r != me {
-                s.send.extend_from_slice(&own);
-                s.send.extend_from_slice(&tail);
+        // One reduction: the bits of the own shared particles (zero for the others', so that
+        // the maximum brings every rank each one's owner's bits) and the values reduced.
+        let [a, b] = [s.shared_at[me], s.shared_at[me + 1]];
+        let tail = HALO * s.shared.len();
+        s.reduced.clear();
+        s.reduced.resize(tail, 0);
+        for (k, &p) in (a..b).zip(&s.shared[a..b]) {
+            let p = p as usize;
+            let v = [self.x[p], self.y[p], self.vx[p], self.vy[p], self.omega[p]];
+            s.reduced[HALO * k..HALO * (k + 1)].copy_from_slice(&v.map(f64::to_bits));
+        }
+        s.reduced.extend_from_slice(&[
+            max_disp2.to_bits(),
+            u64::from(bad),
+            u64::from(self.signals[0]),
+            u64::from(self.signals[1]),
+            own.len() as u64,
+        ]);
+        s.comm.max_u64(&mut s.reduced);
+        sent += s.reduced.len();
+        for (k, (&p, v)) in s
+            .shared
+            .iter()
+            .zip(s.reduced.chunks_exact(HALO))
+            .enumerate()
+        {
+            if !(a..b).contains(&k) {
+                let (p, f) = (p as usize, |i: usize| f64::from_bits(v[i]));
+                [self.x[p], self.y[p], self.vx[p], self.vy[p], self.omega[p]] =
+                    [f(0), f(1), f(2), f(3), f(4)];
             }
         }
-        s.recv.resize(from.iter().sum(), 0.0);
-        s.comm.exchange_f64(&s.send, &to, &mut s.recv, &from);
+        let r: [u64; REDUCED] = s.reduced[tail..].try_into().expect("the values reduced");
+        self.signals = [r[2] != 0, r[3] != 0];
         let mut breaks = std::mem::take(&mut s.breaks);
         breaks.clear();
-        let (mut disp_bits, mut any_bad) = (max_disp2.to_bits(), bad);
-        let mut signals = self.signals;
-        let (mut at, mut e) = (0, 0);
-        for r in 0..size {
-            let m = s.halo_recv_n[r] / HALO;
-            for (&p, v) in s.halo_recv[e..e + m]
-                .iter()
-                .zip(s.recv[at..at + HALO * m].chunks_exact(HALO))
-            {
-                let p = p as usize;
-                self.x[p] = v[0];
-                self.y[p] = v[1];
-                self.vx[p] = v[2];
-                self.vy[p] = v[3];
-                self.omega[p] = v[4];
-            }
-            e += m;
-            at += HALO * m;
-            if r == me {
-                breaks.extend(own.chunks_exact(BREAK).map(decode_break));
-                continue;
-            }
-            let nb = s.break_counts[r];
-            breaks.extend(s.recv[at..at + nb].chunks_exact(BREAK).map(decode_break));
-            at += nb;
-            let v = &s.recv[at..at + REDUCED];
-            disp_bits = disp_bits.max(v[0].to_bits());
-            any_bad |= v[1] != 0.0;
-            signals[0] |= v[2] != 0.0;
-            signals[1] |= v[3] != 0.0;
-            at += REDUCED;
+        if r[4] > 0 {
+            let mut counts = std::mem::take(&mut s.break_counts);
+            s.comm.all_gather_len(own.len(), &mut counts);
+            s.recv.resize(counts.iter().sum(), 0.0);
+            s.comm.all_gather_f64(&own, &counts, &mut s.recv);
+            sent += 1 + own.len();
+            breaks.extend(s.recv.chunks_exact(BREAK).map(decode_break));
+            s.break_counts = counts;
         }
         s.own_breaks = own;
-        self.signals = signals;
-        s.count(t);
-        // The state moved: only the own and halo particles are current now.
+        s.count(t, sent);
+        // The state moved: only the own, halo and shared particles are current now.
         s.synced = false;
         self.split = Some(s);
         for &raw in &breaks {
@@ -780,7 +758,7 @@ impl Engine {
         if let Some(s) = self.split.as_mut() {
             s.breaks = breaks;
         }
-        (f64::from_bits(disp_bits), any_bad)
+        (f64::from_bits(r[0]), r[1] != 0)
     }
 }
 
@@ -947,10 +925,11 @@ mod tests {
             }
         }
         fn max_u64(&self, v: &mut [u64]) {
-            let f: Vec<f64> = v.iter().map(|&x| x as f64).collect();
+            // Carried as f64 bits, so that every u64 (a displacement's bits) comes through.
+            let f: Vec<f64> = v.iter().map(|&x| f64::from_bits(x)).collect();
             for other in self.share(&f) {
                 for (a, b) in v.iter_mut().zip(other) {
-                    *a = (*a).max(b as u64);
+                    *a = (*a).max(b.to_bits());
                 }
             }
         }

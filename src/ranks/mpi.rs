@@ -1,11 +1,12 @@
 //! [`Comm`] over MPI (the `mpi` feature): MPICH or Open MPI through the `mpi` crate.
 use super::Comm;
 use ::mpi::collective::SystemOperation;
-use ::mpi::datatype::{Partition, PartitionMut};
+use ::mpi::datatype::PartitionMut;
 use ::mpi::environment::Universe;
+use ::mpi::request::LocalScope;
 use ::mpi::topology::SimpleCommunicator;
 use ::mpi::traits::*;
-use ::mpi::{Count, Threading};
+use ::mpi::{Count, Rank, Tag, Threading};
 use std::sync::{Arc, Mutex};
 
 /// MPI's world communicator, with count buffers reused from call to call (the engine calls
@@ -19,16 +20,15 @@ pub struct MpiComm {
 
 #[derive(Default)]
 struct Scratch {
-    counts: [Vec<Count>; 4],
+    /// Counts and displacements of a gather.
+    counts: [Vec<Count>; 2],
     lens: Vec<u64>,
 }
 
 impl Scratch {
-    /// `counts` and their displacements as MPI counts, into buffers `2k` and `2k + 1`.
-    fn set(&mut self, k: usize, counts: &[usize]) {
-        let [c, d] = &mut self.counts[2 * k..2 * k + 2] else {
-            unreachable!("two buffers per side")
-        };
+    /// `counts` and their displacements as MPI counts.
+    fn set(&mut self, counts: &[usize]) {
+        let [c, d] = &mut self.counts;
         c.clear();
         d.clear();
         let mut at = 0;
@@ -83,8 +83,8 @@ impl Comm for MpiComm {
 
     fn all_gather_f64(&self, send: &[f64], counts: &[usize], recv: &mut [f64]) {
         let mut sc = self.scratch();
-        sc.set(0, counts);
-        let [c, d, ..] = &sc.counts;
+        sc.set(counts);
+        let [c, d] = &sc.counts;
         let mut part = PartitionMut::new(recv, &c[..], &d[..]);
         self.world.all_gather_varcount_into(send, &mut part);
     }
@@ -104,13 +104,24 @@ impl Comm for MpiComm {
         recv: &mut [f64],
         from_counts: &[usize],
     ) {
-        let mut sc = self.scratch();
-        sc.set(0, to_counts);
-        sc.set(1, from_counts);
-        let [sc_, sd, rc, rd] = &sc.counts;
-        let out = Partition::new(send, &sc_[..], &sd[..]);
-        let mut inp = PartitionMut::new(recv, &rc[..], &rd[..]);
-        self.world.all_to_all_varcount_into(&out, &mut inp);
+        let me = self.rank;
+        let start = |counts: &[usize]| counts[..me].iter().sum::<usize>();
+        let (so, ro, n) = (start(to_counts), start(from_counts), to_counts[me]);
+        assert_eq!(n, from_counts[me], "a rank's part to itself has one length");
+        recv[ro..ro + n].copy_from_slice(&send[so..so + n]);
+        let mut at = 0;
+        let mut sends = to_counts.iter().enumerate().filter_map(|(r, &n)| {
+            let part = &send[at..at + n];
+            at += n;
+            (r != me && n > 0).then_some((r, part))
+        });
+        let mut rest = recv;
+        let mut recvs = from_counts.iter().enumerate().filter_map(|(r, &n)| {
+            let (part, tail) = std::mem::take(&mut rest).split_at_mut(n);
+            rest = tail;
+            (r != me && n > 0).then_some((r, part))
+        });
+        ::mpi::request::scope(|scope| post(&self.world, scope, &mut recvs, &mut sends));
     }
 
     fn barrier(&self) {
@@ -127,5 +138,30 @@ impl Comm for MpiComm {
         sc.lens.extend_from_slice(v);
         self.world
             .all_reduce_into(&sc.lens[..], v, SystemOperation::max());
+    }
+}
+
+/// The tag of [`Comm::exchange_f64`]'s messages, the only point-to-point ones.
+const EXCHANGE: Tag = 1;
+
+/// Posts every receive, then every send, of an exchange, and waits for them all (in the
+/// reverse order, as each level of the recursion returns): the requests live on the stack,
+/// so an exchange allocates nothing however many ranks it meets.
+fn post<'a>(
+    world: &SimpleCommunicator,
+    scope: &LocalScope<'a>,
+    recvs: &mut dyn Iterator<Item = (usize, &'a mut [f64])>,
+    sends: &mut dyn Iterator<Item = (usize, &'a [f64])>,
+) {
+    if let Some((r, part)) = recvs.next() {
+        let p = world.process_at_rank(r as Rank);
+        let req = p.immediate_receive_into_with_tag(scope, part, EXCHANGE);
+        post(world, scope, recvs, sends);
+        req.wait();
+    } else if let Some((r, part)) = sends.next() {
+        let p = world.process_at_rank(r as Rank);
+        let req = p.immediate_send_with_tag(scope, part, EXCHANGE);
+        post(world, scope, recvs, sends);
+        req.wait();
     }
 }
