@@ -1,5 +1,7 @@
 //! The process boundary: exit codes, one-line errors naming the file/key/value, an interrupted
 //! run that still leaves a complete, analysable log.
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -311,6 +313,62 @@ fn bench_json_reports_the_same_state_with_every_kernel() {
     }
     let plain = bench_json("40", &[]);
     assert_eq!(plain["kernel"], run("auto")["kernel"]);
+}
+
+/// `itzdem run --kernel` reaches the solver: a short run with the scalar loop records what the
+/// default build records, bit for bit, and the log's `/run`, the report and the console name
+/// the build that ran.
+#[test]
+fn run_with_a_forced_kernel_records_the_same_run_and_names_the_kernel() {
+    let dir = tempdir("run-kernel");
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        let mut c = itzdem();
+        c.args(["run", "pipelines/tiny.toml", "--out"]).arg(&out);
+        for s in [
+            "specimen.width_mm=40",
+            "specimen.height_mm=80",
+            "experiment.platen_velocity_m_s=2",
+            "experiment.ramp_steps=100",
+            "experiment.max_strain=0.002",
+        ] {
+            c.args(["--set", s]);
+        }
+        let o = c.args(extra).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let chain = itzdem::record::LogChain::open_dir(&out).unwrap();
+        let info = chain.run_info().unwrap();
+        let report = std::fs::read_to_string(out.join("report.json")).unwrap();
+        let report: serde_json::Value = serde_json::from_str(&report).unwrap();
+        assert_eq!(report["run"]["kernel"].as_str(), info.kernel.as_deref());
+        let r = common::runs::recorded(&chain, &out);
+        (
+            r,
+            info.kernel,
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    let (scalar, kernel, console) = run("scalar", &["--kernel", "scalar-portable"]);
+    assert_eq!(kernel.as_deref(), Some("scalar-portable"));
+    assert!(console.contains("time (scalar-portable):"), "{console}");
+    let (auto, kernel, _) = run("auto", &[]);
+    assert_eq!(
+        kernel.as_deref(),
+        Some(itzdem::engine::Kernel::Auto.resolved())
+    );
+    assert!(scalar.cracks.len() > 10, "the test run must crack");
+    assert_eq!(scalar.steps, auto.steps);
+    assert!(scalar.cracks == auto.cracks, "the crack stream differs");
+    assert!(scalar.stress == auto.stress, "the stress samples differ");
+    assert!(scalar.frames == auto.frames, "the particle frames differ");
+    assert!(
+        scalar.bond_frames == auto.bond_frames,
+        "the bond frames differ"
+    );
+    let (code, err) = stderr_of(itzdem().args(["run", "--kernel", "lanes-sve"]));
+    assert_eq!(code, 2);
+    assert!(err.contains("unknown kernel \"lanes-sve\""), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// `itzdem bench --json` reports what the engine's arrays hold: the parts add up to the total,

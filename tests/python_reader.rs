@@ -119,6 +119,7 @@ fn python_decodes_every_channel() {
     assert_eq!(j["bonds"]["first"]["n"], w.specimen.bond_i.len() as u64);
     assert_eq!(j["run"]["end_reason"], "completed");
     assert_eq!(j["run"]["steps"], w.run.steps);
+    assert_eq!(j["run"]["kernel"], "scalar-portable");
     assert_eq!(
         j["run"]["approximations"],
         serde_json::json!(w.run.approximations)

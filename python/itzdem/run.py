@@ -341,8 +341,8 @@ class Run:
     @cached_property
     def info(self) -> dict | None:
         """The `/run` message of the last segment (written when the run ends): steps,
-        wall_seconds, threads, approximations, end_reason, timestep_s, version, ranks (None
-        where the log predates it)."""
+        wall_seconds, threads, approximations, end_reason, timestep_s, version, ranks and
+        kernel (None where the log predates them)."""
         seg = self.segments[-1]
         msgs = seg.small_messages("/run")
         if not msgs:
@@ -360,6 +360,7 @@ class Run:
             "timestep_s": float(_field_value(d, m, 6, 0.0)),
             "version": _field_value(d, m, 7, ""),
             "ranks": int(m.ranks) if _has_field(d, m, 8) else None,
+            "kernel": m.kernel if _has_field(d, m, 9) else None,
         }
 
     # -- the specimen -----------------------------------------------------------------------

@@ -78,6 +78,7 @@ def test_against_report(run):
     assert run.info["steps"] == r["run"]["steps"]
     assert run.info["end_reason"] == r["run"]["end_reason"]
     assert run.info["ranks"] == r["run"].get("ranks")
+    assert run.info["kernel"] == r["run"].get("kernel")
 
 
 def test_against_the_rust_reader(run):

@@ -185,6 +185,9 @@ pub struct RunSummary {
     /// MPI ranks of the run (1: one process); `None` (no key) where the log predates the field.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ranks: Option<u32>,
+    /// The build of the contact loop that ran; `None` (no key) where the log predates it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kernel: Option<String>,
 }
 
 /// Specimen facts the analysis used.
@@ -665,6 +668,7 @@ impl RunSummary {
             timestep: r.timestep,
             version: r.version.clone(),
             ranks: r.ranks,
+            kernel: r.kernel.clone(),
         }
     }
 }

@@ -475,9 +475,15 @@ fn run_table(s: &mut String, r: &Report) {
             "| {} | {:.1} | {} | {} | {} | {:.3e} | {} |",
             run.steps,
             run.wall_seconds,
-            match run.ranks {
-                Some(n) if n > 1 => format!("{n} ranks x {}", run.threads),
-                _ => run.threads.to_string(),
+            {
+                let mut t = match run.ranks {
+                    Some(n) if n > 1 => format!("{n} ranks x {}", run.threads),
+                    _ => run.threads.to_string(),
+                };
+                if let Some(k) = &run.kernel {
+                    t += &format!(" ({k})");
+                }
+                t
             },
             if run.approximations.is_empty() {
                 "-".into()

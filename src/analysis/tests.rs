@@ -385,9 +385,11 @@ fn report_json_of_older_versions_reads_and_newer_is_refused() {
         timestep: 1e-8,
         version: "test".into(),
         ranks: Some(2),
+        kernel: Some("lanes-avx2".into()),
     });
     let v2 = serde_json::to_value(&r).unwrap();
     assert_eq!(v2["schema_version"], 2);
+    assert_eq!(v2["run"]["kernel"], "lanes-avx2");
     assert_eq!(v2["run"]["approximations"][0], "rigid_aggregates");
     assert!(v2.get("report_version").is_none() && v2["run"].get("levers").is_none());
     let dir = std::env::temp_dir().join(format!("itzdem-report-versions-{}", std::process::id()));

@@ -661,6 +661,12 @@ impl Engine {
         self.kernel = kernel;
     }
 
+    /// The name of the contact loop's build this engine runs (what [`Engine::set_kernel`]'s
+    /// choice resolves to on this CPU).
+    pub fn kernel(&self) -> &'static str {
+        self.kernel.resolved()
+    }
+
     /// Switches the contact loop's j-side prefetch (default on); results do not depend on it,
     /// only the time does (README, "Prefetching the j side").
     pub fn set_prefetch(&mut self, on: bool) {

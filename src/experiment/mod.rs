@@ -121,6 +121,7 @@ fn close(
             timestep: o.timestep,
             version: env!("CARGO_PKG_VERSION").into(),
             ranks: Some(opts.ranks.as_ref().map_or(1, |c| c.size() as u32)),
+            kernel: Some(o.kernel.into()),
         }),
         Err(_) => Ok(()),
     };

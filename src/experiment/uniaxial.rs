@@ -16,7 +16,7 @@ use super::checkpoint;
 use super::measure::{LateralGauge, axial_strain, axial_stress};
 use super::tension::Grips;
 use crate::config::{ExperimentKind, LoadedPipeline, Pipeline};
-use crate::engine::{BreakEvent, Engine, EngineParams, FailureMode, THICKNESS};
+use crate::engine::{BreakEvent, Engine, EngineParams, FailureMode, Kernel, THICKNESS};
 use crate::error::{Error, Result};
 use crate::material::N_CLASSES;
 use crate::progress::{Progress, Status};
@@ -61,6 +61,8 @@ pub struct RunOutcome {
     /// Wall-clock seconds of the whole run, earlier segments of a resumed run included.
     pub wall_seconds: f64,
     pub timestep: f64,
+    /// The build of the contact loop that ran.
+    pub kernel: &'static str,
     /// Selective mass scaling: aggregate particles made heavier, and the mass added as a
     /// fraction of the free aggregate particles' (`solver.selective_mass_scaling`).
     pub selective_mass: (usize, f64),
@@ -92,6 +94,7 @@ impl RunOutcome {
             steps: 0,
             wall_seconds: 0.0,
             timestep: engine.dt(),
+            kernel: engine.kernel(),
             selective_mass: engine.selective_mass(),
             peak_stress_mpa: 0.0,
             peak_strain: 0.0,
@@ -174,6 +177,9 @@ pub struct RunOptions {
     pub checkpoint: Option<PathBuf>,
     /// The ranks the run spans (`mpirun -n N`); `None` on one process.
     pub ranks: World,
+    /// The build of the contact loop ([`Kernel::Auto`]: the fastest the CPU has); the results
+    /// are the same bits with any.
+    pub kernel: Kernel,
 }
 
 impl RunOptions {
@@ -184,6 +190,7 @@ impl RunOptions {
             interrupt: Arc::new(AtomicBool::new(false)),
             checkpoint: None,
             ranks: None,
+            kernel: Kernel::Auto,
         }
     }
 }
@@ -418,6 +425,7 @@ pub fn run(
     let load = &p.experiment;
     let started = Instant::now();
     let mut engine = Engine::new(specimen, &EngineParams::from_pipeline(p))?;
+    engine.set_kernel(opts.kernel);
     engine.set_energy_tracking(p.recording.energy);
     split_over_ranks(&mut engine, p, opts)?;
     let mut outcome = RunOutcome::new(&engine);
@@ -532,6 +540,7 @@ pub fn resume(
         ));
     };
     let mut engine = Engine::restore(specimen, &EngineParams::from_pipeline(p), saved_engine)?;
+    engine.set_kernel(opts.kernel);
     // The cumulative terms start again at the resume (they are not in the checkpoint).
     engine.set_energy_tracking(p.recording.energy);
     // Any rank count: every rank restores the whole state, then takes its share.

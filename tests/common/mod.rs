@@ -185,6 +185,7 @@ pub fn write_synthetic(path: &Path, n: usize, steps: u64, opts: RecorderOptions)
         timestep: dt,
         version: "test".into(),
         ranks: Some(1),
+        kernel: Some("scalar-portable".into()),
     };
     rec.write_run_info(&w.run).unwrap();
     w.bytes = rec.finish().unwrap();

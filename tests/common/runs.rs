@@ -51,13 +51,14 @@ pub fn recorded(chain: &LogChain, report_dir: &Path) -> Recorded {
     }
 }
 
-/// Wall-clock time and the rank count are the numbers two runs of the same pipeline on
-/// different ranks cannot share.
+/// Wall-clock time, the rank count and the contact loop's build are what two runs of the same
+/// pipeline on different ranks or builds cannot share.
 pub fn drop_host_fields(v: &mut serde_json::Value) {
     match v {
         serde_json::Value::Object(m) => {
             m.remove("wall_seconds");
             m.remove("ranks");
+            m.remove("kernel");
             m.values_mut().for_each(drop_host_fields);
         }
         serde_json::Value::Array(a) => a.iter_mut().for_each(drop_host_fields),

@@ -65,6 +65,8 @@ def summarize(messages):
                 "end_reason": m.end_reason,
                 "threads": m.threads,
                 "approximations": list(getattr(m, field)),
+                # Field 9, absent from older logs' schema.
+                "kernel": m.kernel if "kernel" in names and m.HasField("kernel") else None,
             }
         elif topic == "/viz/particles":
             stride = m.point_stride

@@ -50,7 +50,7 @@ pub struct BenchArgs {
     pub compare: bool,
 }
 
-fn parse_kernel(s: &str) -> Result<Kernel, String> {
+pub fn parse_kernel(s: &str) -> Result<Kernel, String> {
     s.parse()
 }
 

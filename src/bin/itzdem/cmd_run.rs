@@ -3,6 +3,7 @@
 //! `itzdem run --resume DIR` continues such a run from `DIR/checkpoint.pb.zst` into the next
 //! log segment `DIR/run.K.mcap` and analyses the whole chain of segments.
 use itzdem::config::LoadedPipeline;
+use itzdem::engine::Kernel;
 use itzdem::experiment::checkpoint;
 use itzdem::experiment::{self, uniaxial::EndReason, uniaxial::RunOptions};
 use itzdem::ranks::World;
@@ -40,6 +41,10 @@ pub struct RunArgs {
     /// Skip the analysis after the run.
     #[arg(long)]
     pub no_analyze: bool,
+    /// The build of the contact loop, as for `itzdem bench` (default auto: the fastest the
+    /// CPU has); the log and the report name the one that ran. The results are the same bits.
+    #[arg(long, default_value = "auto", value_parser = crate::cmd_bench::parse_kernel)]
+    pub kernel: Kernel,
 }
 
 /// The `--set` list with `--seed N` as `seed=N` after the others, so the pipeline text that
@@ -100,9 +105,10 @@ fn report_run(o: &experiment::uniaxial::RunOutcome, quiet: bool) {
         let share = |s: f64| 100.0 * s / o.segment_seconds;
         let [rebuild, contacts, platens, integrate] = o.stage_seconds;
         eprintln!(
-            "time: contacts (with the integration, where fused) {:.1} %, gather and integration \
-             {:.1} %, neighbour rebuilds {:.1} % \
+            "time ({}): contacts (with the integration, where fused) {:.1} %, gather and \
+             integration {:.1} %, neighbour rebuilds {:.1} % \
              ({} in all), platens and breaks {:.1} %, set-up, sampling and recording {:.1} %",
+            o.kernel,
             share(contacts),
             share(integrate),
             share(rebuild),
@@ -150,6 +156,7 @@ fn resume(dir: &Path, args: &RunArgs, interrupt: Arc<AtomicBool>, ranks: &World)
         interrupt,
         checkpoint: root.then(|| dir.join(checkpoint::FILE_NAME)),
         ranks: ranks.clone(),
+        kernel: args.kernel,
     };
     let (o, bytes) = experiment::resume_to_log(&r, rec_opts, &opts)?;
     let done = matches!(o.end, EndReason::Failed | EndReason::MaxStrain);
@@ -243,6 +250,7 @@ pub fn run(args: RunArgs, interrupt: Arc<AtomicBool>, ranks: &World) -> Result<b
         interrupt,
         checkpoint: root.then(|| args.out.join(checkpoint::FILE_NAME)),
         ranks: ranks.clone(),
+        kernel: args.kernel,
     };
     let (o, bytes) = experiment::run_to_log(&spec, &lp, &log_path, rec_opts, &opts)?;
     let done = matches!(o.end, EndReason::Failed | EndReason::MaxStrain);
