@@ -28,11 +28,13 @@ ALLTOALL_US_PER_RANK = 0.5  # a gather of the stress sample's partials, per rank
 P2P_US = 2.0  # one exchange with the neighbouring ranks, its messages in flight together
 P2P_PER_STEP = 2  # the cross slots; the halo
 COLLECTIVE_US_PER_STAGE = 1.0  # a gather or reduction of a few values, log2(ranks) stages
-# The reduction every step (with the platen particles), and on the steps with a break (at
-# most 10,372 cracks in 207,295 steps) the two of the breaks' gather.
-COLLECTIVES_PER_STEP = 1 + 2 * 0.05
-HALO_BYTES_PER_BOUNDARY_PARTICLE = 77.0  # measured: 25,584 bytes over 333 particles
-SHARED_BYTES_PER_PARTICLE = 40.0  # x, y, vx, vy, omega of each platen particle, in the reduction
+# The gather of the platen particles and the reduction every step, and on the steps with a
+# break (at most 10,372 cracks in 207,295 steps) the two of the breaks' gather.
+COLLECTIVES_PER_STEP = 2 + 2 * 0.05
+# Measured: 25,584 bytes over 333 particles, which counts rank 0's platen particles too (the
+# model adds them again below).
+HALO_BYTES_PER_BOUNDARY_PARTICLE = 77.0
+SHARED_BYTES_PER_PARTICLE = 40.0  # x, y, vx, vy, omega of each platen particle, gathered
 LAMMPS_EFFICIENCY = 0.8
 LAMMPS_HALO_US = 20.0
 

@@ -112,6 +112,29 @@ fn bench_state_is_the_same_bits_on_one_to_four_ranks() {
     }
 }
 
+/// The state digest of 40 bench steps on the default pipeline scaled to 60,000 particles, on
+/// `ranks` ranks. Its platen particles make messages large enough for the MPI library to
+/// take other algorithms than the tiny specimen's (one of them, in MPICH 4.0.2 on 4 ranks,
+/// did not keep the owner's bits in a u64 maximum of values with the top bit set).
+fn bench_60k(ranks: usize) -> serde_json::Value {
+    let mut c = itzdem(ranks);
+    c.args(["bench", "--particles", "60000", "--steps", "40", "--json"]);
+    let out = output_ok(&mut c);
+    let line = out
+        .lines()
+        .find(|l| l.starts_with('{'))
+        .expect("a JSON line");
+    serde_json::from_str::<serde_json::Value>(line).unwrap()["state_digest"].clone()
+}
+
+#[test]
+fn a_larger_bench_is_the_same_bits_on_one_three_and_four_ranks() {
+    let one = bench_60k(1);
+    for ranks in [3, 4] {
+        assert_eq!(bench_60k(ranks), one, "state digest on {ranks} ranks");
+    }
+}
+
 /// `out`'s log chain and report (`common::runs`).
 fn recorded(out: &Path) -> Recorded {
     common::runs::recorded(&LogChain::open_dir(out).unwrap(), out)

@@ -11,11 +11,11 @@
 //! frame, a checkpoint. At a rebuild each rank finds its own chunks' contacts and the ranks
 //! swap them ([`Engine::gather_rebuilt`]); ownership is then balanced by contact count.
 //!
-//! Per step, two exchanges between neighbouring ranks only (point to point) and one
-//! collective: before the gather, the cross slots a contact of one rank writes for a j
+//! Per step, two exchanges between neighbouring ranks only (point to point) and two
+//! collectives: before the gather, the cross slots a contact of one rank writes for a j
 //! another rank owns go to that rank; after the integration, each rank sends the halo
-//! particles it owns to the ranks that read them, and one reduction gives every rank the
-//! particles every rank reads (the platen particles and the watched ones), the largest
+//! particles it owns to the ranks that read them, a gather gives every rank the particles
+//! every rank reads (the platen particles and the watched ones), and a reduction the largest
 //! displacement, the divergence flag, the signals and whether any rank broke a bond; on a
 //! step with breaks, a gather brings every rank's (in rank order, which is contact order).
 use super::{Engine, PARTICLE_CHUNK, RATIO_CHUNK, RawBreak, chunk_sum};
@@ -56,11 +56,10 @@ pub(super) struct Split {
     halo_recv: Vec<u32>,
     halo_recv_n: Vec<usize>,
     /// The particles every rank reads (platen and watched), in order; rank r owns
-    /// `shared[shared_at[r]..shared_at[r + 1]]`.
+    /// `shared[shared_at[r]..shared_at[r + 1]]`, `shared_n[r]` values.
     shared: Vec<u32>,
     shared_at: Vec<usize>,
-    /// The reduction after a step, reused from step to step.
-    reduced: Vec<u64>,
+    shared_n: Vec<usize>,
     /// Cross slots written here for a j another rank owns (by destination), and the slots
     /// received (by source), in slot order, with the value counts per rank.
     slot_send: Vec<u32>,
@@ -98,7 +97,7 @@ impl Split {
             halo_recv_n: Vec::new(),
             shared: Vec::new(),
             shared_at: Vec::new(),
-            reduced: Vec::new(),
+            shared_n: Vec::new(),
             slot_send: Vec::new(),
             slot_send_n: Vec::new(),
             slot_recv: Vec::new(),
@@ -124,7 +123,7 @@ impl Split {
             + held(&self.halo_recv_n)
             + held(&self.shared)
             + held(&self.shared_at)
-            + held(&self.reduced)
+            + held(&self.shared_n)
             + held(&self.slot_send)
             + held(&self.slot_send_n)
             + held(&self.slot_recv)
@@ -566,6 +565,7 @@ impl Engine {
             })
             .collect();
         at.push(shared.len());
+        s.shared_n = at.windows(2).map(|w| HALO * (w[1] - w[0])).collect();
         s.shared_at = at;
         // needs[r]: the particles rank r reads, does not own, and does not get as shared.
         let mut needs: Vec<Vec<u32>> = vec![Vec::new(); size];
@@ -664,9 +664,9 @@ impl Engine {
     }
 
     /// The exchanges after the integration: the own halo particles to the ranks that read
-    /// them; in one reduction, the shared particles, the largest squared displacement (the
-    /// maximum of its bits, as values >= 0 order as their bits do), the bad flag, the posted
-    /// signals and the break count, which sets the signals;
+    /// them; the own shared particles to every rank; in one reduction, the largest squared
+    /// displacement (the maximum of its bits, as values >= 0 order as their bits do), the bad
+    /// flag, the posted signals and the break count, which sets the signals;
     /// then, where any rank broke a bond, every rank's breaks, resolved in rank order (contact
     /// order). Returns the displacement and the flag. Nothing is done on one rank.
     pub(super) fn exchange_after(&mut self, max_disp2: f64, bad: bool) -> (f64, bool) {
@@ -702,39 +702,32 @@ impl Engine {
                 own.extend_from_slice(&encode_break(&b));
             }
         }
-        // One reduction: the bits of the own shared particles (zero for the others', so that
-        // the maximum brings every rank each one's owner's bits) and the values reduced.
         let [a, b] = [s.shared_at[me], s.shared_at[me + 1]];
-        let tail = HALO * s.shared.len();
-        s.reduced.clear();
-        s.reduced.resize(tail, 0);
-        for (k, &p) in (a..b).zip(&s.shared[a..b]) {
-            let p = p as usize;
-            let v = [self.x[p], self.y[p], self.vx[p], self.vy[p], self.omega[p]];
-            s.reduced[HALO * k..HALO * (k + 1)].copy_from_slice(&v.map(f64::to_bits));
+        if !s.shared.is_empty() {
+            s.send.clear();
+            for &p in &s.shared[a..b] {
+                state(self, p, &mut s.send);
+            }
+            s.recv.resize(HALO * s.shared.len(), 0.0);
+            s.comm.all_gather_f64(&s.send, &s.shared_n, &mut s.recv);
+            sent += s.send.len();
+            for (k, (&p, v)) in s.shared.iter().zip(s.recv.chunks_exact(HALO)).enumerate() {
+                if !(a..b).contains(&k) {
+                    set(self, p, v);
+                }
+            }
         }
-        s.reduced.extend_from_slice(&[
+        // Every value is below 2^63 (the displacement's bits are those of a value >= 0), so the
+        // maximum is the same whether the MPI library compares them as signed or unsigned.
+        let mut r: [u64; REDUCED] = [
             max_disp2.to_bits(),
             u64::from(bad),
             u64::from(self.signals[0]),
             u64::from(self.signals[1]),
             own.len() as u64,
-        ]);
-        s.comm.max_u64(&mut s.reduced);
-        sent += s.reduced.len();
-        for (k, (&p, v)) in s
-            .shared
-            .iter()
-            .zip(s.reduced.chunks_exact(HALO))
-            .enumerate()
-        {
-            if !(a..b).contains(&k) {
-                let (p, f) = (p as usize, |i: usize| f64::from_bits(v[i]));
-                [self.x[p], self.y[p], self.vx[p], self.vy[p], self.omega[p]] =
-                    [f(0), f(1), f(2), f(3), f(4)];
-            }
-        }
-        let r: [u64; REDUCED] = s.reduced[tail..].try_into().expect("the values reduced");
+        ];
+        s.comm.max_u64(&mut r);
+        sent += REDUCED;
         self.signals = [r[2] != 0, r[3] != 0];
         let mut breaks = std::mem::take(&mut s.breaks);
         breaks.clear();
