@@ -129,12 +129,12 @@ pub struct PatternConfig {
     /// TOML: `window = "since_start"`, `"since_previous_state"` or `{ last_frames = 5 }`.
     #[serde(default = "d_window")]
     pub window: DisplacementWindow,
-    /// Divergence-angle thresholds (deg): below [0] tensile compliant, below [1] tensile
-    /// opposite, below [2] mixed tensile-shear, else opposite. Default [20, 70, 120]
+    /// Divergence-angle thresholds (deg): below `[0]` tensile compliant, below `[1]` tensile
+    /// opposite, below `[2]` mixed tensile-shear, else opposite. Default `[20, 70, 120]`
     /// (physics.md 9.3).
     #[serde(default = "d_thresholds")]
     pub angle_thresholds_deg: [f64; 3],
-    /// Opposite vectors (angle >= thresholds[2]) are shear opposite when the mode angle
+    /// Opposite vectors (angle >= `thresholds[2]`) are shear opposite when the mode angle
     /// psi = atan2(|sliding|, opening) of the crack-line jump is at least this (deg), otherwise
     /// opposed opening, counted as tensile opposite. Default 45 (sliding exceeds opening).
     #[serde(default = "d_split")]

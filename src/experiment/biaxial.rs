@@ -36,7 +36,7 @@ pub fn confinement(engine: &Engine) -> (f64, f64) {
 /// `wall_v`) and its contacts' particles (at `contact_v` away from it), so it is first brought
 /// up to date: `force + k (wall_v - contact_v) dt`, `k` the wall's contact stiffness (N/m).
 /// The wall then follows its contacts (`contact_v`: a dilating or vibrating specimen does not
-/// unload it) and closes [`ALPHA`] of the remaining error, `alpha (target - force_now) /
+/// unload it) and closes `ALPHA` of the remaining error, `alpha (target - force_now) /
 /// (k dt)`. That correction is limited to `v_max` or, if larger, to what changes one mean
 /// contact's force (`k_contact`) by alpha x the target in a step, so a contact the servo did
 /// not count gets no more. `v_max` inward while nothing touches.

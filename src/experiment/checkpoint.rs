@@ -73,7 +73,7 @@ pub fn write(path: &Path, ck: &proto::Checkpoint) -> Result<Written> {
     })
 }
 
-/// Reads and checks a checkpoint written by [`write`]: present, undamaged (zstd checksum),
+/// Reads and checks a checkpoint written by [`write`](fn@write): present, undamaged (zstd checksum),
 /// an itzdem checkpoint of this format version, with solver and loop state.
 pub fn read(path: &Path) -> Result<proto::Checkpoint> {
     let z = match std::fs::read(path) {

@@ -8,7 +8,7 @@
 //!
 //! Checkpoints (`recording.checkpoint_every_*`, and on interrupt) are taken in the loading
 //! phase only (settling is short), after a complete step and its messages: the solver state
-//! plus the loop state below ([`Loading`], outcome counts, recorder counters). [`resume`]
+//! plus the loop state below (`Loading`, outcome counts, recorder counters). [`resume`]
 //! rebuilds both and enters the same loop, so the continuation is bitwise the same run.
 use super::biaxial;
 use super::brazilian::splitting_stress;

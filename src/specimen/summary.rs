@@ -73,7 +73,7 @@ pub struct SpecimenSummary {
     pub locked_in_force_mean_n: f64,
     pub locked_in_force_sd_n: f64,
     /// Hexatic order over the bonded contacts (`order::hexatic`): mean over particles of
-    /// |psi6| and the global |<psi6>|.
+    /// |psi6| and the global `|<psi6>|`.
     pub psi6_mean: f64,
     pub psi6_global: f64,
     /// `packing.method`: "constructive" or "relaxed".

@@ -218,7 +218,7 @@ pub fn mean_std(values: &[Option<f64>]) -> (Option<f64>, Option<f64>) {
     (Some(mean), std)
 }
 
-/// Read OUT/runs.json and every OUT/<id>/report.json; write OUT/sweep.csv,
+/// Read OUT/runs.json and every `OUT/<id>/report.json`; write OUT/sweep.csv,
 /// OUT/sweep.json and OUT/sweep.png (when at least one run finished).
 pub fn collect(out: &Path) -> Result<SweepTable> {
     let index = SweepIndex::load(out)?;

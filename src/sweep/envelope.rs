@@ -7,7 +7,7 @@
 //! out-of-plane stress zero).
 //!
 //! Written into sweep.json (`envelope`), sweep.md and OUT/envelope.png by
-//! [`super::collect`] when every finished run is of kind `biaxial`.
+//! [`super::collect`](fn@super::collect) when every finished run is of kind `biaxial`.
 
 use crate::analysis::brazilian::BiaxialStrength;
 use crate::error::{Error, Result};

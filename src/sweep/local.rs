@@ -1,5 +1,5 @@
 //! Local runner: `jobs` child processes at a time, each `EXE run OUT/<id>/pipeline.toml --out
-//! OUT/<id> --quiet` with stdout and stderr in OUT/<id>/run.log and RAYON_NUM_THREADS set so
+//! OUT/<id> --quiet` with stdout and stderr in `OUT/<id>/run.log` and RAYON_NUM_THREADS set so
 //! that jobs x threads stays within the cores. Finished runs are skipped.
 
 use super::spec::Sweep;

@@ -1,7 +1,7 @@
 //! Slurm job arrays: OUT/sweep.sbatch with one array task per unfinished run. Task i reads
-//! line i+1 of OUT/runs.txt (the run ids in runs.json order), `cd`s into OUT/<id>, sends its
-//! own output to OUT/<id>/slurm-%A_%a.out and runs the same command as the local runner,
-//! with the run's output also in OUT/<id>/run.log. With `[slurm] ntasks` above 1 each array
+//! line i+1 of OUT/runs.txt (the run ids in runs.json order), `cd`s into `OUT/<id>`, sends its
+//! own output to `OUT/<id>/slurm-%A_%a.out` and runs the same command as the local runner,
+//! with the run's output also in `OUT/<id>/run.log`. With `[slurm] ntasks` above 1 each array
 //! task holds that many tasks and launches its run with `srun` (one run over several MPI
 //! processes); with one task the run is the bare command, as in a local sweep.
 

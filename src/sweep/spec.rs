@@ -173,7 +173,7 @@ pub struct RunSpec {
     pub id: String,
     /// (axis name, value) in axis order.
     pub values: Vec<(String, toml::Value)>,
-    /// The resolved pipeline, all defaults explicit, as written to OUT/<id>/pipeline.toml.
+    /// The resolved pipeline, all defaults explicit, as written to `OUT/<id>/pipeline.toml`.
     pub pipeline_text: String,
 }
 
@@ -191,7 +191,7 @@ pub struct Sweep {
     pub local: LocalConfig,
 }
 
-/// OUT/runs.json: what [`collect`](super::collect) and the Slurm tasks read back.
+/// OUT/runs.json: what [`collect`](fn@super::collect) and the Slurm tasks read back.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SweepIndex {
     pub sweep: String,
@@ -345,7 +345,7 @@ impl Sweep {
         }
     }
 
-    /// Write OUT/runs.json, OUT/runs.txt and every OUT/<id>/pipeline.toml. Refuses a folder
+    /// Write OUT/runs.json, OUT/runs.txt and every `OUT/<id>/pipeline.toml`. Refuses a folder
     /// whose finished run came from a different pipeline text (a stale result under a
     /// reused id), since skipping it would silently mix two studies.
     pub fn write_layout(&self, out: &Path) -> Result<()> {
