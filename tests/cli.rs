@@ -357,14 +357,7 @@ fn run_with_a_forced_kernel_records_the_same_run_and_names_the_kernel() {
         Some(itzdem::engine::Kernel::Auto.resolved())
     );
     assert!(scalar.cracks.len() > 10, "the test run must crack");
-    assert_eq!(scalar.steps, auto.steps);
-    assert!(scalar.cracks == auto.cracks, "the crack stream differs");
-    assert!(scalar.stress == auto.stress, "the stress samples differ");
-    assert!(scalar.frames == auto.frames, "the particle frames differ");
-    assert!(
-        scalar.bond_frames == auto.bond_frames,
-        "the bond frames differ"
-    );
+    common::runs::assert_same(&scalar, &auto, "scalar-portable against auto");
     let (code, err) = stderr_of(itzdem().args(["run", "--kernel", "lanes-sve"]));
     assert_eq!(code, 2);
     assert!(err.contains("unknown kernel \"lanes-sve\""), "{err}");

@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::runs::Recorded;
+use common::runs::{Recorded, assert_same};
 use itzdem::record::LogChain;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -162,23 +162,6 @@ fn single() -> &'static Recorded {
         assert!(n.0 >= 4 && n.1 >= 3, "frames: {n:?}");
         r
     })
-}
-
-fn assert_same(a: &Recorded, b: &Recorded, what: &str) {
-    assert_eq!(a.steps, b.steps, "{what}: steps");
-    assert_eq!(a.end, b.end, "{what}: end reason");
-    assert_eq!(a.cracks.len(), b.cracks.len(), "{what}: crack count");
-    assert!(a.cracks == b.cracks, "{what}: the crack stream differs");
-    assert!(a.stress == b.stress, "{what}: the stress samples differ");
-    assert!(a.frames == b.frames, "{what}: the particle frames differ");
-    assert!(
-        a.bond_frames == b.bond_frames,
-        "{what}: the bond frames differ"
-    );
-    assert_eq!(
-        a.report, b.report,
-        "{what}: report.json (wall_seconds and ranks aside)"
-    );
 }
 
 #[test]

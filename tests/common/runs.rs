@@ -65,3 +65,22 @@ pub fn drop_host_fields(v: &mut serde_json::Value) {
         _ => {}
     }
 }
+
+/// Panics unless `a` and `b` recorded the same run: steps, end, every crack, stress sample,
+/// particle and bond frame, and the report (its host fields aside).
+pub fn assert_same(a: &Recorded, b: &Recorded, what: &str) {
+    assert_eq!(a.steps, b.steps, "{what}: steps");
+    assert_eq!(a.end, b.end, "{what}: end reason");
+    assert_eq!(a.cracks.len(), b.cracks.len(), "{what}: crack count");
+    assert!(a.cracks == b.cracks, "{what}: the crack stream differs");
+    assert!(a.stress == b.stress, "{what}: the stress samples differ");
+    assert!(a.frames == b.frames, "{what}: the particle frames differ");
+    assert!(
+        a.bond_frames == b.bond_frames,
+        "{what}: the bond frames differ"
+    );
+    assert_eq!(
+        a.report, b.report,
+        "{what}: report.json (wall_seconds, ranks and kernel aside)"
+    );
+}
