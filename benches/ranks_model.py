@@ -14,11 +14,17 @@ NS_PER_PARTICLE_STEP = 41.0  # one thread, full-scale bench
 THREAD_EFFICIENCY = 0.86  # 10.61 ms on one thread against 6.2 ms on two
 REBUILD_MS_ONE_CORE = 80.0  # a full-scale neighbour rebuild on one core
 # Measured on machine C: the share of a rebuild every rank still does for the whole specimen
-# (binning, platen contacts, indexing, moving the histories, the halo plan, the swap of the
-# new lists); the contact search and merge of its own chunks, the rest, divides by the ranks.
-REBUILD_SERIAL = 0.42
+# (binning, platen contacts, indexing, moving the histories, merging the other ranks' blocks
+# from their pairs, the halo plan), its exchanges left out (they are the bytes below); the
+# contact search and merge of its own chunks, the rest, divides by the ranks. Median of six
+# rounds, -0.04 to 0.55.
+REBUILD_SERIAL = 0.13
 REBUILD_EVERY = 460  # steps per rebuild at 0.01 m/s (451 rebuilds in 207,295 steps)
-SYNC_BYTES_PER_PARTICLE = 146.0  # 9 values per particle, 4 per contact, 2.3 contacts each
+# What every rank receives per particle of the specimen: at a rebuild its position (2 values)
+# and the pair of each contact (one u64, 2.3 contacts each); at a particle frame the whole
+# state (9 values per particle, 4 per contact).
+REBUILD_BYTES_PER_PARTICLE = 16.0 + 8.0 * 2.3
+FRAME_BYTES_PER_PARTICLE = 72.0 + 32.0 * 2.3
 LAMMPS_OVER_ITZDEM = 15.0  # benches/peers, time per particle-step
 # Assumed cluster.
 CORES_PER_NODE = 128
@@ -84,13 +90,15 @@ def itzdem_ms(n, nodes, sample_every, frame_every, platen):
     rebuild_ms = (REBUILD_MS_ONE_CORE * share * n / 258_811
                   / (THREADS_PER_RANK * THREAD_EFFICIENCY))
     rebuild = rebuild_ms / REBUILD_EVERY
-    # Every rank of a node receives the whole state through the node's link before each
-    # rebuild and each particle frame; a stress sample gathers its sums' partials (two more
-    # collectives).
-    sync_ms = 1e3 * ranks_per_node * SYNC_BYTES_PER_PARTICLE * n / NODE_BANDWIDTH
+    # Every rank of a node receives every position and contact pair through the node's link
+    # before each rebuild and the whole state before each particle frame; a stress sample
+    # gathers its sums' partials (two more collectives).
+    link_ms = 1e3 * ranks_per_node * n / NODE_BANDWIDTH
     sample_ms = 1e3 * ranks_per_node * 8 * sample_values(n, ranks) / NODE_BANDWIDTH
     sample_ms += 2 * ALLTOALL_US_PER_RANK * ranks * 1e-3
-    sync = sync_ms * (1.0 / REBUILD_EVERY + 1.0 / frame_every) + sample_ms / sample_every
+    sync = (link_ms * (REBUILD_BYTES_PER_PARTICLE / REBUILD_EVERY
+                       + FRAME_BYTES_PER_PARTICLE / frame_every)
+            + sample_ms / sample_every)
     return compute, collectives, rebuild, sync
 
 

@@ -395,10 +395,16 @@ pub struct BenchReport {
     pub state_digest: u64,
     /// Ranks the run spans (1 without MPI).
     pub ranks: usize,
+    /// Neighbour rebuilds in the timed steps.
+    pub rebuilds: u64,
     /// Per step on this rank: milliseconds in the exchanges between ranks (halo, cross slots,
     /// breaks, reductions) and the bytes it sent in them.
     pub exchange_ms: f64,
     pub exchange_bytes: u64,
+    /// Per step on this rank: milliseconds in what the rebuilds exchange (the positions, the
+    /// new lists, the chunks that change hands) and the bytes it sent in them.
+    pub sync_ms: f64,
+    pub sync_bytes: u64,
     /// What the engine's arrays held at the end, on this rank.
     pub memory: Memory,
 }
@@ -474,6 +480,7 @@ pub fn run_bench(
         .collect();
     let mut contact_updates = 0u64;
     let stages0 = e.stage_seconds();
+    let rebuilds0 = e.rebuild_count();
     let exchange0 = e.exchange_stats();
     let cpu0 = cpu_seconds();
     let t0 = Instant::now();
@@ -524,8 +531,11 @@ pub fn run_bench(
         variants: timings,
         state_digest: state_digest(&e),
         ranks: e.ranks(),
-        exchange_ms: 1e3 * (exchange.0 - exchange0.0) / steps.max(1) as f64,
-        exchange_bytes: (exchange.1 - exchange0.1) / steps.max(1),
+        rebuilds: e.rebuild_count() - rebuilds0,
+        exchange_ms: 1e3 * (exchange.step_seconds - exchange0.step_seconds) / steps.max(1) as f64,
+        exchange_bytes: (exchange.step_bytes - exchange0.step_bytes) / steps.max(1),
+        sync_ms: 1e3 * (exchange.sync_seconds - exchange0.sync_seconds) / steps.max(1) as f64,
+        sync_bytes: (exchange.sync_bytes - exchange0.sync_bytes) / steps.max(1),
         memory: e.memory(),
     })
 }

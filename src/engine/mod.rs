@@ -31,6 +31,7 @@ mod neighbors;
 mod params;
 mod rigid;
 mod split;
+pub use split::ExchangeStats;
 mod stress;
 mod timestep;
 

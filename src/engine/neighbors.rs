@@ -18,7 +18,7 @@ pub(super) struct Grid {
     cell_of: Vec<u32>,
     near: Vec<u32>,
     /// Per block of [`REBUILD_BLOCK`] particles: its part of the new list.
-    blocks: Vec<Block>,
+    pub(super) blocks: Vec<Block>,
     walls: Vec<WallContact>,
     /// Per contact of the new list: its index in the old one, or [`NEW`].
     pub(super) src: Vec<u32>,
@@ -38,6 +38,7 @@ impl Grid {
                     + held(&b.flags)
                     + held(&b.bond_of)
                     + held(&b.src)
+                    + held(&b.given)
             })
             .sum();
         held(&self.cell_start)
@@ -64,11 +65,13 @@ const REBUILD_BLOCK: usize = PARTICLE_CHUNK;
 #[derive(Default)]
 pub(super) struct Block {
     near: Vec<u32>,
-    pairs: Vec<[u32; 2]>,
+    pub(super) pairs: Vec<[u32; 2]>,
     class: Vec<u8>,
     flags: Vec<u8>,
     bond_of: Vec<u32>,
     src: Vec<u32>,
+    /// On several ranks, for another rank's block: its pairs as that rank found them.
+    pub(super) given: Vec<[u32; 2]>,
 }
 
 /// `src` of a contact the old list did not have.
@@ -77,15 +80,16 @@ const NEW: u32 = u32::MAX;
 impl Engine {
     /// Rebuilds the contact list, the platen contacts and the CSR adjacency.
     pub(super) fn rebuild(&mut self) {
-        // On several ranks the search reads every particle and the old list's history.
-        self.synchronize();
+        // On several ranks the search reads every particle's position.
+        self.gather_positions();
         let h = 2.0 * self.max_radius + self.skin;
         let cells = Cells::covering(&self.x, &self.y, h);
         self.grid.bin(&cells, &self.x, &self.y);
         // On several ranks each finds the contacts of its own chunks, and they swap them.
         let own = self.own_chunks();
         self.rebuild_blocks(cells, own);
-        self.join_blocks(own);
+        self.share_blocks(own);
+        self.join_blocks();
         self.rebuild_walls();
         self.index_contacts();
         self.x_ref.copy_from_slice(&self.x);
@@ -165,23 +169,65 @@ impl Engine {
             });
     }
 
-    /// The old list has been read; the parts of blocks `q0..q1` replace it, in block order,
-    /// with the other ranks' parts on several ranks, and the histories and reference gaps
-    /// move to their contacts' new places. Points each bond at its contact.
-    fn join_blocks(&mut self, [q0, q1]: [usize; 2]) {
+    /// On several ranks, after [`share_blocks`](Engine::share_blocks) filled their `given`:
+    /// the blocks outside `q0..q1` merged from those pairs with their bonds and the old list,
+    /// which gives them the parts their owners' searches gave.
+    pub(super) fn merge_given(&mut self, [q0, q1]: [usize; 2]) {
+        use rayon::prelude::*;
+        let n = self.x.len();
+        let old = OldList {
+            pairs: &self.pairs,
+            class: &self.class,
+        };
+        let bonds = Bonds {
+            sorted: &self.bond_sorted,
+            pairs: &self.bond_pairs,
+            state: &self.bond_state,
+            rigid: &self.bond_rigid,
+            class: &self.bond_class,
+        };
+        let particle_class = &self.particle_class[..];
+        self.grid
+            .blocks
+            .par_iter_mut()
+            .enumerate()
+            .filter(|(q, _)| !(q0..q1).contains(q))
+            .for_each(|(q, blk)| {
+                let p0 = q * REBUILD_BLOCK;
+                let p1 = (p0 + REBUILD_BLOCK).min(n);
+                let given = std::mem::take(&mut blk.given);
+                let mut pairs = Given {
+                    pairs: &given,
+                    k: 0,
+                };
+                merge_block(
+                    blk,
+                    &mut pairs,
+                    p0 as u32,
+                    p1 as u32,
+                    &old,
+                    &bonds,
+                    particle_class,
+                );
+            });
+    }
+
+    /// The old list has been read; the blocks' parts replace it, in block order, and the
+    /// histories and reference gaps move to their contacts' new places. Points each bond at
+    /// its contact.
+    fn join_blocks(&mut self) {
         self.pairs.clear();
         self.class.clear();
         self.flags.clear();
         self.bond_of.clear();
         self.grid.src.clear();
-        for blk in &self.grid.blocks[q0..q1] {
+        for blk in &self.grid.blocks {
             self.pairs.extend_from_slice(&blk.pairs);
             self.class.extend_from_slice(&blk.class);
             self.flags.extend_from_slice(&blk.flags);
             self.bond_of.extend_from_slice(&blk.bond_of);
             self.grid.src.extend_from_slice(&blk.src);
         }
-        self.gather_rebuilt();
         move_kept(&mut self.hist, &self.grid.src, History::default());
         move_kept(&mut self.g0, &self.grid.src, 0.0);
         for c in 0..self.pairs.len() {
@@ -470,8 +516,31 @@ struct Candidates<'a> {
     bodies: Option<&'a super::rigid::Bodies>,
 }
 
-impl Candidates<'_> {
+/// Where a block's merge takes its pairs from, in (i, j) order.
+trait Pairs {
     /// The next pair, not consumed.
+    fn peek(&mut self) -> Option<[u32; 2]>;
+    /// Consumes the pair [`peek`](Self::peek) gave.
+    fn advance(&mut self);
+}
+
+/// A block's pairs as another rank found them.
+struct Given<'a> {
+    pairs: &'a [[u32; 2]],
+    k: usize,
+}
+
+impl Pairs for Given<'_> {
+    fn peek(&mut self) -> Option<[u32; 2]> {
+        self.pairs.get(self.k).copied()
+    }
+
+    fn advance(&mut self) {
+        self.k += 1;
+    }
+}
+
+impl Pairs for Candidates<'_> {
     fn peek(&mut self) -> Option<[u32; 2]> {
         while self.k == self.near.len() {
             if self.next >= self.p1 {
@@ -483,11 +552,12 @@ impl Candidates<'_> {
         Some([self.i as u32, self.near[self.k]])
     }
 
-    /// Consumes the pair [`peek`](Self::peek) gave.
     fn advance(&mut self) {
         self.k += 1;
     }
+}
 
+impl Candidates<'_> {
     fn search(&mut self, i: usize) {
         let (grid, d) = (self.grid, self.d);
         let Cells { nx, ny, .. } = grid.cells;
@@ -567,7 +637,7 @@ struct Bonds<'a> {
 /// in the old list.
 fn merge_block(
     blk: &mut Block,
-    cand: &mut Candidates,
+    cand: &mut impl Pairs,
     p0: u32,
     p1: u32,
     old_list: &OldList,

@@ -8,8 +8,9 @@
 //! replicated quantities (bond states, breaks, platen contacts and forces, the largest
 //! displacement) are current; [`Engine::synchronize`] makes the rest current (particle state
 //! and forces, contact history) before anything reads all of it: a neighbour rebuild, a log
-//! frame, a checkpoint. At a rebuild each rank finds its own chunks' contacts and the ranks
-//! swap them ([`Engine::gather_rebuilt`]); ownership is then balanced by contact count.
+//! frame, a checkpoint. At a rebuild every rank gets every position, each rank finds its own
+//! chunks' contacts and the ranks swap their pairs ([`Engine::share_blocks`]); ownership is
+//! then balanced by contact count, and the chunks that change hands move.
 //!
 //! Per step, two exchanges between neighbouring ranks only (point to point) and two
 //! collectives: before the gather, the cross slots a contact of one rank writes for a j
@@ -29,10 +30,11 @@ use std::time::Instant;
 const HALO: usize = 5;
 /// Values per particle in a full synchronisation: the halo's, theta, fx, fy, torque.
 const FULL: usize = 9;
+/// Values per particle of a chunk that changes hands at a rebuild (every rank has its
+/// position then): vx, vy, omega, theta, fx, fy, torque.
+const MOVED: usize = 7;
 /// Values per contact history: the linear shear force and the bond's fn, fs, m.
 const HIST: usize = 4;
-/// Values per contact of a rebuilt list: i, j, class and flags, bond, old index.
-const REBUILT: usize = 5;
 /// Items per rank in one collective of a synchronisation.
 const SYNC_PIECE: usize = 1 << 16;
 /// Values per raw break: contact, mode, sigma, tau, x, y, angle.
@@ -40,6 +42,17 @@ const BREAK: usize = 7;
 /// Values reduced after a step: the largest squared displacement, the bad flag, two signals,
 /// the rank's break count.
 const REDUCED: usize = 5;
+
+/// What a rank spent on talking to the others, from [`Engine::exchange_stats`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ExchangeStats {
+    /// In the per-step exchanges and reductions.
+    pub step_seconds: f64,
+    pub step_bytes: u64,
+    /// In the synchronisations (rebuilds, log frames, checkpoints) and the chunks' moves.
+    pub sync_seconds: f64,
+    pub sync_bytes: u64,
+}
 
 /// The split of a run over its ranks.
 pub(super) struct Split {
@@ -49,6 +62,8 @@ pub(super) struct Split {
     bounds: Vec<usize>,
     /// Every array is current on this rank (set by a synchronisation, cleared by a step).
     pub synced: bool,
+    /// Items per rank in one collective of a synchronisation ([`SYNC_PIECE`]).
+    piece: usize,
     /// The halo: own particles sent to each rank (by destination), and the particles received
     /// from each (by source), with the value counts per rank.
     halo_send: Vec<u32>,
@@ -69,6 +84,8 @@ pub(super) struct Split {
     /// Message buffers, reused from step to step.
     send: Vec<f64>,
     recv: Vec<f64>,
+    send_u64: Vec<u64>,
+    recv_u64: Vec<u64>,
     /// Per rank, the values of its breaks this step.
     break_counts: Vec<usize>,
     /// This rank's breaks of the step as sent, and every rank's as received, reused from step
@@ -79,8 +96,10 @@ pub(super) struct Split {
     /// them (the halo, the cross slots, the breaks; not the synchronisations).
     pub exchange_seconds: f64,
     pub exchange_bytes: u64,
-    /// Seconds in the synchronisations (rebuilds, log frames, checkpoints).
+    /// Seconds in the synchronisations (rebuilds, log frames, checkpoints) and the chunks'
+    /// moves, and the bytes this rank sent in them.
     pub sync_seconds: f64,
+    pub sync_bytes: u64,
 }
 
 impl Split {
@@ -91,6 +110,7 @@ impl Split {
             rank,
             bounds: Vec::new(),
             synced: true,
+            piece: SYNC_PIECE,
             halo_send: Vec::new(),
             halo_send_n: Vec::new(),
             halo_recv: Vec::new(),
@@ -104,12 +124,15 @@ impl Split {
             slot_recv_n: Vec::new(),
             send: Vec::new(),
             recv: Vec::new(),
+            send_u64: Vec::new(),
+            recv_u64: Vec::new(),
             break_counts: Vec::new(),
             own_breaks: Vec::new(),
             breaks: Vec::new(),
             exchange_seconds: 0.0,
             exchange_bytes: 0,
             sync_seconds: 0.0,
+            sync_bytes: 0,
         }
     }
 
@@ -130,6 +153,8 @@ impl Split {
             + held(&self.slot_recv_n)
             + held(&self.send)
             + held(&self.recv)
+            + held(&self.send_u64)
+            + held(&self.recv_u64)
             + held(&self.break_counts)
             + held(&self.own_breaks)
             + held(&self.breaks)
@@ -175,6 +200,7 @@ impl Split {
             self.recv.resize(counts.iter().sum(), 0.0);
             self.comm
                 .all_gather_f64(&self.send, &counts, &mut self.recv);
+            self.sync_bytes += 8 * self.send.len() as u64;
             let mut at = 0;
             for r in 0..ranges.len() {
                 let [a, b] = piece(r, k);
@@ -246,12 +272,18 @@ impl Engine {
         self.split.as_ref().map_or(1, |s| s.size())
     }
 
-    /// On several ranks: seconds in the per-step exchanges, the bytes this rank sent in them,
-    /// and seconds in the synchronisations, since the start; zeros on one rank.
-    pub fn exchange_stats(&self) -> (f64, u64, f64) {
-        self.split.as_ref().map_or((0.0, 0, 0.0), |s| {
-            (s.exchange_seconds, s.exchange_bytes, s.sync_seconds)
-        })
+    /// On several ranks, since the start: seconds in the per-step exchanges and the bytes
+    /// this rank sent in them, and the same of the synchronisations and the chunks' moves;
+    /// zeros on one rank.
+    pub fn exchange_stats(&self) -> ExchangeStats {
+        self.split
+            .as_ref()
+            .map_or(ExchangeStats::default(), |s| ExchangeStats {
+                step_seconds: s.exchange_seconds,
+                step_bytes: s.exchange_bytes,
+                sync_seconds: s.sync_seconds,
+                sync_bytes: s.sync_bytes,
+            })
     }
 
     /// Each flag OR-ed over the ranks (an interrupt one rank saw, a checkpoint one rank's
@@ -418,13 +450,41 @@ impl Engine {
         self.split = Some(s);
     }
 
+    /// Before a rebuild on several ranks: every rank's particle positions to every rank, which
+    /// the contact search and the platens' reads; the rest of the state (velocities, forces,
+    /// histories) stays with its owner, and only the chunks that change hands move
+    /// ([`Engine::plan_split`]).
+    pub(super) fn gather_positions(&mut self) {
+        let Some(mut s) = self.split.take() else {
+            return;
+        };
+        if !s.synced {
+            let t = Instant::now();
+            let n = self.x.len();
+            let ranges: Vec<[usize; 2]> = (0..s.size()).map(|r| s.particles_of(r, n)).collect();
+            s.gather_pieces(
+                &ranges,
+                2,
+                s.piece,
+                self,
+                |e, p, out| out.extend_from_slice(&[e.x[p], e.y[p]]),
+                |e, p, v| {
+                    e.x[p] = v[0];
+                    e.y[p] = v[1];
+                },
+            );
+            s.sync_seconds += t.elapsed().as_secs_f64();
+        }
+        self.split = Some(s);
+    }
+
     fn gather_particles(&mut self, s: &mut Split) {
         let n = self.x.len();
         let ranges: Vec<[usize; 2]> = (0..s.size()).map(|r| s.particles_of(r, n)).collect();
         s.gather_pieces(
             &ranges,
             FULL,
-            SYNC_PIECE,
+            s.piece,
             self,
             |e, p, out| {
                 out.extend_from_slice(&[
@@ -453,58 +513,56 @@ impl Engine {
         );
     }
 
-    /// In a rebuild on several ranks: the new list holds this rank's part (the contacts of
-    /// its chunks); every rank's part goes to every rank, in rank order, which is the list's
-    /// order. Nothing to do on one rank.
-    pub(super) fn gather_rebuilt(&mut self) {
+    /// In a rebuild on several ranks, once each rank has merged its own chunks' blocks: every
+    /// rank's pairs (i, j) go to every rank, one u64 each, in rank order (the list's order),
+    /// and each rank merges the other ranks' blocks from them as their owners did (the class,
+    /// bond and old index of a pair follow from the pair and the replicated old list and
+    /// bonds). Nothing to do on one rank.
+    pub(super) fn share_blocks(&mut self, [q0, q1]: [usize; 2]) {
         let Some(mut s) = self.split.take() else {
             return;
         };
         let t = Instant::now();
-        let own = self.pairs.len();
+        let blocks = &mut self.grid.blocks;
+        let own: usize = blocks[q0..q1].iter().map(|b| b.pairs.len()).sum();
         let mut counts = Vec::new();
         s.comm.all_gather_len(own, &mut counts);
-        let mut ranges = Vec::with_capacity(counts.len());
-        let mut total = 0;
-        for &c in &counts {
-            ranges.push([total, total + c]);
-            total += c;
+        let rounds = counts
+            .iter()
+            .map(|c| c.div_ceil(s.piece))
+            .max()
+            .unwrap_or(0);
+        let mut piece = vec![0; counts.len()];
+        let (mut q, mut k) = (q0, 0);
+        for round in 0..rounds {
+            for (p, &c) in piece.iter_mut().zip(&counts) {
+                *p = c.min((round + 1) * s.piece) - c.min(round * s.piece);
+            }
+            s.send_u64.clear();
+            while s.send_u64.len() < piece[s.rank] {
+                match blocks[q].pairs.get(k) {
+                    Some(&[i, j]) => {
+                        s.send_u64.push(u64::from(i) << 32 | u64::from(j));
+                        k += 1;
+                    }
+                    None => (q, k) = (q + 1, 0),
+                }
+            }
+            s.recv_u64.resize(piece.iter().sum(), 0);
+            s.comm.all_gather_u64(&s.send_u64, &piece, &mut s.recv_u64);
+            s.sync_bytes += 8 * s.send_u64.len() as u64;
+            let mut at = 0;
+            for (r, &m) in piece.iter().enumerate() {
+                if r != s.rank {
+                    for &v in &s.recv_u64[at..at + m] {
+                        let pair = [(v >> 32) as u32, v as u32];
+                        blocks[pair[0] as usize / PARTICLE_CHUNK].given.push(pair);
+                    }
+                }
+                at += m;
+            }
         }
-        let at = ranges[s.rank][0];
-        self.pairs.resize(total, [0; 2]);
-        self.class.resize(total, 0);
-        self.flags.resize(total, 0);
-        self.bond_of.resize(total, 0);
-        self.grid.src.resize(total, 0);
-        self.pairs.copy_within(0..own, at);
-        self.class.copy_within(0..own, at);
-        self.flags.copy_within(0..own, at);
-        self.bond_of.copy_within(0..own, at);
-        self.grid.src.copy_within(0..own, at);
-        // Every value is a u32 or a u8, exact in an f64.
-        s.gather_pieces(
-            &ranges,
-            REBUILT,
-            SYNC_PIECE,
-            self,
-            |e, c, out| {
-                out.extend_from_slice(&[
-                    f64::from(e.pairs[c][0]),
-                    f64::from(e.pairs[c][1]),
-                    f64::from(u32::from(e.class[c]) | u32::from(e.flags[c]) << 8),
-                    f64::from(e.bond_of[c]),
-                    f64::from(e.grid.src[c]),
-                ])
-            },
-            |e, c, v| {
-                e.pairs[c] = [v[0] as u32, v[1] as u32];
-                let cf = v[2] as u32;
-                e.class[c] = cf as u8;
-                e.flags[c] = (cf >> 8) as u8;
-                e.bond_of[c] = v[3] as u32;
-                e.grid.src[c] = v[4] as u32;
-            },
-        );
+        self.merge_given([q0, q1]);
         s.sync_seconds += t.elapsed().as_secs_f64();
         self.split = Some(s);
     }
@@ -523,7 +581,7 @@ impl Engine {
         s.gather_pieces(
             &ranges,
             HIST,
-            SYNC_PIECE,
+            s.piece,
             &mut self.hist[..],
             |hist, c, out| {
                 let h = hist[c];
@@ -539,17 +597,102 @@ impl Engine {
         );
     }
 
-    /// After a rebuild (every rank holds the same list): the chunks of each rank, the halo and
-    /// the cross slots that cross ranks.
+    /// After a rebuild (every rank holds the same list and every position): the chunks of each
+    /// rank, balanced by their contacts, and what follows from them ([`Engine::set_bounds`]).
     pub(super) fn plan_split(&mut self) {
         let Some(mut s) = self.split.take() else {
             return;
         };
-        s.bounds = balanced_bounds(&self.contact_start, s.size());
-        self.plan_halo(&mut s);
-        self.plan_slots(&mut s);
-        s.synced = true;
+        let bounds = balanced_bounds(&self.contact_start, s.size());
+        self.set_bounds(&mut s, bounds);
         self.split = Some(s);
+    }
+
+    /// Gives rank r chunks `bounds[r]..bounds[r + 1]`. Unless every array is current, the
+    /// chunks that change hands move to their new owners, and once the halo and the cross
+    /// slots are planned, every rank gets the state of its new halo and of the shared
+    /// particles (a particle new to either may be stale there).
+    fn set_bounds(&mut self, s: &mut Split, bounds: Vec<usize>) {
+        let old = std::mem::replace(&mut s.bounds, bounds);
+        if !s.synced && !old.is_empty() && old != s.bounds {
+            self.move_chunks(s, &old);
+        }
+        self.plan_halo(s);
+        self.plan_slots(s);
+        if !s.synced {
+            let t = Instant::now();
+            let sent = self.send_state(s);
+            s.sync_seconds += t.elapsed().as_secs_f64();
+            s.sync_bytes += 8 * sent as u64;
+        }
+    }
+
+    /// Sends each chunk that `old` gave to one rank and `s.bounds` to another from the first
+    /// to the second: its particles' state but the positions (every rank has those at a
+    /// rebuild) and its contacts' histories. Both sides find the same chunks from the two
+    /// bounds, in rank order, then chunk order.
+    fn move_chunks(&mut self, s: &mut Split, old: &[usize]) {
+        let t = Instant::now();
+        let (size, me, n) = (s.size(), s.rank, self.x.len());
+        let meet =
+            |a: [usize; 2], b: [usize; 2]| [a[0].max(b[0]), a[1].min(b[1]).max(a[0].max(b[0]))];
+        let range = |b: &[usize], r: usize| [b[r], b[r + 1]];
+        let particles =
+            |[qa, qb]: [usize; 2]| [(qa * PARTICLE_CHUNK).min(n), (qb * PARTICLE_CHUNK).min(n)];
+        let cs = &self.contact_start;
+        let values = |[pa, pb]: [usize; 2]| MOVED * (pb - pa) + HIST * (cs[pb] - cs[pa]) as usize;
+        let mut to_n = vec![0; size];
+        let mut from_n = vec![0; size];
+        s.send.clear();
+        for r in (0..size).filter(|&r| r != me) {
+            let out = particles(meet(range(old, me), range(&s.bounds, r)));
+            to_n[r] = values(out);
+            let [pa, pb] = out;
+            for p in pa..pb {
+                s.send.extend_from_slice(&[
+                    self.vx[p],
+                    self.vy[p],
+                    self.omega[p],
+                    self.theta[p],
+                    self.fx[p],
+                    self.fy[p],
+                    self.torque[p],
+                ]);
+            }
+            for h in &self.hist[cs[pa] as usize..cs[pb] as usize] {
+                s.send
+                    .extend_from_slice(&[h.fs, h.bond.fn_, h.bond.fs, h.bond.m]);
+            }
+            from_n[r] = values(particles(meet(range(old, r), range(&s.bounds, me))));
+        }
+        s.recv.resize(from_n.iter().sum(), 0.0);
+        s.comm.exchange_f64(&s.send, &to_n, &mut s.recv, &from_n);
+        let mut v = &s.recv[..];
+        for r in (0..size).filter(|&r| r != me) {
+            let [pa, pb] = particles(meet(range(old, r), range(&s.bounds, me)));
+            for p in pa..pb {
+                [
+                    self.vx[p],
+                    self.vy[p],
+                    self.omega[p],
+                    self.theta[p],
+                    self.fx[p],
+                    self.fy[p],
+                    self.torque[p],
+                ] = [v[0], v[1], v[2], v[3], v[4], v[5], v[6]];
+                v = &v[MOVED..];
+            }
+            let [ca, cb] = [
+                self.contact_start[pa] as usize,
+                self.contact_start[pb] as usize,
+            ];
+            for h in &mut self.hist[ca..cb] {
+                [h.fs, h.bond.fn_, h.bond.fs, h.bond.m] = [v[0], v[1], v[2], v[3]];
+                v = &v[HIST..];
+            }
+        }
+        s.sync_seconds += t.elapsed().as_secs_f64();
+        s.sync_bytes += 8 * s.send.len() as u64;
     }
 
     fn plan_halo(&self, s: &mut Split) {
@@ -674,47 +817,13 @@ impl Engine {
             return (max_disp2, bad);
         };
         let t = Instant::now();
-        let me = s.rank;
-        let state = |e: &Engine, p: u32, out: &mut Vec<f64>| {
-            let p = p as usize;
-            out.extend_from_slice(&[e.x[p], e.y[p], e.vx[p], e.vy[p], e.omega[p]]);
-        };
-        let set = |e: &mut Engine, p: u32, v: &[f64]| {
-            let p = p as usize;
-            [e.x[p], e.y[p], e.vx[p], e.vy[p], e.omega[p]] = [v[0], v[1], v[2], v[3], v[4]];
-        };
-        s.send.clear();
-        for &p in &s.halo_send {
-            state(self, p, &mut s.send);
-        }
-        s.recv.resize(HALO * s.halo_recv.len(), 0.0);
-        s.comm
-            .exchange_f64(&s.send, &s.halo_send_n, &mut s.recv, &s.halo_recv_n);
-        for (&p, v) in s.halo_recv.iter().zip(s.recv.chunks_exact(HALO)) {
-            set(self, p, v);
-        }
-        let mut sent = s.send.len();
-        let [qa, qb] = s.chunks_of(me);
+        let mut sent = self.send_state(&mut s);
+        let [qa, qb] = s.chunks_of(s.rank);
         let mut own = std::mem::take(&mut s.own_breaks);
         own.clear();
         for buf in &mut self.break_bufs[qa..qb] {
             for b in buf.drain(..) {
                 own.extend_from_slice(&encode_break(&b));
-            }
-        }
-        let [a, b] = [s.shared_at[me], s.shared_at[me + 1]];
-        if !s.shared.is_empty() {
-            s.send.clear();
-            for &p in &s.shared[a..b] {
-                state(self, p, &mut s.send);
-            }
-            s.recv.resize(HALO * s.shared.len(), 0.0);
-            s.comm.all_gather_f64(&s.send, &s.shared_n, &mut s.recv);
-            sent += s.send.len();
-            for (k, (&p, v)) in s.shared.iter().zip(s.recv.chunks_exact(HALO)).enumerate() {
-                if !(a..b).contains(&k) {
-                    set(self, p, v);
-                }
             }
         }
         // Every value is below 2^63 (the displacement's bits are those of a value >= 0), so the
@@ -752,6 +861,49 @@ impl Engine {
             s.breaks = breaks;
         }
         (f64::from_bits(r[0]), r[1] != 0)
+    }
+}
+
+impl Engine {
+    /// The own halo particles' state to the ranks that read them, and the own shared
+    /// particles' to every rank. Returns the values sent.
+    fn send_state(&mut self, s: &mut Split) -> usize {
+        let me = s.rank;
+        let state = |e: &Engine, p: u32, out: &mut Vec<f64>| {
+            let p = p as usize;
+            out.extend_from_slice(&[e.x[p], e.y[p], e.vx[p], e.vy[p], e.omega[p]]);
+        };
+        let set = |e: &mut Engine, p: u32, v: &[f64]| {
+            let p = p as usize;
+            [e.x[p], e.y[p], e.vx[p], e.vy[p], e.omega[p]] = [v[0], v[1], v[2], v[3], v[4]];
+        };
+        s.send.clear();
+        for &p in &s.halo_send {
+            state(self, p, &mut s.send);
+        }
+        s.recv.resize(HALO * s.halo_recv.len(), 0.0);
+        s.comm
+            .exchange_f64(&s.send, &s.halo_send_n, &mut s.recv, &s.halo_recv_n);
+        for (&p, v) in s.halo_recv.iter().zip(s.recv.chunks_exact(HALO)) {
+            set(self, p, v);
+        }
+        let mut sent = s.send.len();
+        let [a, b] = [s.shared_at[me], s.shared_at[me + 1]];
+        if !s.shared.is_empty() {
+            s.send.clear();
+            for &p in &s.shared[a..b] {
+                state(self, p, &mut s.send);
+            }
+            s.recv.resize(HALO * s.shared.len(), 0.0);
+            s.comm.all_gather_f64(&s.send, &s.shared_n, &mut s.recv);
+            sent += s.send.len();
+            for (k, (&p, v)) in s.shared.iter().zip(s.recv.chunks_exact(HALO)).enumerate() {
+                if !(a..b).contains(&k) {
+                    set(self, p, v);
+                }
+            }
+        }
+        sent
     }
 }
 
@@ -903,6 +1055,15 @@ mod tests {
             let all = self.share(send);
             recv.copy_from_slice(&all.concat());
         }
+        fn all_gather_u64(&self, send: &[u64], counts: &[usize], recv: &mut [u64]) {
+            assert_eq!(send.len(), counts[self.rank]);
+            // Carried as f64 bits: a copy keeps every bit.
+            let f: Vec<f64> = send.iter().map(|&x| f64::from_bits(x)).collect();
+            let all = self.share(&f).concat();
+            for (r, v) in recv.iter_mut().zip(all) {
+                *r = v.to_bits();
+            }
+        }
         fn all_gather_len(&self, n: usize, out: &mut Vec<usize>) {
             out.clear();
             out.extend(self.share(&[n as f64]).iter().map(|v| v[0] as usize));
@@ -974,9 +1135,10 @@ mod tests {
     }
 
     /// After rebuilds in a breaking, moving specimen of five chunks split over two ranks (each
-    /// finding its own chunks' contacts), every rank holds the list, the histories and the
-    /// state the single process has, every array of it, as a synchronised split claims; also
-    /// after a chunk changes hands (forced here: this run's balance never moves a bound).
+    /// finding its own chunks' contacts and merging the others' from their pairs), and a
+    /// synchronisation, every rank holds the list, the histories and the state the single
+    /// process has, every array of it; also after a chunk changes hands between rebuilds, its
+    /// state and histories moved (forced here: this run's balance never moves a bound).
     #[test]
     fn a_rebuild_on_two_ranks_leaves_every_rank_the_single_process_arrays() {
         let (p, s) = super::super::neighbors::breaking_case();
@@ -984,6 +1146,8 @@ mod tests {
             let mut e = Engine::new(&s, &p).expect("engine");
             if let Some(c) = comm {
                 e.distribute(Arc::new(c)).expect("split");
+                // Pieces far smaller than a rank's items, so that every gather takes rounds.
+                e.split.as_mut().expect("split").piece = 700;
             }
             e.install_platens();
             e.set_platen_velocity(2.0);
@@ -994,15 +1158,14 @@ mod tests {
             e.rebuild();
             if let Some(mut sp) = e.split.take() {
                 assert_eq!(sp.bounds, [0, 2, 5], "the balance this test starts from");
-                sp.bounds = vec![0, 3, 5];
-                e.plan_halo(&mut sp);
-                e.plan_slots(&mut sp);
+                e.set_bounds(&mut sp, vec![0, 3, 5]);
                 e.split = Some(sp);
             }
             while e.rebuild_count() < first + 6 {
                 e.step().expect("step");
             }
             e.rebuild();
+            e.synchronize();
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             let hist: Vec<[u64; 4]> = e
                 .hist

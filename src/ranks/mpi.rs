@@ -89,6 +89,14 @@ impl Comm for MpiComm {
         self.world.all_gather_varcount_into(send, &mut part);
     }
 
+    fn all_gather_u64(&self, send: &[u64], counts: &[usize], recv: &mut [u64]) {
+        let mut sc = self.scratch();
+        sc.set(counts);
+        let [c, d] = &sc.counts;
+        let mut part = PartitionMut::new(recv, &c[..], &d[..]);
+        self.world.all_gather_varcount_into(send, &mut part);
+    }
+
     fn all_gather_len(&self, n: usize, out: &mut Vec<usize>) {
         let mut sc = self.scratch();
         sc.lens.resize(self.size, 0);

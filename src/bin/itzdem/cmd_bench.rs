@@ -108,8 +108,11 @@ pub fn run(a: &BenchArgs, ranks: &itzdem::ranks::World) -> itzdem::Result<()> {
             "fused": variants[0].fuse,
             "state_digest": format!("{:016x}", r.state_digest),
             "ranks": r.ranks,
+            "rebuilds": r.rebuilds,
             "exchange_ms_per_step": r.exchange_ms,
             "exchange_bytes_per_step": r.exchange_bytes,
+            "sync_ms_per_step": r.sync_ms,
+            "sync_bytes_per_step": r.sync_bytes,
             "engine_bytes": {
                 "particles": m.particles,
                 "contacts": m.contacts,
