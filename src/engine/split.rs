@@ -7,10 +7,11 @@
 //! halo (the j of its contacts that other ranks own, and every platen particle) and the
 //! replicated quantities (bond states, breaks, platen contacts and forces, the largest
 //! displacement) are current; [`Engine::synchronize`] makes the rest current (particle state
-//! and forces, contact history) before anything reads all of it: a neighbour rebuild, a log
-//! frame, a checkpoint. At a rebuild every rank gets every position, each rank finds its own
-//! chunks' contacts and the ranks swap their pairs ([`Engine::share_blocks`]); ownership is
-//! then balanced by contact count, and the chunks that change hands move.
+//! and forces, contact history) before anything reads all of it: a log frame, a checkpoint.
+//! A neighbour rebuild needs less: every rank gets every position
+//! ([`Engine::gather_positions`]), each rank finds its own chunks' contacts and the ranks swap
+//! their pairs ([`Engine::share_blocks`]); ownership is then balanced by contact count, the
+//! chunks that change hands move to their new owners, and every rank gets its new halo.
 //!
 //! Per step, two exchanges between neighbouring ranks only (point to point) and two
 //! collectives: before the gather, the cross slots a contact of one rank writes for a j
