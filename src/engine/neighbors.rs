@@ -22,6 +22,9 @@ pub(super) struct Grid {
     walls: Vec<WallContact>,
     /// Per contact of the new list: its index in the old one, or [`NEW`].
     pub(super) src: Vec<u32>,
+    /// The particle ranges a rebuild reads (all of them on one rank; on several, those within
+    /// reach of the rank's own, [`Engine::gather_positions`]), in order.
+    pub(super) live: Vec<[usize; 2]>,
 }
 
 impl Grid {
@@ -50,6 +53,7 @@ impl Grid {
             + blocks
             + held(&self.walls)
             + held(&self.src)
+            + held(&self.live)
     }
 }
 
@@ -80,10 +84,10 @@ const NEW: u32 = u32::MAX;
 impl Engine {
     /// Rebuilds the contact list, the platen contacts and the CSR adjacency.
     pub(super) fn rebuild(&mut self) {
-        // On several ranks the search reads every particle's position.
+        // On several ranks the positions within reach of the rank's own chunks.
         self.gather_positions();
         let h = 2.0 * self.max_radius + self.skin;
-        let cells = Cells::covering(&self.x, &self.y, h);
+        let cells = Cells::covering(&self.x, &self.y, &self.grid.live, h);
         self.grid.bin(&cells, &self.x, &self.y);
         // On several ranks each finds the contacts of its own chunks, and they swap them.
         let own = self.own_chunks();
@@ -240,19 +244,21 @@ impl Engine {
     /// Platen contacts, (side, particle) order, history carried over from the old list the
     /// same way; they replace `walls`.
     fn rebuild_walls(&mut self) {
-        let n = self.x.len();
         let g = &mut self.grid;
         g.walls.clear();
         if self.platens.installed {
             let sides = if self.sides.is_some() { 4 } else { 2 };
             for side in 0..sides {
-                for k in 0..n {
-                    let gap = match &self.sides {
-                        Some(sw) if side >= 2 => {
-                            super::side_gap(sw, side, self.x[k], self.radius[k])
-                        }
-                        _ => super::platen_gap(&self.platens, side, self.y[k], self.radius[k]),
-                    };
+                // On several ranks every particle within reach of a platen is in `live`.
+                for k in g.live.iter().flat_map(|&[a, b]| a..b) {
+                    let gap = wall_gap_of(
+                        &self.platens,
+                        self.sides.as_ref(),
+                        side,
+                        self.x[k],
+                        self.y[k],
+                        self.radius[k],
+                    );
                     if gap >= self.skin + self.platen_cap {
                         continue;
                     }
@@ -286,6 +292,15 @@ impl Engine {
             }
         }
         std::mem::swap(&mut self.walls, &mut g.walls);
+    }
+
+    /// The smallest gap of particle `k` to a platen, or a lateral wall where there are.
+    pub(super) fn wall_gap(&self, k: usize) -> f64 {
+        let sides = if self.sides.is_some() { 4 } else { 2 };
+        let (x, y, r) = (self.x[k], self.y[k], self.radius[k]);
+        (0..sides)
+            .map(|side| wall_gap_of(&self.platens, self.sides.as_ref(), side, x, y, r))
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// Derives everything the step reads from the contact and platen lists (contact runs,
@@ -419,14 +434,14 @@ struct Cells {
 
 impl Cells {
     /// Square cells of side `h` over the bounding box of the points.
-    fn covering(x: &[f64], y: &[f64], h: f64) -> Self {
+    fn covering(x: &[f64], y: &[f64], live: &[[usize; 2]], h: f64) -> Self {
         let (mut xmin, mut xmax, mut ymin, mut ymax) = (
             f64::INFINITY,
             f64::NEG_INFINITY,
             f64::INFINITY,
             f64::NEG_INFINITY,
         );
-        for k in 0..x.len() {
+        for k in live.iter().flat_map(|&[a, b]| a..b) {
             xmin = xmin.min(x[k]);
             xmax = xmax.max(x[k]);
             ymin = ymin.min(y[k]);
@@ -455,16 +470,15 @@ impl Cells {
 }
 
 impl Grid {
-    /// Counting-sorts the particles by cell: `cell_start` holds each cell's offset into
-    /// `items`, and particles inside a cell stay in index order.
+    /// Counting-sorts the particles of `live` by cell: `cell_start` holds each cell's offset
+    /// into `items`, and particles inside a cell stay in index order.
     fn bin(&mut self, cells: &Cells, x: &[f64], y: &[f64]) {
-        let n = x.len();
         let nx = cells.nx;
         let n_cells = nx * cells.ny;
         self.cell_start.clear();
         self.cell_start.resize(n_cells + 1, 0);
         self.cell_of.clear();
-        for k in 0..n {
+        for k in self.live.iter().flat_map(|&[a, b]| a..b) {
             let (cx, cy) = cells.of(x[k], y[k]);
             let c = (cy * nx + cx) as u32;
             self.cell_of.push(c);
@@ -474,14 +488,31 @@ impl Grid {
             self.cell_start[c + 1] += self.cell_start[c];
         }
         self.items.clear();
-        self.items.resize(n, 0);
+        self.items.resize(self.cell_of.len(), 0);
         self.fill.clear();
         self.fill.extend_from_slice(&self.cell_start[..n_cells]);
-        for k in 0..n {
-            let c = self.cell_of[k] as usize;
+        let live = self.live.iter().flat_map(|&[a, b]| a..b);
+        for (m, k) in live.enumerate() {
+            let c = self.cell_of[m] as usize;
             self.items[self.fill[c] as usize] = k as u32;
             self.fill[c] += 1;
         }
+    }
+}
+
+/// The surface gap of a particle at (`x`, `y`) of radius `r` to platen `side` (0 bottom, 1
+/// top) or lateral wall `side` (2 left, 3 right).
+fn wall_gap_of(
+    platens: &super::Platens,
+    sides: Option<&super::SideWalls>,
+    side: u8,
+    x: f64,
+    y: f64,
+    r: f64,
+) -> f64 {
+    match sides {
+        Some(sw) if side >= 2 => super::side_gap(sw, side, x, r),
+        _ => super::platen_gap(platens, side, y, r),
     }
 }
 

@@ -36,6 +36,9 @@ const FULL: usize = 9;
 const MOVED: usize = 7;
 /// Values per contact history: the linear shear force and the bond's fn, fs, m.
 const HIST: usize = 4;
+/// Values per chunk in a rebuild's gather of boxes: the bounds of its centres (x min, x max, y
+/// min, y max), and 1 where one of its particles is within a platen contact's reach.
+const BOX: usize = 5;
 /// Items per rank in one collective of a synchronisation.
 const SYNC_PIECE: usize = 1 << 16;
 /// Values per raw break: contact, mode, sigma, tau, x, y, angle.
@@ -87,6 +90,8 @@ pub(super) struct Split {
     recv: Vec<f64>,
     send_u64: Vec<u64>,
     recv_u64: Vec<u64>,
+    /// Every chunk's box at the last rebuild.
+    boxes: Vec<f64>,
     /// Per rank, the values of its breaks this step.
     break_counts: Vec<usize>,
     /// This rank's breaks of the step as sent, and every rank's as received, reused from step
@@ -127,6 +132,7 @@ impl Split {
             recv: Vec::new(),
             send_u64: Vec::new(),
             recv_u64: Vec::new(),
+            boxes: Vec::new(),
             break_counts: Vec::new(),
             own_breaks: Vec::new(),
             breaks: Vec::new(),
@@ -156,6 +162,7 @@ impl Split {
             + held(&self.recv)
             + held(&self.send_u64)
             + held(&self.recv_u64)
+            + held(&self.boxes)
             + held(&self.break_counts)
             + held(&self.own_breaks)
             + held(&self.breaks)
@@ -451,31 +458,111 @@ impl Engine {
         self.split = Some(s);
     }
 
-    /// Before a rebuild on several ranks: every rank's particle positions to every rank, which
-    /// the contact search and the platens' reads; the rest of the state (velocities, forces,
-    /// histories) stays with its owner, and only the chunks that change hands move
-    /// ([`Engine::plan_split`]).
+    /// Before a rebuild on several ranks: the positions the rebuild reads. Each rank gathers
+    /// its own chunks' bounding boxes (of the centres) and whether a particle of theirs is
+    /// within a platen contact's reach, and receives from their owners the positions of every
+    /// chunk within a contact's reach of one of its own (`2 R_max + skin` between the boxes)
+    /// or of a platen. Those chunks and its own are `grid.live`, which the search, the binning
+    /// and the platen contacts read; every other particle is out of reach of them. The rest of
+    /// the state (velocities, forces, histories) stays with its owner, and only the chunks that
+    /// change hands move ([`Engine::plan_split`]).
     pub(super) fn gather_positions(&mut self) {
-        let Some(mut s) = self.split.take() else {
-            return;
+        let n = self.x.len();
+        let mut live = std::mem::take(&mut self.grid.live);
+        live.clear();
+        let s = match self.split.take() {
+            Some(s) if !s.synced => s,
+            other => {
+                self.split = other;
+                live.push([0, n]);
+                self.grid.live = live;
+                return;
+            }
         };
-        if !s.synced {
-            let t = Instant::now();
-            let n = self.x.len();
-            let ranges: Vec<[usize; 2]> = (0..s.size()).map(|r| s.particles_of(r, n)).collect();
-            s.gather_pieces(
-                &ranges,
-                2,
-                s.piece,
-                self,
-                |e, p, out| out.extend_from_slice(&[e.x[p], e.y[p]]),
-                |e, p, v| {
-                    e.x[p] = v[0];
-                    e.y[p] = v[1];
-                },
-            );
-            s.sync_seconds += t.elapsed().as_secs_f64();
+        let mut s = s;
+        let t = Instant::now();
+        let (size, me) = (s.size(), s.rank);
+        let span = |q: usize| [q * PARTICLE_CHUNK, ((q + 1) * PARTICLE_CHUNK).min(n)];
+        let reach = self.skin + self.platen_cap;
+        let [qa, qb] = s.chunks_of(me);
+        s.send.clear();
+        for q in qa..qb {
+            let [p0, p1] = span(q);
+            let mut b = [
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+            ];
+            let mut near = false;
+            for k in p0..p1 {
+                let (x, y) = (self.x[k], self.y[k]);
+                b = [b[0].min(x), b[1].max(x), b[2].min(y), b[3].max(y)];
+                near |= self.platens.installed && self.wall_gap(k) < reach;
+            }
+            s.send
+                .extend_from_slice(&[b[0], b[1], b[2], b[3], f64::from(u8::from(near))]);
         }
+        let counts: Vec<usize> = (0..size)
+            .map(|r| {
+                let [a, b] = s.chunks_of(r);
+                BOX * (b - a)
+            })
+            .collect();
+        let chunks = n.div_ceil(PARTICLE_CHUNK);
+        s.boxes.resize(BOX * chunks, 0.0);
+        s.comm.all_gather_f64(&s.send, &counts, &mut s.boxes);
+        s.sync_bytes += 8 * s.send.len() as u64;
+        let h = 2.0 * self.max_radius + self.skin;
+        let boxes = &s.boxes;
+        let needs = |own: [usize; 2], q: usize| reads_chunk(boxes, own, q, h);
+        let mut to_n = vec![0; size];
+        let mut from_n = vec![0; size];
+        let mut send = std::mem::take(&mut s.send);
+        send.clear();
+        for r in (0..size).filter(|&r| r != me) {
+            let theirs = s.chunks_of(r);
+            for q in (qa..qb).filter(|&q| needs(theirs, q)) {
+                let [p0, p1] = span(q);
+                to_n[r] += 2 * (p1 - p0);
+                for k in p0..p1 {
+                    send.extend_from_slice(&[self.x[k], self.y[k]]);
+                }
+            }
+        }
+        let mut read: Vec<usize> = Vec::new();
+        for src in (0..size).filter(|&r| r != me) {
+            let [sa, sb] = s.chunks_of(src);
+            for q in (sa..sb).filter(|&q| needs([qa, qb], q)) {
+                let [p0, p1] = span(q);
+                from_n[src] += 2 * (p1 - p0);
+                read.push(q);
+            }
+        }
+        s.recv.resize(from_n.iter().sum(), 0.0);
+        s.comm.exchange_f64(&send, &to_n, &mut s.recv, &from_n);
+        s.sync_bytes += 8 * send.len() as u64;
+        s.send = send;
+        // Received in rank order, then chunk order: the chunk order, as ranks own runs of them.
+        let mut v = &s.recv[..];
+        for &q in &read {
+            let [p0, p1] = span(q);
+            for k in p0..p1 {
+                [self.x[k], self.y[k]] = [v[0], v[1]];
+                v = &v[2..];
+            }
+        }
+        read.extend(qa..qb);
+        read.sort_unstable();
+        for q in read {
+            let [p0, p1] = span(q);
+            match live.last_mut() {
+                Some(last) if last[1] == p0 => last[1] = p1,
+                _ => live.push([p0, p1]),
+            }
+        }
+        self.grid.live = live;
+        s.sync_seconds += t.elapsed().as_secs_f64();
         self.split = Some(s);
     }
 
@@ -928,6 +1015,19 @@ fn for_chunks(a: usize, b: usize, total: usize, mut f: impl FnMut([usize; 2], bo
     }
 }
 
+/// Whether a rank that owns chunks `[ra, rb)` reads the positions of chunk `q` at a rebuild,
+/// from every chunk's box in `boxes` ([`BOX`] values each): where `q` is another rank's and
+/// near a platen, or its box is closer than `h` (a contact's largest reach between centres)
+/// to an own chunk's box on both axes, so that a pair between the two may be closer than `h`.
+fn reads_chunk(boxes: &[f64], [ra, rb]: [usize; 2], q: usize, h: f64) -> bool {
+    let bx = |q: usize| &boxes[BOX * q..BOX * q + BOX];
+    let close = |p: usize| {
+        let (a, b) = (bx(p), bx(q));
+        a[0] - b[1] < h && b[0] - a[1] < h && a[2] - b[3] < h && b[2] - a[3] < h
+    };
+    !(ra..rb).contains(&q) && (bx(q)[4] != 0.0 || (ra..rb).any(close))
+}
+
 /// A raw break as the values it travels as.
 fn encode_break(b: &RawBreak) -> [f64; BREAK] {
     [
@@ -1157,6 +1257,13 @@ mod tests {
                 e.step().expect("step");
             }
             e.rebuild();
+            if e.split.as_ref().is_some_and(|sp| sp.rank == 0) {
+                let read: usize = e.grid.live.iter().map(|[a, b]| b - a).sum();
+                assert!(
+                    read < e.x.len(),
+                    "rank 0 read every position: none out of reach"
+                );
+            }
             if let Some(mut sp) = e.split.take() {
                 assert_eq!(sp.bounds, [0, 2, 5], "the balance this test starts from");
                 e.set_bounds(&mut sp, vec![0, 3, 5]);
@@ -1205,6 +1312,28 @@ mod tests {
                 assert!(got.2 == single.2, "rank {r}: particle state differs");
             }
         });
+    }
+
+    #[test]
+    fn a_rank_reads_the_chunks_within_reach_of_its_own_or_of_a_platen() {
+        let h = 1.0;
+        // Chunk 0 (own) spans [0, 2] x [0, 2]; chunk 1 starts 0.9 h to its right, chunk 2 1.1 h
+        // to its right, chunk 3 0.9 h above and 1.1 h to the right (out of reach on x), chunk
+        // 4 far away but near a platen, chunk 5 0.95 h to its left.
+        let boxes = [
+            [0.0, 2.0, 0.0, 2.0, 0.0],
+            [2.9, 4.0, 0.0, 2.0, 0.0],
+            [3.1, 4.0, 0.0, 2.0, 0.0],
+            [3.1, 4.0, 2.9, 4.0, 0.0],
+            [50.0, 51.0, 50.0, 51.0, 1.0],
+            [-1.5, -0.95, 0.5, 1.0, 0.0],
+        ]
+        .concat();
+        let read: Vec<bool> = (0..6).map(|q| reads_chunk(&boxes, [0, 1], q, h)).collect();
+        assert_eq!(read, [false, true, false, false, true, true]);
+        // A rank of no chunks reads only those near a platen.
+        let read: Vec<bool> = (0..6).map(|q| reads_chunk(&boxes, [1, 1], q, h)).collect();
+        assert_eq!(read, [false, false, false, false, true, false]);
     }
 
     #[test]
