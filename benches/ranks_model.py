@@ -20,10 +20,16 @@ REBUILD_MS_ONE_CORE = 80.0  # a full-scale neighbour rebuild on one core
 # rounds, -0.04 to 0.55.
 REBUILD_SERIAL = 0.13
 REBUILD_EVERY = 460  # steps per rebuild at 0.01 m/s (451 rebuilds in 207,295 steps)
-# What every rank receives per particle of the specimen: at a rebuild its position (2 values)
-# and the pair of each contact (one u64, 2.3 contacts each); at a particle frame the whole
-# state (9 values per particle, 4 per contact).
-REBUILD_BYTES_PER_PARTICLE = 16.0 + 8.0 * 2.3
+# What every rank receives at a rebuild: the pair of each contact of the specimen (one u64, 2.3
+# contacts per particle), and the positions (16 bytes each) of the chunks of 2,048 particles
+# within reach of its own or of a platen. Measured at full scale: 18 of the 127 chunks are near
+# a platen (their count grows as sqrt(n), with the platens' length in particles), and a rank
+# of 2 or 4 read 15-32 chunks in all. Assumed: the chunks around a rank's own patch, 4
+# sqrt(own chunks) + 4. At a particle frame, every rank receives the whole state (9 values per
+# particle, 4 per contact).
+PAIR_BYTES_PER_PARTICLE = 8.0 * 2.3
+PARTICLE_CHUNK = 2048
+PLATEN_CHUNKS_FULL_SCALE = 18
 FRAME_BYTES_PER_PARTICLE = 72.0 + 32.0 * 2.3
 LAMMPS_OVER_ITZDEM = 15.0  # benches/peers, time per particle-step
 # Assumed cluster.
@@ -90,13 +96,20 @@ def itzdem_ms(n, nodes, sample_every, frame_every, platen):
     rebuild_ms = (REBUILD_MS_ONE_CORE * share * n / 258_811
                   / (THREADS_PER_RANK * THREAD_EFFICIENCY))
     rebuild = rebuild_ms / REBUILD_EVERY
-    # Every rank of a node receives every position and contact pair through the node's link
-    # before each rebuild and the whole state before each particle frame; a stress sample
-    # gathers its sums' partials (two more collectives).
+    # Every rank of a node receives every contact pair and the positions within reach through
+    # the node's link before each rebuild, and the whole state before each particle frame; a
+    # stress sample gathers its sums' partials (two more collectives).
     link_ms = 1e3 * ranks_per_node * n / NODE_BANDWIDTH
+    chunks = n / PARTICLE_CHUNK
+    own = chunks / ranks
+    read = (min(chunks - own, PLATEN_CHUNKS_FULL_SCALE * (n / 258_811) ** 0.5
+                + 4 * own ** 0.5 + 4) if split else 0.0)
+    # and every chunk's box (5 values).
+    rebuild_bytes = (PAIR_BYTES_PER_PARTICLE + 40.0 / PARTICLE_CHUNK) * split \
+        + 16.0 * read * PARTICLE_CHUNK / n
     sample_ms = 1e3 * ranks_per_node * 8 * sample_values(n, ranks) / NODE_BANDWIDTH
     sample_ms += 2 * ALLTOALL_US_PER_RANK * ranks * 1e-3
-    sync = (link_ms * (REBUILD_BYTES_PER_PARTICLE / REBUILD_EVERY
+    sync = (link_ms * (rebuild_bytes / REBUILD_EVERY
                        + FRAME_BYTES_PER_PARTICLE / frame_every)
             + sample_ms / sample_every)
     return compute, collectives, rebuild, sync

@@ -8,8 +8,8 @@
 //! replicated quantities (bond states, breaks, platen contacts and forces, the largest
 //! displacement) are current; [`Engine::synchronize`] makes the rest current (particle state
 //! and forces, contact history) before anything reads all of it: a log frame, a checkpoint.
-//! A neighbour rebuild needs less: every rank gets every position
-//! ([`Engine::gather_positions`]), each rank finds its own chunks' contacts and the ranks swap
+//! A neighbour rebuild needs less: every rank gets the positions within a contact's reach of
+//! its own chunks or of a platen ([`Engine::gather_positions`]), each rank finds its own chunks' contacts and the ranks swap
 //! their pairs ([`Engine::share_blocks`]); ownership is then balanced by contact count, the
 //! chunks that change hands move to their new owners, and every rank gets its new halo.
 //!
