@@ -93,7 +93,7 @@ impl Engine {
         let own = self.own_chunks();
         self.rebuild_blocks(cells, own);
         self.share_blocks(own);
-        self.join_blocks();
+        self.join_blocks(own);
         self.rebuild_walls();
         self.index_contacts();
         self.x_ref.copy_from_slice(&self.x);
@@ -218,19 +218,23 @@ impl Engine {
 
     /// The old list has been read; the blocks' parts replace it, in block order, and the
     /// histories and reference gaps move to their contacts' new places. Points each bond at
-    /// its contact.
-    fn join_blocks(&mut self) {
+    /// its contact. The blocks outside `own` (other ranks' chunks) are emptied: until the next
+    /// rebuild a rank needs only its own blocks' buffers.
+    fn join_blocks(&mut self, own: [usize; 2]) {
         self.pairs.clear();
         self.class.clear();
         self.flags.clear();
         self.bond_of.clear();
         self.grid.src.clear();
-        for blk in &self.grid.blocks {
+        for (q, blk) in self.grid.blocks.iter_mut().enumerate() {
             self.pairs.extend_from_slice(&blk.pairs);
             self.class.extend_from_slice(&blk.class);
             self.flags.extend_from_slice(&blk.flags);
             self.bond_of.extend_from_slice(&blk.bond_of);
             self.grid.src.extend_from_slice(&blk.src);
+            if !(own[0]..own[1]).contains(&q) {
+                *blk = Block::default();
+            }
         }
         move_kept(&mut self.hist, &self.grid.src, History::default());
         move_kept(&mut self.g0, &self.grid.src, 0.0);
