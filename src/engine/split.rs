@@ -9,9 +9,10 @@
 //! displacement) are current; [`Engine::synchronize`] makes the rest current (particle state
 //! and forces, contact history) before anything reads all of it: a log frame, a checkpoint.
 //! A neighbour rebuild needs less: every rank gets the positions within a contact's reach of
-//! its own chunks or of a platen ([`Engine::gather_positions`]), each rank finds its own chunks' contacts and the ranks swap
-//! their pairs ([`Engine::share_blocks`]); ownership is then balanced by contact count, the
-//! chunks that change hands move to their new owners, and every rank gets its new halo.
+//! its own chunks or of a platen ([`Engine::gather_positions`]), each rank finds its own
+//! chunks' contacts and the ranks swap their pairs ([`Engine::share_blocks`]); ownership is
+//! then balanced by contact count, the chunks that change hands move to their new owners, and
+//! every rank gets its new halo.
 //!
 //! Per step, two exchanges between neighbouring ranks only (point to point) and two
 //! collectives: before the gather, the cross slots a contact of one rank writes for a j
@@ -235,8 +236,7 @@ impl Split {
 
     /// The particle range of rank `r`.
     fn particles_of(&self, r: usize, n: usize) -> [usize; 2] {
-        let [a, b] = self.chunks_of(r);
-        [(a * PARTICLE_CHUNK).min(n), (b * PARTICLE_CHUNK).min(n)]
+        particles_in(self.chunks_of(r), n)
     }
 
     /// The rank that owns particle `p`.
@@ -470,7 +470,7 @@ impl Engine {
         let n = self.x.len();
         let mut live = std::mem::take(&mut self.grid.live);
         live.clear();
-        let s = match self.split.take() {
+        let mut s = match self.split.take() {
             Some(s) if !s.synced => s,
             other => {
                 self.split = other;
@@ -479,10 +479,9 @@ impl Engine {
                 return;
             }
         };
-        let mut s = s;
         let t = Instant::now();
         let (size, me) = (s.size(), s.rank);
-        let span = |q: usize| [q * PARTICLE_CHUNK, ((q + 1) * PARTICLE_CHUNK).min(n)];
+        let span = |q: usize| particles_in([q, q + 1], n);
         let reach = self.skin + self.platen_cap;
         let [qa, qb] = s.chunks_of(me);
         s.send.clear();
@@ -671,17 +670,8 @@ impl Engine {
             HIST,
             s.piece,
             &mut self.hist[..],
-            |hist, c, out| {
-                let h = hist[c];
-                out.extend_from_slice(&[h.fs, h.bond.fn_, h.bond.fs, h.bond.m]);
-            },
-            |hist, c, v| {
-                let h = &mut hist[c];
-                h.fs = v[0];
-                h.bond.fn_ = v[1];
-                h.bond.fs = v[2];
-                h.bond.m = v[3];
-            },
+            |hist, c, out| out.extend_from_slice(&hist_values(&hist[c])),
+            |hist, c, v| set_hist(&mut hist[c], v),
         );
     }
 
@@ -725,8 +715,7 @@ impl Engine {
         let meet =
             |a: [usize; 2], b: [usize; 2]| [a[0].max(b[0]), a[1].min(b[1]).max(a[0].max(b[0]))];
         let range = |b: &[usize], r: usize| [b[r], b[r + 1]];
-        let particles =
-            |[qa, qb]: [usize; 2]| [(qa * PARTICLE_CHUNK).min(n), (qb * PARTICLE_CHUNK).min(n)];
+        let particles = |chunks: [usize; 2]| particles_in(chunks, n);
         let cs = &self.contact_start;
         let values = |[pa, pb]: [usize; 2]| MOVED * (pb - pa) + HIST * (cs[pb] - cs[pa]) as usize;
         let mut to_n = vec![0; size];
@@ -748,8 +737,7 @@ impl Engine {
                 ]);
             }
             for h in &self.hist[cs[pa] as usize..cs[pb] as usize] {
-                s.send
-                    .extend_from_slice(&[h.fs, h.bond.fn_, h.bond.fs, h.bond.m]);
+                s.send.extend_from_slice(&hist_values(h));
             }
             from_n[r] = values(particles(meet(range(old, r), range(&s.bounds, me))));
         }
@@ -775,7 +763,7 @@ impl Engine {
                 self.contact_start[pb] as usize,
             ];
             for h in &mut self.hist[ca..cb] {
-                [h.fs, h.bond.fn_, h.bond.fs, h.bond.m] = [v[0], v[1], v[2], v[3]];
+                set_hist(h, v);
                 v = &v[HIST..];
             }
         }
@@ -1026,6 +1014,20 @@ fn reads_chunk(boxes: &[f64], [ra, rb]: [usize; 2], q: usize, h: f64) -> bool {
         a[0] - b[1] < h && b[0] - a[1] < h && a[2] - b[3] < h && b[2] - a[3] < h
     };
     !(ra..rb).contains(&q) && (bx(q)[4] != 0.0 || (ra..rb).any(close))
+}
+
+/// The particles of chunks `[qa, qb)` among `n`.
+fn particles_in([qa, qb]: [usize; 2], n: usize) -> [usize; 2] {
+    [(qa * PARTICLE_CHUNK).min(n), (qb * PARTICLE_CHUNK).min(n)]
+}
+
+/// A contact history as the values it travels as, and back.
+fn hist_values(h: &super::History) -> [f64; HIST] {
+    [h.fs, h.bond.fn_, h.bond.fs, h.bond.m]
+}
+
+fn set_hist(h: &mut super::History, v: &[f64]) {
+    [h.fs, h.bond.fn_, h.bond.fs, h.bond.m] = [v[0], v[1], v[2], v[3]];
 }
 
 /// A raw break as the values it travels as.

@@ -70,6 +70,15 @@ impl MpiComm {
         // A panic elsewhere cannot leave the count buffers inconsistent: each call refills them.
         self.scratch.lock().unwrap_or_else(|e| e.into_inner())
     }
+
+    /// Every rank's `send` into `recv` in rank order, `counts[r]` values from rank r.
+    fn gather_var<T: Equivalence>(&self, send: &[T], counts: &[usize], recv: &mut [T]) {
+        let mut sc = self.scratch();
+        sc.set(counts);
+        let [c, d] = &sc.counts;
+        let mut part = PartitionMut::new(recv, &c[..], &d[..]);
+        self.world.all_gather_varcount_into(send, &mut part);
+    }
 }
 
 impl Comm for MpiComm {
@@ -82,19 +91,11 @@ impl Comm for MpiComm {
     }
 
     fn all_gather_f64(&self, send: &[f64], counts: &[usize], recv: &mut [f64]) {
-        let mut sc = self.scratch();
-        sc.set(counts);
-        let [c, d] = &sc.counts;
-        let mut part = PartitionMut::new(recv, &c[..], &d[..]);
-        self.world.all_gather_varcount_into(send, &mut part);
+        self.gather_var(send, counts, recv);
     }
 
     fn all_gather_u64(&self, send: &[u64], counts: &[usize], recv: &mut [u64]) {
-        let mut sc = self.scratch();
-        sc.set(counts);
-        let [c, d] = &sc.counts;
-        let mut part = PartitionMut::new(recv, &c[..], &d[..]);
-        self.world.all_gather_varcount_into(send, &mut part);
+        self.gather_var(send, counts, recv);
     }
 
     fn all_gather_len(&self, n: usize, out: &mut Vec<usize>) {
