@@ -28,6 +28,8 @@ use crate::ranks::Comm;
 use std::sync::Arc;
 use std::time::Instant;
 
+mod pair_code;
+
 /// Values per particle in the halo: x, y, vx, vy, omega.
 const HALO: usize = 5;
 /// Values per particle in a full synchronisation: the halo's, theta, fx, fy, torque.
@@ -91,6 +93,7 @@ pub(super) struct Split {
     recv: Vec<f64>,
     send_u64: Vec<u64>,
     recv_u64: Vec<u64>,
+    bytes: Vec<u8>,
     /// Every chunk's box at the last rebuild.
     boxes: Vec<f64>,
     /// Per rank, the values of its breaks this step.
@@ -133,6 +136,7 @@ impl Split {
             recv: Vec::new(),
             send_u64: Vec::new(),
             recv_u64: Vec::new(),
+            bytes: Vec::new(),
             boxes: Vec::new(),
             break_counts: Vec::new(),
             own_breaks: Vec::new(),
@@ -163,6 +167,7 @@ impl Split {
             + held(&self.recv)
             + held(&self.send_u64)
             + held(&self.recv_u64)
+            + held(&self.bytes)
             + held(&self.boxes)
             + held(&self.break_counts)
             + held(&self.own_breaks)
@@ -601,10 +606,10 @@ impl Engine {
     }
 
     /// In a rebuild on several ranks, once each rank has merged its own chunks' blocks: every
-    /// rank's pairs (i, j) go to every rank, one u64 each, in rank order (the list's order),
-    /// and each rank merges the other ranks' blocks from them as their owners did (the class,
-    /// bond and old index of a pair follow from the pair and the replicated old list and
-    /// bonds). Nothing to do on one rank.
+    /// rank's pairs (i, j) go to every rank in rank order (the list's order), as the gaps
+    /// between them ([`pair_code`]), and each rank merges the other ranks' blocks from them as
+    /// their owners did (the class, bond and old index of a pair follow from the pair and the
+    /// replicated old list and bonds). Nothing to do on one rank.
     pub(super) fn share_blocks(&mut self, [q0, q1]: [usize; 2]) {
         let Some(mut s) = self.split.take() else {
             return;
@@ -619,34 +624,39 @@ impl Engine {
             .map(|c| c.div_ceil(s.piece))
             .max()
             .unwrap_or(0);
+        // Per rank, the pairs and the words of this round's piece.
         let mut piece = vec![0; counts.len()];
+        let mut words = Vec::new();
         let (mut q, mut k) = (q0, 0);
         for round in 0..rounds {
             for (p, &c) in piece.iter_mut().zip(&counts) {
                 *p = c.min((round + 1) * s.piece) - c.min(round * s.piece);
             }
-            s.send_u64.clear();
-            while s.send_u64.len() < piece[s.rank] {
+            s.bytes.clear();
+            let mut code = pair_code::Encoder::default();
+            let mut sent = 0;
+            while sent < piece[s.rank] {
                 match blocks[q].pairs.get(k) {
-                    Some(&[i, j]) => {
-                        s.send_u64.push(u64::from(i) << 32 | u64::from(j));
-                        k += 1;
+                    Some(&pair) => {
+                        code.push(pair, &mut s.bytes);
+                        (k, sent) = (k + 1, sent + 1);
                     }
                     None => (q, k) = (q + 1, 0),
                 }
             }
-            s.recv_u64.resize(piece.iter().sum(), 0);
-            s.comm.all_gather_u64(&s.send_u64, &piece, &mut s.recv_u64);
+            pair_code::pack(&s.bytes, &mut s.send_u64);
+            s.comm.all_gather_len(s.send_u64.len(), &mut words);
+            s.recv_u64.resize(words.iter().sum(), 0);
+            s.comm.all_gather_u64(&s.send_u64, &words, &mut s.recv_u64);
             s.sync_bytes += 8 * s.send_u64.len() as u64;
             let mut at = 0;
-            for (r, &m) in piece.iter().enumerate() {
+            for (r, (&w, &m)) in words.iter().zip(&piece).enumerate() {
                 if r != s.rank {
-                    for &v in &s.recv_u64[at..at + m] {
-                        let pair = [(v >> 32) as u32, v as u32];
+                    pair_code::decode(&s.recv_u64[at..at + w], m, &mut s.bytes, |pair| {
                         blocks[pair[0] as usize / PARTICLE_CHUNK].given.push(pair);
-                    }
+                    });
                 }
-                at += m;
+                at += w;
             }
         }
         self.merge_given([q0, q1]);
