@@ -1129,13 +1129,52 @@ mod tests {
         rank: usize,
         size: usize,
         slots: Arc<std::sync::Mutex<Vec<Vec<f64>>>>,
-        barrier: Arc<std::sync::Barrier>,
+        barrier: Arc<Rendezvous>,
+    }
+
+    /// A barrier that gives up: ranks that disagree on their collectives (or one that
+    /// panicked) fail the test instead of leaving the others waiting for ever.
+    struct Rendezvous {
+        size: usize,
+        /// Ranks arrived, and the generation (how many times all arrived).
+        state: std::sync::Mutex<(usize, u64)>,
+        all_here: std::sync::Condvar,
+    }
+
+    impl Rendezvous {
+        /// Far longer than any test's work between two collectives.
+        const PATIENCE: std::time::Duration = std::time::Duration::from_secs(60);
+
+        fn wait(&self, rank: usize) {
+            let mut st = self.state.lock().unwrap_or_else(|e| e.into_inner());
+            let generation = st.1;
+            st.0 += 1;
+            if st.0 == self.size {
+                *st = (0, generation + 1);
+                self.all_here.notify_all();
+                return;
+            }
+            let (_st, waited) = self
+                .all_here
+                .wait_timeout_while(st, Self::PATIENCE, |st| st.1 == generation)
+                .unwrap_or_else(|e| e.into_inner());
+            assert!(
+                !waited.timed_out(),
+                "rank {rank}: the other ranks did not reach this collective within {:?} (they \
+                 disagree on the collectives, or one failed)",
+                Self::PATIENCE
+            );
+        }
     }
 
     impl ThreadComm {
         fn world(size: usize) -> Vec<ThreadComm> {
             let slots = Arc::new(std::sync::Mutex::new(vec![Vec::new(); size]));
-            let barrier = Arc::new(std::sync::Barrier::new(size));
+            let barrier = Arc::new(Rendezvous {
+                size,
+                state: std::sync::Mutex::new((0, 0)),
+                all_here: std::sync::Condvar::new(),
+            });
             (0..size)
                 .map(|rank| ThreadComm {
                     rank,
@@ -1148,10 +1187,11 @@ mod tests {
 
         /// Every rank's `v`, in rank order.
         fn share(&self, v: &[f64]) -> Vec<Vec<f64>> {
-            self.slots.lock().unwrap()[self.rank] = v.to_vec();
-            self.barrier.wait();
-            let all = self.slots.lock().unwrap().clone();
-            self.barrier.wait();
+            let lock = || self.slots.lock().unwrap_or_else(|e| e.into_inner());
+            lock()[self.rank] = v.to_vec();
+            self.barrier.wait(self.rank);
+            let all = lock().clone();
+            self.barrier.wait(self.rank);
             all
         }
     }
@@ -1201,7 +1241,7 @@ mod tests {
             }
         }
         fn barrier(&self) {
-            self.barrier.wait();
+            self.barrier.wait(self.rank);
         }
         fn abort(&self, code: i32) -> ! {
             panic!("rank {} aborted with {code}", self.rank)
