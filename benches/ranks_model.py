@@ -20,14 +20,15 @@ REBUILD_MS_ONE_CORE = 80.0  # a full-scale neighbour rebuild on one core
 # rounds, -0.04 to 0.55.
 REBUILD_SERIAL = 0.13
 REBUILD_EVERY = 460  # steps per rebuild at 0.01 m/s (451 rebuilds in 207,295 steps)
-# What every rank receives at a rebuild: the pair of each contact of the specimen (one u64, 2.3
-# contacts per particle), and the positions (16 bytes each) of the chunks of 2,048 particles
-# within reach of its own or of a platen. Measured at full scale: 18 of the 127 chunks are near
-# a platen (their count grows as sqrt(n), with the platens' length in particles), and a rank
-# of 2 or 4 read 15-32 chunks in all. Assumed: the chunks around a rank's own patch, 4
-# sqrt(own chunks) + 4. At a particle frame, every rank receives the whole state (9 values per
-# particle, 4 per contact).
-PAIR_BYTES_PER_PARTICLE = 8.0 * 2.3
+# What every rank receives at a rebuild: the pair of each contact of the specimen (the gaps
+# between consecutive pairs as varints: 1.47-1.50 bytes per contact measured at full scale and
+# on the fine specimen, 2.3 contacts per particle), and the positions (16 bytes each) of the
+# chunks of 2,048 particles within reach of its own or of a platen. Measured at full scale: 18
+# of the 127 chunks are near a platen (their count grows as sqrt(n), with the platens' length
+# in particles), and a rank of 2 or 4 read 15-32 chunks in all. Assumed: the chunks around a
+# rank's own patch, 4 sqrt(own chunks) + 4. At a particle frame, every rank receives the whole
+# state (9 values per particle, 4 per contact).
+PAIR_BYTES_PER_PARTICLE = 1.5 * 2.3
 PARTICLE_CHUNK = 2048
 PLATEN_CHUNKS_FULL_SCALE = 18
 FRAME_BYTES_PER_PARTICLE = 72.0 + 32.0 * 2.3
