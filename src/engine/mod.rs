@@ -1068,11 +1068,10 @@ impl Engine {
             0.5 * self.mass[k] * (self.vx[k] * self.vx[k] + self.vy[k] * self.vy[k])
                 + 0.5 * inertia * self.omega[k] * self.omega[k]
         };
-        let n = self.x.len();
         if let Some([(e, _)]) = self.split_sums([(Over::Particles, &term)]) {
             return e;
         }
-        in_order_sum(n, RATIO_CHUNK, term).0
+        self.in_order_sum(Over::Particles, term).0
     }
 
     /// Strain energy in all contact springs: linear parts, bonds and platen contacts (J).
@@ -1120,7 +1119,8 @@ impl Engine {
         // out of balance.
         let unbalanced: f64 = match &self.bodies {
             None => {
-                split.map_or_else(|| in_order_sum(n, RATIO_CHUNK, force).0, |s| s[0].0) / n as f64
+                split.map_or_else(|| self.in_order_sum(Over::Particles, force).0, |s| s[0].0)
+                    / n as f64
             }
             Some(bd) => {
                 let free: f64 = (0..n)
@@ -1133,7 +1133,7 @@ impl Engine {
             }
         };
         let (mut sum, mut count) = split.map_or_else(
-            || in_order_sum(self.pairs.len(), RATIO_CHUNK, contact_force),
+            || self.in_order_sum(Over::Contacts, contact_force),
             |s| s[1],
         );
         for w in &self.walls {
@@ -1257,10 +1257,6 @@ fn is_rigid_bond(bond_rigid: &[bool], k: usize) -> bool {
     bond_rigid.get(k).copied().unwrap_or(false)
 }
 
-/// Items per rayon task in [`Engine::unbalanced_force_ratio`]: it runs every stress sample
-/// and was a serial pass over every particle and contact (about 3 % of a full-scale run).
-pub(super) const RATIO_CHUNK: usize = 8192;
-
 /// |(a, b)| without `hypot`'s guard against overflow, which forces and lengths here never
 /// come near; `hypot` is a library call that took most of the ratio's time.
 #[inline]
@@ -1268,27 +1264,63 @@ fn norm(a: f64, b: f64) -> f64 {
     (a * a + b * b).sqrt()
 }
 
-/// The sum of `f(k)` for `k < n` and how many are positive, in parallel over fixed chunks of
-/// `chunk` items whose partial sums are added in chunk order: the same bits whatever the
-/// thread count.
-pub(super) fn in_order_sum(
-    n: usize,
-    chunk: usize,
-    f: impl Fn(usize) -> f64 + Sync,
-) -> (f64, usize) {
-    use rayon::prelude::*;
-    let partials: Vec<(f64, usize)> = (0..n.div_ceil(chunk))
-        .into_par_iter()
-        .map(|q| chunk_sum((q * chunk..((q + 1) * chunk).min(n)).map(&f)))
-        .collect();
+impl Engine {
+    /// The terms a sum over `over` takes from particle chunk `q`: its particles, or the
+    /// contacts whose i lies in it.
+    fn sum_items(&self, over: Over, q: usize) -> std::ops::Range<usize> {
+        let n = self.x.len();
+        let (a, b) = (q * PARTICLE_CHUNK, ((q + 1) * PARTICLE_CHUNK).min(n));
+        match over {
+            Over::Particles => a..b,
+            Over::Contacts => self.contact_start[a] as usize..self.contact_start[b] as usize,
+        }
+    }
+
+    /// Each chunk's partial of `f` over `over` (its sum and how many terms are positive) for
+    /// particle chunks `q0..q1`, in chunk order, formed in parallel.
+    fn chunk_partials<F: Fn(usize) -> f64 + Sync + ?Sized>(
+        &self,
+        over: Over,
+        [q0, q1]: [usize; 2],
+        f: &F,
+        out: &mut Vec<(f64, usize)>,
+    ) {
+        use rayon::prelude::*;
+        debug_assert_eq!(
+            self.contact_start.last().copied(),
+            Some(self.pairs.len() as u32)
+        );
+        out.clear();
+        out.par_extend(
+            (q0..q1)
+                .into_par_iter()
+                .map(|q| chunk_sum(self.sum_items(over, q).map(f))),
+        );
+    }
+
+    /// The sum of `f` over every particle or contact and how many terms are positive: each
+    /// particle chunk's terms (its particles, or the contacts whose i lies in it) added in
+    /// order from zero, then the chunks' sums in chunk order. The same bits whatever the
+    /// thread count, and on several ranks, which hold whole chunks, each forms its own
+    /// chunks' partials ([`Engine::split_sums`]).
+    fn in_order_sum(&self, over: Over, f: impl Fn(usize) -> f64 + Sync) -> (f64, usize) {
+        let mut partials = Vec::new();
+        let chunks = self.x.len().div_ceil(PARTICLE_CHUNK);
+        self.chunk_partials(over, [0, chunks], &f, &mut partials);
+        fold_partials(&partials)
+    }
+}
+
+/// Chunk partials added in order from zero.
+fn fold_partials(partials: &[(f64, usize)]) -> (f64, usize) {
     partials
         .iter()
         .fold((0.0, 0), |(s, c), &(ps, pc)| (s + ps, c + pc))
 }
 
 /// One chunk's sum in order from zero and how many of its values are positive: the partial
-/// of [`in_order_sum`], and what a rank forms of a chunk it holds whole (`split.rs`).
-pub(super) fn chunk_sum(values: impl Iterator<Item = f64>) -> (f64, usize) {
+/// of [`Engine::in_order_sum`].
+fn chunk_sum(values: impl Iterator<Item = f64>) -> (f64, usize) {
     values.fold((0.0, 0), |(s, c), v| (s + v, c + usize::from(v > 0.0)))
 }
 

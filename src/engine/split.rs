@@ -21,7 +21,7 @@
 //! every rank reads (the platen particles and the watched ones), and a reduction the largest
 //! displacement, the divergence flag, the signals and whether any rank broke a bond; on a
 //! step with breaks, a gather brings every rank's (in rank order, which is contact order).
-use super::{Engine, PARTICLE_CHUNK, RATIO_CHUNK, RawBreak, chunk_sum};
+use super::{Engine, PARTICLE_CHUNK, RawBreak, fold_partials};
 use crate::contact::{Failure, FailureMode};
 use crate::error::{Error, Result};
 use crate::ranks::Comm;
@@ -342,12 +342,11 @@ impl Engine {
         &self.x
     }
 
-    /// Sums of `f` over the particles or the contacts, formed as `in_order_sum` forms them
-    /// on one process, in [`RATIO_CHUNK`] chunks, with the same bits, each rank evaluating `f`
-    /// on its own particles or contacts only, in one gather: a chunk inside one rank's range
-    /// travels as its partial sum and count, a chunk across ranks as its values, summed in
-    /// order by every rank. `None` on one rank or when every array is current (the caller
-    /// then sums itself); every rank must call it at the same point.
+    /// Sums of `f` over the particles or the contacts, with the bits of
+    /// [`Engine::in_order_sum`]: each rank forms its own chunks' partials (a rank holds whole
+    /// chunks, and their contacts), and one gather brings every chunk's partial to every rank,
+    /// which adds them in chunk order. `None` on one rank or when every array is current (the
+    /// caller then sums itself); every rank must call it at the same point.
     pub(super) fn split_sums<const K: usize>(
         &self,
         sums: [(Over, &(dyn Fn(usize) -> f64 + Sync)); K],
@@ -356,71 +355,36 @@ impl Engine {
         if s.synced {
             return None;
         }
-        let n = self.x.len();
-        let ranges = |over: Over, r: usize| {
-            let [a, b] = s.particles_of(r, n);
-            match over {
-                Over::Particles => [a, b],
-                Over::Contacts => [
-                    self.contact_start[a] as usize,
-                    self.contact_start[b] as usize,
-                ],
-            }
-        };
-        let len = |over: Over| match over {
-            Over::Particles => n,
-            Over::Contacts => self.pairs.len(),
-        };
+        // Each rank's message: per sum, per own chunk, its sum and its positive count.
+        let mut partials = Vec::new();
         let mut send = Vec::new();
         for (over, f) in &sums {
-            let [a, b] = ranges(*over, s.rank);
-            for_chunks(a, b, len(*over), |[c0, c1], whole| {
-                if whole {
-                    let (sum, count) = chunk_sum((c0..c1).map(f));
-                    send.extend_from_slice(&[sum, count as f64]);
-                } else {
-                    send.extend((c0..c1).map(f));
-                }
-            });
+            self.chunk_partials(*over, s.chunks_of(s.rank), *f, &mut partials);
+            send.extend(
+                partials
+                    .iter()
+                    .flat_map(|&(sum, count)| [sum, count as f64]),
+            );
         }
-        let mut counts = Vec::new();
-        s.comm.all_gather_len(send.len(), &mut counts);
-        let mut recv = vec![0.0; counts.iter().sum()];
-        s.comm.all_gather_f64(&send, &counts, &mut recv);
-        // Each rank's message, split at the same places it was built.
-        let mut at: Vec<usize> = counts
-            .iter()
-            .scan(0, |acc, &c| {
-                let start = *acc;
-                *acc += c;
-                Some(start)
+        let owned: Vec<usize> = (0..s.size())
+            .map(|r| {
+                let [a, b] = s.chunks_of(r);
+                b - a
             })
             .collect();
+        let counts: Vec<usize> = owned.iter().map(|&c| 2 * K * c).collect();
+        let mut recv = vec![0.0; counts.iter().sum()];
+        s.comm.all_gather_f64(&send, &counts, &mut recv);
         let mut out = [(0.0, 0usize); K];
-        for (k, (over, _)) in sums.iter().enumerate() {
-            let total = len(*over);
-            let chunks = total.div_ceil(RATIO_CHUNK);
-            // Per chunk: its partial once whole, or the values so far, in rank order.
-            let mut partial: Vec<Option<(f64, usize)>> = vec![None; chunks];
-            let mut values: Vec<Vec<f64>> = vec![Vec::new(); chunks];
-            for (r, p) in at.iter_mut().enumerate() {
-                let [a, b] = ranges(*over, r);
-                for_chunks(a, b, total, |[c0, c1], whole| {
-                    let q = c0 / RATIO_CHUNK;
-                    if whole {
-                        partial[q] = Some((recv[*p], recv[*p + 1] as usize));
-                        *p += 2;
-                    } else {
-                        values[q].extend_from_slice(&recv[*p..*p + (c1 - c0)]);
-                        *p += c1 - c0;
-                    }
-                });
+        for (k, o) in out.iter_mut().enumerate() {
+            partials.clear();
+            let mut at = 0;
+            for (&c, &m) in owned.iter().zip(&counts) {
+                let part = &recv[at + 2 * c * k..at + 2 * c * (k + 1)];
+                partials.extend(part.chunks_exact(2).map(|v| (v[0], v[1] as usize)));
+                at += m;
             }
-            out[k] = partial
-                .iter()
-                .zip(&values)
-                .map(|(whole, v)| whole.unwrap_or_else(|| chunk_sum(v.iter().copied())))
-                .fold((0.0, 0), |(s, c), (ps, pc)| (s + ps, c + pc));
+            *o = fold_partials(&partials);
         }
         Some(out)
     }
@@ -1000,19 +964,6 @@ pub(super) enum Over {
     Contacts,
 }
 
-/// Calls `f([c0, c1], whole)` for each [`RATIO_CHUNK`] chunk of `0..total` that meets `a..b`,
-/// in order, with the part of it inside `a..b` and whether that is the whole chunk.
-fn for_chunks(a: usize, b: usize, total: usize, mut f: impl FnMut([usize; 2], bool)) {
-    let mut c = a;
-    while c < b {
-        let q = c / RATIO_CHUNK;
-        let (q0, q1) = (q * RATIO_CHUNK, ((q + 1) * RATIO_CHUNK).min(total));
-        let end = q1.min(b);
-        f([c, end], c == q0 && end == q1);
-        c = end;
-    }
-}
-
 /// Whether a rank that owns chunks `[ra, rb)` reads the positions of chunk `q` at a rebuild,
 /// from every chunk's box in `boxes` ([`BOX`] values each): where `q` is another rank's and
 /// near a platen, or its box is closer than `h` (a contact's largest reach between centres)
@@ -1324,6 +1275,8 @@ mod tests {
             while e.rebuild_count() < first + 6 {
                 e.step().expect("step");
             }
+            // A stress sample's sums, each rank adding its own chunks' partials.
+            let sums = [e.kinetic_energy(), e.unbalanced_force_ratio()].map(f64::to_bits);
             e.rebuild();
             e.synchronize();
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
@@ -1347,6 +1300,7 @@ mod tests {
                 (hist, bits(&e.g0), e.bond_contact.clone()),
                 (bits(&e.x), bits(&e.vx), bits(&e.torque)),
                 (e.step_count(), broken),
+                sums,
             )
         };
         let single = run(None);
@@ -1362,6 +1316,7 @@ mod tests {
                 assert!(got.0 == single.0, "rank {r}: the list differs");
                 assert!(got.1 == single.1, "rank {r}: histories differ");
                 assert!(got.2 == single.2, "rank {r}: particle state differs");
+                assert_eq!(got.4, single.4, "rank {r}: the sample's sums differ");
             }
         });
     }
