@@ -52,7 +52,6 @@ LAMMPS_EFFICIENCY = 0.8
 LAMMPS_HALO_US = 20.0
 
 CONTACTS_PER_PARTICLE = 2.3
-RATIO_CHUNK = 8192  # src/engine/mod.rs: the chunks of the sample's sums
 SPECIMENS = [
     # name, particles, steps to stage V, steps between stress samples, between particle
     # frames, platen particles (555 at full scale; nine times as many at a nine times smaller
@@ -63,16 +62,11 @@ SPECIMENS = [
 NODES = [1, 8, 64, 512]
 
 
-def sample_values(n, ranks):
-    """Values every rank receives in a stress sample's gather: per rank and sum (the kinetic
-    energy and the forces over the particles, the forces over the contacts), two per chunk
-    inside its range and the values of the chunks it shares with a neighbour (on average one
-    chunk's worth)."""
-    total = 0.0
-    for length in (n, n, CONTACTS_PER_PARTICLE * n):
-        own = length / ranks
-        total += ranks * (2 * own / RATIO_CHUNK + min(own, RATIO_CHUNK))
-    return total
+def sample_values(n):
+    """Values every rank receives in a stress sample's two gathers: for each of its three sums
+    (the kinetic energy and the forces over the particles, the forces over the contacts) a
+    partial sum and a count per chunk of 2,048 particles (a rank holds whole chunks)."""
+    return 3 * 2 * n / PARTICLE_CHUNK
 
 
 def itzdem_ms(n, nodes, sample_every, frame_every, platen):
@@ -99,7 +93,7 @@ def itzdem_ms(n, nodes, sample_every, frame_every, platen):
     rebuild = rebuild_ms / REBUILD_EVERY
     # Every rank of a node receives every contact pair and the positions within reach through
     # the node's link before each rebuild, and the whole state before each particle frame; a
-    # stress sample gathers its sums' partials (two more collectives).
+    # stress sample gathers its sums' partials (two more collectives, one per call).
     link_ms = 1e3 * ranks_per_node * n / NODE_BANDWIDTH
     chunks = n / PARTICLE_CHUNK
     own = chunks / ranks
@@ -108,7 +102,7 @@ def itzdem_ms(n, nodes, sample_every, frame_every, platen):
     # and every chunk's box (5 values).
     rebuild_bytes = (PAIR_BYTES_PER_PARTICLE + 40.0 / PARTICLE_CHUNK) * split \
         + 16.0 * read * PARTICLE_CHUNK / n
-    sample_ms = 1e3 * ranks_per_node * 8 * sample_values(n, ranks) / NODE_BANDWIDTH
+    sample_ms = 1e3 * ranks_per_node * 8 * sample_values(n) / NODE_BANDWIDTH
     sample_ms += 2 * ALLTOALL_US_PER_RANK * ranks * 1e-3
     sync = (link_ms * (rebuild_bytes / REBUILD_EVERY
                        + FRAME_BYTES_PER_PARTICLE / frame_every)
