@@ -439,18 +439,7 @@ struct Cells {
 impl Cells {
     /// Square cells of side `h` over the bounding box of the points.
     fn covering(x: &[f64], y: &[f64], live: &[[usize; 2]], h: f64) -> Self {
-        let (mut xmin, mut xmax, mut ymin, mut ymax) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for k in live.iter().flat_map(|&[a, b]| a..b) {
-            xmin = xmin.min(x[k]);
-            xmax = xmax.max(x[k]);
-            ymin = ymin.min(y[k]);
-            ymax = ymax.max(y[k]);
-        }
+        let [xmin, xmax, ymin, ymax] = centre_box(x, y, live.iter().flat_map(|&[a, b]| a..b));
         // The guard keeps particles inside the domain, so the grid stays bounded.
         let nx = (((xmax - xmin) / h) as usize + 1).max(1);
         let ny = (((ymax - ymin) / h) as usize + 1).max(1);
@@ -502,6 +491,27 @@ impl Grid {
             self.fill[c] += 1;
         }
     }
+}
+
+/// The bounds of the centres of particles `ks`: x min, x max, y min, y max (infinite and
+/// inverted where `ks` is empty).
+pub(super) fn centre_box(x: &[f64], y: &[f64], ks: impl Iterator<Item = usize>) -> [f64; 4] {
+    ks.fold(
+        [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |b, k| {
+            [
+                b[0].min(x[k]),
+                b[1].max(x[k]),
+                b[2].min(y[k]),
+                b[3].max(y[k]),
+            ]
+        },
+    )
 }
 
 /// The surface gap of a particle at (`x`, `y`) of radius `r` to platen `side` (0 bottom, 1

@@ -239,6 +239,17 @@ impl Split {
         [self.bounds[r], self.bounds[r + 1]]
     }
 
+    /// Per rank, `width` times its chunk count: the value counts of a gather of `width`
+    /// values per chunk.
+    fn per_chunk(&self, width: usize) -> Vec<usize> {
+        (0..self.size())
+            .map(|r| {
+                let [a, b] = self.chunks_of(r);
+                width * (b - a)
+            })
+            .collect()
+    }
+
     /// The particle range of rank `r`.
     fn particles_of(&self, r: usize, n: usize) -> [usize; 2] {
         particles_in(self.chunks_of(r), n)
@@ -366,13 +377,8 @@ impl Engine {
                     .flat_map(|&(sum, count)| [sum, count as f64]),
             );
         }
-        let owned: Vec<usize> = (0..s.size())
-            .map(|r| {
-                let [a, b] = s.chunks_of(r);
-                b - a
-            })
-            .collect();
-        let counts: Vec<usize> = owned.iter().map(|&c| 2 * K * c).collect();
+        let owned = s.per_chunk(1);
+        let counts = s.per_chunk(2 * K);
         let mut recv = vec![0.0; counts.iter().sum()];
         s.comm.all_gather_f64(&send, &counts, &mut recv);
         let mut out = [(0.0, 0usize); K];
@@ -456,27 +462,12 @@ impl Engine {
         s.send.clear();
         for q in qa..qb {
             let [p0, p1] = span(q);
-            let mut b = [
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-            ];
-            let mut near = false;
-            for k in p0..p1 {
-                let (x, y) = (self.x[k], self.y[k]);
-                b = [b[0].min(x), b[1].max(x), b[2].min(y), b[3].max(y)];
-                near |= self.platens.installed && self.wall_gap(k) < reach;
-            }
+            let b = super::neighbors::centre_box(&self.x, &self.y, p0..p1);
+            let near = self.platens.installed && (p0..p1).any(|k| self.wall_gap(k) < reach);
             s.send
                 .extend_from_slice(&[b[0], b[1], b[2], b[3], f64::from(u8::from(near))]);
         }
-        let counts: Vec<usize> = (0..size)
-            .map(|r| {
-                let [a, b] = s.chunks_of(r);
-                BOX * (b - a)
-            })
-            .collect();
+        let counts = s.per_chunk(BOX);
         let chunks = n.div_ceil(PARTICLE_CHUNK);
         s.boxes.resize(BOX * chunks, 0.0);
         s.comm.all_gather_f64(&s.send, &counts, &mut s.boxes);
