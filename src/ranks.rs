@@ -16,8 +16,6 @@ pub trait Comm: Send + Sync {
     /// Every rank's `send`, concatenated in rank order into `recv`; `counts[r]` is rank r's
     /// length (the same on every rank) and `recv` their sum.
     fn all_gather_f64(&self, send: &[f64], counts: &[usize], recv: &mut [f64]);
-    /// The same for u64 values, copied exactly.
-    fn all_gather_u64(&self, send: &[u64], counts: &[usize], recv: &mut [u64]);
     /// Every rank's `n`, in rank order, into `out`.
     fn all_gather_len(&self, n: usize, out: &mut Vec<usize>);
     /// Sends `send` piecewise, the first `to_counts[0]` values to rank 0, the next

@@ -13,7 +13,7 @@ use super::integrate::{Finisher, Partial, StateMut, StatePtrs, StateView};
 use super::{BreakEvent, Engine, History, J_BONDED, J_INDEX, NO_BOND, PARTICLE_CHUNK, RawBreak};
 use super::{FLAG_BONDED, Isa, J_CLASS_SHIFT, THICKNESS};
 use crate::contact::{self, BondGeometry, Increments};
-use crate::material::{ContactClass, ContactProps, N_CLASSES};
+use crate::material::{ContactProps, N_CLASSES};
 use std::sync::atomic::Ordering;
 
 mod lanes;
@@ -659,26 +659,32 @@ impl Engine {
         let bond = self.bond_of[c];
         debug_assert_ne!(bond, NO_BOND);
         self.flags[c] &= !FLAG_BONDED;
-        self.bond_state[bond as usize] = raw.failure.mode.state_code();
-        let [i, j] = self.pairs[c];
-        let (iu, ju) = (i as usize, j as usize);
-        let p = &self.props[self.class[c] as usize];
-        let rbar = p.radius_multiplier * self.radius[iu].min(self.radius[ju]);
-        let spec = self.bond_pairs[bond as usize];
+        self.record_break(bond, raw.failure, raw.at);
+    }
+
+    /// Bond `bond`'s state after its break, and the break's event, from the bond's class
+    /// and particles (those of its contact), which every rank holds.
+    pub(super) fn record_break(&mut self, bond: u32, failure: contact::Failure, at: [f64; 3]) {
+        let b = bond as usize;
+        self.bond_state[b] = failure.mode.state_code();
+        let class = self.bond_class[b];
+        let [i, j] = self.bond_pairs[b];
+        let p = &self.props[class as usize];
+        let rbar = p.radius_multiplier * self.radius[i as usize].min(self.radius[j as usize]);
         self.pending.push(BreakEvent {
             step: self.step,
             time: self.time,
             bond,
-            i: spec[0],
-            j: spec[1],
-            class: ContactClass::from_index(self.class[c] as u32).unwrap_or(ContactClass::Mortar),
-            mode: raw.failure.mode,
-            x: raw.at[0],
-            y: raw.at[1],
-            normal_angle: raw.at[2],
+            i,
+            j,
+            class,
+            mode: failure.mode,
+            x: at[0],
+            y: at[1],
+            normal_angle: at[2],
             width: 2.0 * rbar,
-            sigma: raw.failure.sigma,
-            tau: raw.failure.tau,
+            sigma: failure.sigma,
+            tau: failure.tau,
         });
     }
 }

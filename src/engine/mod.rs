@@ -540,7 +540,8 @@ impl Engine {
             g0: Vec::new(),
             cj: Vec::new(),
             contact_strength: Vec::new(),
-            contact_start: Vec::new(),
+            // The empty old list of the first rebuild: no contact before any particle.
+            contact_start: vec![0; parts.x.len() + 1],
             cross_start: Vec::new(),
             n_cross: 0,
             out: Vec::new(),

@@ -41,7 +41,6 @@ impl Grid {
                     + held(&b.flags)
                     + held(&b.bond_of)
                     + held(&b.src)
-                    + held(&b.given)
             })
             .sum();
         held(&self.cell_start)
@@ -74,8 +73,6 @@ pub(super) struct Block {
     flags: Vec<u8>,
     bond_of: Vec<u32>,
     src: Vec<u32>,
-    /// On several ranks, for another rank's block: its pairs as that rank found them.
-    pub(super) given: Vec<[u32; 2]>,
 }
 
 /// `src` of a contact the old list did not have.
@@ -89,19 +86,19 @@ impl Engine {
         let h = 2.0 * self.max_radius + self.skin;
         let cells = Cells::covering(&self.x, &self.y, &self.grid.live, h);
         self.grid.bin(&cells, &self.x, &self.y);
-        // On several ranks each finds the contacts of its own chunks, and they swap them.
+        // On several ranks each finds the contacts of its own chunks only.
         let own = self.own_chunks();
         self.rebuild_blocks(cells, own);
-        self.share_blocks(own);
         self.join_blocks(own);
         self.rebuild_walls();
+        // On several ranks the chunks are balanced again, and those changing hands move.
+        self.balance_split();
         self.index_contacts();
         self.x_ref.copy_from_slice(&self.x);
         self.y_ref.copy_from_slice(&self.y);
         self.max_disp = 0.0;
         self.platens.travel = 0.0;
         self.rebuilds += 1;
-        self.plan_split();
     }
 
     /// Each block: candidate pairs in (i, j) order, merged with the intact bonds (they stay
@@ -134,6 +131,7 @@ impl Engine {
         let old = OldList {
             pairs: &self.pairs,
             class: &self.class,
+            start: &self.contact_start,
         };
         let bonds = Bonds {
             sorted: &self.bond_sorted,
@@ -173,72 +171,41 @@ impl Engine {
             });
     }
 
-    /// On several ranks, after [`share_blocks`](Engine::share_blocks) filled their `given`:
-    /// the blocks outside `q0..q1` merged from those pairs with their bonds and the old list,
-    /// which gives them the parts their owners' searches gave.
-    pub(super) fn merge_given(&mut self, [q0, q1]: [usize; 2]) {
-        use rayon::prelude::*;
-        let n = self.x.len();
-        let old = OldList {
-            pairs: &self.pairs,
-            class: &self.class,
-        };
-        let bonds = Bonds {
-            sorted: &self.bond_sorted,
-            pairs: &self.bond_pairs,
-            state: &self.bond_state,
-            rigid: &self.bond_rigid,
-            class: &self.bond_class,
-        };
-        let particle_class = &self.particle_class[..];
-        self.grid
-            .blocks
-            .par_iter_mut()
-            .enumerate()
-            .filter(|(q, _)| !(q0..q1).contains(q))
-            .for_each(|(q, blk)| {
-                let p0 = q * REBUILD_BLOCK;
-                let p1 = (p0 + REBUILD_BLOCK).min(n);
-                let given = std::mem::take(&mut blk.given);
-                let mut pairs = Given {
-                    pairs: &given,
-                    k: 0,
-                };
-                merge_block(
-                    blk,
-                    &mut pairs,
-                    p0 as u32,
-                    p1 as u32,
-                    &old,
-                    &bonds,
-                    particle_class,
-                );
-            });
-    }
-
     /// The old list has been read; the blocks' parts replace it, in block order, and the
     /// histories and reference gaps move to their contacts' new places. Points each bond at
-    /// its contact. The blocks outside `own` (other ranks' chunks) are emptied: until the next
-    /// rebuild a rank needs only its own blocks' buffers.
+    /// its contact. On several ranks the list keeps the whole specimen's numbering, from every
+    /// chunk's contact count ([`Engine::chunk_counts`]), and a rank fills its own chunks' part
+    /// of it; the rest is another rank's and stale here until a synchronisation.
     fn join_blocks(&mut self, own: [usize; 2]) {
-        self.pairs.clear();
-        self.class.clear();
-        self.flags.clear();
-        self.bond_of.clear();
-        self.grid.src.clear();
-        for (q, blk) in self.grid.blocks.iter_mut().enumerate() {
-            self.pairs.extend_from_slice(&blk.pairs);
-            self.class.extend_from_slice(&blk.class);
-            self.flags.extend_from_slice(&blk.flags);
-            self.bond_of.extend_from_slice(&blk.bond_of);
-            self.grid.src.extend_from_slice(&blk.src);
-            if !(own[0]..own[1]).contains(&q) {
-                *blk = Block::default();
-            }
+        let n = self.x.len();
+        let counts = self.chunk_counts(own);
+        // The new list's runs start at each chunk's first particle.
+        let mut acc = 0u32;
+        for (q, &c) in counts.iter().enumerate() {
+            self.contact_start[q * PARTICLE_CHUNK] = acc;
+            acc += c;
         }
-        move_kept(&mut self.hist, &self.grid.src, History::default());
-        move_kept(&mut self.g0, &self.grid.src, 0.0);
-        for c in 0..self.pairs.len() {
+        self.contact_start[n] = acc;
+        let nc = acc as usize;
+        let ca = self.contact_start[(own[0] * PARTICLE_CHUNK).min(n)] as usize;
+        self.pairs.resize(nc, [0; 2]);
+        self.class.resize(nc, 0);
+        self.flags.resize(nc, 0);
+        self.bond_of.resize(nc, NO_BOND);
+        self.grid.src.clear();
+        let mut at = ca;
+        for blk in &self.grid.blocks[own[0]..own[1]] {
+            let m = blk.pairs.len();
+            self.pairs[at..at + m].copy_from_slice(&blk.pairs);
+            self.class[at..at + m].copy_from_slice(&blk.class);
+            self.flags[at..at + m].copy_from_slice(&blk.flags);
+            self.bond_of[at..at + m].copy_from_slice(&blk.bond_of);
+            self.grid.src.extend_from_slice(&blk.src);
+            at += m;
+        }
+        move_kept(&mut self.hist, ca, nc, &self.grid.src, History::default());
+        move_kept(&mut self.g0, ca, nc, &self.grid.src, 0.0);
+        for c in ca..at {
             if self.bond_of[c] != NO_BOND {
                 self.bond_contact[self.bond_of[c] as usize] = c as u32;
             }
@@ -308,60 +275,105 @@ impl Engine {
     }
 
     /// Derives everything the step reads from the contact and platen lists (contact runs,
-    /// packed words, cross slots, CSR adjacency, buffer sizes); also used after a restore.
+    /// packed words, cross slots, CSR adjacency, buffer sizes); also used after a restore. On
+    /// several ranks, for the rank's own chunks: their runs (each chunk's start is set by the
+    /// join and the moves), their words and slots, and the slots other ranks' contacts write
+    /// for its particles ([`Engine::trade_slots`], a collective).
     pub(super) fn index_contacts(&mut self) {
         let n = self.x.len();
-        // Contact runs per first particle, and the CSR adjacency of the j-side slots.
         let nc = self.pairs.len();
-        self.contact_start.clear();
+        let chunks = n.div_ceil(PARTICLE_CHUNK);
+        let own = self.own_chunks();
+        let span = |q: usize| {
+            [
+                (q * PARTICLE_CHUNK).min(n),
+                ((q + 1) * PARTICLE_CHUNK).min(n),
+            ]
+        };
         self.contact_start.resize(n + 1, 0);
-        for p in &self.pairs {
-            self.contact_start[p[0] as usize + 1] += 1;
+        if self.split.is_none() {
+            self.contact_start.fill(0);
+            for p in &self.pairs {
+                self.contact_start[p[0] as usize + 1] += 1;
+            }
+            for k in 0..n {
+                self.contact_start[k + 1] += self.contact_start[k];
+            }
+        } else {
+            for q in own[0]..own[1] {
+                let [p0, p1] = span(q);
+                let mut c = self.contact_start[p0] as usize;
+                let end = self.contact_start[p1] as usize;
+                for p in p0 + 1..p1 {
+                    while c < end && (self.pairs[c][0] as usize) < p {
+                        c += 1;
+                    }
+                    self.contact_start[p] = c as u32;
+                }
+            }
         }
-        for k in 0..n {
-            self.contact_start[k + 1] += self.contact_start[k];
-        }
+        let [ca, cb] = [
+            self.contact_start[span(own[0])[0]] as usize,
+            self.contact_start[span(own[1])[0]] as usize,
+        ];
         // Packed hot words, and the cross slots: contacts whose j lies beyond i's chunk.
-        self.cj.clear();
-        self.cj.extend((0..nc).map(|c| {
+        self.cj.resize(nc, 0);
+        for c in ca..cb {
             let bonded = if self.flags[c] & FLAG_BONDED != 0 {
                 J_BONDED
             } else {
                 0
             };
-            self.pairs[c][1] | ((self.class[c] as u32) << J_CLASS_SHIFT) | bonded
-        }));
-        self.contact_strength.clear();
-        if !self.bond_strength.is_empty() {
-            let bs = &self.bond_strength;
-            self.contact_strength
-                .extend(self.bond_of.iter().map(|&b| match b {
-                    NO_BOND => 1.0,
-                    b => bs[b as usize],
-                }));
+            self.cj[c] = self.pairs[c][1] | ((self.class[c] as u32) << J_CLASS_SHIFT) | bonded;
         }
-        let chunks = n.div_ceil(PARTICLE_CHUNK);
-        self.cross_start.clear();
-        let slot_j = &mut self.grid.near;
+        if self.bond_strength.is_empty() {
+            self.contact_strength.clear();
+        } else {
+            self.contact_strength.resize(nc, 1.0);
+            for c in ca..cb {
+                self.contact_strength[c] = match self.bond_of[c] {
+                    NO_BOND => 1.0,
+                    b => self.bond_strength[b as usize],
+                };
+            }
+        }
+        let mut slot_j = std::mem::take(&mut self.grid.near);
         slot_j.clear();
-        for q in 0..chunks {
-            self.cross_start.push(slot_j.len() as u32);
-            let p0 = q * PARTICLE_CHUNK;
-            let p1 = (p0 + PARTICLE_CHUNK).min(n);
-            let (c0, c1) = (self.contact_start[p0], self.contact_start[p1]);
+        let mut cross = vec![0u32; chunks];
+        for (q, count) in cross.iter_mut().enumerate().take(own[1]).skip(own[0]) {
+            let [p0, p1] = span(q);
+            let [c0, c1] = [self.contact_start[p0], self.contact_start[p1]];
+            let before = slot_j.len();
             for c in c0 as usize..c1 as usize {
                 let j = self.pairs[c][1];
                 if j as usize >= p1 {
                     slot_j.push(j);
                 }
             }
+            *count = (slot_j.len() - before) as u32;
         }
-        self.cross_start.push(slot_j.len() as u32);
-        let ns = slot_j.len();
+        self.cross_start.clear();
+        self.cross_start.push(0);
+        for &c in &self.chunk_cross_counts(own, cross) {
+            let last = *self.cross_start.last().expect("one start at least");
+            self.cross_start.push(last + c);
+        }
+        let ns = self.cross_start[chunks] as usize;
         self.n_cross = ns;
+        let e0 = self.cross_start[own[0]];
+        // The slots other ranks' contacts write for this rank's particles (their chunks come
+        // first, so their slots do), then its own, then the platen contacts: each particle's
+        // slots in slot order.
+        let given = self.trade_slots(&slot_j, e0);
+        let slots = || {
+            given
+                .iter()
+                .copied()
+                .chain(slot_j.iter().enumerate().map(|(k, &j)| [e0 + k as u32, j]))
+        };
         self.adj_start.clear();
         self.adj_start.resize(n + 1, 0);
-        for &j in slot_j.iter() {
+        for [_, j] in slots() {
             self.adj_start[j as usize + 1] += 1;
         }
         for w in &self.walls {
@@ -379,9 +391,9 @@ impl Engine {
         let fill = &mut self.grid.fill;
         fill.clear();
         fill.extend_from_slice(&self.adj_start[..n]);
-        for (s, &j) in slot_j.iter().enumerate() {
+        for [e, j] in slots() {
             let k = j as usize;
-            self.adj[fill[k] as usize] = s as u32;
+            self.adj[fill[k] as usize] = e;
             fill[k] += 1;
         }
         for (w, wc) in self.walls.iter().enumerate() {
@@ -391,22 +403,25 @@ impl Engine {
         }
         self.out.clear();
         self.out.resize(ns + self.walls.len(), [0.0; 3]);
-        // The deferred particles of the fused pass: the cross slots' j, with the earliest
-        // chunk that reads them (sorted by particle, then chunk).
+        // The deferred particles of the fused pass (one rank only): the cross slots' j, with
+        // the earliest chunk that reads them (sorted by particle, then chunk).
         self.deferred.clear();
-        for q in 0..chunks {
-            let (s0, s1) = (
-                self.cross_start[q] as usize,
-                self.cross_start[q + 1] as usize,
-            );
-            self.deferred
-                .extend(self.grid.near[s0..s1].iter().map(|&j| [j, q as u32]));
+        if self.split.is_none() {
+            for q in 0..chunks {
+                let (s0, s1) = (
+                    self.cross_start[q] as usize,
+                    self.cross_start[q + 1] as usize,
+                );
+                self.deferred
+                    .extend(slot_j[s0..s1].iter().map(|&j| [j, q as u32]));
+            }
         }
         self.deferred.sort_unstable();
         self.deferred.dedup_by_key(|d| d[0]);
         self.deferred_done
             .resize_with(self.deferred.len(), Default::default);
         self.chunk_done.resize_with(chunks, Default::default);
+        self.grid.near = slot_j;
 
         self.break_bufs.resize_with(chunks, Vec::new);
         self.partials
@@ -561,31 +576,8 @@ struct Candidates<'a> {
     bodies: Option<&'a super::rigid::Bodies>,
 }
 
-/// Where a block's merge takes its pairs from, in (i, j) order.
-trait Pairs {
+impl Candidates<'_> {
     /// The next pair, not consumed.
-    fn peek(&mut self) -> Option<[u32; 2]>;
-    /// Consumes the pair [`peek`](Self::peek) gave.
-    fn advance(&mut self);
-}
-
-/// A block's pairs as another rank found them.
-struct Given<'a> {
-    pairs: &'a [[u32; 2]],
-    k: usize,
-}
-
-impl Pairs for Given<'_> {
-    fn peek(&mut self) -> Option<[u32; 2]> {
-        self.pairs.get(self.k).copied()
-    }
-
-    fn advance(&mut self) {
-        self.k += 1;
-    }
-}
-
-impl Pairs for Candidates<'_> {
     fn peek(&mut self) -> Option<[u32; 2]> {
         while self.k == self.near.len() {
             if self.next >= self.p1 {
@@ -597,12 +589,11 @@ impl Pairs for Candidates<'_> {
         Some([self.i as u32, self.near[self.k]])
     }
 
+    /// Consumes the pair [`peek`](Self::peek) gave.
     fn advance(&mut self) {
         self.k += 1;
     }
-}
 
-impl Candidates<'_> {
     fn search(&mut self, i: usize) {
         let (grid, d) = (self.grid, self.d);
         let Cells { nx, ny, .. } = grid.cells;
@@ -632,37 +623,39 @@ impl Candidates<'_> {
     }
 }
 
-/// The contact list before the rebuild, sorted by (i, j).
+/// The contact list before the rebuild, sorted by (i, j), with its runs per first particle
+/// (on several ranks only the rank's own chunks' are current).
 struct OldList<'a> {
     pairs: &'a [[u32; 2]],
     class: &'a [u8],
+    start: &'a [u32],
 }
 
-/// Rearranges `v`, one value per contact of the old list, into one per contact of the new:
-/// entry c takes the old `v[src[c]]`, or `fresh` where `src[c]` is [`NEW`]. In place, so a
-/// rebuild holds one copy of the histories, not two. Both lists are sorted by pair, so the
-/// kept entries keep their order (`src` increases over them); moving those that go down in
-/// increasing order, then those that go up in decreasing order, reads every value before
-/// its place is written.
-fn move_kept<T: Copy>(v: &mut Vec<T>, src: &[u32], fresh: T) {
-    let len = src.len();
+/// Rearranges `v`, one value per contact of the old list, into one per contact of the new,
+/// `len` in all: entry `at + c` takes the old `v[src[c]]`, or `fresh` where `src[c]` is
+/// [`NEW`]; the entries outside `at..at + src.len()` (other ranks' contacts) are left stale.
+/// In place, so a rebuild holds one copy of the histories, not two. Both lists are sorted by
+/// pair, so the kept entries keep their order (`src` increases over them); moving those that
+/// go down in increasing order, then those that go up in decreasing order, reads every value
+/// before its place is written.
+fn move_kept<T: Copy>(v: &mut Vec<T>, at: usize, len: usize, src: &[u32], fresh: T) {
     if len > v.len() {
         v.reserve_exact(len - v.len());
         v.resize(len, fresh);
     }
     for (c, &s) in src.iter().enumerate() {
-        if s != NEW && s as usize > c {
-            v[c] = v[s as usize];
+        if s != NEW && s as usize > at + c {
+            v[at + c] = v[s as usize];
         }
     }
     for (c, &s) in src.iter().enumerate().rev() {
-        if s != NEW && (s as usize) < c {
-            v[c] = v[s as usize];
+        if s != NEW && (s as usize) < at + c {
+            v[at + c] = v[s as usize];
         }
     }
     for (c, &s) in src.iter().enumerate() {
         if s == NEW {
-            v[c] = fresh;
+            v[at + c] = fresh;
         }
     }
     v.truncate(len);
@@ -682,7 +675,7 @@ struct Bonds<'a> {
 /// in the old list.
 fn merge_block(
     blk: &mut Block,
-    cand: &mut impl Pairs,
+    cand: &mut Candidates,
     p0: u32,
     p1: u32,
     old_list: &OldList,
@@ -700,8 +693,8 @@ fn merge_block(
     let mut b = bonds
         .sorted
         .partition_point(|&k| bonds.pairs[k as usize][0] < p0);
-    let mut old = old_list.pairs.partition_point(|p| p[0] < p0);
-    let old_pairs = old_list.pairs;
+    let mut old = old_list.start[p0 as usize] as usize;
+    let old_pairs = &old_list.pairs[..old_list.start[p1 as usize] as usize];
     loop {
         while b < bond_end
             && (bonds.state[bonds.sorted[b] as usize] != BOND_INTACT
@@ -781,17 +774,22 @@ mod tests {
     use super::*;
 
     /// `move_kept` gives what a second array would, for old and new lists of every kind: kept
-    /// entries moving up, down and in place, dropped ones, new ones, longer and shorter lists.
+    /// entries moving up, down and in place, dropped ones, new ones, longer and shorter lists,
+    /// and a rank's part of lists numbered over the whole specimen.
     #[test]
     fn moving_kept_entries_in_place_matches_a_copy() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         for case in 0..2000 {
+            // One rank's part of the old list at `oa` and of the new at `at`, the rest of
+            // both lists another rank's (their values stale here).
+            let (oa, at) = (rng.random_range(0..40), rng.random_range(0..40));
             let old_len = rng.random_range(0..60);
-            let old: Vec<u64> = (0..old_len).map(|k| 1000 + k as u64).collect();
+            let old_total = oa + old_len + rng.random_range(0..20);
+            let old: Vec<u64> = (0..old_total).map(|k| 1000 + k as u64).collect();
             let (p_keep, p_new) = (rng.random_range(0.0..1.0), rng.random_range(0.0..1.0));
             let mut src = Vec::new();
-            for k in 0..old_len {
+            for k in oa..oa + old_len {
                 while rng.random_bool(p_new) {
                     src.push(NEW);
                 }
@@ -806,9 +804,15 @@ mod tests {
                 .iter()
                 .map(|&s| if s == NEW { 7 } else { old[s as usize] })
                 .collect();
+            let len = at + src.len() + rng.random_range(0..20);
             let mut v = old.clone();
-            move_kept(&mut v, &src, 7);
-            assert_eq!(v, expected, "case {case}: src {src:?}");
+            move_kept(&mut v, at, len, &src, 7);
+            assert_eq!(v.len(), len, "case {case}");
+            assert_eq!(
+                v[at..at + src.len()],
+                expected[..],
+                "case {case}: at {at}, src {src:?}"
+            );
         }
     }
 

@@ -3,16 +3,18 @@
 //! process (same chunks, same cross slots, same slot order) and the state is the same bits
 //! whatever the rank count.
 //!
-//! Every rank holds every array at full size. After a step only its own particles, their
-//! halo (the j of its contacts that other ranks own, and every platen particle) and the
-//! replicated quantities (bond states, breaks, platen contacts and forces, the largest
-//! displacement) are current; [`Engine::synchronize`] makes the rest current (particle state
-//! and forces, contact history) before anything reads all of it: a log frame, a checkpoint.
-//! A neighbour rebuild needs less: every rank gets the positions within a contact's reach of
-//! its own chunks or of a platen ([`Engine::gather_positions`]), each rank finds its own
-//! chunks' contacts and the ranks swap their pairs ([`Engine::share_blocks`]); ownership is
-//! then balanced by contact count, the chunks that change hands move to their new owners, and
-//! every rank gets its new halo.
+//! Every rank holds every array at full size, and the contact list keeps the numbering of the
+//! whole specimen's. After a step only its own particles and contacts, their halo (the j of
+//! its contacts that other ranks own, and every platen particle) and the replicated
+//! quantities (bond states, breaks, platen contacts and forces, the largest displacement) are
+//! current; [`Engine::synchronize`] makes the rest current (particle state and forces, the
+//! contact list with its histories) before anything reads all of it: a log frame, a
+//! checkpoint. A neighbour rebuild needs less: every rank gets the positions within a
+//! contact's reach of its own chunks or of a platen ([`Engine::gather_positions`]), finds its
+//! own chunks' contacts, and learns every chunk's contact count ([`Engine::chunk_counts`]);
+//! ownership is then balanced by contact count, the chunks that change hands move to their new
+//! owners with their contacts, each rank sends the others the cross slots its contacts write
+//! for their particles ([`Engine::trade_slots`]), and every rank gets its new halo.
 //!
 //! Per step, two exchanges between neighbouring ranks only (point to point) and two
 //! collectives: before the gather, the cross slots a contact of one rank writes for a j
@@ -28,8 +30,6 @@ use crate::ranks::Comm;
 use std::sync::Arc;
 use std::time::Instant;
 
-mod pair_code;
-
 /// Values per particle in the halo: x, y, vx, vy, omega.
 const HALO: usize = 5;
 /// Values per particle in a full synchronisation: the halo's, theta, fx, fy, torque.
@@ -37,18 +37,23 @@ const FULL: usize = 9;
 /// Values per particle of a chunk that changes hands at a rebuild (every rank has its
 /// position then): vx, vy, omega, theta, fx, fy, torque.
 const MOVED: usize = 7;
-/// Values per contact history: the linear shear force and the bond's fn, fs, m.
-const HIST: usize = 4;
+/// Values per contact in a synchronisation and a chunk's move: i, j, class and flags, bond,
+/// the history (the linear shear force, the bond's fn, fs, m) and the reference gap.
+const CONTACT: usize = 9;
 /// Values per chunk in a rebuild's gather of boxes: the bounds of its centres (x min, x max, y
 /// min, y max), and 1 where one of its particles is within a platen contact's reach.
 const BOX: usize = 5;
 /// Items per rank in one collective of a synchronisation.
 const SYNC_PIECE: usize = 1 << 16;
-/// Values per raw break: contact, mode, sigma, tau, x, y, angle.
+/// Values per raw break: bond, mode, sigma, tau, x, y, angle.
 const BREAK: usize = 7;
 /// Values reduced after a step: the largest squared displacement, the bad flag, two signals,
 /// the rank's break count.
 const REDUCED: usize = 5;
+
+/// A break as every rank resolves it: the bond, its failure, and where (x, y, the normal's
+/// angle).
+type Break = (u32, Failure, [f64; 3]);
 
 /// What a rank spent on talking to the others, from [`Engine::exchange_stats`].
 #[derive(Debug, Clone, Copy, Default)]
@@ -83,17 +88,15 @@ pub(super) struct Split {
     shared_at: Vec<usize>,
     shared_n: Vec<usize>,
     /// Cross slots written here for a j another rank owns (by destination), and the slots
-    /// received (by source), in slot order, with the value counts per rank.
+    /// received (by source) with their j, in slot order, with the value counts per rank.
     slot_send: Vec<u32>,
     slot_send_n: Vec<usize>,
     slot_recv: Vec<u32>,
+    slot_recv_j: Vec<u32>,
     slot_recv_n: Vec<usize>,
     /// Message buffers, reused from step to step.
     send: Vec<f64>,
     recv: Vec<f64>,
-    send_u64: Vec<u64>,
-    recv_u64: Vec<u64>,
-    bytes: Vec<u8>,
     /// Every chunk's box at the last rebuild.
     boxes: Vec<f64>,
     /// Per rank, the values of its breaks this step.
@@ -101,7 +104,7 @@ pub(super) struct Split {
     /// This rank's breaks of the step as sent, and every rank's as received, reused from step
     /// to step.
     own_breaks: Vec<f64>,
-    breaks: Vec<RawBreak>,
+    breaks: Vec<Break>,
     /// Seconds in the per-step exchanges and reductions, and the bytes this rank sent in
     /// them (the halo, the cross slots, the breaks; not the synchronisations).
     pub exchange_seconds: f64,
@@ -110,6 +113,9 @@ pub(super) struct Split {
     /// moves, and the bytes this rank sent in them.
     pub sync_seconds: f64,
     pub sync_bytes: u64,
+    /// The bounds the next balance takes instead of its own (a test's chunk moves).
+    #[cfg(test)]
+    pub forced: Option<Vec<usize>>,
 }
 
 impl Split {
@@ -131,12 +137,10 @@ impl Split {
             slot_send: Vec::new(),
             slot_send_n: Vec::new(),
             slot_recv: Vec::new(),
+            slot_recv_j: Vec::new(),
             slot_recv_n: Vec::new(),
             send: Vec::new(),
             recv: Vec::new(),
-            send_u64: Vec::new(),
-            recv_u64: Vec::new(),
-            bytes: Vec::new(),
             boxes: Vec::new(),
             break_counts: Vec::new(),
             own_breaks: Vec::new(),
@@ -145,6 +149,8 @@ impl Split {
             exchange_bytes: 0,
             sync_seconds: 0.0,
             sync_bytes: 0,
+            #[cfg(test)]
+            forced: None,
         }
     }
 
@@ -162,12 +168,10 @@ impl Split {
             + held(&self.slot_send)
             + held(&self.slot_send_n)
             + held(&self.slot_recv)
+            + held(&self.slot_recv_j)
             + held(&self.slot_recv_n)
             + held(&self.send)
             + held(&self.recv)
-            + held(&self.send_u64)
-            + held(&self.recv_u64)
-            + held(&self.bytes)
             + held(&self.boxes)
             + held(&self.break_counts)
             + held(&self.own_breaks)
@@ -287,7 +291,8 @@ impl Engine {
         }
         self.fuse = false;
         self.split = Some(Box::new(Split::new(comm)));
-        self.plan_split();
+        self.balance_split();
+        self.index_contacts();
         Ok(())
     }
 
@@ -426,7 +431,7 @@ impl Engine {
         if !s.synced {
             let t = Instant::now();
             self.gather_particles(&mut s);
-            self.gather_history(&mut s);
+            self.gather_contacts(&mut s);
             s.synced = true;
             s.sync_seconds += t.elapsed().as_secs_f64();
         }
@@ -440,7 +445,7 @@ impl Engine {
     /// or of a platen. Those chunks and its own are `grid.live`, which the search, the binning
     /// and the platen contacts read; every other particle is out of reach of them. The rest of
     /// the state (velocities, forces, histories) stays with its owner, and only the chunks that
-    /// change hands move ([`Engine::plan_split`]).
+    /// change hands move ([`Engine::balance_split`]).
     pub(super) fn gather_positions(&mut self) {
         let n = self.x.len();
         let mut live = std::mem::take(&mut self.grid.live);
@@ -560,66 +565,117 @@ impl Engine {
         );
     }
 
-    /// In a rebuild on several ranks, once each rank has merged its own chunks' blocks: every
-    /// rank's pairs (i, j) go to every rank in rank order (the list's order), as the gaps
-    /// between them ([`pair_code`]), and each rank merges the other ranks' blocks from them as
-    /// their owners did (the class, bond and old index of a pair follow from the pair and the
-    /// replicated old list and bonds). Nothing to do on one rank.
-    pub(super) fn share_blocks(&mut self, [q0, q1]: [usize; 2]) {
-        let Some(mut s) = self.split.take() else {
-            return;
+    /// In a rebuild, once each rank has merged its own chunks' blocks: every chunk's contact
+    /// count, from its blocks on one rank, and gathered from every rank on several (each
+    /// rank's chunks in order, so the list keeps one numbering for the whole specimen). On
+    /// several ranks the other ranks' part of the list is stale from here on.
+    pub(super) fn chunk_counts(&mut self, [q0, q1]: [usize; 2]) -> Vec<u32> {
+        let blocks = &self.grid.blocks;
+        let Some(s) = self.split.as_mut() else {
+            return blocks.iter().map(|b| b.pairs.len() as u32).collect();
         };
         let t = Instant::now();
-        let blocks = &mut self.grid.blocks;
-        let own: usize = blocks[q0..q1].iter().map(|b| b.pairs.len()).sum();
-        let mut counts = Vec::new();
-        s.comm.all_gather_len(own, &mut counts);
-        let rounds = counts
+        let own: Vec<f64> = blocks[q0..q1]
             .iter()
-            .map(|c| c.div_ceil(s.piece))
-            .max()
-            .unwrap_or(0);
-        // Per rank, the pairs and the words of this round's piece.
-        let mut piece = vec![0; counts.len()];
-        let mut words = Vec::new();
-        let (mut q, mut k) = (q0, 0);
-        for round in 0..rounds {
-            for (p, &c) in piece.iter_mut().zip(&counts) {
-                *p = c.min((round + 1) * s.piece) - c.min(round * s.piece);
-            }
-            s.bytes.clear();
-            let mut code = pair_code::Encoder::default();
-            let mut sent = 0;
-            while sent < piece[s.rank] {
-                match blocks[q].pairs.get(k) {
-                    Some(&pair) => {
-                        code.push(pair, &mut s.bytes);
-                        (k, sent) = (k + 1, sent + 1);
-                    }
-                    None => (q, k) = (q + 1, 0),
-                }
-            }
-            pair_code::pack(&s.bytes, &mut s.send_u64);
-            s.comm.all_gather_len(s.send_u64.len(), &mut words);
-            s.recv_u64.resize(words.iter().sum(), 0);
-            s.comm.all_gather_u64(&s.send_u64, &words, &mut s.recv_u64);
-            s.sync_bytes += 8 * s.send_u64.len() as u64;
-            let mut at = 0;
-            for (r, (&w, &m)) in words.iter().zip(&piece).enumerate() {
-                if r != s.rank {
-                    pair_code::decode(&s.recv_u64[at..at + w], m, &mut s.bytes, |pair| {
-                        blocks[pair[0] as usize / PARTICLE_CHUNK].given.push(pair);
-                    });
-                }
-                at += w;
-            }
-        }
-        self.merge_given([q0, q1]);
+            .map(|b| b.pairs.len() as f64)
+            .collect();
+        let mut all = vec![0.0; blocks.len()];
+        s.comm.all_gather_f64(&own, &s.per_chunk(1), &mut all);
+        s.sync_bytes += 8 * own.len() as u64;
+        s.synced = false;
         s.sync_seconds += t.elapsed().as_secs_f64();
-        self.split = Some(s);
+        all.into_iter().map(|c| c as u32).collect()
     }
 
-    fn gather_history(&mut self, s: &mut Split) {
+    /// In an index of the contacts: every chunk's count of cross slots, from `own` (those of
+    /// the own chunks `q0..q1` current), gathered on several ranks.
+    pub(super) fn chunk_cross_counts(&self, [q0, q1]: [usize; 2], own: Vec<u32>) -> Vec<u32> {
+        let Some(s) = self.split.as_ref() else {
+            return own;
+        };
+        let mine: Vec<f64> = own[q0..q1].iter().map(|&c| f64::from(c)).collect();
+        let mut all = vec![0.0; own.len()];
+        s.comm.all_gather_f64(&mine, &s.per_chunk(1), &mut all);
+        all.into_iter().map(|c| c as u32).collect()
+    }
+
+    /// In an index of the contacts on several ranks, from the cross slots of the own chunks
+    /// (their j in slot order, the first slot `e0`): the slots each rank writes for another's
+    /// particles go to that rank as (slot, j), so that both plan the step's exchange of them
+    /// in slot order; then the halo follows from them and from the own contacts, and unless
+    /// every array is current, every rank gets its new halo's state. Returns the (slot, j)
+    /// the other ranks' contacts write for this rank's particles, in slot order. Nothing on
+    /// one rank.
+    pub(super) fn trade_slots(&mut self, slot_j: &[u32], e0: u32) -> Vec<[u32; 2]> {
+        let Some(mut s) = self.split.take() else {
+            return Vec::new();
+        };
+        let t = Instant::now();
+        let (size, me) = (s.size(), s.rank);
+        let mut to: Vec<Vec<u32>> = vec![Vec::new(); size];
+        let mut to_j: Vec<Vec<u32>> = vec![Vec::new(); size];
+        for (k, &j) in slot_j.iter().enumerate() {
+            let r = s.owner(j as usize);
+            if r != me {
+                to[r].push(e0 + k as u32);
+                to_j[r].push(j);
+            }
+        }
+        // How many each rank sends each: every rank's (destination, count) for the ranks it
+        // sends to, a few neighbours each, so this grows with the ranks, not their square.
+        let row: Vec<f64> = to
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| !v.is_empty())
+            .flat_map(|(r, v)| [r as f64, v.len() as f64])
+            .collect();
+        let mut lens = Vec::new();
+        s.comm.all_gather_len(row.len(), &mut lens);
+        let mut rows = vec![0.0; lens.iter().sum()];
+        s.comm.all_gather_f64(&row, &lens, &mut rows);
+        let mut from_n = vec![0; size];
+        let mut at = 0;
+        for (src, &m) in lens.iter().enumerate() {
+            for d in rows[at..at + m].chunks_exact(2) {
+                if d[0] as usize == me {
+                    from_n[src] = 2 * d[1] as usize;
+                }
+            }
+            at += m;
+        }
+        let to_n: Vec<usize> = to.iter().map(|v| 2 * v.len()).collect();
+        s.send.clear();
+        for (e, j) in to.iter().zip(&to_j) {
+            for (&e, &j) in e.iter().zip(j) {
+                s.send.extend_from_slice(&[f64::from(e), f64::from(j)]);
+            }
+        }
+        s.recv.resize(from_n.iter().sum(), 0.0);
+        s.comm.exchange_f64(&s.send, &to_n, &mut s.recv, &from_n);
+        s.sync_bytes += 8 * (s.send.len() + row.len()) as u64;
+        let given: Vec<[u32; 2]> = s
+            .recv
+            .chunks_exact(2)
+            .map(|v| [v[0] as u32, v[1] as u32])
+            .collect();
+        s.slot_send = to.concat();
+        s.slot_send_n = to.iter().map(|v| 3 * v.len()).collect();
+        s.slot_recv = given.iter().map(|g| g[0]).collect();
+        s.slot_recv_j = given.iter().map(|g| g[1]).collect();
+        s.slot_recv_n = from_n.iter().map(|&m| 3 * (m / 2)).collect();
+        self.plan_halo(&mut s);
+        if !s.synced {
+            let sent = self.send_state(&mut s);
+            s.sync_bytes += 8 * sent as u64;
+        }
+        s.sync_seconds += t.elapsed().as_secs_f64();
+        self.split = Some(s);
+        given
+    }
+
+    /// Every rank's part of the contact list (pairs, classes, flags, bonds, histories,
+    /// reference gaps) to every rank, then the runs and the bonds' contacts of the whole list.
+    fn gather_contacts(&mut self, s: &mut Split) {
         let n = self.x.len();
         let ranges: Vec<[usize; 2]> = (0..s.size())
             .map(|r| {
@@ -632,48 +688,47 @@ impl Engine {
             .collect();
         s.gather_pieces(
             &ranges,
-            HIST,
+            CONTACT,
             s.piece,
-            &mut self.hist[..],
-            |hist, c, out| out.extend_from_slice(&hist_values(&hist[c])),
-            |hist, c, v| set_hist(&mut hist[c], v),
+            self,
+            |e, c, out| out.extend_from_slice(&contact_values(e, c)),
+            set_contact,
         );
+        self.contact_start.fill(0);
+        for p in &self.pairs {
+            self.contact_start[p[0] as usize + 1] += 1;
+        }
+        for k in 0..n {
+            self.contact_start[k + 1] += self.contact_start[k];
+        }
+        for c in 0..self.pairs.len() {
+            if self.bond_of[c] != super::NO_BOND {
+                self.bond_contact[self.bond_of[c] as usize] = c as u32;
+            }
+        }
     }
 
-    /// After a rebuild (every rank holds the same list and every position): the chunks of each
-    /// rank, balanced by their contacts, and what follows from them ([`Engine::set_bounds`]).
-    pub(super) fn plan_split(&mut self) {
+    /// In a rebuild, once every chunk's contacts are numbered: the chunks of each rank,
+    /// balanced by their contacts, and the chunks that change hands move to their new owners.
+    /// Nothing to do on one rank.
+    pub(super) fn balance_split(&mut self) {
         let Some(mut s) = self.split.take() else {
             return;
         };
         let bounds = balanced_bounds(&self.contact_start, s.size());
-        self.set_bounds(&mut s, bounds);
-        self.split = Some(s);
-    }
-
-    /// Gives rank r chunks `bounds[r]..bounds[r + 1]`. Unless every array is current, the
-    /// chunks that change hands move to their new owners, and once the halo and the cross
-    /// slots are planned, every rank gets the state of its new halo and of the shared
-    /// particles (a particle new to either may be stale there).
-    fn set_bounds(&mut self, s: &mut Split, bounds: Vec<usize>) {
+        #[cfg(test)]
+        let bounds = s.forced.take().unwrap_or(bounds);
         let old = std::mem::replace(&mut s.bounds, bounds);
         if !s.synced && !old.is_empty() && old != s.bounds {
-            self.move_chunks(s, &old);
+            self.move_chunks(&mut s, &old);
         }
-        self.plan_halo(s);
-        self.plan_slots(s);
-        if !s.synced {
-            let t = Instant::now();
-            let sent = self.send_state(s);
-            s.sync_seconds += t.elapsed().as_secs_f64();
-            s.sync_bytes += 8 * sent as u64;
-        }
+        self.split = Some(s);
     }
 
     /// Sends each chunk that `old` gave to one rank and `s.bounds` to another from the first
     /// to the second: its particles' state but the positions (every rank has those at a
-    /// rebuild) and its contacts' histories. Both sides find the same chunks from the two
-    /// bounds, in rank order, then chunk order.
+    /// rebuild) and its contacts (pairs, classes, flags, bonds, histories, reference gaps).
+    /// Both sides find the same chunks from the two bounds, in rank order, then chunk order.
     fn move_chunks(&mut self, s: &mut Split, old: &[usize]) {
         let t = Instant::now();
         let (size, me, n) = (s.size(), s.rank, self.x.len());
@@ -682,7 +737,8 @@ impl Engine {
         let range = |b: &[usize], r: usize| [b[r], b[r + 1]];
         let particles = |chunks: [usize; 2]| particles_in(chunks, n);
         let cs = &self.contact_start;
-        let values = |[pa, pb]: [usize; 2]| MOVED * (pb - pa) + HIST * (cs[pb] - cs[pa]) as usize;
+        let values =
+            |[pa, pb]: [usize; 2]| MOVED * (pb - pa) + CONTACT * (cs[pb] - cs[pa]) as usize;
         let mut to_n = vec![0; size];
         let mut from_n = vec![0; size];
         s.send.clear();
@@ -701,8 +757,8 @@ impl Engine {
                     self.torque[p],
                 ]);
             }
-            for h in &self.hist[cs[pa] as usize..cs[pb] as usize] {
-                s.send.extend_from_slice(&hist_values(h));
+            for c in cs[pa] as usize..cs[pb] as usize {
+                s.send.extend_from_slice(&contact_values(self, c));
             }
             from_n[r] = values(particles(meet(range(old, r), range(&s.bounds, me))));
         }
@@ -727,15 +783,21 @@ impl Engine {
                 self.contact_start[pa] as usize,
                 self.contact_start[pb] as usize,
             ];
-            for h in &mut self.hist[ca..cb] {
-                set_hist(h, v);
-                v = &v[HIST..];
+            for c in ca..cb {
+                set_contact(self, c, v);
+                if self.bond_of[c] != super::NO_BOND {
+                    self.bond_contact[self.bond_of[c] as usize] = c as u32;
+                }
+                v = &v[CONTACT..];
             }
         }
         s.sync_seconds += t.elapsed().as_secs_f64();
         s.sync_bytes += 8 * s.send.len() as u64;
     }
 
+    /// The halo and the shared particles, from the own contacts (the j they read that other
+    /// ranks own) and the cross slots other ranks' contacts write here (the own particles
+    /// they read).
     fn plan_halo(&self, s: &mut Split) {
         let (size, me, n) = (s.size(), s.rank, self.x.len());
         let mut shared: Vec<u32> = self.walls.iter().map(|w| w.particle).collect();
@@ -751,80 +813,52 @@ impl Engine {
         at.push(shared.len());
         s.shared_n = at.windows(2).map(|w| HALO * (w[1] - w[0])).collect();
         s.shared_at = at;
-        // needs[r]: the particles rank r reads, does not own, and does not get as shared.
-        let mut needs: Vec<Vec<u32>> = vec![Vec::new(); size];
-        for (r, need) in needs.iter_mut().enumerate() {
-            let [a, b] = s.particles_of(r, n);
-            let (ca, cb) = (
-                self.contact_start[a] as usize,
-                self.contact_start[b] as usize,
-            );
-            need.extend(
-                self.pairs[ca..cb]
-                    .iter()
-                    .map(|p| p[1])
-                    .filter(|&j| j as usize >= b && shared.binary_search(&j).is_err()),
-            );
-            need.sort_unstable();
-            need.dedup();
-        }
-        s.shared = shared;
+        let not_shared = |j: &u32| shared.binary_search(j).is_err();
+        // The particles this rank reads, does not own, and does not get as shared.
+        let [a, b] = s.particles_of(me, n);
+        let (ca, cb) = (
+            self.contact_start[a] as usize,
+            self.contact_start[b] as usize,
+        );
+        let mut need: Vec<u32> = self.pairs[ca..cb]
+            .iter()
+            .map(|p| p[1])
+            .filter(|&j| j as usize >= b && not_shared(&j))
+            .collect();
+        need.sort_unstable();
+        need.dedup();
         s.halo_send.clear();
         s.halo_send_n.clear();
         s.halo_recv.clear();
         s.halo_recv_n.clear();
-        for (r, need) in needs.iter().enumerate() {
-            let before = s.halo_send.len();
-            if r != me {
-                let mine = need.iter().filter(|&&p| s.owner(p as usize) == me);
-                let mine: Vec<u32> = mine.copied().collect();
-                s.halo_send.extend_from_slice(&mine);
-            }
-            s.halo_send_n.push(HALO * (s.halo_send.len() - before));
+        // Those each rank reads of this one's: the j of the slots it writes here.
+        let mut from = 0;
+        for r in 0..size {
+            let m = s.slot_recv_n.get(r).map_or(0, |&m| m / 3);
+            let mut mine: Vec<u32> = s.slot_recv_j[from..from + m]
+                .iter()
+                .copied()
+                .filter(not_shared)
+                .collect();
+            from += m;
+            mine.sort_unstable();
+            mine.dedup();
+            s.halo_send.extend_from_slice(&mine);
+            s.halo_send_n.push(HALO * mine.len());
         }
         for src in 0..size {
             let before = s.halo_recv.len();
             if src != me {
-                let theirs = needs[me].iter().filter(|&&p| s.owner(p as usize) == src);
-                let theirs: Vec<u32> = theirs.copied().collect();
+                let theirs: Vec<u32> = need
+                    .iter()
+                    .copied()
+                    .filter(|&p| s.owner(p as usize) == src)
+                    .collect();
                 s.halo_recv.extend_from_slice(&theirs);
             }
             s.halo_recv_n.push(HALO * (s.halo_recv.len() - before));
         }
-    }
-
-    fn plan_slots(&self, s: &mut Split) {
-        let (size, me, n) = (s.size(), s.rank, self.x.len());
-        let mut send: Vec<Vec<u32>> = vec![Vec::new(); size];
-        let mut recv: Vec<Vec<u32>> = vec![Vec::new(); size];
-        let chunks = n.div_ceil(PARTICLE_CHUNK);
-        let mut e = 0u32;
-        for q in 0..chunks {
-            let p0 = q * PARTICLE_CHUNK;
-            let p1 = (p0 + PARTICLE_CHUNK).min(n);
-            let from = s.owner(p0);
-            let (c0, c1) = (self.contact_start[p0], self.contact_start[p1]);
-            for c in c0 as usize..c1 as usize {
-                let j = self.pairs[c][1] as usize;
-                if j < p1 {
-                    continue;
-                }
-                let to = s.owner(j);
-                if to != from {
-                    if from == me {
-                        send[to].push(e);
-                    } else if to == me {
-                        recv[from].push(e);
-                    }
-                }
-                e += 1;
-            }
-        }
-        debug_assert_eq!(e as usize, self.n_cross);
-        s.slot_send = send.concat();
-        s.slot_send_n = send.iter().map(|v| 3 * v.len()).collect();
-        s.slot_recv = recv.concat();
-        s.slot_recv_n = recv.iter().map(|v| 3 * v.len()).collect();
+        s.shared = shared;
     }
 
     /// Sends the cross slots this rank wrote for other ranks' particles and receives theirs.
@@ -864,7 +898,9 @@ impl Engine {
         own.clear();
         for buf in &mut self.break_bufs[qa..qb] {
             for b in buf.drain(..) {
-                own.extend_from_slice(&encode_break(&b));
+                let c = b.contact as usize;
+                self.flags[c] &= !super::FLAG_BONDED;
+                own.extend_from_slice(&encode_break(self.bond_of[c], &b));
             }
         }
         // Every value is below 2^63 (the displacement's bits are those of a value >= 0), so the
@@ -895,8 +931,8 @@ impl Engine {
         // The state moved: only the own, halo and shared particles are current now.
         s.synced = false;
         self.split = Some(s);
-        for &raw in &breaks {
-            self.resolve_break(raw);
+        for &(bond, failure, at) in &breaks {
+            self.record_break(bond, failure, at);
         }
         if let Some(s) = self.split.as_mut() {
             s.breaks = breaks;
@@ -973,19 +1009,38 @@ fn particles_in([qa, qb]: [usize; 2], n: usize) -> [usize; 2] {
     [(qa * PARTICLE_CHUNK).min(n), (qb * PARTICLE_CHUNK).min(n)]
 }
 
-/// A contact history as the values it travels as, and back.
-fn hist_values(h: &super::History) -> [f64; HIST] {
-    [h.fs, h.bond.fn_, h.bond.fs, h.bond.m]
-}
-
-fn set_hist(h: &mut super::History, v: &[f64]) {
-    [h.fs, h.bond.fn_, h.bond.fs, h.bond.m] = [v[0], v[1], v[2], v[3]];
-}
-
-/// A raw break as the values it travels as.
-fn encode_break(b: &RawBreak) -> [f64; BREAK] {
+/// Contact `c` as the values it travels as (each exact in an f64), and back.
+fn contact_values(e: &Engine, c: usize) -> [f64; CONTACT] {
+    let h = &e.hist[c];
     [
-        f64::from(b.contact),
+        f64::from(e.pairs[c][0]),
+        f64::from(e.pairs[c][1]),
+        f64::from(u32::from(e.class[c]) | u32::from(e.flags[c]) << 8),
+        f64::from(e.bond_of[c]),
+        h.fs,
+        h.bond.fn_,
+        h.bond.fs,
+        h.bond.m,
+        e.g0[c],
+    ]
+}
+
+fn set_contact(e: &mut Engine, c: usize, v: &[f64]) {
+    e.pairs[c] = [v[0] as u32, v[1] as u32];
+    let kind = v[2] as u32;
+    e.class[c] = kind as u8;
+    e.flags[c] = (kind >> 8) as u8;
+    e.bond_of[c] = v[3] as u32;
+    let h = &mut e.hist[c];
+    [h.fs, h.bond.fn_, h.bond.fs, h.bond.m] = [v[4], v[5], v[6], v[7]];
+    e.g0[c] = v[8];
+}
+
+/// A raw break of bond `bond` as the values it travels as, and back as the bond, the failure
+/// and where.
+fn encode_break(bond: u32, b: &RawBreak) -> [f64; BREAK] {
+    [
+        f64::from(bond),
         f64::from(b.failure.mode.state_code()),
         b.failure.sigma,
         b.failure.tau,
@@ -995,20 +1050,17 @@ fn encode_break(b: &RawBreak) -> [f64; BREAK] {
     ]
 }
 
-fn decode_break(v: &[f64]) -> RawBreak {
-    RawBreak {
-        contact: v[0] as u32,
-        failure: Failure {
-            mode: if v[1] == f64::from(FailureMode::Tensile.state_code()) {
-                FailureMode::Tensile
-            } else {
-                FailureMode::Shear
-            },
-            sigma: v[2],
-            tau: v[3],
+fn decode_break(v: &[f64]) -> Break {
+    let failure = Failure {
+        mode: if v[1] == f64::from(FailureMode::Tensile.state_code()) {
+            FailureMode::Tensile
+        } else {
+            FailureMode::Shear
         },
-        at: [v[4], v[5], v[6]],
-    }
+        sigma: v[2],
+        tau: v[3],
+    };
+    (v[0] as u32, failure, [v[4], v[5], v[6]])
 }
 
 /// The first chunk of each rank and the end, so that each gets about the same number of
@@ -1150,15 +1202,6 @@ mod tests {
             let all = self.share(send);
             recv.copy_from_slice(&all.concat());
         }
-        fn all_gather_u64(&self, send: &[u64], counts: &[usize], recv: &mut [u64]) {
-            assert_eq!(send.len(), counts[self.rank]);
-            // Carried as f64 bits: a copy keeps every bit.
-            let f: Vec<f64> = send.iter().map(|&x| f64::from_bits(x)).collect();
-            let all = self.share(&f).concat();
-            for (r, v) in recv.iter_mut().zip(all) {
-                *r = v.to_bits();
-            }
-        }
         fn all_gather_len(&self, n: usize, out: &mut Vec<usize>) {
             out.clear();
             out.extend(self.share(&[n as f64]).iter().map(|v| v[0] as usize));
@@ -1258,10 +1301,15 @@ mod tests {
                     "rank 0 read every position: none out of reach"
                 );
             }
-            if let Some(mut sp) = e.split.take() {
+            // A rebuild that moves a chunk from rank 1 to rank 0, and the next balance moves
+            // it back.
+            if let Some(sp) = e.split.as_mut() {
                 assert_eq!(sp.bounds, [0, 2, 5], "the balance this test starts from");
-                e.set_bounds(&mut sp, vec![0, 3, 5]);
-                e.split = Some(sp);
+                sp.forced = Some(vec![0, 3, 5]);
+            }
+            e.rebuild();
+            if let Some(sp) = e.split.as_ref() {
+                assert_eq!(sp.bounds, [0, 3, 5], "the forced bounds");
             }
             while e.rebuild_count() < first + 6 {
                 e.step().expect("step");
@@ -1276,6 +1324,12 @@ mod tests {
                 .iter()
                 .map(|h| [h.fs, h.bond.fn_, h.bond.fs, h.bond.m].map(f64::to_bits))
                 .collect();
+            let intact_contacts: Vec<Option<u32>> = e
+                .bond_contact
+                .iter()
+                .zip(&e.bond_state)
+                .map(|(&c, &b)| (b == crate::contact::BOND_INTACT).then_some(c))
+                .collect();
             let broken = e
                 .bond_state
                 .iter()
@@ -1288,7 +1342,8 @@ mod tests {
                     e.flags.clone(),
                     e.bond_of.clone(),
                 ),
-                (hist, bits(&e.g0), e.bond_contact.clone()),
+                // A broken bond's contact is not read (nor kept current).
+                (hist, bits(&e.g0), intact_contacts),
                 (bits(&e.x), bits(&e.vx), bits(&e.torque)),
                 (e.step_count(), broken),
                 sums,

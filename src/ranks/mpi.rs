@@ -94,10 +94,6 @@ impl Comm for MpiComm {
         self.gather_var(send, counts, recv);
     }
 
-    fn all_gather_u64(&self, send: &[u64], counts: &[usize], recv: &mut [u64]) {
-        self.gather_var(send, counts, recv);
-    }
-
     fn all_gather_len(&self, n: usize, out: &mut Vec<usize>) {
         let mut sc = self.scratch();
         sc.lens.resize(self.size, 0);
