@@ -274,6 +274,19 @@ impl Engine {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// Each particle's run of contacts (those whose i it is) from the whole list.
+    pub(super) fn count_runs(&mut self) {
+        let n = self.x.len();
+        self.contact_start.clear();
+        self.contact_start.resize(n + 1, 0);
+        for p in &self.pairs {
+            self.contact_start[p[0] as usize + 1] += 1;
+        }
+        for k in 0..n {
+            self.contact_start[k + 1] += self.contact_start[k];
+        }
+    }
+
     /// Derives everything the step reads from the contact and platen lists (contact runs,
     /// packed words, cross slots, CSR adjacency, buffer sizes); also used after a restore. On
     /// several ranks, for the rank's own chunks: their runs (each chunk's start is set by the
@@ -292,13 +305,7 @@ impl Engine {
         };
         self.contact_start.resize(n + 1, 0);
         if self.split.is_none() {
-            self.contact_start.fill(0);
-            for p in &self.pairs {
-                self.contact_start[p[0] as usize + 1] += 1;
-            }
-            for k in 0..n {
-                self.contact_start[k + 1] += self.contact_start[k];
-            }
+            self.count_runs();
         } else {
             for q in own[0]..own[1] {
                 let [p0, p1] = span(q);

@@ -694,13 +694,7 @@ impl Engine {
             |e, c, out| out.extend_from_slice(&contact_values(e, c)),
             set_contact,
         );
-        self.contact_start.fill(0);
-        for p in &self.pairs {
-            self.contact_start[p[0] as usize + 1] += 1;
-        }
-        for k in 0..n {
-            self.contact_start[k + 1] += self.contact_start[k];
-        }
+        self.count_runs();
         for c in 0..self.pairs.len() {
             if self.bond_of[c] != super::NO_BOND {
                 self.bond_contact[self.bond_of[c] as usize] = c as u32;
