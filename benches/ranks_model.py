@@ -14,24 +14,26 @@ NS_PER_PARTICLE_STEP = 41.0  # one thread, full-scale bench
 THREAD_EFFICIENCY = 0.86  # 10.61 ms on one thread against 6.2 ms on two
 REBUILD_MS_ONE_CORE = 80.0  # a full-scale neighbour rebuild on one core
 # Measured on machine C: the share of a rebuild every rank still does for the whole specimen
-# (binning, platen contacts, indexing, moving the histories, merging the other ranks' blocks
-# from their pairs, the halo plan), its exchanges left out (they are the bytes below); the
-# contact search and merge of its own chunks, the rest, divides by the ranks. Median of six
-# rounds, -0.04 to 0.55.
-REBUILD_SERIAL = 0.13
+# or beyond its own chunks (binning the particles within reach, platen contacts, the runs and
+# slots' index over every particle, the rebuild references), its exchanges left out (they are
+# the bytes below); the contact search and merge of its own chunks, the rest, divides by the
+# ranks. Median of three rounds, 0.060-0.084.
+REBUILD_SERIAL = 0.076
 REBUILD_EVERY = 460  # steps per rebuild at 0.01 m/s (451 rebuilds in 207,295 steps)
-# What every rank receives at a rebuild: the pair of each contact of the specimen (the gaps
-# between consecutive pairs as varints: 1.47-1.50 bytes per contact measured at full scale and
-# on the fine specimen, 2.3 contacts per particle), and the positions (16 bytes each) of the
-# chunks of 2,048 particles within reach of its own or of a platen. Measured at full scale: 18
-# of the 127 chunks are near a platen (their count grows as sqrt(n), with the platens' length
-# in particles), and a rank of 2 or 4 read 15-32 chunks in all. Assumed: the chunks around a
-# rank's own patch, 4 sqrt(own chunks) + 4. At a particle frame, every rank receives the whole
-# state (9 values per particle, 4 per contact).
-PAIR_BYTES_PER_PARTICLE = 1.5 * 2.3
+# What every rank receives at a rebuild: every chunk's contact count and cross-slot count (an
+# f64 each per chunk of 2,048 particles), every rank's (destination, count) of the cross slots
+# it sends (assumed: 8 destinations, a rank's neighbours), and the positions (16 bytes each) of
+# the chunks of 2,048 particles within reach of its own or of a platen. Measured at full
+# scale: 18 of the 127 chunks are near a platen (their count grows as sqrt(n), with the
+# platens' length in particles), and a rank of 2 or 4 read 15-32 chunks in all. Assumed: the
+# chunks around a rank's own patch, 4 sqrt(own chunks) + 4. The slots and the chunks that
+# change hands go to neighbours only, about a halo's bytes, left out. At a particle frame,
+# every rank receives the whole state (9 values per particle, 9 per contact).
+COUNT_BYTES_PER_CHUNK = 2 * 8.0
+SLOT_COUNT_BYTES_PER_RANK = 8 * 2 * 8.0
 PARTICLE_CHUNK = 2048
 PLATEN_CHUNKS_FULL_SCALE = 18
-FRAME_BYTES_PER_PARTICLE = 72.0 + 32.0 * 2.3
+FRAME_BYTES_PER_PARTICLE = 72.0 + 72.0 * 2.3
 LAMMPS_OVER_ITZDEM = 15.0  # benches/peers, time per particle-step
 # Assumed cluster.
 CORES_PER_NODE = 128
@@ -91,16 +93,18 @@ def itzdem_ms(n, nodes, sample_every, frame_every, platen):
     rebuild_ms = (REBUILD_MS_ONE_CORE * share * n / 258_811
                   / (THREADS_PER_RANK * THREAD_EFFICIENCY))
     rebuild = rebuild_ms / REBUILD_EVERY
-    # Every rank of a node receives every contact pair and the positions within reach through
-    # the node's link before each rebuild, and the whole state before each particle frame; a
-    # stress sample gathers its sums' partials (two more collectives, one per call).
+    # Every rank of a node receives every chunk's counts, the ranks' slot counts and the
+    # positions within reach through the node's link at each rebuild, and the whole state
+    # before each particle frame; a stress sample gathers its sums' partials (two more
+    # collectives, one per call).
     link_ms = 1e3 * ranks_per_node * n / NODE_BANDWIDTH
     chunks = n / PARTICLE_CHUNK
     own = chunks / ranks
     read = (min(chunks - own, PLATEN_CHUNKS_FULL_SCALE * (n / 258_811) ** 0.5
                 + 4 * own ** 0.5 + 4) if split else 0.0)
     # and every chunk's box (5 values).
-    rebuild_bytes = (PAIR_BYTES_PER_PARTICLE + 40.0 / PARTICLE_CHUNK) * split \
+    rebuild_bytes = ((COUNT_BYTES_PER_CHUNK + 40.0) / PARTICLE_CHUNK
+                     + SLOT_COUNT_BYTES_PER_RANK * ranks / n) * split \
         + 16.0 * read * PARTICLE_CHUNK / n
     sample_ms = 1e3 * ranks_per_node * 8 * sample_values(n) / NODE_BANDWIDTH
     sample_ms += 2 * ALLTOALL_US_PER_RANK * ranks * 1e-3
