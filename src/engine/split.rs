@@ -32,8 +32,9 @@ use std::time::Instant;
 
 /// Values per particle in the halo: x, y, vx, vy, omega.
 const HALO: usize = 5;
-/// Values per particle in a full synchronisation: the halo's, theta, fx, fy, torque.
-const FULL: usize = 9;
+/// Values per particle in a full synchronisation: the halo's, theta, fx, fy, torque, and the
+/// position at the last rebuild (current only on the owner, which had every own position then).
+const FULL: usize = 11;
 /// Values per particle of a chunk that changes hands at a rebuild (every rank has its
 /// position then): vx, vy, omega, theta, fx, fy, torque.
 const MOVED: usize = 7;
@@ -549,6 +550,8 @@ impl Engine {
                     e.fx[p],
                     e.fy[p],
                     e.torque[p],
+                    e.x_ref[p],
+                    e.y_ref[p],
                 ])
             },
             |e, p, v| {
@@ -561,6 +564,8 @@ impl Engine {
                 e.fx[p] = v[6];
                 e.fy[p] = v[7];
                 e.torque[p] = v[8];
+                e.x_ref[p] = v[9];
+                e.y_ref[p] = v[10];
             },
         );
     }
@@ -1338,7 +1343,13 @@ mod tests {
                 ),
                 // A broken bond's contact is not read (nor kept current).
                 (hist, bits(&e.g0), intact_contacts),
-                (bits(&e.x), bits(&e.vx), bits(&e.torque)),
+                (
+                    bits(&e.x),
+                    bits(&e.vx),
+                    bits(&e.torque),
+                    bits(&e.x_ref),
+                    bits(&e.y_ref),
+                ),
                 (e.step_count(), broken),
                 sums,
             )
