@@ -28,12 +28,12 @@ REBUILD_EVERY = 460  # steps per rebuild at 0.01 m/s (451 rebuilds in 207,295 st
 # platens' length in particles), and a rank of 2 or 4 read 15-32 chunks in all. Assumed: the
 # chunks around a rank's own patch, 4 sqrt(own chunks) + 4. The slots and the chunks that
 # change hands go to neighbours only, about a halo's bytes, left out. At a particle frame,
-# every rank receives the whole state (9 values per particle, 9 per contact).
+# every rank receives the whole state (11 values per particle, 9 per contact).
 COUNT_BYTES_PER_CHUNK = 2 * 8.0
 SLOT_COUNT_BYTES_PER_RANK = 8 * 2 * 8.0
 PARTICLE_CHUNK = 2048
 PLATEN_CHUNKS_FULL_SCALE = 18
-FRAME_BYTES_PER_PARTICLE = 72.0 + 72.0 * 2.3
+FRAME_BYTES_PER_PARTICLE = 88.0 + 72.0 * 2.3
 LAMMPS_OVER_ITZDEM = 15.0  # benches/peers, time per particle-step
 # Assumed cluster.
 CORES_PER_NODE = 128
