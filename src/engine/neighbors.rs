@@ -94,8 +94,10 @@ impl Engine {
         // On several ranks the chunks are balanced again, and those changing hands move.
         self.balance_split();
         self.index_contacts();
-        self.x_ref.copy_from_slice(&self.x);
-        self.y_ref.copy_from_slice(&self.y);
+        // The references the rebuild test reads, the own particles' (every one on one rank).
+        let [pa, pb] = self.own_particles();
+        self.x_ref[pa..pb].copy_from_slice(&self.x[pa..pb]);
+        self.y_ref[pa..pb].copy_from_slice(&self.y[pa..pb]);
         self.max_disp = 0.0;
         self.platens.travel = 0.0;
         self.rebuilds += 1;
@@ -378,34 +380,33 @@ impl Engine {
                 .copied()
                 .chain(slot_j.iter().enumerate().map(|(k, &j)| [e0 + k as u32, j]))
         };
-        self.adj_start.clear();
+        // The adjacency of the own particles `pa..pb` (every particle on one rank), which the
+        // gather reads: `adj_start[pa..=pb]`, from 0.
+        let [pa, pb] = self.own_particles();
+        let mine = |j: u32| (pa..pb).contains(&(j as usize));
+        let wall_slots =
+            || (self.walls.iter().enumerate()).map(|(w, wc)| [(ns + w) as u32, wc.particle]);
         self.adj_start.resize(n + 1, 0);
-        for [_, j] in slots() {
-            self.adj_start[j as usize + 1] += 1;
-        }
-        for w in &self.walls {
-            self.adj_start[w.particle as usize + 1] += 1;
+        let start = &mut self.adj_start[pa..=pb];
+        start.fill(0);
+        for [_, j] in slots().chain(wall_slots()).filter(|&[_, j]| mine(j)) {
+            start[j as usize - pa + 1] += 1;
         }
         self.slotted.clear();
-        for k in 0..n {
-            if self.adj_start[k + 1] > 0 {
-                self.slotted.push(k as u32);
+        for k in 0..pb - pa {
+            if start[k + 1] > 0 {
+                self.slotted.push((pa + k) as u32);
             }
-            self.adj_start[k + 1] += self.adj_start[k];
+            start[k + 1] += start[k];
         }
         self.adj.clear();
-        self.adj.resize(self.adj_start[n] as usize, 0);
+        self.adj.resize(start[pb - pa] as usize, 0);
         let fill = &mut self.grid.fill;
         fill.clear();
-        fill.extend_from_slice(&self.adj_start[..n]);
-        for [e, j] in slots() {
-            let k = j as usize;
+        fill.extend_from_slice(&start[..pb - pa]);
+        for [e, j] in slots().chain(wall_slots()).filter(|&[_, j]| mine(j)) {
+            let k = j as usize - pa;
             self.adj[fill[k] as usize] = e;
-            fill[k] += 1;
-        }
-        for (w, wc) in self.walls.iter().enumerate() {
-            let k = wc.particle as usize;
-            self.adj[fill[k] as usize] = (ns + w) as u32;
             fill[k] += 1;
         }
         self.out.clear();

@@ -410,6 +410,11 @@ impl Engine {
         }
     }
 
+    /// The particles of [`Engine::own_chunks`].
+    pub(super) fn own_particles(&self) -> [usize; 2] {
+        particles_in(self.own_chunks(), self.x.len())
+    }
+
     /// Panics when a rank reads state it does not hold: the loading loop synchronises before
     /// every read of the whole state, so this is a program error, never user input.
     pub(super) fn assert_synced(&self) {
