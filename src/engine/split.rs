@@ -599,13 +599,16 @@ impl Engine {
 
     /// In an index of the contacts: every chunk's count of cross slots, from `own` (those of
     /// the own chunks `q0..q1` current), gathered on several ranks.
-    pub(super) fn chunk_cross_counts(&self, [q0, q1]: [usize; 2], own: Vec<u32>) -> Vec<u32> {
-        let Some(s) = self.split.as_ref() else {
+    pub(super) fn chunk_cross_counts(&mut self, [q0, q1]: [usize; 2], own: Vec<u32>) -> Vec<u32> {
+        let Some(s) = self.split.as_mut() else {
             return own;
         };
+        let t = Instant::now();
         let mine: Vec<f64> = own[q0..q1].iter().map(|&c| f64::from(c)).collect();
         let mut all = vec![0.0; own.len()];
         s.comm.all_gather_f64(&mine, &s.per_chunk(1), &mut all);
+        s.sync_bytes += 8 * mine.len() as u64;
+        s.sync_seconds += t.elapsed().as_secs_f64();
         all.into_iter().map(|c| c as u32).collect()
     }
 
