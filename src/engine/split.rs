@@ -1308,8 +1308,8 @@ mod tests {
                     "rank 0 read every position: none out of reach"
                 );
             }
-            // A rebuild that moves a chunk from rank 1 to rank 0, and the next balance moves
-            // it back.
+            // A rebuild that moves a chunk from rank 1 to rank 0, and a later balance that
+            // moves it back.
             if let Some(sp) = e.split.as_mut() {
                 assert_eq!(sp.bounds, [0, 2, 5], "the balance this test starts from");
                 sp.forced = Some(vec![0, 3, 5]);
@@ -1320,6 +1320,9 @@ mod tests {
             }
             while e.rebuild_count() < first + 6 {
                 e.step().expect("step");
+            }
+            if let Some(sp) = e.split.as_ref() {
+                assert_eq!(sp.bounds, [0, 2, 5], "the balance moved the chunk back");
             }
             // A stress sample's sums, each rank adding its own chunks' partials.
             let sums = [e.kinetic_energy(), e.unbalanced_force_ratio()].map(f64::to_bits);
