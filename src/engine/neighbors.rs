@@ -189,7 +189,7 @@ impl Engine {
         }
         self.contact_start[n] = acc;
         let nc = acc as usize;
-        let ca = self.contact_start[(own[0] * PARTICLE_CHUNK).min(n)] as usize;
+        let ca = self.contact_start[self.own_particles()[0]] as usize;
         self.pairs.resize(nc, [0; 2]);
         self.class.resize(nc, 0);
         self.flags.resize(nc, 0);
@@ -299,12 +299,7 @@ impl Engine {
         let nc = self.pairs.len();
         let chunks = n.div_ceil(PARTICLE_CHUNK);
         let own = self.own_chunks();
-        let span = |q: usize| {
-            [
-                (q * PARTICLE_CHUNK).min(n),
-                ((q + 1) * PARTICLE_CHUNK).min(n),
-            ]
-        };
+        let span = |q: usize| super::split::particles_in([q, q + 1], n);
         self.contact_start.resize(n + 1, 0);
         if self.split.is_none() {
             self.count_runs();
@@ -321,10 +316,8 @@ impl Engine {
                 }
             }
         }
-        let [ca, cb] = [
-            self.contact_start[span(own[0])[0]] as usize,
-            self.contact_start[span(own[1])[0]] as usize,
-        ];
+        let [pa, pb] = self.own_particles();
+        let [ca, cb] = [pa, pb].map(|p| self.contact_start[p] as usize);
         // Packed hot words, and the cross slots: contacts whose j lies beyond i's chunk.
         self.cj.resize(nc, 0);
         for c in ca..cb {
@@ -382,7 +375,6 @@ impl Engine {
         };
         // The adjacency of the own particles `pa..pb` (every particle on one rank), which the
         // gather reads: `adj_start[pa..=pb]`, from 0.
-        let [pa, pb] = self.own_particles();
         let mine = |j: u32| (pa..pb).contains(&(j as usize));
         let wall_slots =
             || (self.walls.iter().enumerate()).map(|(w, wc)| [(ns + w) as u32, wc.particle]);

@@ -1012,7 +1012,7 @@ fn reads_chunk(boxes: &[f64], [ra, rb]: [usize; 2], q: usize, h: f64) -> bool {
 }
 
 /// The particles of chunks `[qa, qb)` among `n`.
-fn particles_in([qa, qb]: [usize; 2], n: usize) -> [usize; 2] {
+pub(super) fn particles_in([qa, qb]: [usize; 2], n: usize) -> [usize; 2] {
     [(qa * PARTICLE_CHUNK).min(n), (qb * PARTICLE_CHUNK).min(n)]
 }
 
