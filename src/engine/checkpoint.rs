@@ -174,11 +174,7 @@ impl Engine {
             .collect();
         e.walls = walls;
         e.bond_state.clone_from(&s.bond_state);
-        for c in 0..nc {
-            if e.bond_of[c] != NO_BOND {
-                e.bond_contact[e.bond_of[c] as usize] = c as u32;
-            }
-        }
+        e.point_bonds(0..nc);
         e.platens = Platens {
             installed: s.platens_installed,
             bottom: s.platen_bottom,

@@ -655,11 +655,16 @@ impl Engine {
     }
 
     pub(super) fn resolve_break(&mut self, raw: RawBreak) {
-        let c = raw.contact as usize;
+        let bond = self.unbond(raw.contact as usize);
+        self.record_break(bond, raw.failure, raw.at);
+    }
+
+    /// Contact `c` no longer bonded; returns its bond, whose break it was.
+    pub(super) fn unbond(&mut self, c: usize) -> u32 {
         let bond = self.bond_of[c];
         debug_assert_ne!(bond, NO_BOND);
         self.flags[c] &= !FLAG_BONDED;
-        self.record_break(bond, raw.failure, raw.at);
+        bond
     }
 
     /// Bond `bond`'s state after its break, and the break's event, from the bond's class

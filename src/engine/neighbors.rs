@@ -207,7 +207,12 @@ impl Engine {
         }
         move_kept(&mut self.hist, ca, nc, &self.grid.src, History::default());
         move_kept(&mut self.g0, ca, nc, &self.grid.src, 0.0);
-        for c in ca..at {
+        self.point_bonds(ca..at);
+    }
+
+    /// Points the bond of each of contacts `cs` at its contact.
+    pub(super) fn point_bonds(&mut self, cs: std::ops::Range<usize>) {
+        for c in cs {
             if self.bond_of[c] != NO_BOND {
                 self.bond_contact[self.bond_of[c] as usize] = c as u32;
             }
@@ -300,7 +305,6 @@ impl Engine {
         let chunks = n.div_ceil(PARTICLE_CHUNK);
         let own = self.own_chunks();
         let span = |q: usize| super::split::particles_in([q, q + 1], n);
-        self.contact_start.resize(n + 1, 0);
         if self.split.is_none() {
             self.count_runs();
         } else {

@@ -233,6 +233,19 @@ impl Split {
         }
     }
 
+    /// Every chunk's count, from each rank's counts of its own chunks in order (`own`), counted
+    /// with the synchronisations.
+    fn gather_chunks(&mut self, own: impl Iterator<Item = u32>) -> Vec<u32> {
+        let t = Instant::now();
+        let mine: Vec<f64> = own.map(f64::from).collect();
+        let counts = self.per_chunk(1);
+        let mut all = vec![0.0; counts.iter().sum()];
+        self.comm.all_gather_f64(&mine, &counts, &mut all);
+        self.sync_bytes += 8 * mine.len() as u64;
+        self.sync_seconds += t.elapsed().as_secs_f64();
+        all.into_iter().map(|c| c as u32).collect()
+    }
+
     /// Adds an exchange that started at `t` and sent `values`.
     fn count(&mut self, t: Instant, values: usize) {
         self.exchange_seconds += t.elapsed().as_secs_f64();
@@ -580,36 +593,21 @@ impl Engine {
     /// rank's chunks in order, so the list keeps one numbering for the whole specimen). On
     /// several ranks the other ranks' part of the list is stale from here on.
     pub(super) fn chunk_counts(&mut self, [q0, q1]: [usize; 2]) -> Vec<u32> {
-        let blocks = &self.grid.blocks;
+        let counts = self.grid.blocks.iter().map(|b| b.pairs.len() as u32);
         let Some(s) = self.split.as_mut() else {
-            return blocks.iter().map(|b| b.pairs.len() as u32).collect();
+            return counts.collect();
         };
-        let t = Instant::now();
-        let own: Vec<f64> = blocks[q0..q1]
-            .iter()
-            .map(|b| b.pairs.len() as f64)
-            .collect();
-        let mut all = vec![0.0; blocks.len()];
-        s.comm.all_gather_f64(&own, &s.per_chunk(1), &mut all);
-        s.sync_bytes += 8 * own.len() as u64;
         s.synced = false;
-        s.sync_seconds += t.elapsed().as_secs_f64();
-        all.into_iter().map(|c| c as u32).collect()
+        s.gather_chunks(counts.skip(q0).take(q1 - q0))
     }
 
     /// In an index of the contacts: every chunk's count of cross slots, from `own` (those of
     /// the own chunks `q0..q1` current), gathered on several ranks.
     pub(super) fn chunk_cross_counts(&mut self, [q0, q1]: [usize; 2], own: Vec<u32>) -> Vec<u32> {
-        let Some(s) = self.split.as_mut() else {
-            return own;
-        };
-        let t = Instant::now();
-        let mine: Vec<f64> = own[q0..q1].iter().map(|&c| f64::from(c)).collect();
-        let mut all = vec![0.0; own.len()];
-        s.comm.all_gather_f64(&mine, &s.per_chunk(1), &mut all);
-        s.sync_bytes += 8 * mine.len() as u64;
-        s.sync_seconds += t.elapsed().as_secs_f64();
-        all.into_iter().map(|c| c as u32).collect()
+        match self.split.as_mut() {
+            None => own,
+            Some(s) => s.gather_chunks(own[q0..q1].iter().copied()),
+        }
     }
 
     /// In an index of the contacts on several ranks, from the cross slots of the own chunks
@@ -708,11 +706,7 @@ impl Engine {
             set_contact,
         );
         self.count_runs();
-        for c in 0..self.pairs.len() {
-            if self.bond_of[c] != super::NO_BOND {
-                self.bond_contact[self.bond_of[c] as usize] = c as u32;
-            }
-        }
+        self.point_bonds(0..self.pairs.len());
     }
 
     /// In a rebuild, once every chunk's contacts are numbered: the chunks of each rank,
@@ -792,11 +786,9 @@ impl Engine {
             ];
             for c in ca..cb {
                 set_contact(self, c, v);
-                if self.bond_of[c] != super::NO_BOND {
-                    self.bond_contact[self.bond_of[c] as usize] = c as u32;
-                }
                 v = &v[CONTACT..];
             }
+            self.point_bonds(ca..cb);
         }
         s.sync_seconds += t.elapsed().as_secs_f64();
         s.sync_bytes += 8 * s.send.len() as u64;
@@ -903,12 +895,13 @@ impl Engine {
         let [qa, qb] = s.chunks_of(s.rank);
         let mut own = std::mem::take(&mut s.own_breaks);
         own.clear();
-        for buf in &mut self.break_bufs[qa..qb] {
-            for b in buf.drain(..) {
-                let c = b.contact as usize;
-                self.flags[c] &= !super::FLAG_BONDED;
-                own.extend_from_slice(&encode_break(self.bond_of[c], &b));
+        for q in qa..qb {
+            for k in 0..self.break_bufs[q].len() {
+                let b = self.break_bufs[q][k];
+                let bond = self.unbond(b.contact as usize);
+                own.extend_from_slice(&encode_break(bond, &b));
             }
+            self.break_bufs[q].clear();
         }
         // Every value is below 2^63 (the displacement's bits are those of a value >= 0), so the
         // maximum is the same whether the MPI library compares them as signed or unsigned.
