@@ -13,7 +13,7 @@ fn main() {
     for &n in sizes {
         let (s, lp) = paper_specimen(n).expect("bench specimen");
         let steps = if quick { 5 } else { 100 };
-        let r = run_bench(&s, &lp.pipeline, 10, steps, &[], &None).expect("bench run");
+        let r = run_bench(&s, &lp.pipeline, 10, steps, 0, &[], &None).expect("bench run");
         println!(
             "particles {:>7}  contacts {:>7}  {:8.3} ms/step  CPU {:8.3} ms/step  {:6.1} MCUPS  threads {}  peak RSS {:.0} MB",
             r.particles,

@@ -431,12 +431,14 @@ pub fn state_digest(e: &Engine) -> u64 {
 /// Times `steps` loaded steps (platens moving at the pipeline's velocity) after `warmup`
 /// steps, on the current rayon pool. With several `variants` they take turns in rounds of
 /// [`ROUND_STEPS`] steps on the one run, so each is timed on the same states and under the
-/// same machine load; an empty list means the default variant.
+/// same machine load; an empty list means the default variant. On several ranks it
+/// synchronises every `sync_every` timed steps (0: never), as a run does for its log frames.
 pub fn run_bench(
     specimen: &Specimen,
     p: &Pipeline,
     warmup: u64,
     steps: u64,
+    sync_every: u64,
     variants: &[Variant],
     ranks: &World,
 ) -> Result<BenchReport> {
@@ -492,9 +494,12 @@ pub fn run_bench(
         let n = ROUND_STEPS.min(steps - done);
         let contact0 = e.stage_seconds()[1];
         let r0 = Instant::now();
-        for _ in 0..n {
+        for k in done..done + n {
             contact_updates += e.contact_updates_per_step() as u64;
             e.step()?;
+            if sync_every > 0 && (k + 1) % sync_every == 0 {
+                e.synchronize();
+            }
         }
         let t = &mut timings[k];
         t.ms_per_step += 1e3 * r0.elapsed().as_secs_f64();

@@ -15,6 +15,10 @@ pub struct BenchArgs {
     /// Timed steps (after 20 warm-up steps).
     #[arg(long, default_value_t = 200)]
     pub steps: u64,
+    /// Synchronise every this many timed steps, as a run does before each log frame of
+    /// particles or bonds (0: only after the last; nothing to do on one process).
+    #[arg(long, default_value_t = 0)]
+    pub sync_every: u64,
     /// Specimen seed (default: the pipeline's).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -85,7 +89,15 @@ pub fn run(a: &BenchArgs, ranks: &itzdem::ranks::World) -> itzdem::Result<()> {
             fuse: !a.no_fuse,
         }]
     };
-    let r = run_bench(&specimen, &lp.pipeline, 20, a.steps, &variants, ranks)?;
+    let r = run_bench(
+        &specimen,
+        &lp.pipeline,
+        20,
+        a.steps,
+        a.sync_every,
+        &variants,
+        ranks,
+    )?;
     if !root {
         return Ok(());
     }
