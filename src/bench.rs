@@ -405,7 +405,7 @@ pub struct BenchReport {
     /// new lists, the chunks that change hands) and the bytes it sent in them.
     pub sync_ms: f64,
     pub sync_bytes: u64,
-    /// What the engine's arrays held at the end, on this rank.
+    /// What the engine's arrays held after the last timed step, on this rank (rank 0).
     pub memory: Memory,
 }
 
@@ -518,6 +518,8 @@ pub fn run_bench(
     }
     let per = |k: usize| 1e3 * (stages[k] - stages0[k]) / steps.max(1) as f64;
     let exchange = e.exchange_stats();
+    // What a rank holds while it steps (rank 0 holds the whole list after a synchronisation).
+    let memory = e.memory();
     e.synchronize();
     Ok(BenchReport {
         particles: e.num_particles(),
@@ -541,7 +543,7 @@ pub fn run_bench(
         exchange_bytes: (exchange.step_bytes - exchange0.step_bytes) / steps.max(1),
         sync_ms: 1e3 * (exchange.sync_seconds - exchange0.sync_seconds) / steps.max(1) as f64,
         sync_bytes: (exchange.sync_bytes - exchange0.sync_bytes) / steps.max(1),
-        memory: e.memory(),
+        memory,
     })
 }
 
