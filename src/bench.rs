@@ -373,6 +373,10 @@ pub struct BenchReport {
     pub threads: usize,
     /// Peak resident memory (MB), from VmHWM; 0 where /proc is unavailable.
     pub peak_rss_mb: f64,
+    /// Per rank (one entry on one process): resident memory after the last timed step (MB,
+    /// VmRSS) and its peak until then (VmHWM).
+    pub rank_rss_mb: Vec<f64>,
+    pub rank_peak_rss_mb: Vec<f64>,
     /// Process CPU time (all threads) per step (ms), from /proc/self/stat; on a busy machine
     /// this, divided by the threads, is closer to the uncontended wall time. 0 if unknown.
     pub cpu_ms_per_step: f64,
@@ -520,6 +524,16 @@ pub fn run_bench(
     let exchange = e.exchange_stats();
     // What a rank holds while it steps (rank 0 holds the whole list after a synchronisation).
     let memory = e.memory();
+    let per_rank = |kb: f64| match ranks {
+        Some(c) => {
+            let mut all = Vec::new();
+            c.all_gather_len(kb as usize, &mut all);
+            all.into_iter().map(|v| v as f64 / 1024.0).collect()
+        }
+        None => vec![kb / 1024.0],
+    };
+    let rank_rss_mb = per_rank(status_kb("VmRSS:"));
+    let rank_peak_rss_mb = per_rank(status_kb("VmHWM:"));
     e.synchronize();
     Ok(BenchReport {
         particles: e.num_particles(),
@@ -529,6 +543,8 @@ pub fn run_bench(
         mcups: contact_updates as f64 / secs.max(1e-12) / 1e6,
         threads: rayon::current_num_threads(),
         peak_rss_mb: peak_rss_mb(),
+        rank_rss_mb,
+        rank_peak_rss_mb,
         cpu_ms_per_step: 1e3 * cpu / steps.max(1) as f64,
         stage_ms: [per(0), per(1), per(2), per(3)],
         timestep: e.dt(),
@@ -564,15 +580,20 @@ fn cpu_seconds() -> f64 {
 
 /// VmHWM of this process in MB (0 if unknown).
 pub fn peak_rss_mb() -> f64 {
+    status_kb("VmHWM:") / 1024.0
+}
+
+/// A kB field of /proc/self/status (`key` with its colon); 0 where it is unavailable.
+fn status_kb(key: &str) -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
             s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
+                .find(|l| l.starts_with(key))
                 .and_then(|l| l.split_whitespace().nth(1))
                 .and_then(|v| v.parse::<f64>().ok())
         })
-        .map_or(0.0, |kb| kb / 1024.0)
+        .unwrap_or(0.0)
 }
 
 #[cfg(test)]

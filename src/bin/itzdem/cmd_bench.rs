@@ -111,6 +111,8 @@ pub fn run(a: &BenchArgs, ranks: &itzdem::ranks::World) -> itzdem::Result<()> {
             "mcups": r.mcups,
             "threads": r.threads,
             "peak_rss_mb": r.peak_rss_mb,
+            "rank_rss_mb": r.rank_rss_mb,
+            "rank_peak_rss_mb": r.rank_peak_rss_mb,
             "cpu_ms_per_step": r.cpu_ms_per_step,
             "stage_ms": r.stage_ms,
             "timestep_s": r.timestep,
