@@ -29,7 +29,7 @@ impl Engine {
     /// The state a later [`Engine::restore`] continues from. Call between steps, after
     /// [`Engine::drain_breaks`] (undrained break events are not part of the state).
     pub fn save_state(&self) -> proto::EngineState {
-        self.assert_synced();
+        self.assert_contacts_here();
         let hist = |f: fn(&History) -> f64| self.hist.iter().map(f).collect::<Vec<f64>>();
         proto::EngineState {
             step: self.step,

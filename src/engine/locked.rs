@@ -22,7 +22,7 @@ pub struct BondStressState {
 impl Engine {
     /// The intact bonds' stress state now (rigid aggregates' inner bonds left out).
     pub fn bond_stress_state(&self) -> BondStressState {
-        self.assert_synced();
+        self.assert_contacts_here();
         let (mut n, mut s1, mut s2, mut i1, mut i2, mut imax, mut half) =
             (0usize, 0.0, 0.0, 0.0, 0.0, 0.0f64, 0usize);
         for k in 0..self.bond_state.len() {

@@ -1051,7 +1051,7 @@ impl Engine {
 
     /// Bond `k`'s forces in f64 (zeros if broken).
     pub fn bond_force(&self, k: usize) -> BondForces {
-        self.assert_synced();
+        self.assert_contacts_here();
         if self.bond_state[k] == BOND_INTACT && !is_rigid_bond(&self.bond_rigid, k) {
             self.hist[self.bond_contact[k] as usize].bond
         } else {
@@ -1077,7 +1077,7 @@ impl Engine {
 
     /// Strain energy in all contact springs: linear parts, bonds and platen contacts (J).
     pub fn strain_energy(&self) -> f64 {
-        self.assert_synced();
+        self.assert_contacts_here();
         let mut e = 0.0;
         for c in 0..self.pairs.len() {
             let [i, j] = self.pairs[c];

@@ -73,7 +73,8 @@ pub(super) struct Split {
     rank: usize,
     /// Rank r owns chunks `bounds[r]..bounds[r + 1]`.
     bounds: Vec<usize>,
-    /// Every array is current on this rank (set by a synchronisation, cleared by a step).
+    /// Set by a synchronisation, cleared by a step: every particle array is current on this
+    /// rank, and on rank 0 the contact list too (the others hold their own part of it).
     pub synced: bool,
     /// Items per rank in one collective of a synchronisation ([`SYNC_PIECE`]).
     piece: usize,
@@ -183,15 +184,18 @@ impl Split {
         self.comm.size()
     }
 
-    /// Gathers to every rank what each rank r holds of items `ranges[r]` of `state`, `width`
-    /// values each, packed by `pack(state, item, out)` and stored by `unpack(state, item,
-    /// values)`. In pieces of at most `piece` items per rank, so a synchronisation needs no
-    /// buffer the size of the whole state (a second copy of it on every rank).
+    /// Gathers to every rank (to rank 0 alone with `to_root`) what each rank r holds of items
+    /// `ranges[r]` of `state`, `width` values each, packed by `pack(state, item, out)` and
+    /// stored by `unpack(state, item, values)`. In pieces of at most `piece` items per rank, so
+    /// a synchronisation needs no buffer the size of the whole state (a second copy of it on
+    /// every rank).
+    #[allow(clippy::too_many_arguments)]
     fn gather_pieces<S: ?Sized>(
         &mut self,
         ranges: &[[usize; 2]],
         width: usize,
         piece: usize,
+        to_root: bool,
         state: &mut S,
         pack: impl Fn(&S, usize, &mut Vec<f64>),
         unpack: impl Fn(&mut S, usize, &[f64]),
@@ -216,10 +220,25 @@ impl Split {
             for item in a..b {
                 pack(state, item, &mut self.send);
             }
-            self.recv.resize(counts.iter().sum(), 0.0);
-            self.comm
-                .all_gather_f64(&self.send, &counts, &mut self.recv);
-            self.sync_bytes += 8 * self.send.len() as u64;
+            if !to_root {
+                self.recv.resize(counts.iter().sum(), 0.0);
+                self.comm
+                    .all_gather_f64(&self.send, &counts, &mut self.recv);
+                self.sync_bytes += 8 * self.send.len() as u64;
+            } else if self.rank == 0 {
+                self.recv.resize(counts.iter().sum(), 0.0);
+                let mut to = vec![0; ranges.len()];
+                to[0] = counts[0];
+                self.comm
+                    .exchange_f64(&self.send, &to, &mut self.recv, &counts);
+            } else {
+                let mut to = vec![0; ranges.len()];
+                to[0] = counts[self.rank];
+                let none = vec![0; ranges.len()];
+                self.comm.exchange_f64(&self.send, &to, &mut [], &none);
+                self.sync_bytes += 8 * self.send.len() as u64;
+                continue;
+            }
             let mut at = 0;
             for r in 0..ranges.len() {
                 let [a, b] = piece(r, k);
@@ -375,14 +394,15 @@ impl Engine {
     /// Sums of `f` over the particles or the contacts, with the bits of
     /// [`Engine::in_order_sum`]: each rank forms its own chunks' partials (a rank holds whole
     /// chunks, and their contacts), and one gather brings every chunk's partial to every rank,
-    /// which adds them in chunk order. `None` on one rank or when every array is current (the
-    /// caller then sums itself); every rank must call it at the same point.
+    /// which adds them in chunk order. `None` on one rank or when every particle array is
+    /// current and the sums are over particles only (the caller then sums itself); every rank
+    /// must call it at the same point.
     pub(super) fn split_sums<const K: usize>(
         &self,
         sums: [(Over, &(dyn Fn(usize) -> f64 + Sync)); K],
     ) -> Option<[(f64, usize); K]> {
         let s = self.split.as_ref()?;
-        if s.synced {
+        if s.synced && sums.iter().all(|(over, _)| matches!(over, Over::Particles)) {
             return None;
         }
         // Each rank's message: per sum, per own chunk, its sum and its positive count.
@@ -426,6 +446,22 @@ impl Engine {
     /// The particles of [`Engine::own_chunks`].
     pub(super) fn own_particles(&self) -> [usize; 2] {
         particles_in(self.own_chunks(), self.x.len())
+    }
+
+    /// Whether this rank holds the whole contact list now: one process always; on several
+    /// ranks rank 0 after a synchronisation (the others hold their own chunks' contacts).
+    pub fn holds_contacts(&self) -> bool {
+        self.split.as_ref().is_none_or(|s| s.synced && s.rank == 0)
+    }
+
+    /// Panics when a rank reads contacts it does not hold ([`Engine::holds_contacts`]): a
+    /// program error, never user input.
+    pub(super) fn assert_contacts_here(&self) {
+        assert!(
+            self.holds_contacts(),
+            "contact list read on rank {} without it",
+            self.split.as_ref().map_or(0, |s| s.rank)
+        );
     }
 
     /// Panics when a rank reads state it does not hold: the loading loop synchronises before
@@ -556,6 +592,7 @@ impl Engine {
             &ranges,
             FULL,
             s.piece,
+            false,
             self,
             |e, p, out| {
                 out.extend_from_slice(&[
@@ -685,7 +722,9 @@ impl Engine {
     }
 
     /// Every rank's part of the contact list (pairs, classes, flags, bonds, histories,
-    /// reference gaps) to every rank, then the runs and the bonds' contacts of the whole list.
+    /// reference gaps) to rank 0, which then indexes the runs and the bonds' contacts of the
+    /// whole list: only rank 0 reads the others' contacts (a log frame, a checkpoint), and the
+    /// other ranks keep only their own part current.
     fn gather_contacts(&mut self, s: &mut Split) {
         let n = self.x.len();
         let ranges: Vec<[usize; 2]> = (0..s.size())
@@ -701,12 +740,15 @@ impl Engine {
             &ranges,
             CONTACT,
             s.piece,
+            true,
             self,
             |e, c, out| out.extend_from_slice(&contact_values(e, c)),
             set_contact,
         );
-        self.count_runs();
-        self.point_bonds(0..self.pairs.len());
+        if s.rank == 0 {
+            self.count_runs();
+            self.point_bonds(0..self.pairs.len());
+        }
     }
 
     /// In a rebuild, once every chunk's contacts are numbered: the chunks of each rank,
@@ -1238,7 +1280,10 @@ mod tests {
     #[test]
     fn pieces_of_a_gather_bring_every_ranks_items_to_every_rank() {
         let ranges = [[0, 7], [7, 7], [7, 30], [30, 31]];
-        for piece in [1, 3, 8, 100] {
+        for (piece, to_root) in [1, 3, 8, 100]
+            .into_iter()
+            .flat_map(|p| [(p, false), (p, true)])
+        {
             std::thread::scope(|sc| {
                 for comm in ThreadComm::world(ranges.len()) {
                     sc.spawn(move || {
@@ -1255,15 +1300,22 @@ mod tests {
                             &ranges,
                             2,
                             piece,
+                            to_root,
                             &mut v[..],
                             |v, k, out| out.extend_from_slice(&v[2 * k..2 * k + 2]),
                             |v, k, x| v[2 * k..2 * k + 2].copy_from_slice(x),
                         );
                         for k in 0..31 {
+                            // A gather to the root leaves the others' items stale elsewhere.
+                            let want = if to_root && rank != 0 && !(a..b).contains(&k) {
+                                (-1.0, -1.0)
+                            } else {
+                                (k as f64, 0.5 + k as f64)
+                            };
                             assert_eq!(
                                 (v[2 * k], v[2 * k + 1]),
-                                (k as f64, 0.5 + k as f64),
-                                "piece {piece}, rank {rank}, item {k}"
+                                want,
+                                "piece {piece}, to root {to_root}, rank {rank}, item {k}"
                             );
                         }
                     });
@@ -1273,10 +1325,10 @@ mod tests {
     }
 
     /// After rebuilds in a breaking, moving specimen of five chunks split over two ranks (each
-    /// finding its own chunks' contacts and merging the others' from their pairs), and a
-    /// synchronisation, every rank holds the list, the histories and the state the single
-    /// process has, every array of it; also after a chunk changes hands between rebuilds, its
-    /// state and histories moved (forced here: this run's balance never moves a bound).
+    /// finding its own chunks' contacts), and a synchronisation, every rank holds the state
+    /// the single process has, and rank 0 its whole list and histories, rank 1 its own part of
+    /// them; also after a chunk changes hands between rebuilds, its state and histories moved
+    /// (forced here: this run's balance never moves a bound).
     #[test]
     fn a_rebuild_on_two_ranks_leaves_every_rank_the_single_process_arrays() {
         let (p, s) = super::super::neighbors::breaking_case();
@@ -1356,6 +1408,17 @@ mod tests {
                 ),
                 (e.step_count(), broken),
                 sums,
+                // The contacts this rank holds: all of them on rank 0 after the synchronisation.
+                match e.holds_contacts() {
+                    true => [0, e.pairs.len()],
+                    false => e.own_particles().map(|p| e.contact_start[p] as usize),
+                },
+                // And the runs of the particles whose contacts it holds.
+                match e.holds_contacts() {
+                    true => [0, e.x.len()],
+                    false => e.own_particles(),
+                },
+                e.contact_start.clone(),
             )
         };
         let single = run(None);
@@ -1368,8 +1431,38 @@ mod tests {
             for (r, h) in ranks.into_iter().enumerate() {
                 let got = h.join().expect("rank");
                 assert_eq!(got.3, single.3, "rank {r}: steps and breaks");
-                assert!(got.0 == single.0, "rank {r}: the list differs");
-                assert!(got.1 == single.1, "rank {r}: histories differ");
+                let [ca, cb] = got.5;
+                assert_eq!(
+                    ca == 0 && cb == single.0.0.len(),
+                    r == 0,
+                    "rank {r}: contacts held"
+                );
+                assert!(cb > ca, "rank {r} holds contacts");
+                let (l, m) = (&got.0, &single.0);
+                assert!(
+                    l.0[ca..cb] == m.0[ca..cb]
+                        && l.1[ca..cb] == m.1[ca..cb]
+                        && l.2[ca..cb] == m.2[ca..cb]
+                        && l.3[ca..cb] == m.3[ca..cb],
+                    "rank {r}: the list differs"
+                );
+                let held = |h: &(Vec<[u64; 4]>, Vec<u64>, Vec<Option<u32>>)| {
+                    let bonds = single.1.2.iter().zip(&h.2);
+                    let bonds: Vec<_> = bonds
+                        .filter(|(c, _)| c.is_some_and(|c| (ca..cb).contains(&(c as usize))))
+                        .map(|(_, g)| *g)
+                        .collect();
+                    (h.0[ca..cb].to_vec(), h.1[ca..cb].to_vec(), bonds)
+                };
+                assert!(
+                    held(&got.1) == held(&single.1),
+                    "rank {r}: histories differ"
+                );
+                let [pa, pb] = got.6;
+                assert!(
+                    got.7[pa..=pb] == single.7[pa..=pb],
+                    "rank {r}: the runs differ"
+                );
                 assert!(got.2 == single.2, "rank {r}: particle state differs");
                 assert_eq!(got.4, single.4, "rank {r}: the sample's sums differ");
             }

@@ -41,7 +41,7 @@ impl Engine {
     /// are the linear part's at the current gap and the stored shear and bond forces, as
     /// [`Engine::unbalanced_force_ratio`] takes them.
     pub fn region_stress(&self, cx: f64, cy: f64, a: f64) -> [f64; 3] {
-        self.assert_synced();
+        self.assert_contacts_here();
         let mut s = [0.0f64; 4];
         for c in 0..self.pairs.len() {
             let [i, j] = self.pairs[c];

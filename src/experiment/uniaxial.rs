@@ -473,20 +473,25 @@ pub fn run(
         ));
     }
     engine.synchronize();
-    let locked = engine.bond_stress_state();
-    progress.println(&format!(
-        "load start: unbalanced ratio {:.2e}; bond sigma {:.3} +- {:.3} MPa (mortar sigma_c \
-         {} MPa); failure index mean {:.3e} sd {:.3e} max {:.3e}, {} of {} bonds >= 0.5",
-        engine.unbalanced_force_ratio(),
-        locked.sigma_mean_pa * 1e-6,
-        locked.sigma_sd_pa * 1e-6,
-        p.materials.mortar.tensile_strength_mpa,
-        locked.index_mean,
-        locked.index_sd,
-        locked.index_max,
-        locked.index_above_half,
-        locked.intact_bonds
-    ));
+    let ratio = engine.unbalanced_force_ratio();
+    // On several ranks rank 0 alone holds every bond's forces, and alone speaks.
+    if engine.holds_contacts() {
+        let locked = engine.bond_stress_state();
+        progress.println(&format!(
+            "load start: unbalanced ratio {:.2e}; bond sigma {:.3} +- {:.3} MPa (mortar \
+             sigma_c {} MPa); failure index mean {:.3e} sd {:.3e} max {:.3e}, {} of {} bonds \
+             >= 0.5",
+            ratio,
+            locked.sigma_mean_pa * 1e-6,
+            locked.sigma_sd_pa * 1e-6,
+            p.materials.mortar.tensile_strength_mpa,
+            locked.index_mean,
+            locked.index_sd,
+            locked.index_max,
+            locked.index_above_half,
+            locked.intact_bonds
+        ));
+    }
     // Bonds that break while settling are part of the specimen, not of the test; drop them
     // from the crack stream but keep them out of the loading counts.
     engine.drain_breaks(&mut breaks);
@@ -958,6 +963,11 @@ fn record_bonds(
     sc: &mut Scratch,
     s: &Sample,
 ) -> Result<()> {
+    outcome.bond_frames += 1;
+    // On several ranks rank 0 alone holds every bond's forces, and alone writes the log.
+    if !engine.holds_contacts() {
+        return Ok(());
+    }
     engine.bond_forces(&mut sc.bf_normal, &mut sc.bf_shear, &mut sc.bf_moment);
     let bf = &mut sc.bond_frame;
     bf.step = s.step;
@@ -968,7 +978,6 @@ fn record_bonds(
     bf.shear_force.clone_from(&sc.bf_shear);
     bf.moment.clone_from(&sc.bf_moment);
     rec.write_bonds(bf, s.time)?;
-    outcome.bond_frames += 1;
     Ok(())
 }
 
