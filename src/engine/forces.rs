@@ -25,6 +25,8 @@ struct Inputs<'a> {
     /// The radii, as long as the state.
     r: &'a [f64],
     contact_start: &'a [u32],
+    /// The first contact the per-contact arrays here hold (`Engine::cbase`).
+    cbase: usize,
     /// Per contact (i, j), in contact order.
     pairs: &'a [[u32; 2]],
     /// First cross slot of each chunk.
@@ -51,6 +53,12 @@ impl Inputs<'_> {
     #[inline(always)]
     fn n(&self) -> usize {
         self.state.len()
+    }
+
+    /// Where particle p's contacts start in the per-contact arrays.
+    #[inline(always)]
+    fn first(&self, p: usize) -> usize {
+        self.contact_start[p] as usize - self.cbase
     }
 }
 
@@ -174,8 +182,8 @@ impl<'a> Outputs<'a> {
     fn split(self, inp: &Inputs, q0: usize, mid: usize) -> (Outputs<'a>, Outputs<'a>) {
         let p0 = q0 * PARTICLE_CHUNK;
         let pm = (mid * PARTICLE_CHUNK).min(inp.n());
-        let c0 = inp.contact_start[p0] as usize;
-        let cm = inp.contact_start[pm] as usize - c0;
+        let c0 = inp.first(p0);
+        let cm = inp.first(pm) - c0;
         let (fx_a, fx_b) = self.fx.split_at_mut(pm - p0);
         let (fy_a, fy_b) = self.fy.split_at_mut(pm - p0);
         let (tq_a, tq_b) = self.tq.split_at_mut(pm - p0);
@@ -297,7 +305,7 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: u
     breaks.clear();
     let p0 = q * PARTICLE_CHUNK;
     let p1 = (p0 + PARTICLE_CHUNK).min(inp.n());
-    let c0 = inp.contact_start[p0] as usize;
+    let c0 = inp.first(p0);
     // The radii cut to the state's length n: the six j-side loads then share one bounds
     // check (`j < n`) instead of one each.
     let side = JSide::of(inp);
@@ -319,8 +327,8 @@ fn chunk_body_with<const SCATTER: bool, const PREFETCH: bool>(inp: &Inputs, q: u
         let mut fi = [fx0, fy0];
         let mut ti = tq0;
         let me = [st.x(i), st.y(i), st.vx(i), st.vy(i), st.w(i), r[i]];
-        let a = inp.contact_start[i] as usize - c0;
-        let b = inp.contact_start[i + 1] as usize - c0;
+        let a = inp.first(i) - c0;
+        let b = inp.first(i + 1) - c0;
         for (k, (word, h)) in cj[a..b].iter().zip(&mut o.hist[a..b]).enumerate() {
             if PREFETCH {
                 let ahead = cj[(a + k + PREFETCH_CONTACTS).min(last)];
@@ -517,6 +525,7 @@ impl Engine {
             state: state.view(),
             r: &self.radius,
             contact_start: &self.contact_start,
+            cbase: self.cbase,
             pairs: &self.pairs,
             cross_start: &self.cross_start,
             classes: &classes,
@@ -532,7 +541,7 @@ impl Engine {
         }
         let (pa, ca) = (
             qa * PARTICLE_CHUNK,
-            self.contact_start[qa * PARTICLE_CHUNK] as usize,
+            self.contact_start[qa * PARTICLE_CHUNK] as usize - self.cbase,
         );
         if fuse {
             for d in self.chunk_done.iter().chain(&self.deferred_done) {

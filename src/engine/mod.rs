@@ -232,7 +232,7 @@ pub struct Engine {
     x_ref: Vec<f64>,
     y_ref: Vec<f64>,
 
-    // Contacts, sorted by (i, j), i < j.
+    // Contacts, sorted by (i, j), i < j; the arrays hold contacts `cbase..` (below).
     pairs: Vec<[u32; 2]>,
     class: Vec<u8>,
     flags: Vec<u8>,
@@ -247,8 +247,13 @@ pub struct Engine {
     cj: Vec<u32>,
     /// Per contact: its bond's strength factor (1 if unbonded); empty without scatter.
     contact_strength: Vec<f64>,
-    /// Contacts whose first particle is p: `contact_start[p]..contact_start[p + 1]`.
+    /// Contacts whose first particle is p: `contact_start[p]..contact_start[p + 1]`, in the
+    /// whole specimen's numbering.
     contact_start: Vec<u32>,
+    /// The first contact the contact arrays hold (contact c at `c - cbase`): 0 on one process
+    /// and on rank 0, the first of the own chunks' contacts on the other ranks, which hold
+    /// their own chunks' contacts only.
+    cbase: usize,
     /// Cross slots (contacts whose j lies in a later chunk than i) of chunk q:
     /// `cross_start[q]..cross_start[q + 1]`, in contact order.
     cross_start: Vec<u32>,
@@ -542,6 +547,7 @@ impl Engine {
             contact_strength: Vec::new(),
             // The empty old list of the first rebuild: no contact before any particle.
             contact_start: vec![0; parts.x.len() + 1],
+            cbase: 0,
             cross_start: Vec::new(),
             n_cross: 0,
             out: Vec::new(),
@@ -752,11 +758,11 @@ impl Engine {
     }
     /// Contacts in the current list (particle pairs within the skin, plus intact bonds).
     pub fn num_contacts(&self) -> usize {
-        self.pairs.len()
+        self.contact_start[self.x.len()] as usize
     }
     /// Contact computations per step: every contact once.
     pub fn contact_updates_per_step(&self) -> usize {
-        self.pairs.len()
+        self.num_contacts()
     }
     /// Wall-clock seconds spent so far in (neighbour rebuilds, contact forces, platen contacts
     /// and break bookkeeping, gather and integration).
@@ -1273,7 +1279,10 @@ impl Engine {
         let (a, b) = (q * PARTICLE_CHUNK, ((q + 1) * PARTICLE_CHUNK).min(n));
         match over {
             Over::Particles => a..b,
-            Over::Contacts => self.contact_start[a] as usize..self.contact_start[b] as usize,
+            Over::Contacts => {
+                self.contact_start[a] as usize - self.cbase
+                    ..self.contact_start[b] as usize - self.cbase
+            }
         }
     }
 
@@ -1287,9 +1296,9 @@ impl Engine {
         out: &mut Vec<(f64, usize)>,
     ) {
         use rayon::prelude::*;
-        debug_assert_eq!(
-            self.contact_start.last().copied(),
-            Some(self.pairs.len() as u32)
+        debug_assert!(
+            q0 == q1 || self.sum_items(Over::Contacts, q1 - 1).end <= self.pairs.len(),
+            "the chunks' contacts lie in the arrays"
         );
         out.clear();
         out.par_extend(

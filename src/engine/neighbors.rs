@@ -134,6 +134,7 @@ impl Engine {
             pairs: &self.pairs,
             class: &self.class,
             start: &self.contact_start,
+            base: self.cbase,
         };
         let bonds = Bonds {
             sorted: &self.bond_sorted,
@@ -176,8 +177,8 @@ impl Engine {
     /// The old list has been read; the blocks' parts replace it, in block order, and the
     /// histories and reference gaps move to their contacts' new places. Points each bond at
     /// its contact. On several ranks the list keeps the whole specimen's numbering, from every
-    /// chunk's contact count ([`Engine::chunk_counts`]), and a rank fills its own chunks' part
-    /// of it; the rest is another rank's and stale here until a synchronisation.
+    /// chunk's contact count ([`Engine::chunk_counts`]), and a rank's arrays hold its own
+    /// chunks' part of it, from [`Engine::cbase`].
     fn join_blocks(&mut self, own: [usize; 2]) {
         let n = self.x.len();
         let counts = self.chunk_counts(own);
@@ -188,14 +189,15 @@ impl Engine {
             acc += c;
         }
         self.contact_start[n] = acc;
-        let nc = acc as usize;
-        let ca = self.contact_start[self.own_particles()[0]] as usize;
+        let [ca, cb] = self.own_particles().map(|p| self.contact_start[p] as usize);
+        let nc = cb - ca;
+        self.cbase = ca;
         self.pairs.resize(nc, [0; 2]);
         self.class.resize(nc, 0);
         self.flags.resize(nc, 0);
         self.bond_of.resize(nc, NO_BOND);
         self.grid.src.clear();
-        let mut at = ca;
+        let mut at = 0;
         for blk in &self.grid.blocks[own[0]..own[1]] {
             let m = blk.pairs.len();
             self.pairs[at..at + m].copy_from_slice(&blk.pairs);
@@ -205,16 +207,17 @@ impl Engine {
             self.grid.src.extend_from_slice(&blk.src);
             at += m;
         }
-        move_kept(&mut self.hist, ca, nc, &self.grid.src, History::default());
-        move_kept(&mut self.g0, ca, nc, &self.grid.src, 0.0);
-        self.point_bonds(ca..at);
+        debug_assert_eq!(at, nc);
+        move_kept(&mut self.hist, 0, nc, &self.grid.src, History::default());
+        move_kept(&mut self.g0, 0, nc, &self.grid.src, 0.0);
+        self.point_bonds(0..nc);
     }
 
-    /// Points the bond of each of contacts `cs` at its contact.
+    /// Points the bond of each of the contacts at `cs` in the arrays at its contact.
     pub(super) fn point_bonds(&mut self, cs: std::ops::Range<usize>) {
         for c in cs {
             if self.bond_of[c] != NO_BOND {
-                self.bond_contact[self.bond_of[c] as usize] = c as u32;
+                self.bond_contact[self.bond_of[c] as usize] = (self.cbase + c) as u32;
             }
         }
     }
@@ -302,6 +305,7 @@ impl Engine {
     pub(super) fn index_contacts(&mut self) {
         let n = self.x.len();
         let nc = self.pairs.len();
+        let base = self.cbase;
         let chunks = n.div_ceil(PARTICLE_CHUNK);
         let own = self.own_chunks();
         let span = |q: usize| super::split::particles_in([q, q + 1], n);
@@ -313,7 +317,7 @@ impl Engine {
                 let mut c = self.contact_start[p0] as usize;
                 let end = self.contact_start[p1] as usize;
                 for p in p0 + 1..p1 {
-                    while c < end && (self.pairs[c][0] as usize) < p {
+                    while c < end && (self.pairs[c - base][0] as usize) < p {
                         c += 1;
                     }
                     self.contact_start[p] = c as u32;
@@ -321,7 +325,7 @@ impl Engine {
             }
         }
         let [pa, pb] = self.own_particles();
-        let [ca, cb] = [pa, pb].map(|p| self.contact_start[p] as usize);
+        let [ca, cb] = [pa, pb].map(|p| self.contact_start[p] as usize - base);
         // Packed hot words, and the cross slots: contacts whose j lies beyond i's chunk.
         self.cj.resize(nc, 0);
         for c in ca..cb {
@@ -348,9 +352,9 @@ impl Engine {
         let mut cross = vec![0u32; chunks];
         for (q, count) in cross.iter_mut().enumerate().take(own[1]).skip(own[0]) {
             let [p0, p1] = span(q);
-            let [c0, c1] = [self.contact_start[p0], self.contact_start[p1]];
+            let [c0, c1] = [p0, p1].map(|p| self.contact_start[p] as usize - base);
             let before = slot_j.len();
-            for c in c0 as usize..c1 as usize {
+            for c in c0..c1 {
                 let j = self.pairs[c][1];
                 if j as usize >= p1 {
                     slot_j.push(j);
@@ -633,6 +637,8 @@ struct OldList<'a> {
     pairs: &'a [[u32; 2]],
     class: &'a [u8],
     start: &'a [u32],
+    /// The first contact `pairs` and `class` hold ([`Engine::cbase`]).
+    base: usize,
 }
 
 /// Rearranges `v`, one value per contact of the old list, into one per contact of the new,
@@ -697,8 +703,8 @@ fn merge_block(
     let mut b = bonds
         .sorted
         .partition_point(|&k| bonds.pairs[k as usize][0] < p0);
-    let mut old = old_list.start[p0 as usize] as usize;
-    let old_pairs = &old_list.pairs[..old_list.start[p1 as usize] as usize];
+    let mut old = old_list.start[p0 as usize] as usize - old_list.base;
+    let old_pairs = &old_list.pairs[..old_list.start[p1 as usize] as usize - old_list.base];
     loop {
         while b < bond_end
             && (bonds.state[bonds.sorted[b] as usize] != BOND_INTACT

@@ -23,7 +23,7 @@
 //! every rank reads (the platen particles and the watched ones), and a reduction the largest
 //! displacement, the divergence flag, the signals and whether any rank broke a bond; on a
 //! step with breaks, a gather brings every rank's (in rank order, which is contact order).
-use super::{Engine, PARTICLE_CHUNK, RawBreak, fold_partials};
+use super::{Engine, History, NO_BOND, PARTICLE_CHUNK, RawBreak, fold_partials};
 use crate::contact::{Failure, FailureMode};
 use crate::error::{Error, Result};
 use crate::ranks::Comm;
@@ -325,6 +325,7 @@ impl Engine {
         self.fuse = false;
         self.split = Some(Box::new(Split::new(comm)));
         self.balance_split();
+        self.rebase_contacts(self.own_particles().map(|p| self.contact_start[p] as usize));
         self.index_contacts();
         Ok(())
     }
@@ -722,9 +723,9 @@ impl Engine {
     }
 
     /// Every rank's part of the contact list (pairs, classes, flags, bonds, histories,
-    /// reference gaps) to rank 0, which then indexes the runs and the bonds' contacts of the
-    /// whole list: only rank 0 reads the others' contacts (a log frame, a checkpoint), and the
-    /// other ranks keep only their own part current.
+    /// reference gaps) to rank 0, which then holds and indexes the whole list until the next
+    /// rebuild: only rank 0 reads the others' contacts (a log frame, a checkpoint), and the
+    /// other ranks hold their own part.
     fn gather_contacts(&mut self, s: &mut Split) {
         let n = self.x.len();
         let ranges: Vec<[usize; 2]> = (0..s.size())
@@ -736,13 +737,22 @@ impl Engine {
                 ]
             })
             .collect();
+        if s.rank == 0 {
+            let nc = self.num_contacts();
+            self.pairs.resize(nc, [0; 2]);
+            self.class.resize(nc, 0);
+            self.flags.resize(nc, 0);
+            self.bond_of.resize(nc, NO_BOND);
+            self.hist.resize(nc, History::default());
+            self.g0.resize(nc, 0.0);
+        }
         s.gather_pieces(
             &ranges,
             CONTACT,
             s.piece,
             true,
             self,
-            |e, c, out| out.extend_from_slice(&contact_values(e, c)),
+            |e, c, out| out.extend_from_slice(&contact_values(e, c - e.cbase)),
             set_contact,
         );
         if s.rank == 0 {
@@ -801,12 +811,15 @@ impl Engine {
                 ]);
             }
             for c in cs[pa] as usize..cs[pb] as usize {
-                s.send.extend_from_slice(&contact_values(self, c));
+                s.send
+                    .extend_from_slice(&contact_values(self, c - self.cbase));
             }
             from_n[r] = values(particles(meet(range(old, r), range(&s.bounds, me))));
         }
         s.recv.resize(from_n.iter().sum(), 0.0);
         s.comm.exchange_f64(&s.send, &to_n, &mut s.recv, &from_n);
+        let own = particles(range(&s.bounds, me));
+        self.rebase_contacts(own.map(|p| self.contact_start[p] as usize));
         let mut v = &s.recv[..];
         for r in (0..size).filter(|&r| r != me) {
             let [pa, pb] = particles(meet(range(old, r), range(&s.bounds, me)));
@@ -822,10 +835,7 @@ impl Engine {
                 ] = [v[0], v[1], v[2], v[3], v[4], v[5], v[6]];
                 v = &v[MOVED..];
             }
-            let [ca, cb] = [
-                self.contact_start[pa] as usize,
-                self.contact_start[pb] as usize,
-            ];
+            let [ca, cb] = [pa, pb].map(|p| self.contact_start[p] as usize - self.cbase);
             for c in ca..cb {
                 set_contact(self, c, v);
                 v = &v[CONTACT..];
@@ -834,6 +844,20 @@ impl Engine {
         }
         s.sync_seconds += t.elapsed().as_secs_f64();
         s.sync_bytes += 8 * s.send.len() as u64;
+    }
+
+    /// Makes the contact arrays hold contacts `ca..cb` (a rank's own chunks' after a chunk
+    /// changed hands, or at the split): those it held of them stay, the rest are left for the
+    /// caller to fill.
+    pub(super) fn rebase_contacts(&mut self, [ca, cb]: [usize; 2]) {
+        let from = self.cbase;
+        rebase(&mut self.pairs, from, [ca, cb], [0; 2]);
+        rebase(&mut self.class, from, [ca, cb], 0);
+        rebase(&mut self.flags, from, [ca, cb], 0);
+        rebase(&mut self.bond_of, from, [ca, cb], NO_BOND);
+        rebase(&mut self.hist, from, [ca, cb], History::default());
+        rebase(&mut self.g0, from, [ca, cb], 0.0);
+        self.cbase = ca;
     }
 
     /// The halo and the shared particles, from the own contacts (the j they read that other
@@ -857,10 +881,7 @@ impl Engine {
         let not_shared = |j: &u32| shared.binary_search(j).is_err();
         // The particles this rank reads, does not own, and does not get as shared.
         let [a, b] = s.particles_of(me, n);
-        let (ca, cb) = (
-            self.contact_start[a] as usize,
-            self.contact_start[b] as usize,
-        );
+        let [ca, cb] = [a, b].map(|p| self.contact_start[p] as usize - self.cbase);
         let mut need: Vec<u32> = self.pairs[ca..cb]
             .iter()
             .map(|p| p[1])
@@ -1051,7 +1072,19 @@ pub(super) fn particles_in([qa, qb]: [usize; 2], n: usize) -> [usize; 2] {
     [(qa * PARTICLE_CHUNK).min(n), (qb * PARTICLE_CHUNK).min(n)]
 }
 
-/// Contact `c` as the values it travels as (each exact in an f64), and back.
+/// `v`, which holds items `from..from + v.len()`, made to hold items `ca..cb` (new ones
+/// `fresh`), in a new allocation of that size.
+fn rebase<T: Copy>(v: &mut Vec<T>, from: usize, [ca, cb]: [usize; 2], fresh: T) {
+    let mut w = vec![fresh; cb - ca];
+    let [a, b] = [ca.max(from), cb.min(from + v.len())];
+    if a < b {
+        w[a - ca..b - ca].copy_from_slice(&v[a - from..b - from]);
+    }
+    *v = w;
+}
+
+/// The contact at `c` in the arrays as the values it travels as (each exact in an f64), and
+/// back.
 fn contact_values(e: &Engine, c: usize) -> [f64; CONTACT] {
     let h = &e.hist[c];
     [
@@ -1438,25 +1471,26 @@ mod tests {
                     "rank {r}: contacts held"
                 );
                 assert!(cb > ca, "rank {r} holds contacts");
+                // A rank's contact arrays hold contacts ca..cb, from their start.
                 let (l, m) = (&got.0, &single.0);
                 assert!(
-                    l.0[ca..cb] == m.0[ca..cb]
-                        && l.1[ca..cb] == m.1[ca..cb]
-                        && l.2[ca..cb] == m.2[ca..cb]
-                        && l.3[ca..cb] == m.3[ca..cb],
+                    l.0 == m.0[ca..cb]
+                        && l.1 == m.1[ca..cb]
+                        && l.2 == m.2[ca..cb]
+                        && l.3 == m.3[ca..cb],
                     "rank {r}: the list differs"
                 );
-                let held = |h: &(Vec<[u64; 4]>, Vec<u64>, Vec<Option<u32>>)| {
-                    let bonds = single.1.2.iter().zip(&h.2);
-                    let bonds: Vec<_> = bonds
-                        .filter(|(c, _)| c.is_some_and(|c| (ca..cb).contains(&(c as usize))))
-                        .map(|(_, g)| *g)
-                        .collect();
-                    (h.0[ca..cb].to_vec(), h.1[ca..cb].to_vec(), bonds)
-                };
+                let (h, g) = (&got.1, &single.1);
                 assert!(
-                    held(&got.1) == held(&single.1),
+                    h.0 == g.0[ca..cb] && h.1 == g.1[ca..cb],
                     "rank {r}: histories differ"
+                );
+                let bonds = g.2.iter().zip(&h.2);
+                assert!(
+                    bonds
+                        .filter(|(c, _)| c.is_some_and(|c| (ca..cb).contains(&(c as usize))))
+                        .all(|(c, d)| c == d),
+                    "rank {r}: the bonds' contacts differ"
                 );
                 let [pa, pb] = got.6;
                 assert!(

@@ -254,8 +254,8 @@ pub(super) fn chunk_with<S: Simd, const SCATTER: bool>(s: S, inp: &Inputs, q: us
     breaks.clear();
     let p0 = q * PARTICLE_CHUNK;
     let p1 = (p0 + PARTICLE_CHUNK).min(inp.n());
-    let c0 = inp.contact_start[p0] as usize;
-    let nc = inp.contact_start[p1] as usize - c0;
+    let c0 = inp.first(p0);
+    let nc = inp.first(p1) - c0;
     let n = inp.n();
     // What the batches' loads and gathers rely on: every contact of the chunk lies in its
     // slices, every particle array is n long (the state's are).

@@ -209,6 +209,7 @@ impl Case {
             state: StateView::of_slices(&self.x, &self.y, &self.vx, &self.vy, &self.w),
             r: &self.r,
             contact_start: &self.contact_start,
+            cbase: 0,
             pairs: &self.pairs,
             cross_start: &self.cross_start,
             classes: &self.classes,
