@@ -28,12 +28,14 @@ REBUILD_EVERY = 460  # steps per rebuild at 0.01 m/s (451 rebuilds in 207,295 st
 # platens' length in particles), and a rank of 2 or 4 read 15-32 chunks in all. Assumed: the
 # chunks around a rank's own patch, 4 sqrt(own chunks) + 4. The slots and the chunks that
 # change hands go to neighbours only, about a halo's bytes, left out. At a particle frame,
-# every rank receives the whole state (11 values per particle, 9 per contact).
+# every rank receives every particle's state (11 values) and rank 0 alone every contact
+# (9 values), so rank 0's node link carries the most.
 COUNT_BYTES_PER_CHUNK = 2 * 8.0
 SLOT_COUNT_BYTES_PER_RANK = 8 * 2 * 8.0
 PARTICLE_CHUNK = 2048
 PLATEN_CHUNKS_FULL_SCALE = 18
-FRAME_BYTES_PER_PARTICLE = 88.0 + 72.0 * 2.3
+FRAME_PARTICLE_BYTES = 88.0
+FRAME_CONTACT_BYTES = 72.0
 LAMMPS_OVER_ITZDEM = 15.0  # benches/peers, time per particle-step
 # Assumed cluster.
 CORES_PER_NODE = 128
@@ -94,9 +96,9 @@ def itzdem_ms(n, nodes, sample_every, frame_every, platen):
                   / (THREADS_PER_RANK * THREAD_EFFICIENCY))
     rebuild = rebuild_ms / REBUILD_EVERY
     # Every rank of a node receives every chunk's counts, the ranks' slot counts and the
-    # positions within reach through the node's link at each rebuild, and the whole state
-    # before each particle frame; a stress sample gathers its sums' partials (two more
-    # collectives, one per call).
+    # positions within reach through the node's link at each rebuild, and every particle's
+    # state before each particle frame (rank 0 every contact too); a stress sample gathers
+    # its sums' partials (two more collectives, one per call).
     link_ms = 1e3 * ranks_per_node * n / NODE_BANDWIDTH
     chunks = n / PARTICLE_CHUNK
     own = chunks / ranks
@@ -108,8 +110,9 @@ def itzdem_ms(n, nodes, sample_every, frame_every, platen):
         + 16.0 * read * PARTICLE_CHUNK / n
     sample_ms = 1e3 * ranks_per_node * 8 * sample_values(n) / NODE_BANDWIDTH
     sample_ms += 2 * ALLTOALL_US_PER_RANK * ranks * 1e-3
-    sync = (link_ms * (rebuild_bytes / REBUILD_EVERY
-                       + FRAME_BYTES_PER_PARTICLE / frame_every)
+    frame_ms = 1e3 * n * (ranks_per_node * FRAME_PARTICLE_BYTES
+                          + CONTACTS_PER_PARTICLE * FRAME_CONTACT_BYTES) / NODE_BANDWIDTH
+    sync = (link_ms * rebuild_bytes / REBUILD_EVERY + frame_ms / frame_every
             + sample_ms / sample_every)
     return compute, collectives, rebuild, sync
 
