@@ -327,6 +327,10 @@ impl Engine {
         self.balance_split();
         self.rebase_contacts(self.own_particles().map(|p| self.contact_start[p] as usize));
         self.index_contacts();
+        // Rank 0 no longer holds the others' contacts: the next synchronisation brings them.
+        if let Some(s) = self.split.as_mut() {
+            s.synced = false;
+        }
         Ok(())
     }
 
@@ -1499,6 +1503,46 @@ mod tests {
                 );
                 assert!(got.2 == single.2, "rank {r}: particle state differs");
                 assert_eq!(got.4, single.4, "rank {r}: the sample's sums differ");
+            }
+        });
+    }
+
+    /// A run resumed on two ranks from a loaded state: right after the split, a
+    /// synchronisation gives rank 0 every bond's forces again (the split left each rank its
+    /// own chunks' contacts only).
+    #[test]
+    fn rank_0_reads_every_bond_after_a_split_and_a_synchronisation() {
+        let (p, s) = super::super::neighbors::breaking_case();
+        let forces = |e: &Engine| {
+            let n = e.bond_states().len();
+            let mut v = [vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]];
+            let [a, b, c] = &mut v;
+            e.bond_forces(a, b, c);
+            v
+        };
+        let mut loaded = Engine::new(&s, &p).expect("engine");
+        loaded.install_platens();
+        loaded.set_platen_velocity(2.0);
+        for _ in 0..30 {
+            loaded.step().expect("step");
+        }
+        let saved = loaded.save_state();
+        let single = forces(&loaded);
+        assert!(single[0].iter().any(|&f| f != 0.0), "bonds carry forces");
+        std::thread::scope(|sc| {
+            for comm in ThreadComm::world(2) {
+                let (single, saved) = (&single, &saved);
+                let (p, s) = (&p, &s);
+                sc.spawn(move || {
+                    let rank = comm.rank;
+                    let mut e = Engine::restore(s, p, saved).expect("restore");
+                    e.distribute(Arc::new(comm)).expect("split");
+                    e.synchronize();
+                    assert_eq!(e.holds_contacts(), rank == 0);
+                    if rank == 0 {
+                        assert!(forces(&e) == *single, "rank 0's bond forces");
+                    }
+                });
             }
         });
     }
