@@ -854,7 +854,7 @@ impl Engine {
 
     /// Installs rigid walls at `y = min(y - r)` and `y = max(y + r)` of the current particles.
     pub fn install_platens(&mut self) {
-        self.synchronize();
+        self.synchronize_particles();
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
         for k in 0..self.x.len() {
@@ -890,7 +890,7 @@ impl Engine {
     /// Installs rigid lateral walls at `x = min(x - r)` and `x = max(x + r)` of the current
     /// particles (frictionless as the platens are `platen_friction`), for the biaxial test.
     pub fn install_side_walls(&mut self) {
-        self.synchronize();
+        self.synchronize_particles();
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
         for k in 0..self.x.len() {

@@ -74,8 +74,11 @@ pub(super) struct Split {
     /// Rank r owns chunks `bounds[r]..bounds[r + 1]`.
     bounds: Vec<usize>,
     /// Set by a synchronisation, cleared by a step: every particle array is current on this
-    /// rank, and on rank 0 the contact list too (the others hold their own part of it).
+    /// rank.
     pub synced: bool,
+    /// Set by a synchronisation, cleared by a step, a rebuild and the split: rank 0 holds the
+    /// whole contact list (the others hold their own chunks' part of it).
+    gathered: bool,
     /// Items per rank in one collective of a synchronisation ([`SYNC_PIECE`]).
     piece: usize,
     /// The halo: own particles sent to each rank (by destination), and the particles received
@@ -128,6 +131,7 @@ impl Split {
             rank,
             bounds: Vec::new(),
             synced: true,
+            gathered: true,
             piece: SYNC_PIECE,
             halo_send: Vec::new(),
             halo_send_n: Vec::new(),
@@ -329,7 +333,7 @@ impl Engine {
         self.index_contacts();
         // Rank 0 no longer holds the others' contacts: the next synchronisation brings them.
         if let Some(s) = self.split.as_mut() {
-            s.synced = false;
+            s.gathered = false;
         }
         Ok(())
     }
@@ -456,7 +460,9 @@ impl Engine {
     /// Whether this rank holds the whole contact list now: one process always; on several
     /// ranks rank 0 after a synchronisation (the others hold their own chunks' contacts).
     pub fn holds_contacts(&self) -> bool {
-        self.split.as_ref().is_none_or(|s| s.synced && s.rank == 0)
+        self.split
+            .as_ref()
+            .is_none_or(|s| s.gathered && s.rank == 0)
     }
 
     /// Panics when a rank reads contacts it does not hold ([`Engine::holds_contacts`]): a
@@ -481,20 +487,32 @@ impl Engine {
         }
     }
 
-    /// Makes every array current on every rank: particle state and forces, contact history
-    /// (a collective: every rank calls it at the same point). Nothing to do on one rank or
-    /// when nothing moved since the last one.
+    /// Makes the particle arrays (state and forces) current on every rank and gives rank 0
+    /// the whole contact list (a collective: every rank calls it at the same point). Nothing
+    /// to do on one rank or when nothing moved since the last one.
     pub fn synchronize(&mut self) {
+        self.synchronize_parts(true);
+    }
+
+    /// The particle arrays of [`Engine::synchronize`] alone.
+    pub(super) fn synchronize_particles(&mut self) {
+        self.synchronize_parts(false);
+    }
+
+    fn synchronize_parts(&mut self, contacts: bool) {
         let Some(mut s) = self.split.take() else {
             return;
         };
+        let t = Instant::now();
         if !s.synced {
-            let t = Instant::now();
             self.gather_particles(&mut s);
-            self.gather_contacts(&mut s);
             s.synced = true;
-            s.sync_seconds += t.elapsed().as_secs_f64();
         }
+        if contacts && !s.gathered {
+            self.gather_contacts(&mut s);
+            s.gathered = true;
+        }
+        s.sync_seconds += t.elapsed().as_secs_f64();
         self.split = Some(s);
     }
 
@@ -640,6 +658,7 @@ impl Engine {
             return counts.collect();
         };
         s.synced = false;
+        s.gathered = false;
         s.gather_chunks(counts.skip(q0).take(q1 - q0))
     }
 
@@ -997,6 +1016,7 @@ impl Engine {
         s.count(t, sent);
         // The state moved: only the own, halo and shared particles are current now.
         s.synced = false;
+        s.gathered = false;
         self.split = Some(s);
         for &(bond, failure, at) in &breaks {
             self.record_break(bond, failure, at);
