@@ -539,10 +539,7 @@ impl Engine {
         if qa == qb {
             return;
         }
-        let (pa, ca) = (
-            qa * PARTICLE_CHUNK,
-            self.contact_start[qa * PARTICLE_CHUNK] as usize - self.cbase,
-        );
+        let (pa, ca) = (qa * PARTICLE_CHUNK, inp.first(qa * PARTICLE_CHUNK));
         if fuse {
             for d in self.chunk_done.iter().chain(&self.deferred_done) {
                 d.store(false, Ordering::Relaxed);

@@ -1279,11 +1279,18 @@ impl Engine {
         let (a, b) = (q * PARTICLE_CHUNK, ((q + 1) * PARTICLE_CHUNK).min(n));
         match over {
             Over::Particles => a..b,
-            Over::Contacts => {
-                self.contact_start[a] as usize - self.cbase
-                    ..self.contact_start[b] as usize - self.cbase
-            }
+            Over::Contacts => self.contacts_from(a)..self.contacts_from(b),
         }
+    }
+
+    /// Where particle p's contacts start in this rank's contact arrays.
+    fn contacts_from(&self, p: usize) -> usize {
+        self.contact_start[p] as usize - self.cbase
+    }
+
+    /// The own chunks' contacts, in the whole specimen's numbering.
+    fn own_contacts(&self) -> [usize; 2] {
+        self.own_particles().map(|p| self.contact_start[p] as usize)
     }
 
     /// Each chunk's partial of `f` over `over` (its sum and how many terms are positive) for

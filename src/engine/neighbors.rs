@@ -189,7 +189,7 @@ impl Engine {
             acc += c;
         }
         self.contact_start[n] = acc;
-        let [ca, cb] = self.own_particles().map(|p| self.contact_start[p] as usize);
+        let [ca, cb] = self.own_contacts();
         let nc = cb - ca;
         self.cbase = ca;
         self.pairs.resize(nc, [0; 2]);
@@ -325,7 +325,7 @@ impl Engine {
             }
         }
         let [pa, pb] = self.own_particles();
-        let [ca, cb] = [pa, pb].map(|p| self.contact_start[p] as usize - base);
+        let [ca, cb] = [pa, pb].map(|p| self.contacts_from(p));
         // Packed hot words, and the cross slots: contacts whose j lies beyond i's chunk.
         self.cj.resize(nc, 0);
         for c in ca..cb {
@@ -352,7 +352,7 @@ impl Engine {
         let mut cross = vec![0u32; chunks];
         for (q, count) in cross.iter_mut().enumerate().take(own[1]).skip(own[0]) {
             let [p0, p1] = span(q);
-            let [c0, c1] = [p0, p1].map(|p| self.contact_start[p] as usize - base);
+            let [c0, c1] = [p0, p1].map(|p| self.contacts_from(p));
             let before = slot_j.len();
             for c in c0..c1 {
                 let j = self.pairs[c][1];

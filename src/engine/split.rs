@@ -214,6 +214,7 @@ impl Split {
             [(a + k * piece).min(b), (a + (k + 1) * piece).min(b)]
         };
         let mut counts = vec![0; ranges.len()];
+        let (mut to, none) = (vec![0; ranges.len()], vec![0; ranges.len()]);
         for k in 0..rounds {
             for (r, c) in counts.iter_mut().enumerate() {
                 let [a, b] = piece(r, k);
@@ -224,6 +225,8 @@ impl Split {
             for item in a..b {
                 pack(state, item, &mut self.send);
             }
+            // To the root: every rank sends its piece to rank 0 (rank 0's own stays in place).
+            to[0] = counts[self.rank];
             if !to_root {
                 self.recv.resize(counts.iter().sum(), 0.0);
                 self.comm
@@ -231,14 +234,9 @@ impl Split {
                 self.sync_bytes += 8 * self.send.len() as u64;
             } else if self.rank == 0 {
                 self.recv.resize(counts.iter().sum(), 0.0);
-                let mut to = vec![0; ranges.len()];
-                to[0] = counts[0];
                 self.comm
                     .exchange_f64(&self.send, &to, &mut self.recv, &counts);
             } else {
-                let mut to = vec![0; ranges.len()];
-                to[0] = counts[self.rank];
-                let none = vec![0; ranges.len()];
                 self.comm.exchange_f64(&self.send, &to, &mut [], &none);
                 self.sync_bytes += 8 * self.send.len() as u64;
                 continue;
@@ -329,7 +327,7 @@ impl Engine {
         self.fuse = false;
         self.split = Some(Box::new(Split::new(comm)));
         self.balance_split();
-        self.rebase_contacts(self.own_particles().map(|p| self.contact_start[p] as usize));
+        self.rebase_contacts(self.own_contacts());
         self.index_contacts();
         // Rank 0 no longer holds the others' contacts: the next synchronisation brings them.
         if let Some(s) = self.split.as_mut() {
@@ -858,7 +856,7 @@ impl Engine {
                 ] = [v[0], v[1], v[2], v[3], v[4], v[5], v[6]];
                 v = &v[MOVED..];
             }
-            let [ca, cb] = [pa, pb].map(|p| self.contact_start[p] as usize - self.cbase);
+            let [ca, cb] = [pa, pb].map(|p| self.contacts_from(p));
             for c in ca..cb {
                 set_contact(self, c, v);
                 v = &v[CONTACT..];
@@ -904,7 +902,7 @@ impl Engine {
         let not_shared = |j: &u32| shared.binary_search(j).is_err();
         // The particles this rank reads, does not own, and does not get as shared.
         let [a, b] = s.particles_of(me, n);
-        let [ca, cb] = [a, b].map(|p| self.contact_start[p] as usize - self.cbase);
+        let [ca, cb] = [a, b].map(|p| self.contacts_from(p));
         let mut need: Vec<u32> = self.pairs[ca..cb]
             .iter()
             .map(|p| p[1])
