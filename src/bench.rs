@@ -465,10 +465,11 @@ pub fn run_bench(
         e.set_prefetch(v.prefetch);
         e.set_fuse(v.fuse);
     };
-    let mut e = Engine::new(specimen, &EngineParams::from_pipeline(p))?;
-    if let Some(c) = ranks {
-        e.distribute(c.clone())?;
-    }
+    let params = EngineParams::from_pipeline(p);
+    let mut e = match ranks {
+        Some(c) => Engine::new_split(specimen, &params, c.clone())?,
+        None => Engine::new(specimen, &params)?,
+    };
     set(&mut e, variants[0]);
     e.install_platens();
     e.set_platen_velocity(p.experiment.platen_velocity_m_s);

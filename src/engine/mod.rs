@@ -32,6 +32,7 @@ mod params;
 mod rigid;
 mod split;
 pub use split::ExchangeStats;
+pub(crate) use split::energy_refused;
 mod stress;
 mod timestep;
 
@@ -480,6 +481,27 @@ impl Engine {
     /// Builds the solver state from a specimen. Particle order = specimen order. Properties,
     /// densities, damping, the time step's safety and the approximations come from `p`.
     pub fn new(specimen: &Specimen, p: &EngineParams) -> Result<Engine> {
+        Engine::build(specimen, p, None)
+    }
+
+    /// The engine of `specimen` split over the ranks of `comm` from its first neighbour
+    /// search: each rank finds its own chunks' contacts only, so no rank ever holds the whole
+    /// contact list (as [`Engine::new`] then [`Engine::distribute`] would), and the state is
+    /// the same bits as theirs. Every rank must call it with the same specimen and parameters.
+    /// Refused for rigid aggregates, which the split does not carry.
+    pub fn new_split(
+        specimen: &Specimen,
+        p: &EngineParams,
+        comm: std::sync::Arc<dyn crate::ranks::Comm>,
+    ) -> Result<Engine> {
+        Engine::build(specimen, p, Some(comm))
+    }
+
+    fn build(
+        specimen: &Specimen,
+        p: &EngineParams,
+        comm: Option<std::sync::Arc<dyn crate::ranks::Comm>>,
+    ) -> Result<Engine> {
         check_particles(specimen)?;
         let (bond_pairs, bond_sorted) = check_bonds(specimen)?;
         let (mass, particle_class) = particle_masses(specimen, p);
@@ -489,6 +511,9 @@ impl Engine {
             .filter(|bd| bd.len() > 0);
         let mut e = Engine::allocate(specimen, p, mass, particle_class, bond_pairs, bond_sorted);
         e.set_bodies(bodies);
+        if let Some(comm) = comm {
+            e.split_before_search(comm)?;
+        }
         e.rebuild();
         if p.packed_with_overlap {
             e.reference_installed_overlaps();

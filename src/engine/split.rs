@@ -3,8 +3,11 @@
 //! process (same chunks, same cross slots, same slot order) and the state is the same bits
 //! whatever the rank count.
 //!
-//! Every rank holds every array at full size, and the contact list keeps the numbering of the
-//! whole specimen's. After a step only its own particles and contacts, their halo (the j of
+//! Every rank holds every particle and bond array at full size; its contact arrays hold its own
+//! chunks' contacts, numbered as in the whole specimen's list. A new run's engine is split
+//! before its first neighbour search ([`Engine::new_split`]), so no rank builds the whole list;
+//! a resumed one is restored whole on every rank and then split ([`Engine::distribute`]). After
+//! a step only its own particles and contacts, their halo (the j of
 //! its contacts that other ranks own, and every platen particle) and the replicated
 //! quantities (bond states, breaks, platen contacts and forces, the largest displacement) are
 //! current; [`Engine::synchronize`] makes the rest current (particle state and forces, the
@@ -306,26 +309,10 @@ impl Engine {
     /// rank must have built the same engine; every rank then takes the same steps. Refused
     /// for what the split does not carry: rigid aggregates, energy tracking.
     pub fn distribute(&mut self, comm: Arc<dyn Comm>) -> Result<()> {
-        let refuse = |key: &str, allowed: &str| Error::Ranks {
-            ranks: comm.size(),
-            key: key.into(),
-            got: "true".into(),
-            allowed: allowed.into(),
-        };
-        if self.bodies.is_some() {
-            return Err(refuse(
-                "solver.rigid_aggregates",
-                "the aggregates stay deformable on more than one rank (set it to false)",
-            ));
-        }
         if self.energy.is_some() {
-            return Err(refuse(
-                "recording.energy",
-                "energy is tracked on one rank only (set it to false)",
-            ));
+            return Err(energy_refused(comm.size()));
         }
-        self.fuse = false;
-        self.split = Some(Box::new(Split::new(comm)));
+        self.split_before_search(comm)?;
         self.balance_split();
         self.rebase_contacts(self.own_contacts());
         self.index_contacts();
@@ -334,6 +321,116 @@ impl Engine {
             s.gathered = false;
         }
         Ok(())
+    }
+
+    /// The split over the ranks of `comm`, its chunks balanced by particles until a neighbour
+    /// search counts their contacts: [`Engine::new_split`] then searches each rank's own.
+    pub(super) fn split_before_search(&mut self, comm: Arc<dyn Comm>) -> Result<()> {
+        if self.bodies.is_some() {
+            return Err(Error::Ranks {
+                ranks: comm.size(),
+                key: "solver.rigid_aggregates".into(),
+                got: "true".into(),
+                allowed: "the aggregates stay deformable on more than one rank (set it to false)"
+                    .into(),
+            });
+        }
+        self.fuse = false;
+        let mut s = Split::new(comm);
+        s.bounds = balanced_bounds(&self.contact_start, s.size());
+        #[cfg(test)]
+        if let Some(b) = tests::FIRST_BOUNDS.with(|f| f.borrow_mut().take()) {
+            s.bounds = b;
+        }
+        self.split = Some(Box::new(s));
+        Ok(())
+    }
+
+    /// On several ranks, adds to each own particle the terms every rank's contacts give it:
+    /// `terms(c)` are the (particle, values) pairs the contact at `c` of this rank's arrays
+    /// gives, and `add(k, values)` is called for the own particles' terms in the whole list's
+    /// order (the ranks' own contacts in rank order), as one process adds them. A collective;
+    /// returns `false`, having done nothing, on one rank.
+    pub(super) fn add_contact_terms(
+        &self,
+        terms: impl Fn(usize) -> [Option<(usize, [f64; 2])>; 2],
+        mut add: impl FnMut(usize, [f64; 2]),
+    ) -> bool {
+        let Some(s) = self.split.as_ref() else {
+            return false;
+        };
+        let (size, me) = (s.size(), s.rank);
+        let mut to: Vec<Vec<f64>> = vec![Vec::new(); size];
+        for c in 0..self.pairs.len() {
+            for (k, [a, b]) in terms(c).into_iter().flatten() {
+                to[s.owner(k)].extend_from_slice(&[k as f64, a, b]);
+            }
+        }
+        // Every rank's count for every rank, so each knows what it receives from whom.
+        let row: Vec<f64> = to.iter().map(|v| v.len() as f64).collect();
+        let mut all = vec![0.0; size * size];
+        s.comm.all_gather_f64(&row, &vec![size; size], &mut all);
+        let other = |r: usize, n: usize| if r == me { 0 } else { n };
+        let to_n: Vec<usize> = (0..size).map(|r| other(r, to[r].len())).collect();
+        let from_n: Vec<usize> = (0..size)
+            .map(|r| other(r, all[r * size + me] as usize))
+            .collect();
+        let send: Vec<f64> = (0..size)
+            .filter(|&r| r != me)
+            .flat_map(|r| to[r].clone())
+            .collect();
+        let mut recv = vec![0.0; from_n.iter().sum()];
+        s.comm.exchange_f64(&send, &to_n, &mut recv, &from_n);
+        let mut at = 0;
+        for (r, &m) in from_n.iter().enumerate() {
+            let part = if r == me {
+                &to[me][..]
+            } else {
+                &recv[at..at + m]
+            };
+            at += m;
+            for v in part.chunks_exact(3) {
+                add(v[0] as usize, [v[1], v[2]]);
+            }
+        }
+        true
+    }
+
+    /// The smallest of each value over the ranks (`v` itself on one rank).
+    pub(super) fn min_over_ranks<const K: usize>(&self, v: [f64; K]) -> [f64; K] {
+        let Some(s) = self.split.as_ref() else {
+            return v;
+        };
+        let mut all = vec![0.0; K * s.size()];
+        s.comm.all_gather_f64(&v, &vec![K; s.size()], &mut all);
+        let mut out = [f64::INFINITY; K];
+        for row in all.chunks_exact(K) {
+            for (o, &x) in out.iter_mut().zip(row) {
+                *o = o.min(x);
+            }
+        }
+        out
+    }
+
+    /// Gives every rank every owner's values of `v` (one per particle), where each rank set
+    /// those of its own particles. Nothing to do on one rank.
+    pub(super) fn share_particle_values(&mut self, v: &mut Vec<f64>) {
+        let Some(mut s) = self.split.take() else {
+            return;
+        };
+        let n = self.x.len();
+        let ranges: Vec<[usize; 2]> = (0..s.size()).map(|r| s.particles_of(r, n)).collect();
+        let piece = s.piece;
+        s.gather_pieces(
+            &ranges,
+            1,
+            piece,
+            false,
+            v,
+            |v, k, out| out.push(v[k]),
+            |v, k, x| v[k] = x[0],
+        );
+        self.split = Some(s);
     }
 
     /// The number of ranks the run spans.
@@ -1160,6 +1257,16 @@ fn decode_break(v: &[f64]) -> Break {
     (v[0] as u32, failure, [v[4], v[5], v[6]])
 }
 
+/// Energy tracking refused on `ranks` ranks: it is kept on one.
+pub(crate) fn energy_refused(ranks: usize) -> Error {
+    Error::Ranks {
+        ranks,
+        key: "recording.energy".into(),
+        got: "true".into(),
+        allowed: "energy is tracked on one rank only (set it to false)".into(),
+    }
+}
+
 /// The first chunk of each rank and the end, so that each gets about the same number of
 /// contacts plus particles (the two passes' work), and every rank at least one chunk while
 /// there are chunks left.
@@ -1195,6 +1302,13 @@ fn balanced_bounds(contact_start: &[u32], ranks: usize) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    thread_local! {
+        /// The bounds the next split on this thread starts from instead of the particles'
+        /// balance (a test's chunk moves at the first search).
+        pub(super) static FIRST_BOUNDS: std::cell::RefCell<Option<Vec<usize>>> =
+            const { std::cell::RefCell::new(None) };
+    }
 
     #[test]
     fn bounds_cover_every_chunk_once_in_order_and_balance_the_work() {
@@ -1523,6 +1637,83 @@ mod tests {
                 assert_eq!(got.4, single.4, "rank {r}: the sample's sums differ");
             }
         });
+    }
+
+    /// An engine split over two ranks from its first neighbour search has what the engine
+    /// built whole and then split has: the same time step and masses (selective mass scaling
+    /// on, from springs that cross the ranks), each rank the same contacts, and after steps
+    /// with rebuilds and breaks the same state; here with the chunks that the first search's
+    /// balance moves from rank 0 to rank 1.
+    #[test]
+    fn an_engine_split_at_its_first_search_is_the_one_split_after_it() {
+        let (mut p, s) = super::super::neighbors::breaking_case();
+        p.selective_mass_scaling = true;
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let run = |comm: ThreadComm, at_search: bool| {
+            let comm = Arc::new(comm);
+            let mut e = if at_search {
+                FIRST_BOUNDS.with(|f| *f.borrow_mut() = Some(vec![0, 4, 5]));
+                Engine::new_split(&s, &p, comm).expect("engine")
+            } else {
+                let mut e = Engine::new(&s, &p).expect("engine");
+                e.distribute(comm).expect("split");
+                e
+            };
+            let setup = (
+                [e.dt, e.dt_critical, e.selective_mass.1].map(f64::to_bits),
+                e.selective_mass.0,
+                [bits(&e.mass), bits(&e.inv_mass), bits(&e.inv_inertia)],
+                (
+                    e.pairs.clone(),
+                    e.flags.clone(),
+                    e.bond_of.clone(),
+                    bits(&e.g0),
+                ),
+                e.cbase,
+                e.split.as_ref().expect("split").bounds.clone(),
+            );
+            e.install_platens();
+            e.set_platen_velocity(2.0);
+            let first = e.rebuild_count();
+            while e.rebuild_count() < first + 3 {
+                e.step().expect("step");
+            }
+            e.synchronize();
+            let broken = e
+                .bond_states()
+                .iter()
+                .filter(|&&b| b != crate::contact::BOND_INTACT)
+                .count();
+            let state = [bits(&e.x), bits(&e.vy), bits(&e.omega), bits(&e.fx)];
+            (setup, state, e.step_count(), broken)
+        };
+        let world = |at_search: bool| {
+            std::thread::scope(|sc| {
+                let ranks: Vec<_> = ThreadComm::world(2)
+                    .into_iter()
+                    .map(|comm| sc.spawn(move || run(comm, at_search)))
+                    .collect();
+                ranks
+                    .into_iter()
+                    .map(|h| h.join().expect("rank"))
+                    .collect::<Vec<_>>()
+            })
+        };
+        let (after, at) = (world(false), world(true));
+        for (r, (a, b)) in after.iter().zip(&at).enumerate() {
+            assert_eq!(
+                b.0.5,
+                [0, 2, 5],
+                "rank {r}: the balance after the first search"
+            );
+            assert!(a.0.1 > 0, "aggregate particles are scaled");
+            assert!(a.0 == b.0, "rank {r}: time step, masses or contacts differ");
+            assert!(a.3 > 0, "bonds break");
+            assert!(
+                a.1 == b.1 && a.2 == b.2 && a.3 == b.3,
+                "rank {r}: the state differs"
+            );
+        }
     }
 
     /// A run resumed on two ranks from a loaded state: right after the split, a

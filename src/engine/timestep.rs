@@ -28,7 +28,10 @@ impl Engine {
         let mut dt = f64::INFINITY;
         let mut dt_aggregate = f64::INFINITY;
         let aggregate = crate::material::ContactClass::Aggregate as u8;
-        for k in 0..n {
+        // On several ranks each its own particles' (their springs are complete there), then
+        // the smallest over the ranks.
+        let [pa, pb] = self.own_particles();
+        for k in pa..pb {
             if self
                 .bodies
                 .as_ref()
@@ -43,6 +46,7 @@ impl Engine {
             };
             *own = own.min(self.own_timestep(k, kt[k], kr[k]));
         }
+        let [dt, dt_aggregate] = self.min_over_ranks([dt, dt_aggregate]);
         let mut body_dt = Vec::new();
         if let Some(bd) = &self.bodies {
             // A rigid body: its mass against all its members' springs, its moment of inertia
@@ -81,38 +85,26 @@ impl Engine {
         }
     }
 
-    /// The springs each particle is held by.
+    /// The springs each particle is held by: on several ranks, each own particle's, from
+    /// every rank's contacts.
     fn particle_springs(&self) -> Springs {
         let n = self.x.len();
         let mut kt = vec![0.0f64; n];
         let mut kr = vec![0.0f64; n];
-        for c in 0..self.pairs.len() {
-            let [i, j] = self.pairs[c];
-            let (i, j) = (i as usize, j as usize);
-            let gap = self.gap(i, j);
-            let bonded = self.flags[c] & FLAG_BONDED != 0;
-            if !bonded && self.linear_gap(c) >= 0.0 {
-                continue;
-            }
-            let (ri, rj) = (self.radius[i], self.radius[j]);
-            let p = &self.props[self.class[c] as usize];
-            // Bonded contacts may close later, so their linear springs always count.
-            let mut kn = contact::linear::normal_stiffness(p.linear_modulus, THICKNESS, ri, rj);
-            let mut ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
-            let mut krot = 0.0;
-            if bonded {
-                let g = BondGeometry::new(p, THICKNESS, ri, rj);
-                kn += g.kn_a;
-                ks += g.ks_a;
-                krot = g.kn_i;
-            }
-            for (k, r) in [(i, ri + 0.5 * gap), (j, rj + 0.5 * gap)] {
-                kt[k] += kn + ks;
-                kr[k] += ks * r * r + krot;
+        let mut add = |k: usize, [t, r]: [f64; 2]| {
+            kt[k] += t;
+            kr[k] += r;
+        };
+        if !self.add_contact_terms(|c| self.spring_terms(c), &mut add) {
+            for c in 0..self.pairs.len() {
+                for (k, v) in self.spring_terms(c).into_iter().flatten() {
+                    add(k, v);
+                }
             }
         }
         let (_, _, ymin, ymax) = super::bbox(&self.x, &self.y, &self.radius);
-        for k in 0..n {
+        let [pa, pb] = self.own_particles();
+        for k in pa..pb {
             let r = self.radius[k];
             if self.y[k] - r < ymin + self.skin || self.y[k] + r > ymax - self.skin {
                 let p = &self.props[self.particle_class[k] as usize];
@@ -123,6 +115,32 @@ impl Engine {
             }
         }
         Springs { kt, kr }
+    }
+
+    /// What the contact at `c` adds to its two particles' springs (translational, rotational);
+    /// nothing for an open unbonded contact.
+    fn spring_terms(&self, c: usize) -> [Option<(usize, [f64; 2])>; 2] {
+        let [i, j] = self.pairs[c];
+        let (i, j) = (i as usize, j as usize);
+        let gap = self.gap(i, j);
+        let bonded = self.flags[c] & FLAG_BONDED != 0;
+        if !bonded && self.linear_gap(c) >= 0.0 {
+            return [None, None];
+        }
+        let (ri, rj) = (self.radius[i], self.radius[j]);
+        let p = &self.props[self.class[c] as usize];
+        // Bonded contacts may close later, so their linear springs always count.
+        let mut kn = contact::linear::normal_stiffness(p.linear_modulus, THICKNESS, ri, rj);
+        let mut ks = contact::linear::shear_stiffness(kn, p.linear_stiffness_ratio);
+        let mut krot = 0.0;
+        if bonded {
+            let g = BondGeometry::new(p, THICKNESS, ri, rj);
+            kn += g.kn_a;
+            ks += g.ks_a;
+            krot = g.kn_i;
+        }
+        [(i, ri + 0.5 * gap), (j, rj + 0.5 * gap)]
+            .map(|(k, r)| Some((k, [kn + ks, ks * r * r + krot])))
     }
 
     /// Particle `k`'s own stable step `min(sqrt(m/K_t), sqrt(I/K_r))` (s; infinite without
@@ -147,18 +165,31 @@ impl Engine {
     pub(super) fn scale_aggregate_masses(&mut self, target: f64) -> (usize, f64) {
         let Springs { kt, kr } = self.particle_springs();
         let aggregate = crate::material::ContactClass::Aggregate as u8;
-        let (mut scaled, mut before, mut added) = (0, 0.0, 0.0);
-        for k in 0..self.x.len() {
-            let free = self.bodies.as_ref().is_none_or(|b| b.body_of[k] == NO_BODY);
-            if !free || self.particle_class[k] != aggregate {
-                continue;
-            }
-            before += self.mass[k];
+        let n = self.x.len();
+        let free = |e: &Engine, k: usize| {
+            e.bodies.as_ref().is_none_or(|b| b.body_of[k] == NO_BODY)
+                && e.particle_class[k] == aggregate
+        };
+        // Each particle's factor (0 where it is not scaled), from its owner's springs.
+        let mut factor = vec![0.0f64; n];
+        let [pa, pb] = self.own_particles();
+        for k in (pa..pb).filter(|&k| free(self, k)) {
             let own = self.own_timestep(k, kt[k], kr[k]);
             if own < target {
                 // The step grows with sqrt(m); the margin keeps rounding from landing the
                 // particle a hair below the target (one substep more).
-                let s = (target / own).powi(2) * (1.0 + 1e-9);
+                factor[k] = (target / own).powi(2) * (1.0 + 1e-9);
+            }
+        }
+        drop((kt, kr));
+        self.share_particle_values(&mut factor);
+        let (mut scaled, mut before, mut added) = (0, 0.0, 0.0);
+        for (k, &s) in factor.iter().enumerate() {
+            if !free(self, k) {
+                continue;
+            }
+            before += self.mass[k];
+            if s > 0.0 {
                 added += (s - 1.0) * self.mass[k];
                 self.mass[k] *= s;
                 (self.inv_mass[k], self.inv_inertia[k]) = self.free_inverse(k);

@@ -149,11 +149,11 @@ fn interrupted(engine: &mut Engine, interrupt: &AtomicBool) -> bool {
     any
 }
 
-/// Splits the run over `opts.ranks` where it spans several; refused for the direct tension
-/// test, whose grips read particles every step that a rank does not hold.
-fn split_over_ranks(engine: &mut Engine, p: &Pipeline, opts: &RunOptions) -> Result<()> {
+/// The ranks the run spans where it spans several; refused for the direct tension test,
+/// whose grips read particles every step that a rank does not hold, and with energy tracking.
+fn run_ranks(p: &Pipeline, opts: &RunOptions) -> Result<World> {
     let Some(comm) = &opts.ranks else {
-        return Ok(());
+        return Ok(None);
     };
     if p.experiment.kind == ExperimentKind::DirectTension {
         return Err(Error::Ranks {
@@ -163,7 +163,20 @@ fn split_over_ranks(engine: &mut Engine, p: &Pipeline, opts: &RunOptions) -> Res
             allowed: "the grips run on one rank only".into(),
         });
     }
-    engine.distribute(comm.clone())
+    if p.recording.energy {
+        return Err(crate::engine::energy_refused(comm.size()));
+    }
+    Ok(Some(comm.clone()))
+}
+
+/// A new run's engine, split over the ranks from its first neighbour search where it spans
+/// several.
+fn new_engine(specimen: &Specimen, p: &Pipeline, opts: &RunOptions) -> Result<Engine> {
+    let params = EngineParams::from_pipeline(p);
+    match run_ranks(p, opts)? {
+        Some(comm) => Engine::new_split(specimen, &params, comm),
+        None => Engine::new(specimen, &params),
+    }
 }
 
 /// Run options that are not part of the pipeline.
@@ -424,10 +437,9 @@ pub fn run(
     let p = &lp.pipeline;
     let load = &p.experiment;
     let started = Instant::now();
-    let mut engine = Engine::new(specimen, &EngineParams::from_pipeline(p))?;
+    let mut engine = new_engine(specimen, p, opts)?;
     engine.set_kernel(opts.kernel);
     engine.set_energy_tracking(p.recording.energy);
-    split_over_ranks(&mut engine, p, opts)?;
     let mut outcome = RunOutcome::new(&engine);
     let ctx = Ctx {
         specimen,
@@ -549,7 +561,9 @@ pub fn resume(
     // The cumulative terms start again at the resume (they are not in the checkpoint).
     engine.set_energy_tracking(p.recording.energy);
     // Any rank count: every rank restores the whole state, then takes its share.
-    split_over_ranks(&mut engine, p, opts)?;
+    if let Some(comm) = run_ranks(p, opts)? {
+        engine.distribute(comm)?;
+    }
     let mut outcome = RunOutcome::new(&engine);
     let mut st = Loading::restore(saved_loop, specimen, p, &mut outcome)?;
     engine.watch(st.gauge.particles());
