@@ -436,7 +436,8 @@ pub fn state_digest(e: &Engine) -> u64 {
 /// steps, on the current rayon pool. With several `variants` they take turns in rounds of
 /// [`ROUND_STEPS`] steps on the one run, so each is timed on the same states and under the
 /// same machine load; an empty list means the default variant. On several ranks it
-/// synchronises every `sync_every` timed steps (0: never), as a run does for its log frames.
+/// synchronises the particles and gathers the bonds' forces every `sync_every` timed steps
+/// (0: never), as a run does for its log frames.
 pub fn run_bench(
     specimen: &Specimen,
     p: &Pipeline,
@@ -491,6 +492,17 @@ pub fn run_bench(
     let exchange0 = e.exchange_stats();
     let cpu0 = cpu_seconds();
     let t0 = Instant::now();
+    // A bond frame's forces, what a run reads at each of its log frames.
+    let mut frame = [(); 3].map(|_| {
+        vec![
+            0.0f32;
+            if sync_every > 0 {
+                specimen.bonds.len()
+            } else {
+                0
+            }
+        ]
+    });
     let mut done = 0u64;
     let mut round = 0usize;
     while done < steps {
@@ -503,7 +515,9 @@ pub fn run_bench(
             contact_updates += e.contact_updates_per_step() as u64;
             e.step()?;
             if sync_every > 0 && (k + 1) % sync_every == 0 {
-                e.synchronize();
+                e.synchronize_particles();
+                let [a, b, c] = &mut frame;
+                e.bond_forces(a, b, c);
             }
         }
         let t = &mut timings[k];

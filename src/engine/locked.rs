@@ -2,7 +2,7 @@
 //! nothing here changes a run's bits.
 
 use super::{Engine, THICKNESS};
-use crate::contact::{BOND_INTACT, BondGeometry, parallel_bond};
+use crate::contact::{BOND_INTACT, BondForces, BondGeometry, parallel_bond};
 
 /// Mean and spread of the intact bonds' peripheral normal stress, and their failure index
 /// (`parallel_bond::failure_index`, the engine's own test) at the current state.
@@ -20,12 +20,19 @@ pub struct BondStressState {
 }
 
 impl Engine {
-    /// The intact bonds' stress state now (rigid aggregates' inner bonds left out).
-    pub fn bond_stress_state(&self) -> BondStressState {
-        self.assert_contacts_here();
+    /// The intact bonds' stress state now (rigid aggregates' inner bonds left out). On
+    /// several ranks a collective whose result is rank 0's (the others get the default): each
+    /// bond's forces come there from its owner.
+    pub fn bond_stress_state(&mut self) -> BondStressState {
+        let here = self.is_root();
+        let mut forces = vec![BondForces::default(); if here { self.bond_state.len() } else { 0 }];
+        self.visit_bond_forces(|k, f| forces[k] = f);
+        if !here {
+            return BondStressState::default();
+        }
         let (mut n, mut s1, mut s2, mut i1, mut i2, mut imax, mut half) =
             (0usize, 0.0, 0.0, 0.0, 0.0, 0.0f64, 0usize);
-        for k in 0..self.bond_state.len() {
+        for (k, &f) in forces.iter().enumerate() {
             if self.bond_state[k] != BOND_INTACT || super::is_rigid_bond(&self.bond_rigid, k) {
                 continue;
             }
@@ -37,7 +44,6 @@ impl Engine {
                 self.radius[i as usize],
                 self.radius[j as usize],
             );
-            let f = self.bond_force(k);
             let strength = self.bond_strength.get(k).copied().unwrap_or(1.0);
             let (sigma, _) = parallel_bond::stresses(&g, p.moment_factor, &f);
             let idx = parallel_bond::failure_index(p, &g, strength, &f);

@@ -1065,9 +1065,13 @@ impl Engine {
 
     /// Per specimen bond: normal force (compression +), shear force, moment; zeros if broken.
     /// Each slice must have one entry per bond (shorter slices are filled as far as they go).
-    pub fn bond_forces(&self, normal: &mut [f32], shear: &mut [f32], moment: &mut [f32]) {
-        for k in 0..self.bond_state.len() {
-            let f = self.bond_force(k);
+    /// On several ranks a collective that fills them on rank 0 from each bond's owner (the
+    /// other ranks' are zeros) without gathering the contact list.
+    pub fn bond_forces(&mut self, normal: &mut [f32], shear: &mut [f32], moment: &mut [f32]) {
+        for v in [&mut *normal, &mut *shear, &mut *moment] {
+            v.fill(0.0);
+        }
+        self.visit_bond_forces(|k, f| {
             if let Some(v) = normal.get_mut(k) {
                 *v = f.fn_ as f32;
             }
@@ -1077,7 +1081,7 @@ impl Engine {
             if let Some(v) = moment.get_mut(k) {
                 *v = f.m as f32;
             }
-        }
+        });
     }
 
     /// Bond `k`'s forces in f64 (zeros if broken).

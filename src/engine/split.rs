@@ -27,7 +27,7 @@
 //! displacement, the divergence flag, the signals and whether any rank broke a bond; on a
 //! step with breaks, a gather brings every rank's (in rank order, which is contact order).
 use super::{Engine, History, NO_BOND, PARTICLE_CHUNK, RawBreak, fold_partials};
-use crate::contact::{Failure, FailureMode};
+use crate::contact::{BOND_INTACT, BondForces, Failure, FailureMode};
 use crate::error::{Error, Result};
 use crate::ranks::Comm;
 use std::sync::Arc;
@@ -47,6 +47,9 @@ const CONTACT: usize = 9;
 /// Values per chunk in a rebuild's gather of boxes: the bounds of its centres (x min, x max, y
 /// min, y max), and 1 where one of its particles is within a platen contact's reach.
 const BOX: usize = 5;
+/// Values per contact when rank 0 gathers the bonds' forces: the bond (-1 for none or a
+/// broken one), its fn, fs and m.
+const BOND: usize = 4;
 /// Items per rank in one collective of a synchronisation.
 const SYNC_PIECE: usize = 1 << 16;
 /// Values per raw break: bond, mode, sigma, tau, x, y, angle.
@@ -552,6 +555,11 @@ impl Engine {
         particles_in(self.own_chunks(), self.x.len())
     }
 
+    /// Whether this is the one process or rank 0, which writes the log.
+    pub(super) fn is_root(&self) -> bool {
+        self.split.as_ref().is_none_or(|s| s.rank == 0)
+    }
+
     /// Whether this rank holds the whole contact list now: one process always; on several
     /// ranks rank 0 after a synchronisation (the others hold their own chunks' contacts).
     pub fn holds_contacts(&self) -> bool {
@@ -589,8 +597,10 @@ impl Engine {
         self.synchronize_parts(true);
     }
 
-    /// The particle arrays of [`Engine::synchronize`] alone.
-    pub(super) fn synchronize_particles(&mut self) {
+    /// The particle arrays of [`Engine::synchronize`] alone: what a particle frame, a stress
+    /// sample and the bond frames ([`Engine::bond_forces`] gathers the bonds' forces itself)
+    /// need.
+    pub fn synchronize_particles(&mut self) {
         self.synchronize_parts(false);
     }
 
@@ -838,6 +848,66 @@ impl Engine {
         s.sync_seconds += t.elapsed().as_secs_f64();
         self.split = Some(s);
         given
+    }
+
+    /// Calls `f(k, forces)` for every intact bond k on the rank that reads the bonds: every
+    /// bond on one process or where rank 0 holds the whole list (rank 0's calls only); else, a
+    /// collective in which every rank sends rank 0 its own contacts' bond forces (the bond and
+    /// its three forces, not the whole contact), and rank 0 calls `f` for each.
+    pub(super) fn visit_bond_forces(&mut self, mut f: impl FnMut(usize, BondForces)) {
+        let intact = |e: &Engine, k: usize| {
+            e.bond_state[k] == BOND_INTACT && !super::is_rigid_bond(&e.bond_rigid, k)
+        };
+        let mut s = match self.split.take() {
+            Some(s) if !s.gathered => s,
+            other => {
+                self.split = other;
+                if self.holds_contacts() {
+                    for k in (0..self.bond_state.len()).filter(|&k| intact(self, k)) {
+                        f(k, self.hist[self.bond_contact[k] as usize].bond);
+                    }
+                }
+                return;
+            }
+        };
+        let t = Instant::now();
+        let n = self.x.len();
+        let ranges: Vec<[usize; 2]> = (0..s.size())
+            .map(|r| s.particles_of(r, n).map(|p| self.contact_start[p] as usize))
+            .collect();
+        let bond = |e: &Engine, c: usize| {
+            let k = e.bond_of[c];
+            (k != NO_BOND && intact(e, k as usize)).then_some(k as usize)
+        };
+        if s.rank == 0 {
+            for c in 0..self.pairs.len() {
+                if let Some(k) = bond(self, c) {
+                    f(k, self.hist[c].bond);
+                }
+            }
+        }
+        let piece = s.piece;
+        let mut state = (&*self, &mut f);
+        s.gather_pieces(
+            &ranges,
+            BOND,
+            piece,
+            true,
+            &mut state,
+            |(e, _), c, out| {
+                let h = e.hist[c - e.cbase].bond;
+                let k = bond(e, c - e.cbase).map_or(-1.0, |k| k as f64);
+                out.extend_from_slice(&[k, h.fn_, h.fs, h.m]);
+            },
+            |(_, f), _, v| {
+                if v[0] >= 0.0 {
+                    let (fn_, fs, m) = (v[1], v[2], v[3]);
+                    f(v[0] as usize, BondForces { fn_, fs, m });
+                }
+            },
+        );
+        s.sync_seconds += t.elapsed().as_secs_f64();
+        self.split = Some(s);
     }
 
     /// Every rank's part of the contact list (pairs, classes, flags, bonds, histories,
@@ -1716,18 +1786,18 @@ mod tests {
         }
     }
 
-    /// A run resumed on two ranks from a loaded state: right after the split, a
-    /// synchronisation gives rank 0 every bond's forces again (the split left each rank its
-    /// own chunks' contacts only).
+    /// A run resumed on two ranks from a loaded state: rank 0 gets every bond's forces and
+    /// the bonds' stress state from their owners right after the split (each rank holding its
+    /// own chunks' contacts), and again from the whole list after a synchronisation.
     #[test]
     fn rank_0_reads_every_bond_after_a_split_and_a_synchronisation() {
         let (p, s) = super::super::neighbors::breaking_case();
-        let forces = |e: &Engine| {
+        let forces = |e: &mut Engine| {
             let n = e.bond_states().len();
-            let mut v = [vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]];
+            let mut v = [vec![1.0f32; n], vec![1.0f32; n], vec![1.0f32; n]];
             let [a, b, c] = &mut v;
             e.bond_forces(a, b, c);
-            v
+            (v, e.bond_stress_state())
         };
         let mut loaded = Engine::new(&s, &p).expect("engine");
         loaded.install_platens();
@@ -1736,8 +1806,9 @@ mod tests {
             loaded.step().expect("step");
         }
         let saved = loaded.save_state();
-        let single = forces(&loaded);
-        assert!(single[0].iter().any(|&f| f != 0.0), "bonds carry forces");
+        let single = forces(&mut loaded);
+        assert!(single.0[0].iter().any(|&f| f != 0.0), "bonds carry forces");
+        assert!(single.0[0].contains(&0.0), "and some are broken");
         std::thread::scope(|sc| {
             for comm in ThreadComm::world(2) {
                 let (single, saved) = (&single, &saved);
@@ -1746,10 +1817,18 @@ mod tests {
                     let rank = comm.rank;
                     let mut e = Engine::restore(s, p, saved).expect("restore");
                     e.distribute(Arc::new(comm)).expect("split");
+                    e.synchronize_particles();
+                    assert!(!e.holds_contacts());
+                    let gathered = forces(&mut e);
                     e.synchronize();
                     assert_eq!(e.holds_contacts(), rank == 0);
+                    let listed = forces(&mut e);
                     if rank == 0 {
-                        assert!(forces(&e) == *single, "rank 0's bond forces");
+                        assert!(
+                            gathered == *single,
+                            "rank 0's bond forces from their owners"
+                        );
+                        assert!(listed == *single, "rank 0's bond forces from the list");
                     }
                 });
             }

@@ -127,7 +127,7 @@ pub fn settle_to_ratio(
 ) -> Result<u64> {
     let mut n = 0u64;
     loop {
-        engine.synchronize();
+        engine.synchronize_particles();
         if n >= max_steps || engine.unbalanced_force_ratio() <= ratio {
             break;
         }
@@ -484,26 +484,24 @@ pub fn run(
             engine.unbalanced_force_ratio()
         ));
     }
-    engine.synchronize();
+    engine.synchronize_particles();
     let ratio = engine.unbalanced_force_ratio();
-    // On several ranks rank 0 alone holds every bond's forces, and alone speaks.
-    if engine.holds_contacts() {
-        let locked = engine.bond_stress_state();
-        progress.println(&format!(
-            "load start: unbalanced ratio {:.2e}; bond sigma {:.3} +- {:.3} MPa (mortar \
-             sigma_c {} MPa); failure index mean {:.3e} sd {:.3e} max {:.3e}, {} of {} bonds \
-             >= 0.5",
-            ratio,
-            locked.sigma_mean_pa * 1e-6,
-            locked.sigma_sd_pa * 1e-6,
-            p.materials.mortar.tensile_strength_mpa,
-            locked.index_mean,
-            locked.index_sd,
-            locked.index_max,
-            locked.index_above_half,
-            locked.intact_bonds
-        ));
-    }
+    // On several ranks every rank sends rank 0 its bonds' forces, and rank 0 alone speaks.
+    let locked = engine.bond_stress_state();
+    progress.println(&format!(
+        "load start: unbalanced ratio {:.2e}; bond sigma {:.3} +- {:.3} MPa (mortar \
+         sigma_c {} MPa); failure index mean {:.3e} sd {:.3e} max {:.3e}, {} of {} bonds \
+         >= 0.5",
+        ratio,
+        locked.sigma_mean_pa * 1e-6,
+        locked.sigma_sd_pa * 1e-6,
+        p.materials.mortar.tensile_strength_mpa,
+        locked.index_mean,
+        locked.index_sd,
+        locked.index_max,
+        locked.index_above_half,
+        locked.intact_bonds
+    ));
     // Bonds that break while settling are part of the specimen, not of the test; drop them
     // from the crack stream but keep them out of the loading counts.
     engine.drain_breaks(&mut breaks);
@@ -525,7 +523,7 @@ pub fn run(
             Err(e) => return finish_diverged(outcome, e, &ctx, &progress, None),
         }
     }
-    engine.synchronize();
+    engine.synchronize_particles();
     let mut st = Loading::start(&engine, specimen, p);
     // Its particles are read every stress sample, which needs no synchronisation.
     engine.watch(st.gauge.particles());
@@ -971,18 +969,18 @@ fn record_viz(
 
 /// A `/bonds` frame.
 fn record_bonds(
-    engine: &Engine,
+    engine: &mut Engine,
     rec: &mut Recorder,
     outcome: &mut RunOutcome,
     sc: &mut Scratch,
     s: &Sample,
 ) -> Result<()> {
     outcome.bond_frames += 1;
-    // On several ranks rank 0 alone holds every bond's forces, and alone writes the log.
-    if !engine.holds_contacts() {
+    // On several ranks every rank sends rank 0 its bonds' forces, and rank 0 alone writes.
+    engine.bond_forces(&mut sc.bf_normal, &mut sc.bf_shear, &mut sc.bf_moment);
+    if !rec.writes() {
         return Ok(());
     }
-    engine.bond_forces(&mut sc.bf_normal, &mut sc.bf_shear, &mut sc.bf_moment);
     let bf = &mut sc.bond_frame;
     bf.step = s.step;
     bf.time = s.time;
@@ -1067,7 +1065,7 @@ fn loading(
         .map(|every| k.is_multiple_of(every));
         // A stress sample reads only the watched gauge particles and sums each rank forms.
         if particles_due || bonds_due {
-            engine.synchronize();
+            engine.synchronize_particles();
         }
         if stress_due {
             record_stress(engine, st, rec, &mut outcome, &s, &mut rate, progress)?;
@@ -1080,7 +1078,12 @@ fn loading(
         }
         let [interrupt, checkpoint_due] = engine.signals();
         if let Some(end) = end_reason(st, &outcome, &s, ctx, interrupt) {
-            engine.synchronize();
+            // The whole contact list only for the checkpoint an interrupt writes (rank 0).
+            if end == EndReason::Interrupted {
+                engine.synchronize();
+            } else {
+                engine.synchronize_particles();
+            }
             if let Some(c) = &mut ck {
                 if end == EndReason::Interrupted {
                     // Saved before the end frame below, which the continuation does not have.

@@ -217,6 +217,11 @@ impl Recorder {
         Recorder::with_sink(Path::new("(not written on this rank)"), sink, opts)
     }
 
+    /// Whether the log goes to a file (not on the ranks of a run but rank 0).
+    pub fn writes(&self) -> bool {
+        self.to_file
+    }
+
     fn with_sink(path: &Path, file: Sink, opts: RecorderOptions) -> Result<Recorder> {
         let to_file = matches!(file, Sink::File(_));
         let write_opts = mcap::WriteOptions::new()

@@ -17,7 +17,7 @@ use itzdem::material::class_properties;
 const R: f64 = 0.2e-3;
 
 /// The `/bonds` frame the recorder would write of `e`.
-fn frame(e: &Engine) -> itzdem::proto::BondFrame {
+fn frame(e: &mut Engine) -> itzdem::proto::BondFrame {
     let n = e.bond_states().len();
     let (mut fnv, mut fsv, mut mv) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
     e.bond_forces(&mut fnv, &mut fsv, &mut mv);
@@ -71,7 +71,7 @@ fn drive(kernel: Kernel, v: [(f64, f64, f64); 2], max: usize) -> (BreakEvent, us
             "{kernel:?}: intact at step {step} with index {index}"
         );
         assert_eq!(e.bond_force(0), twin.bond_force(0), "twins move alike");
-        let from_frame = model.frame_indices(&frame(&e)).unwrap();
+        let from_frame = model.frame_indices(&frame(&mut e)).unwrap();
         let rec = from_frame.iter().flatten().copied().next().unwrap();
         assert!(
             (rec - index).abs() <= 1e-6 * index.max(1e-3),

@@ -15,8 +15,9 @@ pub struct BenchArgs {
     /// Timed steps (after 20 warm-up steps).
     #[arg(long, default_value_t = 200)]
     pub steps: u64,
-    /// Synchronise every this many timed steps, as a run does before each log frame of
-    /// particles or bonds (0: only after the last; nothing to do on one process).
+    /// Synchronise the particles and gather the bonds' forces every this many timed steps, as
+    /// a run does for each log frame of particles and bonds (0: only the synchronisation
+    /// after the last).
     #[arg(long, default_value_t = 0)]
     pub sync_every: u64,
     /// Specimen seed (default: the pipeline's).
