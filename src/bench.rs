@@ -409,6 +409,8 @@ pub struct BenchReport {
     /// new lists, the chunks that change hands) and the bytes it sent in them.
     pub sync_ms: f64,
     pub sync_bytes: u64,
+    /// Per rank, the bytes it sent in those per step (rank 0 first).
+    pub rank_sync_bytes: Vec<u64>,
     /// What the engine's arrays held after the last timed step, on this rank (rank 0).
     pub memory: Memory,
 }
@@ -549,6 +551,15 @@ pub fn run_bench(
     };
     let rank_rss_mb = per_rank(status_kb("VmRSS:"));
     let rank_peak_rss_mb = per_rank(status_kb("VmHWM:"));
+    let sync_bytes = (exchange.sync_bytes - exchange0.sync_bytes) / steps.max(1);
+    let rank_sync_bytes = match ranks {
+        Some(c) => {
+            let mut all = Vec::new();
+            c.all_gather_len(sync_bytes as usize, &mut all);
+            all.into_iter().map(|v| v as u64).collect()
+        }
+        None => vec![sync_bytes],
+    };
     e.synchronize();
     Ok(BenchReport {
         particles: e.num_particles(),
@@ -573,7 +584,8 @@ pub fn run_bench(
         exchange_ms: 1e3 * (exchange.step_seconds - exchange0.step_seconds) / steps.max(1) as f64,
         exchange_bytes: (exchange.step_bytes - exchange0.step_bytes) / steps.max(1),
         sync_ms: 1e3 * (exchange.sync_seconds - exchange0.sync_seconds) / steps.max(1) as f64,
-        sync_bytes: (exchange.sync_bytes - exchange0.sync_bytes) / steps.max(1),
+        sync_bytes,
+        rank_sync_bytes,
         memory,
     })
 }

@@ -128,6 +128,7 @@ pub fn run(a: &BenchArgs, ranks: &itzdem::ranks::World) -> itzdem::Result<()> {
             "exchange_bytes_per_step": r.exchange_bytes,
             "sync_ms_per_step": r.sync_ms,
             "sync_bytes_per_step": r.sync_bytes,
+            "rank_sync_bytes_per_step": r.rank_sync_bytes,
             "engine_bytes": {
                 "particles": m.particles,
                 "contacts": m.contacts,
