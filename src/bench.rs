@@ -494,17 +494,14 @@ pub fn run_bench(
     let exchange0 = e.exchange_stats();
     let cpu0 = cpu_seconds();
     let t0 = Instant::now();
-    // A bond frame's forces, what a run reads at each of its log frames.
-    let mut frame = [(); 3].map(|_| {
-        vec![
-            0.0f32;
-            if sync_every > 0 {
-                specimen.bonds.len()
-            } else {
-                0
-            }
-        ]
-    });
+    // A bond frame's forces, what a run reads at each of its log frames (rank 0 writes them).
+    let writes = ranks.as_ref().is_none_or(|c| c.rank() == 0);
+    let bonds = if sync_every > 0 && writes {
+        specimen.bonds.len()
+    } else {
+        0
+    };
+    let mut frame = [(); 3].map(|_| vec![0.0f32; bonds]);
     let mut done = 0u64;
     let mut round = 0usize;
     while done < steps {

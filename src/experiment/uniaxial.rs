@@ -649,9 +649,11 @@ struct Scratch {
 }
 
 impl Scratch {
-    fn new(specimen: &Specimen) -> Scratch {
+    /// `writes`: this process writes the log (the bond frames' buffers are empty where it
+    /// does not: the other ranks only send their bonds' forces).
+    fn new(specimen: &Specimen, writes: bool) -> Scratch {
         let n = specimen.particles.len();
-        let n_bonds = specimen.bonds.len();
+        let n_bonds = if writes { specimen.bonds.len() } else { 0 };
         let mut bonds_per_particle = vec![0u32; n];
         for (&i, &j) in specimen.bonds.i.iter().zip(&specimen.bonds.j) {
             bonds_per_particle[i as usize] += 1;
@@ -1029,7 +1031,7 @@ fn loading(
 ) -> Result<RunOutcome> {
     let p = &ctx.lp.pipeline;
     let recording = &p.recording;
-    let mut sc = Scratch::new(ctx.specimen);
+    let mut sc = Scratch::new(ctx.specimen, rec.writes());
     let mut rate = StepRate::new(engine.step_count());
     loop {
         let k = engine.step_count() - st.start_step;
