@@ -27,15 +27,15 @@ REBUILD_EVERY = 460  # steps per rebuild at 0.01 m/s (451 rebuilds in 207,295 st
 # scale: 18 of the 127 chunks are near a platen (their count grows as sqrt(n), with the
 # platens' length in particles), and a rank of 2 or 4 read 15-32 chunks in all. Assumed: the
 # chunks around a rank's own patch, 4 sqrt(own chunks) + 4. The slots and the chunks that
-# change hands go to neighbours only, about a halo's bytes, left out. At a particle frame,
-# every rank receives every particle's state (11 values) and rank 0 alone every contact
-# (9 values), so rank 0's node link carries the most.
+# change hands go to neighbours only, about a halo's bytes, left out. At a log frame every
+# rank receives every particle's state (11 values) and rank 0 alone each contact's bond and
+# its three forces (4 values), so rank 0's node link carries the most.
 COUNT_BYTES_PER_CHUNK = 2 * 8.0
 SLOT_COUNT_BYTES_PER_RANK = 8 * 2 * 8.0
 PARTICLE_CHUNK = 2048
 PLATEN_CHUNKS_FULL_SCALE = 18
 FRAME_PARTICLE_BYTES = 88.0
-FRAME_CONTACT_BYTES = 72.0
+FRAME_CONTACT_BYTES = 32.0
 LAMMPS_OVER_ITZDEM = 15.0  # benches/peers, time per particle-step
 # Assumed cluster.
 CORES_PER_NODE = 128
@@ -97,8 +97,8 @@ def itzdem_ms(n, nodes, sample_every, frame_every, platen):
     rebuild = rebuild_ms / REBUILD_EVERY
     # Every rank of a node receives every chunk's counts, the ranks' slot counts and the
     # positions within reach through the node's link at each rebuild, and every particle's
-    # state before each particle frame (rank 0 every contact too); a stress sample gathers
-    # its sums' partials (two more collectives, one per call).
+    # state before each log frame (rank 0 every contact's bond forces too); a stress sample
+    # gathers its sums' partials (two more collectives, one per call).
     link_ms = 1e3 * ranks_per_node * n / NODE_BANDWIDTH
     chunks = n / PARTICLE_CHUNK
     own = chunks / ranks

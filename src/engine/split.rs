@@ -10,9 +10,10 @@
 //! a step only its own particles and contacts, their halo (the j of
 //! its contacts that other ranks own, and every platen particle) and the replicated
 //! quantities (bond states, breaks, platen contacts and forces, the largest displacement) are
-//! current; [`Engine::synchronize`] makes the rest current (particle state and forces, the
-//! contact list with its histories) before anything reads all of it: a log frame, a
-//! checkpoint. A neighbour rebuild needs less: every rank gets the positions within a
+//! current. Before a log frame every rank gets every particle's state
+//! ([`Engine::synchronize_particles`]), and rank 0 each bond's forces from its owner
+//! ([`Engine::bond_forces`]); before a checkpoint rank 0 gets the whole contact list with its
+//! histories too ([`Engine::synchronize`]). A neighbour rebuild needs less: every rank gets the positions within a
 //! contact's reach of its own chunks or of a platen ([`Engine::gather_positions`]), finds its
 //! own chunks' contacts, and learns every chunk's contact count ([`Engine::chunk_counts`]);
 //! ownership is then balanced by contact count, the chunks that change hands move to their new
@@ -591,8 +592,8 @@ impl Engine {
     }
 
     /// Makes the particle arrays (state and forces) current on every rank and gives rank 0
-    /// the whole contact list (a collective: every rank calls it at the same point). Nothing
-    /// to do on one rank or when nothing moved since the last one.
+    /// the whole contact list, which a checkpoint saves (a collective: every rank calls it at
+    /// the same point). Nothing to do on one rank or when nothing moved since the last one.
     pub fn synchronize(&mut self) {
         self.synchronize_parts(true);
     }
