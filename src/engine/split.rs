@@ -1374,6 +1374,18 @@ fn balanced_bounds(contact_start: &[u32], ranks: usize) -> Vec<usize> {
 mod tests {
     use super::*;
 
+    /// Loads `e` between the platens until it has rebuilt its list `k` times more; returns
+    /// the rebuild count it started from.
+    fn load_for_rebuilds(e: &mut Engine, k: u64) -> u64 {
+        e.install_platens();
+        e.set_platen_velocity(2.0);
+        let first = e.rebuild_count();
+        while e.rebuild_count() < first + k {
+            e.step().expect("step");
+        }
+        first
+    }
+
     thread_local! {
         /// The bounds the next split on this thread starts from instead of the particles'
         /// balance (a test's chunk moves at the first search).
@@ -1579,12 +1591,7 @@ mod tests {
                 // Pieces far smaller than a rank's items, so that every gather takes rounds.
                 e.split.as_mut().expect("split").piece = 700;
             }
-            e.install_platens();
-            e.set_platen_velocity(2.0);
-            let first = e.rebuild_count();
-            while e.rebuild_count() < first + 3 {
-                e.step().expect("step");
-            }
+            let first = load_for_rebuilds(&mut e, 3);
             e.rebuild();
             if e.split.as_ref().is_some_and(|sp| sp.rank == 0) {
                 let read: usize = e.grid.live.iter().map(|[a, b]| b - a).sum();
@@ -1743,12 +1750,7 @@ mod tests {
                 e.cbase,
                 e.split.as_ref().expect("split").bounds.clone(),
             );
-            e.install_platens();
-            e.set_platen_velocity(2.0);
-            let first = e.rebuild_count();
-            while e.rebuild_count() < first + 3 {
-                e.step().expect("step");
-            }
+            load_for_rebuilds(&mut e, 3);
             e.synchronize();
             let broken = e
                 .bond_states()
