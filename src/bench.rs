@@ -536,7 +536,8 @@ pub fn run_bench(
     }
     let per = |k: usize| 1e3 * (stages[k] - stages0[k]) / steps.max(1) as f64;
     let exchange = e.exchange_stats();
-    // What a rank holds while it steps (rank 0 holds the whole list after a synchronisation).
+    // What a rank holds while it steps (its own contacts; rank 0 the whole list only after a
+    // checkpoint's synchronisation, which the bench does after this).
     let memory = e.memory();
     let per_rank = |kb: f64| match ranks {
         Some(c) => {

@@ -75,11 +75,14 @@ fn slip(old: f64, new: f64, trial: f64, ks: f64) -> f64 {
 
 impl Engine {
     /// Switches energy tracking on (from the current state) or off. On, the integration runs
-    /// unfused, which gives the same bits.
-    pub fn set_energy_tracking(&mut self, on: bool) {
+    /// unfused, which gives the same bits. Refused on several ranks: it is kept on one.
+    pub fn set_energy_tracking(&mut self, on: bool) -> crate::error::Result<()> {
         if !on {
             self.energy = None;
-            return;
+            return Ok(());
+        }
+        if self.ranks() > 1 {
+            return Err(super::energy_refused(self.ranks()));
         }
         self.fuse = false;
         let (sl, sb) = self.strain_energy_parts();
@@ -88,6 +91,7 @@ impl Engine {
             initial: sl + sb + kt + kr,
             ..Default::default()
         }));
+        Ok(())
     }
 
     /// The energy terms now, if tracking is on.

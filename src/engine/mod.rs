@@ -485,7 +485,7 @@ impl Engine {
     }
 
     /// The engine of `specimen` split over the ranks of `comm` from its first neighbour
-    /// search: each rank finds its own chunks' contacts only, so no rank ever holds the whole
+    /// search: each rank finds its own chunks' contacts only, so no rank builds the whole
     /// contact list (as [`Engine::new`] then [`Engine::distribute`] would), and the state is
     /// the same bits as theirs. Every rank must call it with the same specimen and parameters.
     /// Refused for rigid aggregates, which the split does not carry.

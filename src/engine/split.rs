@@ -327,8 +327,9 @@ impl Engine {
         Ok(())
     }
 
-    /// The split over the ranks of `comm`, its chunks balanced by particles until a neighbour
-    /// search counts their contacts: [`Engine::new_split`] then searches each rank's own.
+    /// The split over the ranks of `comm`, its chunks balanced by the contacts listed so far
+    /// (by particles before the first neighbour search, where [`Engine::new_split`] then
+    /// searches each rank's own).
     pub(super) fn split_before_search(&mut self, comm: Arc<dyn Comm>) -> Result<()> {
         if self.bodies.is_some() {
             return Err(Error::Ranks {
@@ -365,7 +366,8 @@ impl Engine {
         };
         let (size, me) = (s.size(), s.rank);
         let mut to: Vec<Vec<f64>> = vec![Vec::new(); size];
-        for c in 0..self.pairs.len() {
+        let [ca, cb] = self.own_contacts().map(|c| c - self.cbase);
+        for c in ca..cb {
             for (k, [a, b]) in terms(c).into_iter().flatten() {
                 to[s.owner(k)].extend_from_slice(&[k as f64, a, b]);
             }
@@ -562,7 +564,8 @@ impl Engine {
     }
 
     /// Whether this rank holds the whole contact list now: one process always; on several
-    /// ranks rank 0 after a synchronisation (the others hold their own chunks' contacts).
+    /// ranks rank 0 after [`Engine::synchronize`] and before the next step (the others hold
+    /// their own chunks' contacts).
     pub fn holds_contacts(&self) -> bool {
         self.split
             .as_ref()
@@ -585,7 +588,7 @@ impl Engine {
         if let Some(s) = &self.split {
             assert!(
                 s.synced,
-                "engine state read on rank {} without Engine::synchronize",
+                "engine state read on rank {} without Engine::synchronize_particles",
                 s.rank
             );
         }
@@ -851,10 +854,10 @@ impl Engine {
         given
     }
 
-    /// Calls `f(k, forces)` for every intact bond k on the rank that reads the bonds: every
-    /// bond on one process or where rank 0 holds the whole list (rank 0's calls only); else, a
-    /// collective in which every rank sends rank 0 its own contacts' bond forces (the bond and
-    /// its three forces, not the whole contact), and rank 0 calls `f` for each.
+    /// Calls `f(k, forces)` once for every intact bond k on the rank that reads the bonds:
+    /// every bond on one process or where rank 0 holds the whole list (rank 0's calls only);
+    /// else, a collective in which every rank sends rank 0 its own contacts' bond and forces
+    /// (4 values a contact, not the whole contact), and rank 0 calls `f` for each.
     pub(super) fn visit_bond_forces(&mut self, mut f: impl FnMut(usize, BondForces)) {
         let intact = |e: &Engine, k: usize| {
             e.bond_state[k] == BOND_INTACT && !super::is_rigid_bond(&e.bond_rigid, k)
@@ -881,7 +884,10 @@ impl Engine {
             (k != NO_BOND && intact(e, k as usize)).then_some(k as usize)
         };
         if s.rank == 0 {
-            for c in 0..self.pairs.len() {
+            // Its own contacts only: after a checkpoint's synchronisation its arrays still
+            // hold the others', stale, until the next rebuild.
+            let [ca, cb] = ranges[0].map(|c| c - self.cbase);
+            for c in ca..cb {
                 if let Some(k) = bond(self, c) {
                     f(k, self.hist[c].bond);
                 }
@@ -913,8 +919,9 @@ impl Engine {
 
     /// Every rank's part of the contact list (pairs, classes, flags, bonds, histories,
     /// reference gaps) to rank 0, which then holds and indexes the whole list until the next
-    /// rebuild: only rank 0 reads the others' contacts (a log frame, a checkpoint), and the
-    /// other ranks hold their own part.
+    /// step (its arrays keep it, stale but for its own chunks, until the next rebuild): only
+    /// rank 0 reads the others' contacts (a checkpoint), and the other ranks hold their own
+    /// part.
     fn gather_contacts(&mut self, s: &mut Split) {
         let n = self.x.len();
         let ranges: Vec<[usize; 2]> = (0..s.size())
@@ -1787,6 +1794,23 @@ mod tests {
                 "rank {r}: the state differs"
             );
         }
+    }
+
+    /// Energy tracking is refused on an engine split over two ranks (each would sum its own
+    /// contacts' energy only).
+    #[test]
+    fn energy_tracking_is_refused_on_a_split_engine() {
+        let (p, s) = super::super::neighbors::breaking_case();
+        std::thread::scope(|sc| {
+            for comm in ThreadComm::world(2) {
+                let (p, s) = (&p, &s);
+                sc.spawn(move || {
+                    let mut e = Engine::new_split(s, p, Arc::new(comm)).expect("engine");
+                    assert!(e.set_energy_tracking(true).is_err(), "energy on two ranks");
+                    assert!(e.set_energy_tracking(false).is_ok());
+                });
+            }
+        });
     }
 
     /// A run resumed on two ranks from a loaded state: rank 0 gets every bond's forces and

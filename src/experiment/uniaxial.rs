@@ -439,7 +439,7 @@ pub fn run(
     let started = Instant::now();
     let mut engine = new_engine(specimen, p, opts)?;
     engine.set_kernel(opts.kernel);
-    engine.set_energy_tracking(p.recording.energy);
+    engine.set_energy_tracking(p.recording.energy)?;
     let mut outcome = RunOutcome::new(&engine);
     let ctx = Ctx {
         specimen,
@@ -557,7 +557,7 @@ pub fn resume(
     let mut engine = Engine::restore(specimen, &EngineParams::from_pipeline(p), saved_engine)?;
     engine.set_kernel(opts.kernel);
     // The cumulative terms start again at the resume (they are not in the checkpoint).
-    engine.set_energy_tracking(p.recording.energy);
+    engine.set_energy_tracking(p.recording.energy)?;
     // Any rank count: every rank restores the whole state, then takes its share.
     if let Some(comm) = run_ranks(p, opts)? {
         engine.distribute(comm)?;

@@ -14,7 +14,7 @@ fn run(track: bool) -> (Engine, usize) {
     p.materials.mortar.cohesion_mpa = 0.5;
     let s = bench_specimen(9000, 3);
     let mut e = Engine::new(&s, &EngineParams::from_pipeline(&p)).unwrap();
-    e.set_energy_tracking(track);
+    e.set_energy_tracking(track).unwrap();
     e.install_platens();
     e.set_platen_velocity(2.0);
     let mut events = Vec::new();
