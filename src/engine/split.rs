@@ -383,7 +383,7 @@ impl Engine {
             .collect();
         let send: Vec<f64> = (0..size)
             .filter(|&r| r != me)
-            .flat_map(|r| to[r].clone())
+            .flat_map(|r| to[r].iter().copied())
             .collect();
         let mut recv = vec![0.0; from_n.iter().sum()];
         s.comm.exchange_f64(&send, &to_n, &mut recv, &from_n);
@@ -875,10 +875,7 @@ impl Engine {
             }
         };
         let t = Instant::now();
-        let n = self.x.len();
-        let ranges: Vec<[usize; 2]> = (0..s.size())
-            .map(|r| s.particles_of(r, n).map(|p| self.contact_start[p] as usize))
-            .collect();
+        let ranges = self.contact_ranges(&s);
         let bond = |e: &Engine, c: usize| {
             let k = e.bond_of[c];
             (k != NO_BOND && intact(e, k as usize)).then_some(k as usize)
@@ -917,22 +914,21 @@ impl Engine {
         self.split = Some(s);
     }
 
+    /// Each rank's own contacts, by their whole-list numbers.
+    fn contact_ranges(&self, s: &Split) -> Vec<[usize; 2]> {
+        let n = self.x.len();
+        (0..s.size())
+            .map(|r| s.particles_of(r, n).map(|p| self.contact_start[p] as usize))
+            .collect()
+    }
+
     /// Every rank's part of the contact list (pairs, classes, flags, bonds, histories,
     /// reference gaps) to rank 0, which then holds and indexes the whole list until the next
     /// step (its arrays keep it, stale but for its own chunks, until the next rebuild): only
     /// rank 0 reads the others' contacts (a checkpoint), and the other ranks hold their own
     /// part.
     fn gather_contacts(&mut self, s: &mut Split) {
-        let n = self.x.len();
-        let ranges: Vec<[usize; 2]> = (0..s.size())
-            .map(|r| {
-                let [a, b] = s.particles_of(r, n);
-                [
-                    self.contact_start[a] as usize,
-                    self.contact_start[b] as usize,
-                ]
-            })
-            .collect();
+        let ranges = self.contact_ranges(s);
         if s.rank == 0 {
             let nc = self.num_contacts();
             self.pairs.resize(nc, [0; 2]);
